@@ -1,0 +1,112 @@
+"""A small MCAP writer: JSON topics with JSON schemas (Foxglove opens them) and raw MAVLink bytes.
+
+Chunks are small and flushed as they fill, so a killed process leaves a file
+readable up to its last complete chunk.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from mcap.writer import CompressionType, Writer
+
+log = logging.getLogger(__name__)
+
+
+class LogPathError(OSError):
+    """The log path cannot be written (reported before take-off)."""
+
+
+def _clean(value: Any) -> Any:
+    # JSON has no NaN/inf: write null so every reader can parse the file.
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if hasattr(value, "tolist"):
+        return _clean(value.tolist())
+    return value
+
+
+class _WriteThrough:
+    """A file the MCAP writer cannot buffer: each record reaches the OS as it is written."""
+
+    def __init__(self, fh):
+        self._fh = fh
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view:
+            view = view[self._fh.write(view) :]
+        return len(data)
+
+    def flush(self) -> None:
+        pass
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+
+class McapLog:
+    """Write JSON messages on named topics. ``t`` is simulated/autopilot time in seconds."""
+
+    def __init__(self, path: str | os.PathLike, chunk_size: int = 256 * 1024):
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._fh = open(self.path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+        except OSError as e:
+            raise LogPathError(f"cannot write log {self.path}: {e.strerror or e}") from e
+        self._writer = Writer(_WriteThrough(self._fh), chunk_size=chunk_size, compression=CompressionType.NONE)
+        self._writer.start(profile="", library="terrain-lookahead")
+        self._channels: dict[str, int] = {}
+        self._seq = 0
+        self.closed = False
+
+    def channel(self, topic: str, schema: dict | None = None, encoding: str = "json") -> int:
+        """Register ``topic`` (idempotent). ``schema`` is a JSON schema dict."""
+        if topic in self._channels:
+            return self._channels[topic]
+        schema = schema or {"type": "object"}
+        name = schema.get("title", topic.strip("/").replace("/", "."))
+        sid = self._writer.register_schema(
+            name=name, encoding="jsonschema", data=json.dumps(schema).encode()
+        )
+        cid = self._writer.register_channel(topic=topic, message_encoding=encoding, schema_id=sid)
+        self._channels[topic] = cid
+        return cid
+
+    def write(self, topic: str, t: float, data: dict) -> None:
+        self.write_bytes(topic, t, json.dumps(_clean(data), separators=(",", ":")).encode())
+
+    def write_bytes(self, topic: str, t: float, payload: bytes) -> None:
+        if self.closed:
+            return
+        cid = self._channels.get(topic)
+        if cid is None:
+            cid = self.channel(topic)
+        ns = int(round(max(t, 0.0) * 1e9))
+        self._writer.add_message(channel_id=cid, log_time=ns, publish_time=ns, data=payload, sequence=self._seq)
+        self._seq += 1
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self._writer.finish()
+        finally:
+            self._fh.close()
+
+    def __enter__(self) -> McapLog:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,36 @@
+"""The planner contract: ``plan(t, state, terrain) -> Plan``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+from companion.messages import Plan, VehicleState
+from companion.registry import Registry
+from companion.terrain import TerrainMap
+
+
+@dataclass(frozen=True, slots=True)
+class PlannerContext:
+    """What every planner is built with (from the config)."""
+
+    clearance_m: float = 40.0  # desired clearance c*
+    speed_mps: float = 10.0  # forward speed
+    tilt_rad: float = 0.785398  # beam tilt from vertical (45 deg)
+    max_range_m: float = 70.0
+    dt_s: float = 0.01  # control period
+    max_climb_mps: float = 5.0  # vehicle limits the look-ahead planners respect
+    max_descent_mps: float = 3.0
+    max_vert_accel_mps2: float = 5.0
+    min_clearance_m: float = 10.0  # hard floor for look-ahead planners
+
+
+class Planner(Protocol):
+    name: str
+
+    def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan: ...
+
+    def reset(self) -> None: ...
+
+
+PLANNERS: Registry[Planner] = Registry("planner")
