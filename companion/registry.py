@@ -24,9 +24,8 @@ class Registry(Generic[T]):
             if name in self._factories:
                 raise ValueError(f"{self.kind} {name!r} registered twice")
             self._factories[name] = factory
-            self._docs[name] = doc or (factory.__doc__ or "").strip().splitlines()[0:1] and (
-                (factory.__doc__ or "").strip().splitlines()[0]
-            )
+            lines = (factory.__doc__ or "").strip().splitlines()
+            self._docs[name] = doc or (lines[0] if lines else "")
             return factory
 
         return deco
