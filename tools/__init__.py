@@ -1,0 +1,1 @@
+"""Research, benchmark and demo tools built on the companion and the SITL."""
