@@ -64,7 +64,9 @@ class McapLog:
             self._fh = open(self.path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
         except OSError as e:
             raise LogPathError(f"cannot write log {self.path}: {e.strerror or e}") from e
-        self._writer = Writer(_WriteThrough(self._fh), chunk_size=chunk_size, compression=CompressionType.NONE)
+        self._writer = Writer(
+            _WriteThrough(self._fh), chunk_size=chunk_size, compression=CompressionType.NONE
+        )
         self._writer.start(profile="", library="terrain-lookahead")
         self._channels: dict[str, int] = {}
         self._seq = 0
@@ -76,9 +78,7 @@ class McapLog:
             return self._channels[topic]
         schema = schema or {"type": "object"}
         name = schema.get("title", topic.strip("/").replace("/", "."))
-        sid = self._writer.register_schema(
-            name=name, encoding="jsonschema", data=json.dumps(schema).encode()
-        )
+        sid = self._writer.register_schema(name=name, encoding="jsonschema", data=json.dumps(schema).encode())
         cid = self._writer.register_channel(topic=topic, message_encoding=encoding, schema_id=sid)
         self._channels[topic] = cid
         return cid
@@ -93,7 +93,9 @@ class McapLog:
         if cid is None:
             cid = self.channel(topic)
         ns = int(round(max(t, 0.0) * 1e9))
-        self._writer.add_message(channel_id=cid, log_time=ns, publish_time=ns, data=payload, sequence=self._seq)
+        self._writer.add_message(
+            channel_id=cid, log_time=ns, publish_time=ns, data=payload, sequence=self._seq
+        )
         self._seq += 1
 
     def close(self) -> None:

@@ -26,7 +26,9 @@ class LogReadResult:
     error: str | None = None
 
 
-def iter_records(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Iterator[tuple[str, float, bytes]]:
+def iter_records(
+    path: str | os.PathLike, topics: Iterable[str] | None = None
+) -> Iterator[tuple[str, float, bytes]]:
     """Yield (topic, t_s, payload) in file order; raises on a damaged tail (see ``read_log``)."""
     wanted = set(topics) if topics is not None else None
     channels: dict[int, Channel] = {}
