@@ -1,0 +1,239 @@
+"""The flight runner: one complete flight from a scenario -> metrics and log paths.
+
+Every tool (demo, thesis tables, sweeps, benchmarks, loopback tests) flies through ``fly()``.
+
+* ``transport="pipe"`` (default): SITL and companion in this process, joined by the
+  in-memory MAVLink pipe (real MAVLink bytes, encoded and parsed), stepped in lockstep:
+  deterministic for a given seed and as fast as the CPU allows.
+* ``transport="udp"``: ``sitl`` and ``companion run`` as two processes on UDP loopback,
+  SITL in ``--lockstep`` -- the way a user runs them.
+
+    python -m tools.fly --terrain double_step --planner cubic --controller pid
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tools.metrics import flight_metrics
+
+THESIS_METHOD = ("gaussian", "pid")  # the thesis's own method (Ch. 3 / 5: Gaussian planner + PID)
+BEST_METHOD = ("qp", "mpc")  # this project's best method
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything that defines a flight. Units in the names."""
+
+    terrain: str = "step"
+    preset: str = "thesis"
+    physics: str = "planar"
+    flavor: str = "ardupilot"
+    planner: str = "qp"
+    controller: str = "mpc"
+    mode: str = "attitude"  # "attitude" | "position"
+    tilt_deg: float = 45.0
+    speed_mps: float = 10.0
+    clearance_m: float = 40.0
+    distance_m: float = 110.0
+    noise: str = "uniform"  # "uniform" | "gaussian" | "none"
+    noise_m: float = 0.5
+    dropout: float = 0.0
+    spike: float = 0.0
+    seed: int = 0
+    thrust_limits: bool = True
+    filter: str = "median"
+
+    def label(self) -> str:
+        return f"{self.planner}+{self.controller if self.mode == 'attitude' else 'position'}"
+
+    def slug(self) -> str:
+        return f"{self.terrain}-{self.label().replace('+', '_')}-{self.tilt_deg:g}deg-s{self.seed}"
+
+
+@dataclass
+class FlightResult:
+    scenario: Scenario
+    metrics: dict
+    truth_log: Path
+    companion_log: Path
+    status: str
+    sim_s: float
+    wall_s: float
+    engage_t: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["truth_log"], d["companion_log"] = str(self.truth_log), str(self.companion_log)
+        return d
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def sim_timeout_s(scn: Scenario) -> float:
+    """Simulated time budget: take-off, the distance at speed, and a generous margin."""
+    return 30.0 + 2.0 * scn.distance_m / max(scn.speed_mps, 0.5) + 30.0
+
+
+def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -> list[str]:
+    args = [
+        "--out", out, "--flavor", scn.flavor, "--preset", scn.preset, "--physics", scn.physics,
+        "--terrain", scn.terrain, "--tilt-deg", str(scn.tilt_deg), "--seed", str(scn.seed),
+        "--noise", scn.noise, "--noise-m", str(scn.noise_m), "--dropout", str(scn.dropout),
+        "--spike", str(scn.spike), "--duration", str(sim_timeout_s(scn)), "--truth-log", str(truth_log),
+    ]  # fmt: skip
+    return [*args, "--lockstep"] if lockstep else args
+
+
+def companion_args(scn: Scenario, connect: str, log: Path) -> list[str]:
+    return [
+        "run", "--connect", connect, "--planner", scn.planner, "--controller", scn.controller,
+        "--mode", scn.mode, "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
+        "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m), "--filter", scn.filter,
+        "--auto-takeoff", "--log", str(log),
+    ] + ([] if scn.thrust_limits else ["--no-thrust-limits"])  # fmt: skip
+
+
+def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None) -> dict:
+    from sitl.dynamics import load_preset
+
+    from companion.log.reader import read_json_topic
+
+    preset = load_preset(scn.preset)
+    rows = read_json_topic(truth_log, "/truth")
+    return flight_metrics(
+        rows,
+        scn.clearance_m,
+        preset.thrust_min_n,
+        preset.thrust_max_n,
+        t_from=engage_t,
+        x_from=0.0,
+        x_to=scn.distance_m,
+    )
+
+
+def engage_time(companion_log: Path) -> float | None:
+    """Autopilot time at which the companion started following terrain (from its /events topic)."""
+    from companion.log.reader import read_json_topic
+
+    for ev in read_json_topic(companion_log, "/events"):
+        text = json.dumps(ev)
+        if "engaged" in text:
+            return ev.get("t", ev.get("_t"))
+    return None
+
+
+def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pipe", name: str | None = None,
+        progress=None) -> FlightResult:  # fmt: skip
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    name = name or scn.slug()
+    truth_log, comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
+    t0 = time.perf_counter()
+    if transport == "pipe":
+        status, sim_s = _fly_pipe(scn, truth_log, comp_log, progress)
+    elif transport == "udp":
+        status, sim_s = _fly_udp(scn, truth_log, comp_log, progress)
+    else:
+        raise ValueError(f"transport must be 'pipe' or 'udp', not {transport!r}")
+    wall = time.perf_counter() - t0
+    eng = engage_time(comp_log)
+    metrics = evaluate(scn, truth_log, eng)
+    return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng)
+
+
+def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
+    from companion.app import Companion
+    from companion.cli import config_from_args
+    from sitl.sim import Simulator, sim_config_from_args
+
+    from companion.link.memory import pipe_pair
+
+    a, b = pipe_pair()
+    sim_cfg = sim_config_from_args(sitl_args(scn, "pipe", truth_log, lockstep=False))
+    sim = Simulator(sim_cfg, [a], truth_log_path=truth_log)
+    comp = Companion(config_from_args(companion_args(scn, "pipe", comp_log)), b, log_path=comp_log)
+    limit = sim_timeout_s(scn)
+    next_report = 0.0
+    try:
+        while not comp.done and sim.t < limit:
+            sim.step_period()
+            comp.spin_once()
+            if progress is not None and sim.t >= next_report:
+                progress(sim.t, sim.truth, comp.status)
+                next_report = sim.t + 2.0
+    finally:
+        comp.close()
+        sim.close()
+    return comp.status, sim.t
+
+
+def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
+    port = _free_udp_port()
+    sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
+    comp_cmd = [sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log)]
+    comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.3)  # let the companion bind its udpin port before the SITL speaks
+    sitl = subprocess.Popen(sitl_cmd, stderr=subprocess.PIPE, text=True)
+    status = "unknown"
+    try:
+        for line in comp.stderr:
+            line = line.rstrip()
+            if progress is not None:
+                progress(None, None, line)
+            status = line
+        comp.wait(timeout=60)
+    finally:
+        if sitl.poll() is None:
+            sitl.terminate()
+        try:
+            sitl.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            sitl.kill()
+    if comp.returncode != 0:
+        raise RuntimeError(f"companion exited {comp.returncode}: {status}")
+    return status, float("nan")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m tools.fly", description="Fly one scenario and print its metrics."
+    )
+    defaults = Scenario()
+    for f in dataclasses.fields(Scenario):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            p.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=f.default)
+        else:
+            kind = {"float": float, "int": int}.get(str(f.type), str)
+            p.add_argument(flag, type=kind, default=getattr(defaults, f.name), help=f"(default {f.default})")
+    p.add_argument("--transport", choices=["pipe", "udp"], default="pipe")
+    p.add_argument("--out-dir", default="out/flights")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    a = vars(p.parse_args(argv))
+    transport, out_dir, as_json = a.pop("transport"), a.pop("out_dir"), a.pop("json")
+    res = fly(Scenario(**a), out_dir=out_dir, transport=transport)
+    if as_json:
+        print(json.dumps(res.as_dict(), indent=2, default=str))
+    else:
+        for k, v in res.metrics.items():
+            print(f"{k:>12}: {v}")
+        print(f"{'truth log':>12}: {res.truth_log}\n{'companion':>12}: {res.companion_log}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
