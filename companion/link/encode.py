@@ -1,0 +1,207 @@
+"""SI -> MAVLink: the one place the companion converts outbound units and frames.
+
+Pure functions: they build pymavlink message objects and never touch a connection.
+Flavor rules (../shared/MAVLINK.md §2-§4):
+
+* ArduPilot Copter ignores whole groups of SET_POSITION_TARGET_LOCAL_NED: any of x/y/z ignored means
+  the position is ignored. So it gets position + velocity (``0x0DC0``) with the along-track carrot x.
+* PX4 handles each axis alone: z + vx + vz (``0x0DD3``), frame LOCAL_NED.
+* SET_ATTITUDE_TARGET: quaternion from (roll 0, pitch, current yaw), thrust normalised by the maximum
+  thrust, body rates ignored (type_mask 7). ArduPilot reads thrust as a climb rate unless GUID_OPTIONS
+  bit 3 is set (the link verifies it before attitude mode engages).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from enum import StrEnum
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+mavlink = mavutil.mavlink
+
+
+class Flavor(StrEnum):
+    ARDUPILOT = "ardupilot"
+    PX4 = "px4"
+    GENERIC = "generic"  # some other autopilot: standard per-axis MAVLink semantics
+
+
+def flavor_of(autopilot: int) -> Flavor:
+    """Flavor from HEARTBEAT.autopilot (3 ARDUPILOTMEGA, 12 PX4)."""
+    if autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
+        return Flavor.ARDUPILOT
+    if autopilot == mavlink.MAV_AUTOPILOT_PX4:
+        return Flavor.PX4
+    return Flavor.GENERIC
+
+
+# type_mask bits: set = ignore.
+MASK_ARDUPILOT_POS_VEL = 0x0DC0  # x y z + vx vy vz; accel, yaw, yaw rate ignored
+MASK_PX4_Z_VX_VZ = 0x0DD3  # z + vx + vz; x, y, vy, accel, yaw, yaw rate ignored
+ATT_MASK_IGNORE_RATES = 0x07  # roll/pitch/yaw body rates ignored; attitude and thrust used
+FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
+GUID_OPTIONS_THRUST_BIT = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
+
+# Flight modes by flavor. ArduCopter: custom_mode = mode number. PX4: (main, sub), shown in the
+# heartbeat as main << 16 | sub << 24.
+ARDUPILOT_MODES = {
+    "STABILIZE": 0,
+    "ALT_HOLD": 2,
+    "AUTO": 3,
+    "GUIDED": 4,
+    "LOITER": 5,
+    "RTL": 6,
+    "LAND": 9,
+    "BRAKE": 17,
+    "GUIDED_NOGPS": 20,
+}
+PX4_MODES = {
+    "MANUAL": (1, 0),
+    "ALTCTL": (2, 0),
+    "POSCTL": (3, 0),
+    "AUTO.LOITER": (4, 3),
+    "AUTO.TAKEOFF": (4, 2),
+    "AUTO.RTL": (4, 5),
+    "AUTO.LAND": (4, 6),
+    "AUTO.MISSION": (4, 4),
+    "ACRO": (5, 0),
+    "OFFBOARD": (6, 0),
+}
+# What the companion's generic intents mean on each flavor.
+INTENT_MODES = {
+    Flavor.ARDUPILOT: {"offboard": "GUIDED", "hold": "LOITER", "land": "LAND"},
+    Flavor.PX4: {"offboard": "OFFBOARD", "hold": "AUTO.LOITER", "land": "AUTO.LAND"},
+    Flavor.GENERIC: {"offboard": "OFFBOARD", "hold": "AUTO.LOITER", "land": "AUTO.LAND"},
+}
+
+
+def mode_name(flavor: Flavor, custom_mode: int) -> str:
+    """Human name of a heartbeat's custom_mode (``"MODE(1234)"`` when unknown)."""
+    if flavor is Flavor.ARDUPILOT:
+        for name, num in ARDUPILOT_MODES.items():
+            if num == custom_mode:
+                return name
+    else:
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        for name, (m, s) in PX4_MODES.items():
+            if m == main and (s == sub or (s == 0 and main != 4)):
+                return name
+    return f"MODE({custom_mode})"
+
+
+def mode_params(flavor: Flavor, name: str) -> tuple[float, float, float]:
+    """DO_SET_MODE params 1-3 for a mode name. Raises KeyError naming the mode."""
+    if flavor is Flavor.ARDUPILOT:
+        if name not in ARDUPILOT_MODES:
+            raise KeyError(f"ArduPilot has no mode {name!r}")
+        return 1.0, float(ARDUPILOT_MODES[name]), 0.0
+    if name not in PX4_MODES:
+        raise KeyError(f"PX4 has no mode {name!r}")
+    main, sub = PX4_MODES[name]
+    return 1.0, float(main), float(sub)
+
+
+def mode_matches(flavor: Flavor, custom_mode: int, name: str) -> bool:
+    """Whether a heartbeat's custom_mode is the mode ``name``."""
+    if flavor is Flavor.ARDUPILOT:
+        return custom_mode == ARDUPILOT_MODES.get(name, -1)
+    main, sub = PX4_MODES.get(name, (-1, -1))
+    hb_main, hb_sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    return hb_main == main and (sub == 0 or hb_sub == sub)
+
+
+def result_name(result: int) -> str:
+    """MAV_RESULT name without its prefix (``ACCEPTED``, ``TEMPORARILY_REJECTED``, ...)."""
+    entry = mavlink.enums["MAV_RESULT"].get(result)
+    return entry.name.removeprefix("MAV_RESULT_") if entry else f"RESULT_{result}"
+
+
+def command_name(command: int) -> str:
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry else f"CMD_{command}"
+
+
+def time_ms(t: float) -> int:
+    """Autopilot time (s) -> time_boot_ms (uint32)."""
+    return int(round(t * 1000.0)) & 0xFFFFFFFF
+
+
+def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of the ZYX (yaw, pitch, roll) rotation body -> NED, as MAVLink's ATTITUDE angles."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+def position_target(
+    flavor: Flavor,
+    t: float,
+    target_system: int,
+    target_component: int,
+    alt: float,
+    climb: float,
+    vx: float,
+    x: float,
+    y: float = 0.0,
+):
+    """SET_POSITION_TARGET_LOCAL_NED for altitude ``alt`` (m up), climb (m/s up), forward speed vx (m/s).
+
+    ``x`` is the along-track carrot (m) and ``y`` the cross-track hold (m); PX4 ignores both.
+    """
+    z, vz = -alt, -climb
+    if flavor is Flavor.ARDUPILOT:
+        mask, px, py = MASK_ARDUPILOT_POS_VEL, x, y
+    else:
+        mask, px, py = MASK_PX4_Z_VX_VZ, 0.0, 0.0
+    return mavlink.MAVLink_set_position_target_local_ned_message(
+        time_ms(t),
+        target_system,
+        target_component,
+        FRAME_LOCAL_NED,
+        mask,
+        px,
+        py,
+        z,
+        vx,
+        0.0,
+        vz,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    )
+
+
+def attitude_target(
+    t: float,
+    target_system: int,
+    target_component: int,
+    pitch: float,
+    thrust_n: float,
+    thrust_max_n: float,
+    yaw: float = 0.0,
+):
+    """SET_ATTITUDE_TARGET: roll 0, ``pitch`` (rad, nose up), ``yaw`` held; thrust normalised to [0, 1]."""
+    if thrust_max_n <= 0:
+        raise ValueError(f"thrust_max_n must be > 0 (got {thrust_max_n})")
+    thrust = min(max(thrust_n / thrust_max_n, 0.0), 1.0)
+    q = quaternion_from_euler(0.0, pitch, yaw)
+    return mavlink.MAVLink_set_attitude_target_message(
+        time_ms(t), target_system, target_component, ATT_MASK_IGNORE_RATES, list(q), 0.0, 0.0, 0.0, thrust
+    )
+
+
+def statustext_chunks(text: str, limit: int = 50) -> list[bytes]:
+    """Split ``text`` into <= ``limit``-byte ASCII chunks (STATUSTEXT holds 50 characters)."""
+    raw = text.encode("ascii", "replace")
+    return [raw[i : i + limit] for i in range(0, max(len(raw), 1), limit)]
