@@ -81,13 +81,21 @@ class TerrainMap:
         self.hits += 1
         return True
 
-    def add_segment(self, s0: float, h0: float, s1: float, h1: float, variance: float = 0.0) -> None:
-        """Fill the cells between two consecutive hits by linear interpolation (endpoints included)."""
-        i0, i1 = sorted((self.cell_of(s0), self.cell_of(s1)))
-        if i0 == i1:
+    def add_segment(
+        self, s0: float, h0: float, s1: float, h1: float, variance: float = 0.0, include_start: bool = True
+    ) -> None:
+        """Fill the cells between two consecutive hits by linear interpolation (endpoints included).
+
+        ``include_start=False`` skips the cell of ``(s0, h0)``: use it when chaining segments hit to
+        hit, so the shared endpoint is not counted twice.
+        """
+        c0, c1 = self.cell_of(s0), self.cell_of(s1)
+        if c0 == c1:
             self.add_hit(s1, h1, variance)
             return
-        for idx in range(i0, i1 + 1):
+        step = 1 if c1 > c0 else -1
+        start = c0 if include_start else c0 + step
+        for idx in range(start, c1 + step, step):
             s = self.centre(idx)
             w = (s - s0) / (s1 - s0) if s1 != s0 else 1.0
             w = min(max(w, 0.0), 1.0)
@@ -106,6 +114,14 @@ class TerrainMap:
         var = np.where(known, sample_var + self._svar[k], np.inf)
         upper = np.where(known, self._upper[k], np.nan)
         return MapWindow(s=idx * self.cell_m, h=h, var=var, upper=upper, known=known)
+
+    def count_at(self, s: float) -> int:
+        """Number of samples in the cell containing ``s`` (0 when unknown)."""
+        idx = self.cell_of(s)
+        k = idx % self._n
+        if self._idx[k] != idx or idx < self._origin:
+            return 0
+        return int(self._count[k])
 
     def height_at(self, s: float) -> float | None:
         """Mean height of the cell containing ``s``, or None when unknown."""

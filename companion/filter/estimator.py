@@ -1,0 +1,187 @@
+"""Range samples -> earth-frame terrain heights -> terrain map, with health, gating and glitch handling.
+
+Per sample (:meth:`TerrainEstimator.on_range`):
+
+1. no return -> counted ("no_return"), breaks the health streak, nothing written;
+2. geometry: attitude-compensated hit ``(s, h)`` (:func:`companion.terrain.geometry.beam_hit`);
+3. gate: a hit more than ``gate_m`` from a *confident* map cell (>= ``gate_min_count`` samples)
+   at the same ``s`` is rejected ("gated") -- a single-sample cell is never trusted to veto;
+4. health: a good reading; the stuck detector sees the raw range;
+5. glitch hold / re-base per along-track neighbourhood (:class:`~companion.filter.glitch.GlitchFilter`);
+6. smoothing (none / lowpass / median) of the terrain HEIGHT in the earth frame, not the raw
+   range. The smoother runs along one continuous stretch of terrain: it is reset when the hit
+   jumps more than ``fill_gap_m`` along track (past a crest) or after a re-base, so heights from
+   two different places are never averaged. (The thesis B.1 low pass, ``filter([1 0.88],1,r)`` on
+   a single sample, returns ``r``: it does nothing. Ours is a real one; see ``smoothing``.)
+7. map write: a hit within ``fill_gap_m`` along track of the previous written one is joined to
+   it with ``add_segment``; farther apart (occlusion) the gap is left unknown.
+
+Order note: glitch classification runs on the raw height *before* smoothing so that the
+smoother never mixes a spike or the ground behind a crest into the terrain it is following.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from companion.filter.glitch import GlitchFilter
+from companion.filter.health import HealthMonitor, SensorHealth, StuckDetector
+from companion.filter.smoothing import make_smoother
+from companion.messages import Attitude, Position, RangeSample, TerrainHit
+from companion.terrain.geometry import beam_world
+from companion.terrain.map import TerrainMap
+
+log = logging.getLogger(__name__)
+
+KINDS = ("none", "lowpass", "median")
+
+
+@dataclass(frozen=True, slots=True)
+class FilterConfig:
+    kind: str = "median"  # "none" | "lowpass" | "median"
+    cutoff_hz: float = 5.0  # Hz, lowpass cutoff
+    window: int = 5  # samples, median window
+    gate_m: float = 8.0  # m; reject a height this far from a confident map cell at that s
+    gate_min_count: int = 3  # samples a cell needs before it may gate
+    glitch_m: float = 2.0  # m (SURFTRAK_GLDST)
+    glitch_samples: int = 3  # consecutive consistent glitches to re-base (SURFTRAK_GLSAM)
+    glitch_radius_m: float = 2.0  # m along track: the neighbourhood a new hit is compared with
+    healthy_after: int = 3  # good readings in a row to become healthy
+    timeout_s: float = 1.0  # s without a good reading -> unhealthy
+    stuck_s: float = 3.0  # s; <= 0 disables the stuck detector
+    stuck_tol_m: float = 0.02  # m
+    stuck_min_speed_mps: float = 1.0  # m/s; the stuck check runs only while moving faster
+    fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
+    min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"FilterConfig.kind must be one of {KINDS}, got {self.kind!r}")
+        if self.gate_m <= 0 or self.fill_gap_m < 0:
+            raise ValueError("FilterConfig: gate_m must be > 0 and fill_gap_m >= 0")
+
+
+class TerrainEstimator:
+    def __init__(self, cfg: FilterConfig | None, terrain: TerrainMap):
+        self.cfg = cfg = cfg or FilterConfig()
+        self.terrain = terrain
+        self.smoother = make_smoother(cfg.kind, cfg.cutoff_hz, cfg.window)
+        self.monitor = HealthMonitor(cfg.healthy_after, cfg.timeout_s)
+        self.stuck = StuckDetector(cfg.stuck_s, cfg.stuck_tol_m, cfg.stuck_min_speed_mps)
+        self.glitch = GlitchFilter(cfg.glitch_m, cfg.glitch_samples, cfg.glitch_radius_m)
+        self.counters: Counter[str] = Counter()
+        self.events: list[tuple[float, str]] = []
+        self._last: TerrainHit | None = None  # last hit written to the map (smoothed)
+        self._was_stuck = False
+
+    # --- public -------------------------------------------------------------------------------
+    def on_range(self, sample: RangeSample, att: Attitude, pos: Position) -> TerrainHit | None:
+        t = sample.t
+        self.terrain.follow(pos.x)
+        if sample.distance_m is None:
+            self.counters["no_return"] += 1
+            self.monitor.bad(t, "no return")
+            self._collect()
+            return None
+        r = sample.distance_m
+        n, _e, d = beam_world(att, sample.beam_body)
+        if d < self.cfg.min_beam_down:
+            self.counters["beam_not_down"] += 1
+            self.monitor.bad(t, "beam not pointing down")
+            self._collect()
+            return None
+        s, h = pos.x + r * n, -(pos.z + r * d)
+        hit = TerrainHit(t=t, s=s, h=h, variance=d * d * sample.variance)
+        if self._gated(hit):
+            self.counters["gated"] += 1
+            self.monitor.bad(t, "gated against the map")
+            self._collect()
+            return None
+        self.monitor.good(t)
+        self._stuck(t, r, pos)
+        dropped0 = self.glitch.dropped
+        out, status = self.glitch.update(hit, self.terrain)
+        self.counters["glitch_dropped"] += self.glitch.dropped - dropped0
+        if status == "held":
+            self.counters["glitch_held"] += 1
+        elif status == "rebased":
+            self.counters["glitch_rebased"] += 1
+            self.smoother.reset()
+        written = None
+        for one in out:
+            written = self._write(one)
+        self._collect()
+        return written
+
+    def tick(self, t: float) -> None:
+        """Advance health timeouts with autopilot time ``t`` (s)."""
+        self.monitor.tick(t)
+        self._collect()
+
+    @property
+    def health(self) -> SensorHealth:
+        m = self.monitor
+        stuck = self.stuck.stuck
+        state = "stuck" if stuck and m.state == "healthy" else m.state
+        reason = "range frozen while moving" if state == "stuck" else m.reason
+        return SensorHealth(
+            healthy=m.healthy and not stuck,
+            stuck=stuck,
+            glitching=self.glitch.holding,
+            last_good_t=m.last_good_t,
+            state=state,
+            reason=reason,
+        )
+
+    def pop_events(self) -> list[tuple[float, str]]:
+        ev, self.events = self.events, []
+        return ev
+
+    def reset(self) -> None:
+        """Forget filter/health state (autopilot reboot); the map is the caller's."""
+        self.smoother.reset()
+        self.monitor.reset()
+        self.stuck.reset()
+        self.glitch.reset()
+        self._last = None
+        self._was_stuck = False
+
+    # --- internals ----------------------------------------------------------------------------
+    def _gated(self, hit: TerrainHit) -> bool:
+        if self.terrain.count_at(hit.s) < self.cfg.gate_min_count:
+            return False
+        known = self.terrain.height_at(hit.s)
+        return known is not None and abs(hit.h - known) > self.cfg.gate_m
+
+    def _stuck(self, t: float, r: float, pos: Position) -> None:
+        stuck = self.stuck.update(t, r, math.hypot(pos.vx, pos.vy))
+        if stuck != self._was_stuck:
+            what = (
+                f"range within {self.cfg.stuck_tol_m} m for {self.cfg.stuck_s} s while moving"
+                if stuck
+                else "range varies again"
+            )
+            self.events.append((t, f"rangefinder {'stuck' if stuck else 'unstuck'}: {what}"))
+            self._was_stuck = stuck
+
+    def _write(self, hit: TerrainHit) -> TerrainHit:
+        last = self._last
+        joined = last is not None and abs(hit.s - last.s) <= self.cfg.fill_gap_m
+        if not joined:
+            self.smoother.reset()
+        hf = self.smoother.update(hit.t, hit.h)
+        if joined:
+            self.terrain.add_segment(last.s, last.h, hit.s, hf, hit.variance, include_start=False)
+        else:
+            self.terrain.add_hit(hit.s, hf, hit.variance)
+        self._last = TerrainHit(t=hit.t, s=hit.s, h=hf, variance=hit.variance)
+        self.counters["accepted"] += 1
+        return self._last
+
+    def _collect(self) -> None:
+        if self.monitor.events:
+            self.events.extend(self.monitor.events)
+            self.monitor.events.clear()

@@ -1,0 +1,225 @@
+"""Decode and validate the autopilot's messages (see the package docstring).
+
+Orientation of the rangefinder
+------------------------------
+``orientation == 100`` (MAV_SENSOR_ROTATION_CUSTOM): the beam is the body +x axis rotated by
+the message's quaternion (w, x, y, z) -- MAVLink: "zero rotation points along body +x". A beam
+tilted ``a`` from straight down toward the nose is q = (cos(b/2), 0, sin(b/2), 0) with
+b = -(90 deg - a), giving the FRD vector (sin a, 0, cos a).
+
+Enum orientations map to fixed body vectors (``ENUM_ORIENTATIONS``: 25 PITCH_270 -> down
+(0, 0, 1), 0 NONE -> forward (1, 0, 0), 24 PITCH_90 -> up (0, 0, -1), 1..7 yaw steps of 45 deg in
+the horizontal plane). That is what the autopilot believes; a tilted sensor is often reported as
+PITCH_270 because ArduPilot Copter only accepts a downward rangefinder. With
+``IngestConfig.tilt_override`` the configured ``tilt_deg`` replaces whatever orientation the
+message reports: beam = (sin tilt, 0, cos tilt).
+
+Time and staleness
+------------------
+``t`` = ``time_boot_ms`` / 1000. ``t_latest`` is the newest autopilot time seen on any accepted
+message. A message older than ``t_latest - stale_s`` is rejected as "stale"; one older than
+``t_latest - reboot_back_s`` means the autopilot's clock restarted: ``reboots`` += 1, the
+internal state is reset, and :meth:`Ingest.pop_reboot` returns True once.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+from companion.messages import Attitude, Position, RangeSample
+
+log = logging.getLogger(__name__)
+
+ORIENTATION_CUSTOM = 100
+_S45 = math.sqrt(0.5)
+ENUM_ORIENTATIONS: dict[int, tuple[float, float, float]] = {
+    0: (1.0, 0.0, 0.0),  # NONE: forward
+    1: (_S45, _S45, 0.0),  # YAW_45
+    2: (0.0, 1.0, 0.0),  # YAW_90: right (FRD, as the autopilots use it)
+    3: (-_S45, _S45, 0.0),  # YAW_135
+    4: (-1.0, 0.0, 0.0),  # YAW_180: back
+    5: (-_S45, -_S45, 0.0),  # YAW_225
+    6: (0.0, -1.0, 0.0),  # YAW_270: left
+    7: (_S45, -_S45, 0.0),  # YAW_315
+    24: (0.0, 0.0, -1.0),  # PITCH_90: up
+    25: (0.0, 0.0, 1.0),  # PITCH_270: down
+}
+DEFAULT_VARIANCE_M2 = 1.0 / 12.0  # uniform +-0.5 m noise (thesis 3.5), when covariance is unknown
+
+
+@dataclass(frozen=True, slots=True)
+class IngestConfig:
+    autopilot_sysid: int = 1  # only messages from this system id are used
+    stale_s: float = 0.5  # s; older than the newest autopilot time by more = stale
+    tilt_deg: float = 45.0  # deg from body down toward the nose; used with tilt_override
+    tilt_override: bool = False  # True: ignore the reported orientation, use tilt_deg
+    sensor_id: int | None = None  # DISTANCE_SENSOR.id to use; None = any
+    reboot_back_s: float = 2.0  # s; time going back by more than this = autopilot reboot
+
+
+def tilt_quaternion(tilt_rad: float) -> tuple[float, float, float, float]:
+    """DISTANCE_SENSOR quaternion (w, x, y, z) of a beam tilted ``tilt_rad`` from down toward the nose."""
+    b = -(math.pi / 2 - tilt_rad)
+    return (math.cos(b / 2), 0.0, math.sin(b / 2), 0.0)
+
+
+def beam_from_quaternion(q) -> tuple[float, float, float] | None:
+    """Body +x rotated by unit quaternion ``q`` (w, x, y, z); None if q is not a unit quaternion."""
+    try:
+        w, x, y, z = (float(v) for v in q)
+    except (TypeError, ValueError):
+        return None
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not math.isfinite(n) or abs(n - 1.0) > 0.01:  # float32 on the wire: 1e-6 is normal, 1e-2 is a bug
+        return None
+    w, x, y, z = w / n, x / n, y / n, z / n
+    # first column of the rotation matrix R(q)
+    v = (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y))
+    m = math.sqrt(sum(c * c for c in v))
+    return (v[0] / m, v[1] / m, v[2] / m)
+
+
+def _finite(*vals) -> bool:
+    try:
+        return all(math.isfinite(float(v)) for v in vals)
+    except (TypeError, ValueError):
+        return False
+
+
+class Ingest:
+    """Stateful decoder; see the module docstring for orientation, time and staleness rules."""
+
+    def __init__(self, cfg: IngestConfig | None = None):
+        self.cfg = cfg or IngestConfig()
+        if self.cfg.stale_s <= 0 or self.cfg.reboot_back_s < self.cfg.stale_s:
+            raise ValueError("IngestConfig: need stale_s > 0 and reboot_back_s >= stale_s")
+        a = math.radians(self.cfg.tilt_deg)
+        self._override_beam = (math.sin(a), 0.0, math.cos(a))
+        self.accepted: Counter[str] = Counter()
+        self.rejected: Counter[str] = Counter()
+        self.ignored: Counter[str] = Counter()  # message types this stage does not use
+        self.reboots = 0
+        self._rebooted = False
+        self.t_latest: float | None = None
+        self.attitude: Attitude | None = None  # newest decoded
+        self.position: Position | None = None
+
+    def reset(self) -> None:
+        """Forget time and the last attitude/position (after an autopilot reboot)."""
+        self.t_latest = None
+        self.attitude = None
+        self.position = None
+
+    def pop_reboot(self) -> bool:
+        """True once after each detected autopilot reboot."""
+        r, self._rebooted = self._rebooted, False
+        return r
+
+    def decode(self, msg) -> Attitude | Position | RangeSample | None:
+        kind = msg.get_type()
+        handler = _HANDLERS.get(kind)
+        if handler is None:
+            self.ignored[kind] += 1
+            return None
+        if msg.get_srcSystem() != self.cfg.autopilot_sysid:
+            return self._reject("wrong_sysid")
+        t = msg.time_boot_ms / 1000.0
+        if not self._clock(t):
+            return None
+        out = handler(self, msg, t)
+        if out is not None:
+            self.accepted[kind] += 1
+        return out
+
+    # --- internals ----------------------------------------------------------------------------
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason] += 1
+        return None
+
+    def _clock(self, t: float) -> bool:
+        """Update ``t_latest``; False (and counted) if the message is stale."""
+        if self.t_latest is None or t >= self.t_latest:
+            self.t_latest = t
+            return True
+        if t < self.t_latest - self.cfg.reboot_back_s:
+            log.warning("autopilot time went back from %.3f s to %.3f s: reboot", self.t_latest, t)
+            self.reboots += 1
+            self._rebooted = True
+            self.reset()
+            self.t_latest = t
+            return True
+        if t < self.t_latest - self.cfg.stale_s:
+            self._reject("stale")
+            return False
+        return True  # slightly out of order between streams: fine
+
+    def _attitude(self, msg, t: float) -> Attitude | None:
+        vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        if not _finite(*vals):
+            return self._reject("attitude_nan")
+        self.attitude = Attitude(t, *(float(v) for v in vals))
+        return self.attitude
+
+    def _position(self, msg, t: float) -> Position | None:
+        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if not _finite(*vals):
+            return self._reject("position_nan")
+        self.position = Position(t, *(float(v) for v in vals))
+        return self.position
+
+    def _range(self, msg, t: float) -> RangeSample | None:
+        cfg = self.cfg
+        if cfg.sensor_id is not None and msg.id != cfg.sensor_id:
+            return self._reject("wrong_sensor_id")
+        if not _finite(msg.current_distance, msg.min_distance, msg.max_distance):
+            return self._reject("range_nan")
+        d, lo, hi = msg.current_distance / 100.0, msg.min_distance / 100.0, msg.max_distance / 100.0
+        if hi <= 0 or hi <= lo:
+            return self._reject("bad_limits")
+        beam = self._beam(msg)
+        if beam is None:
+            return None
+        quality = int(getattr(msg, "signal_quality", 0) or 0)
+        cov = msg.covariance
+        variance = DEFAULT_VARIANCE_M2 if cov in (None, 255) or cov <= 0 else cov * 1e-4
+        no_return = d > hi or (quality == 1 and d >= hi)
+        if not no_return:
+            if quality == 1:
+                return self._reject("signal_invalid")
+            if d < lo:
+                return self._reject("range_below_min")
+        if no_return:
+            self.accepted["no_return"] += 1
+        return RangeSample(
+            t=t,
+            distance_m=None if no_return else d,
+            min_m=lo,
+            max_m=hi,
+            beam_body=beam,
+            sensor_id=int(msg.id),
+            quality=quality,
+            variance=variance,
+        )
+
+    def _beam(self, msg) -> tuple[float, float, float] | None:
+        if self.cfg.tilt_override:
+            return self._override_beam
+        if msg.orientation == ORIENTATION_CUSTOM:
+            beam = beam_from_quaternion(getattr(msg, "quaternion", None) or (0, 0, 0, 0))
+            if beam is None:
+                return self._reject("bad_quaternion")
+            return beam
+        beam = ENUM_ORIENTATIONS.get(int(msg.orientation))
+        if beam is None:
+            return self._reject("unsupported_orientation")
+        return beam
+
+
+_HANDLERS = {
+    "ATTITUDE": Ingest._attitude,
+    "LOCAL_POSITION_NED": Ingest._position,
+    "DISTANCE_SENSOR": Ingest._range,
+}

@@ -1,0 +1,221 @@
+"""The safety monitor: it may only make a plan safer, never let missing data cause a descent.
+
+Each :meth:`Safety.check` takes the planner's :class:`Plan` and returns a possibly modified one:
+
+* ``sensor_lost`` (rangefinder unhealthy/stuck, or no good reading for ``sensor_timeout_s``):
+  stop descending (``alt_ref >= alt``, ``climb_ref >= 0``), climb to ``safe_clearance_m`` above the
+  highest known terrain nearby (capped by the ceiling, but never below the current altitude) and
+  hold (``speed_scale = 0``); after ``terrain_failsafe_s`` more -> ``terrain_failsafe`` with
+  ``action`` = ``failsafe_action`` ("hold" / "land"), as ArduPilot's terrain failsafe.
+* ``low_clearance`` (clearance above the known terrain below the vehicle < ``min_clearance_m``):
+  climb, ``alt_ref >= ground + min_clearance_m + hysteresis_m`` (which is above the current
+  altitude), ``climb_ref >= 0``; cleared at ``min_clearance_m + hysteresis_m``.
+* always: ceiling ``alt_ref <= ground below + ceiling_agl_m`` (when the ground is known) and
+  ``-max_descent_mps <= climb_ref <= max_climb_mps``, so a sensor gone wild cannot fly the
+  vehicle away.
+* horizontal slow-down exactly as ArduPilot's WPNAV_TER_MARGIN: with ``e = alt_ref - alt`` and
+  ``M = ter_margin_m``, ``speed_scale = clamp(1 - (|e| - M/2) / (M/2), min_speed_scale, 1)``.
+
+Every state transition (and the ceiling clamp starting/stopping) yields an event string with
+its reason, for the log and STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.filter.health import SensorHealth
+from companion.messages import Plan, VehicleState
+from companion.terrain.map import TerrainMap
+
+log = logging.getLogger(__name__)
+
+STATES = ("nominal", "low_clearance", "sensor_lost", "terrain_failsafe")
+ACTIONS = ("hold", "land")
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyConfig:
+    min_clearance_m: float = 10.0  # m; below this above known ground -> climb
+    safe_clearance_m: float = 40.0  # m; climb to at least this above the highest known terrain on loss
+    sensor_timeout_s: float = 1.0  # s without a good reading -> sensor_lost
+    terrain_failsafe_s: float = 5.0  # s of sensor_lost -> terrain_failsafe (action)
+    failsafe_action: str = "hold"  # "hold" | "land"
+    ceiling_agl_m: float = 120.0  # m above the known ground below
+    max_climb_mps: float = 5.0  # m/s, climb_ref upper limit
+    max_descent_mps: float = 3.0  # m/s, climb_ref lower limit (as a positive number)
+    ter_margin_m: float = 10.0  # m, WPNAV_TER_MARGIN
+    min_speed_scale: float = 0.01  # lower clamp of the slow-down factor
+    hysteresis_m: float = 2.0  # m, low_clearance exit margin
+    below_m: float = 2.0  # m either side of the vehicle: "the ground below"
+    near_behind_m: float = 10.0  # m; "nearby" terrain for the sensor-loss climb ...
+    near_ahead_m: float = 80.0  # m; ... (covers what the beam has seen ahead)
+    range_margin: float = 0.9  # use at most this fraction of the rangefinder's max range
+
+    def __post_init__(self):
+        if self.failsafe_action not in ACTIONS:
+            raise ValueError(
+                f"SafetyConfig.failsafe_action must be one of {ACTIONS}, got {self.failsafe_action!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class SafetyDecision:
+    plan: Plan  # the plan to fly (possibly modified)
+    speed_scale: float  # multiply the forward speed by this (0 = hold)
+    state: str  # one of STATES
+    action: str | None  # "hold" | "land" | None: ask the autopilot for this mode
+    events: tuple[str, ...]  # transitions with reasons (log + STATUSTEXT)
+
+
+def speed_scale(e: float, margin_m: float, min_scale: float = 0.01) -> float:
+    """ArduPilot WPNAV_TER_MARGIN slow-down: ``clamp(1 - (|e| - M/2)/(M/2), min_scale, 1)``."""
+    half = margin_m / 2.0
+    return min(max(1.0 - (abs(e) - half) / half, min_scale), 1.0)
+
+
+class Safety:
+    def __init__(self, cfg: SafetyConfig | None, clearance_m: float, tilt_rad: float, max_range_m: float):
+        self.cfg = cfg or SafetyConfig()
+        self.clearance_m = clearance_m
+        self.tilt_rad = tilt_rad
+        self.max_range_m = max_range_m
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = "nominal"
+        self._lost_since: float | None = None
+        self._ceiling = False
+
+    # --- start check --------------------------------------------------------------------------
+    def start_check(self) -> list[str]:
+        """Problems that must stop a take-off (empty list = fine)."""
+        c, p = self.cfg, []
+        if not 0.0 <= self.tilt_rad < math.radians(80):
+            p.append(f"beam tilt {math.degrees(self.tilt_rad):.1f} deg must be in [0, 80) deg")
+        else:
+            need = self.clearance_m / math.cos(self.tilt_rad)
+            usable = c.range_margin * self.max_range_m
+            if need >= usable:
+                p.append(
+                    f"clearance {self.clearance_m:.1f} m at tilt {math.degrees(self.tilt_rad):.1f} deg "
+                    f"needs a range of {need:.1f} m, more than {c.range_margin:.0%} of the rangefinder's max "
+                    f"{self.max_range_m:.1f} m ({usable:.1f} m)"
+                )
+        if not 0.0 < c.min_clearance_m < self.clearance_m:
+            p.append(
+                f"min_clearance {c.min_clearance_m:.1f} m must be in (0, clearance {self.clearance_m:.1f} m)"
+            )
+        if c.safe_clearance_m < c.min_clearance_m:
+            p.append(
+                f"safe_clearance {c.safe_clearance_m:.1f} m is below min_clearance {c.min_clearance_m:.1f} m"
+            )
+        top = max(self.clearance_m, c.safe_clearance_m)
+        if c.ceiling_agl_m <= top:
+            p.append(
+                f"ceiling {c.ceiling_agl_m:.1f} m AGL must be above the clearance "
+                f"and the safe clearance ({top:.1f} m)"
+            )
+        if c.max_climb_mps <= 0 or c.max_descent_mps <= 0:
+            p.append("max_climb_mps and max_descent_mps must be > 0")
+        if c.ter_margin_m <= 0 or not 0.0 < c.min_speed_scale <= 1.0:
+            p.append("ter_margin_m must be > 0 and min_speed_scale in (0, 1]")
+        if c.sensor_timeout_s <= 0 or c.terrain_failsafe_s <= 0:
+            p.append("sensor_timeout_s and terrain_failsafe_s must be > 0")
+        return p
+
+    # --- per cycle ----------------------------------------------------------------------------
+    def check(
+        self, t: float, state: VehicleState, plan: Plan, health: SensorHealth, terrain: TerrainMap
+    ) -> SafetyDecision:
+        c = self.cfg
+        events: list[str] = []
+        ground = self._ground_below(state.x, terrain)
+        lost_reason = self._lost_reason(t, health)
+        alt_ref, climb_ref = plan.alt_ref, plan.climb_ref
+        action = None
+        ceiling = None if ground is None else ground + c.ceiling_agl_m
+
+        if lost_reason is not None:
+            if self._lost_since is None:
+                self._lost_since = t
+            lost_for = t - self._lost_since
+            high = self._highest_nearby(state.x, terrain)
+            target = state.alt if high is None else high + c.safe_clearance_m
+            if ceiling is not None:
+                target = min(target, ceiling)
+            alt_ref = max(target, state.alt)  # never descend on missing data
+            climb_ref = min(max(climb_ref, 0.0, min(alt_ref - state.alt, c.max_climb_mps)), c.max_climb_mps)
+            if lost_for >= c.terrain_failsafe_s:
+                new = "terrain_failsafe"
+                action = c.failsafe_action
+                why = f"{lost_reason} for {lost_for:.1f} s >= {c.terrain_failsafe_s:.1f} s: {action}"
+            else:
+                new = "sensor_lost"
+                why = f"{lost_reason}: stop descending, climb to {alt_ref:.1f} m and hold"
+            scale = 0.0
+        else:
+            if self._lost_since is not None:
+                events.append(f"rangefinder recovered after {t - self._lost_since:.1f} s")
+            self._lost_since = None
+            if ceiling is not None and alt_ref > ceiling:
+                alt_ref = ceiling
+            clear = None if ground is None else state.alt - ground
+            floor = None if ground is None else ground + c.min_clearance_m + c.hysteresis_m
+            low = clear is not None and (
+                clear < c.min_clearance_m
+                or (self.state == "low_clearance" and clear < c.min_clearance_m + c.hysteresis_m)
+            )
+            if low:
+                alt_ref = max(alt_ref, floor, state.alt)
+                climb_ref = max(climb_ref, 0.0)
+                new = "low_clearance"
+                why = f"clearance {clear:.1f} m < min {c.min_clearance_m:.1f} m: climb to {alt_ref:.1f} m"
+            else:
+                new = "nominal"
+                why = "clearance ok" if clear is None else f"clearance {clear:.1f} m ok"
+            climb_ref = min(max(climb_ref, -c.max_descent_mps), c.max_climb_mps)
+            scale = speed_scale(alt_ref - state.alt, c.ter_margin_m, c.min_speed_scale)
+
+        clamped = ceiling is not None and plan.alt_ref > ceiling
+        if clamped != self._ceiling:
+            events.append(
+                f"ceiling: alt_ref {plan.alt_ref:.1f} m clamped to {ceiling:.1f} m "
+                f"({c.ceiling_agl_m:.0f} m above ground {ground:.1f} m)"
+                if clamped
+                else "ceiling: no longer clamping"
+            )
+            self._ceiling = clamped
+        if new != self.state:
+            events.append(f"safety {self.state} -> {new}: {why}")
+            log.info("safety %s -> %s: %s", self.state, new, why)
+            self.state = new
+        if alt_ref != plan.alt_ref or climb_ref != plan.climb_ref:
+            plan = dataclasses.replace(plan, alt_ref=alt_ref, climb_ref=climb_ref)
+        return SafetyDecision(plan=plan, speed_scale=scale, state=new, action=action, events=tuple(events))
+
+    # --- internals ----------------------------------------------------------------------------
+    def _lost_reason(self, t: float, health: SensorHealth) -> str | None:
+        if health.stuck:
+            return f"rangefinder stuck ({health.reason})"
+        if not health.healthy:
+            return f"rangefinder {health.state} ({health.reason})"
+        if health.last_good_t is None:
+            return "rangefinder: no good reading"
+        if t - health.last_good_t > self.cfg.sensor_timeout_s:
+            return f"rangefinder stale: last good reading {t - health.last_good_t:.2f} s ago"
+        return None
+
+    def _ground_below(self, x: float, terrain: TerrainMap) -> float | None:
+        """Highest sample seen within ``below_m`` of the vehicle (conservative), None if unknown."""
+        w = terrain.window(x - self.cfg.below_m, x + self.cfg.below_m)
+        return float(np.max(w.upper[w.known])) if w.known.any() else None
+
+    def _highest_nearby(self, x: float, terrain: TerrainMap) -> float | None:
+        w = terrain.window(x - self.cfg.near_behind_m, x + self.cfg.near_ahead_m)
+        return float(np.max(w.upper[w.known])) if w.known.any() else None
