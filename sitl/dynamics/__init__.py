@@ -1,0 +1,49 @@
+"""Vehicle dynamics: a fast planar (x-up, pitch) model and a 6-DOF rotor-mixer model, fixed-step RK4.
+
+Pure derivative functions (``planar_derivative``, ``full_derivative``) are separate from the models that
+integrate them; airframe parameters are presets loaded from TOML data (``sitl/presets``).
+"""
+
+from __future__ import annotations
+
+from sitl.dynamics.full import FullModel, clamp_rotors, full_derivative, mix, wrench
+from sitl.dynamics.planar import PlanarModel, planar_derivative
+from sitl.dynamics.preset import Preset, PresetError, list_presets, load_preset, preset_from_dict
+from sitl.dynamics.truth import Model, VehicleTruth, rk4
+from sitl.dynamics.wind import Wind, WindConfig
+
+MODELS = ("planar", "full")
+
+
+def make_model(
+    kind: str, preset: Preset, x: float = 0.0, alt: float = 0.0, *, wind: WindConfig | None = None
+) -> Model:
+    """A vehicle model at rest at ``(x, alt)``; ``kind`` is ``"planar"`` or ``"full"``."""
+    if kind == "planar":
+        return PlanarModel(preset, x=x, alt=alt, wind=wind)
+    if kind == "full":
+        return FullModel(preset, x=x, alt=alt, wind=wind)
+    raise ValueError(f"unknown dynamics model {kind!r}; choose one of: {', '.join(MODELS)}")
+
+
+__all__ = [
+    "MODELS",
+    "FullModel",
+    "Model",
+    "PlanarModel",
+    "Preset",
+    "PresetError",
+    "VehicleTruth",
+    "Wind",
+    "WindConfig",
+    "clamp_rotors",
+    "full_derivative",
+    "list_presets",
+    "load_preset",
+    "make_model",
+    "mix",
+    "planar_derivative",
+    "preset_from_dict",
+    "rk4",
+    "wrench",
+]

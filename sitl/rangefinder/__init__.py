@@ -1,0 +1,148 @@
+"""The tilted single-beam rangefinder: exact ray cast from the true pose, noise, dropouts, spikes, rate.
+
+The beam is tilted ``tilt_rad`` from the body's down axis toward its forward axis: body FRD vector
+``(sin a, 0, cos a)``, rotated into the world by the vehicle's roll, pitch and yaw. The terrain is a function
+of x only, so the 3-D beam hits it where its projection onto the x-up plane hits the polyline; the 3-D
+distance is the planar distance divided by the length of that projection.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.dynamics.truth import VehicleTruth
+from sitl.terrain.polyline import Terrain
+
+log = logging.getLogger(__name__)
+
+NOISE_KINDS = ("uniform", "gaussian", "none")
+ORIENTATIONS = ("custom", "pitch270")
+_RATE_EPS_S = 1e-9  # s, absorbs float drift of the simulated clock when gating the rate
+
+
+@dataclass(frozen=True, slots=True)
+class RangefinderConfig:
+    tilt_rad: float = math.radians(45.0)  # rad, from body down toward body forward
+    min_m: float = 0.2  # m, closer returns are not reported
+    max_m: float = 70.0  # m, thesis Maxl
+    rate_hz: float = 100.0  # Hz, sample rate on the simulated clock
+    noise: str = "uniform"  # "uniform" (+-noise_m), "gaussian" (sigma noise_m) or "none"
+    noise_m: float = 0.5  # m, uniform half-width or gaussian sigma
+    dropout_prob: float = 0.0  # probability that a sample has no return
+    spike_prob: float = 0.0  # probability that a sample is an outlier
+    spike_m: float = 20.0  # m, largest outlier offset
+    orientation: str = "custom"  # how it is reported over MAVLink: "custom" (quaternion) or "pitch270"
+
+    def __post_init__(self):
+        if self.noise not in NOISE_KINDS:
+            raise ValueError(
+                f"RangefinderConfig.noise {self.noise!r}: choose one of {', '.join(NOISE_KINDS)}"
+            )
+        if self.orientation not in ORIENTATIONS:
+            raise ValueError(
+                f"RangefinderConfig.orientation {self.orientation!r}: choose one of {', '.join(ORIENTATIONS)}"
+            )
+        if not 0.0 <= self.min_m < self.max_m:
+            raise ValueError(f"RangefinderConfig: need 0 <= min_m < max_m, got {self.min_m}, {self.max_m}")
+        if self.rate_hz <= 0:
+            raise ValueError(f"RangefinderConfig.rate_hz must be > 0, got {self.rate_hz}")
+        if self.noise_m < 0 or self.spike_m < 0:
+            raise ValueError("RangefinderConfig: noise_m and spike_m must be >= 0")
+        for name in ("dropout_prob", "spike_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"RangefinderConfig.{name} must be in [0, 1], got {getattr(self, name)}")
+
+
+@dataclass(frozen=True, slots=True)
+class Reading:
+    t: float  # s, simulated time of the sample
+    distance_m: float | None  # m, what the sensor reports; None = no return
+    true_m: float | None  # m, exact distance to the terrain along the beam (None = nothing within max_m)
+    dropout: bool  # the return was dropped on purpose
+    spike: bool  # distance_m is an injected outlier
+
+
+def beam_direction_world(truth: VehicleTruth, tilt_rad: float) -> tuple[float, float, float]:
+    """Unit beam direction (north, east, up) for the vehicle's attitude (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    bx, bz = math.sin(tilt_rad), math.cos(tilt_rad)  # body FRD, by = 0
+    sph, cph = math.sin(truth.roll), math.cos(truth.roll)
+    sth, cth = math.sin(truth.pitch), math.cos(truth.pitch)
+    sps, cps = math.sin(truth.yaw), math.cos(truth.yaw)
+    north = cps * cth * bx + (cps * sth * cph + sps * sph) * bz
+    east = sps * cth * bx + (sps * sth * cph - cps * sph) * bz
+    down = -sth * bx + cth * cph * bz
+    return (north, east, -down)
+
+
+def sensor_quaternion(tilt_rad: float) -> tuple[float, float, float, float]:
+    """Sensor rotation in the body frame ``(w, x, y, z)``: about body y by ``-(90 deg - tilt)``, mapping the
+    sensor's +x (its boresight, MAVLink convention) to the body beam vector ``(sin a, 0, cos a)``."""
+    beta = -(0.5 * math.pi - tilt_rad)
+    return (math.cos(0.5 * beta), 0.0, math.sin(0.5 * beta), 0.0)
+
+
+def true_range(truth: VehicleTruth, terrain: Terrain, tilt_rad: float, max_m: float) -> float | None:
+    """Exact 3-D distance [m] along the beam to the terrain, or None if nothing within ``max_m``."""
+    dx, _, dup = beam_direction_world(truth, tilt_rad)
+    planar = math.hypot(dx, dup)
+    if planar < 1e-12:  # beam along y: it never reaches a terrain that varies in x only
+        return None
+    d = terrain.raycast(truth.x, truth.alt, dx / planar, dup / planar, max_m * planar)
+    return None if d is None else d / planar
+
+
+class Rangefinder:
+    """Samples the beam at ``rate_hz`` on the simulated clock; the same seed gives the same readings."""
+
+    def __init__(self, config: RangefinderConfig | None = None, seed: int = 0):
+        self.config = config if config is not None else RangefinderConfig()
+        self._rng = np.random.default_rng(seed)
+        self._next_t: float | None = None
+
+    def due(self, t: float) -> bool:
+        """True when a sample is due at simulated time ``t`` [s] (the first call always is)."""
+        return self._next_t is None or t >= self._next_t - _RATE_EPS_S
+
+    def sample(self, t: float, truth: VehicleTruth, terrain: Terrain) -> Reading:
+        """One reading at ``t`` [s]; also schedules the next one a period later."""
+        cfg = self.config
+        period = 1.0 / cfg.rate_hz
+        nxt = period + (t if self._next_t is None else self._next_t)
+        self._next_t = nxt if nxt > t else t + period  # fell behind: restart the schedule from now
+        true_m = true_range(truth, terrain, cfg.tilt_rad, cfg.max_m)
+        # Draw the same random numbers every sample so a seed's sequence does not depend on the terrain.
+        u_drop, u_spike, u_mag, u_noise = self._rng.random(4)
+        gauss = float(self._rng.standard_normal()) if cfg.noise == "gaussian" else 0.0
+        if true_m is None or true_m < cfg.min_m:
+            return Reading(t, None, true_m, False, False)
+        if u_drop < cfg.dropout_prob:
+            return Reading(t, None, true_m, True, False)
+        if u_spike < cfg.spike_prob:
+            offset = cfg.spike_m * (2.0 * u_mag - 1.0)
+            d = min(max(true_m + offset, cfg.min_m), cfg.max_m)
+            return Reading(t, d, true_m, False, True)
+        if cfg.noise == "uniform":
+            d = true_m + cfg.noise_m * (2.0 * u_noise - 1.0)
+        elif cfg.noise == "gaussian":
+            d = true_m + cfg.noise_m * gauss
+        else:
+            d = true_m
+        if d > cfg.max_m or d < cfg.min_m:
+            return Reading(t, None, true_m, False, False)
+        return Reading(t, d, true_m, False, False)
+
+
+__all__ = [
+    "NOISE_KINDS",
+    "ORIENTATIONS",
+    "Rangefinder",
+    "RangefinderConfig",
+    "Reading",
+    "beam_direction_world",
+    "sensor_quaternion",
+    "true_range",
+]
