@@ -1,0 +1,153 @@
+"""Terrain map built from exact beams: thesis step and double step, pitch independence, bounded memory."""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.filter import FilterConfig, TerrainEstimator
+from companion.messages import Attitude, Position, RangeSample
+from companion.terrain import TerrainMap
+
+A45 = math.radians(45)
+BEAM45 = (math.sin(A45), 0.0, math.cos(A45))
+STEP = ([-100.0, 50.0, 50.0, 80.0, 80.0, 400.0], [0.0, 0.0, 5.0, 5.0, 0.0, 0.0])  # thesis step: 5 m, 50-80 m
+DOUBLE_STEP = (
+    [-100.0, 42.0, 42.0, 50.0, 50.0, 55.0, 55.0, 65.0, 65.0, 400.0],
+    [0.0, 0.0, 5.0, 5.0, 0.0, 0.0, 5.0, 5.0, 0.0, 0.0],
+)
+
+
+def raycast(poly, ox, oalt, dx, dup, max_range=200.0):
+    """Distance along unit (dx, dup) from (ox, oalt) to the first polyline crossing (None if none)."""
+    xs, hs = poly
+    best = None
+    for x0, h0, x1, h1 in zip(xs[:-1], hs[:-1], xs[1:], hs[1:], strict=True):
+        ex, eh = x1 - x0, h1 - h0
+        den = dx * (-eh) - dup * (-ex)
+        if abs(den) < 1e-15:
+            continue
+        rx, rh = x0 - ox, h0 - oalt
+        t = (rx * (-eh) - rh * (-ex)) / den
+        u = (dx * rh - dup * rx) / den
+        if t > 1e-12 and -1e-12 <= u <= 1 + 1e-12 and t <= max_range and (best is None or t < best):
+            best = t
+    return best
+
+
+def fly(
+    poly,
+    pitch_deg=0.0,
+    x0=0.0,
+    x1=60.0,
+    dx=0.1,
+    alt=40.0,
+    kind="none",
+    beam=BEAM45,
+    cell=0.1,
+    told_pitch=None,
+):
+    """Fly level at ``alt`` over ``poly`` with exact ranges; ``told_pitch``: the pitch the estimator sees."""
+    terrain = TerrainMap(cell_m=cell)
+    est = TerrainEstimator(FilterConfig(kind=kind, stuck_s=0.0), terrain)
+    a = Attitude(t=0.0, roll=0.0, pitch=math.radians(pitch_deg), yaw=0.0)
+    th = math.atan2(beam[0], beam[2]) + a.pitch
+    n = int(round((x1 - x0) / dx))
+    for i in range(n + 1):
+        x, t = x0 + i * dx, i * 0.01
+        rng = raycast(poly, x, alt, math.sin(th), -math.cos(th))
+        smp = RangeSample(t=t, distance_m=rng, min_m=0.2, max_m=200.0, beam_body=beam)
+        told = a.pitch if told_pitch is None else math.radians(told_pitch)
+        att = Attitude(t=t, roll=0.0, pitch=told, yaw=0.0)
+        est.on_range(smp, att, Position(t=t, x=x, y=0.0, z=-alt, vx=10.0, vy=0.0, vz=0.0))
+    return terrain, est
+
+
+def cells(terrain, s0, s1):
+    return terrain.window(s0, s1)
+
+
+def first_above(w, level):
+    return float(w.s[np.argmax(np.where(w.known, w.h, -np.inf) > level)])
+
+
+@pytest.mark.parametrize("kind", ["none", "median", "lowpass"])
+def test_thesis_step_edges_within_one_cell(kind):
+    terrain, est = fly(STEP, kind=kind)
+    w = cells(terrain, 40.0, 100.0)
+    tol = 0.15 if kind == "lowpass" else 1e-9  # the low-pass lags a few samples at the top corner
+    ground = (w.s >= 40.0 - 1e-9) & (w.s <= 49.9 + 1e-9)
+    top = (w.s >= 50.2 - 1e-9) & (w.s <= 80.0 + 1e-9)
+    assert w.known[ground].all() and np.allclose(w.h[ground], 0.0, atol=1e-9)
+    assert w.known[top].all() and np.allclose(w.h[top], 5.0, atol=tol)
+    assert abs(first_above(w, 2.5) - 50.0) <= 0.1 + 1e-9  # leading edge within one cell
+    # behind the trailing edge the 45 deg beam cannot see 80..85 m: left unknown, not interpolated
+    shadow = (w.s >= 80.2 - 1e-9) & (w.s <= 84.9 + 1e-9)
+    assert not w.known[shadow].any()
+    behind = (w.s >= 85.2 - 1e-9) & (w.s <= 100.0 + 1e-9)
+    assert w.known[behind].all() and np.allclose(w.h[behind], 0.0, atol=1e-9)
+    assert est.counters["glitch_rebased"] == 2  # the first hits (empty map) and the ground past the crest
+    assert est.counters["gated"] == 0 and est.counters["glitch_dropped"] == 0
+
+
+def test_double_step_leaves_the_occluded_gap_unknown():
+    terrain, _ = fly(DOUBLE_STEP)
+    w = cells(terrain, 40.0, 100.0)
+    gap = (w.s >= 50.2 - 1e-9) & (w.s <= 54.8 + 1e-9)
+    assert not w.known[gap].any()
+    first_top = (w.s >= 42.2 - 1e-9) & (w.s <= 50.0 + 1e-9)
+    second_top = (w.s >= 55.2 - 1e-9) & (w.s <= 65.0 + 1e-9)
+    assert np.allclose(w.h[first_top], 5.0) and np.allclose(w.h[second_top], 5.0)
+    assert abs(first_above(w, 2.5) - 42.0) <= 0.1 + 1e-9
+    w2 = cells(terrain, 52.0, 100.0)
+    assert abs(first_above(w2, 2.5) - 55.0) <= 0.1 + 1e-9
+
+
+def test_pitched_pass_builds_the_same_map():
+    level, _ = fly(STEP, pitch_deg=0.0)
+    pitched, _ = fly(STEP, pitch_deg=-10.0)  # nose down: looks 40 tan(35) = 28 m ahead
+    a, b = cells(level, 40.0, 88.0), cells(pitched, 40.0, 88.0)
+    both = a.known & b.known
+    assert both.sum() > 350
+    faces = (np.abs(a.s - 50.0) < 0.05) | (np.abs(a.s - 80.0) < 0.05)  # the cells holding a vertical face
+    np.testing.assert_allclose(a.h[both & ~faces], b.h[both & ~faces], atol=1e-9)
+    assert abs(first_above(a, 2.5) - first_above(b, 2.5)) <= 0.1 + 1e-9
+    # the shadows differ (35 deg sees 80 + 5 tan 35 = 83.5 m on), both stay unknown inside 80.2..83.4
+    shadow = (a.s >= 80.2 - 1e-9) & (a.s <= 83.4 + 1e-9)
+    assert not a.known[shadow].any() and not b.known[shadow].any()
+
+
+def test_uncompensated_pitch_would_misplace_the_step():
+    """The thesis formula (no attitude) puts the pitched pass's step edge metres away: why we compensate."""
+    wrong, _ = fly(STEP, pitch_deg=-10.0, told_pitch=0.0)
+    w = cells(wrong, 30.0, 45.0)
+    # flat ground seen through a 35 deg beam but read as 45 deg: h = 40 - (40 / cos 35) cos 45
+    expected = 40.0 - 40.0 / math.cos(math.radians(35)) * math.cos(A45)
+    assert expected == pytest.approx(5.47, abs=0.01)
+    assert np.allclose(w.h[w.known], expected, atol=1e-9) and w.known.sum() > 100
+
+
+def test_map_memory_is_bounded_over_10_km():
+    m = TerrainMap(cell_m=0.1, ahead_m=120.0, behind_m=60.0)
+    nbytes0 = m.nbytes
+    for i in range(10_000):
+        x = float(i)
+        m.follow(x)
+        m.add_segment(x + 39.0, math.sin(0.01 * (x + 39)), x + 40.0, math.sin(0.01 * (x + 40)))
+    assert m.nbytes == nbytes0
+    assert m.height_at(9999.0 + 40.0) == pytest.approx(math.sin(0.01 * 10039.0))
+    assert m.height_at(9999.0 - 59.0) is not None  # within behind_m: kept
+    assert m.height_at(9999.0 - 61.0) is None  # behind: dropped
+    assert m.height_at(500.0) is None
+    assert m.count_at(500.0) == 0
+    assert not m.add_hit(100.0, 0.0)  # writing far behind is refused and counted
+    assert m.rejected_out_of_window == 1
+
+
+def test_add_segment_chaining_counts_each_cell_once():
+    m = TerrainMap()
+    m.add_hit(10.0, 1.0)
+    m.add_segment(10.0, 1.0, 10.3, 1.3, include_start=False)
+    m.add_segment(10.3, 1.3, 10.5, 1.5, include_start=False)
+    assert [m.count_at(10.0 + 0.1 * k) for k in range(6)] == [1, 1, 1, 1, 1, 1]
+    assert [m.height_at(10.0 + 0.1 * k) for k in range(6)] == pytest.approx([1.0, 1.1, 1.2, 1.3, 1.4, 1.5])
