@@ -14,7 +14,8 @@ def H(name, x, **kw):
 
 def test_step_heights_faces_and_period():
     t = make_terrain("step")
-    assert [t.height(x) for x in (0.0, 49.99, 50.0, 65.0, 79.9, 80.0, 80.05, 80.2)] == [0, 0, 5, 5, 5, 5, 0, 0]
+    xs = (0.0, 49.99, 50.0, 65.0, 79.9, 80.0, 80.05, 80.2)
+    assert [t.height(x) for x in xs] == [0, 0, 5, 5, 5, 5, 0, 0]
     assert t.height(50.0 + 80.1) == 5.0 and t.height(49.99 + 80.1) == pytest.approx(0.0)
     assert t.height(80.0 + 4 * 80.1) == 5.0  # fifth and last repetition
     assert t.height(80.05 + 4 * 80.1) == 0.0 and t.height(1e5) == 0.0 and t.height(-30.0) == 0.0
@@ -82,8 +83,17 @@ def test_flat_and_overrides():
 
 def test_list_terrains_covers_every_profile():
     names = [n for n, _ in list_terrains()]
-    assert names == ["step", "trapezoid", "ramp", "sine", "step_sine", "double_step", "random", "flat",
-                     "file:PATH"]
+    assert names == [
+        "step",
+        "trapezoid",
+        "ramp",
+        "sine",
+        "step_sine",
+        "double_step",
+        "random",
+        "flat",
+        "file:PATH",
+    ]
     assert all(desc for _, desc in list_terrains())
 
 
@@ -94,7 +104,7 @@ def test_heights_vectorised_matches_scalar_including_faces(name):
     np.testing.assert_allclose(t.heights(xs), [t.height(x) for x in xs], atol=1e-12)
 
 
-# --- CSV -----------------------------------------------------------------------------------------------------
+# --- CSV ------------------------------------------------------------------------------------------------
 
 
 def write(tmp_path, text, name="t.csv"):
