@@ -1,0 +1,193 @@
+"""``qp``: look-ahead trajectory optimisation over the seen horizon (ours, SPEC 4.5), on OSQP.
+
+Knots ``k = 0..N`` every ``dt_knot`` s, placed along track at the current speed
+(``s_k = x + vx k dt_knot``). Decision variables: altitude ``p_1..p_N`` (relative to ``p_0`` for
+conditioning), rate ``v_1..v_N``, piecewise-constant acceleration ``a_0..a_{N-1}`` and a slack
+``e_k >= 0`` per knot. Exact double-integrator dynamics between knots.
+
+    minimise  sum_k w_k (p_k - D_k)^2 + w_v v_k^2 + w_a a_k^2 + (w_j / dt) (a_k - a_{k-1})^2
+              + W1 e_k + W2 e_k^2
+    subject to  -max_descent <= v_k <= max_climb          (ctx.max_descent_mps / max_climb_mps)
+                -a_down <= a_k <= a_up                   (a_up = ctx.max_vert_accel_mps2,
+                                                          a_down = min(that, down_accel_frac g):
+                                                          no negative thrust -> at most g down)
+                p_k + e_k >= upper_k + ctx.min_clearance_m
+
+``D_k = mean h over the knot's cells + c*``, ``upper_k`` the highest sample seen over them (the
+map's ``upper``), so a narrow spike between knot centres still sets the floor. The floor is hard
+in effect: ``W1`` is an exact penalty far above any multiplier of the tracking cost, so the slack
+is zero whenever the floor is reachable within the rate/acceleration limits; it only keeps the
+problem feasible when it is not (and then the plan climbs as hard as allowed).
+
+Unknown knots (no known cell): no tracking term (weight ``1e-6 w``, which keeps the Hessian's
+sparsity fixed), the floor is the highest known ``upper`` of the nearest known knots before and
+after + min clearance, and the rate must be >= 0 -- the plan never descends into unknown
+terrain. If even the first knots are unknown, the floor is the highest sample up to 2 m behind.
+Rate bounds are relaxed to what is reachable from the initial rate under the acceleration
+limits, so the problem is always feasible.
+
+The plan starts from the previous plan at the new time (``ReferenceAnchor``), or from the
+vehicle's ``(alt, vz_up)`` on the first call and after a drift (``init="state"`` always uses the
+vehicle). The OSQP problem is built once; each cycle updates ``q``, ``l``, ``u`` (and the
+tracking weights on P's diagonal only when the known/unknown pattern changes) and warm-starts.
+Output: ``alt_ref``/``climb_ref`` = the plan ``lead_s`` (default one control step) ahead; the
+profile ``s``, ``alt`` = the knots.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import osqp
+from scipy import sparse
+
+from companion.messages import Plan, VehicleState
+from companion.planner._common import ReferenceAnchor, cells_ahead
+from companion.planner.base import PLANNERS, PlannerContext
+from companion.terrain import TerrainMap
+
+log = logging.getLogger(__name__)
+
+G = 9.8
+
+
+@PLANNERS.register("qp", "look-ahead trajectory QP over the seen horizon (OSQP), hard min clearance")
+class QpPlanner:
+    """Look-ahead QP (OSQP) with rate/acceleration limits and a hard minimum clearance."""
+
+    name = "qp"
+
+    def __init__(self, ctx: PlannerContext | None = None, knots: int = 60, dt_knot: float = 0.1,
+                 w_track: float = 1.0, w_rate: float = 0.01, w_acc: float = 0.05, w_jerk: float = 0.02,
+                 w_slack_lin: float = 1e4, w_slack_quad: float = 1e2, down_accel_frac: float = 0.8,
+                 lead_s: float | None = None, init: str = "plan", eps: float = 1e-5,
+                 behind_m: float = 2.0):
+        self.ctx = c = ctx or PlannerContext()
+        if knots < 2 or dt_knot <= 0:
+            raise ValueError(f"qp: need knots >= 2 and dt_knot > 0, got {knots}, {dt_knot}")
+        self.n, self.dt = knots, dt_knot
+        self.w_track = w_track
+        self.a_up = c.max_vert_accel_mps2
+        self.a_dn = min(c.max_vert_accel_mps2, down_accel_frac * G)
+        self.lead_s = c.dt_s if lead_s is None else lead_s
+        self.behind_m = behind_m
+        self.anchor = ReferenceAnchor(init)
+        self._build(w_rate, w_acc, w_jerk, w_slack_lin, w_slack_quad, eps)
+        self.reset()
+
+    # --- problem structure (fixed) --------------------------------------------------------------
+    def _build(self, w_rate, w_acc, w_jerk, w_slack_lin, w_slack_quad, eps) -> None:
+        n, dt = self.n, self.dt
+        self._iy, self._iv, self._ia, self._ie = 0, n, 2 * n, 3 * n
+        nv = 4 * n
+        eye, shift = sparse.eye(n, format="csc"), sparse.eye(n, k=-1, format="csc")
+        dj = eye - shift  # a_k - a_{k-1}; a_{-1} enters q
+        p_a = 2.0 * (w_acc * eye + (w_jerk / dt) * (dj.T @ dj))
+        p = sparse.block_diag([2.0 * self.w_track * eye, 2.0 * w_rate * eye, p_a, 2.0 * w_slack_quad * eye],
+                              format="csc")
+        self._p = sparse.triu(p, format="csc")
+        self._p_y_idx = self._p.indptr[:n].copy()  # one entry per y column: its diagonal
+        self._w_jerk = w_jerk
+        # dynamics: y_{k+1} - y_k - dt v_k - dt^2/2 a_k = 0 ; v_{k+1} - v_k - dt a_k = 0
+        # (y_0 = 0 and v_0 are data: they appear in the first rows' bounds)
+        z = sparse.csc_matrix((n, n))
+        dyn_y = sparse.hstack([eye - shift, -dt * shift, -0.5 * dt * dt * eye, z])
+        dyn_v = sparse.hstack([z, eye - shift, -dt * eye, z])
+        rows_v = sparse.hstack([z, eye, z, z])
+        rows_a = sparse.hstack([z, z, eye, z])
+        rows_f = sparse.hstack([eye, z, z, eye])
+        rows_e = sparse.hstack([z, z, z, eye])
+        self._a = sparse.vstack([dyn_y, dyn_v, rows_v, rows_a, rows_f, rows_e], format="csc")
+        self._q = np.zeros(nv)
+        self._q[self._ie:] = w_slack_lin
+        self._l = np.zeros(6 * n)
+        self._u = np.zeros(6 * n)
+        self._l[3 * n:4 * n], self._u[3 * n:4 * n] = -self.a_dn, self.a_up
+        self._u[4 * n:] = np.inf
+        self._l[5 * n:] = 0.0
+        self._solver = osqp.OSQP()
+        self._solver.setup(self._p, self._q, self._a, self._l, self._u, verbose=False, warm_starting=True,
+                           eps_abs=eps, eps_rel=eps, max_iter=4000, polishing=True, polish_refine_iter=3)
+        self._mask: np.ndarray | None = None
+        self._tk = dt * np.arange(1, n + 1)
+
+    def reset(self) -> None:
+        self.anchor.reset()
+        self.last_status = ""
+        self.last_iter = 0
+
+    # --- terrain at the knots -------------------------------------------------------------------
+    def knot_terrain(self, x: float, speed: float, terrain: TerrainMap):
+        """(D_k, floor_k, known_k) for knots 1..N: desired altitude, min altitude, any cell known."""
+        c = self.ctx
+        ds = speed * self.dt
+        behind = int(round(self.behind_m / terrain.cell_m))
+        win = cells_ahead(terrain, x, int(np.ceil((self.n + 0.5) * ds / terrain.cell_m)) + 1, behind)
+        s, known = win.s, win.known
+        up = np.where(known, win.upper, -np.inf)
+        edges = x + ds * (np.arange(self.n) + 0.5)
+        edges[0] = x  # knot 1 also covers the cells between the vehicle and its own span
+        starts = np.minimum(np.searchsorted(s, edges - 1e-9), s.size - 1)
+        up_k = np.maximum.reduceat(up, starts)
+        cnt_k = np.add.reduceat(known.astype(float), starts)
+        h_k = np.add.reduceat(np.where(known, win.h, 0.0), starts)
+        known_k = cnt_k > 0
+        d_k = np.where(known_k, h_k / np.maximum(cnt_k, 1.0), np.nan) + c.clearance_m
+        # unknown knots: the highest upper of the nearest known knots before and after
+        behind_up = up[: behind + 1].max(initial=-np.inf)
+        idx = np.arange(self.n)
+        prev_i = np.maximum.accumulate(np.where(known_k, idx, -1))
+        nxt = np.where(known_k, idx, self.n)
+        next_i = np.minimum.accumulate(nxt[::-1])[::-1]
+        prev_up = np.where(prev_i >= 0, up_k[np.maximum(prev_i, 0)], behind_up)
+        next_up = np.where(next_i < self.n, up_k[np.minimum(next_i, self.n - 1)], -np.inf)
+        floor_up = np.where(known_k, up_k, np.maximum(prev_up, next_up))
+        return d_k, floor_up + c.min_clearance_m, known_k
+
+    # --- one cycle --------------------------------------------------------------------------------
+    def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan:
+        c, n = self.ctx, self.n
+        p0, v0, a_prev, _ = self.anchor.start(t, state.alt, state.vz_up)
+        speed = max(state.vx, 0.0)
+        d_k, floor_k, known_k = self.knot_terrain(state.x, speed, terrain)
+        if self._mask is None or not np.array_equal(known_k, self._mask):
+            w = np.where(known_k, self.w_track, 1e-6 * self.w_track)
+            self._solver.update(Px=2.0 * w, Px_idx=self._p_y_idx)
+            self._mask = known_k.copy()
+            self._wk = w
+        q, lo, hi = self._q, self._l, self._u
+        q[:n] = -2.0 * self._wk * np.where(known_k, d_k - p0, 0.0)
+        q[self._ia] = -2.0 * (self._w_jerk / self.dt) * a_prev
+        # first dynamics rows carry the initial state
+        lo[0] = hi[0] = v0 * self.dt
+        lo[n] = hi[n] = v0
+        # rate bounds, relaxed to what is reachable from v0; no descent over unknown knots
+        v_lo = np.where(known_k, -c.max_descent_mps, 0.0)
+        lo[2 * n:3 * n] = np.minimum(v_lo, v0 + self.a_up * self._tk)
+        hi[2 * n:3 * n] = np.maximum(c.max_climb_mps, v0 - self.a_dn * self._tk)
+        lo[4 * n:5 * n] = floor_k - p0
+        self._solver.update(q=q, l=lo, u=hi)
+        res = self._solver.solve()
+        self.last_status, self.last_iter = res.info.status, res.info.iter
+        if res.x is None or not np.all(np.isfinite(res.x)):
+            log.warning("qp: OSQP failed (%s); climbing at the limit", res.info.status)
+            acc = np.full(n, self.a_up)
+            y = self._rollout(v0, acc)
+        else:
+            y, acc = res.x[:n], res.x[2 * n:3 * n]
+        self.anchor.commit(t, p0, v0, acc, self.dt)
+        lead = self.lead_s
+        a0 = float(acc[0])
+        alt_ref = p0 + v0 * lead + 0.5 * a0 * lead * lead
+        climb_ref = v0 + a0 * lead
+        s = state.x + speed * np.concatenate([[0.0], self._tk])
+        alt = p0 + np.concatenate([[0.0], y])
+        return Plan(t=t, alt_ref=float(alt_ref), climb_ref=float(climb_ref), speed_ref=c.speed_mps,
+                    s=s, alt=alt, planner=self.name)
+
+    def _rollout(self, v0: float, acc: np.ndarray) -> np.ndarray:
+        v = v0 + np.cumsum(acc) * self.dt
+        v_prev = np.concatenate([[v0], v[:-1]])
+        y = np.cumsum(v_prev * self.dt + 0.5 * acc * self.dt * self.dt)
+        return y
