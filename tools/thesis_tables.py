@@ -610,7 +610,8 @@ def findings(res: Results, orderings: list[dict], ctl: dict[str, list[dict]]) ->
             out.append(
                 f"Angle trend on {ter} ({_lim_word(lim)}): the thesis says the planning error should {claim} "
                 f"with a larger beam angle; our gaussian plan_rss has Spearman ρ = {rho:+.2f} with the angle "
-                f"→ the claim {'holds' if holds else 'does not hold'} here (the thesis's own gaussian column: "
+                f"→ the claim {'holds' if holds else 'does not hold'} here (the thesis's own gaussian "
+                "column: "
                 f"ρ = {th_rho:+.2f})."
             )
     # 3. look-ahead vs the vertical sensor, flown
