@@ -9,10 +9,12 @@ Per sample (:meth:`TerrainEstimator.on_range`):
 4. health: a good reading; the stuck detector sees the raw range;
 5. glitch hold / re-base per along-track neighbourhood (:class:`~companion.filter.glitch.GlitchFilter`);
 6. smoothing (none / lowpass / median) of the terrain HEIGHT in the earth frame, not the raw
-   range. The smoother runs along one continuous stretch of terrain: it is reset when the hit
-   jumps more than ``fill_gap_m`` along track (past a crest) or after a re-base, so heights from
-   two different places are never averaged. (The thesis B.1 low pass, ``filter([1 0.88],1,r)`` on
-   a single sample, returns ``r``: it does nothing. Ours is a real one; see ``smoothing``.)
+   range. The smoother runs along one continuous stretch of terrain: it is reset on every
+   re-base (the first hits, the ground seen past a crest, a new roof), so heights of two different
+   surfaces are not averaged; a jump within the glitch neighbourhood (a small spike, noise moving
+   the hit back and forth along the beam) is smoothed, not passed raw. (The thesis B.1 low pass,
+   ``filter([1 0.88],1,r)`` on a single sample, returns ``r``: it does nothing. Ours is a real
+   one; see ``smoothing``.)
 7. map write: a hit within ``fill_gap_m`` along track of the previous written one is joined to
    it with ``add_segment``; farther apart (occlusion) the gap is left unknown.
 
@@ -170,8 +172,6 @@ class TerrainEstimator:
     def _write(self, hit: TerrainHit) -> TerrainHit:
         last = self._last
         joined = last is not None and abs(hit.s - last.s) <= self.cfg.fill_gap_m
-        if not joined:
-            self.smoother.reset()
         hf = self.smoother.update(hit.t, hit.h)
         if joined:
             self.terrain.add_segment(last.s, last.h, hit.s, hf, hit.variance, include_start=False)

@@ -5,9 +5,12 @@ and after GLSAM consecutive jumps the new level is accepted (a bush is ignored, 
 followed). For a beam looking ahead that comparison in *time* is wrong: when the beam slides up a
 vertical face the earth-frame height of consecutive hits rises legitimately, and when it passes a
 crest the hit jumps tens of metres forward onto unseen ground. So the reference for a new hit
-``(s, h)`` is the terrain already accepted *near s*: the known map cells within ``radius_m``.
+``(s, h)`` is the terrain already accepted *near s*: the mean heights of the known map cells
+within ``radius_m``, plus the last ``recent`` accepted raw hits within ``radius_m`` (the map's
+cell means lag on a vertical face, where many hits share one cell; the raw hits do not).
+Cell means, not the highest sample ever seen, so accepted noise cannot ratchet the band up.
 
-* known neighbours and ``min - glitch_m <= h <= max_upper + glitch_m``: consistent, accepted;
+* known neighbours and ``min - glitch_m <= h <= max + glitch_m``: consistent, accepted;
 * known neighbours and ``h`` outside that band: a glitch, held;
 * no known neighbours (first hits, jump past a crest onto unseen ground, or a long-range spike,
   which all look the same for one sample): held as well.
@@ -22,6 +25,7 @@ proves the old surface is still there: the held ones are dropped (an isolated sp
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -30,29 +34,34 @@ from companion.terrain.map import TerrainMap
 
 
 class GlitchFilter:
-    def __init__(self, glitch_m: float = 2.0, samples: int = 3, radius_m: float = 2.0):
-        if glitch_m <= 0 or samples < 1 or radius_m <= 0:
-            raise ValueError("GlitchFilter: need glitch_m > 0, samples >= 1, radius_m > 0")
+    def __init__(self, glitch_m: float = 2.0, samples: int = 3, radius_m: float = 2.0, recent: int = 5):
+        if glitch_m <= 0 or samples < 1 or radius_m <= 0 or recent < 0:
+            raise ValueError("GlitchFilter: need glitch_m > 0, samples >= 1, radius_m > 0, recent >= 0")
         self.glitch_m = glitch_m
         self.samples = samples
         self.radius_m = radius_m
+        self.recent: deque[TerrainHit] = deque(maxlen=recent)
         self.held: list[TerrainHit] = []
         self.dropped = 0  # held hits discarded as glitches
         self.rebases = 0
 
     def reset(self) -> None:
         self.held.clear()
+        self.recent.clear()
 
     @property
     def holding(self) -> bool:
         return bool(self.held)
 
     def reference(self, s: float, terrain: TerrainMap) -> tuple[float, float] | None:
-        """(lowest mean, highest sample) of the known cells within ``radius_m`` of ``s``; None if none."""
+        """(lowest, highest) reference height within ``radius_m`` of ``s``; None if nothing is known there."""
         w = terrain.window(s - self.radius_m, s + self.radius_m)
-        if not w.known.any():
+        hs = [x.h for x in self.recent if abs(x.s - s) <= self.radius_m]
+        if w.known.any():
+            hs.extend((float(np.min(w.h[w.known])), float(np.max(w.h[w.known]))))
+        if not hs:
             return None
-        return float(np.min(w.h[w.known])), float(np.max(w.upper[w.known]))
+        return min(hs), max(hs)
 
     def update(self, hit: TerrainHit, terrain: TerrainMap) -> tuple[list[TerrainHit], str]:
         """Classify ``hit``. Returns (hits to write now, in order; status).
@@ -62,6 +71,7 @@ class GlitchFilter:
         """
         ref = self.reference(hit.s, terrain)
         if ref is not None and ref[0] - self.glitch_m <= hit.h <= ref[1] + self.glitch_m:
+            self.recent.append(hit)
             if self.held:
                 self.dropped += len(self.held)
                 self.held.clear()
@@ -73,6 +83,7 @@ class GlitchFilter:
         self.held.append(hit)
         if len(self.held) >= self.samples:
             out, self.held = self.held, []
+            self.recent.extend(out)
             self.rebases += 1
             return out, "rebased"
         return [], "held"

@@ -151,3 +151,33 @@ def test_add_segment_chaining_counts_each_cell_once():
     m.add_segment(10.3, 1.3, 10.5, 1.5, include_start=False)
     assert [m.count_at(10.0 + 0.1 * k) for k in range(6)] == [1, 1, 1, 1, 1, 1]
     assert [m.height_at(10.0 + 0.1 * k) for k in range(6)] == pytest.approx([1.0, 1.1, 1.2, 1.3, 1.4, 1.5])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_noisy_beams_with_spikes_thesis_noise(seed):
+    """Thesis noise (uniform +-0.5 m on the range) plus 2 % outliers of up to +-20 m, median filter."""
+    rng = np.random.default_rng(seed)
+    terrain = TerrainMap()
+    est = TerrainEstimator(FilterConfig(kind="median"), terrain)
+    spikes = 0
+    for i in range(601):
+        x, t = 0.1 * i, 0.01 * i
+        r = raycast(STEP, x, 40.0, math.sin(A45), -math.cos(A45)) + rng.uniform(-0.5, 0.5)
+        if rng.random() < 0.02:
+            r += 20.0 * (2.0 * rng.random() - 1.0)
+            spikes += 1
+        smp = RangeSample(t=t, distance_m=r, min_m=0.2, max_m=70.0, beam_body=BEAM45)
+        est.on_range(smp, Attitude(t, 0.0, 0.0, 0.0), Position(t, x, 0.0, -40.0, 10.0, 0.0, 0.0))
+    w = terrain.window(40.0, 100.0)
+    ground = w.known & (w.s < 49.5)
+    top = w.known & (w.s > 50.5) & (w.s < 79.5)
+    behind = w.known & (w.s > 86.0)
+    noise_h = 0.5 * math.cos(A45)  # the range noise seen in the height: 0.354 m
+    assert ground.sum() > 80 and top.sum() > 260 and behind.sum() > 120
+    for sel, level in ((ground, 0.0), (top, 5.0), (behind, 0.0)):
+        assert np.max(np.abs(w.h[sel] - level)) < noise_h
+        assert np.sqrt(np.mean((w.h[sel] - level) ** 2)) < 0.15
+    assert np.nanmax(w.upper) < 5.0 + noise_h  # no outlier reached the map
+    assert not w.known[(w.s > 80.5) & (w.s < 84.5)].any()  # the shadow stays unknown
+    assert est.counters["glitch_dropped"] + est.counters["gated"] <= spikes + 2
+    assert est.health.healthy

@@ -1,0 +1,230 @@
+"""Filters, glitch hold/re-base, sensor health and stuck detection, with real numbers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.filter import (
+    FilterConfig,
+    GlitchFilter,
+    HealthMonitor,
+    LowPass,
+    Median,
+    StuckDetector,
+    TerrainEstimator,
+    make_smoother,
+)
+from companion.messages import Attitude, Position, RangeSample, TerrainHit
+from companion.terrain import TerrainMap
+
+DOWN = (0.0, 0.0, 1.0)
+LEVEL = Attitude(t=0.0, roll=0.0, pitch=0.0, yaw=0.0)
+
+
+@pytest.mark.parametrize(("fc", "dt"), [(5.0, 0.01), (5.0, 0.001), (1.0, 0.0137)])
+def test_lowpass_step_response_63_percent_at_rc(fc, dt):
+    lp = LowPass(fc)
+    rc = 1.0 / (2 * math.pi * fc)
+    lp.update(0.0, 0.0)
+    y, t = 0.0, 0.0
+    while t < rc - 1e-12:
+        t = min(t + dt, rc)
+        y = lp.update(t, 1.0)
+    assert t == pytest.approx(rc)
+    assert y == pytest.approx(1.0 - math.exp(-1.0), abs=1e-12)  # 0.632
+    assert y == pytest.approx(0.632, abs=1e-3)
+
+
+def test_lowpass_attenuates_noise_and_keeps_dc():
+    rng = np.random.default_rng(1)
+    lp = LowPass(5.0)
+    out = [lp.update(0.01 * i, 3.0 + rng.uniform(-0.5, 0.5)) for i in range(2000)]
+    tail = np.array(out[500:])
+    assert abs(tail.mean() - 3.0) < 0.02
+    assert tail.std() < 0.5 / math.sqrt(3) * 0.6  # uniform +-0.5 has sigma 0.289; 5 Hz at 100 Hz halves it
+
+
+def test_thesis_lowpass_on_one_sample_does_nothing():
+    # B.1: lpf = filter([1 0.88], 1, r) with r a single sample -> y[0] = 1 * r + 0.88 * 0 = r
+    r = 56.3
+    b = [1.0, 0.88]
+    y0 = b[0] * r + b[1] * 0.0
+    assert y0 == r
+
+
+def test_median_rejects_a_single_spike():
+    med = Median(5)
+    xs = [0.0, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0]
+    assert [med.update(0.01 * i, x) for i, x in enumerate(xs)] == [0.0] * len(xs)
+    m3 = Median(3)
+    assert [m3.update(0, x) for x in (1.0, 3.0, 2.0, 8.0)] == [1.0, 2.0, 2.0, 3.0]
+
+
+def test_make_smoother_rejects_unknown_kind():
+    with pytest.raises(ValueError, match="kalman"):
+        make_smoother("kalman")
+    with pytest.raises(ValueError):
+        FilterConfig(kind="kalman")
+
+
+def flat_map(h=0.0, s0=0.0, s1=50.0):
+    m = TerrainMap()
+    for k in range(int(round((s1 - s0) / 0.1)) + 1):
+        m.add_hit(s0 + 0.1 * k, h)
+    return m
+
+
+def test_glitch_single_6m_spike_is_held_and_dropped():
+    m = flat_map()
+    g = GlitchFilter(glitch_m=2.0, samples=3)
+    out, status = g.update(TerrainHit(0.0, 50.1, 6.0, 0.1), m)
+    assert (out, status) == ([], "held") and g.holding
+    out, status = g.update(TerrainHit(0.01, 50.2, 0.05, 0.1), m)
+    assert status == "dropped" and [o.h for o in out] == [0.05] and g.dropped == 1 and not g.holding
+
+
+def test_glitch_real_5m_roof_accepted_on_the_third_sample():
+    m = flat_map()
+    g = GlitchFilter(glitch_m=2.0, samples=3)
+    statuses = []
+    for k in range(5):
+        hit = TerrainHit(0.01 * k, 50.1 + 0.1 * k, 5.0 + 0.1 * (k % 2), 0.1)
+        out, status = g.update(hit, m)
+        statuses.append(status)
+        for o in out:
+            m.add_hit(o.s, o.h)
+    assert statuses == ["held", "held", "rebased", "accepted", "accepted"]
+    assert m.height_at(50.1) == pytest.approx(5.0)  # held hits were released, not lost
+    assert g.rebases == 1
+
+
+def test_glitch_inconsistent_glitches_never_rebase():
+    m = flat_map()
+    g = GlitchFilter(glitch_m=2.0, samples=3)
+    statuses = [
+        g.update(TerrainHit(0, 50.1 + 0.1 * k, h, 0.1), m)[1] for k, h in enumerate((6.0, 12.0, 20.0, 9.0))
+    ]
+    assert statuses == ["held"] * 4 and g.rebases == 0 and g.dropped == 3
+
+
+def beam_down_flight(heights, spike_at=(), spike_m=6.0, alt=40.0, kind="none"):
+    """Vertical sensor over ``heights`` (one per 0.1 m); ranges shortened by ``spike_m`` at ``spike_at``."""
+    m = TerrainMap(behind_m=200.0)
+    est = TerrainEstimator(FilterConfig(kind=kind, stuck_s=0.0), m)
+    for i, h in enumerate(heights):
+        x, t = 0.1 * i, 0.01 * i
+        r = alt - h - (spike_m if i in spike_at else 0.0)
+        est.on_range(
+            RangeSample(t=t, distance_m=r, min_m=0.2, max_m=70.0, beam_body=DOWN),
+            LEVEL,
+            Position(t=t, x=x, y=0.0, z=-alt, vx=10.0, vy=0.0, vz=0.0),
+        )
+    return m, est
+
+
+def test_estimator_vertical_sensor_ignores_bush_follows_roof():
+    xs = np.arange(0, 1001) * 0.1
+    heights = np.where((xs >= 50.0 - 1e-9) & (xs <= 80.0 + 1e-9), 5.0, 0.0)  # the thesis step
+    # a 6 m "bush" at 30 m and one on the roof at 70 m
+    m, est = beam_down_flight(heights, spike_at=(300, 700))
+    w = m.window(0.0, 100.0)
+    assert w.known[(w.s > 0.25) & (w.s < 99.75)].all()  # spikes dropped, the gap joined
+    assert np.max(np.abs(w.h[(w.s > 0.25) & (w.s < 49.95)])) == 0.0
+    assert np.allclose(w.h[(w.s > 50.0) & (w.s < 80.0)], 5.0)
+    assert abs(w.s[np.argmax(w.h > 2.5)] - 50.0) <= 0.1 + 1e-9  # roof followed, edge within one cell
+    assert np.max(w.upper[w.known]) == 5.0  # the 6 m spikes never reached the map
+    assert est.counters["glitch_dropped"] == 2
+    assert est.counters["glitch_rebased"] == 3  # first hits, up the roof, down the far side
+
+
+def test_estimator_gates_against_a_confident_cell():
+    m = TerrainMap()
+    for _ in range(3):
+        m.add_hit(40.0, 0.0)
+    est = TerrainEstimator(FilterConfig(gate_m=8.0), m)
+    pos = Position(t=1.0, x=40.0, y=0.0, z=-40.0, vx=0.0, vy=0.0, vz=0.0)
+    smp = RangeSample(t=1.0, distance_m=30.0, min_m=0.2, max_m=70.0, beam_body=DOWN)  # h = 10, 10 m off
+    assert est.on_range(smp, LEVEL, pos) is None
+    assert est.counters["gated"] == 1 and m.count_at(40.0) == 3
+
+
+def test_no_return_counted_nothing_written():
+    m = TerrainMap()
+    est = TerrainEstimator(FilterConfig(), m)
+    pos = Position(t=1.0, x=0.0, y=0.0, z=-40.0, vx=10.0, vy=0.0, vz=0.0)
+    assert est.on_range(RangeSample(1.0, None, 0.2, 70.0, DOWN), LEVEL, pos) is None
+    assert est.counters["no_return"] == 1 and m.hits == 0
+
+
+def test_health_healthy_after_exactly_3_good_unhealthy_after_1s():
+    hm = HealthMonitor(healthy_after=3, timeout_s=1.0)
+    hm.good(0.00)
+    hm.good(0.01)
+    assert hm.state == "init" and not hm.healthy
+    hm.good(0.02)
+    assert hm.healthy
+    hm.tick(1.02)
+    assert hm.healthy  # exactly 1.00 s: not yet
+    hm.tick(1.03)
+    assert hm.state == "unhealthy" and not hm.healthy
+    hm.good(1.04)
+    hm.bad(1.05, "no return")  # breaks the streak
+    hm.good(1.06)
+    hm.good(1.07)
+    assert not hm.healthy
+    hm.good(1.08)
+    assert hm.healthy
+    assert [e[1].split(":")[0] for e in hm.events] == [
+        "rangefinder init -> healthy",
+        "rangefinder healthy -> unhealthy",
+        "rangefinder unhealthy -> healthy",
+    ]
+    assert "1.01 s" in hm.events[1][1]
+
+
+def test_health_times_out_with_no_reading_at_all():
+    hm = HealthMonitor()
+    hm.tick(10.0)
+    hm.tick(11.5)
+    assert hm.state == "unhealthy" and "since start" in hm.reason
+
+
+def test_stuck_detector():
+    sd = StuckDetector(stuck_s=3.0, tol_m=0.02, min_speed=1.0)
+    flags = [sd.update(0.01 * i, 56.57 + 0.005 * (i % 3), 10.0) for i in range(400)]
+    assert not any(flags[:300]) and all(flags[301:])  # flagged once 3 s of frozen range have passed
+    assert not sd.update(4.01, 56.0, 10.0)  # it moves again: cleared
+    sd2 = StuckDetector()
+    assert not any(
+        sd2.update(0.01 * i, 56.57, 0.5) for i in range(1000)
+    )  # hovering: a constant range is fine
+    sd3 = StuckDetector()
+    assert not any(sd3.update(0.01 * i, 56.57 + 0.1 * math.sin(i), 10.0) for i in range(1000))
+
+
+def test_estimator_reports_stuck_as_unhealthy_with_events():
+    m = TerrainMap()
+    est = TerrainEstimator(FilterConfig(kind="none"), m)
+    for i in range(400):
+        t = 0.01 * i
+        pos = Position(t=t, x=0.1 * i, y=0.0, z=-40.0, vx=10.0, vy=0.0, vz=0.0)
+        est.on_range(RangeSample(t, 40.0, 0.2, 70.0, DOWN), LEVEL, pos)
+    h = est.health
+    assert h.stuck and not h.healthy and h.state == "stuck" and h.last_good_t == pytest.approx(3.99)
+    texts = [e for _, e in est.pop_events()]
+    assert texts[0].startswith("rangefinder init -> healthy") and texts[1].startswith("rangefinder stuck")
+    assert est.pop_events() == []
+
+
+def test_estimator_tick_times_out():
+    m = TerrainMap()
+    est = TerrainEstimator(FilterConfig(), m)
+    pos = Position(t=0.0, x=0.0, y=0.0, z=-40.0, vx=10.0, vy=0.0, vz=0.0)
+    for i in range(3):
+        est.on_range(RangeSample(0.01 * i, 40.0, 0.2, 70.0, DOWN), LEVEL, pos)
+    assert est.health.healthy
+    est.tick(1.02)
+    assert est.health.healthy
+    est.tick(1.5)
+    assert not est.health.healthy and est.health.state == "unhealthy"
