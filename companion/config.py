@@ -365,26 +365,45 @@ def _merge(file_data: dict, overrides: dict) -> dict:
     return out
 
 
+def config_data(cfg_dict: dict) -> dict:
+    """``CompanionConfig.to_dict()`` (e.g. from a log's /config) -> TOML-shaped data for ``load_config``."""
+    data: dict = {}
+    for section, values in cfg_dict.items():
+        if not isinstance(values, dict):
+            continue  # "source"
+        values = {k: v for k, v in values.items() if k not in _DERIVED.get(section, ()) and v is not None}
+        if section in _TABLED:
+            tables = values.pop("tables", {}) or {}
+            values.update({k: dict(v) for k, v in tables.items()})
+        data[section] = values
+    return data
+
+
 def load_config(
     path: str | Path | None = None,
     overrides: dict[str, dict] | None = None,
     check_components: bool = True,
+    data: dict | None = None,
 ) -> CompanionConfig:
     """Load ``path`` (None = defaults only) and apply ``overrides`` ({section: {key: value}}, None = unset).
 
+    ``data`` (TOML-shaped dict, see ``config_data``) is used instead of a file when given.
     Raises :class:`ConfigError` naming the file, line, section and key of anything wrong.
     """
     text, src = "", ""
-    if path is not None:
+    if data is None and path is not None:
         src = str(path)
         try:
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
             raise ConfigError(f"{src}: cannot read config: {e.strerror or e}") from e
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{src}: not valid TOML: {e}") from e
+    if data is None:
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{src}: not valid TOML: {e}") from e
+    elif path is not None:
+        src = str(path)
     where = _Where(src, text)
     known = section_types()
     for section, values in data.items():
@@ -492,6 +511,7 @@ __all__ = [
     "PlannerConfig",
     "TerrainConfig",
     "check_stage_params",
+    "config_data",
     "load_config",
     "section_keys",
     "section_types",
