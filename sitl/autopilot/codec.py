@@ -1,0 +1,334 @@
+"""The one place the emulator converts between MAVLink and SI (cm, mm, degE7, ms, NED z <-> alt up).
+
+``Codec.handle(msg, t)`` turns an incoming pymavlink message into ``Autopilot`` calls; ``Codec.encode_*``
+turns the autopilot's state, the vehicle truth and the latest rangefinder reading into packed MAVLink 2
+bytes (one shared sequence counter for every output link, like a router).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import struct
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from sitl.autopilot import core  # noqa: E402
+from sitl.autopilot import streams as S  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+HOME_LAT_DEG = 47.397742  # deg, fixed home (the PX4 SITL default site)
+HOME_LON_DEG = 8.545594  # deg
+HOME_AMSL_M = 0.0  # m; 0 so PX4's AMSL take-off altitude equals the relative one
+EARTH_RADIUS_M = 6378137.0
+AUTOPILOT_VERSION, HOME_POSITION, TIMESYNC, SYSTEM_TIME = 148, 242, 111, 2
+REQUESTABLE = {
+    S.HEARTBEAT,
+    S.SYS_STATUS,
+    SYSTEM_TIME,
+    S.ATTITUDE,
+    S.LOCAL_POSITION_NED,
+    S.GLOBAL_POSITION_INT,
+    S.ALTITUDE,
+    S.EXTENDED_SYS_STATE,
+    S.DISTANCE_SENSOR,
+    AUTOPILOT_VERSION,
+    HOME_POSITION,
+}
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink.MAV_SYS_STATUS_AHRS
+    | mavlink.MAV_SYS_STATUS_SENSOR_BATTERY
+    | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+)
+NEEDS_EKF = (
+    mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_AHRS | mavlink.MAV_SYS_STATUS_PREARM_CHECK
+)
+CAPABILITIES = (
+    mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+    | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+)
+_INT_TYPES = {1, 2, 3, 4, 5, 6}  # MAV_PARAM_TYPE UINT8..INT32
+
+
+def _f2i_bytes(v: float) -> int:
+    return struct.unpack("<i", struct.pack("<f", v))[0]
+
+
+def _i2f_bytes(v: int) -> float:
+    return struct.unpack("<f", struct.pack("<i", int(v)))[0]
+
+
+class Codec:
+    """MAVLink boundary of one emulated vehicle (system ``sysid``, component 1)."""
+
+    def __init__(self, ap: core.Autopilot, sysid: int, rangefinder_cfg, sensor_quaternion):
+        self.ap = ap
+        self.sysid = sysid
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
+        self.rf = rangefinder_cfg
+        self.quat = (
+            tuple(float(v) for v in sensor_quaternion)
+            if rangefinder_cfg.orientation == "custom"
+            else (0.0, 0.0, 0.0, 0.0)
+        )
+        self.orientation = 100 if rangefinder_cfg.orientation == "custom" else 25
+        self.min_cm = int(round(rangefinder_cfg.min_m * 100))
+        self.max_cm = int(round(rangefinder_cfg.max_m * 100))
+        var_m2 = {
+            "uniform": rangefinder_cfg.noise_m**2 / 3.0,
+            "gaussian": rangefinder_cfg.noise_m**2,
+            "none": 0.0,
+        }.get(rangefinder_cfg.noise, 0.0)
+        self.covariance = min(254, int(round(var_m2 * 1e4)))
+        self.stats = {
+            "messages_in": 0,
+            "malformed_messages": 0,
+            "malformed_bytes": 0,
+            "unknown_messages": 0,
+            "wrong_target": 0,
+            "rejected_attitude": 0,
+        }
+        self._handlers = {
+            "COMMAND_LONG": self._command_long,
+            "COMMAND_INT": self._command_int,
+            "SET_MODE": self._set_mode,
+            "SET_POSITION_TARGET_LOCAL_NED": self._position_target,
+            "SET_ATTITUDE_TARGET": self._attitude_target,
+            "PARAM_SET": self._param_set,
+            "PARAM_REQUEST_READ": self._param_read,
+            "PARAM_REQUEST_LIST": self._param_list,
+            "TIMESYNC": self._timesync,
+            "MISSION_REQUEST_LIST": self._mission_list,
+        }
+        self._pending_out: list[bytes] = []
+
+    # ------------------------------------------------------------------ incoming
+    def handle(self, msg, t: float) -> bool:
+        """Dispatch one parsed message; returns True when it was a valid message (not BAD_DATA)."""
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            self.stats["malformed_messages"] += 1
+            self.stats["malformed_bytes"] += len(msg.data)
+            return False
+        if mtype.startswith("UNKNOWN"):
+            self.stats["unknown_messages"] += 1
+            return True
+        self.stats["messages_in"] += 1
+        h = self._handlers.get(mtype)
+        if h is None:
+            return True
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        if (ts not in (0, self.sysid)) or (tc not in (0, 1)):
+            self.stats["wrong_target"] += 1
+            return True
+        h(msg, t)
+        return True
+
+    def _src(self, msg) -> tuple[int, int]:
+        return msg.get_srcSystem(), msg.get_srcComponent()
+
+    def _command_long(self, msg, t: float) -> None:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+        self.ap.handle_command(t, msg.command, p, self._src(msg))
+
+    def _command_int(self, msg, t: float) -> None:
+        p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z)
+        self.ap.handle_command(t, msg.command, p, self._src(msg))
+
+    def _set_mode(self, msg, t: float) -> None:
+        self.ap.t = t
+        # ArduPilot acks SET_MODE with COMMAND_ACK.command = 11 (the message id).
+        self.ap.set_mode_request(msg.custom_mode, self._src(msg), command=11)
+
+    def _position_target(self, msg, t: float) -> None:
+        self.ap.handle_position_target(
+            t, msg.coordinate_frame, msg.type_mask, msg.x, msg.y, -msg.z, msg.vx, msg.vy, -msg.vz
+        )
+
+    def _attitude_target(self, msg, t: float) -> None:
+        if not self.ap.handle_attitude_target(t, msg.type_mask, tuple(msg.q), msg.thrust):
+            self.stats["rejected_attitude"] += 1
+
+    def _param_name(self, raw) -> str:
+        if isinstance(raw, bytes):
+            raw = raw.decode("ascii", "replace")
+        return raw.split("\x00", 1)[0]
+
+    def _param_set(self, msg, t: float) -> None:
+        name = self._param_name(msg.param_id)
+        value = msg.param_value
+        spec = self.ap.flavor.params.get(name)
+        if spec is not None and self.ap.flavor.is_px4 and spec.ptype in _INT_TYPES:
+            value = float(_f2i_bytes(value))  # PX4 sends integers bytewise in the float
+        self.ap.handle_param_set(name, value)
+
+    def _param_read(self, msg, t: float) -> None:
+        self.ap.handle_param_read(self._param_name(msg.param_id), msg.param_index)
+
+    def _param_list(self, msg, t: float) -> None:
+        self.ap.handle_param_list()
+
+    def _timesync(self, msg, t: float) -> None:
+        self.ap.handle_timesync(t, msg.tc1, msg.ts1)
+
+    def _mission_list(self, msg, t: float) -> None:
+        src = self._src(msg)
+        self._pending_out.append(self.mav.mission_count_encode(src[0], src[1], 0).pack(self.mav))
+
+    # ------------------------------------------------------------------ outgoing
+    def flush_outbox(self, t: float, truth, reading) -> list[bytes]:
+        """Acks, texts, parameter values and requested messages queued by the autopilot."""
+        out = self._pending_out
+        self._pending_out = []
+        mav = self.mav
+        for item in self.ap.outbox:
+            if isinstance(item, core.Ack):
+                m = mav.command_ack_encode(
+                    item.command, item.result, 0, 0, item.target_system, item.target_component
+                )
+            elif isinstance(item, core.Text):
+                m = mav.statustext_encode(item.severity, item.text.encode())
+            elif isinstance(item, core.ParamOut):
+                value = item.value
+                if self.ap.flavor.is_px4 and item.ptype in _INT_TYPES:
+                    value = _i2f_bytes(int(value))
+                m = mav.param_value_encode(item.name.encode(), value, item.ptype, item.count, item.index)
+            elif isinstance(item, core.TimesyncOut):
+                m = mav.timesync_encode(item.tc1, item.ts1)
+            elif isinstance(item, core.MessageInterval):
+                m = mav.message_interval_encode(item.msg_id, item.interval_us)
+            elif isinstance(item, core.SendMessage):
+                b = self.encode(item.msg_id, t, truth, reading)
+                if b:
+                    out.append(b)
+                continue
+            else:
+                continue
+            out.append(m.pack(mav))
+        self.ap.outbox.clear()
+        return out
+
+    def encode(self, mid: int, t: float, tr, reading) -> bytes | None:
+        """One message by id, packed."""
+        mav = self.mav
+        ms = int(t * 1000.0)
+        ap = self.ap
+        if mid == S.ATTITUDE:
+            m = mav.attitude_encode(ms, tr.roll, tr.pitch, tr.yaw, tr.roll_rate, tr.pitch_rate, tr.yaw_rate)
+        elif mid == S.LOCAL_POSITION_NED:
+            m = mav.local_position_ned_encode(ms, tr.x, tr.y, -tr.alt, tr.vx, tr.vy, -tr.vz_up)
+        elif mid == S.HEARTBEAT:
+            m = mav.heartbeat_encode(
+                mavlink.MAV_TYPE_QUADROTOR,
+                ap.flavor.autopilot,
+                ap.base_mode,
+                ap.mode.custom_mode,
+                ap.system_status,
+            )
+        elif mid == S.GLOBAL_POSITION_INT:
+            lat = HOME_LAT_DEG + math.degrees(tr.x / EARTH_RADIUS_M)
+            lon = HOME_LON_DEG + math.degrees(tr.y / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
+            hdg = int(round(math.degrees(tr.yaw) * 100)) % 36000
+            m = mav.global_position_int_encode(
+                ms,
+                int(round(lat * 1e7)),
+                int(round(lon * 1e7)),
+                int(round((HOME_AMSL_M + tr.alt) * 1000)),
+                int(round((tr.alt - ap.home_alt) * 1000)),
+                _cm(tr.vx),
+                _cm(tr.vy),
+                _cm(-tr.vz_up),
+                hdg,
+            )
+        elif mid == S.ALTITUDE:
+            nan = math.nan
+            m = mav.altitude_encode(
+                int(t * 1e6), tr.alt, HOME_AMSL_M + tr.alt, tr.alt, tr.alt - ap.home_alt, nan, nan
+            )
+        elif mid == S.SYS_STATUS:
+            health = SENSORS if ap.ekf_ready else SENSORS & ~NEEDS_EKF
+            if reading is None or (t - reading.t) > 0.5:
+                health &= ~mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
+            m = mav.sys_status_encode(SENSORS, SENSORS, health, 200, 12600, -1, 100, 0, 0, 0, 0, 0, 0)
+        elif mid == S.EXTENDED_SYS_STATE:
+            m = mav.extended_sys_state_encode(0, ap.landed_state)
+        elif mid == S.DISTANCE_SENSOR:
+            if reading is None:
+                return None
+            return self.encode_distance(reading)
+        elif mid == SYSTEM_TIME:
+            m = mav.system_time_encode(0, ms)
+        elif mid == AUTOPILOT_VERSION:
+            m = mav.autopilot_version_encode(
+                CAPABILITIES,
+                ap.flavor.flight_sw_version,
+                0,
+                0,
+                0,
+                [0] * 8,
+                [0] * 8,
+                [0] * 8,
+                0,
+                0,
+                0x5349544C + self.sysid,
+            )
+        elif mid == HOME_POSITION:
+            lat = HOME_LAT_DEG + math.degrees(ap.home_x / EARTH_RADIUS_M)
+            m = mav.home_position_encode(
+                int(round(lat * 1e7)),
+                int(round(HOME_LON_DEG * 1e7)),
+                int(round((HOME_AMSL_M + ap.home_alt) * 1000)),
+                ap.home_x,
+                0.0,
+                -ap.home_alt,
+                [1.0, 0.0, 0.0, 0.0],
+                0.0,
+                0.0,
+                0.0,
+                int(t * 1e6),
+            )
+        else:
+            return None
+        return m.pack(mav)
+
+    def encode_distance(self, reading) -> bytes:
+        """DISTANCE_SENSOR: cm; no return = max_distance + 1 with signal_quality 1 (MAVLINK.md §1)."""
+        mav = self.mav
+        if reading.distance_m is None:
+            cur, quality = self.max_cm + 1, 1
+        else:
+            cur, quality = max(0, min(65535, int(round(reading.distance_m * 100)))), 100
+        m = mav.distance_sensor_encode(
+            int(reading.t * 1000.0),
+            self.min_cm,
+            self.max_cm,
+            cur,
+            mavlink.MAV_DISTANCE_SENSOR_LASER,
+            0,
+            self.orientation,
+            self.covariance,
+            0.0,
+            0.0,
+            self.quat,
+            quality,
+        )
+        return m.pack(mav)
+
+
+def _cm(v: float) -> int:
+    return max(-32768, min(32767, int(round(v * 100))))

@@ -1,0 +1,126 @@
+"""The emulated autopilot's own inner loops: the thesis PID (Table 4.1, Appendix B.4/B.5), thrust-limited.
+
+Pure and I/O-free. Units SI, pitch positive nose up, our sign convention ``xddot = -sin(theta) U / m``
+(the thesis Matlab has ``+``; so the pitch command here is the negated B.5 output).
+
+* Altitude (eq. 4.6, B.4): ``U = m (g + Kp e + Ki int(e) + Kd de/dt)`` clamped to the preset's thrust range.
+  ``de/dt`` is taken as ``climb_ff - vz_up`` (derivative on measurement plus the target's rate) instead of the
+  B.4 finite difference of the error, so 100 Hz setpoint steps do not kick the thrust to its limit; for a
+  constant target both are the same. The integral is the B.4 trapezoid, frozen while the output saturates in
+  the direction the error pushes (anti-windup), and reset on the ground.
+* Velocity (B.5): ``theta_c = -clamp(Kp e_v + Kd de_v/dt, +-tilt_max)``, B.5's finite-difference derivative.
+* Pitch attitude (B.4): ``tau = Kd_att * d(theta_c - theta)/dt`` with Kd_att = 0.01 N m s for the thesis
+  airframe (Iyy = 0.002); for another airframe Kd_att scales with Iyy so the loop keeps its 5 rad/s
+  bandwidth. Clamped to the preset's torque limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+THESIS_IYY = 0.002  # kg m^2, the airframe the Table 4.1 gains were tuned on (B.2)
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    kp: float
+    ki: float
+    kd: float
+
+
+ALTITUDE_GAINS = PidGains(13.8, 8.27, 6.07)  # Table 4.1 "Altitude" (1/s^2, 1/s^3, 1/s)
+VELOCITY_GAINS = PidGains(9.0, 0.0, 0.5)  # Table 4.1 "Horizontal velocity" (rad s/m, -, rad s^2/m)
+ATTITUDE_GAINS = PidGains(0.0, 0.0, 0.01)  # Table 4.1 "Attitude" (N m s, for Iyy = 0.002)
+INTEGRAL_LIMIT = 5.0  # m s, bound on the altitude integral so a long saturation cannot wind it up
+
+
+def clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+class AltitudeController:
+    """Altitude target [m] (+ climb feed-forward [m/s]) -> total thrust [N]."""
+
+    def __init__(
+        self,
+        mass_kg: float,
+        g: float,
+        thrust_min_n: float,
+        thrust_max_n: float,
+        gains: PidGains = ALTITUDE_GAINS,
+    ):
+        self.m, self.g = mass_kg, g
+        self.u_min, self.u_max = thrust_min_n, thrust_max_n
+        self.k = gains
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0  # m s
+        self._e_old = None
+
+    def update(self, dt: float, alt_target: float, climb_ff: float, alt: float, vz_up: float) -> float:
+        k = self.k
+        e = alt_target - alt
+        e_old = e if self._e_old is None else self._e_old
+        self._e_old = e
+        new_int = self.integral + (e + e_old) * dt * 0.5
+        a = k.kp * e + k.kd * (climb_ff - vz_up)
+        u = self.m * (self.g + a + k.ki * new_int)
+        if (u < self.u_max or e < 0.0) and (u > self.u_min or e > 0.0):
+            self.integral = clamp(new_int, -INTEGRAL_LIMIT, INTEGRAL_LIMIT)
+        u = self.m * (self.g + a + k.ki * self.integral)
+        return clamp(u, self.u_min, self.u_max)
+
+
+class VelocityController:
+    """Forward velocity target [m/s] -> pitch command [rad], clamped to the tilt limit (B.5)."""
+
+    def __init__(self, tilt_max_rad: float, gains: PidGains = VELOCITY_GAINS):
+        self.tilt = tilt_max_rad
+        self.k = gains
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self._e_old = None
+
+    def update(self, dt: float, vx_target: float, vx: float) -> float:
+        k = self.k
+        e = vx_target - vx
+        e_old = e if self._e_old is None else self._e_old
+        self._e_old = e
+        self.integral += e * dt
+        cmd = k.kp * e + k.kd * (e - e_old) / dt + k.ki * self.integral
+        return -clamp(cmd, -self.tilt, self.tilt)
+
+
+class AttitudeController:
+    """Angle command [rad] -> body torque [N m] (B.4: derivative of the angle error only), clamped."""
+
+    def __init__(self, inertia: float, torque_max_nm: float, gains: PidGains = ATTITUDE_GAINS):
+        scale = inertia / THESIS_IYY
+        self.kp, self.kd = gains.kp * scale, gains.kd * scale
+        self.tau_max = torque_max_nm
+        self.reset()
+
+    def reset(self) -> None:
+        self._e_old = None
+
+    def update(self, dt: float, angle_cmd: float, angle: float) -> float:
+        e = angle_cmd - angle
+        e_old = e if self._e_old is None else self._e_old
+        self._e_old = e
+        tau = self.kp * e + self.kd * (e - e_old) / dt
+        return clamp(tau, -self.tau_max, self.tau_max)
+
+
+class RateDamper:
+    """Level-and-hold for the axes the thesis does not control (roll, yaw in the 6-DOF model): PD on angle."""
+
+    def __init__(self, inertia: float, torque_max_nm: float, bandwidth: float = 8.0):
+        self.kp = inertia * bandwidth * bandwidth
+        self.kd = 2.0 * 0.8 * inertia * bandwidth
+        self.tau_max = torque_max_nm
+
+    def update(self, angle_cmd: float, angle: float, rate: float) -> float:
+        return clamp(self.kp * (angle_cmd - angle) - self.kd * rate, -self.tau_max, self.tau_max)

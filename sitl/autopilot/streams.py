@@ -1,0 +1,86 @@
+"""Which telemetry message is due in which control period (SET_MESSAGE_INTERVAL semantics).
+
+Rates are quantised to whole control periods (0.01 s -> at most 100 Hz); interval 0 restores the default,
+-1 turns the stream off (MAV_CMD_SET_MESSAGE_INTERVAL).
+"""
+
+from __future__ import annotations
+
+import math
+
+HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT = 0, 1, 30, 32, 33
+ALTITUDE, EXTENDED_SYS_STATE, DISTANCE_SENSOR = 141, 245, 132
+
+DEFAULT_RATES_HZ = {
+    HEARTBEAT: 1.0,
+    ATTITUDE: 50.0,
+    LOCAL_POSITION_NED: 50.0,
+    GLOBAL_POSITION_INT: 10.0,
+    ALTITUDE: 10.0,
+    SYS_STATUS: 2.0,
+    EXTENDED_SYS_STATE: 2.0,
+}
+
+
+class StreamSchedule:
+    """Per-message interval in periods; ``due(k)`` lists the ids to send in period ``k``."""
+
+    def __init__(self, period_s: float, rangefinder_rate_hz: float):
+        self.period_s = period_s
+        self.defaults = dict(DEFAULT_RATES_HZ)
+        self.defaults[DISTANCE_SENSOR] = rangefinder_rate_hz
+        self._every: dict[int, int] = {}
+        self._table: list[tuple[int, ...]] | None = None
+        for mid, hz in self.defaults.items():
+            if mid != DISTANCE_SENSOR:
+                self._set_hz(mid, hz)
+        # DISTANCE_SENSOR at its default rate goes out with every new reading rather than on a schedule.
+        self.distance_per_reading = True
+
+    def _set_hz(self, mid: int, hz: float) -> None:
+        if hz <= 0:
+            self._every.pop(mid, None)
+        else:
+            self._every[mid] = max(1, round(1.0 / (hz * self.period_s)))
+        self._table = None
+
+    def set_interval(self, mid: int, interval_us: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: interval_us > 0 sets, 0 default, -1 off."""
+        if interval_us == 0:
+            self._set_hz(mid, self.defaults.get(mid, 0.0))
+            if mid == DISTANCE_SENSOR:
+                self.distance_per_reading = True
+        elif interval_us < 0:
+            self._set_hz(mid, 0.0)
+            if mid == DISTANCE_SENSOR:
+                self.distance_per_reading = False
+        else:
+            self._set_hz(mid, 1e6 / interval_us)
+            if mid == DISTANCE_SENSOR:
+                self.distance_per_reading = False
+
+    def interval_us(self, mid: int) -> int:
+        if mid == DISTANCE_SENSOR and self.distance_per_reading:
+            return int(round(1e6 / self.defaults[DISTANCE_SENSOR]))
+        n = self._every.get(mid)
+        return -1 if n is None else int(round(n * self.period_s * 1e6))
+
+    def streaming(self, mid: int) -> bool:
+        return mid in self._every or (mid == DISTANCE_SENSOR and self.distance_per_reading)
+
+    def due(self, k: int) -> tuple[int, ...]:
+        """Message ids due in period ``k`` (a precomputed table over the schedule's hyper-period)."""
+        if self._table is None:
+            self._build()
+        if self._table:
+            return self._table[k % len(self._table)]
+        return tuple(m for m, n in self._every.items() if k % n == 0)
+
+    def _build(self) -> None:
+        span = 1
+        for n in self._every.values():
+            span = span * n // math.gcd(span, n)
+            if span > 1000:  # odd intervals: plain modulo scan instead of a table
+                self._table = []
+                return
+        self._table = [tuple(m for m, n in self._every.items() if k % n == 0) for k in range(span)]

@@ -1,0 +1,257 @@
+"""``sitl`` command line (SPEC §9): fly the emulated autopilot over MAVLink links."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import sys
+
+EXIT_USAGE = 2
+
+
+def _positive(kind):
+    def conv(s: str):
+        try:
+            v = kind(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {s!r}")
+        return v
+
+    return conv
+
+
+def _nonneg(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {s!r}")
+    return v
+
+
+def _prob(s: str) -> float:
+    v = _nonneg(s)
+    if v > 1:
+        raise argparse.ArgumentTypeError(f"a probability must be in [0, 1], got {s!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sitl",
+        description="Python SITL: an emulated ArduPilot/PX4 quadrotor over MAVLink 2 with a tilted "
+        "rangefinder above a terrain profile. Simulated time appears in every time_boot_ms/time_usec.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--out",
+        action="append",
+        metavar="CONN",
+        help="MAVLink connection (repeatable; messages go to all, commands accepted from all): "
+        "udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyUSB0:57600 "
+        "[default: udpout:127.0.0.1:14550]",
+    )
+    p.add_argument("--flavor", choices=["ardupilot", "px4"], default="ardupilot", help="autopilot to emulate")
+    p.add_argument(
+        "--preset", default="thesis", help="airframe preset name (see --list-presets) or .toml path"
+    )
+    p.add_argument(
+        "--terrain",
+        default="step",
+        metavar="NAME|file:PATH",
+        help="terrain profile (see --list-terrains) or a CSV distance_m,elevation_m",
+    )
+    p.add_argument(
+        "--tilt-deg",
+        type=float,
+        default=45.0,
+        metavar="DEG",
+        help="rangefinder tilt from body down toward the nose, degrees",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed for the random terrain and the sensor noise")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--speedup",
+        type=_nonneg,
+        default=1.0,
+        metavar="N",
+        help="simulated time runs at N x wall clock (0 = as fast as possible)",
+    )
+    pace.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance one 10 ms period only after a peer answered (or --lockstep-timeout)",
+    )
+    p.add_argument(
+        "--lockstep-timeout",
+        type=_positive(float),
+        default=0.05,
+        metavar="S",
+        help="lockstep: wall seconds to wait for a peer per period; after 3 timeouts in a row "
+        "free-run until a message arrives again",
+    )
+    p.add_argument(
+        "--duration",
+        type=_positive(float),
+        default=None,
+        metavar="SECONDS",
+        help="simulated seconds to run, then exit 0 (default: run until Ctrl-C)",
+    )
+    p.add_argument(
+        "--truth-log", metavar="PATH.mcap", help="write ground truth (topic /truth, JSON) to this MCAP"
+    )
+    p.add_argument(
+        "--physics",
+        choices=["planar", "full"],
+        default="planar",
+        help="dynamics: planar x-up with pitch (thesis), or full 6-DOF with the rotor mixer",
+    )
+    p.add_argument("--start-x", type=float, default=0.0, metavar="M", help="start position along track, m")
+    p.add_argument(
+        "--noise", choices=["uniform", "gaussian", "none"], default="uniform", help="rangefinder noise model"
+    )
+    p.add_argument(
+        "--noise-m",
+        type=_nonneg,
+        default=0.5,
+        metavar="M",
+        help="noise size, m: uniform half-width or gaussian sigma",
+    )
+    p.add_argument("--dropout", type=_prob, default=0.0, metavar="P", help="probability of a dropped return")
+    p.add_argument("--spike", type=_prob, default=0.0, metavar="P", help="probability of an outlier sample")
+    p.add_argument("--range-min", type=_nonneg, default=0.2, metavar="M", help="rangefinder minimum range, m")
+    p.add_argument(
+        "--range-max", type=_positive(float), default=70.0, metavar="M", help="rangefinder maximum range, m"
+    )
+    p.add_argument(
+        "--rate-hz",
+        type=_positive(float),
+        default=100.0,
+        metavar="HZ",
+        help="rangefinder sample rate, Hz (DISTANCE_SENSOR goes out with every sample)",
+    )
+    p.add_argument(
+        "--orientation",
+        choices=["custom", "pitch270"],
+        default="custom",
+        help="DISTANCE_SENSOR orientation: custom (100, body quaternion) or pitch270 (25, enum only)",
+    )
+    p.add_argument(
+        "--sysid", type=int, default=1, metavar="ID", help="MAVLink system id of the vehicle (1-255)"
+    )
+    p.add_argument(
+        "--ekf-delay",
+        type=_nonneg,
+        default=1.0,
+        metavar="S",
+        help="simulated seconds after boot before the position estimate is ready (arming refused)",
+    )
+    p.add_argument("--list-terrains", action="store_true", help="list terrain profiles and exit")
+    p.add_argument("--list-presets", action="store_true", help="list airframe presets and exit")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
+    return p
+
+
+def config_from_args(args):
+    from sitl.sim import SimConfig
+
+    return SimConfig(
+        out=tuple(args.out or ["udpout:127.0.0.1:14550"]),
+        flavor=args.flavor,
+        preset=args.preset,
+        terrain=args.terrain,
+        tilt_deg=args.tilt_deg,
+        seed=args.seed,
+        speedup=0.0 if args.lockstep else args.speedup,
+        lockstep=args.lockstep,
+        lockstep_timeout_s=args.lockstep_timeout,
+        duration_s=args.duration,
+        truth_log=args.truth_log,
+        physics=args.physics,
+        start_x=args.start_x,
+        noise=args.noise,
+        noise_m=args.noise_m,
+        dropout=args.dropout,
+        spike=args.spike,
+        range_min_m=args.range_min,
+        range_max_m=args.range_max,
+        rate_hz=args.rate_hz,
+        orientation=args.orientation,
+        sysid=args.sysid,
+        ekf_delay_s=args.ekf_delay,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)],
+        format="%(asctime)s %(name)s %(levelname)s: %(message)s",
+    )
+    if args.list_terrains:
+        from sitl.terrain import list_terrains
+
+        for name, desc in list_terrains():
+            print(f"{name:14s} {desc}")
+        return 0
+    if args.list_presets:
+        from sitl.dynamics import list_presets, load_preset
+
+        for name in list_presets():
+            pr = load_preset(name)
+            print(
+                f"{name:16s} m={pr.mass_kg} kg, thrust {pr.thrust_min_n}-{pr.thrust_max_n} N, "
+                f"tilt {math.degrees(pr.tilt_max_rad):.1f} deg, motor lag {pr.motor_tau_s} s"
+            )
+        return 0
+    if not 1 <= args.sysid <= 255:
+        parser.error(f"--sysid must be 1..255, got {args.sysid}")
+    if not 0 <= args.tilt_deg < 90:
+        parser.error(f"--tilt-deg must be in [0, 90), got {args.tilt_deg}")
+    if args.range_min >= args.range_max:
+        parser.error(f"--range-min ({args.range_min}) must be below --range-max ({args.range_max})")
+    cfg = config_from_args(args)
+
+    from sitl.dynamics import PresetError
+    from sitl.links import LinkError
+    from sitl.sim import open_simulator
+    from sitl.terrain import TerrainFileError
+
+    try:
+        sim = open_simulator(cfg)
+    except (TerrainFileError, PresetError, LinkError, ValueError, OSError) as e:
+        print(f"sitl: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+
+    stopping = []
+
+    def on_term(signum, frame):
+        stopping.append(signum)
+
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        sim.run(stop=lambda: bool(stopping))
+    except KeyboardInterrupt:
+        pass
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        sim.close()
+    s = sim.stats
+    logging.getLogger("sitl").info(
+        "stopped at t=%.2f s: %d periods, %d crashes, %d malformed messages",
+        sim.t,
+        s["periods"],
+        s["crashes"],
+        s["malformed_messages"],
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

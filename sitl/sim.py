@@ -1,0 +1,302 @@
+"""The SITL main loop: links in, autopilot + physics + rangefinder, telemetry out, ground truth to a log.
+
+One control period (``SimConfig.period_s``, 0.01 s) is: read and handle every pending message on every link,
+run the autopilot inner loops and the physics at the preset's physics step (0.0025 s) with ground contact,
+sample the rangefinder when due, then send every message that is due (all of a period's messages to a link go
+out as one write: one UDP datagram). ``run()`` repeats it, paced at ``speedup`` x wall time or in lockstep
+with the companion.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+from sitl import links as links_mod
+from sitl.autopilot import FLAVORS, Autopilot, AutopilotConfig, Codec
+from sitl.clock import Pacer, VirtualClock
+from sitl.dynamics import load_preset, make_model
+from sitl.rangefinder import Rangefinder, RangefinderConfig, sensor_quaternion
+from sitl.terrain import make_terrain
+
+log = logging.getLogger(__name__)
+
+CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
+FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
+LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    out: tuple[str, ...] = ("udpout:127.0.0.1:14550",)  # connection strings, messages go to all
+    flavor: str = "ardupilot"  # "ardupilot" | "px4"
+    preset: str = "thesis"  # preset name or .toml path
+    terrain: str = "step"  # profile name or file:PATH
+    tilt_deg: float = 45.0  # deg, beam tilt from body down toward forward
+    seed: int = 0  # terrain (random) and rangefinder noise seed
+    speedup: float = 1.0  # x wall clock; 0 = as fast as possible
+    lockstep: bool = False  # advance a period only when the companion answered (or timeout)
+    lockstep_timeout_s: float = 0.05  # s wall, wait for the companion per period
+    duration_s: float | None = None  # s simulated, then stop
+    truth_log: str | None = None  # path of the MCAP truth log
+    physics: str = "planar"  # "planar" | "full"
+    start_x: float = 0.0  # m, start position along track (on the ground)
+    noise: str = "uniform"  # "uniform" | "gaussian" | "none"
+    noise_m: float = 0.5  # m, uniform half-width or gaussian sigma
+    dropout: float = 0.0  # probability of a dropped return
+    spike: float = 0.0  # probability of an outlier
+    range_min_m: float = 0.2  # m
+    range_max_m: float = 70.0  # m
+    rate_hz: float = 100.0  # Hz, rangefinder sample rate
+    orientation: str = "custom"  # "custom" (quaternion) | "pitch270" (enum only)
+    sysid: int = 1  # MAVLink system id of the vehicle
+    ekf_delay_s: float = 1.0  # s simulated before the position estimate is good (arming allowed)
+    period_s: float = 0.01  # s, control period (message handling and telemetry granularity)
+    terrain_params: dict = field(default_factory=dict)  # overrides for the profile's parameters
+
+
+class Simulator:
+    """One simulated vehicle. ``links`` are pymavlink ``mavfile``s (or in-memory pipe ends)."""
+
+    def __init__(self, cfg: SimConfig, links: list, truth_log_path: str | None = None):
+        if cfg.flavor not in FLAVORS:
+            raise ValueError(f"unknown flavor {cfg.flavor!r}; choose one of: {', '.join(FLAVORS)}")
+        self.cfg = cfg
+        self.links = list(links)
+        self.preset = load_preset(cfg.preset)
+        self.terrain = make_terrain(cfg.terrain, seed=cfg.seed, **cfg.terrain_params)
+        self.rf_cfg = RangefinderConfig(
+            tilt_rad=math.radians(cfg.tilt_deg),
+            min_m=cfg.range_min_m,
+            max_m=cfg.range_max_m,
+            rate_hz=cfg.rate_hz,
+            noise=cfg.noise,
+            noise_m=cfg.noise_m,
+            dropout_prob=cfg.dropout,
+            spike_prob=cfg.spike,
+            orientation=cfg.orientation,
+        )
+        self.rangefinder = Rangefinder(self.rf_cfg, seed=cfg.seed)
+        ground = self.terrain.height(cfg.start_x)
+        self.model = make_model(cfg.physics, self.preset, x=cfg.start_x, alt=ground)
+        self.dt = self.preset.physics_dt_s
+        self.substeps = max(1, round(cfg.period_s / self.dt))
+        self.clock = VirtualClock(self.dt)
+        orient = 100 if cfg.orientation == "custom" else 25
+        self.autopilot = Autopilot(
+            FLAVORS[cfg.flavor],
+            self.preset,
+            AutopilotConfig(
+                sysid=cfg.sysid,
+                ekf_delay_s=cfg.ekf_delay_s,
+                home_alt_m=ground,
+                rangefinder_min_m=cfg.range_min_m,
+                rangefinder_max_m=cfg.range_max_m,
+                rangefinder_orient=orient,
+                rangefinder_rate_hz=cfg.rate_hz,
+                period_s=self.dt * self.substeps,
+            ),
+        )
+        self.autopilot.home_x = cfg.start_x
+        self.autopilot._hold_x = cfg.start_x
+        self.codec = Codec(self.autopilot, cfg.sysid, self.rf_cfg, sensor_quaternion(self.rf_cfg.tilt_rad))
+        self.truth = self.model.truth
+        self.terrain_h = ground
+        self.landed = True
+        self.crashed = False
+        self.reading = None  # latest rangefinder Reading
+        self._new_readings: list = []
+        self.period = 0
+        self._timeouts_in_row = 0
+        self._got_input = False
+        self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup)
+        path = truth_log_path if truth_log_path is not None else cfg.truth_log
+        self.truth_log = None
+        if path:
+            from sitl.truthlog import TruthLog
+
+            self.truth_log = TruthLog(path, cfg.flavor)
+        self._stats = {
+            "periods": 0,
+            "physics_steps": 0,
+            "crashes": 0,
+            "lockstep_timeouts": 0,
+            "messages_out": 0,
+            "bytes_out": 0,
+        }
+        self.closed = False
+
+    # -------------------------------------------------------------- properties
+    @property
+    def t(self) -> float:
+        return self.clock.t
+
+    @property
+    def armed(self) -> bool:
+        return self.autopilot.armed
+
+    @property
+    def mode_name(self) -> str:
+        return self.autopilot.mode_name
+
+    @property
+    def stats(self) -> dict:
+        out = dict(self._stats)
+        out.update(self.codec.stats)
+        out.update(self.autopilot.stats)
+        return out
+
+    # -------------------------------------------------------------- one period
+    def step_period(self) -> None:
+        """Advance one control period (see the module docstring)."""
+        ap, codec = self.autopilot, self.codec
+        t = self.clock.t
+        got_any = False
+        for link in self.links:
+            for msg in links_mod.drain(link):
+                got_any = True
+                codec.handle(msg, t)
+        self._got_input = got_any
+
+        model, terrain, rf = self.model, self.terrain, self.rangefinder
+        dt = self.dt
+        tlog = self.truth_log
+        truth = self.truth
+        for _ in range(self.substeps):
+            u, tr, tp, ty = ap.update(t, dt, truth, self.landed)
+            model.step(dt, u, tr, tp, ty)
+            t = self.clock.advance()
+            truth = model.truth
+            h = terrain.height(truth.x)
+            self.landed = False
+            if truth.alt <= h + 1e-6:
+                self._contact(t, truth, h)
+                truth = model.truth
+            self.terrain_h = h
+            if rf.due(t):
+                self.reading = rf.sample(t, truth, terrain)
+                self._new_readings.append(self.reading)
+            if tlog is not None:
+                r = self.reading
+                tlog.write(
+                    t,
+                    truth.x,
+                    truth.alt,
+                    truth.vx,
+                    truth.vz_up,
+                    truth.pitch,
+                    h,
+                    None if r is None else r.true_m,
+                    None if r is None else r.distance_m,
+                    truth.thrust_n,
+                    ap.armed,
+                    ap.mode.name,
+                    self.crashed,
+                )
+        self.truth = truth
+        self._stats["physics_steps"] += self.substeps
+        self._emit(t)
+        self.period += 1
+        self._stats["periods"] += 1
+
+    def _contact(self, t: float, truth, h: float) -> None:
+        speed = math.hypot(truth.vx, truth.vz_up)
+        depth = h - truth.alt
+        if speed > CRASH_SPEED_MPS or depth > FACE_PENETRATION_M:
+            if not self.crashed or self.autopilot.armed:
+                log.warning(
+                    "crash at t=%.2f s x=%.2f m: speed %.1f m/s, %.2f m into the terrain",
+                    t,
+                    truth.x,
+                    speed,
+                    depth,
+                )
+                self._stats["crashes"] += 1
+                self.autopilot.on_crash(t)
+            self.crashed = True
+        self.model.set_ground(h)
+        self.landed = True
+
+    def _emit(self, t: float) -> None:
+        codec, ap = self.codec, self.autopilot
+        truth, reading = self.truth, self.reading
+        out = codec.flush_outbox(t, truth, reading)
+        for mid in ap.streams.due(self.period):
+            b = codec.encode(mid, t, truth, reading)
+            if b is not None:
+                out.append(b)
+        if self._new_readings:
+            if ap.streams.distance_per_reading:
+                out.extend(codec.encode_distance(r) for r in self._new_readings)
+            self._new_readings.clear()
+        if not out:
+            return
+        buf = b"".join(out)
+        for link in self.links:
+            try:
+                link.write(buf)
+            except OSError as e:  # a peer went away; keep flying for the others
+                log.debug("write failed on %s: %s", getattr(link, "address", link), e)
+        self._stats["messages_out"] += len(out)
+        self._stats["bytes_out"] += len(buf)
+
+    # -------------------------------------------------------------- loop
+    def wait_for_peer(self) -> None:
+        """Lockstep: block until a peer speaks, or time out (free-run after 3 timeouts in a row)."""
+        if self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
+            if self._got_input:
+                self._timeouts_in_row = 0
+            else:
+                return
+        if links_mod.wait_readable(self.links, self.cfg.lockstep_timeout_s):
+            self._timeouts_in_row = 0
+        else:
+            self._timeouts_in_row += 1
+            self._stats["lockstep_timeouts"] += 1
+
+    def run(self, duration_s: float | None = None, stop=None) -> None:
+        """Loop for ``duration_s`` simulated seconds (None: the config's, or forever) or until ``stop()``."""
+        duration = self.cfg.duration_s if duration_s is None else duration_s
+        end_t = math.inf if duration is None else self.t + duration
+        lockstep = self.cfg.lockstep
+        self.pacer.reset(self.t)
+        while self.t < end_t - 1e-9:
+            self.step_period()
+            if lockstep:
+                self.wait_for_peer()
+            else:
+                self.pacer.wait_until(self.t)
+            if stop is not None and stop():
+                break
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        if self.truth_log is not None:
+            self.truth_log.close()
+        for link in self.links:
+            try:
+                link.close()
+            except Exception:  # closing must not mask the reason we are shutting down
+                log.debug("closing link failed", exc_info=True)
+
+    def __enter__(self) -> Simulator:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_simulator(cfg: SimConfig) -> Simulator:
+    """Open every ``cfg.out`` link and build the simulator (the CLI's entry)."""
+    opened = []
+    try:
+        for conn in cfg.out:
+            opened.append(links_mod.open_link(conn, cfg.sysid, 1))
+        return Simulator(cfg, opened)
+    except Exception:
+        for link in opened:
+            link.close()
+        raise

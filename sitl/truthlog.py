@@ -1,0 +1,163 @@
+"""Ground truth of a SITL flight: one JSON message per physics step on MCAP topic ``/truth`` (SPEC §9).
+
+Schema (``TRUTH_SCHEMA``, registered in the file so Foxglove and the tools can read it):
+
+===============  =========  ==============================================================================
+field            unit       meaning
+===============  =========  ==============================================================================
+``t``            s          simulated time since boot (the autopilot's ``time_boot_ms`` / 1000)
+``x``            m          along-track position (LOCAL_NED north)
+``alt``          m          altitude, up (= -z NED)
+``vx``           m/s        along-track velocity
+``vz_up``        m/s        climb rate
+``pitch``        rad        pitch, nose up positive
+``terrain``      m          terrain elevation directly below the vehicle, h(x)
+``clearance``    m          alt - terrain
+``range_true``   m | null   exact beam distance of the latest rangefinder sample (null: no terrain in range)
+``range_meas``   m | null   what that sample reported (noise, spikes; null: no return / dropout)
+``thrust``       N          total thrust actually applied (after clamping)
+``armed``        bool       autopilot armed
+``mode``         string     flight mode name (ArduPilot "GUIDED", PX4 "OFFBOARD", ...)
+``crashed``      bool       the vehicle has hit the terrain (too fast, or a vertical face) in this run
+``flavor``       string     "ardupilot" | "px4"
+===============  =========  ==============================================================================
+
+Rows are formatted by hand (no per-row dict or json.dumps) because the log is written 400 times per
+simulated second.
+"""
+
+from __future__ import annotations
+
+from companion.log import McapLog
+
+TOPIC = "/truth"
+_NUM = {"type": "number"}
+_OPT = {"type": ["number", "null"]}
+TRUTH_SCHEMA = {
+    "title": "sitl.Truth",
+    "type": "object",
+    "properties": {
+        "t": {**_NUM, "description": "s, simulated time"},
+        "x": {**_NUM, "description": "m, along track"},
+        "alt": {**_NUM, "description": "m, up"},
+        "vx": {**_NUM, "description": "m/s"},
+        "vz_up": {**_NUM, "description": "m/s, up"},
+        "pitch": {**_NUM, "description": "rad, nose up"},
+        "terrain": {**_NUM, "description": "m, elevation below the vehicle"},
+        "clearance": {**_NUM, "description": "m, alt - terrain"},
+        "range_true": {**_OPT, "description": "m, exact beam distance, null = no return"},
+        "range_meas": {**_OPT, "description": "m, reported distance, null = no return"},
+        "thrust": {**_NUM, "description": "N, applied"},
+        "armed": {"type": "boolean"},
+        "mode": {"type": "string"},
+        "crashed": {"type": "boolean"},
+        "flavor": {"type": "string"},
+    },
+    "required": [
+        "t",
+        "x",
+        "alt",
+        "vx",
+        "vz_up",
+        "pitch",
+        "terrain",
+        "clearance",
+        "range_true",
+        "thrust",
+        "armed",
+        "mode",
+    ],
+}
+FIELDS = tuple(TRUTH_SCHEMA["properties"])
+
+_ROW = (
+    '{"t":%.4f,"x":%.4f,"alt":%.4f,"vx":%.4f,"vz_up":%.4f,"pitch":%.6f,"terrain":%.4f,"clearance":%.4f,'
+    '"range_true":%s,"range_meas":%s,"thrust":%.4f'
+)
+
+
+def _opt(v) -> str:
+    if v is None or v - v != 0.0:  # None, nan, inf -> null
+        return "null"
+    return f"{v:.4f}"
+
+
+class TruthLog:
+    """Append truth rows to an MCAP file (``companion.log.McapLog``)."""
+
+    def __init__(self, path, flavor: str):
+        self.log = McapLog(path)
+        self.log.channel(TOPIC, TRUTH_SCHEMA)
+        self.flavor = flavor
+        self._tails: dict[tuple[bool, str, bool], str] = {}
+        self.rows = 0
+
+    def write(
+        self,
+        t: float,
+        x: float,
+        alt: float,
+        vx: float,
+        vz_up: float,
+        pitch: float,
+        terrain: float,
+        range_true,
+        range_meas,
+        thrust: float,
+        armed: bool,
+        mode: str,
+        crashed: bool,
+    ) -> None:
+        total = t + x + alt + vx + vz_up + pitch + terrain + thrust
+        if total - total != 0.0:  # nan / inf slipped in: JSON has neither, let McapLog write nulls
+            self.log.write(
+                TOPIC,
+                t,
+                {
+                    "t": t,
+                    "x": x,
+                    "alt": alt,
+                    "vx": vx,
+                    "vz_up": vz_up,
+                    "pitch": pitch,
+                    "terrain": terrain,
+                    "clearance": alt - terrain,
+                    "range_true": range_true,
+                    "range_meas": range_meas,
+                    "thrust": thrust,
+                    "armed": armed,
+                    "mode": mode,
+                    "crashed": crashed,
+                    "flavor": self.flavor,
+                },
+            )
+            self.rows += 1
+            return
+        key = (armed, mode, crashed)
+        tail = self._tails.get(key)
+        if tail is None:
+            tail = ',"armed":{},"mode":"{}","crashed":{},"flavor":"{}"}}'.format(
+                "true" if armed else "false",
+                mode,
+                "true" if crashed else "false",
+                self.flavor,
+            )
+            self._tails[key] = tail
+        row = _ROW % (
+            t,
+            x,
+            alt,
+            vx,
+            vz_up,
+            pitch,
+            terrain,
+            alt - terrain,
+            _opt(range_true),
+            _opt(range_meas),
+            thrust,
+        )
+        self.log.write_bytes(TOPIC, t, (row + tail).encode())
+        self.rows += 1
+
+    def close(self) -> None:
+        self.log.close()
