@@ -3,7 +3,8 @@
 Per sample (:meth:`TerrainEstimator.on_range`):
 
 1. no return -> counted ("no_return"), breaks the health streak, nothing written;
-2. geometry: attitude-compensated hit ``(s, h)`` (:func:`companion.terrain.geometry.beam_hit`);
+2. geometry: attitude-compensated hit ``(s, h)`` (:func:`companion.terrain.geometry.beam_hit`),
+   the vehicle position first moved to the sample's time with its velocity (<= ``max_extrapolate_s``);
 3. gate: a hit more than ``gate_m`` from a *confident* map cell (>= ``gate_min_count`` samples)
    at the same ``s`` is rejected ("gated") -- a single-sample cell is never trusted to veto;
 4. health: a good reading; the stuck detector sees the raw range;
@@ -58,6 +59,7 @@ class FilterConfig:
     stuck_min_speed_mps: float = 1.0  # m/s; the stuck check runs only while moving faster
     fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
     min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
+    max_extrapolate_s: float = 0.2  # s; the position is moved to the range sample's time up to this
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -95,7 +97,8 @@ class TerrainEstimator:
             self.monitor.bad(t, "beam not pointing down")
             self._collect()
             return None
-        s, h = pos.x + r * n, -(pos.z + r * d)
+        x, z = self._propagate(pos, t)
+        s, h = x + r * n, -(z + r * d)
         hit = TerrainHit(t=t, s=s, h=h, variance=d * d * sample.variance)
         if self._gated(hit):
             self.counters["gated"] += 1
@@ -152,6 +155,14 @@ class TerrainEstimator:
         self._was_stuck = False
 
     # --- internals ----------------------------------------------------------------------------
+    def _propagate(self, pos: Position, t: float) -> tuple[float, float]:
+        """Vehicle (x, z) at the range sample's time: LOCAL_POSITION_NED and DISTANCE_SENSOR are
+        separate streams, and 20 ms at 10 m/s is 0.2 m (two cells) along track."""
+        dt = t - pos.t
+        if 0.0 < abs(dt) <= self.cfg.max_extrapolate_s:
+            return pos.x + pos.vx * dt, pos.z + pos.vz * dt
+        return pos.x, pos.z
+
     def _gated(self, hit: TerrainHit) -> bool:
         if self.terrain.count_at(hit.s) < self.cfg.gate_min_count:
             return False

@@ -228,3 +228,18 @@ def test_estimator_tick_times_out():
     assert est.health.healthy
     est.tick(1.5)
     assert not est.health.healthy and est.health.state == "unhealthy"
+
+
+def test_position_is_moved_to_the_range_sample_time():
+    m = TerrainMap()
+    est = TerrainEstimator(FilterConfig(kind="none", glitch_samples=1), m)
+    pos = Position(t=1.00, x=0.0, y=0.0, z=-40.0, vx=10.0, vy=0.0, vz=-2.0)  # climbing 2 m/s
+    beam = (math.sqrt(0.5), 0.0, math.sqrt(0.5))
+    hit = est.on_range(RangeSample(1.02, 56.569, 0.2, 70.0, beam), LEVEL, pos)
+    # 20 ms later the vehicle is 0.2 m further and 0.04 m higher
+    assert hit.s == pytest.approx(0.2 + 40.0, abs=1e-3)
+    assert hit.h == pytest.approx(0.04, abs=1e-3)
+    late = est.on_range(
+        RangeSample(2.0, 56.569, 0.2, 70.0, beam), LEVEL, pos
+    )  # 1 s: too old to trust a model
+    assert late.s == pytest.approx(40.0, abs=1e-3)
