@@ -32,6 +32,72 @@ def planar_derivative(s: tuple, u: tuple, p: Preset) -> tuple:
     return (vx, vz, q, ax, az, tau / p.iyy, 0.0, 0.0)
 
 
+def planar_rk4_step(s: tuple, u: tuple, p: Preset, dt: float) -> tuple:
+    """``rk4(planar_derivative, s, u, p, dt)`` unrolled by hand: the SITL's hot path (about 3x faster than the
+    generic loop; ``tests/sitl/test_dynamics.py`` checks the two agree)."""
+    x0, a0, t0, vx0, vz0, q0, f0, m0 = s
+    uc, tc, wx, wz = u
+    m = p.mass_kg
+    g = p.g
+    km = p.linear_drag_n_per_mps / m
+    iyy = p.iyy
+    lag = p.motor_tau_s
+    rl = 1.0 / lag if lag > 0.0 else 0.0
+    h = 0.5 * dt
+    sin, cos = math.sin, math.cos
+    # stage 1
+    ax1 = -sin(t0) * f0 / m - km * (vx0 - wx)
+    az1 = cos(t0) * f0 / m - g - km * (vz0 - wz)
+    dq1, df1, dm1 = m0 / iyy, (uc - f0) * rl, (tc - m0) * rl
+    # stage 2
+    vx2, vz2, t2, q2, f2, m2 = (
+        vx0 + h * ax1,
+        vz0 + h * az1,
+        t0 + h * q0,
+        q0 + h * dq1,
+        f0 + h * df1,
+        m0 + h * dm1,
+    )
+    ax2 = -sin(t2) * f2 / m - km * (vx2 - wx)
+    az2 = cos(t2) * f2 / m - g - km * (vz2 - wz)
+    dq2, df2, dm2 = m2 / iyy, (uc - f2) * rl, (tc - m2) * rl
+    # stage 3
+    vx3, vz3, t3, q3, f3, m3 = (
+        vx0 + h * ax2,
+        vz0 + h * az2,
+        t0 + h * q2,
+        q0 + h * dq2,
+        f0 + h * df2,
+        m0 + h * dm2,
+    )
+    ax3 = -sin(t3) * f3 / m - km * (vx3 - wx)
+    az3 = cos(t3) * f3 / m - g - km * (vz3 - wz)
+    dq3, df3, dm3 = m3 / iyy, (uc - f3) * rl, (tc - m3) * rl
+    # stage 4
+    vx4, vz4, t4, q4, f4, m4 = (
+        vx0 + dt * ax3,
+        vz0 + dt * az3,
+        t0 + dt * q3,
+        q0 + dt * dq3,
+        f0 + dt * df3,
+        m0 + dt * dm3,
+    )
+    ax4 = -sin(t4) * f4 / m - km * (vx4 - wx)
+    az4 = cos(t4) * f4 / m - g - km * (vz4 - wz)
+    dq4, df4, dm4 = m4 / iyy, (uc - f4) * rl, (tc - m4) * rl
+    w = dt / 6.0
+    return (
+        x0 + w * (vx0 + 2.0 * (vx2 + vx3) + vx4),
+        a0 + w * (vz0 + 2.0 * (vz2 + vz3) + vz4),
+        t0 + w * (q0 + 2.0 * (q2 + q3) + q4),
+        vx0 + w * (ax1 + 2.0 * (ax2 + ax3) + ax4),
+        vz0 + w * (az1 + 2.0 * (az2 + az3) + az4),
+        q0 + w * (dq1 + 2.0 * (dq2 + dq3) + dq4),
+        f0 + w * (df1 + 2.0 * (df2 + df3) + df4),
+        m0 + w * (dm1 + 2.0 * (dm2 + dm3) + dm4),
+    )
+
+
 class PlanarModel:
     """The default SITL vehicle: pure-Python floats so one RK4 step costs a few microseconds."""
 
@@ -80,63 +146,7 @@ class PlanarModel:
         else:
             wx, _, wup = self._wind.advance(dt)
             u = (uc, tc, wx, wup)
-        f = planar_derivative
-        h = 0.5 * dt
-        x0, a0, t0, vx0, vz0, q0, f0, m0 = s
-        k1 = f(s, u, p)
-        k2 = f(
-            (
-                x0 + h * k1[0],
-                a0 + h * k1[1],
-                t0 + h * k1[2],
-                vx0 + h * k1[3],
-                vz0 + h * k1[4],
-                q0 + h * k1[5],
-                f0 + h * k1[6],
-                m0 + h * k1[7],
-            ),
-            u,
-            p,
-        )
-        k3 = f(
-            (
-                x0 + h * k2[0],
-                a0 + h * k2[1],
-                t0 + h * k2[2],
-                vx0 + h * k2[3],
-                vz0 + h * k2[4],
-                q0 + h * k2[5],
-                f0 + h * k2[6],
-                m0 + h * k2[7],
-            ),
-            u,
-            p,
-        )
-        k4 = f(
-            (
-                x0 + dt * k3[0],
-                a0 + dt * k3[1],
-                t0 + dt * k3[2],
-                vx0 + dt * k3[3],
-                vz0 + dt * k3[4],
-                q0 + dt * k3[5],
-                f0 + dt * k3[6],
-                m0 + dt * k3[7],
-            ),
-            u,
-            p,
-        )
-        w = dt / 6.0
-        self._s = (
-            x0 + w * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
-            a0 + w * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1]),
-            t0 + w * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2]),
-            vx0 + w * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3]),
-            vz0 + w * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4]),
-            q0 + w * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5]),
-            f0 + w * (k1[6] + 2.0 * (k2[6] + k3[6]) + k4[6]),
-            m0 + w * (k1[7] + 2.0 * (k2[7] + k3[7]) + k4[7]),
-        )
+        self._s = planar_rk4_step(s, u, p, dt)
         self._truth = None
 
     def set_ground(self, alt: float) -> None:

@@ -239,3 +239,16 @@ def test_wind_drags_the_vehicle_to_the_wind_speed_and_is_seeded():
 
     assert gusty(3) == gusty(3)
     assert gusty(3).vx != gusty(4).vx
+
+
+@pytest.mark.parametrize("name", ["thesis", "realistic"])
+def test_unrolled_planar_step_equals_generic_rk4_of_the_derivative(name):
+    from sitl.dynamics import rk4
+    from sitl.dynamics.planar import planar_rk4_step
+
+    p = load_preset(name)
+    s = (1.0, 40.0, 0.1, 3.0, -1.0, 0.2, 12.0, 0.05)
+    u = (20.0, -0.3, 1.0, 0.5)
+    np.testing.assert_allclose(
+        planar_rk4_step(s, u, p, 0.01), rk4(planar_derivative, s, u, p, 0.01), atol=1e-14
+    )
