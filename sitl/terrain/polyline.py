@@ -15,7 +15,7 @@ _FAR_M = 1.0e7  # m, the flat continuation is modelled by vertices this far beyo
 _S_EPS = 1e-9  # segment parameter tolerance: a beam through a vertex hits it (no leak between segments)
 _T_EPS = 1e-9  # m, distance tolerance at the beam's ends
 _COLLINEAR_EPS = 1e-12  # m, a segment this close to the beam line (and parallel) overlaps it
-_NUMPY_MIN_SEGMENTS = 24  # below this many candidate segments a plain loop beats numpy's call overhead
+_NUMPY_MIN_SEGMENTS = 64  # below this many candidate segments a plain loop beats numpy's call overhead
 
 
 class Terrain:
@@ -44,6 +44,8 @@ class Terrain:
         ext_h = np.concatenate(([hs[0]], hs, [hs[-1]]))
         self._xa, self._ha = ext_x, ext_h
         self._xl, self._hl = ext_x.tolist(), ext_h.tolist()
+        self._sx, self._sh = np.diff(ext_x), np.diff(ext_h)  # segment vectors
+        self._hmin, self._hmax = float(hs.min()), float(hs.max())
         # Highest vertex sharing each vertex's x: the height *at* a vertical face is its higher side.
         left = np.searchsorted(ext_x, ext_x, "left")
         right = np.searchsorted(ext_x, ext_x, "right")
@@ -94,8 +96,19 @@ class Terrain:
         polyline (vertical faces included), or None if there is none within ``max_range`` [m]."""
         if not max_range > 0.0:
             return None
-        ex = ox + dx * max_range
-        xmin, xmax = (ox, ex) if ex >= ox else (ex, ox)
+        # Only the part of the beam between the terrain's lowest and highest altitude can hit it.
+        t0, t1 = 0.0, max_range
+        if dup != 0.0:
+            ta, tb = (self._hmin - oalt) / dup, (self._hmax - oalt) / dup
+            if ta > tb:
+                ta, tb = tb, ta
+            t0, t1 = max(t0, ta - _T_EPS), min(t1, tb + _T_EPS)
+            if t0 > t1:
+                return None
+        elif not self._hmin <= oalt <= self._hmax:
+            return None
+        sx0, ex = ox + dx * t0, ox + dx * t1
+        xmin, xmax = (sx0, ex) if ex >= sx0 else (ex, sx0)
         xl = self._xl
         lo = max(bisect_left(xl, xmin) - 1, 0)
         hi = min(bisect_right(xl, xmax), len(xl) - 1)
@@ -129,27 +142,26 @@ class Terrain:
         return max(best, 0.0)
 
     def _raycast_numpy(self, lo, hi, ox, oalt, dx, dup, max_range):
-        ax = self._xa[lo:hi]
-        ah = self._ha[lo:hi]
-        sx = self._xa[lo + 1 : hi + 1] - ax
-        sh = self._ha[lo + 1 : hi + 1] - ah
-        rx = ax - ox
-        rh = ah - oalt
+        sx = self._sx[lo:hi]
+        sh = self._sh[lo:hi]
+        rx = self._xa[lo:hi] - ox
+        rh = self._ha[lo:hi] - oalt
         den = dx * sh - dup * sx
         cross_rd = rx * dup - rh * dx
         with np.errstate(invalid="ignore", divide="ignore"):
             s = cross_rd / den
             t = (rx * sh - rh * sx) / den
-        ok = (den != 0.0) & (s >= -_S_EPS) & (s <= 1.0 + _S_EPS)
-        t = np.where(ok, t, np.inf)
-        coll = (den == 0.0) & (np.abs(cross_rd) <= _COLLINEAR_EPS)
-        if coll.any():
-            ta = rx * dx + rh * dup
-            tb = ta + sx * dx + sh * dup
-            tc = np.where(coll & (np.maximum(ta, tb) >= -_T_EPS), np.maximum(np.minimum(ta, tb), 0.0), np.inf)
-            t = np.minimum(t, tc)
-        t = np.where(t >= -_T_EPS, t, np.inf)
-        best = float(t.min())
+        ok = (s >= -_S_EPS) & (s <= 1.0 + _S_EPS) & (t >= -_T_EPS)  # den == 0 gives inf/nan: not ok
+        best = float(t[ok].min()) if ok.any() else math.inf
+        parallel = den == 0.0
+        if parallel.any():
+            coll = parallel & (np.abs(cross_rd) <= _COLLINEAR_EPS)
+            if coll.any():
+                ta = rx[coll] * dx + rh[coll] * dup
+                tb = ta + sx[coll] * dx + sh[coll] * dup
+                reach = np.maximum(ta, tb) >= -_T_EPS
+                if reach.any():
+                    best = min(best, float(np.maximum(np.minimum(ta, tb), 0.0)[reach].min()))
         if best > max_range + _T_EPS:
             return None
         return max(best, 0.0)
