@@ -115,6 +115,7 @@ class Codec:
             "MISSION_REQUEST_LIST": self._mission_list,
         }
         self._pending_out: list[bytes] = []
+        self._text_id = 0
 
     # ------------------------------------------------------------------ incoming
     def handle(self, msg, t: float) -> bool:
@@ -202,7 +203,8 @@ class Codec:
                     item.command, item.result, 0, 0, item.target_system, item.target_component
                 )
             elif isinstance(item, core.Text):
-                m = mav.statustext_encode(item.severity, item.text.encode())
+                out.extend(self._statustext(item))
+                continue
             elif isinstance(item, core.ParamOut):
                 value = item.value
                 if self.ap.flavor.is_px4 and item.ptype in _INT_TYPES:
@@ -222,6 +224,18 @@ class Codec:
             out.append(m.pack(mav))
         self.ap.outbox.clear()
         return out
+
+    def _statustext(self, item) -> list[bytes]:
+        """STATUSTEXT holds 50 characters; longer texts go out in chunks sharing a non-zero id (MAVLink 2)."""
+        raw = item.text.encode("ascii", "replace")
+        if len(raw) <= 50:
+            return [self.mav.statustext_encode(item.severity, raw).pack(self.mav)]
+        self._text_id = self._text_id % 65535 + 1
+        chunks = [raw[i : i + 50] for i in range(0, len(raw), 50)]
+        return [
+            self.mav.statustext_encode(item.severity, c, self._text_id, k).pack(self.mav)
+            for k, c in enumerate(chunks)
+        ]
 
     def encode(self, mid: int, t: float, tr, reading) -> bytes | None:
         """One message by id, packed."""

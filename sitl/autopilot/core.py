@@ -86,6 +86,14 @@ class AutopilotConfig:
     period_s: float = 0.01
 
 
+def sqrt_controller(error: float, p: float, accel: float) -> float:
+    """ArduPilot's AC_PosControl sqrt controller: P near the target, constant deceleration far from it."""
+    linear = accel / (p * p)
+    if abs(error) <= linear:
+        return p * error
+    return math.copysign(math.sqrt(2.0 * accel * (abs(error) - 0.5 * linear)), error)
+
+
 class Autopilot:
     """One emulated vehicle's flight stack. ``t`` is simulated time [s]."""
 
@@ -111,6 +119,8 @@ class Autopilot:
         self.home_x = 0.0
         self.home_alt = cfg.home_alt_m
         p = preset
+        # m/s^2, braking the position loop may plan with: a margin below g tan(tilt limit)
+        self._accel_max = 0.7 * p.g * math.tan(p.tilt_max_rad)
         self.alt_ctl = AltitudeController(p.mass_kg, p.g, p.thrust_min_n, p.thrust_max_n)
         self.vel_ctl = VelocityController(p.tilt_max_rad)
         self.att_ctl = AttitudeController(p.iyy, p.torque_max_nm)
@@ -135,18 +145,12 @@ class Autopilot:
         self._sp_last_t = -math.inf  # PX4 offboard stream bookkeeping
         self._sp_stream_start = math.inf
         self.thrust_cmd = 0.0
-        self.stats = {
-            "setpoints": 0,
-            "setpoints_ignored": 0,
-            "commands": 0,
-            "unknown_params": 0,
-            "wrong_target": 0,
-        }
+        self.stats = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0, "unknown_params": 0}
 
     # ---------------------------------------------------------------- helpers
     def _text(self, severity: int, text: str) -> None:
         log.info("STATUSTEXT %s", text)
-        self.outbox.append(Text(severity, text[:50]))
+        self.outbox.append(Text(severity, text))
 
     def _ack(self, command: int, result: int, src: tuple[int, int]) -> None:
         self.outbox.append(Ack(command, result, src[0], src[1]))
@@ -182,9 +186,12 @@ class Autopilot:
         return self.flavor.base_mode(self.mode, self.armed)
 
     def _hold_here(self) -> None:
+        """Hold at the stopping point (ArduPilot's, so a stop at speed does not overshoot and come back)."""
         tr = self._truth
         if tr is not None:
-            self._hold_x, self._hold_alt = tr.x, tr.alt
+            a = self._accel_max
+            self._hold_x = tr.x + tr.vx * abs(tr.vx) / (2.0 * a)
+            self._hold_alt = tr.alt + tr.vz_up * abs(tr.vz_up) / (2.0 * 0.5 * self.preset.g)
         self._alt_ref, self._x_ref = self._hold_alt, self._hold_x
 
     def _set_mode(self, mode: fl.Mode, reason: str = "") -> None:
@@ -582,7 +589,11 @@ class Autopilot:
             self.vel_ctl.reset()
             thrust_direct, pitch_cmd = p.thrust_min_n, 0.0
         if pitch_cmd is None:
-            vx_cmd = vx_ff if x_t is None else vx_ff + self.flavor.pos_p * (x_t - truth.x)
+            vx_cmd = (
+                vx_ff
+                if x_t is None
+                else vx_ff + sqrt_controller(x_t - truth.x, self.flavor.pos_p, self._accel_max)
+            )
             ms = self.flavor.max_speed_mps
             vx_cmd = ms if vx_cmd > ms else -ms if vx_cmd < -ms else vx_cmd
             pitch_cmd = self.vel_ctl.update(dt, vx_cmd, truth.vx)

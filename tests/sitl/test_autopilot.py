@@ -1,0 +1,309 @@
+"""ArduPilot-flavor behaviour of the emulated autopilot, over the in-memory MAVLink pipe (real bytes)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from companion.link.memory import pipe_pair
+from sitl.autopilot.control import AltitudeController, VelocityController
+from sitl.autopilot.flavors import ARDUPILOT, PX4, interpret_position_target
+from sitl.sim import SimConfig, Simulator
+
+
+class Rig:
+    """A simulator and a pymavlink client on the two ends of a pipe; time advances only in ``run``."""
+
+    def __init__(self, **cfg):
+        cfg.setdefault("terrain", "flat")
+        cfg.setdefault("noise", "none")
+        self.a, self.b = pipe_pair()
+        self.sim = Simulator(SimConfig(**cfg), [self.a])
+        self.c = self.b.mav
+        self.seen: list = []
+
+    def run(self, seconds: float, each=None) -> list:
+        got = []
+        for _ in range(int(round(seconds / 0.01))):
+            if each is not None:
+                each()
+            self.sim.step_period()
+            while (m := self.b.recv_msg()) is not None:
+                got.append(m)
+        self.seen.extend(got)
+        return got
+
+    def cmd(self, command, *p, wait=0.02):
+        p = list(p) + [0.0] * (7 - len(p))
+        self.c.command_long_send(1, 1, command, 0, *p)
+        return [m for m in self.run(wait) if m.get_type() == "COMMAND_ACK" and m.command == command]
+
+    def texts(self, got=None) -> list[str]:
+        return [m.text for m in (self.seen if got is None else got) if m.get_type() == "STATUSTEXT"]
+
+    def takeoff(self, alt=40.0, mode=4):
+        self.run(1.1)  # EKF ready after 1 s
+        assert self.cmd(176, 1, mode)[0].result == 0
+        assert self.cmd(400, 1)[0].result == 0
+        assert self.cmd(22, 0, 0, 0, 0, 0, 0, alt)[0].result == 0
+        self.run(alt / 2.5 + 3)
+
+    @property
+    def tr(self):
+        return self.sim.truth
+
+    def posvel(self, mask, x, alt, vx, vz_up=0.0):
+        self.c.set_position_target_local_ned_send(
+            int(self.sim.t * 1000), 1, 1, 1, mask, x, 0, -alt, vx, 0, -vz_up, 0, 0, 0, 0, 0
+        )
+
+
+# ---------------------------------------------------------------- pure parts
+def test_group_rules_of_ardupilot_vs_per_axis_px4():
+    # ArduPilot: 0x0DF3 (z + vx only) has x/y ignored and vy/vz ignored -> nothing valid -> stop.
+    assert interpret_position_target(ARDUPILOT, 0x0DF3, 5, 10, 40, 0).kind == "stop"
+    t = interpret_position_target(ARDUPILOT, 0x0DC0, 5, 10, 40, 1)
+    assert (t.kind, t.x, t.vx, t.alt, t.vz_up) == ("posvel", 5, 10, 40, 1)
+    assert interpret_position_target(ARDUPILOT, 0x0DC7, 5, 10, 40, 1).kind == "vel"
+    p = interpret_position_target(PX4, 0x0DF3, 5, 10, 40, 1)
+    assert (p.x, p.vx, p.alt, p.vz_up) == (None, 10, 40, None)
+    p = interpret_position_target(PX4, 0x0DD3, 5, 10, 40, 1)
+    assert (p.x, p.vx, p.alt, p.vz_up) == (None, 10, 40, 1)
+
+
+def test_altitude_pid_is_table_4_1_with_thrust_clamp():
+    c = AltitudeController(1.0, 9.8, 0.0, 100.0)
+    # first step: U = m (g + Kp e + Ki * e dt / 2 * ... ) with e = 1, no rate
+    u = c.update(0.01, 41.0, 0.0, 40.0, 0.0)
+    assert u == pytest.approx(9.8 + 13.8 * 1.0 + 8.27 * 0.01, abs=1e-9)
+    assert c.update(0.01, 100.0, 0.0, 40.0, 0.0) == 100.0  # clamp
+    assert c.update(0.01, 0.0, 0.0, 40.0, 0.0) == 0.0  # never negative
+
+
+def test_velocity_pid_pitch_sign_and_tilt_clamp():
+    v = VelocityController(0.2)
+    # need to speed up forward -> nose down (negative pitch) in our convention, clamped to 0.2 rad
+    assert v.update(0.0025, 10.0, 0.0) == -0.2
+    v.reset()
+    assert v.update(0.0025, 0.01, 0.0) == pytest.approx(-0.09)  # 9 * 0.01, no derivative on the first step
+
+
+# ---------------------------------------------------------------- behaviour over MAVLink
+def test_heartbeat_identity_and_boot_mode():
+    r = Rig()
+    hb = [m for m in r.run(1.05) if m.get_type() == "HEARTBEAT"]
+    assert len(hb) == 2  # 1 Hz, t = 0.01 and 1.01
+    assert (hb[0].type, hb[0].autopilot, hb[0].custom_mode, hb[0].system_status) == (2, 3, 0, 3)
+    assert hb[0].base_mode == 1 | 16 | 64  # CUSTOM_MODE | STABILIZE | MANUAL_INPUT, disarmed
+
+
+def test_default_stream_rates():
+    r = Rig()
+    got = r.run(2.0)
+    count = {
+        n: sum(1 for m in got if m.get_type() == n)
+        for n in (
+            "ATTITUDE",
+            "LOCAL_POSITION_NED",
+            "GLOBAL_POSITION_INT",
+            "ALTITUDE",
+            "SYS_STATUS",
+            "EXTENDED_SYS_STATE",
+            "DISTANCE_SENSOR",
+        )
+    }
+    assert count == {
+        "ATTITUDE": 100,
+        "LOCAL_POSITION_NED": 100,
+        "GLOBAL_POSITION_INT": 20,
+        "ALTITUDE": 20,
+        "SYS_STATUS": 4,
+        "EXTENDED_SYS_STATE": 4,
+        "DISTANCE_SENSOR": 200,
+    }
+    ts = [m.time_boot_ms for m in got if m.get_type() == "ATTITUDE"]
+    assert ts[:3] == [10, 30, 50]  # simulated time in the stamps, 50 Hz
+
+
+def test_set_message_interval_changes_and_stops_streams():
+    r = Rig()
+    assert r.cmd(511, 30, 100000)[0].result == 0  # ATTITUDE 10 Hz
+    assert r.cmd(511, 132, -1)[0].result == 0  # DISTANCE_SENSOR off
+    got = r.run(1.0)
+    assert sum(m.get_type() == "ATTITUDE" for m in got) == 10
+    assert sum(m.get_type() == "DISTANCE_SENSOR" for m in got) == 0
+    r.cmd(511, 30, 0)  # default again
+    assert sum(m.get_type() == "ATTITUDE" for m in r.run(1.0)) == 50
+
+
+def test_distance_sensor_custom_quaternion_and_no_return():
+    r = Rig(tilt_deg=45.0)
+    ds = [m for m in r.run(0.05) if m.get_type() == "DISTANCE_SENSOR"][-1]
+    assert ds.orientation == 100
+    # beta = -(90 - 45) deg about body y
+    assert ds.quaternion == pytest.approx([0.9238795, 0.0, -0.3826834, 0.0], abs=1e-6)
+    assert (ds.min_distance, ds.max_distance) == (20, 7000)
+    # on the ground the beam start is at 0 height; flat ground at 45 deg -> distance 0 (< min) or tiny
+    r2 = Rig(tilt_deg=45.0, orientation="pitch270")
+    r2.takeoff(60.0)  # 60 m at 45 deg -> 84.9 m > 70 m max: no return
+    ds = [m for m in r2.run(0.05) if m.get_type() == "DISTANCE_SENSOR"][-1]
+    assert ds.orientation == 25
+    assert ds.current_distance == 7001 and ds.signal_quality == 1
+
+
+def test_arming_refused_before_position_estimate_then_accepted():
+    r = Rig()
+    r.cmd(176, 1, 4)  # GUIDED refused too before the EKF is ready
+    assert r.sim.mode_name == "STABILIZE"
+    ack = r.cmd(400, 1)
+    assert ack[0].result == 4  # FAILED
+    assert "PreArm: Need Position Estimate" in r.texts()
+    r.run(1.0)
+    assert r.cmd(176, 1, 4)[0].result == 0
+    assert r.cmd(400, 1)[0].result == 0 and r.sim.armed
+    hb = [m for m in r.run(1.0) if m.get_type() == "HEARTBEAT"][-1]
+    assert hb.base_mode == 217 and hb.custom_mode == 4  # MAVLINK.md §8
+
+
+def test_takeoff_while_disarmed_fails_and_auto_disarm():
+    r = Rig()
+    r.run(1.1)
+    r.cmd(176, 1, 4)
+    assert r.cmd(22, 0, 0, 0, 0, 0, 0, 40)[0].result == 4  # FAILED
+    r.cmd(400, 1)
+    r.run(9.5)
+    assert r.sim.armed
+    r.run(0.6)  # DISARM_DELAY 10 s landed without a take-off
+    assert not r.sim.armed
+
+
+def test_unknown_command_unsupported_and_requests():
+    r = Rig()
+    assert r.cmd(31000)[0].result == 3
+    acks = r.cmd(512, 148)
+    assert acks[0].result == 0
+    assert any(m.get_type() == "AUTOPILOT_VERSION" for m in r.seen)
+    r.cmd(512, 242)
+    assert any(m.get_type() == "HOME_POSITION" for m in r.seen)
+
+
+def test_takeoff_then_position_targets_fly_altitude_and_speed():
+    r = Rig()
+    r.takeoff(40.0)
+    assert r.tr.alt == pytest.approx(40.0, abs=0.3)
+    assert r.sim.mode_name == "GUIDED"
+
+    def feed():
+        r.posvel(0x0DC0, r.tr.x + 0.1, 45.0, 10.0)
+
+    r.run(8.0, feed)
+    assert r.tr.alt == pytest.approx(45.0, abs=1.0)
+    assert r.tr.vx == pytest.approx(10.0, abs=0.5)
+
+
+def test_0x0df3_means_stop_on_ardupilot():
+    r = Rig()
+    r.takeoff(10.0)
+    r.run(6.0, lambda: r.posvel(0x0DC0, r.tr.x + 0.1, 10.0, 10.0))
+    assert r.tr.vx > 9.0  # tilt limit 0.2 rad: about 2 m/s^2, so 10 m/s takes ~5 s
+    r.run(9.0, lambda: r.posvel(0x0DF3, 0, 10.0, 10.0))  # brakes to its stopping point
+    assert abs(r.tr.vx) < 0.5
+
+
+def test_velocity_stream_stop_guid_timeout_holds():
+    r = Rig()
+    r.takeoff(10.0)
+    r.run(4.0, lambda: r.posvel(0x0DC7, 0, 0, 5.0, 0.0))
+    assert r.tr.vx == pytest.approx(5.0, abs=0.5)
+    r.run(2.5)  # stream stopped: still flying on the last target until GUID_TIMEOUT (3 s)
+    assert r.tr.vx == pytest.approx(5.0, abs=0.5)
+    r.run(5.0)
+    assert abs(r.tr.vx) < 0.5
+    assert r.tr.alt == pytest.approx(10.0, abs=1.0)
+    assert any("timeout" in t for t in r.texts())
+
+
+def test_setpoints_ignored_outside_guided():
+    r = Rig()
+    r.takeoff(10.0)
+    r.cmd(176, 1, 5)  # LOITER
+    x0 = r.tr.x
+    r.run(2.0, lambda: r.posvel(0x0DC0, r.tr.x + 0.1, 15.0, 10.0))
+    assert abs(r.tr.x - x0) < 0.2 and r.tr.alt == pytest.approx(10.0, abs=0.3)
+    assert r.sim.stats["setpoints_ignored"] >= 190
+
+
+def _attitude(r, thrust):
+    r.c.set_attitude_target_send(int(r.sim.t * 1000), 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, thrust)
+
+
+def test_attitude_target_thrust_is_climb_rate_without_guid_options_8():
+    r = Rig()
+    r.takeoff(10.0)
+    r.run(3.0, lambda: _attitude(r, 0.5))
+    assert r.tr.alt == pytest.approx(10.0, abs=0.3)
+    r.run(3.0, lambda: _attitude(r, 0.8))
+    assert r.tr.vz_up == pytest.approx(0.3 * 2 * 2.5, abs=0.2)  # 1.5 m/s climb demand
+
+
+def test_attitude_target_normalised_thrust_with_guid_options_8():
+    r = Rig()
+    r.takeoff(10.0)
+    r.c.param_set_send(1, 1, b"GUID_OPTIONS", 8, mav.MAV_PARAM_TYPE_INT32)
+    pv = [m for m in r.run(0.02) if m.get_type() == "PARAM_VALUE"]
+    assert pv and pv[0].param_value == 8
+    hover = 1.0 * 9.8 / 100.0
+    r.run(3.0, lambda: _attitude(r, hover))
+    assert abs(r.tr.vz_up) < 0.05 and r.tr.thrust_n == pytest.approx(9.8)
+    bad = r.sim.stats["rejected_attitude"]
+    r.c.set_attitude_target_send(0, 1, 1, 0b111, [0.9, 0, 0, 0], 0, 0, 0, 0.5)  # not a unit quaternion
+    r.run(0.02)
+    assert r.sim.stats["rejected_attitude"] == bad + 1
+
+
+def test_param_protocol_read_list_and_unknown():
+    r = Rig()
+    r.c.param_request_read_send(1, 1, b"GUID_TIMEOUT", -1)
+    pv = [m for m in r.run(0.02) if m.get_type() == "PARAM_VALUE"]
+    assert pv[0].param_id == "GUID_TIMEOUT" and pv[0].param_value == pytest.approx(3.0)
+    r.c.param_request_read_send(1, 1, b"NO_SUCH_PARAM", -1)
+    assert not [m for m in r.run(0.02) if m.get_type() == "PARAM_VALUE"]
+    assert r.sim.stats["unknown_params"] == 1
+    r.c.param_request_list_send(1, 1)
+    pv = [m for m in r.run(0.02) if m.get_type() == "PARAM_VALUE"]
+    names = {m.param_id for m in pv}
+    assert {
+        "GUID_OPTIONS",
+        "GUID_TIMEOUT",
+        "DISARM_DELAY",
+        "RNGFND1_ORIENT",
+        "RNGFND1_MIN",
+        "RNGFND1_MAX",
+    } <= names
+    assert pv[0].param_count == len(pv)
+
+
+def test_timesync_answered_and_other_systems_ignored():
+    r = Rig()
+    r.run(0.1)
+    r.c.timesync_send(0, 123456)
+    ts = [m for m in r.run(0.5) if m.get_type() == "TIMESYNC"]
+    assert ts[0].ts1 == 123456 and ts[0].tc1 == 100_000_000  # sim ns when handled
+    r.c.command_long_send(7, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)  # another system
+    assert not [m for m in r.run(0.02) if m.get_type() == "COMMAND_ACK"]
+    assert r.sim.stats["wrong_target"] == 1
+
+
+def test_land_descends_and_disarms_on_touchdown():
+    r = Rig()
+    r.takeoff(10.0)
+    r.cmd(176, 1, 9)
+    r.run(3.0)
+    assert r.tr.vz_up == pytest.approx(-1.0, abs=0.15)
+    r.run(9.0)
+    assert not r.sim.armed and r.tr.alt == pytest.approx(0.0, abs=0.01)
+    assert r.sim.stats["crashes"] == 0
