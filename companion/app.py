@@ -212,11 +212,11 @@ class Companion:
     # --- logging hooks ------------------------------------------------------------------------------
     def _on_send(self, t: float, msg) -> None:
         if self.log is not None:
-            self.log.mavlink("out", t, msg)
+            self.log.mavlink("out", t, msg, self.link.counters["in"] if hasattr(self, "link") else 0)
 
     def _on_recv(self, t: float, msg) -> None:
         if self.log is not None:
-            self.log.mavlink("in", t, msg)
+            self.log.mavlink("in", t, msg, self.link.counters["in"])
 
     def _event(
         self,

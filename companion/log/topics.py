@@ -50,6 +50,7 @@ _MAV = {
     "compid": _INT,
     "raw": {"type": "string", "contentEncoding": "base64", "description": "MAVLink packet bytes"},
     "fields": {"type": "object", "description": "pymavlink msg.to_dict()"},
+    "n_in": {"type": ["integer", "null"], "description": "inbound messages handled when sent/received"},
 }
 SCHEMAS: dict[str, dict] = {
     "/mavlink/in": _schema("companion.mavlink_in", _MAV, ["msgid", "raw"]),
@@ -154,7 +155,7 @@ class CompanionLog:
         for topic, schema in SCHEMAS.items():
             self.mcap.channel(topic, schema)
 
-    def mavlink(self, direction: str, t: float, msg) -> None:
+    def mavlink(self, direction: str, t: float, msg, n_in: int | None = None) -> None:
         if not self.every_message:
             return
         try:
@@ -176,6 +177,7 @@ class CompanionLog:
                 "compid": msg.get_srcComponent(),
                 "raw": base64.b64encode(raw).decode("ascii"),
                 "fields": _jsonable(fields),
+                "n_in": n_in,
             },
         )
 
