@@ -96,6 +96,8 @@ class Terrain:
         polyline (vertical faces included), or None if there is none within ``max_range`` [m]."""
         if not max_range > 0.0:
             return None
+        if abs(dx * dx + dup * dup - 1.0) > 1e-6:
+            raise ValueError(f"raycast: direction ({dx}, {dup}) is not a unit vector")
         # Only the part of the beam between the terrain's lowest and highest altitude can hit it.
         t0, t1 = 0.0, max_range
         if dup != 0.0:

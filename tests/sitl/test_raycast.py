@@ -128,6 +128,11 @@ def test_numpy_path_handles_faces_and_collinear(monkeypatch):
     assert t.raycast(20.0, 45.0, 1.0, 0.0, 70.0) is None
 
 
+def test_direction_must_be_a_unit_vector():
+    with pytest.raises(ValueError, match="not a unit vector"):
+        make_terrain("flat").raycast(0.0, 10.0, 0.0, 0.0, 70.0)
+
+
 def test_custom_polyline_validation():
     with pytest.raises(ValueError, match="decreases"):
         Terrain([0.0, 2.0, 1.0], [0.0, 0.0, 0.0])
