@@ -1,0 +1,119 @@
+"""The ``sitl`` command line (SPEC §9)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from companion.log.reader import read_log
+from sitl.cli import build_parser, main
+
+SPEC_OPTIONS = [
+    "--out",
+    "--flavor",
+    "--preset",
+    "--terrain",
+    "--tilt-deg",
+    "--seed",
+    "--speedup",
+    "--lockstep",
+    "--duration",
+    "--truth-log",
+    "--physics",
+    "--start-x",
+    "--noise",
+    "--noise-m",
+    "--dropout",
+    "--spike",
+    "--range-max",
+    "--rate-hz",
+    "--orientation",
+    "--lockstep-timeout",
+    "--sysid",
+    "--ekf-delay",
+    "--list-terrains",
+    "--list-presets",
+    "-v",
+]
+
+
+def test_help_lists_every_option(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    for opt in SPEC_OPTIONS:
+        assert opt in out, opt
+    # every option has a help text
+    for action in build_parser()._actions:
+        assert action.help, action.option_strings
+
+
+def test_defaults_match_spec():
+    from sitl.cli import config_from_args
+
+    cfg = config_from_args(build_parser().parse_args([]))
+    assert cfg.out == ("udpout:127.0.0.1:14550",) and cfg.flavor == "ardupilot" and cfg.tilt_deg == 45.0
+    assert cfg.lockstep_timeout_s == 0.05 and cfg.ekf_delay_s == 1.0
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["--flavor", "inav"],
+        ["--speedup", "-1"],
+        ["--lockstep", "--speedup", "2"],
+        ["--dropout", "2"],
+        ["--tilt-deg", "95"],
+    ],
+)
+def test_bad_args_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    assert capsys.readouterr().err
+
+
+def test_bad_terrain_file_names_the_file(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("distance_m,elevation_m\n0,0\n10,abc\n")
+    assert main(["--terrain", f"file:{bad}", "--duration", "1", "--out", "udpout:127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert "bad.csv" in err
+
+
+def test_list_terrains_and_presets(capsys):
+    assert main(["--list-terrains"]) == 0
+    assert "step" in capsys.readouterr().out
+    assert main(["--list-presets"]) == 0
+    assert "thesis" in capsys.readouterr().out
+
+
+def test_duration_exits_0_and_writes_truth(tmp_path):
+    log = tmp_path / "t.mcap"
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sitl",
+            "--duration",
+            "2",
+            "--speedup",
+            "0",
+            "--out",
+            "udpout:127.0.0.1:9",
+            "--truth-log",
+            str(log),
+            "--flavor",
+            "px4",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(p) for _, _, p in read_log(log).messages]
+    assert len(rows) == 800 and rows[-1]["t"] == pytest.approx(2.0) and rows[-1]["mode"] == "POSCTL"
