@@ -101,7 +101,7 @@ class DoubleIntegratorMPC:
         self._l[self.n] = w_prev - self.dw_max
         self._u[self.n] = w_prev + self.dw_max
         self._solver.update(q=q, l=self._l, u=self._u)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         self.last_status = res.info.status
         self.last_iter = res.info.iter
         if res.x is None or not np.all(np.isfinite(res.x)):
@@ -110,7 +110,7 @@ class DoubleIntegratorMPC:
         if w is None:
             # Rare (a few per thousand in a saturated step): finish the ADMM to a tight tolerance.
             self._solver.update_settings(eps_abs=self.eps_fallback, eps_rel=self.eps_fallback)
-            res = self._solver.solve()
+            res = self._solver.solve(raise_error=False)
             self._solver.update_settings(eps_abs=self.eps, eps_rel=self.eps)
             self.last_iter += res.info.iter
             if res.x is None or not np.all(np.isfinite(res.x)):

@@ -52,8 +52,9 @@ class _SplinePlanner:
         xk = np.concatenate([[state.x], win.s[list(self.knot_cells)]])
         yk = np.concatenate([[state.alt], h[list(self.knot_cells)] + self.ctx.clearance_m])
         xs = np.arange(state.x, xk[-1] + 1e-9, self.grid_m)
-        ys = self.interpolate(xk, yk, xs)
-        alt_ref = float(self.interpolate(xk, yk, np.array([state.x + self.action_m]))[0])
+        ys = self.interpolate(xk, yk, np.append(xs, state.x + self.action_m))
+        alt_ref = float(ys[-1])
+        ys = ys[:-1]
         return Plan(t=t, alt_ref=alt_ref, climb_ref=0.0, speed_ref=self.ctx.speed_mps, s=xs, alt=ys,
                     planner=self.name)
 

@@ -2,27 +2,27 @@
 
 Knots ``k = 0..N`` every ``dt_knot`` s, placed along track at the current speed
 (``s_k = x + vx k dt_knot``). Decision variables: altitude ``p_1..p_N`` (relative to ``p_0`` for
-conditioning), rate ``v_1..v_N``, piecewise-constant acceleration ``a_0..a_{N-1}`` and a slack
-``e_k >= 0`` per knot. Exact double-integrator dynamics between knots.
+conditioning), rate ``v_1..v_N`` and piecewise-constant acceleration ``a_0..a_{N-1}``. Exact double-integrator
+dynamics between knots.
 
     minimise  sum_k w_k (p_k - D_k)^2 + w_v v_k^2 + w_a a_k^2 + (w_j / dt) (a_k - a_{k-1})^2
-              + W1 e_k + W2 e_k^2
     subject to  -max_descent <= v_k <= max_climb          (ctx.max_descent_mps / max_climb_mps)
                 -a_down <= a_k <= a_up                   (a_up = ctx.max_vert_accel_mps2,
                                                           a_down = min(that, down_accel_frac g):
                                                           no negative thrust -> at most g down)
-                p_k + e_k >= upper_k + ctx.min_clearance_m
+                p_k >= upper_k + ctx.min_clearance_m            (hard)
 
 ``D_k = mean h over the knot's cells + c*``, ``upper_k`` the highest sample seen over them (the
-map's ``upper``), so a narrow spike between knot centres still sets the floor. The floor is hard
-in effect: ``W1`` is an exact penalty far above any multiplier of the tracking cost, so the slack
-is zero whenever the floor is reachable within the rate/acceleration limits; it only keeps the
-problem feasible when it is not (and then the plan climbs as hard as allowed).
+map's ``upper``), so a narrow spike between knot centres still sets the floor. A floor that
+cannot be reached within the rate/acceleration limits (an obstacle seen too late) is lowered to
+the highest reachable altitude -- the climb-as-hard-as-allowed profile -- so the problem is
+always feasible and the plan then climbs at the limit.
 
 Unknown knots (no known cell): no tracking term (weight ``1e-6 w``, which keeps the Hessian's
 sparsity fixed), the floor is the highest known ``upper`` of the nearest known knots before and
-after + min clearance, and the rate must be >= 0 -- the plan never descends into unknown
-terrain. If even the first knots are unknown, the floor is the highest sample up to 2 m behind.
+after + min clearance, and the rate must be >= 0 there and at the known knot just before -- the
+plan never descends into unknown terrain. If even the first knots are unknown, the floor is the
+highest sample up to 2 m behind.
 Rate bounds are relaxed to what is reachable from the initial rate under the acceleration
 limits, so the problem is always feasible.
 
@@ -58,11 +58,11 @@ class QpPlanner:
 
     name = "qp"
 
-    def __init__(self, ctx: PlannerContext | None = None, knots: int = 60, dt_knot: float = 0.1,
+    def __init__(self, ctx: PlannerContext | None = None, knots: int = 40, dt_knot: float = 0.15,
                  w_track: float = 1.0, w_rate: float = 0.01, w_acc: float = 0.05, w_jerk: float = 0.02,
-                 w_slack_lin: float = 1e4, w_slack_quad: float = 1e2, down_accel_frac: float = 0.8,
-                 lead_s: float | None = None, init: str = "plan", eps: float = 1e-5,
-                 behind_m: float = 2.0):
+                 down_accel_frac: float = 0.8,
+                 lead_s: float | None = None, init: str = "plan", eps: float = 1e-4,
+                 behind_m: float = 2.0, polish: bool = True):
         self.ctx = c = ctx or PlannerContext()
         if knots < 2 or dt_knot <= 0:
             raise ValueError(f"qp: need knots >= 2 and dt_knot > 0, got {knots}, {dt_knot}")
@@ -73,42 +73,38 @@ class QpPlanner:
         self.lead_s = c.dt_s if lead_s is None else lead_s
         self.behind_m = behind_m
         self.anchor = ReferenceAnchor(init)
-        self._build(w_rate, w_acc, w_jerk, w_slack_lin, w_slack_quad, eps)
+        self._build(w_rate, w_acc, w_jerk, eps, polish)
         self.reset()
 
     # --- problem structure (fixed) --------------------------------------------------------------
-    def _build(self, w_rate, w_acc, w_jerk, w_slack_lin, w_slack_quad, eps) -> None:
+    def _build(self, w_rate, w_acc, w_jerk, eps, polish) -> None:
         n, dt = self.n, self.dt
-        self._iy, self._iv, self._ia, self._ie = 0, n, 2 * n, 3 * n
-        nv = 4 * n
+        self._ia = 2 * n
+        nv = 3 * n
         eye, shift = sparse.eye(n, format="csc"), sparse.eye(n, k=-1, format="csc")
         dj = eye - shift  # a_k - a_{k-1}; a_{-1} enters q
         p_a = 2.0 * (w_acc * eye + (w_jerk / dt) * (dj.T @ dj))
-        p = sparse.block_diag([2.0 * self.w_track * eye, 2.0 * w_rate * eye, p_a, 2.0 * w_slack_quad * eye],
-                              format="csc")
+        p = sparse.block_diag([2.0 * self.w_track * eye, 2.0 * w_rate * eye, p_a], format="csc")
         self._p = sparse.triu(p, format="csc")
         self._p_y_idx = self._p.indptr[:n].copy()  # one entry per y column: its diagonal
         self._w_jerk = w_jerk
         # dynamics: y_{k+1} - y_k - dt v_k - dt^2/2 a_k = 0 ; v_{k+1} - v_k - dt a_k = 0
         # (y_0 = 0 and v_0 are data: they appear in the first rows' bounds)
         z = sparse.csc_matrix((n, n))
-        dyn_y = sparse.hstack([eye - shift, -dt * shift, -0.5 * dt * dt * eye, z])
-        dyn_v = sparse.hstack([z, eye - shift, -dt * eye, z])
-        rows_v = sparse.hstack([z, eye, z, z])
-        rows_a = sparse.hstack([z, z, eye, z])
-        rows_f = sparse.hstack([eye, z, z, eye])
-        rows_e = sparse.hstack([z, z, z, eye])
-        self._a = sparse.vstack([dyn_y, dyn_v, rows_v, rows_a, rows_f, rows_e], format="csc")
+        dyn_y = sparse.hstack([eye - shift, -dt * shift, -0.5 * dt * dt * eye])
+        dyn_v = sparse.hstack([z, eye - shift, -dt * eye])
+        rows_v = sparse.hstack([z, eye, z])
+        rows_a = sparse.hstack([z, z, eye])
+        rows_f = sparse.hstack([eye, z, z])
+        self._a = sparse.vstack([dyn_y, dyn_v, rows_v, rows_a, rows_f], format="csc")
         self._q = np.zeros(nv)
-        self._q[self._ie:] = w_slack_lin
-        self._l = np.zeros(6 * n)
-        self._u = np.zeros(6 * n)
+        self._l = np.zeros(5 * n)
+        self._u = np.zeros(5 * n)
         self._l[3 * n:4 * n], self._u[3 * n:4 * n] = -self.a_dn, self.a_up
         self._u[4 * n:] = np.inf
-        self._l[5 * n:] = 0.0
         self._solver = osqp.OSQP()
         self._solver.setup(self._p, self._q, self._a, self._l, self._u, verbose=False, warm_starting=True,
-                           eps_abs=eps, eps_rel=eps, max_iter=4000, polishing=True, polish_refine_iter=3)
+                           eps_abs=eps, eps_rel=eps, max_iter=4000, polishing=polish, polish_refine_iter=3)
         self._mask: np.ndarray | None = None
         self._tk = dt * np.arange(1, n + 1)
 
@@ -163,12 +159,16 @@ class QpPlanner:
         lo[0] = hi[0] = v0 * self.dt
         lo[n] = hi[n] = v0
         # rate bounds, relaxed to what is reachable from v0; no descent over unknown knots
-        v_lo = np.where(known_k, -c.max_descent_mps, 0.0)
+        # v_k >= 0 on unknown knots and on the known knot before one: the rate is linear between
+        # knots, so the altitude cannot decrease from the last known knot into the unknown
+        no_descent = ~known_k
+        no_descent[:-1] |= ~known_k[1:]
+        v_lo = np.where(no_descent, 0.0, -c.max_descent_mps)
         lo[2 * n:3 * n] = np.minimum(v_lo, v0 + self.a_up * self._tk)
         hi[2 * n:3 * n] = np.maximum(c.max_climb_mps, v0 - self.a_dn * self._tk)
-        lo[4 * n:5 * n] = floor_k - p0
+        lo[4 * n:5 * n] = np.minimum(floor_k - p0, self._reachable(v0) - 1e-6)
         self._solver.update(q=q, l=lo, u=hi)
-        res = self._solver.solve()
+        res = self._solver.solve(raise_error=False)
         self.last_status, self.last_iter = res.info.status, res.info.iter
         if res.x is None or not np.all(np.isfinite(res.x)):
             log.warning("qp: OSQP failed (%s); climbing at the limit", res.info.status)
@@ -185,6 +185,14 @@ class QpPlanner:
         alt = p0 + np.concatenate([[0.0], y])
         return Plan(t=t, alt_ref=float(alt_ref), climb_ref=float(climb_ref), speed_ref=c.speed_mps,
                     s=s, alt=alt, planner=self.name)
+
+    def _reachable(self, v0: float) -> np.ndarray:
+        """Highest altitude (relative to p0) reachable at each knot: climb as hard as allowed."""
+        vc, t = self.ctx.max_climb_mps, self._tk
+        acc = self.a_up if v0 <= vc else -self.a_dn
+        t_star = (vc - v0) / acc
+        tt = np.minimum(t, t_star)
+        return v0 * tt + 0.5 * acc * tt * tt + vc * (t - tt)
 
     def _rollout(self, v0: float, acc: np.ndarray) -> np.ndarray:
         v = v0 + np.cumsum(acc) * self.dt

@@ -1,0 +1,88 @@
+import numpy as np
+import pytest
+
+from companion.messages import VehicleState
+from companion.planner import PLANNERS, PlannerContext
+from companion.terrain import TerrainMap
+
+CTX = PlannerContext(clearance_m=40.0, max_climb_mps=5.0, max_descent_mps=3.0, max_vert_accel_mps2=5.0,
+                     min_clearance_m=10.0)
+
+
+def _map(h, s1: float, s0: float = 0.0) -> TerrainMap:
+    m = TerrainMap()
+    for s in np.arange(s0, s1 + 1e-9, 0.1):
+        m.add_hit(float(s), h(float(s)))
+    return m
+
+
+def _state(x=10.0, alt=40.0, vz=0.0, t=0.0):
+    return VehicleState(t=t, x=x, alt=alt, vx=10.0, vz_up=vz)
+
+
+def _check_limits(p, plan):
+    v = np.diff(plan.alt) / p.dt
+    assert v.max() <= CTX.max_climb_mps + 1e-3
+    assert v.min() >= -CTX.max_descent_mps - 1e-3
+    acc = np.diff(v) / p.dt
+    assert acc.max() <= CTX.max_vert_accel_mps2 + 1e-2 and acc.min() >= -CTX.max_vert_accel_mps2 - 1e-2
+
+
+def test_flat_terrain_holds_the_clearance():
+    p = PLANNERS.create("qp", ctx=CTX)
+    plan = p.plan(0.0, _state(), _map(lambda s: 0.0, 100.0))
+    assert plan.alt_ref == pytest.approx(40.0, abs=1e-3)
+    np.testing.assert_allclose(plan.alt, 40.0, atol=1e-3)
+    assert plan.s[0] == 10.0 and plan.s[1] == pytest.approx(10.0 + 10.0 * p.dt)
+
+
+def test_climbs_before_a_5m_step_within_limits_and_above_the_floor():
+    step = 40.0
+    h = lambda s: 5.0 if s >= step else 0.0  # noqa: E731
+    m = _map(h, 100.0)
+    p = PLANNERS.create("qp", ctx=CTX, init="state")
+    plan = p.plan(0.0, _state(x=20.0), m)
+    before = plan.s < step - 1.0
+    assert plan.alt[before].max() > 41.0  # started climbing well before the step
+    terrain = np.array([h(s) for s in plan.s])
+    assert np.all(plan.alt[1:] - terrain[1:] >= CTX.min_clearance_m - 1e-3)
+    _check_limits(p, plan)
+    assert plan.alt[plan.s > step + 15].min() == pytest.approx(45.0, abs=0.3)
+
+
+def test_hard_min_clearance_on_a_late_seen_wall_climbs_at_the_limit():
+    # wall 32 m high 15 m ahead: the floor (42 m) is reachable only by climbing hard
+    h = lambda s: 32.0 if s >= 25.0 else 0.0  # noqa: E731
+    p = PLANNERS.create("qp", ctx=CTX, init="state")
+    plan = p.plan(0.0, _state(x=10.0), _map(h, 60.0))
+    terrain = np.array([h(s) for s in plan.s])
+    ok = plan.s >= 25.0
+    assert np.all(plan.alt[ok] - terrain[ok] >= CTX.min_clearance_m - 1e-3)
+    _check_limits(p, plan)
+
+
+def test_unknown_cells_never_lead_to_a_planned_descent():
+    # known flat ground to 20 m, nothing beyond; the vehicle is 5 m too high
+    p = PLANNERS.create("qp", ctx=CTX, init="state")
+    plan = p.plan(0.0, _state(x=10.0, alt=45.0), _map(lambda s: 0.0, 20.0))
+    unknown = plan.s > 20.5
+    assert unknown.sum() > 10
+    v = np.diff(plan.alt) / p.dt
+    assert np.all(v[unknown[1:]] >= -1e-3)
+    assert plan.alt[unknown].min() >= plan.alt[~unknown][-1] - 1e-3
+    # nothing known at all: hold
+    p.reset()
+    plan = p.plan(0.0, _state(x=10.0, alt=45.0), TerrainMap())
+    assert np.all(np.diff(plan.alt) >= -1e-3)
+    assert plan.alt_ref == pytest.approx(45.0, abs=1e-3)
+
+
+def test_consecutive_plans_continue_the_previous_one():
+    h = lambda s: 5.0 if s >= 40.0 else 0.0  # noqa: E731
+    m = _map(h, 100.0)
+    p = PLANNERS.create("qp", ctx=CTX)
+    a = p.plan(0.0, _state(x=20.0), m)
+    b = p.plan(0.01, _state(x=20.1, t=0.01), m)
+    assert b.alt[0] == pytest.approx(a.alt_ref, abs=1e-6)  # started from the previous plan at t + dt
+    c = p.plan(0.02, _state(x=20.2, t=0.02, alt=30.0), m)  # drifted 10 m: re-anchored on the vehicle
+    assert c.alt[0] == 30.0 and p.anchor.reanchored == 1
