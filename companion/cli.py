@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--list-planners", action="store_true", help="list the planners and exit")
     p.add_argument("--list-controllers", action="store_true", help="list the controllers and exit")
-    sub = p.add_subparsers(dest="command")
+    sub = p.add_subparsers(dest="command", help="run: fly; replay: replay a log")
     run = sub.add_parser(
         "run",
         help="connect to the autopilot and follow terrain",

@@ -1,0 +1,123 @@
+"""Config loading: every key documented, unknown keys and bad types named, CLI overrides win."""
+
+from pathlib import Path
+
+import pytest
+
+import companion.config as C
+from companion.cli import config_from_args
+from companion.config import ConfigError, load_config, section_keys, section_types
+
+EXAMPLE = Path(C.__file__).parent / "configs" / "example.toml"
+
+
+def write(tmp_path, text: str) -> Path:
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    return p
+
+
+def test_defaults_match_the_thesis_mission():
+    cfg = load_config()
+    assert cfg.mission.clearance_m == 40.0
+    assert cfg.mission.speed_mps == 10.0
+    assert cfg.mission.tilt_deg == 45.0
+    assert cfg.mission.distance_m is None  # forever
+    assert cfg.mission.takeoff_alt == 40.0  # defaults to the clearance
+    assert cfg.planner.name == "qp"
+    assert (cfg.controller.name, cfg.controller.mode) == ("position", "position")
+    assert cfg.link.connect == "udpin:0.0.0.0:14550"
+
+
+def test_example_config_loads_and_documents_every_key():
+    cfg = load_config(EXAMPLE)
+    text = EXAMPLE.read_text()
+    for section in section_types():
+        assert f"[{section}]" in text
+        for key in section_keys(section):
+            assert key in text, f"example.toml lacks [{section}] {key}"
+            assert key in C.__doc__, f"config docstring lacks [{section}] {key}"
+    assert cfg.source == str(EXAMPLE)
+
+
+def test_unknown_key_names_section_key_line_and_close_match(tmp_path):
+    p = write(tmp_path, "[link]\nbaud = 115200\n\n[mission]\nclearence_m = 30\n")
+    with pytest.raises(ConfigError) as e:
+        load_config(p)
+    msg = str(e.value)
+    assert "[mission]" in msg and "'clearence_m'" in msg
+    assert "clearance_m" in msg  # the close match
+    assert f"{p}:5:" in msg  # file and line
+
+
+def test_unknown_section_named(tmp_path):
+    with pytest.raises(ConfigError, match=r"unknown section \[missoin\].*'mission'"):
+        load_config(write(tmp_path, "[missoin]\nspeed_mps = 3\n"))
+
+
+def test_wrong_type_and_range_named(tmp_path):
+    with pytest.raises(ConfigError, match=r"\[mission\] speed_mps must be a number, got 'fast'"):
+        load_config(write(tmp_path, '[mission]\nspeed_mps = "fast"\n'))
+    with pytest.raises(ConfigError, match=r"\[link\] baud must be an integer"):
+        load_config(write(tmp_path, "[link]\nbaud = 57600.5\n"))
+    with pytest.raises(ConfigError, match=r"\[mission\] auto_takeoff must be a boolean"):
+        load_config(write(tmp_path, "[mission]\nauto_takeoff = 1\n"))
+    with pytest.raises(ConfigError, match=r"\[mission\] tilt_deg must be in \[0, 90\)"):
+        load_config(write(tmp_path, "[mission]\ntilt_deg = 95\n"))
+    with pytest.raises(ConfigError, match=r"\[safety\] failsafe_action must be 'hold' or 'land'"):
+        load_config(write(tmp_path, '[safety]\nfailsafe_action = "panic"\n'))
+
+
+def test_bad_toml_names_file(tmp_path):
+    p = write(tmp_path, "[mission\nspeed_mps = 3\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(p)
+
+
+def test_distance_inf_is_forever_and_ints_become_floats(tmp_path):
+    cfg = load_config(write(tmp_path, "[mission]\ndistance_m = inf\nclearance_m = 30\n"))
+    assert cfg.mission.distance_m is None
+    assert cfg.mission.clearance_m == 30.0 and isinstance(cfg.mission.clearance_m, float)
+    assert cfg.mission.takeoff_alt == 30.0
+
+
+def test_cli_flags_override_the_file(tmp_path):
+    p = write(tmp_path, '[mission]\nclearance_m = 30\nspeed_mps = 5\n[planner]\nname = "cubic"\n')
+    cfg = config_from_args(["run", "--config", str(p), "--clearance", "25", "--planner", "gaussian"])
+    assert cfg.mission.clearance_m == 25.0  # flag wins
+    assert cfg.mission.speed_mps == 5.0  # file value kept
+    assert cfg.planner.name == "gaussian"
+
+
+def test_mode_and_controller_agree():
+    assert config_from_args(["run", "--controller", "pid"]).controller.mode == "attitude"
+    c = config_from_args(["run", "--mode", "attitude"])
+    assert (c.controller.name, c.controller.mode) == (C.DEFAULT_ATTITUDE_CONTROLLER, "attitude")
+    # position mode means the autopilot tracks: the position controller, whatever was named
+    c = config_from_args(["run", "--controller", "mpc", "--mode", "position"])
+    assert (c.controller.name, c.controller.mode) == ("position", "position")
+    with pytest.raises(ConfigError, match="attitude controller"):
+        config_from_args(["run", "--controller", "position", "--mode", "attitude"])
+
+
+def test_stage_params_checked_by_name(tmp_path):
+    with pytest.raises(ConfigError, match=r"\[planner\] name 'qpp'.*'qp'"):
+        load_config(write(tmp_path, '[planner]\nname = "qpp"\n'))
+    with pytest.raises(ConfigError, match=r"\[planner.gaussian\] unknown parameter 'sigma_upp'.*'sigma_up'"):
+        load_config(write(tmp_path, '[planner]\nname = "gaussian"\n[planner.gaussian]\nsigma_upp = 20.0\n'))
+    cfg = load_config(write(tmp_path, '[planner]\nname = "gaussian"\n[planner.gaussian]\nsigma_up = 20.0\n'))
+    assert cfg.planner.params == {"sigma_up": 20.0}
+    # a table for another planner is kept (and checked) but not used
+    cfg = load_config(write(tmp_path, "[planner.gaussian]\nsigma_up = 20.0\n"))
+    assert cfg.planner.name == "qp" and cfg.planner.params == {}
+
+
+def test_derived_keys_are_not_settable(tmp_path):
+    with pytest.raises(ConfigError, match=r"\[ingest\] autopilot_sysid is set from"):
+        load_config(write(tmp_path, "[ingest]\nautopilot_sysid = 3\n"))
+
+
+def test_to_dict_round_trips_through_config_data():
+    cfg = config_from_args(["run", "--planner", "gaussian", "--controller", "pid", "--clearance", "30"])
+    again = load_config(None, data=C.config_data(cfg.to_dict()))
+    assert again.to_dict() | {"source": ""} == cfg.to_dict() | {"source": ""}
