@@ -271,7 +271,7 @@ class ParamBitOp(Op):
     """Make sure bits ``mask`` of int parameter ``param`` are set: read, set if needed, verify."""
 
     def __init__(self, param: str, mask: int, max_tries: int | None = 5):
-        super().__init__(f"set {param} bit {mask}", max_tries=max_tries)
+        super().__init__(f"set {param} |= {mask}", max_tries=max_tries)
         self.param = param
         self.mask = mask
         self.value: int | None = None
@@ -321,7 +321,7 @@ class ParamBitOp(Op):
         else:
             self.fail(
                 f"autopilot kept {self.param} = {self.value} after PARAM_SET {self._set_value} "
-                f"(bit {self.mask} not set)"
+                f"(bits {self.mask} not set)"
             )
 
 

@@ -4,8 +4,19 @@ import pytest
 
 from companion.cli import build_parser, main
 
-SPEC9_RUN = ["--connect", "--config", "--planner", "--controller", "--mode", "--clearance", "--speed",
-             "--tilt-deg", "--distance", "--auto-takeoff", "--log"]  # fmt: skip
+SPEC9_RUN = [
+    "--connect",
+    "--config",
+    "--planner",
+    "--controller",
+    "--mode",
+    "--clearance",
+    "--speed",
+    "--tilt-deg",
+    "--distance",
+    "--auto-takeoff",
+    "--log",
+]
 SPEC9_REPLAY = ["--config", "--planner", "--controller", "--out"]
 
 

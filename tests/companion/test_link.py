@@ -1,0 +1,264 @@
+"""The MAVLink link: identity, flavor, streams, ops (mode/arm/param) and the SI -> MAVLink encoding."""
+
+import math
+import os
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from companion.link import encode  # noqa: E402
+from companion.link.connection import Link, open_connection  # noqa: E402
+from companion.link.encode import Flavor  # noqa: E402
+from companion.link.memory import pipe_pair  # noqa: E402
+from companion.link.scripted import ScriptedAutopilot  # noqa: E402
+
+M = mavutil.mavlink
+
+
+def drain(end) -> list:
+    out = []
+    while (m := end.recv_msg()) is not None:
+        out.append(m)
+    return out
+
+
+def hb(
+    end,
+    autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA,
+    custom_mode=0,
+    base_mode=M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+    mav_type=M.MAV_TYPE_QUADROTOR,
+):
+    end.mav.heartbeat_send(mav_type, autopilot, base_mode, custom_mode, M.MAV_STATE_ACTIVE)
+
+
+class FakeClock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+@pytest.mark.parametrize("autopilot,flavor", [(3, Flavor.ARDUPILOT), (12, Flavor.PX4), (0, Flavor.GENERIC)])
+def test_flavor_from_heartbeat(autopilot, flavor):
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock())
+    hb(a, autopilot=autopilot)
+    link.poll()
+    assert link.flavor is flavor
+    assert (link.target_system, link.target_component) == (1, 1)
+    assert link.state == "connected"
+
+
+def test_own_heartbeat_identity_and_gcs_ignored():
+    gcs, b = pipe_pair(a_system=255, a_component=190)
+    link = Link(b, clock=FakeClock())
+    first = drain(gcs)[0]  # sent at start so a udpout/serial peer learns about us
+    assert first.get_type() == "HEARTBEAT"
+    assert (first.type, first.autopilot) == (M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID)
+    assert first.get_srcComponent() == 191
+    hb(gcs, autopilot=M.MAV_AUTOPILOT_INVALID, mav_type=M.MAV_TYPE_GCS)  # a ground station
+    link.poll()
+    assert link.flavor is None and link.state == "waiting_autopilot"
+
+
+def test_adopts_vehicle_sysid_and_heartbeats_at_1hz_of_autopilot_time():
+    a, b = pipe_pair(a_system=7)
+    link = Link(b, sysid=0, clock=FakeClock())
+    ap = ScriptedAutopilot(a)
+    for _ in range(350):  # 3.5 s of autopilot time, in no wall time at all
+        ap.step(0.01)
+        link.poll()
+    ours = [m for m in ap.received if m.get_type() == "HEARTBEAT"]
+    assert all(m.get_srcSystem() == 7 and m.get_srcComponent() == 191 for m in ours[1:])
+    assert 3 <= len(ours) <= 5  # start + one per autopilot second
+
+
+def test_requests_intervals_at_100hz_until_acked():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock())
+    hb(a)
+    link.poll()
+    reqs = [m for m in drain(a) if m.get_type() == "COMMAND_LONG"]
+    # one SET_MESSAGE_INTERVAL in flight at a time (COMMAND_ACK names only the command)
+    assert [(m.command, int(m.param1), m.param2) for m in reqs] == [(511, M.MAVLINK_MSG_ID_ATTITUDE, 10000.0)]
+    hb(a)
+    hb(a)  # two heartbeats without an ack: resend
+    link.poll()
+    again = [m for m in drain(a) if m.get_type() == "COMMAND_LONG"]
+    assert [(m.command, int(m.param1), m.confirmation) for m in again] == [
+        (511, M.MAVLINK_MSG_ID_ATTITUDE, 1)
+    ]
+    ids = []
+    for _ in range(4):
+        a.mav.command_ack_send(511, M.MAV_RESULT_ACCEPTED)
+        link.poll()
+        ids += [int(m.param1) for m in drain(a) if m.get_type() == "COMMAND_LONG"]
+    assert ids == [
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+        M.MAVLINK_MSG_ID_DISTANCE_SENSOR,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+    ]
+    assert link.streams_ready
+
+
+def test_position_target_per_flavor_in_metres():
+    ap = encode.position_target(Flavor.ARDUPILOT, 12.345, 1, 1, alt=40.0, climb=1.5, vx=10.0, x=55.0, y=0.25)
+    assert ap.type_mask == 0x0DC0 and ap.coordinate_frame == M.MAV_FRAME_LOCAL_NED
+    assert (ap.x, ap.y, ap.z, ap.vx, ap.vy, ap.vz) == (55.0, 0.25, -40.0, 10.0, 0.0, -1.5)
+    assert ap.time_boot_ms == 12345
+    px4 = encode.position_target(Flavor.PX4, 1.0, 1, 1, alt=40.0, climb=-2.0, vx=10.0, x=55.0)
+    assert px4.type_mask == 0x0DD3 and px4.coordinate_frame == 1
+    assert (px4.z, px4.vx, px4.vz) == (-40.0, 10.0, 2.0)
+    # ignore bits: PX4 mask drops x, y, vy; ArduPilot keeps every position and velocity axis
+    assert px4.type_mask & 0b111111 == 0b010011 and ap.type_mask & 0b111111 == 0
+
+
+def test_attitude_target_quaternion_and_normalised_thrust():
+    msg = encode.attitude_target(2.0, 1, 1, pitch=-0.1, thrust_n=9.8, thrust_max_n=100.0, yaw=0.0)
+    assert msg.type_mask == 7  # body rates ignored, attitude + thrust used
+    assert msg.q == pytest.approx([math.cos(-0.05), 0.0, math.sin(-0.05), 0.0])
+    assert msg.q[2] == pytest.approx(-0.0499792, abs=1e-7)
+    assert msg.thrust == pytest.approx(0.098)
+    assert encode.attitude_target(0, 1, 1, 0.0, 150.0, 100.0).thrust == 1.0  # clamped
+    # with yaw held at 90 deg, the quaternion still encodes pitch -0.1 (ZYX)
+    w, x, y, z = encode.attitude_target(0, 1, 1, -0.1, 50.0, 100.0, yaw=math.pi / 2).q
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    assert pitch == pytest.approx(-0.1, abs=1e-6)
+
+
+def test_statustext_chunks_of_50():
+    chunks = encode.statustext_chunks("x" * 120)
+    assert [len(c) for c in chunks] == [50, 50, 20]
+
+
+class GuidOptionsAutopilot:
+    """Just enough ArduPilot to answer the parameter protocol."""
+
+    def __init__(self, end, value=0, settable=True):
+        self.end, self.value, self.settable, self.sets = end, value, settable, []
+
+    def step(self):
+        for m in drain(self.end):
+            if m.get_type() == "PARAM_SET":
+                self.sets.append(m.param_value)
+                if self.settable:
+                    self.value = int(m.param_value)
+            if m.get_type() in ("PARAM_SET", "PARAM_REQUEST_READ") and m.param_id == "GUID_OPTIONS":
+                self.end.mav.param_value_send(
+                    b"GUID_OPTIONS", float(self.value), M.MAV_PARAM_TYPE_INT32, 1, 0
+                )
+
+
+@pytest.mark.parametrize(
+    "start,settable,ok,sets",
+    [(0, True, True, [8.0]), (1, True, True, [9.0]), (8, True, True, []), (0, False, False, [8.0])],
+)
+def test_guid_options_bit3_set_and_verified(start, settable, ok, sets):
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a)
+    link.poll()
+    ap = GuidOptionsAutopilot(a, start, settable)
+    op = link.ensure_param_bits("GUID_OPTIONS", encode.GUID_OPTIONS_THRUST_BIT)
+    for _ in range(5):
+        ap.step()
+        link.poll()
+    assert op.ok is ok and not op.pending
+    assert ap.sets == sets  # read first; set only when needed, keeping the other bits
+    if not ok:
+        assert "GUID_OPTIONS" in op.error and "bits 8 not set" in op.error
+
+
+def test_param_timeout_is_a_clear_error():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    op = link.ensure_param_bits("GUID_OPTIONS", 8)
+    for _ in range(12):
+        hb(a)
+        link.poll()
+    assert op.state == "failed" and "no PARAM_VALUE for GUID_OPTIONS" in op.error
+
+
+def test_px4_mode_waits_for_the_final_ack():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a, autopilot=12, custom_mode=3 << 16)  # POSCTL
+    link.poll()
+    op = link.set_mode("OFFBOARD")
+    cmd = [m for m in drain(a) if m.get_type() == "COMMAND_LONG"][0]
+    assert (cmd.command, cmd.param1, cmd.param2, cmd.param3) == (176, 1.0, 6.0, 0.0)
+    a.mav.command_ack_send(176, M.MAV_RESULT_ACCEPTED)  # the receiver's immediate ACK: not the verdict
+    link.poll()
+    assert op.pending
+    a.mav.command_ack_send(176, M.MAV_RESULT_DENIED)  # the commander's verdict
+    link.poll()
+    assert op.state == "failed" and "DENIED" in op.error and "DO_SET_MODE" in op.error
+    op2 = link.set_mode("OFFBOARD")
+    a.mav.command_ack_send(176, M.MAV_RESULT_ACCEPTED)
+    hb(a, autopilot=12, custom_mode=6 << 16)  # the heartbeat confirms
+    link.poll()
+    assert op2.ok and link.mode == "OFFBOARD"
+
+
+def test_ardupilot_guided_confirmed_by_heartbeat_and_arm_takeoff_results_named():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    ap = ScriptedAutopilot(a, flavor="ardupilot")
+    ap.step()
+    link.poll()
+    take = link.takeoff(10.0)  # disarmed in STABILIZE: the autopilot answers FAILED
+    for _ in range(3):
+        ap.step()
+        link.poll()
+    assert take.state == "failed" and "FAILED" in take.error and "NAV_TAKEOFF" in take.error
+    mode = link.set_mode("GUIDED")
+    arm = link.arm()
+    for _ in range(200):
+        ap.step()
+        link.poll()
+    assert mode.ok and arm.ok and link.armed and link.in_mode("GUIDED")
+    assert ap.mode == "GUIDED" and ap.armed
+
+
+def test_reboot_detected_when_time_boot_ms_goes_back():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a)
+    for ms in (10_000, 10_010, 10_020):
+        a.mav.attitude_send(ms, 0, 0, 0, 0, 0, 0)
+    link.poll()
+    gen = link.generation
+    assert link.t == pytest.approx(10.02) and link.reboots == 0
+    a.mav.attitude_send(150, 0, 0, 0, 0, 0, 0)  # the autopilot restarted
+    link.poll()
+    assert link.reboots == 1 and link.generation == gen + 1
+    assert link.t == pytest.approx(0.15)
+    assert any("reboot" in text for _, text in link.pop_events())
+
+
+def test_link_lost_after_3s_without_heartbeat_and_regained():
+    clock = FakeClock()
+    a, b = pipe_pair()
+    link = Link(b, clock=clock, request_streams=False)
+    hb(a)
+    link.poll()
+    clock.t += 2.9
+    link.poll()
+    assert link.state == "connected"
+    clock.t += 0.2
+    link.poll()
+    assert link.state == "link_lost" and link.counters["link_lost"] == 1
+    hb(a)
+    link.poll()
+    assert link.state == "connected"
+
+
+def test_open_connection_accepts_a_mavfile_and_rejects_junk():
+    _, b = pipe_pair()
+    assert open_connection(b) is b
+    with pytest.raises(Exception, match="connection"):
+        open_connection("")
