@@ -1,0 +1,190 @@
+"""The companion app against a scripted autopilot over the in-memory MAVLink pipe (real bytes)."""
+
+import pytest
+
+from companion.app import Companion
+from companion.config import load_config
+from companion.link.memory import pipe_pair
+from companion.link.scripted import ScriptedAutopilot
+
+
+def make(flavor="ardupilot", log_path=None, ap_kw=None, **ov):
+    sections = {"planner": {"name": "gaussian"}}
+    for key, value in ov.items():
+        section, k = key.split("__")
+        sections.setdefault(section, {})[k] = value
+    a, b = pipe_pair()
+    ap = ScriptedAutopilot(a, flavor=flavor, terrain=lambda x: 5.0 if x > 30 else 0.0, **(ap_kw or {}))
+    comp = Companion(load_config(None, sections), b, log_path=log_path)
+    return ap, comp
+
+
+def fly(ap, comp, seconds, until=None):
+    for _ in range(int(round(seconds / 0.01))):
+        ap.step(0.01)
+        comp.spin_once()
+        if comp.done or (until is not None and until()):
+            break
+
+
+def sent(ap, kind):
+    return [m for m in ap.received if m.get_type() == kind]
+
+
+def commands(ap):
+    return [m.command for m in sent(ap, "COMMAND_LONG")]
+
+
+def test_waits_for_the_autopilot_heartbeat_then_requests_streams():
+    ap, comp = make()
+    comp.spin_once()
+    assert comp.state == "waiting_autopilot" and comp.link.flavor is None
+    fly(ap, comp, 0.5)
+    assert comp.link.flavor.value == "ardupilot"
+    # ATTITUDE (30), LOCAL_POSITION_NED (32), DISTANCE_SENSOR (132) at 100 Hz = 10 ms
+    assert {k: round(v, 6) for k, v in ap.intervals.items() if k in (30, 32, 132)} == {
+        30: 0.01,
+        32: 0.01,
+        132: 0.01,
+    }
+    assert comp.state == "waiting_for_pilot"
+    comp.close()
+
+
+def test_never_arms_or_takes_off_without_auto_takeoff():
+    ap, comp = make()
+    fly(ap, comp, 10.0)
+    assert comp.state == "waiting_for_pilot"
+    cmds = commands(ap)
+    assert 400 not in cmds and 22 not in cmds and 176 not in cmds  # ARM, TAKEOFF, SET_MODE never sent
+    assert not ap.armed and ap.alt == 0.0
+    assert not sent(ap, "SET_POSITION_TARGET_LOCAL_NED")  # ArduPilot: nothing streamed while waiting
+    comp.close()
+
+
+def test_engages_when_the_pilot_has_it_guided_armed_in_the_air_and_hands_back():
+    ap, comp = make(ap_kw={"alt": 40.0, "mode": "LOITER", "armed": True})
+    fly(ap, comp, 2.0)
+    assert comp.state == "waiting_for_pilot" and not sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
+    ap.mode = "GUIDED"  # the pilot switches
+    fly(ap, comp, 3.0)
+    assert comp.state == "engaged"
+    sps = sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
+    assert sps and all(m.type_mask == 0x0DC0 and m.coordinate_frame == 1 for m in sps)
+    assert sps[-1].z == pytest.approx(-40.0, abs=3.0) and sps[-1].vx == pytest.approx(10.0, abs=0.5)
+    # one answer per LOCAL_POSITION_NED once streaming (the SITL's lockstep relies on it)
+    n0 = len(sps)
+    fly(ap, comp, 0.5)
+    assert len(sent(ap, "SET_POSITION_TARGET_LOCAL_NED")) - n0 == 50
+    assert ap.x > 10.0  # it flies forward
+    ap.mode = "LOITER"  # the pilot takes over
+    fly(ap, comp, 1.2)
+    n1 = len(sent(ap, "SET_POSITION_TARGET_LOCAL_NED"))
+    fly(ap, comp, 1.0)
+    assert comp.state == "waiting_for_pilot" and "handing back" in comp.status
+    assert len(sent(ap, "SET_POSITION_TARGET_LOCAL_NED")) == n1  # stopped sending
+    texts = "".join(m.text for m in sent(ap, "STATUSTEXT"))  # 50-character chunks
+    assert "engaged" in texts and "handing back" in texts
+    comp.close()
+
+
+@pytest.mark.parametrize("flavor,hold", [("ardupilot", "LOITER"), ("px4", "AUTO.LOITER")])
+def test_auto_takeoff_flies_the_distance_then_holds(flavor, hold):
+    ap, comp = make(flavor, mission__auto_takeoff=True, mission__distance_m=50.0, mission__clearance_m=20.0)
+    fly(ap, comp, 30.0)
+    assert comp.done and comp.state == "done", comp.status
+    assert ap.mode == hold and ap.armed
+    assert 50.0 <= ap.x - comp._x0 <= 56.0  # the distance, plus braking from 10 m/s in LOITER
+    assert ap.alt == pytest.approx(25.0, abs=2.0)  # 20 m above the 5 m step
+    if flavor == "px4":
+        # OFFBOARD requested only after streaming setpoints, and no NAV_TAKEOFF (the stream lifts it)
+        i_mode = next(
+            i for i, m in enumerate(ap.received) if m.get_type() == "COMMAND_LONG" and m.command == 176
+        )
+        before = [m for m in ap.received[:i_mode] if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
+        assert len(before) >= 50 and all(m.type_mask == 0x0DD3 for m in before)
+        assert 22 not in commands(ap)
+    else:
+        assert 22 in commands(ap)
+    m = comp.metrics()
+    assert m["cycle_ms"]["n"] > 100 and m["companion"].get("errors", 0) == 0
+    comp.close()
+
+
+def test_attitude_mode_on_ardupilot_sets_guid_options_first():
+    ap, comp = make(controller__name="pid", ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 3.0)
+    assert ap.params["GUID_OPTIONS"] == 8.0
+    assert comp.state == "engaged"
+    att = sent(ap, "SET_ATTITUDE_TARGET")
+    assert att and all(m.type_mask == 7 and 0.0 <= m.thrust <= 1.0 for m in att)
+    first_set = next(i for i, m in enumerate(ap.received) if m.get_type() == "PARAM_SET")
+    first_att = next(i for i, m in enumerate(ap.received) if m.get_type() == "SET_ATTITUDE_TARGET")
+    assert first_set < first_att
+    comp.close()
+
+
+def test_attitude_mode_refused_when_guid_options_cannot_be_set():
+    ap, comp = make(
+        controller__name="pid",
+        ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True, "guid_options_settable": False},
+    )
+    fly(ap, comp, 3.0)
+    assert comp.done and comp.state == "error"
+    assert "GUID_OPTIONS" in comp.status
+    assert not sent(ap, "SET_ATTITUDE_TARGET")
+    comp.close()
+
+
+def test_malformed_bytes_are_counted_not_fatal():
+    ap, comp = make(ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 1.0)
+    ap.mav.write(b"\xfd\x09\x00\x00\x00\x01\x01\x1e\x00\x00garbage-not-mavlink\x00\x01")
+    ap.mav.write(b"\x00" * 40)
+    fly(ap, comp, 1.0)
+    assert comp.link.counters["bad_data"] >= 1
+    assert comp.state == "engaged" and comp.counters.get("errors", 0) == 0
+    comp.close()
+
+
+def test_reboot_in_flight_reinitialises():
+    ap, comp = make(ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 2.0)
+    assert comp.state == "engaged"
+    ap.t = 0.0  # the autopilot restarts its clock
+    ap._next_hb = 0.0
+    ap._next_send.clear()
+    fly(ap, comp, 0.1)
+    assert comp.link.reboots == 1
+    assert "rebooted" in "".join(m.text for m in sent(ap, "STATUSTEXT"))
+    fly(ap, comp, 2.0)
+    assert comp.state == "engaged"  # still GUIDED, armed, in the air: re-engaged
+    comp.close()
+
+
+def test_log_has_every_topic(tmp_path):
+    from companion.log.reader import read_json_topic
+
+    path = tmp_path / "c.mcap"
+    ap, comp = make(log_path=path, ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 2.0)
+    comp.close()
+    for topic in (
+        "/mavlink/in",
+        "/mavlink/out",
+        "/range",
+        "/terrain/hit",
+        "/plan",
+        "/command",
+        "/safety",
+        "/health",
+        "/state",
+        "/cycle",
+        "/config",
+        "/events",
+    ):
+        assert read_json_topic(path, topic), topic
+    out = read_json_topic(path, "/mavlink/out")
+    assert {"msgid", "sysid", "compid", "raw", "fields"} <= set(out[0])
+    assert any("engaged" in e["text"] for e in read_json_topic(path, "/events"))
+    assert read_json_topic(path, "/cycle")[0]["compute_ms"] > 0
