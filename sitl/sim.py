@@ -82,6 +82,7 @@ class Simulator:
         self.model = make_model(cfg.physics, self.preset, x=cfg.start_x, alt=ground)
         self.dt = self.preset.physics_dt_s
         self.substeps = max(1, round(cfg.period_s / self.dt))
+        self.period_dt = self.substeps * self.dt  # s, the control period actually run
         self.clock = VirtualClock(self.dt)
         orient = 100 if cfg.orientation == "custom" else 25
         self.autopilot = Autopilot(
@@ -95,7 +96,7 @@ class Simulator:
                 rangefinder_max_m=cfg.range_max_m,
                 rangefinder_orient=orient,
                 rangefinder_rate_hz=cfg.rate_hz,
-                period_s=self.dt * self.substeps,
+                period_s=self.period_dt,
             ),
         )
         self.autopilot.home_x = cfg.start_x
@@ -163,8 +164,10 @@ class Simulator:
         dt = self.dt
         tlog = self.truth_log
         truth = self.truth
+        u, _ = ap.update(t, self.period_dt, truth, self.landed)
+        attitude = ap.attitude
         for _ in range(self.substeps):
-            u, tr, tp, ty = ap.update(t, dt, truth, self.landed)
+            tr, tp, ty = attitude(dt, truth)
             model.step(dt, u, tr, tp, ty)
             t = self.clock.advance()
             truth = model.truth

@@ -145,6 +145,7 @@ class Autopilot:
         self._sp_last_t = -math.inf  # PX4 offboard stream bookkeeping
         self._sp_stream_start = math.inf
         self.thrust_cmd = 0.0
+        self.pitch_cmd = 0.0
         self.stats = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0, "unknown_params": 0}
 
     # ---------------------------------------------------------------- helpers
@@ -529,18 +530,20 @@ class Autopilot:
         self._disarm("crash")
 
     # ---------------------------------------------------------------- the loops (physics rate)
-    def update(self, t: float, dt: float, truth, landed: bool) -> tuple[float, float, float, float]:
-        """One inner-loop step: returns (thrust N, tau_roll, tau_pitch, tau_yaw N m)."""
+    def update(self, t: float, dt: float, truth, landed: bool) -> tuple[float, float]:
+        """Guidance, position/velocity and altitude loops, once per control period ``dt`` (the thesis runs its
+        PID at 0.01 s): returns (thrust N, pitch command rad), held until the next period; ``attitude()``
+        then tracks the pitch command at the physics rate."""
         self.t = t
         self._truth = truth
         self.landed = landed
         if not self.armed:
             self.thrust_cmd = 0.0
-            return 0.0, 0.0, 0.0, 0.0
+            return 0.0, 0.0
         self._timeouts(t)
         if not self.armed:
             self.thrust_cmd = 0.0
-            return 0.0, 0.0, 0.0, 0.0
+            return 0.0, 0.0
         p = self.preset
         kind = self.mode.kind
         pitch_cmd = None  # rad; None = from the velocity loop
@@ -601,11 +604,22 @@ class Autopilot:
             u = self.alt_ctl.update(dt, alt_t, climb_ff, truth.alt, truth.vz_up)
         else:
             u = thrust_direct
-        tau_p = self.att_ctl.update(dt, pitch_cmd, truth.pitch)
-        tau_r = self.roll_hold.update(0.0, truth.roll, truth.roll_rate)
-        tau_y = self.yaw_hold.update(0.0, truth.yaw, truth.yaw_rate)
         self.thrust_cmd = u
-        return u, tau_r, tau_p, tau_y
+        self.pitch_cmd = pitch_cmd
+        return u, pitch_cmd
+
+    def attitude(self, dt: float, truth) -> tuple[float, float, float]:
+        """Attitude loop at the physics rate on the latest pitch command: (tau_roll, tau_pitch, tau_yaw) N m."""
+        if not self.armed:
+            return 0.0, 0.0, 0.0
+        tau_p = self.att_ctl.update(dt, self.pitch_cmd, truth.pitch)
+        if truth.roll == 0.0 and truth.roll_rate == 0.0 and truth.yaw == 0.0 and truth.yaw_rate == 0.0:
+            return 0.0, tau_p, 0.0  # planar model: nothing to level
+        return (
+            self.roll_hold.update(0.0, truth.roll, truth.roll_rate),
+            tau_p,
+            self.yaw_hold.update(0.0, truth.yaw, truth.yaw_rate),
+        )
 
     def _track_target(self, t: float, dt: float, truth) -> tuple:
         tg = self._target

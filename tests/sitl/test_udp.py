@@ -1,4 +1,4 @@
-"""A plain pymavlink client flies the SITL over UDP loopback (lockstep: it answers every LOCAL_POSITION_NED)."""
+"""A pymavlink client flies the SITL over UDP loopback (lockstep: it answers each LOCAL_POSITION_NED)."""
 
 from __future__ import annotations
 
