@@ -13,11 +13,13 @@ With B.2's numbers:
   ``K_pitch&x = [10.1344, 1.0201, 4.6564, -10]``.
 
 Thrust: ``U = m g + u`` with ``u = -K_Z [alt - a0, vz - vz0, xi]``, ``xi' = alt_ref - alt``,
-clamped to the thrust limits when ``thrust_limits``. ``form="error"`` (default) uses
-``a0 = alt_ref`` and ``vz0 = climb_ref`` (state error about the reference; the integrator only
-removes the offset). ``form="thesis"`` replicates B.1 case 2: the state is taken about a fixed
-point (B.1 subtracts the constant 40 m = the start altitude; we use the first state's altitude) and
-only the integrator carries the reference -- the slow, overshooting response of thesis Fig. 4.5.
+clamped to the thrust limits when ``thrust_limits``. ``form="thesis"`` (default) replicates B.1
+case 2: the state is taken about a fixed point (B.1 subtracts the constant 40 m = the start
+altitude; we use the first state's altitude) and only the integrator carries the reference (an
+I-PD structure: no proportional kick on a reference step, so a 5 m step stays inside the thrust
+limits). ``form="error"`` uses ``a0 = alt_ref``, ``vz0 = climb_ref``: a 5 m step then asks
+``20 * 5 = 100`` N at once, saturates, and needs the conditional anti-windup we add to that form
+only (the integrator is frozen while the thrust is clamped and the error pushes further out).
 B.2's 4-state matrix multiplies by ``m`` nowhere: with ``m != 1`` we add ``m g``, which is the same
 for m = 1.
 
@@ -76,7 +78,7 @@ class LqiController:
     mode = "attitude"
 
     def __init__(self, vehicle: VehicleParams | None = None, dt: float = 0.01, thrust_limits: bool = True,
-                 q=(0.01, 0.01, 10000.0), r: float = 10.0, form: str = "error",
+                 q=(0.01, 0.01, 10000.0), r: float = 10.0, form: str = "thesis",
                  vel_kp: float = 9.0, vel_ki: float = 0.0, vel_kd: float = 0.5):
         if dt <= 0:
             raise ValueError(f"lqi: dt must be > 0, got {dt}")
@@ -106,10 +108,16 @@ class LqiController:
         v = self.vehicle
         # B.1 case 2 uses the integral *before* this cycle's error is added (forward Euler).
         u = -(self.k_z[0] * dz + self.k_z[1] * dv + self.k_z[2] * self._xi)
-        self._xi += (alt_ref - alt) * self.dt
         thrust = v.mass_kg * v.g + u
+        e = alt_ref - alt
         if self.thrust_limits:
-            thrust = min(max(thrust, v.thrust_min_n), v.thrust_max_n)
+            clamped = min(max(thrust, v.thrust_min_n), v.thrust_max_n)
+            frozen = self.form == "error" and clamped != thrust and (e > 0) == (thrust > clamped)
+            thrust = clamped
+        else:
+            frozen = False
+        if not frozen:
+            self._xi += e * self.dt
         return thrust
 
     def update(self, t: float, state: VehicleState, plan: Plan) -> Command:

@@ -1,0 +1,84 @@
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from companion.control import CONTROLLERS, VehicleParams
+from companion.messages import Plan, VehicleState
+from tests.companion._closed_loop import altitude_step, overshoot_and_settling
+
+DT, N, G = 0.01, 50, 9.8
+
+
+def _independent_first_move(z, v, ref, u_last):
+    """The Table 4.2 QP in the N thrusts, written out directly and solved with SLSQP."""
+
+    def states(u):
+        zk, vk, out = z, v, []
+        for uk in u:
+            a = uk - G
+            zk, vk = zk + vk * DT + 0.5 * a * DT * DT, vk + a * DT
+            out.append((zk, vk))
+        return np.array(out)
+
+    # the map u -> states is affine: recover it column by column from the simulation above
+    base = states(np.full(N, G)).ravel()
+    sens = np.column_stack([states(G + np.eye(N)[j]).ravel() - base for j in range(N)])
+    w = np.tile([100.0, 0.01], N)
+    w[-2:] = 500.0
+    target = np.tile([ref, 0.0], N)
+    scale = 1e-3  # keeps SLSQP's line search well conditioned
+
+    def cost(u):
+        e = base + sens @ (u - G) - target
+        return scale * float(e @ (w * e) + 0.01 * ((u - G) ** 2).sum())
+
+    def grad(u):
+        e = base + sens @ (u - G) - target
+        return scale * (2 * sens.T @ (w * e) + 0.02 * (u - G))
+
+    def slew(u):
+        du = np.diff(np.concatenate([[u_last], u]))
+        return np.concatenate([3.0 - du, 3.0 + du])
+
+    u0 = np.full(N, u_last)
+    res = minimize(cost, u0, jac=grad, method="SLSQP", bounds=[(0.0, 100.0)] * N,
+                   constraints=[{"type": "ineq", "fun": slew}], options={"ftol": 1e-15, "maxiter": 1000})
+    assert res.success, res.message
+    return res.x[0]
+
+
+@pytest.mark.parametrize(("z", "v", "u_last", "ref"), [(40.0, 0.0, 9.8, 45.0), (44.95, 0.3, 10.5, 45.0),
+                                                       (45.5, -0.2, 9.0, 45.0)])
+def test_first_move_matches_an_independent_solve(z, v, u_last, ref):
+    c = CONTROLLERS.create("mpc", vehicle=VehicleParams(), dt=DT)
+    c._u_last = u_last
+    u = c.update(0.0, VehicleState(t=0.0, x=0.0, alt=z, vx=10.0, vz_up=v), Plan(t=0.0, alt_ref=ref)).thrust_n
+    assert u == pytest.approx(_independent_first_move(z, v, ref, u_last), abs=1e-3)
+
+
+def test_closed_loop_step_respects_thrust_and_slew_limits_on_every_step():
+    c = CONTROLLERS.create("mpc", vehicle=VehicleParams(), dt=DT)
+    zs, us = altitude_step(c, seconds=8.0)
+    assert us.min() >= 0.0 and us.max() <= 100.0
+    du = np.diff(np.concatenate([[9.8], us]))
+    assert np.abs(du).max() <= 3.0 + 1e-9
+    assert np.abs(du).max() == pytest.approx(3.0)  # the slew limit is what shapes the response
+    over, settle = overshoot_and_settling(zs, 45.0)
+    assert zs[-1] == pytest.approx(45.0, abs=1e-3)
+    assert over < 0.3  # measured 0.17 m
+    assert settle < 2.0  # measured 1.35 s to +-0.1 m
+    # and down again: no negative thrust, so the descent is what gravity allows
+    c2 = CONTROLLERS.create("mpc", vehicle=VehicleParams(), dt=DT)
+    zs, us = altitude_step(c2, z0=45.0, z1=40.0, seconds=8.0)
+    assert us.min() >= 0.0 and zs[-1] == pytest.approx(40.0, abs=1e-3)
+
+
+def test_tracks_the_plan_profile_over_the_horizon():
+    c = CONTROLLERS.create("mpc", vehicle=VehicleParams(), dt=DT)
+    # profile rising ahead: the MPC starts climbing now although alt_ref (now) equals the altitude
+    plan = Plan(t=0.0, alt_ref=40.0, s=np.array([0.0, 5.0]), alt=np.array([40.0, 42.0]))
+    u = c.update(0.0, VehicleState(t=0.0, x=0.0, alt=40.0, vx=10.0, vz_up=0.0), plan).thrust_n
+    assert u == pytest.approx(12.8)
+    flat = CONTROLLERS.create("mpc", vehicle=VehicleParams(), dt=DT, use_profile=False)
+    u = flat.update(0.0, VehicleState(t=0.0, x=0.0, alt=40.0, vx=10.0, vz_up=0.0), plan).thrust_n
+    assert u == pytest.approx(9.8, abs=1e-6)

@@ -1,0 +1,55 @@
+import pytest
+
+from companion.control import CONTROLLERS, VehicleParams
+from companion.messages import Plan, VehicleState
+from tests.companion._closed_loop import altitude_step, overshoot_and_settling
+
+
+def _st(alt, vx=10.0):
+    return VehicleState(t=0.0, x=0.0, alt=alt, vx=vx, vz_up=0.0)
+
+
+def test_first_outputs_for_a_known_error_sequence():
+    c = CONTROLLERS.create("pid", vehicle=VehicleParams(), dt=0.01, thrust_limits=False)
+    plan = Plan(t=0.0, alt_ref=45.0)
+    # e = 5, 4.9, 4.7: U = m (g + Kp e + Ki int + Kd de), trapezoidal int, backward difference
+    u1 = c.update(0.0, _st(40.0), plan).thrust_n
+    u2 = c.update(0.01, _st(40.1), plan).thrust_n
+    u3 = c.update(0.02, _st(40.3), plan).thrust_n
+    assert u1 == pytest.approx(9.8 + 13.8 * 5 + 8.27 * 0.05)
+    assert u2 == pytest.approx(9.8 + 13.8 * 4.9 + 8.27 * 0.0995 + 6.07 * -10.0)
+    assert u3 == pytest.approx(9.8 + 13.8 * 4.7 + 8.27 * 0.1475 + 6.07 * -20.0)  # -45.52: negative
+    assert u3 < 0
+
+
+def test_with_limits_the_thrust_is_clamped_and_b4_derivative_kick_on_request():
+    c = CONTROLLERS.create("pid", vehicle=VehicleParams(), dt=0.01, thrust_limits=True, derivative_kick=True)
+    plan = Plan(t=0.0, alt_ref=45.0)
+    assert c.update(0.0, _st(40.0), plan).thrust_n == 100.0  # 9.8 + 69 + 0.21 + 6.07 * 500 -> 100
+    c = CONTROLLERS.create("pid", vehicle=VehicleParams(), dt=0.01, thrust_limits=True)
+    c.update(0.0, _st(40.0), plan)
+    c.update(0.01, _st(40.1), plan)
+    assert c.update(0.02, _st(40.3), plan).thrust_n == 0.0
+    heavy = CONTROLLERS.create("pid", vehicle=VehicleParams(mass_kg=2.0), dt=0.01, thrust_limits=False)
+    assert heavy.update(0.0, _st(40.0), Plan(t=0.0, alt_ref=40.0)).thrust_n == pytest.approx(2 * 9.8)
+
+
+def test_pitch_from_the_b5_speed_loop_with_our_sign():
+    c = CONTROLLERS.create("pid", vehicle=VehicleParams(), dt=0.01)
+    plan = Plan(t=0.0, alt_ref=40.0, speed_ref=10.0)
+    # too slow -> nose down (negative pitch) to accelerate (xddot = -g theta)
+    assert c.update(0.0, _st(40.0, vx=9.99), plan).pitch == pytest.approx(-9 * 0.01)
+    # e 0.01 -> 0.009: B.5 = 9 * 0.009 + 0.5 * (-0.1) = 0.031
+    assert c.update(0.01, _st(40.0, vx=9.991), plan).pitch == pytest.approx(-0.031)
+    assert c.update(0.02, _st(40.0, vx=5.0), plan).pitch == -0.2  # clamped to 0.2 rad
+    cmd = c.update(0.03, _st(40.0, vx=15.0), plan)
+    assert cmd.pitch == 0.2 and cmd.mode == "attitude" and cmd.controller == "pid"
+
+
+def test_step_response_settles():
+    zs, us = altitude_step(CONTROLLERS.create("pid", vehicle=VehicleParams(), dt=0.01), seconds=10.0)
+    over, settle = overshoot_and_settling(zs, 45.0)
+    assert zs[-1] == pytest.approx(45.0, abs=0.01)
+    assert 1.0 < over < 2.0  # measured 1.50 m with the 0..100 N limits
+    assert settle < 4.5  # measured 3.61 s to +-0.1 m
+    assert us.min() >= 0.0 and us.max() <= 100.0
