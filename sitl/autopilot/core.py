@@ -609,7 +609,7 @@ class Autopilot:
         return u, pitch_cmd
 
     def attitude(self, dt: float, truth) -> tuple[float, float, float]:
-        """Attitude loop at the physics rate on the latest pitch command: (tau_roll, tau_pitch, tau_yaw) N m."""
+        """Attitude loop at the physics rate on the latest pitch command: (tau_roll, tau_pitch, tau_yaw)."""
         if not self.armed:
             return 0.0, 0.0, 0.0
         tau_p = self.att_ctl.update(dt, self.pitch_cmd, truth.pitch)

@@ -2,7 +2,7 @@
 
 Three numbers, written as JSON (default ``docs/bench/sitl.json``):
 * ``udp_lockstep``: the SITL in lockstep over UDP loopback with a minimal scripted client in another process
-  that answers every LOCAL_POSITION_NED (set to 100 Hz) with a SET_POSITION_TARGET_LOCAL_NED, vehicle in GUIDED
+  that answers every LOCAL_POSITION_NED (set to 100 Hz) with a SET_POSITION_TARGET_LOCAL_NED, in GUIDED
   flight at 40 m and 10 m/s;
 * ``pipe``: the same flight in one process over the in-memory pipe (client parsing included);
 * ``physics``: the planar model's RK4 steps per second alone (and the autopilot inner loop + physics).
