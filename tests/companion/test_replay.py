@@ -1,0 +1,140 @@
+"""Replay: a log replayed with its own config reproduces every recorded setpoint exactly."""
+
+import base64
+import json
+import struct
+
+import pytest
+
+from companion.app import Companion
+from companion.cli import main
+from companion.config import load_config
+from companion.link.memory import pipe_pair
+from companion.link.scripted import ScriptedAutopilot
+from companion.log.reader import read_log
+from companion.replay import ReplayError, read_recording, replay, replay_config, replay_file
+
+
+def flight(path, seconds, sections, ap_kw):
+    a, b = pipe_pair()
+    ap = ScriptedAutopilot(a, terrain=lambda x: 5.0 if 20 < x < 40 else 0.0, **ap_kw)
+    comp = Companion(load_config(None, sections), b, log_path=path)
+    for _ in range(int(seconds / 0.01)):
+        ap.step(0.01)
+        comp.spin_once()
+        if comp.done:
+            break
+    comp.close()
+    return ap
+
+
+@pytest.fixture(scope="module")
+def takeoff_log(tmp_path_factory):
+    """Auto take-off, position mode on ArduPilot, 40 m over the step, then hold."""
+    path = tmp_path_factory.mktemp("replay") / "takeoff.mcap"
+    sections = {
+        "planner": {"name": "gaussian"},
+        "mission": {"auto_takeoff": True, "distance_m": 40.0, "clearance_m": 20.0},
+    }
+    ap = flight(path, 30.0, sections, {})
+    assert ap.mode == "LOITER"
+    return path, ap
+
+
+@pytest.fixture(scope="module")
+def pilot_log(tmp_path_factory):
+    """The pilot has it in GUIDED in the air; position mode, cubic planner."""
+    path = tmp_path_factory.mktemp("replay") / "pilot.mcap"
+    sections = {"planner": {"name": "cubic"}, "mission": {"distance_m": 30.0}}
+    flight(path, 8.0, sections, {"alt": 40.0, "mode": "GUIDED", "armed": True})
+    return path
+
+
+def test_replay_with_its_own_config_reproduces_every_setpoint(takeoff_log):
+    path, ap = takeoff_log
+    res = replay_file(path)
+    assert res.compared > 100
+    assert len(res.recorded_setpoints) == len(ap.setpoints)  # everything the autopilot received
+    assert res.mismatches == 0
+    for got, want in zip(res.setpoints, res.recorded_setpoints, strict=True):
+        assert got.to_dict() == want.to_dict()  # every field, bit for bit (float32 on the wire)
+    assert res.metrics["replay"]["speedup"] > 1.0
+    assert res.error is None
+
+
+def test_replay_attitude_mode_log(tmp_path):
+    path = tmp_path / "att.mcap"
+    sections = {"planner": {"name": "qp"}, "controller": {"name": "pid"}}
+    ap = flight(path, 4.0, sections, {"alt": 40.0, "mode": "GUIDED", "armed": True})
+    res = replay_file(path)
+    assert res.compared > 100 and res.mismatches == 0
+    assert res.compared - len(ap.setpoints) in (0, 1)  # the last one may still be in the pipe
+    assert {m.get_type() for m in res.setpoints} == {"SET_ATTITUDE_TARGET"}
+
+
+def test_replay_position_mode_log_too(pilot_log):
+    res = replay_file(pilot_log)
+    assert res.compared > 100 and res.mismatches == 0
+    assert {m.type_mask for m in res.setpoints} == {0x0DC0}
+
+
+def test_replay_with_another_planner_engages_at_the_same_point(pilot_log):
+    rec = read_recording(pilot_log)
+    cfg = replay_config(rec, overrides={"planner": {"name": "none"}})
+    assert cfg.planner.name == "none"
+    res = replay(rec, cfg)
+    assert res.setpoints[0].time_boot_ms == res.recorded_setpoints[0].time_boot_ms
+    assert res.mismatches > 0  # a different planner flies differently
+
+
+def _write_tlog(mcap_path, tlog_path):
+    """A .tlog of the same flight: every packet in and out, in order, 8-byte timestamps."""
+    res = read_log(mcap_path, ["/mavlink/in", "/mavlink/out"])
+    with open(tlog_path, "wb") as fh:
+        for _topic, t, payload in res.messages:
+            raw = base64.b64decode(json.loads(payload)["raw"])
+            fh.write(struct.pack(">Q", int(t * 1e6) + 1_700_000_000_000_000) + raw)
+
+
+def test_tlog_replay_engages_from_the_heartbeat_and_reproduces(pilot_log, tmp_path):
+    tlog = tmp_path / "flight.tlog"
+    _write_tlog(pilot_log, tlog)
+    rec = read_recording(tlog)
+    assert rec.engage_at is None and rec.recorded_setpoints
+    cfg = replay_config(rec, overrides={"planner": {"name": "cubic"}, "mission": {"distance_m": 30.0}})
+    res = replay(rec, cfg)
+    assert res.compared > 100 and res.mismatches == 0
+
+
+def test_truncated_log_replays_what_is_readable(takeoff_log, tmp_path):
+    path, _ = takeoff_log
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    res = replay_file(cut)
+    assert res.error and "damaged after" in res.error and str(cut) in res.error
+    assert res.metrics["replay"]["messages"] > 0
+    n = min(len(res.setpoints), len(res.recorded_setpoints))
+    assert n > 50  # what was readable was replayed, and matches the recording exactly
+    assert [m.to_dict() for m in res.setpoints[:n]] == [m.to_dict() for m in res.recorded_setpoints[:n]]
+
+
+def test_not_a_log_is_a_clear_error(tmp_path):
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"hello, not mcap")
+    with pytest.raises(ReplayError, match="not an MCAP"):
+        replay_file(bad)
+    with pytest.raises(FileNotFoundError):
+        replay_file(tmp_path / "missing.mcap")
+    junk = tmp_path / "junk.tlog"
+    junk.write_bytes(b"\x00\x01" * 100)
+    with pytest.raises(ReplayError, match="no inbound MAVLink"):
+        replay_file(junk)
+
+
+def test_cli_replay_writes_metrics(pilot_log, tmp_path, capsys):
+    out = tmp_path / "m.json"
+    assert main(["replay", str(pilot_log), "--out", str(out)]) == 0
+    m = json.loads(out.read_text())
+    assert m["replay"]["mismatches"] == 0 and m["cycle_ms"]["n"] > 100
+    assert m["cycle_ms"]["median"] > 0
