@@ -14,3 +14,9 @@ def test_position_command_carries_the_plan_and_a_bounded_carrot():
     cmd = c.update(1.1, VehicleState(t=1.1, x=6.0, alt=40.0, vx=0.0, vz_up=0.0), plan)
     assert cmd.x == pytest.approx(9.0)  # would be 16: kept within 3 m of a held-back vehicle
     assert cmd.thrust_n is None and cmd.pitch is None
+
+
+def test_importing_the_package_registers_every_controller():
+    assert set(CONTROLLERS.names()) >= {"pid", "lqi", "mpc", "position"}
+    for n in ("pid", "lqi", "mpc"):
+        assert CONTROLLERS.create(n, vehicle=VehicleParams(), dt=0.01).mode == "attitude"

@@ -23,3 +23,7 @@ def test_unseen_vehicle_cell_uses_last_cell_behind_then_holds():
     assert p.plan(0.01, VehicleState(t=0.01, x=30.0, alt=44.0, vx=10.0, vz_up=0.0), m).alt_ref == 41.0
     p.reset()
     assert p.plan(0.0, st, TerrainMap()).alt_ref == 44.0
+
+
+def test_importing_the_package_registers_every_planner():
+    assert set(PLANNERS.names()) >= {"gaussian", "cubic", "linear", "mpc_path", "none", "qp"}
