@@ -255,10 +255,14 @@ class Companion:
             self.done = True
 
     # --- the loop ---------------------------------------------------------------------------------------
-    def spin_once(self) -> int:
-        """Process every pending message (non-blocking). Returns how many."""
+    def spin_once(self, max_messages: int = 200) -> int:
+        """Process the pending messages (non-blocking, at most ``max_messages``). Returns how many.
+
+        The cap matters in lockstep: every answer releases the next period, so the queue is never
+        empty, and the own heartbeat and link-loss checks below must still run.
+        """
         n = 0
-        while not self.done:
+        while not self.done and n < max_messages:
             try:
                 msg = self.link.mav.recv_msg()
             except Exception as e:  # a broken read: counted, the loop goes on

@@ -159,6 +159,7 @@ class CommandOp(Op):
         return ("cmd", self.command)
 
     def send(self, link: Link) -> None:
+        self._st_seq = link.statustext_seq
         link.send(
             mavlink.MAVLink_command_long_message(
                 link.target_system, link.target_component, self.command, self.tries - 1, *self.params
@@ -184,7 +185,10 @@ class CommandOp(Op):
         elif result in self.retry_results and (self.max_tries is None or self.tries < self.max_tries):
             log.info("%s: %s, will retry", self.name, result_name(result))
         else:
-            self.fail(f"autopilot answered {result_name(result)} to {command_name(self.command)}")
+            said = ""
+            if link.statustext_seq != getattr(self, "_st_seq", link.statustext_seq):
+                said = f' (autopilot: "{link.last_statustext}")'
+            self.fail(f"autopilot answered {result_name(result)} to {command_name(self.command)}{said}")
 
 
 class ModeOp(CommandOp):
@@ -195,13 +199,14 @@ class ModeOp(CommandOp):
     rejection fails (or is retried when temporary).
     """
 
-    def __init__(self, flavor: Flavor, mode: str, max_tries: int | None = 5):
+    def __init__(self, flavor: Flavor, mode: str, max_tries: int | None = 30):
         super().__init__(
             mavlink.MAV_CMD_DO_SET_MODE,
             encode.mode_params(flavor, mode),
             name=f"set mode {mode}",
             max_tries=max_tries,
-            retry_results=(mavlink.MAV_RESULT_TEMPORARILY_REJECTED,),
+            # ArduPilot answers FAILED ("GUIDED requires position") until its EKF has a position: retry.
+            retry_results=(mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_FAILED),
         )
         self.mode = mode
         self.flavor = flavor
@@ -383,6 +388,9 @@ class Link:
         self.counters = {"in": 0, "out": 0, "bad_data": 0, "heartbeats": 0, "link_lost": 0}
         self.events: list[tuple[float, str]] = []
         self.interval_ops: list[Op] = []
+        self.last_statustext = ""
+        self.statustext_seq = 0
+        self._st_chunks: dict[int, list[str]] = {}
 
         self._ops: list[Op] = []
         self._last_type_t: dict[str, float] = {}
@@ -503,6 +511,8 @@ class Link:
                 self._on_time(mtype, msg.time_boot_ms / 1000.0)
             elif mtype == "EXTENDED_SYS_STATE":
                 self.landed_state = msg.landed_state
+            elif mtype == "STATUSTEXT":
+                self._on_statustext(msg)
         if self.on_recv is not None:
             self.on_recv(self.t or 0.0, msg)
         for op in list(self._ops):
@@ -547,6 +557,19 @@ class Link:
         for op in list(self._ops):
             if op.started and op.pending:
                 op.on_heartbeat(self)
+
+    def _on_statustext(self, msg) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode("ascii", "replace")
+        text = text.rstrip("\x00")
+        if msg.id:  # a multi-chunk text: a chunk shorter than 50 ends it
+            parts = self._st_chunks.setdefault(msg.id, [])
+            parts.append(text)
+            if len(text) >= 50:
+                return
+            text = "".join(self._st_chunks.pop(msg.id))
+        self.last_statustext = text
+        self.statustext_seq += 1
+        self.event(f"autopilot says: {text}")
 
     def _on_time(self, mtype: str, t: float) -> None:
         prev = self._last_type_t.get(mtype)
