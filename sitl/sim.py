@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from dataclasses import dataclass, field
 
 from sitl import links as links_mod
 from sitl.autopilot import FLAVORS, Autopilot, AutopilotConfig, Codec
+from sitl.autopilot import streams as S
+from sitl.autopilot.codec import mavlink
 from sitl.clock import Pacer, VirtualClock
 from sitl.dynamics import load_preset, make_model
 from sitl.rangefinder import Rangefinder, RangefinderConfig, sensor_quaternion
@@ -25,6 +28,10 @@ log = logging.getLogger(__name__)
 CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
 FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
 LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
+_LPN_ID = S.LOCAL_POSITION_NED
+_SETPOINT_IDS = frozenset(
+    (mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET)
+)
 
 
 @dataclass(frozen=True)
@@ -111,6 +118,8 @@ class Simulator:
         self.period = 0
         self._timeouts_in_row = 0
         self._got_input = False
+        self._await_ms = -1  # time_boot_ms of the last LOCAL_POSITION_NED sent (lockstep)
+        self._answered_ms = -1  # time_boot_ms of the newest setpoint received
         self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup)
         path = truth_log_path if truth_log_path is not None else cfg.truth_log
         self.truth_log = None
@@ -151,14 +160,9 @@ class Simulator:
     # -------------------------------------------------------------- one period
     def step_period(self) -> None:
         """Advance one control period (see the module docstring)."""
-        ap, codec = self.autopilot, self.codec
+        ap = self.autopilot
         t = self.clock.t
-        got_any = False
-        for link in self.links:
-            for msg in links_mod.drain(link):
-                got_any = True
-                codec.handle(msg, t)
-        self._got_input = got_any
+        self._got_input = self._handle_input(t)
 
         model, terrain, rf = self.model, self.terrain, self.rangefinder
         dt = self.dt
@@ -221,11 +225,24 @@ class Simulator:
         self.model.set_ground(h)
         self.landed = True
 
+    def _handle_input(self, t: float) -> bool:
+        """Handle every pending message; note the newest setpoint's time_boot_ms (the lockstep answer)."""
+        got_any = False
+        for link in self.links:
+            for msg in links_mod.drain(link):
+                got_any = True
+                self.codec.handle(msg, t)
+                if msg.get_msgId() in _SETPOINT_IDS:
+                    self._answered_ms = max(self._answered_ms, msg.time_boot_ms)
+        return got_any
+
     def _emit(self, t: float) -> None:
         codec, ap = self.codec, self.autopilot
         truth, reading = self.truth, self.reading
         out = codec.flush_outbox(t, truth, reading)
         for mid in ap.streams.due(self.period):
+            if mid == _LPN_ID:
+                self._await_ms = int(t * 1000.0)  # the codec's stamp: a setpoint this new answers it
             b = codec.encode(mid, t, truth, reading)
             if b is not None:
                 out.append(b)
@@ -246,17 +263,30 @@ class Simulator:
 
     # -------------------------------------------------------------- loop
     def wait_for_peer(self) -> None:
-        """Lockstep: block until a peer speaks, or time out (free-run after 3 timeouts in a row)."""
+        """Lockstep: block until a setpoint stamped at (or after) the last LOCAL_POSITION_NED arrives.
+
+        Matching the answer's time_boot_ms, not just "some input", keeps a companion that fell
+        behind (e.g. after a free-running take-off) from being answered with its own stale replies.
+        After 3 timeouts in a row the SITL free-runs until any message arrives again, so phases
+        without a setpoint stream (take-off, a GCS alone) don't crawl.
+        """
+        if self._answered_ms >= self._await_ms:
+            return
         if self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
-            if self._got_input:
-                self._timeouts_in_row = 0
-            else:
+            if not self._got_input:
                 return
-        if links_mod.wait_readable(self.links, self.cfg.lockstep_timeout_s):
             self._timeouts_in_row = 0
-        else:
-            self._timeouts_in_row += 1
-            self._stats["lockstep_timeouts"] += 1
+        deadline = time.monotonic() + self.cfg.lockstep_timeout_s
+        while True:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not links_mod.wait_readable(self.links, remaining):
+                self._timeouts_in_row += 1
+                self._stats["lockstep_timeouts"] += 1
+                return
+            self._got_input = self._handle_input(self.clock.t) or self._got_input
+            if self._answered_ms >= self._await_ms:
+                self._timeouts_in_row = 0
+                return
 
     def run(self, duration_s: float | None = None, stop=None) -> None:
         """Loop for ``duration_s`` simulated seconds (None: the config's, or forever) or until ``stop()``."""
