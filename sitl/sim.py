@@ -28,6 +28,7 @@ log = logging.getLogger(__name__)
 CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
 FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
 LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
+STREAMING_WITHIN_MS = 1000  # a setpoint newer than this (sim ms) means a companion is in the loop
 _LPN_ID = S.LOCAL_POSITION_NED
 _SETPOINT_IDS = frozenset(
     (mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET)
@@ -267,12 +268,14 @@ class Simulator:
 
         Matching the answer's time_boot_ms, not just "some input", keeps a companion that fell
         behind (e.g. after a free-running take-off) from being answered with its own stale replies.
-        After 3 timeouts in a row the SITL free-runs until any message arrives again, so phases
-        without a setpoint stream (take-off, a GCS alone) don't crawl.
+        While no setpoint stream is running (take-off, a GCS alone), 3 timeouts in a row let the
+        SITL free-run until any message arrives, so those phases don't crawl; while a companion
+        streams, the SITL never runs ahead of it by more than one timeout per period.
         """
         if self._answered_ms >= self._await_ms:
             return
-        if self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
+        streaming = self._answered_ms >= self._await_ms - STREAMING_WITHIN_MS
+        if not streaming and self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
             if not self._got_input:
                 return
             self._timeouts_in_row = 0
