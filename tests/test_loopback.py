@@ -1,0 +1,87 @@
+"""Loopback flights: SITL + companion over real MAVLink (in-memory pipe in lockstep, and UDP processes).
+
+Every planner x controller flies the thesis ``step`` scenario (5 m step on 50-80 m, 40 m clearance,
+10 m/s, 45 deg beam, thesis airframe, 110 m). The bounds come from the scenario's geometry:
+
+* ``hold_rms`` -- the clearance error of *not following at all* (holding c* above the start):
+  the RMS of h(x) over the same window. Following the terrain is only worth it below that
+  (the thesis's whole claim), so every method must beat it.
+* A purely reactive method meets the 5 m step face with its clearance 5 m short, so no
+  method may dip below c* - 5 m (minus the rangefinder's 0.5 m noise). A look-ahead
+  planner (qp) starts climbing before the face and keeps at least c* - 3 m.
+* The thesis replicas are flown as the thesis did in its tables: the ideal (noise-free) sensor.
+  Our planner flies with the thesis's +-0.5 m noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.log.reader import read_json_topic
+from tools.fly import Scenario, fly
+
+pytestmark = pytest.mark.loopback
+
+STEP_M = 5.0
+NOISE_M = 0.5
+REPLICAS = ["gaussian", "cubic", "linear", "mpc_path", "none"]
+ATTITUDE_CONTROLLERS = ["pid", "lqi", "mpc"]
+
+
+def hold_rms(result) -> float:
+    """RMS clearance error of holding the start altitude over the evaluated window."""
+    rows = read_json_topic(result.truth_log, "/truth")
+    sel = [
+        r["terrain"]
+        for r in rows
+        if (result.engage_t is None or r["t"] >= result.engage_t) and 0.0 <= r["x"] <= result.scenario.distance_m
+    ]
+    return float(np.sqrt(np.mean(np.square(sel))))
+
+
+def check_common(res) -> None:
+    m = res.metrics
+    assert res.status.startswith("done: holding"), res.status
+    assert not m["crash"]
+    assert m["distance_m"] > 0.95 * res.scenario.distance_m
+    assert m["min_clear"] >= res.scenario.clearance_m - STEP_M - NOISE_M, m
+
+
+@pytest.mark.parametrize("controller", ATTITUDE_CONTROLLERS)
+@pytest.mark.parametrize("planner", REPLICAS)
+def test_thesis_replicas_follow_the_step(tmp_path, planner, controller):
+    res = fly(Scenario(planner=planner, controller=controller, noise="none"), out_dir=tmp_path)
+    check_common(res)
+    assert res.metrics["rms_err"] < hold_rms(res), (res.metrics, hold_rms(res))
+
+
+@pytest.mark.parametrize("controller", ["pid", "mpc"])
+def test_qp_looks_ahead(tmp_path, controller):
+    res = fly(Scenario(planner="qp", controller=controller), out_dir=tmp_path)
+    check_common(res)
+    m = res.metrics
+    assert m["min_clear"] >= res.scenario.clearance_m - 3.0, m
+    assert m["rms_err"] < 0.7 * hold_rms(res), (m, hold_rms(res))
+
+
+def test_qp_with_lqi(tmp_path):
+    # The thesis (Sec. 4.4) finds LQI slow to track; it still must beat holding altitude.
+    res = fly(Scenario(planner="qp", controller="lqi"), out_dir=tmp_path)
+    check_common(res)
+    assert res.metrics["rms_err"] < hold_rms(res), (res.metrics, hold_rms(res))
+
+
+def test_same_seed_same_metrics(tmp_path):
+    scn = Scenario(planner="qp", controller="mpc", seed=7)
+    a = fly(scn, out_dir=tmp_path / "a").metrics
+    b = fly(scn, out_dir=tmp_path / "b").metrics
+    assert a == b
+
+
+def test_two_processes_over_udp(tmp_path):
+    res = fly(Scenario(planner="qp", controller="mpc"), out_dir=tmp_path, transport="udp")
+    m = res.metrics
+    assert not m["crash"]
+    assert m["min_clear"] >= res.scenario.clearance_m - 3.0, m
+    assert m["rms_err"] < 0.7 * hold_rms(res), m
