@@ -274,7 +274,7 @@ class Simulator:
         """
         if self._answered_ms >= self._await_ms:
             return
-        streaming = self._answered_ms >= self._await_ms - STREAMING_WITHIN_MS
+        streaming = self._answered_ms >= 0 and self._answered_ms >= self._await_ms - STREAMING_WITHIN_MS
         if not streaming and self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
             if not self._got_input:
                 return

@@ -6,8 +6,9 @@ Pure and I/O-free. Units SI, pitch positive nose up, our sign convention ``xddot
 * Altitude (eq. 4.6, B.4): ``U = m (g + Kp e + Ki int(e) + Kd de/dt)`` clamped to the preset's thrust range.
   ``de/dt`` is taken as ``climb_ff - vz_up`` (derivative on measurement plus the target's rate) instead of the
   B.4 finite difference of the error, so 100 Hz setpoint steps do not kick the thrust to its limit; for a
-  constant target both are the same. The integral is the B.4 trapezoid, frozen while the output saturates in
-  the direction the error pushes (anti-windup), and reset on the ground.
+  constant target both are the same. ``accel_ff`` [m/s^2] is the target's own acceleration (zero except
+  while the autopilot shapes a far position target). The integral is the B.4 trapezoid, frozen while the
+  output saturates in the direction the error pushes (anti-windup), and reset on the ground.
 * Velocity (B.5): ``theta_c = -clamp(Kp e_v + Kd de_v/dt, +-tilt_max)``, B.5's finite-difference derivative.
 * Pitch attitude (B.4): ``tau = Kd_att * d(theta_c - theta)/dt`` with Kd_att = 0.01 N m s for the thesis
   airframe (Iyy = 0.002); for another airframe Kd_att scales with Iyy so the loop keeps its 5 rad/s
@@ -58,13 +59,15 @@ class AltitudeController:
         self.integral = 0.0  # m s
         self._e_old = None
 
-    def update(self, dt: float, alt_target: float, climb_ff: float, alt: float, vz_up: float) -> float:
+    def update(
+        self, dt: float, alt_target: float, climb_ff: float, alt: float, vz_up: float, accel_ff: float = 0.0
+    ) -> float:
         k = self.k
         e = alt_target - alt
         e_old = e if self._e_old is None else self._e_old
         self._e_old = e
         new_int = self.integral + (e + e_old) * dt * 0.5
-        a = k.kp * e + k.kd * (climb_ff - vz_up)
+        a = k.kp * e + k.kd * (climb_ff - vz_up) + accel_ff
         u = self.m * (self.g + a + k.ki * new_int)
         if (u < self.u_max or e < 0.0) and (u > self.u_min or e > 0.0):
             self.integral = clamp(new_int, -INTEGRAL_LIMIT, INTEGRAL_LIMIT)

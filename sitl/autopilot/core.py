@@ -31,6 +31,7 @@ ON_GROUND, IN_AIR, TAKEOFF, LANDING = 1, 2, 3, 4
 
 PX4_STREAM_GAP_S = 0.5  # s, a gap longer than this restarts PX4's "setpoints are streaming" clock
 PX4_OFFBOARD_AIR_S = 0.3  # s of stream before OFFBOARD is available in the air (MAVLINK.md §9)
+ALT_SYNC_M = 0.01  # m, a position target this close to the reference's own prediction is tracked as sent
 PX4_OFFBOARD_ARM_S = 1.0  # s of stream before arming in OFFBOARD is allowed (MAVLINK.md §9)
 
 
@@ -139,6 +140,8 @@ class Autopilot:
         self._guided_timed_out = False
         self._takeoff_alt: float | None = None
         self._alt_ref = self.home_alt  # m, ramped altitude reference (take-off / land / climb-rate modes)
+        self._accel_ff = 0.0
+        self._alt_ref_v = 0.0  # m/s, the reference's climb rate in the last period (position targets)
         self._x_ref = 0.0
         self._rtl_phase = ""
         self._landed_since: float | None = None
@@ -441,6 +444,10 @@ class Autopilot:
         if climb_only and (was_stopped or prev.alt is not None):
             # a climb-rate target starts integrating from where the vehicle is
             self._alt_ref = tr.alt if tr is not None else self._hold_alt
+        elif not climb_only and target.alt is not None and (prev is None or prev.alt is None):
+            # a position target is approached from where the vehicle is (the reference moves toward it)
+            self._alt_ref = tr.alt if tr is not None else self._hold_alt
+            self._alt_ref_v = tr.vz_up if tr is not None else 0.0
         if (
             target.kind == "axes"
             and target.x is None
@@ -549,6 +556,7 @@ class Autopilot:
         pitch_cmd = None  # rad; None = from the velocity loop
         thrust_direct = None  # N; None = from the altitude loop
         climb_ff = 0.0
+        self._accel_ff = 0.0  # m/s^2, set by _alt_toward while it shapes a gap
         x_t = self._hold_x
         vx_ff = 0.0
         alt_t = self._hold_alt
@@ -586,7 +594,7 @@ class Autopilot:
             x_t, vx_ff, alt_t, climb_ff = self._rtl_ref(dt, truth)
         # "hold": the defaults (hold point)
 
-        if landed and thrust_direct is None and alt_t <= truth.alt + 0.05:
+        if landed and thrust_direct is None and alt_t <= truth.alt + 0.05 and climb_ff <= 0.0:
             # Ground idle: nothing asks to climb, so do not push against the ground or wind up.
             self.alt_ctl.reset()
             self.vel_ctl.reset()
@@ -601,7 +609,7 @@ class Autopilot:
             vx_cmd = ms if vx_cmd > ms else -ms if vx_cmd < -ms else vx_cmd
             pitch_cmd = self.vel_ctl.update(dt, vx_cmd, truth.vx)
         if thrust_direct is None:
-            u = self.alt_ctl.update(dt, alt_t, climb_ff, truth.alt, truth.vz_up)
+            u = self.alt_ctl.update(dt, alt_t, climb_ff, truth.alt, truth.vz_up, self._accel_ff)
         else:
             u = thrust_direct
         self.thrust_cmd = u
@@ -628,10 +636,9 @@ class Autopilot:
             x_t = tg.x if tg.x is not None else (None if tg.vx is not None else self._hold_x)
             vx_ff = tg.vx or 0.0
             if tg.alt is not None:
-                return x_t, vx_ff, tg.alt, tg.vz_up or 0.0
+                return (x_t, vx_ff, *self._alt_toward(dt, tg.alt, tg.vz_up or 0.0))
             if tg.vz_up is not None:
-                self._alt_ref += tg.vz_up * dt
-                return x_t, vx_ff, self._alt_ref, tg.vz_up
+                return (x_t, vx_ff, *self._alt_climb(dt, tg.vz_up))
             return x_t, vx_ff, self._hold_alt, 0.0
         kind = tg.kind
         if kind == "posvel":
@@ -640,13 +647,48 @@ class Autopilot:
             run = min(age, tmo) if tmo > 0 else age
             vx = tg.vx if age <= tmo or tmo <= 0 else 0.0
             vz = tg.vz_up if age <= tmo or tmo <= 0 else 0.0
-            return tg.x + tg.vx * run, vx, tg.alt + tg.vz_up * run, vz
+            return (tg.x + tg.vx * run, vx, *self._alt_toward(dt, tg.alt + tg.vz_up * run, vz))
         if kind == "pos":
-            return tg.x, 0.0, tg.alt, 0.0
+            return (tg.x, 0.0, *self._alt_toward(dt, tg.alt, 0.0))
         if kind == "vel":
-            self._alt_ref += tg.vz_up * dt
-            return None, tg.vx, self._alt_ref, tg.vz_up
+            return (None, tg.vx, *self._alt_climb(dt, tg.vz_up))
         return self._hold_x, 0.0, self._hold_alt, 0.0
+
+    def _alt_climb(self, dt: float, vz_up: float) -> tuple[float, float]:
+        """A climb-rate target: the reference integrates it, limited to the flavor's climb/descent speeds."""
+        fv = self.flavor
+        v = min(max(vz_up, -fv.max_descent_mps), fv.max_climb_mps)
+        self._alt_ref += v * dt
+        self._alt_ref_v = v
+        return self._alt_ref, v
+
+    def _alt_toward(self, dt: float, alt_target: float, vz_ff: float) -> tuple[float, float]:
+        """Move the altitude reference toward a position target: (reference m, its climb rate m/s).
+
+        Both autopilots turn a position error into a *velocity* demand and limit it: PX4's
+        PositionControl::_positionControl adds the P term to the feed-forward and constrains the sum to
+        [-MPC_Z_VEL_MAX_DN, MPC_Z_VEL_MAX_UP]; ArduPilot's AC_PosControl shapes it to WPNAV_SPEED_UP/DN.
+        The thesis altitude PID here acts on position directly, so a far target (PX4's take-off setpoint
+        at 40 m) must not reach it as a step: the reference moves with the feed-forward, closes the rest
+        at constant braking (sqrt controller, so it stops on the target) and never faster than the limits.
+        A target consistent with its own climb rate (the companion's stream) is tracked exactly.
+        """
+        fv = self.flavor
+        a = fv.accel_z_mps2
+        e = alt_target - (self._alt_ref + vz_ff * dt)  # what the feed-forward alone would leave
+        ae = abs(e)
+        corr = min(ae / dt, math.sqrt(2.0 * a * ae))
+        v = vz_ff + (corr if e >= 0.0 else -corr)
+        if ae > ALT_SYNC_M:  # closing a gap: the reference also accelerates at most at the braking rate
+            v0 = self._alt_ref_v
+            v = min(max(v, v0 - a * dt), v0 + a * dt)
+            v = min(max(v, -fv.max_descent_mps), fv.max_climb_mps)
+            self._accel_ff = (v - v0) / dt  # so the PID does not lag the shaped reference and overshoot
+        else:
+            v = min(max(v, -fv.max_descent_mps), fv.max_climb_mps)
+        self._alt_ref += v * dt
+        self._alt_ref_v = v
+        return self._alt_ref, v
 
     def _land_ref(self, dt: float, truth) -> tuple:
         v = self.flavor.land_speed_mps

@@ -54,6 +54,7 @@ class Flavor:
     takeoff_speed_mps: float = 2.5  # m/s, climb rate of a commanded take-off
     max_climb_mps: float = 2.5  # m/s
     max_descent_mps: float = 1.5  # m/s
+    accel_z_mps2: float = 2.5  # m/s^2, braking of a position target (WPNAV_ACCEL_Z, MPC_ACC_DOWN_MAX)
     land_speed_mps: float = 1.0  # m/s (the brief's emulator choice)
     return_speed_mps: float = 5.0  # m/s, RTL horizontal speed
     max_speed_mps: float = 20.0  # m/s, horizontal velocity command limit
@@ -134,6 +135,7 @@ ARDUPILOT = Flavor(
     takeoff_speed_mps=2.5,
     max_climb_mps=2.5,
     max_descent_mps=1.5,
+    accel_z_mps2=2.5,  # WPNAV_ACCEL_Z 250 cm/s^2
     return_speed_mps=10.0,
 )
 
@@ -165,8 +167,9 @@ PX4 = Flavor(
     },
     flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 0,
     takeoff_speed_mps=1.5,
-    max_climb_mps=3.0,
-    max_descent_mps=1.0,
+    max_climb_mps=3.0,  # MPC_Z_VEL_MAX_UP
+    max_descent_mps=1.0,  # MPC_Z_VEL_MAX_DN
+    accel_z_mps2=3.0,  # MPC_ACC_DOWN_MAX
     return_speed_mps=5.0,
 )
 

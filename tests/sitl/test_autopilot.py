@@ -307,3 +307,16 @@ def test_land_descends_and_disarms_on_touchdown():
     r.run(9.0)
     assert not r.sim.armed and r.tr.alt == pytest.approx(0.0, abs=0.01)
     assert r.sim.stats["crashes"] == 0
+
+
+def test_far_position_target_climbs_at_wpnav_speed_up_and_stops_on_it():
+    # ArduPilot shapes a position target to WPNAV_SPEED_UP (2.5 m/s): a 30 m jump is no thrust step.
+    r = Rig()
+    r.takeoff(10.0)
+    vmax, amax = -1e9, -1e9
+    for _ in range(1600):
+        r.run(0.01, lambda: r.posvel(0x0DF8, r.sim.autopilot.home_x, 40.0, 0.0))  # position only
+        vmax, amax = max(vmax, r.tr.vz_up), max(amax, r.tr.alt)
+    assert 2.4 <= vmax <= 2.5 * 1.05
+    assert amax <= 40.5
+    assert r.tr.alt == pytest.approx(40.0, abs=0.2)

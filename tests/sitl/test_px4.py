@@ -153,3 +153,72 @@ def struct_float_to_int(f: float) -> int:
     import struct
 
     return struct.unpack("<i", struct.pack("<f", f))[0]
+
+
+# ---------------------------------------------------------------- far position targets (the take-off flyaway)
+def sp_dd3(r: Rig, alt: float, vx: float = 0.0, vz_up: float = 0.0) -> None:
+    """The companion's PX4 setpoint: z + vx + vz used (0x0DD3), x/y/vy/accel/yaw ignored."""
+    r.c.set_position_target_local_ned_send(
+        int(r.sim.t * 1000), 1, 1, 1, 0x0DD3, 0, 0, -alt, vx, 0, -vz_up, 0, 0, 0, 0, 0
+    )
+
+
+def _fly_and_watch(r: Rig, seconds: float, each) -> tuple[float, float, float]:
+    """(max climb m/s, min climb m/s, max altitude m) seen at the physics rate's telemetry (every period)."""
+    vmax, vmin, amax = -1e9, 1e9, -1e9
+    for _ in range(int(round(seconds / 0.01))):
+        r.run(0.01, each)
+        tr = r.tr
+        vmax, vmin, amax = max(vmax, tr.vz_up), min(vmin, tr.vz_up), max(amax, tr.alt)
+    return vmax, vmin, amax
+
+
+def test_offboard_position_takeoff_to_40m_climbs_at_mpc_z_vel_max_up_without_overshoot():
+    # Reported flyaway: the 40 m take-off setpoint reached the altitude PID as a step (36 m climbed in 1 s).
+    # PX4 turns a position error into a velocity demand limited to MPC_Z_VEL_MAX_UP (3 m/s).
+    r = Rig()
+    r.run(1.1)
+    assert r.cmd(176, *OFFBOARD) == [0, 0]
+    r.run(1.1, lambda: sp_dd3(r, 40.0))
+    r.c.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    r.run(0.02, lambda: sp_dd3(r, 40.0))
+    assert r.sim.armed
+    vmax, vmin, amax = _fly_and_watch(r, 4.0, lambda: sp_dd3(r, 40.0))
+    assert 2.9 <= vmax <= 3.0 * 1.05  # at the limit, not 40 m/s
+    assert r.tr.alt == pytest.approx(3.0 * 4.0 - 1.0, abs=1.0)  # ~1 s of lift-off, then 3 m/s
+    vmax2, vmin2, amax2 = _fly_and_watch(r, 16.0, lambda: sp_dd3(r, 40.0))
+    assert max(vmax, vmax2) <= 3.0 * 1.05
+    assert amax2 <= 40.5  # braked onto the target (sqrt profile): no overshoot
+    assert r.tr.alt == pytest.approx(40.0, abs=0.2) and abs(r.tr.vz_up) < 0.1
+
+
+def test_offboard_position_target_from_hover_up_and_down_within_limits():
+    r = Rig()
+    _airborne(r, 10.0)
+    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.c.command_long_send(1, 1, 176, 0, *OFFBOARD, 0, 0, 0, 0)
+    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    assert r.sim.mode_name == "OFFBOARD"
+    vmax, _, amax = _fly_and_watch(r, 14.0, lambda: sp_dd3(r, 40.0))
+    assert vmax <= 3.0 * 1.05 and amax <= 40.5
+    assert r.tr.alt == pytest.approx(40.0, abs=0.2)
+    _, vmin, _ = _fly_and_watch(r, 5.0, lambda: sp_dd3(r, 30.0))  # down: MPC_Z_VEL_MAX_DN (1 m/s)
+    assert -1.0 * 1.05 <= vmin <= -0.95
+    assert r.tr.alt == pytest.approx(40.0 - 1.0 * 5.0, abs=0.5)
+    r.run(7.0, lambda: sp_dd3(r, 30.0))
+    assert r.tr.alt == pytest.approx(30.0, abs=0.2)
+
+
+def test_offboard_consistent_moving_target_is_tracked_as_sent():
+    # A stream whose altitude moves at its own climb rate (the companion's) is not delayed by the shaping.
+    r = Rig()
+    _airborne(r, 10.0)
+    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.c.command_long_send(1, 1, 176, 0, *OFFBOARD, 0, 0, 0, 0)
+    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    t0 = r.sim.t
+    r.run(4.0, lambda: sp_dd3(r, 10.0 + 2.0 * (r.sim.t - t0), 0.0, 2.0))
+    ref = r.sim.autopilot._alt_ref
+    assert ref == pytest.approx(10.0 + 2.0 * (r.sim.t - t0), abs=0.03)  # the reference is the target
+    assert r.tr.vz_up == pytest.approx(2.0, abs=0.05)
+    assert r.tr.alt == pytest.approx(ref, abs=0.1)
