@@ -210,8 +210,9 @@ def table_flight(scn: Scenario, out_dir: str = "out/thesis_tables/flights") -> d
     from sitl.dynamics import load_preset
     from sitl.terrain import make_terrain
     from tools.fly import fly
+    from tools.sweep import flight_name
 
-    res = fly(scn, out_dir=out_dir)
+    res = fly(scn, out_dir=out_dir, name=flight_name(scn))
     pre = load_preset(scn.preset)
     ter = make_terrain(scn.terrain, scn.seed)
     out = {
@@ -787,9 +788,9 @@ def report(
         "(the thesis "
         f"low-pass is a no-op), seed {setup.seed}; controller pid (thesis Table 4.1) unless stated. "
         "'Without input constraints' = the controller ignores the thrust limits "
-        "(`thrust_limits=False`); the SITL "
-        "plant still applies 0..100 N, so commanded thrust outside the limits is clipped (counted as "
-        "`cmd outside`).",
+        "(`thrust_limits=False`). Over MAVLink the thrust is normalised to the autopilot's maximum "
+        "(SET_ATTITUDE_TARGET thrust in 0..1), so the plant still applies 0..100 N: commands outside are "
+        "clipped (counted as `cmd outside`), unlike the thesis's unclamped model.",
         "",
         "**Units.** The thesis's table values have no unit; their size matches a root-*sum*-square over the "
         "~1100 samples of a flight at 0.01 s (SPEC §6). The *ours* columns are `plan_rss`: "
