@@ -35,7 +35,8 @@ def hold_rms(result) -> float:
     sel = [
         r["terrain"]
         for r in rows
-        if (result.engage_t is None or r["t"] >= result.engage_t) and 0.0 <= r["x"] <= result.scenario.distance_m
+        if (result.engage_t is None or r["t"] >= result.engage_t)
+        and 0.0 <= r["x"] <= result.scenario.distance_m
     ]
     return float(np.sqrt(np.mean(np.square(sel))))
 

@@ -77,7 +77,7 @@ class FlightResult:
         return d
 
 
-def _free_udp_port() -> int:
+def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
@@ -108,9 +108,8 @@ def companion_args(scn: Scenario, connect: str, log: Path) -> list[str]:
 
 
 def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None) -> dict:
-    from sitl.dynamics import load_preset
-
     from companion.log.reader import read_json_topic
+    from sitl.dynamics import load_preset
 
     preset = load_preset(scn.preset)
     rows = read_json_topic(truth_log, "/truth")
@@ -158,14 +157,17 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
 def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
     from companion.app import Companion
     from companion.cli import config_from_args
-    from sitl.sim import Simulator, sim_config_from_args
-
     from companion.link.memory import pipe_pair
+    from sitl import cli as sitl_cli
+    from sitl.sim import Simulator
 
     a, b = pipe_pair()
-    sim_cfg = sim_config_from_args(sitl_args(scn, "pipe", truth_log, lockstep=False))
-    sim = Simulator(sim_cfg, [a], truth_log_path=truth_log)
-    comp = Companion(config_from_args(companion_args(scn, "pipe", comp_log)), b, log_path=comp_log)
+    sim_args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", truth_log, lockstep=False))
+    sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(truth_log))
+    # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
+    clock = lambda: sim.t  # noqa: E731
+    cfg = config_from_args(companion_args(scn, "pipe", comp_log))
+    comp = Companion(cfg, b, log_path=comp_log, clock=clock)
     limit = sim_timeout_s(scn)
     next_report = 0.0
     try:
@@ -182,7 +184,7 @@ def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple
 
 
 def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
-    port = _free_udp_port()
+    port = free_udp_port()
     sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
     comp_cmd = [sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log)]
     comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
