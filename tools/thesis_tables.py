@@ -206,7 +206,7 @@ def _window(rows, x_to: float, t_from: float | None, t_key: str = "t"):
 
 def table_flight(scn: Scenario, out_dir: str = "out/thesis_tables/flights") -> dict:
     """Fly one scenario -> flight metrics + plan metrics + constraint violations (one table row)."""
-    from companion.log.reader import read_json_topic
+    from companion.log.reader import read_json_topic, read_log
     from sitl.dynamics import load_preset
     from sitl.terrain import make_terrain
     from tools.fly import fly
@@ -224,7 +224,11 @@ def table_flight(scn: Scenario, out_dir: str = "out/thesis_tables/flights") -> d
         "truth_log": str(res.truth_log),
         "companion_log": str(res.companion_log),
     }
-    plans = _window(read_json_topic(res.companion_log, "/plan"), scn.distance_m, res.engage_t)
+    # one pass over the companion log for both topics: MCAP decoding dominates the post-processing
+    topics: dict[str, list[dict]] = {"/plan": [], "/command": []}
+    for topic, _, data in read_log(res.companion_log, list(topics)).messages:
+        topics[topic].append(json.loads(data))
+    plans = _window(topics["/plan"], scn.distance_m, res.engage_t)
     plans = at_rate([p for p in plans if p.get("alt_ref") is not None])
     pm = plan_metrics([p["x"] for p in plans], [p["alt_ref"] for p in plans], ter.heights, scn.clearance_m)
     out.update(pm, plan_n=len(plans))
@@ -240,11 +244,7 @@ def table_flight(scn: Scenario, out_dir: str = "out/thesis_tables/flights") -> d
             pre.thrust_max_n,
         )
         out.update({f"truth_{k}": val for k, val in v.items()})
-    cmds = [
-        c
-        for c in _window_cmd(read_json_topic(res.companion_log, "/command"), res.engage_t)
-        if c.get("thrust_n") is not None
-    ]
+    cmds = [c for c in _window_cmd(topics["/command"], res.engage_t) if c.get("thrust_n") is not None]
     if cmds:
         v = violations(
             np.array([c["t"] for c in cmds], float),
