@@ -28,6 +28,7 @@ log = logging.getLogger(__name__)
 CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
 FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
 LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
+FREE_RUN_SPEEDUP = 10.0  # x wall clock while free-running in lockstep (no setpoint stream)
 STREAMING_WITHIN_MS = 1000  # a setpoint newer than this (sim ms) means a companion is in the loop
 _LPN_ID = S.LOCAL_POSITION_NED
 _SETPOINT_IDS = frozenset(
@@ -122,6 +123,8 @@ class Simulator:
         self._await_ms = -1  # time_boot_ms of the last LOCAL_POSITION_NED sent (lockstep)
         self._answered_ms = -1  # time_boot_ms of the newest setpoint received
         self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup)
+        self._free_pacer = Pacer(FREE_RUN_SPEEDUP)
+        self._free_running = False
         path = truth_log_path if truth_log_path is not None else cfg.truth_log
         self.truth_log = None
         if path:
@@ -269,16 +272,23 @@ class Simulator:
         Matching the answer's time_boot_ms, not just "some input", keeps a companion that fell
         behind (e.g. after a free-running take-off) from being answered with its own stale replies.
         While no setpoint stream is running (take-off, a GCS alone), 3 timeouts in a row let the
-        SITL free-run until any message arrives, so those phases don't crawl; while a companion
-        streams, the SITL never runs ahead of it by more than one timeout per period.
+        SITL free-run until any message arrives, so those phases don't crawl -- paced at
+        FREE_RUN_SPEEDUP x wall time, so a companion that only listens keeps up and has no backlog
+        of stale messages when it engages; while a companion streams, the SITL never runs ahead
+        of it by more than one timeout per period.
         """
         if self._answered_ms >= self._await_ms:
             return
         streaming = self._answered_ms >= 0 and self._answered_ms >= self._await_ms - STREAMING_WITHIN_MS
         if not streaming and self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
             if not self._got_input:
+                if not self._free_running:
+                    self._free_running = True
+                    self._free_pacer.reset(self.t)
+                self._free_pacer.wait_until(self.t)
                 return
             self._timeouts_in_row = 0
+            self._free_running = False
         deadline = time.monotonic() + self.cfg.lockstep_timeout_s
         while True:
             remaining = deadline - time.monotonic()
