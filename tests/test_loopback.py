@@ -86,3 +86,23 @@ def test_two_processes_over_udp(tmp_path):
     assert not m["crash"]
     assert m["min_clear"] >= res.scenario.clearance_m - 3.0, m
     assert m["rms_err"] < 0.7 * hold_rms(res), m
+
+
+@pytest.mark.parametrize("planner", [*REPLICAS, "qp"])
+def test_position_mode_every_planner(tmp_path, planner):
+    # The autopilot's own controller tracks the altitude target (climb rate shaped by the
+    # flavor's WPNAV_SPEED_UP/DN), so a reactive reference is not better than holding altitude;
+    # only the look-ahead plan starts the climb early enough to beat it.
+    res = fly(Scenario(planner=planner, mode="position"), out_dir=tmp_path)
+    check_common(res)
+    if planner == "qp":
+        assert res.metrics["min_clear"] >= res.scenario.clearance_m - 3.0, res.metrics
+        assert res.metrics["rms_err"] < 0.7 * hold_rms(res), (res.metrics, hold_rms(res))
+
+
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_px4_flavor_flies_the_step(tmp_path, mode):
+    res = fly(Scenario(flavor="px4", mode=mode), out_dir=tmp_path)
+    check_common(res)
+    assert res.metrics["min_clear"] >= res.scenario.clearance_m - 3.0, res.metrics
+    assert res.metrics["rms_err"] < 0.7 * hold_rms(res), (res.metrics, hold_rms(res))
