@@ -80,8 +80,9 @@ def test_same_seed_same_metrics(tmp_path):
     assert a == b
 
 
-def test_two_processes_over_udp(tmp_path):
-    res = fly(Scenario(planner="qp", controller="mpc"), out_dir=tmp_path, transport="udp")
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_two_processes_over_udp(tmp_path, mode):
+    res = fly(Scenario(planner="qp", controller="mpc", mode=mode), out_dir=tmp_path, transport="udp")
     m = res.metrics
     assert not m["crash"]
     assert m["min_clear"] >= res.scenario.clearance_m - 3.0, m
