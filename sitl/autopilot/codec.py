@@ -64,6 +64,45 @@ CAPABILITIES = (
 _INT_TYPES = {1, 2, 3, 4, 5, 6}  # MAV_PARAM_TYPE UINT8..INT32
 
 
+try:  # pymavlink's own CRC-16/MCRF4XX: the C one (fastcrc) when installed
+    from pymavlink.generator.mavcrc import mcrf4xx as _mcrf4xx  # noqa: E402
+except ImportError:  # pragma: no cover - older pymavlink
+    _mcrf4xx = None
+if _mcrf4xx is None:  # pragma: no cover - without fastcrc
+
+    def _mcrf4xx(buf: bytes, crc: int = 0xFFFF) -> int:
+        x = mavlink.x25crc()
+        x.crc = crc
+        x.accumulate(buf)
+        return x.crc
+
+
+_HDR2 = struct.Struct("<BBBBBBBBBB")  # magic, len, incompat, compat, seq, sys, comp, msgid (3 bytes LE)
+
+
+class Frame:
+    """Hand-built MAVLink 2 framing of one message type (unsigned), byte-for-byte what pymavlink's
+    ``MAVLink_message.pack`` produces (payload in wire order, trailing zeros stripped, CRC with crc_extra)
+    but without building a message object: the telemetry stream is packed this way 150+ times a second.
+    ``pack(seq, *fields)`` takes the fields in wire order (``cls.ordered_fieldnames``, arrays flattened)."""
+
+    __slots__ = ("_st", "_head", "_extra")
+
+    def __init__(self, cls, sysid: int, compid: int):
+        self._st = cls.unpacker  # struct.Struct of the wire-order payload
+        mid = cls.id
+        self._head = (sysid, compid, mid & 0xFF, (mid >> 8) & 0xFF, mid >> 16)
+        self._extra = bytes((cls.crc_extra,))
+
+    def pack(self, seq: int, *fields) -> bytes:
+        payload = self._st.pack(*fields).rstrip(b"\x00") or b"\x00"
+        sysid, compid, m0, m1, m2 = self._head
+        hdr = _HDR2.pack(0xFD, len(payload), 0, 0, seq, sysid, compid, m0, m1, m2)
+        body = hdr + payload
+        crc = _mcrf4xx(body[1:] + self._extra, 0xFFFF)
+        return body + crc.to_bytes(2, "little")
+
+
 def _f2i_bytes(v: float) -> int:
     return struct.unpack("<i", struct.pack("<f", v))[0]
 
@@ -116,6 +155,27 @@ class Codec:
         }
         self._pending_out: list[bytes] = []
         self._text_id = 0
+        comp = mavlink.MAV_COMP_ID_AUTOPILOT1
+        self._f_hb = Frame(mavlink.MAVLink_heartbeat_message, sysid, comp)
+        self._f_sys = Frame(mavlink.MAVLink_sys_status_message, sysid, comp)
+        self._f_att = Frame(mavlink.MAVLink_attitude_message, sysid, comp)
+        self._f_lpn = Frame(mavlink.MAVLink_local_position_ned_message, sysid, comp)
+        self._f_gpi = Frame(mavlink.MAVLink_global_position_int_message, sysid, comp)
+        self._f_alt = Frame(mavlink.MAVLink_altitude_message, sysid, comp)
+        self._f_ess = Frame(mavlink.MAVLink_extended_sys_state_message, sysid, comp)
+        self._f_ds = Frame(mavlink.MAVLink_distance_sensor_message, sysid, comp)
+
+    def _seq(self) -> int:
+        """The next sequence number: one counter for every message this vehicle sends (MAVLink 2 seq)."""
+        mav = self.mav
+        seq = mav.seq
+        mav.seq = (seq + 1) & 0xFF
+        return seq
+
+    def _pack(self, m) -> bytes:
+        b = m.pack(self.mav)  # stamps mav.seq
+        self.mav.seq = (self.mav.seq + 1) & 0xFF
+        return b
 
     # ------------------------------------------------------------------ incoming
     def handle(self, msg, t: float) -> bool:
@@ -189,7 +249,7 @@ class Codec:
 
     def _mission_list(self, msg, t: float) -> None:
         src = self._src(msg)
-        self._pending_out.append(self.mav.mission_count_encode(src[0], src[1], 0).pack(self.mav))
+        self._pending_out.append(self._pack(self.mav.mission_count_encode(src[0], src[1], 0)))
 
     # ------------------------------------------------------------------ outgoing
     def flush_outbox(self, t: float, truth, reading) -> list[bytes]:
@@ -221,7 +281,7 @@ class Codec:
                 continue
             else:
                 continue
-            out.append(m.pack(mav))
+            out.append(self._pack(m))
         self.ap.outbox.clear()
         return out
 
@@ -229,36 +289,30 @@ class Codec:
         """STATUSTEXT holds 50 characters; longer texts go out in chunks sharing a non-zero id (MAVLink 2)."""
         raw = item.text.encode("ascii", "replace")
         if len(raw) <= 50:
-            return [self.mav.statustext_encode(item.severity, raw).pack(self.mav)]
+            return [self._pack(self.mav.statustext_encode(item.severity, raw))]
         self._text_id = self._text_id % 65535 + 1
         chunks = [raw[i : i + 50] for i in range(0, len(raw), 50)]
         return [
-            self.mav.statustext_encode(item.severity, c, self._text_id, k).pack(self.mav)
+            self._pack(self.mav.statustext_encode(item.severity, c, self._text_id, k))
             for k, c in enumerate(chunks)
         ]
 
     def encode(self, mid: int, t: float, tr, reading) -> bytes | None:
-        """One message by id, packed."""
-        mav = self.mav
+        """One message by id, packed (the streamed ones by ``Frame``, the rest by pymavlink)."""
         ms = int(t * 1000.0)
         ap = self.ap
+        if mid == S.LOCAL_POSITION_NED:
+            return self._f_lpn.pack(self._seq(), ms, tr.x, tr.y, -tr.alt, tr.vx, tr.vy, -tr.vz_up)
         if mid == S.ATTITUDE:
-            m = mav.attitude_encode(ms, tr.roll, tr.pitch, tr.yaw, tr.roll_rate, tr.pitch_rate, tr.yaw_rate)
-        elif mid == S.LOCAL_POSITION_NED:
-            m = mav.local_position_ned_encode(ms, tr.x, tr.y, -tr.alt, tr.vx, tr.vy, -tr.vz_up)
-        elif mid == S.HEARTBEAT:
-            m = mav.heartbeat_encode(
-                mavlink.MAV_TYPE_QUADROTOR,
-                ap.flavor.autopilot,
-                ap.base_mode,
-                ap.mode.custom_mode,
-                ap.system_status,
+            return self._f_att.pack(
+                self._seq(), ms, tr.roll, tr.pitch, tr.yaw, tr.roll_rate, tr.pitch_rate, tr.yaw_rate
             )
-        elif mid == S.GLOBAL_POSITION_INT:
+        if mid == S.GLOBAL_POSITION_INT:
             lat = HOME_LAT_DEG + math.degrees(tr.x / EARTH_RADIUS_M)
             lon = HOME_LON_DEG + math.degrees(tr.y / (EARTH_RADIUS_M * math.cos(math.radians(HOME_LAT_DEG))))
             hdg = int(round(math.degrees(tr.yaw) * 100)) % 36000
-            m = mav.global_position_int_encode(
+            return self._f_gpi.pack(
+                self._seq(),
                 ms,
                 int(round(lat * 1e7)),
                 int(round(lon * 1e7)),
@@ -269,23 +323,37 @@ class Codec:
                 _cm(-tr.vz_up),
                 hdg,
             )
-        elif mid == S.ALTITUDE:
-            nan = math.nan
-            m = mav.altitude_encode(
-                int(t * 1e6), tr.alt, HOME_AMSL_M + tr.alt, tr.alt, tr.alt - ap.home_alt, nan, nan
+        if mid == S.ALTITUDE:
+            nan, alt = math.nan, tr.alt
+            return self._f_alt.pack(
+                self._seq(), int(t * 1e6), alt, HOME_AMSL_M + alt, alt, alt - ap.home_alt, nan, nan
             )
-        elif mid == S.SYS_STATUS:
+        if mid == S.HEARTBEAT:
+            return self._f_hb.pack(
+                self._seq(),
+                ap.mode.custom_mode,
+                mavlink.MAV_TYPE_QUADROTOR,
+                ap.flavor.autopilot,
+                ap.base_mode,
+                ap.system_status,
+                3,  # mavlink_version (pymavlink's default for the v2 dialects)
+            )
+        if mid == S.SYS_STATUS:
             health = SENSORS if ap.ekf_ready else SENSORS & ~NEEDS_EKF
             if reading is None or (t - reading.t) > 0.5:
                 health &= ~mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
-            m = mav.sys_status_encode(SENSORS, SENSORS, health, 200, 12600, -1, 100, 0, 0, 0, 0, 0, 0)
-        elif mid == S.EXTENDED_SYS_STATE:
-            m = mav.extended_sys_state_encode(0, ap.landed_state)
-        elif mid == S.DISTANCE_SENSOR:
+            # wire order: ..., current_battery, drop_rate_comm, errors x5, battery_remaining, extended x3
+            return self._f_sys.pack(
+                self._seq(), SENSORS, SENSORS, health, 200, 12600, -1, 0, 0, 0, 0, 0, 0, 100, 0, 0, 0
+            )
+        if mid == S.EXTENDED_SYS_STATE:
+            return self._f_ess.pack(self._seq(), 0, ap.landed_state)
+        if mid == S.DISTANCE_SENSOR:
             if reading is None:
                 return None
             return self.encode_distance(reading)
-        elif mid == SYSTEM_TIME:
+        mav = self.mav
+        if mid == SYSTEM_TIME:
             m = mav.system_time_encode(0, ms)
         elif mid == AUTOPILOT_VERSION:
             m = mav.autopilot_version_encode(
@@ -318,16 +386,17 @@ class Codec:
             )
         else:
             return None
-        return m.pack(mav)
+        return self._pack(m)
 
     def encode_distance(self, reading) -> bytes:
         """DISTANCE_SENSOR: cm; no return = max_distance + 1 with signal_quality 1 (MAVLINK.md §1)."""
-        mav = self.mav
         if reading.distance_m is None:
             cur, quality = self.max_cm + 1, 1
         else:
             cur, quality = max(0, min(65535, int(round(reading.distance_m * 100)))), 100
-        m = mav.distance_sensor_encode(
+        q = self.quat
+        return self._f_ds.pack(
+            self._seq(),
             int(reading.t * 1000.0),
             self.min_cm,
             self.max_cm,
@@ -338,10 +407,12 @@ class Codec:
             self.covariance,
             0.0,
             0.0,
-            self.quat,
+            q[0],
+            q[1],
+            q[2],
+            q[3],
             quality,
         )
-        return m.pack(mav)
 
 
 def _cm(v: float) -> int:
