@@ -33,7 +33,10 @@ class Client:
         self.answer = self.heartbeat
 
     def heartbeat(self):
-        self.m.mav.heartbeat_send(6, 8, 0, 0, 4)
+        # 1 Hz, like a GCS: lockstep waits for setpoints, so a heartbeat every period would only make the
+        # SITL resume waiting (and time out) after each one.
+        if self.lpn.time_boot_ms % 1000 < 10:
+            self.m.mav.heartbeat_send(6, 8, 0, 0, 4)
 
     def pump(self, until, timeout_sim=120.0):
         """Read messages, answering each LOCAL_POSITION_NED, until ``until(msg)`` is true."""
@@ -87,8 +90,8 @@ def test_client_flies_guided_over_udp_lockstep():
 
         def posvel():
             x = c.lpn.x + 0.05
-            c.m.mav.set_position_target_local_ned_send(
-                0, 1, 1, 1, 0x0DC0, x, 0, -45.0, 5.0, 0, 0, 0, 0, 0, 0, 0
+            c.m.mav.set_position_target_local_ned_send(  # stamped with the LPN it answers (lockstep)
+                c.lpn.time_boot_ms, 1, 1, 1, 0x0DC0, x, 0, -45.0, 5.0, 0, 0, 0, 0, 0, 0, 0
             )
 
         c.answer = posvel
@@ -99,7 +102,7 @@ def test_client_flies_guided_over_udp_lockstep():
 
         def stop_msg():
             c.m.mav.set_position_target_local_ned_send(
-                0, 1, 1, 1, 0x0DF3, 0, 0, -45.0, 5.0, 0, 0, 0, 0, 0, 0, 0
+                c.lpn.time_boot_ms, 1, 1, 1, 0x0DF3, 0, 0, -45.0, 5.0, 0, 0, 0, 0, 0, 0, 0
             )
 
         c.answer = stop_msg
@@ -108,7 +111,8 @@ def test_client_flies_guided_over_udp_lockstep():
         assert abs(c.lpn.vx) < 0.3  # 0x0DF3 means "stop" on ArduPilot
 
         def vel():
-            c.m.mav.set_position_target_local_ned_send(0, 1, 1, 1, 0x0DC7, 0, 0, 0, 4.0, 0, 0, 0, 0, 0, 0, 0)
+            ms = c.lpn.time_boot_ms
+            c.m.mav.set_position_target_local_ned_send(ms, 1, 1, 1, 0x0DC7, 0, 0, 0, 4.0, 0, 0, 0, 0, 0, 0, 0)
 
         c.answer = vel
         t0 = c.t
