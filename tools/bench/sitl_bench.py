@@ -2,8 +2,10 @@
 
 Three numbers, written as JSON (default ``docs/bench/sitl.json``):
 * ``udp_lockstep``: the SITL in lockstep over UDP loopback with a minimal scripted client in another process
-  that answers every LOCAL_POSITION_NED (set to 100 Hz) with a SET_POSITION_TARGET_LOCAL_NED, in GUIDED
-  flight at 40 m and 10 m/s;
+  that answers every LOCAL_POSITION_NED (set to 100 Hz) with a SET_POSITION_TARGET_LOCAL_NED stamped with
+  its time_boot_ms, in GUIDED flight at 40 m and 10 m/s (the client picks LOCAL_POSITION_NED out of the
+  datagram by hand, CRC-checked, and packs its answer with ``sitl.autopilot.codec.Frame``: it is the SITL
+  that is measured, not pymavlink's parser);
 * ``pipe``: the same flight in one process over the in-memory pipe (client parsing included);
 * ``physics``: the planar model's RK4 steps per second alone (and the autopilot inner loop + physics).
 """
@@ -16,6 +18,7 @@ import multiprocessing as mp
 import os
 import platform
 import socket
+import struct
 import sys
 import time
 from pathlib import Path
@@ -31,8 +34,33 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+_LPN = 32  # LOCAL_POSITION_NED
+_LPN_ST = struct.Struct("<Iffffff")
+
+
+def lpn_frames(data: bytes, crc):
+    """The LOCAL_POSITION_NED payloads (time_boot_ms, x, y, z, vx, vy, vz) of one datagram of MAVLink 2
+    frames, CRC-checked, without pymavlink's byte-wise parser (the minimal client's only parsing)."""
+    out = []
+    i, n = 0, len(data)
+    while i + 12 <= n and data[i] == 0xFD:
+        plen = data[i + 1]
+        end = i + 12 + plen + (13 if data[i + 2] & 1 else 0)
+        if data[i + 7] == _LPN and data[i + 8] == 0 and data[i + 9] == 0:
+            body = data[i + 1 : i + 10 + plen]
+            if crc(body + b"\xb9") == data[i + 10 + plen] | (data[i + 11 + plen] << 8):  # crc_extra 185
+                out.append(_LPN_ST.unpack((data[i + 10 : i + 10 + plen] + bytes(28))[:28]))
+        i = end
+    return out
+
+
 def _client_script(m, sim_seconds: float, now) -> None:
     """Take off to 40 m in GUIDED, then answer each LOCAL_POSITION_NED with a 10 m/s posvel setpoint."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+    from pymavlink.generator import mavcrc
+
+    from sitl.autopilot.codec import Frame
+
     m.wait_heartbeat(timeout=10)
     mav = m.mav
 
@@ -46,33 +74,32 @@ def _client_script(m, sim_seconds: float, now) -> None:
     ack(511)
     while True:
         msg = m.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5)
-        mav.heartbeat_send(18, 8, 0, 0, 4)
         if msg.time_boot_ms > 1100:
             break
     for cmd, p in ((176, (1, 4)), (400, (1, 0)), (22, (0, 0, 0, 0, 0, 0, 40))):
         mav.command_long_send(1, 1, cmd, 0, *(list(p) + [0] * (7 - len(p))))
         ack(cmd)
-    # Cruise: read datagrams straight from the socket and parse them with pymavlink's parser (skipping
-    # recv_match's per-message bookkeeping), answer every LOCAL_POSITION_NED.
+    # Cruise: read datagrams straight from the socket, pick out LOCAL_POSITION_NED by hand and answer each
+    # with a hand-packed SET_POSITION_TARGET_LOCAL_NED (Frame: byte-for-byte pymavlink's encoding) stamped
+    # with the answered time_boot_ms (the lockstep answer). Until 39 m nothing is sent: the SITL free-runs.
+    crc = mavcrc.mcrf4xx if mavcrc.mcrf4xx is not None else (lambda b, c=0xFFFF: mavcrc.x25crc(b).crc)
+    sp = Frame(mavlink.MAVLink_set_position_target_local_ned_message, mav.srcSystem, mav.srcComponent)
     t_start = w_start = None
-    sock = m.port
+    sock, addr = m.port, None
     sock.setblocking(True)
     sock.settimeout(5.0)
-    parse = mav.parse_buffer
+    seq = 0
     while True:
-        data = sock.recv(65535)
-        for msg in parse(data) or ():
-            if msg.get_msgId() != 32:
-                continue
-            t = msg.time_boot_ms / 1000.0
-            if -msg.z < 39.0 and t_start is None:
-                mav.heartbeat_send(18, 8, 0, 0, 4)
+        data, addr = sock.recvfrom(65535)
+        for ms, x, _y, z, _vx, _vy, _vz in lpn_frames(data, crc):
+            t = ms / 1000.0
+            if -z < 39.0 and t_start is None:
                 continue
             if t_start is None:
                 t_start, w_start = t, now()
-            mav.set_position_target_local_ned_send(
-                msg.time_boot_ms, 1, 1, 1, 0x0DC0, msg.x + 0.1, 0, -40.0, 10.0, 0, 0, 0, 0, 0, 0, 0
-            )
+            # wire order: time, x y z, vx vy vz, afx afy afz, yaw, yaw_rate, type_mask, target sys/comp, frame
+            seq = (seq + 1) & 0xFF
+            sock.sendto(sp.pack(seq, ms, x + 0.1, 0, -40.0, 10.0, 0, 0, 0, 0, 0, 0, 0, 0x0DC0, 1, 1, 1), addr)
             if t - t_start >= sim_seconds:
                 return t - t_start, now() - w_start
 
@@ -206,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
             "python": sys.version.split()[0],
             "cpus": os.cpu_count(),
             "platform": platform.platform(),
+            "loadavg_1min": round(os.getloadavg()[0], 2),  # other work on the machine skews every number
         },
         "udp_lockstep": bench_udp_lockstep(args.seconds, args.profile),
         "pipe": bench_pipe(args.seconds),
