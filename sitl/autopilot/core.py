@@ -179,11 +179,16 @@ class Autopilot:
 
     @property
     def system_status(self) -> int:
+        if self.flavor.is_px4:
+            # MavlinkStreamHeartbeat: by arming state; a failsafe shows (CRITICAL) only while armed.
+            if not self.armed:
+                return fl.STANDBY
+            return fl.CRITICAL if self.failsafe or self.crashed else fl.ACTIVE
+        # GCS_MAVLINK_Copter::vehicle_system_status(): CRITICAL on a failsafe, STANDBY while land_complete
+        # (on the ground, armed or not; disarming sets it), else ACTIVE.
         if self.failsafe or self.crashed:
             return fl.CRITICAL
-        if self.flavor.is_px4:
-            return fl.ACTIVE if self.armed else fl.STANDBY
-        return fl.STANDBY if (self.landed and not self.armed) or not self.armed else fl.ACTIVE
+        return fl.STANDBY if self.landed or not self.armed else fl.ACTIVE
 
     @property
     def base_mode(self) -> int:

@@ -79,11 +79,14 @@ class Flavor:
     def base_mode(self, mode: Mode, armed: bool) -> int:
         bm = CUSTOM_MODE_ENABLED | (SAFETY_ARMED if armed else 0)
         if self.is_px4:
-            # PX4 get_mavlink_navigation_mode(): manual-ish modes flag MANUAL_INPUT, auto/offboard AUTO.
-            if mode.kind in ("althold",):
+            # PX4 MavlinkStreamHeartbeat from vehicle_control_mode (commander ModeUtil/control_mode.cpp):
+            # MANUAL/ALTCTL/POSCTL have manual + attitude control -> MANUAL_INPUT | STABILIZE; the AUTO.*
+            # modes have auto control -> AUTO | STABILIZE | GUIDED; OFFBOARD (position, velocity or
+            # attitude setpoints) only attitude control -> STABILIZE, neither AUTO nor GUIDED.
+            if mode.kind in ("stabilize", "althold") or mode.name == "POSCTL":
                 bm |= MANUAL_INPUT_ENABLED | STABILIZE_ENABLED
-            elif mode.name == "POSCTL":
-                bm |= MANUAL_INPUT_ENABLED | STABILIZE_ENABLED | GUIDED_ENABLED
+            elif mode.kind == "offboard":
+                bm |= STABILIZE_ENABLED
             else:
                 bm |= AUTO_ENABLED | STABILIZE_ENABLED | GUIDED_ENABLED
             return bm

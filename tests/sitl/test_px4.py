@@ -222,3 +222,17 @@ def test_offboard_consistent_moving_target_is_tracked_as_sent():
     assert ref == pytest.approx(10.0 + 2.0 * (r.sim.t - t0), abs=0.03)  # the reference is the target
     assert r.tr.vz_up == pytest.approx(2.0, abs=0.05)
     assert r.tr.alt == pytest.approx(ref, abs=0.1)
+
+
+def test_heartbeat_flags_follow_px4_vehicle_control_mode():
+    # HEARTBEAT.hpp + commander control_mode.cpp: POSCTL manual+attitude, AUTO.* auto, OFFBOARD attitude only.
+    r = Rig()
+    hb = [m for m in r.run(0.05) if m.get_type() == "HEARTBEAT"][-1]
+    assert (hb.base_mode, hb.system_status) == (1 | 64 | 16, 3)  # POSCTL, disarmed: STANDBY
+    _airborne(r, 10.0)
+    hb = [m for m in r.run(1.0) if m.get_type() == "HEARTBEAT"][-1]
+    assert (hb.base_mode, hb.system_status) == (1 | 4 | 8 | 16 | 128, 4)  # AUTO.LOITER armed: ACTIVE
+    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.c.command_long_send(1, 1, 176, 0, *OFFBOARD, 0, 0, 0, 0)
+    hb = [m for m in r.run(1.0, lambda: sp_dd3(r, 10.0)) if m.get_type() == "HEARTBEAT"][-1]
+    assert hb.custom_mode == 0x00060000 and hb.base_mode == 1 | 16 | 128  # OFFBOARD: no AUTO, no GUIDED
