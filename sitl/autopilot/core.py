@@ -424,18 +424,24 @@ class Autopilot:
         self.t = t
         self._px4_note_setpoint(t)
         tr = self._truth
-        if frame in (7, 9) and tr is not None:  # LOCAL_OFFSET_NED, BODY_OFFSET_NED: relative to the vehicle
-            x, alt = x + tr.x, alt + tr.alt
-        elif frame not in (1, 8):
-            self.stats["setpoints_ignored"] += 1
-            log.info("position target in unsupported frame %d ignored", frame)
-            return
-        if self.flavor.is_px4:
+        px4 = self.flavor.is_px4
+        if px4:
             if self.mode.kind != "offboard":
                 return  # PX4 keeps the stream for the offboard checks but flies it only in OFFBOARD
         elif self.mode.kind != "guided":
             self.stats["setpoints_ignored"] += 1
             return
+        # ArduCopter adds the vehicle's position for LOCAL_OFFSET_NED, BODY_NED and BODY_OFFSET_NED (yaw is 0
+        # here, so the body rotation is the identity); PX4 here: offsets for 7 and 9.
+        relative = (7, 9) if px4 else (7, 8, 9)
+        if frame in relative and tr is not None:
+            x, alt = x + tr.x, alt + tr.alt
+        elif frame not in (1, 7, 8, 9):
+            self.stats["setpoints_ignored"] += 1
+            log.info("position target in unsupported frame %d", frame)
+            if px4:
+                return
+            type_mask = 0xFFFF  # ArduCopter: "input is not valid so stop"
         target = fl.interpret_position_target(self.flavor, type_mask, x, vx, alt, vz_up)
         self.stats["setpoints"] += 1
         self._takeoff_alt = None

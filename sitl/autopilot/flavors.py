@@ -182,6 +182,7 @@ FLAVORS = {"ardupilot": ARDUPILOT, "px4": PX4}
 # --- SET_POSITION_TARGET_LOCAL_NED interpretation ---
 # type_mask bits (set = ignore)
 _X, _Y, _Z, _VX, _VY, _VZ, _AX, _AY, _AZ = 1, 2, 4, 8, 16, 32, 64, 128, 256
+_FORCE = 512
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,18 +208,26 @@ def interpret_position_target(
             vz_up=None if type_mask & _VZ else vz_up,
             kind="axes",
         )
+    # GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned(): force setpoints, non-finite
+    # velocities (sane_vel_or_acc_vector) and "position + acceleration without velocity" are not valid:
+    # the vehicle stops (mode_guided.init).
     pos_ignore = bool(type_mask & (_X | _Y | _Z))
     vel_ignore = bool(type_mask & (_VX | _VY | _VZ))
     acc_ignore = bool(type_mask & (_AX | _AY | _AZ))
+    stop = AxisTarget(None, None, None, None, "stop")
+    if type_mask & _FORCE and not acc_ignore:
+        return stop
+    if not vel_ignore and not (math.isfinite(vx) and math.isfinite(vz_up)):
+        return stop
     if not pos_ignore and not vel_ignore:
         return AxisTarget(x, vx, alt, vz_up, "posvel")
-    if not pos_ignore:
-        return AxisTarget(x, None, alt, None, "pos")
-    if not vel_ignore:
+    if pos_ignore and not vel_ignore:
         return AxisTarget(None, vx, None, vz_up, "vel")
-    if not acc_ignore:
+    if pos_ignore and not acc_ignore:
         return AxisTarget(None, None, None, None, "accel")  # tracked as a stop here (no accel controller)
-    return AxisTarget(None, None, None, None, "stop")
+    if not pos_ignore and acc_ignore:
+        return AxisTarget(x, None, alt, None, "pos")
+    return stop
 
 
 def ardupilot_climb_rate(thrust: float, max_climb: float, max_descent: float) -> float:

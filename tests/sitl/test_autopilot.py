@@ -325,3 +325,31 @@ def test_far_position_target_climbs_at_wpnav_speed_up_and_stops_on_it():
     assert 2.4 <= vmax <= 2.5 * 1.05
     assert amax <= 40.5
     assert r.tr.alt == pytest.approx(40.0, abs=0.2)
+
+
+def test_ardupilot_invalid_position_targets_stop_like_gcs_mavlink_copter():
+    # GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned: these are "not valid so stop".
+    pos_acc = 0x0C00 | 8 | 16 | 32  # position + acceleration, velocity (and yaw) ignored
+    assert interpret_position_target(ARDUPILOT, pos_acc, 5, 10, 40, 0).kind == "stop"
+    assert interpret_position_target(ARDUPILOT, 0x0DF8, 5, 10, 40, 0).kind == "pos"  # pos, vel+acc ignored
+    force = 0x0C07 | 512  # velocity + force "acceleration"
+    assert interpret_position_target(ARDUPILOT, force, 0, 1, 0, 0).kind == "stop"
+    assert interpret_position_target(ARDUPILOT, 0x0DC7, 0, float("nan"), 0, 0).kind == "stop"
+    assert interpret_position_target(ARDUPILOT, 0x0DC7, 0, 4.0, 0, 0).kind == "vel"
+
+
+def test_body_ned_position_is_an_offset_on_ardupilot_and_bad_frame_stops():
+    r = Rig()
+    r.takeoff(10.0)
+    x0 = r.tr.x
+    feed = lambda: r.c.set_position_target_local_ned_send(  # noqa: E731
+        int(r.sim.t * 1000), 1, 1, 8, 0x0DF8, 0.0, 0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0
+    )  # BODY_NED, position only: "here" (the vehicle's own position)
+    r.run(3.0, feed)
+    assert abs(r.tr.x - x0) < 0.5 and r.tr.alt == pytest.approx(10.0, abs=0.5)
+    r.run(5.0, lambda: r.posvel(0x0DC0, r.tr.x + 0.1, 10.0, 5.0))
+    assert r.tr.vx > 4.0
+    r.run(9.0, lambda: r.c.set_position_target_local_ned_send(
+        int(r.sim.t * 1000), 1, 1, 21, 0x0DC0, r.tr.x + 0.1, 0, -10.0, 5.0, 0, 0, 0, 0, 0, 0, 0
+    ))  # fmt: skip
+    assert abs(r.tr.vx) < 0.5  # MAV_FRAME_LOCAL_FRD (21) is not supported: the vehicle stops
