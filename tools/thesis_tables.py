@@ -277,7 +277,9 @@ def oracle_bounds(setup: Setup, terrains: Sequence[str]) -> dict[tuple[str, bool
                 setup.distance_m,
                 SAMPLE_DT,
                 setup.seed,
-                thrust_limits=lim,
+                # the plant clips at the preset's limits either way (MAVLink thrust is normalised), so the
+                # physical bound keeps them even when the controller ignores them
+                thrust_limits=True,
             )
             out[(ter, lim)] = {
                 "terrain": ter,
@@ -636,6 +638,15 @@ def findings(res: Results, orderings: list[dict], ctl: dict[str, list[dict]]) ->
         by = {r["label"]: r for r in rows}
         free, lim_pid = by.get("pid, no thrust limits"), by.get("pid, thrust limits")
         lqi, mpc = by.get("lqi"), by.get("mpc")
+        if free and lim_pid and math.isclose(free["rms_err"], lim_pid["rms_err"], rel_tol=1e-9):
+            out.append(
+                f"Controllers on {ter}: PID with and without thrust limits fly identically (rms "
+                f"{_f(free['rms_err'])} m, ∫U² {_f(free['energy2'], 0)}): the plant clips the unlimited "
+                f"commands (outside 0..100 N at {_f(free.get('cmd_outside'))} steps) to the same "
+                "thrust, so "
+                "Fig. 4.4's better-but-costlier unconstrained PID cannot be reproduced over MAVLink."
+            )
+            free = None
         if free and lim_pid:
             better = free["rms_err"] < lim_pid["rms_err"]
             more = free["energy2"] > lim_pid["energy2"]
@@ -925,24 +936,31 @@ def run(
     progress: bool = True,
     command: str | None = None,
     figs: bool = True,
+    from_json: str | Path | None = None,
 ) -> dict:
+    """Fly the set (or, with ``from_json``, re-render from a previous results.json) and write it all."""
     setup = setup or Setup()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    pairs = flight_set(setup, quick, terrains, angles)
-    scns = unique_scenarios(pairs)
     jobs = jobs or os.cpu_count() or 1
-    rows = run_sweep(
-        scns,
-        functools.partial(table_flight, out_dir=str(flights_dir)),
-        jobs=jobs,
-        progress=progress,
-        label="thesis flights",
-    )
-    used = sorted({s.terrain for s in scns}, key=TERRAINS.index)
+    if from_json is not None:
+        old = json.loads(Path(from_json).read_text())
+        rows, wall, jobs = old["flights"], float(old["wall_s"]), int(old["jobs"])
+        command = command or old.get("command")
+        setup = Setup(**old["setup"])
+    else:
+        scns = unique_scenarios(flight_set(setup, quick, terrains, angles))
+        rows = run_sweep(
+            scns,
+            functools.partial(table_flight, out_dir=str(flights_dir)),
+            jobs=jobs,
+            progress=progress,
+            label="thesis flights",
+        )
+        wall = time.perf_counter() - t0
+    used = sorted({r["terrain"] for r in rows}, key=TERRAINS.index)
     orc = oracle_bounds(setup, used)
-    wall = time.perf_counter() - t0
     res = Results(rows, orc)
     write_rows(rows, out / "flights.csv", None)
     fig_list = figures(res, out, setup) if figs else []
@@ -997,9 +1015,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--from-json", default=None, help="re-render tables and report from a results.json (no flights)"
+    )
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    cmd = "python -m tools.thesis_tables " + " ".join(argv if argv is not None else sys.argv[1:])
+    cmd = (
+        None
+        if a.from_json
+        else "python -m tools.thesis_tables " + " ".join(argv if argv is not None else sys.argv[1:])
+    )
     try:
         r = run(
             a.quick,
@@ -1011,8 +1036,9 @@ def main(argv: list[str] | None = None) -> int:
             tuple(a.terrains),
             tuple(a.angles),
             not a.no_progress,
-            cmd.strip(),
+            cmd.strip() if cmd else None,
             not a.no_figures,
+            a.from_json,
         )
     except ImportError as e:
         print(f"tools.thesis_tables: {e}", file=sys.stderr)
