@@ -1,7 +1,8 @@
 """Flight metrics (SPEC §6), computed from the SITL truth log. One definition for every tool and test.
 
 ``rms_err``   RMS of clearance - c* over the evaluated window (m)
-``rss_err``   root-sum-square of the same (m; the size of the thesis table values)
+``rss_err``   root-sum-square of the same at the thesis's 100 Hz (m; the size of its table values):
+              sqrt(sum(e^2 dt) / 0.01), so it does not depend on the truth log's own rate
 ``min_clear`` minimum clearance (m); ``crash`` when it reaches 0 or the SITL flagged a crash
 ``max_err``   max |clearance - c*| (m)
 ``energy``    integral of thrust dt (N s); ``energy2`` integral of thrust^2 dt (N^2 s)
@@ -15,6 +16,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+
+THESIS_DT_S = 0.01  # s, the thesis sample period (B.1 PathData.dt); its RSS values count these
 
 
 def flight_metrics(
@@ -46,7 +49,7 @@ def flight_metrics(
     crashed = bool(np.min(c) <= 0.0) or any(r.get("crashed") for r in rows)
     return {
         "rms_err": float(np.sqrt(np.mean(e**2))),
-        "rss_err": float(np.sqrt(np.sum(e**2))),
+        "rss_err": float(np.sqrt(np.sum(e**2 * dt) / THESIS_DT_S)),
         "min_clear": float(np.min(c)),
         "max_err": float(np.max(np.abs(e))),
         "energy": float(np.sum(u * dt)),
