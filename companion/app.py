@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 
 MAV_LANDED_STATE_IN_AIR = 2
 IN_AIR_ALT_M = 1.0  # without EXTENDED_SYS_STATE: "in the air" = this far above the origin
+TAKEOFF_VZ_TOL_MPS = 0.5  # m/s, the take-off is done only once the climb has stopped
 TAKEOFF_TOL_M = 1.0  # take-off done within this of the take-off altitude
 PX4_PRESTREAM_S = 0.5  # stream setpoints this long (autopilot time) before asking for OFFBOARD
 PX4_MIN_STREAM_HZ = 2.0
@@ -437,10 +438,14 @@ class Companion:
             self._op = link.set_mode(self._offboard_mode)
         elif not link.armed:
             self._op = link.arm()
-        elif not px4 and self._step != "takeoff_sent":
+        elif not px4 and self._step != "takeoff_sent" and not self._in_air():
             self._step = "takeoff_sent"
             self._op = link.takeoff(alt)
-        elif self._pos is not None and abs(self._pos.alt - alt) <= TAKEOFF_TOL_M:
+        elif (
+            self._pos is not None
+            and abs(self._pos.alt - alt) <= TAKEOFF_TOL_M
+            and abs(self._pos.vz_up) <= TAKEOFF_VZ_TOL_MPS  # not still climbing through the target
+        ):
             self._engage(f"take-off done at {self._pos.alt:.1f} m")
             return
         if self._op is not None and not self._op.pending:
