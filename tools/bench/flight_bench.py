@@ -5,6 +5,8 @@
 * ``pipe``: in-process flight of the default scenario (SITL + companion, in-memory MAVLink pipe,
   lockstep) -- simulated seconds per wall second, for the best and the thesis method.
 * ``udp``: the same flight as two processes over UDP loopback (SITL ``--lockstep``).
+* ``cycle_ms``: the companion's cycle compute time (median, p99) in an in-process flight, for
+  every planner x controller.
 * ``replay``: ``companion replay`` of the pipe flight's log -- messages/s and x real time.
 * ``memory``: a ``--long-s`` (default 600 s simulated) flight over UDP in two processes, the
   resident memory (VmRSS) of each process sampled every 0.25 s wall; growth after the first
@@ -56,6 +58,22 @@ def bench_flights(out_dir: Path) -> dict:
                 "rms_err": r.metrics["rms_err"],
             }
     return res
+
+
+def bench_cycles(out_dir: Path) -> dict:
+    """The companion's own cycle time (state -> plan -> safety -> control -> MAVLink) in a real flight."""
+    from companion.control import CONTROLLERS
+    from companion.planner import PLANNERS
+    from tools.demo import cycle_stats
+
+    out = {}
+    for planner in PLANNERS.names():
+        for controller in CONTROLLERS.names():
+            mode = "position" if controller == "position" else "attitude"
+            scn = Scenario(planner=planner, controller="mpc" if mode == "position" else controller, mode=mode)
+            r = fly(scn, out_dir=out_dir, name=f"bench-cycle-{planner}-{controller}")
+            out[f"{planner}+{controller}"] = cycle_stats(r.companion_log)
+    return out
 
 
 def bench_replay(out_dir: Path) -> dict:
@@ -118,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         "machine": {"python": platform.python_version(), "cpus": __import__("os").cpu_count()},
         "scenario": dataclasses.asdict(Scenario()),
         "flights": bench_flights(work),
+        "cycle_ms": bench_cycles(work),
         "replay": bench_replay(work),
         "memory": bench_memory(work, a.long_s),
     }
