@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.05,
         metavar="S",
         help="lockstep: wall seconds to wait for a peer per period; after 3 timeouts in a row "
-        "free-run until a message arrives again",
+        "free-run until a setpoint arrives again",
     )
     p.add_argument(
         "--duration",
@@ -112,6 +112,30 @@ def build_parser() -> argparse.ArgumentParser:
         help="dynamics: planar x-up with pitch (thesis), or full 6-DOF with the rotor mixer",
     )
     p.add_argument("--start-x", type=float, default=0.0, metavar="M", help="start position along track, m")
+    p.add_argument(
+        "--start-airborne",
+        action="store_true",
+        help="start armed and in the air (the thesis's initial state): ArduPilot in GUIDED, PX4 in OFFBOARD "
+        "with its offboard-loss clock running from boot; level, thrust = m g, cruising at --start-vx until "
+        "the first setpoint",
+    )
+    p.add_argument(
+        "--start-alt",
+        type=_positive(float),
+        default=40.0,
+        metavar="M",
+        help="--start-airborne: height above the terrain at --start-x, m",
+    )
+    p.add_argument(
+        "--start-vx", type=float, default=0.0, metavar="MPS", help="--start-airborne: along-track speed, m/s"
+    )
+    p.add_argument(
+        "--no-thrust-limits",
+        action="store_true",
+        help="research option (thesis 'without input constraints', planar physics only): the plant applies "
+        "any thrust, negative included, and SET_ATTITUDE_TARGET thrust is not clamped to 0..1 before "
+        "scaling by the preset's maximum; real autopilots and motors clamp",
+    )
     p.add_argument(
         "--noise", choices=["uniform", "gaussian", "none"], default="uniform", help="rangefinder noise model"
     )
@@ -174,6 +198,10 @@ def config_from_args(args):
         truth_log=args.truth_log,
         physics=args.physics,
         start_x=args.start_x,
+        start_airborne=args.start_airborne,
+        start_alt_m=args.start_alt,
+        start_vx_mps=args.start_vx,
+        thrust_limits=not args.no_thrust_limits,
         noise=args.noise,
         noise_m=args.noise_m,
         dropout=args.dropout,
@@ -214,6 +242,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--sysid must be 1..255, got {args.sysid}")
     if not 0 <= args.tilt_deg < 90:
         parser.error(f"--tilt-deg must be in [0, 90), got {args.tilt_deg}")
+    if args.no_thrust_limits and args.physics != "planar":
+        parser.error("--no-thrust-limits needs --physics planar (the full model's rotors cannot reverse)")
     if args.range_min >= args.range_max:
         parser.error(f"--range-min ({args.range_min}) must be below --range-max ({args.range_max})")
     cfg = config_from_args(args)

@@ -50,7 +50,11 @@ class SimConfig:
     duration_s: float | None = None  # s simulated, then stop
     truth_log: str | None = None  # path of the MCAP truth log
     physics: str = "planar"  # "planar" | "full"
-    start_x: float = 0.0  # m, start position along track (on the ground)
+    start_x: float = 0.0  # m, start position along track
+    start_airborne: bool = False  # start armed, in the air, in GUIDED/OFFBOARD, trimmed (the thesis's start)
+    start_alt_m: float = 40.0  # m above the terrain at start_x (start_airborne only)
+    start_vx_mps: float = 0.0  # m/s along track at the start (start_airborne only)
+    thrust_limits: bool = True  # False: research option, the plant applies any thrust (negative too)
     noise: str = "uniform"  # "uniform" | "gaussian" | "none"
     noise_m: float = 0.5  # m, uniform half-width or gaussian sigma
     dropout: float = 0.0  # probability of a dropped return
@@ -88,7 +92,13 @@ class Simulator:
         )
         self.rangefinder = Rangefinder(self.rf_cfg, seed=cfg.seed)
         ground = self.terrain.height(cfg.start_x)
-        self.model = make_model(cfg.physics, self.preset, x=cfg.start_x, alt=ground)
+        self.model = make_model(
+            cfg.physics, self.preset, x=cfg.start_x, alt=ground, thrust_limits=cfg.thrust_limits
+        )
+        if cfg.start_airborne:
+            if not (math.isfinite(cfg.start_alt_m) and cfg.start_alt_m > 0):
+                raise ValueError(f"start_alt_m must be > 0 above the terrain, got {cfg.start_alt_m}")
+            self.model.trim(ground + cfg.start_alt_m, cfg.start_vx_mps)
         self.dt = self.preset.physics_dt_s
         self.substeps = max(1, round(cfg.period_s / self.dt))
         self.period_dt = self.substeps * self.dt  # s, the control period actually run
@@ -106,6 +116,7 @@ class Simulator:
                 rangefinder_orient=orient,
                 rangefinder_rate_hz=cfg.rate_hz,
                 period_s=self.period_dt,
+                attitude_thrust_clamp=cfg.thrust_limits,
             ),
         )
         self.autopilot.home_x = cfg.start_x
@@ -113,13 +124,15 @@ class Simulator:
         self.codec = Codec(self.autopilot, cfg.sysid, self.rf_cfg, sensor_quaternion(self.rf_cfg.tilt_rad))
         self.truth = self.model.truth
         self.terrain_h = ground
-        self.landed = True
+        self.landed = not cfg.start_airborne
+        if cfg.start_airborne:
+            self.autopilot.start_in_air(0.0, self.truth)
         self.crashed = False
         self.reading = None  # latest rangefinder Reading
         self._new_readings: list = []
         self.period = 0
         self._timeouts_in_row = 0
-        self._got_input = False
+        self._got_setpoint = False
         self._await_ms = -1  # time_boot_ms of the last LOCAL_POSITION_NED sent (lockstep)
         self._answered_ms = -1  # time_boot_ms of the newest setpoint received
         self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup)
@@ -166,7 +179,7 @@ class Simulator:
         """Advance one control period (see the module docstring)."""
         ap = self.autopilot
         t = self.clock.t
-        self._got_input = self._handle_input(t)
+        self._got_setpoint = self._handle_input(t)
 
         model, terrain, rf = self.model, self.terrain, self.rangefinder
         dt = self.dt
@@ -230,15 +243,20 @@ class Simulator:
         self.landed = True
 
     def _handle_input(self, t: float) -> bool:
-        """Handle every pending message; note the newest setpoint's time_boot_ms (the lockstep answer)."""
-        got_any = False
+        """Handle every pending message; note the newest setpoint's time_boot_ms (the lockstep answer).
+
+        A setpoint stamped 0 (a client that does not stamp) answers the latest LOCAL_POSITION_NED.
+        Returns whether a setpoint arrived (only setpoints end a lockstep free-run: a client that
+        heartbeats every period must not make every period wait for a timeout)."""
+        got_setpoint = False
         for link in self.links:
             for msg in links_mod.drain(link):
-                got_any = True
                 self.codec.handle(msg, t)
                 if msg.get_msgId() in _SETPOINT_IDS:
-                    self._answered_ms = max(self._answered_ms, msg.time_boot_ms)
-        return got_any
+                    got_setpoint = True
+                    ms = msg.time_boot_ms
+                    self._answered_ms = max(self._answered_ms, ms if ms > 0 else self._await_ms)
+        return got_setpoint
 
     def _emit(self, t: float) -> None:
         codec, ap = self.codec, self.autopilot
@@ -272,7 +290,7 @@ class Simulator:
         Matching the answer's time_boot_ms, not just "some input", keeps a companion that fell
         behind (e.g. after a free-running take-off) from being answered with its own stale replies.
         While no setpoint stream is running (take-off, a GCS alone), 3 timeouts in a row let the
-        SITL free-run until any message arrives, so those phases don't crawl -- paced at
+        SITL free-run until a setpoint arrives, so those phases don't crawl -- paced at
         FREE_RUN_SPEEDUP x wall time, so a companion that only listens keeps up and has no backlog
         of stale messages when it engages; while a companion streams, the SITL never runs ahead
         of it by more than one timeout per period.
@@ -280,8 +298,10 @@ class Simulator:
         if self._answered_ms >= self._await_ms:
             return
         streaming = self._answered_ms >= 0 and self._answered_ms >= self._await_ms - STREAMING_WITHIN_MS
-        if not streaming and self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
-            if not self._got_input:
+        if streaming:
+            self._free_running = False
+        elif self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
+            if not self._got_setpoint:
                 if not self._free_running:
                     self._free_running = True
                     self._free_pacer.reset(self.t)
@@ -296,7 +316,7 @@ class Simulator:
                 self._timeouts_in_row += 1
                 self._stats["lockstep_timeouts"] += 1
                 return
-            self._got_input = self._handle_input(self.clock.t) or self._got_input
+            self._got_setpoint = self._handle_input(self.clock.t) or self._got_setpoint
             if self._answered_ms >= self._await_ms:
                 self._timeouts_in_row = 0
                 return

@@ -85,6 +85,9 @@ class AutopilotConfig:
     rangefinder_orient: int = 100  # MAV_SENSOR_ORIENTATION reported
     rangefinder_rate_hz: float = 100.0
     period_s: float = 0.01
+    # Research option (thesis "without input constraints"): SET_ATTITUDE_TARGET thrust is not clamped to
+    # 0..1 before scaling by the maximum thrust (MAVLink's float carries any value). Real autopilots clamp.
+    attitude_thrust_clamp: bool = True
 
 
 def sqrt_controller(error: float, p: float, accel: float) -> float:
@@ -245,6 +248,32 @@ class Autopilot:
 
     def _px4_stream_age(self, t: float) -> float:
         return t - self._sp_stream_start if t - self._sp_last_t < PX4_STREAM_GAP_S else 0.0
+
+    def start_in_air(self, t: float, truth) -> None:
+        """Boot already flying (the thesis's initial state): armed, in the flavor's guided mode (ArduPilot
+        GUIDED, PX4 OFFBOARD), cruising at the vehicle's ``vx`` at its altitude until the first setpoint.
+
+        PX4 cannot really boot in OFFBOARD; here its offboard-loss clock starts at boot, as if a companion
+        had been streaming before: it must stream within COM_OF_LOSS_T or the failsafe fires as usual.
+        """
+        self.t = t
+        self._truth = truth
+        self.armed, self.landed, self.crashed = True, False, False
+        px4 = self.flavor.is_px4
+        self.mode = self.flavor.mode("OFFBOARD" if px4 else "GUIDED")
+        self._hold_x, self._hold_alt = truth.x, truth.alt
+        self._alt_ref, self._alt_ref_v = truth.alt, 0.0
+        self._landed_since = None
+        if px4:
+            self._target = fl.AxisTarget(None, truth.vx, truth.alt, 0.0, "axes")
+            self._sp_last_t = self._sp_stream_start = t
+        else:
+            # posvel: ArduPilot moves the target along vx (and stops it after GUID_TIMEOUT, as for any target)
+            self._target = fl.AxisTarget(truth.x, truth.vx, truth.alt, 0.0, "posvel")
+        self._target_t = t
+        self.alt_ctl.reset()
+        self.vel_ctl.reset()
+        self._text(SEV_INFO, f"Started in the air in {self.mode.name} at {truth.alt:.1f} m, {truth.vx:.1f} m/s")
 
     # ---------------------------------------------------------------- incoming (SI)
     def handle_command(self, t: float, command: int, p: tuple, src: tuple[int, int]) -> None:
@@ -496,7 +525,7 @@ class Autopilot:
         pitch = max(-tilt, min(tilt, pitch))
         if self._att is None and self._truth is not None:
             self._alt_ref = self._truth.alt
-        self._att = (pitch, min(max(thrust, 0.0), 1.0))
+        self._att = (pitch, min(max(thrust, 0.0), 1.0) if self.cfg.attitude_thrust_clamp else thrust)
         self._att_t = t
         self._takeoff_alt = None
         self._target = None

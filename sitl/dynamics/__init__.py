@@ -16,12 +16,23 @@ MODELS = ("planar", "full")
 
 
 def make_model(
-    kind: str, preset: Preset, x: float = 0.0, alt: float = 0.0, *, wind: WindConfig | None = None
+    kind: str,
+    preset: Preset,
+    x: float = 0.0,
+    alt: float = 0.0,
+    *,
+    wind: WindConfig | None = None,
+    thrust_limits: bool = True,
 ) -> Model:
-    """A vehicle model at rest at ``(x, alt)``; ``kind`` is ``"planar"`` or ``"full"``."""
+    """A vehicle model at rest at ``(x, alt)``; ``kind`` is ``"planar"`` or ``"full"``.
+
+    ``thrust_limits=False`` (planar only, a research option for the thesis's "without input constraints")
+    applies any thrust, negative included; the full model's rotors cannot spin backwards, so it refuses."""
     if kind == "planar":
-        return PlanarModel(preset, x=x, alt=alt, wind=wind)
+        return PlanarModel(preset, x=x, alt=alt, wind=wind, thrust_limits=thrust_limits)
     if kind == "full":
+        if not thrust_limits:
+            raise ValueError("thrust_limits=False needs the planar model (the full model's rotors clamp at 0)")
         return FullModel(preset, x=x, alt=alt, wind=wind)
     raise ValueError(f"unknown dynamics model {kind!r}; choose one of: {', '.join(MODELS)}")
 

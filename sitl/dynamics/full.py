@@ -160,6 +160,14 @@ class FullModel:
         self._s = rk4(full_derivative, s, w_cmd + wind, p, dt)
         self._truth = None
 
+    def trim(self, alt: float, vx: float) -> None:
+        """In the air at ``alt``, level (yaw kept), moving north at ``vx``, rotors at hover (U = m g)."""
+        p = self.preset
+        s = self._s
+        w = clamp_rotors(mix(p.mass_kg * p.g, 0.0, 0.0, 0.0, p), p)
+        self._s = (s[0], s[1], float(alt), float(vx), 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0, 0.0, *w)
+        self._truth = None
+
     def set_ground(self, alt: float) -> None:
         """Rest on the ground at ``alt``: level (yaw kept), no motion; the motors keep their state."""
         s = self._s

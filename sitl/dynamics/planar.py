@@ -103,8 +103,18 @@ class PlanarModel:
 
     kind = "planar"
 
-    def __init__(self, preset: Preset, x: float = 0.0, alt: float = 0.0, wind: WindConfig | None = None):
+    def __init__(
+        self,
+        preset: Preset,
+        x: float = 0.0,
+        alt: float = 0.0,
+        wind: WindConfig | None = None,
+        thrust_limits: bool = True,
+    ):
         self.preset = preset
+        # Research option (thesis "without input constraints"): any thrust, negative included, is applied.
+        inf = math.inf
+        self._u_lo, self._u_hi = (preset.thrust_min_n, preset.thrust_max_n) if thrust_limits else (-inf, inf)
         self._wind = Wind(wind) if wind is not None and wind.enabled else None
         self._s = (float(x), float(alt), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._truth: VehicleTruth | None = None
@@ -136,7 +146,7 @@ class PlanarModel:
         if not (math.isfinite(thrust_n) and math.isfinite(tau_pitch)):
             raise ValueError(f"non-finite command: thrust_n={thrust_n}, tau_pitch={tau_pitch}")
         tmax = p.torque_max_nm
-        uc = min(max(thrust_n, p.thrust_min_n), p.thrust_max_n)
+        uc = min(max(thrust_n, self._u_lo), self._u_hi)
         tc = min(max(tau_pitch, -tmax), tmax)
         s = self._s
         if p.motor_tau_s <= 0.0:
@@ -147,6 +157,14 @@ class PlanarModel:
             wx, _, wup = self._wind.advance(dt)
             u = (uc, tc, wx, wup)
         self._s = planar_rk4_step(s, u, p, dt)
+        self._truth = None
+
+    def trim(self, alt: float, vx: float) -> None:
+        """In the air at ``alt``, level, moving at ``vx`` with thrust = m g (motors at trim): the thesis's
+        initial state (B.1 ``Xp``)."""
+        p = self.preset
+        s = self._s
+        self._s = (s[0], float(alt), 0.0, float(vx), 0.0, 0.0, p.mass_kg * p.g, 0.0)
         self._truth = None
 
     def set_ground(self, alt: float) -> None:

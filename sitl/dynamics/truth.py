@@ -33,6 +33,8 @@ class Model(Protocol):
 
     def set_ground(self, alt: float) -> None: ...
 
+    def trim(self, alt: float, vx: float) -> None: ...
+
 
 def rk4(f, s: tuple, u: tuple, p, dt: float) -> tuple:
     """One classical Runge-Kutta step of ``s' = f(s, u, p)`` with the input held over the step."""

@@ -137,8 +137,7 @@ def test_pacer_sleeps_to_hold_the_speedup():
     assert Pacer(0.0).wait_until(5.0) == 0.0
 
 
-def test_lockstep_free_runs_after_three_timeouts_and_resumes_on_input():
-    sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
+def _into_free_run(sim):
     for _ in range(3):
         sim.step_period()
         sim.wait_for_peer()
@@ -146,7 +145,34 @@ def test_lockstep_free_runs_after_three_timeouts_and_resumes_on_input():
     sim.step_period()
     sim.wait_for_peer()  # free-running: no wait, no new timeout counted
     assert sim.stats["lockstep_timeouts"] == 3
-    b.mav.heartbeat_send(18, 8, 0, 0, 4)
+
+
+def test_lockstep_free_runs_after_three_timeouts_and_resumes_on_a_setpoint():
+    sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
+    _into_free_run(sim)
+    # a stale setpoint (stamped long before the latest report) leaves free-run: the SITL waits again
+    b.mav.set_attitude_target_send(10, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, 0.0)
     sim.step_period()  # the message is drained here
     sim.wait_for_peer()
-    assert sim._timeouts_in_row == 1  # waiting again (and timed out once)
+    assert not sim._free_running
+    assert sim.stats["lockstep_timeouts"] == 4  # waiting again (and timed out once)
+
+
+def test_lockstep_heartbeats_alone_do_not_end_free_run():
+    sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
+    _into_free_run(sim)
+    for _ in range(5):  # a GCS heartbeating every period, no setpoint stream
+        b.mav.heartbeat_send(6, 8, 0, 0, 4)
+        sim.step_period()
+        sim.wait_for_peer()
+    assert sim.stats["lockstep_timeouts"] == 3  # still free-running: no period waited for a timeout
+
+
+def test_lockstep_setpoint_stamped_zero_answers_the_latest_report():
+    sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
+    sim.step_period()
+    assert sim._await_ms > 0  # a LOCAL_POSITION_NED went out, stamped with the sim time
+    b.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, 0.0)
+    sim.wait_for_peer()  # drains the unstamped setpoint: the answer, no timeout
+    assert sim.stats["lockstep_timeouts"] == 0
+    assert sim._answered_ms == sim._await_ms
