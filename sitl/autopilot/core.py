@@ -273,7 +273,7 @@ class Autopilot:
         self._target_t = t
         self.alt_ctl.reset()
         self.vel_ctl.reset()
-        self._text(SEV_INFO, f"Started in the air in {self.mode.name} at {truth.alt:.1f} m, {truth.vx:.1f} m/s")
+        self._text(SEV_INFO, f"Started in the air in {self.mode.name}: {truth.alt:.1f} m, {truth.vx:.1f} m/s")
 
     # ---------------------------------------------------------------- incoming (SI)
     def handle_command(self, t: float, command: int, p: tuple, src: tuple[int, int]) -> None:

@@ -32,7 +32,7 @@ def make_model(
         return PlanarModel(preset, x=x, alt=alt, wind=wind, thrust_limits=thrust_limits)
     if kind == "full":
         if not thrust_limits:
-            raise ValueError("thrust_limits=False needs the planar model (the full model's rotors clamp at 0)")
+            raise ValueError("thrust_limits=False needs the planar model (the full model's rotors stop at 0)")
         return FullModel(preset, x=x, alt=alt, wind=wind)
     raise ValueError(f"unknown dynamics model {kind!r}; choose one of: {', '.join(MODELS)}")
 

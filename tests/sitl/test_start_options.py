@@ -84,7 +84,7 @@ def test_negative_thrust_decelerates_a_climb_faster_than_free_fall_only_without_
         b.mav.param_set_send(1, 1, b"GUID_OPTIONS", 8, mav.MAV_PARAM_TYPE_INT32)  # thrust as thrust
         _run(sim, b, 0.02)
         v0, t0 = sim.truth.vz_up, sim.t
-        _run(sim, b, 0.2, lambda: _attitude(sim, b, -0.2))  # -20 N: only a thesis model applies it
+        _run(sim, b, 0.2, lambda s=sim, c=b: _attitude(s, c, -0.2))  # -20 N: only the thesis model applies it
         accel = (sim.truth.vz_up - v0) / (sim.t - t0)
         assert accel == pytest.approx(expect, rel=0.05)
         assert sim.truth.thrust_n == pytest.approx(-20.0 if not limits else 0.0)
