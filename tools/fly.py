@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import socket
 import subprocess
@@ -49,14 +50,31 @@ class Scenario:
     dropout: float = 0.0
     spike: float = 0.0
     seed: int = 0
+    # False: the thesis's "without input constraints" -- the controller ignores the limits and (planar
+    # physics) the SITL plant applies any thrust, negative included (sitl --no-thrust-limits)
     thrust_limits: bool = True
     filter: str = "median"
+    # "ground": a real take-off first; "airborne": the thesis's start (B.1 Xp) -- armed, in GUIDED/OFFBOARD
+    # at clearance_m above the terrain at x = 0, trimmed, at speed_mps (sitl --start-airborne)
+    start: str = "ground"
+    log_messages: bool = True  # the companion logs every MAVLink message ([log] every_message)
 
     def label(self) -> str:
         return f"{self.planner}+{self.controller if self.mode == 'attitude' else 'position'}"
 
     def slug(self) -> str:
-        return f"{self.terrain}-{self.label().replace('+', '_')}-{self.tilt_deg:g}deg-s{self.seed}"
+        """A file-name-safe name, unique per scenario: a short hash of every field that differs from the
+        defaults is appended, so parallel flights never share a log."""
+        base = f"{self.terrain}-{self.label().replace('+', '_')}-{self.tilt_deg:g}deg-s{self.seed}"
+        diff = [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
+        diff = [(k, v) for k, v in diff if v != _DEFAULTS[k]]
+        if not diff:
+            return base
+        return f"{base}-{hashlib.sha1(repr(diff).encode()).hexdigest()[:8]}"
+
+
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
+STARTS = ("ground", "airborne")
 
 
 @dataclass
@@ -70,9 +88,12 @@ class FlightResult:
     wall_s: float
     engage_t: float | None = None
     extra: dict = field(default_factory=dict)
+    # the /truth rows the metrics came from (kept so callers need not decode the log again)
+    truth_rows: list | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict:
-        d = dataclasses.asdict(self)
+        d = dataclasses.asdict(dataclasses.replace(self, truth_rows=None))
+        d.pop("truth_rows")
         d["truth_log"], d["companion_log"] = str(self.truth_log), str(self.companion_log)
         return d
 
@@ -84,35 +105,55 @@ def free_udp_port() -> int:
 
 
 def sim_timeout_s(scn: Scenario) -> float:
-    """Simulated time budget: take-off, the distance at speed, and a generous margin."""
-    return 30.0 + 2.0 * scn.distance_m / max(scn.speed_mps, 0.5) + 30.0
+    """Simulated time budget: take-off (unless airborne), the distance at speed, and a generous margin."""
+    takeoff = 0.0 if scn.start == "airborne" else 30.0
+    return takeoff + 2.0 * scn.distance_m / max(scn.speed_mps, 0.5) + 30.0
+
+
+def _check(scn: Scenario) -> None:
+    if scn.start not in STARTS:
+        raise ValueError(f"Scenario.start must be one of {STARTS}, not {scn.start!r}")
 
 
 def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -> list[str]:
+    _check(scn)
     args = [
         "--out", out, "--flavor", scn.flavor, "--preset", scn.preset, "--physics", scn.physics,
         "--terrain", scn.terrain, "--tilt-deg", str(scn.tilt_deg), "--seed", str(scn.seed),
         "--noise", scn.noise, "--noise-m", str(scn.noise_m), "--dropout", str(scn.dropout),
         "--spike", str(scn.spike), "--duration", str(sim_timeout_s(scn)), "--truth-log", str(truth_log),
     ]  # fmt: skip
+    if scn.start == "airborne":
+        args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
+    if not scn.thrust_limits and scn.physics == "planar":
+        args.append("--no-thrust-limits")  # the full model's rotors cannot reverse: its plant keeps them
     return [*args, "--lockstep"] if lockstep else args
 
 
-def companion_args(scn: Scenario, connect: str, log: Path) -> list[str]:
+def companion_args(scn: Scenario, connect: str, log: Path, config: Path | None = None) -> list[str]:
+    """``companion`` argv; ``config`` is a TOML file with what has no flag (``log_config``)."""
     return [
         "run", "--connect", connect, "--planner", scn.planner, "--controller", scn.controller,
         "--mode", scn.mode, "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
         "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m), "--filter", scn.filter,
         "--auto-takeoff", "--log", str(log),
-    ] + ([] if scn.thrust_limits else ["--no-thrust-limits"])  # fmt: skip
+    ] + ([] if scn.thrust_limits else ["--no-thrust-limits"]) + (
+        [] if config is None else ["--config", str(config)]
+    )  # fmt: skip
 
 
-def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None) -> dict:
+def log_config(scn: Scenario) -> str | None:
+    """TOML for the companion settings without a CLI flag (None: the defaults do)."""
+    return None if scn.log_messages else "[log]\nevery_message = false\n"
+
+
+def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None, rows: list | None = None) -> dict:
     from companion.log.reader import read_json_topic
     from sitl.dynamics import load_preset
 
     preset = load_preset(scn.preset)
-    rows = read_json_topic(truth_log, "/truth")
+    if rows is None:
+        rows = read_json_topic(truth_log, "/truth")
     return flight_metrics(
         rows,
         scn.clearance_m,
@@ -126,17 +167,32 @@ def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None) -> dict:
 
 def engage_time(companion_log: Path) -> float | None:
     """Autopilot time at which the companion started following terrain (from its /events topic)."""
-    from companion.log.reader import read_json_topic
+    return _engage_from_events(read_topics(companion_log, ["/events"])["/events"])
 
-    for ev in read_json_topic(companion_log, "/events"):
-        text = json.dumps(ev)
-        if "engaged" in text:
+
+def _engage_from_events(events: list[dict]) -> float | None:
+    for ev in events:
+        if "engaged" in json.dumps(ev):
             return ev.get("t", ev.get("_t"))
     return None
 
 
+def read_topics(path: Path, topics) -> dict[str, list[dict]]:
+    """The JSON rows of several topics in one pass over the log (MCAP decoding dominates reading)."""
+    from companion.log.reader import read_log
+
+    out: dict[str, list[dict]] = {t: [] for t in topics}
+    for topic, t, data in read_log(path, list(topics)).messages:
+        d = json.loads(data)
+        d.setdefault("_t", t)
+        out[topic].append(d)
+    return out
+
+
 def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pipe", name: str | None = None,
-        progress=None) -> FlightResult:  # fmt: skip
+        progress=None, companion_topics=()) -> FlightResult:  # fmt: skip
+    """Fly ``scn``; ``companion_topics`` (e.g. "/plan") are read from the companion log in the same pass
+    as its /events and returned in ``FlightResult.extra["topics"]``."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     name = name or scn.slug()
@@ -149,9 +205,14 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     else:
         raise ValueError(f"transport must be 'pipe' or 'udp', not {transport!r}")
     wall = time.perf_counter() - t0
-    eng = engage_time(comp_log)
-    metrics = evaluate(scn, truth_log, eng)
-    return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng)
+    from companion.log.reader import read_json_topic
+
+    topics = read_topics(comp_log, ["/events", *companion_topics])
+    eng = _engage_from_events(topics.pop("/events"))
+    rows = read_json_topic(truth_log, "/truth")
+    metrics = evaluate(scn, truth_log, eng, rows)
+    extra = {"topics": topics} if companion_topics else {}
+    return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng, extra, truth_rows=rows)
 
 
 def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
@@ -167,6 +228,8 @@ def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
     cfg = config_from_args(companion_args(scn, "pipe", comp_log))
+    if not scn.log_messages:
+        cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
     comp = Companion(cfg, b, log_path=comp_log, clock=clock)
     limit = sim_timeout_s(scn)
     next_report = 0.0
@@ -186,7 +249,14 @@ def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple
 def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
     port = free_udp_port()
     sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
-    comp_cmd = [sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log)]
+    toml = log_config(scn)
+    conf = None
+    if toml is not None:
+        conf = comp_log.with_suffix(".toml")
+        conf.write_text(toml)
+    comp_cmd = [
+        sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log, conf)
+    ]  # fmt: skip
     comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
     time.sleep(0.3)  # let the companion bind its udpin port before the SITL speaks
     sitl = subprocess.Popen(sitl_cmd, stderr=subprocess.PIPE, text=True)

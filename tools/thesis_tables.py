@@ -32,7 +32,7 @@ import numpy as np
 
 from tools import thesis_numbers as tn
 from tools.fly import BEST_METHOD, THESIS_METHOD, Scenario
-from tools.metrics import flight_metrics, plan_metrics
+from tools.metrics import plan_metrics
 from tools.sweep import run_sweep, write_rows
 
 log = logging.getLogger(__name__)
@@ -61,10 +61,13 @@ class Setup:
     clearance_m: float = 40.0
     speed_mps: float = 10.0
     distance_m: float = 110.0
-    noise: str = "uniform"
+    # the thesis GUI's default FilterMode = 1 "Ideal Case" (B.1 GUIProp.FilterMode): no sensor noise
+    noise: str = "none"
     noise_m: float = 0.5
     filter: str = "none"  # the thesis "low pass" is a no-op (SPEC §4.3): "none" replicates it
     seed: int = 0
+    start: str = "airborne"  # the thesis flies from x = 0 already at c* and speed (B.1 Xp(6), Xp(10))
+    log_messages: bool = False  # no per-message MAVLink log: the tables need /plan, /command, /truth only
 
     def scenario(self, **kw) -> Scenario:
         base = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -141,6 +144,50 @@ def flight_set(
     return out
 
 
+NOISE_ANGLE = 45.0  # deg: the noise-sensitivity table flies the thesis's usual angle
+NOISE_M = 0.5  # m: the thesis's rangefinder noise (uniform +-0.5 m, B.1 FilterMode 2)
+
+
+def noise_set(setup: Setup, terrains=TERRAINS, quick: bool = False) -> list[tuple[str, Scenario]]:
+    """The noise-sensitivity flights: the 45° methods again with uniform ±NOISE_M m rangefinder noise."""
+    planners = ("gaussian",) if quick else PLANNERS
+    noisy = dataclasses.replace(setup, noise="uniform", noise_m=NOISE_M)
+    out = []
+    for ter in ("step",) if quick else terrains:
+        for lim in LIMITS:
+            for pl in (*planners, "none", "qp"):
+                ang = 0.0 if pl == "none" else NOISE_ANGLE
+                out.append(
+                    ("noise", noisy.scenario(terrain=ter, planner=pl, controller="pid", tilt_deg=ang,
+                                             thrust_limits=lim))
+                )  # fmt: skip
+            if lim:
+                out.append(
+                    ("noise", noisy.scenario(terrain=ter, planner=BEST_METHOD[0], controller=BEST_METHOD[1],
+                                             tilt_deg=NOISE_ANGLE, thrust_limits=True))
+                )  # fmt: skip
+    return out
+
+
+def noise_table(clean: Results, noisy: Results) -> str:
+    """rms clearance error noise-free -> with ±0.5 m noise, per terrain and method (45°, limits on/off)."""
+    methods = [(p, "pid") for p in (*PLANNERS, "none", "qp")] + [BEST_METHOD]
+    head = ["terrain", "limits"] + [f"{p}+{c}" for p, c in methods]
+    lines = ["| " + " | ".join(head) + " |", "|---|---|" + "---:|" * len(methods)]
+    for ter in noisy.terrains():
+        for lim in LIMITS:
+            cells = [ter, "on" if lim else "off"]
+            for p, c in methods:
+                ang = 0.0 if p == "none" else NOISE_ANGLE
+                a, b = clean.val("rms_err", ter, p, c, ang, lim), noisy.val("rms_err", ter, p, c, ang, lim)
+                if not math.isfinite(b):
+                    cells.append("—")
+                    continue
+                cells.append(f"{_f(a)} → {_f(b)} (×{_f(b / a if a > 0 else math.nan, 1)})")
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def unique_scenarios(pairs: Sequence[tuple[str, Scenario]]) -> list[Scenario]:
     seen: dict[Scenario, None] = {}
     for _, s in pairs:
@@ -206,13 +253,12 @@ def _window(rows, x_to: float, t_from: float | None, t_key: str = "t"):
 
 def table_flight(scn: Scenario, out_dir: str = "out/thesis_tables/flights") -> dict:
     """Fly one scenario -> flight metrics + plan metrics + constraint violations (one table row)."""
-    from companion.log.reader import read_json_topic, read_log
     from sitl.dynamics import load_preset
     from sitl.terrain import make_terrain
     from tools.fly import fly
-    from tools.sweep import flight_name
 
-    res = fly(scn, out_dir=out_dir, name=flight_name(scn))
+    # one pass over each log: /events, /plan and /command together, /truth once (decoding dominates)
+    res = fly(scn, out_dir=out_dir, companion_topics=("/plan", "/command"))
     pre = load_preset(scn.preset)
     ter = make_terrain(scn.terrain, scn.seed)
     out = {
@@ -224,19 +270,13 @@ def table_flight(scn: Scenario, out_dir: str = "out/thesis_tables/flights") -> d
         "truth_log": str(res.truth_log),
         "companion_log": str(res.companion_log),
     }
-    # one pass over the companion log for both topics: MCAP decoding dominates the post-processing
-    topics: dict[str, list[dict]] = {"/plan": [], "/command": []}
-    for topic, _, data in read_log(res.companion_log, list(topics)).messages:
-        topics[topic].append(json.loads(data))
+    topics = res.extra["topics"]
     plans = _window(topics["/plan"], scn.distance_m, res.engage_t)
     plans = at_rate([p for p in plans if p.get("alt_ref") is not None])
     pm = plan_metrics([p["x"] for p in plans], [p["alt_ref"] for p in plans], ter.heights, scn.clearance_m)
     out.update(pm, plan_n=len(plans))
-    truth = read_json_topic(res.truth_log, "/truth")
-    win = _window(truth, scn.distance_m, res.engage_t)
+    win = _window(res.truth_rows, scn.distance_m, res.engage_t)
     if len(win) >= 2:
-        m100 = flight_metrics(at_rate(win), scn.clearance_m, pre.thrust_min_n, pre.thrust_max_n)
-        out["rss_err_100hz"], out["samples_100hz"] = m100["rss_err"], m100["samples"]
         v = violations(
             np.array([r["t"] for r in win], float),
             np.array([r["thrust"] for r in win], float),
@@ -277,9 +317,9 @@ def oracle_bounds(setup: Setup, terrains: Sequence[str]) -> dict[tuple[str, bool
                 setup.distance_m,
                 SAMPLE_DT,
                 setup.seed,
-                # the plant clips at the preset's limits either way (MAVLink thrust is normalised), so the
-                # physical bound keeps them even when the controller ignores them
-                thrust_limits=True,
+                # without constraints the SITL plant applies any thrust (--no-thrust-limits), like the
+                # thesis's model: the bound drops them too
+                thrust_limits=lim,
             )
             out[(ter, lim)] = {
                 "terrain": ter,
@@ -448,7 +488,7 @@ def controller_table(rows: Sequence[dict]) -> str:
             r["label"],
             _f(r.get("rms_err")),
             _f(r.get("ratio"), 1),
-            _f(r.get("rss_err_100hz"), 1),
+            _f(r.get("rss_err"), 1),
             _f(r.get("max_err")),
             _f(r.get("min_clear"), 1),
             _f(r.get("energy"), 1),
@@ -765,6 +805,37 @@ def figures(res: Results, fig_dir: Path, setup: Setup) -> list[tuple[str, Path]]
     return out
 
 
+def split_noise(rows: Sequence[dict], setup: Setup) -> tuple[list[dict], list[dict]]:
+    """(the tables' rows at the setup's noise, the noise-sensitivity rows)."""
+    same = [r for r in rows if r.get("noise", setup.noise) == setup.noise]
+    return same, [r for r in rows if r.get("noise", setup.noise) != setup.noise]
+
+
+def noise_findings(clean: Results, noisy: Results) -> list[str]:
+    out = []
+    for lim in LIMITS:
+        f = {}
+        for p, c in [(p, "pid") for p in (*PLANNERS, "none", "qp")] + [BEST_METHOD]:
+            ang = 0.0 if p == "none" else NOISE_ANGLE
+            ratios = [
+                noisy.val("rms_err", t, p, c, ang, lim) / clean.val("rms_err", t, p, c, ang, lim)
+                for t in noisy.terrains()
+            ]
+            ratios = [x for x in ratios if math.isfinite(x)]
+            if ratios:
+                f[f"{p}+{c}"] = float(np.median(ratios))
+        if f:
+            worst, least = max(f, key=f.get), min(f, key=f.get)
+            out.append(
+                f"Noise ({_lim_word(lim)}, ±{NOISE_M:g} m uniform, {NOISE_ANGLE:g}°): the median over "
+                f"terrains of rms(noisy) / rms(noise-free) is ×{f[least]:.1f} for {least} (least) to "
+                f"×{f[worst]:.1f} for {worst} (most); "
+                + ", ".join(f"{k} ×{v:.1f}" for k, v in f.items())
+                + "."
+            )
+    return out
+
+
 def report(
     res: Results,
     setup: Setup,
@@ -773,11 +844,20 @@ def report(
     figs: list[tuple[str, Path]],
     doc_path: Path,
     jobs: int,
+    noisy: Results | None = None,
 ) -> str:
     orderings = compare_orderings(res)
+    noisy = noisy if noisy is not None else Results([], res.oracle)
+    unclamped = [
+        r
+        for r in res.rows
+        if not r.get("thrust_limits")
+        and (r.get("truth_u_min", 0.0) < 0.0 or r.get("truth_u_max", 0.0) > 100.0)
+    ]
+    free_rows = [r for r in res.rows if not r.get("thrust_limits") and not r.get("error")]
     ctl = {ter: controller_rows(res, ter) for ter in res.terrains()}
-    failed = [r for r in res.rows if r.get("error")]
-    crashes = [r for r in res.rows if not r.get("error") and r.get("crash")]
+    failed = [r for r in (*res.rows, *noisy.rows) if r.get("error")]
+    crashes = [r for r in (*res.rows, *noisy.rows) if not r.get("error") and r.get("crash")]
     L = [
         "# Results: the thesis's tables reproduced, with the oracle",
         "",
@@ -787,21 +867,44 @@ def report(
         command,
         "```",
         "",
-        f"{len(res.rows)} flights ({len(failed)} failed, {len(crashes)} touched the ground) in "
-        f"{wall_s:.0f} s "
-        f"wall on {jobs} worker processes.",
+        f"{len(res.rows) + len(noisy.rows)} flights ({len(failed)} failed, {len(crashes)} touched the "
+        f"ground) in {wall_s:.0f} s wall on {jobs} worker processes.",
         "",
         "## Setup",
         "",
         f"Preset `{setup.preset}`, c* = {setup.clearance_m:g} m, {setup.speed_mps:g} m/s, "
-        f"{setup.distance_m:g} m "
-        f"along track, rangefinder noise {setup.noise} ±{setup.noise_m:g} m, filter `{setup.filter}` "
-        "(the thesis "
-        f"low-pass is a no-op), seed {setup.seed}; controller pid (thesis Table 4.1) unless stated. "
-        "'Without input constraints' = the controller ignores the thrust limits "
-        "(`thrust_limits=False`). Over MAVLink the thrust is normalised to the autopilot's maximum "
-        "(SET_ATTITUDE_TARGET thrust in 0..1), so the plant still applies 0..100 N: commands outside are "
-        "clipped (counted as `cmd outside`), unlike the thesis's unclamped model.",
+        f"{setup.distance_m:g} m along track, seed {setup.seed}; controller pid (thesis Table 4.1) unless "
+        "stated. "
+        + (
+            "Every flight starts as the thesis's (B.1: `Xp(6) = EleDes`, `Xp(10) = xdot_des`): at x = 0, "
+            f"already at c* above the terrain and at {setup.speed_mps:g} m/s, level and trimmed (U = m g), "
+            "armed in GUIDED (`sitl --start-airborne`); the companion engages at once, no take-off. "
+            if setup.start == "airborne"
+            else "Every flight takes off first and engages at rest over x = 0. "
+        )
+        + (
+            "Rangefinder noise: none — the thesis GUI's default `FilterMode = 1` 'Ideal Case' (B.1), so "
+            "its tables were most likely flown noise-free; the noise-sensitivity table below repeats the "
+            f"45° methods at the thesis's ±{NOISE_M:g} m. "
+            if setup.noise == "none"
+            else f"Rangefinder noise {setup.noise} ±{setup.noise_m:g} m. "
+        )
+        + f"Filter `{setup.filter}` (the thesis low-pass is a no-op). "
+        "'Without input constraints' = the controller ignores the thrust limits (`thrust_limits=False`) "
+        "and the SITL plant applies any thrust, negative included (`sitl --no-thrust-limits`, a research "
+        "option: real motors and autopilots clamp; the oracle then drops the limits too). "
+        + (
+            f"The plant did apply thrust outside 0..100 N in {len(unclamped)}/{len(free_rows)} of those "
+            "flights."
+            if unclamped
+            else (
+                f"But in all {len(free_rows)} of those flights the applied thrust stayed within 0..100 N "
+                "although the commands left it (`cmd outside`): the companion clamps SET_ATTITUDE_TARGET "
+                "thrust to 0..1 before sending, so these flights are in effect constrained at the plant."
+                if free_rows
+                else ""
+            )
+        ),
         "",
         "**Units.** The thesis's table values have no unit; their size matches a root-*sum*-square over the "
         "~1100 samples of a flight at 0.01 s (SPEC §6). The *ours* columns are `plan_rss`: "
@@ -813,6 +916,7 @@ def report(
         "## Findings",
         "",
         *[f"- {s}" for s in findings(res, orderings, ctl)],
+        *[f"- {s}" for s in noise_findings(res, noisy)],
         "",
         "## Planner tables (thesis Tables 3.2, 3.3, 5.1-5.5)",
         "",
@@ -875,11 +979,22 @@ def report(
                 controller_table(rows),
                 "",
             ]
+    if noisy.rows:
+        L += [
+            f"## Noise sensitivity (uniform ±{NOISE_M:g} m, {NOISE_ANGLE:g}°; vertical sensor at 0°)",
+            "",
+            "rms clearance error [m] noise-free → with the thesis's rangefinder noise (× the noise-free "
+            "value). The thesis PID differentiates the error (B.4), which amplifies the noise.",
+            "",
+            noise_table(res, noisy),
+            "",
+        ]
     L += [
         "## The oracle (SPEC §6)",
         "",
         "One QP over the whole flight (`tools/oracle.py`): exact terrain, the thesis's linearised altitude "
-        "dynamics (double integrator at 0.01 s, constant 10 m/s), the same thrust limits, minimising the "
+        "dynamics (double integrator at 0.01 s, constant 10 m/s), the flights' thrust limits (none for the "
+        "'without input constraints' rows), minimising the "
         "clearance error plus a 1e-4 (U - mg)² effort term. No causal method flying the same model can "
         "beat it; "
         "a ratio near 1 is at the physical limit.",
@@ -950,7 +1065,9 @@ def run(
         command = command or old.get("command")
         setup = Setup(**old["setup"])
     else:
-        scns = unique_scenarios(flight_set(setup, quick, terrains, angles))
+        scns = unique_scenarios(
+            flight_set(setup, quick, terrains, angles) + noise_set(setup, terrains, quick)
+        )
         rows = run_sweep(
             scns,
             functools.partial(table_flight, out_dir=str(flights_dir)),
@@ -961,7 +1078,9 @@ def run(
         wall = time.perf_counter() - t0
     used = sorted({r["terrain"] for r in rows}, key=TERRAINS.index)
     orc = oracle_bounds(setup, used)
-    res = Results(rows, orc)
+    main_rows, noisy_rows = split_noise(rows, setup)
+    res = Results(main_rows, orc)
+    noisy = Results(noisy_rows, orc)
     write_rows(rows, out / "flights.csv", None)
     fig_list = figures(res, out, setup) if figs else []
     command = command or "python -m tools.thesis_tables" + (" --quick" if quick else "")
@@ -973,6 +1092,7 @@ def run(
         "flights": rows,
         "oracle": list(orc.values()),
         "orderings": compare_orderings(res),
+        "noise_m": NOISE_M,
         "controllers": {t: controller_rows(res, t) for t in res.terrains()},
         "thesis": {
             k: {
@@ -989,7 +1109,7 @@ def run(
     if doc is not None:
         doc = Path(doc)
         doc.parent.mkdir(parents=True, exist_ok=True)
-        md = report(res, setup, command, wall, fig_list, doc, jobs)
+        md = report(res, setup, command, wall, fig_list, doc, jobs, noisy)
         doc.write_text(md + "\n")
     return {
         "results": res,

@@ -42,7 +42,15 @@ def test_flight_set_covers_the_thesis_grid_once():
         for s in scns
         if s.terrain == "sine" and s.planner == "gaussian" and s.tilt_deg == 35.0
     } == {("pid", False), ("pid", True), ("lqi", True), ("mpc", True)}
-    assert all(s.noise == "uniform" and s.noise_m == 0.5 and s.mode == "attitude" for s in scns)
+    # the thesis's default "Ideal Case" (B.1 FilterMode = 1): no noise; its start: airborne at c* and speed
+    assert all(s.noise == "none" and s.mode == "attitude" and s.start == "airborne" for s in scns)
+    assert all(not s.log_messages for s in scns)
+    noisy = tt.unique_scenarios(tt.noise_set(tt.Setup()))
+    assert len(noisy) == 6 * (2 * 5 + 1)  # terrains x (limits x (3 planners, none, qp) + qp+mpc)
+    assert all(s.noise == "uniform" and s.noise_m == 0.5 for s in noisy)
+    assert {s.tilt_deg for s in noisy} == {45.0, 0.0}
+    assert not set(noisy) & set(scns)
+    assert len({s.slug() for s in scns + noisy}) == len(scns) + len(noisy)  # no two flights share a log
     quick = tt.unique_scenarios(tt.flight_set(tt.Setup(), quick=True))
     assert {s.terrain for s in quick} == {"step"} and len(quick) <= 10
 
@@ -94,7 +102,7 @@ def _row(ter, p, c, ang, lim, plan_rss):
         "plan_rss": plan_rss,
         "plan_rms": plan_rss / math.sqrt(1100),
         "rms_err": rms,
-        "rss_err_100hz": rms * 33,
+        "rss_err": rms * 33,
         "max_err": 3 * rms,
         "min_clear": 38.0,
         "energy": 108.0,
@@ -153,7 +161,7 @@ def test_quick_run_end_to_end(tmp_path):
     assert rows and not [x for x in rows if x.get("error")], [x.get("error") for x in rows]
     g = r["results"].get("step", "gaussian", "pid", 45.0, True)
     assert g["plan_n"] > 500 and math.isfinite(g["plan_rss"])
-    assert g["samples_100hz"] > 500 and g["rms_err"] > 0
+    assert g["samples"] > 500 and g["rms_err"] > 0
     o = r["results"].oracle[("step", True)]
     for row in rows:  # the oracle is a lower bound for every causal method on the same terrain and limits
         assert row["rms_err"] > o["rms_err"] * 0.999 or not row["thrust_limits"]

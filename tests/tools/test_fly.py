@@ -1,0 +1,56 @@
+"""tools.fly: scenario names, the SITL/companion argv a scenario becomes, and an airborne (thesis) start."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from tools.fly import Scenario, companion_args, fly, log_config, sim_timeout_s, sitl_args
+
+
+def test_slug_is_unique_for_every_field_that_differs_from_the_defaults():
+    base = Scenario()
+    assert base.slug() == "step-qp_mpc-45deg-s0"  # the defaults keep the readable name
+    changes = [
+        ("noise", "none"),
+        ("noise_m", 0.3),
+        ("thrust_limits", False),
+        ("start", "airborne"),
+        ("log_messages", False),
+        ("flavor", "px4"),
+        ("speed_mps", 5.0),
+    ]
+    variants = [dataclasses.replace(base, **{name: v}) for name, v in changes]
+    slugs = {v.slug() for v in variants} | {base.slug()}
+    assert len(slugs) == len(variants) + 1
+    assert all(s.startswith("step-qp_mpc-45deg-s0") for s in slugs)
+    assert Scenario(noise="none").slug() == Scenario(noise="none").slug()  # deterministic
+
+
+def test_airborne_and_unlimited_scenarios_reach_the_sitl_and_companion(tmp_path):
+    scn = Scenario(start="airborne", clearance_m=30.0, speed_mps=8.0, thrust_limits=False, log_messages=False)
+    a = sitl_args(scn, "pipe", tmp_path / "t.mcap", lockstep=False)
+    i = a.index("--start-airborne")
+    assert a[i + 1 : i + 5] == ["--start-alt", "30.0", "--start-vx", "8.0"]
+    assert "--no-thrust-limits" in a
+    assert "--no-thrust-limits" in companion_args(scn, "pipe", tmp_path / "c.mcap")
+    assert log_config(scn) == "[log]\nevery_message = false\n" and log_config(Scenario()) is None
+    assert sim_timeout_s(scn) == sim_timeout_s(Scenario(speed_mps=8.0)) - 30.0  # no take-off budget
+    full = dataclasses.replace(scn, physics="full")  # rotors cannot reverse: the plant keeps its limits
+    assert "--no-thrust-limits" not in sitl_args(full, "pipe", tmp_path / "t.mcap")
+    assert "--start-airborne" not in sitl_args(Scenario(), "pipe", tmp_path / "t.mcap")
+
+
+def test_airborne_flight_engages_at_once_at_clearance_and_speed(tmp_path):
+    scn = Scenario(
+        terrain="flat", planner="gaussian", controller="pid", noise="none", filter="none",
+        start="airborne", distance_m=30.0, log_messages=False,
+    )  # fmt: skip
+    res = fly(scn, out_dir=tmp_path, companion_topics=("/plan",))
+    assert res.status.startswith("done")
+    assert res.engage_t is not None and res.engage_t <= 0.05  # no take-off
+    first = res.truth_rows[0]
+    assert first["alt"] == 40.0 and first["vx"] == 10.0 and first["x"] < 0.05
+    assert res.metrics["min_clear"] > 39.5 and res.metrics["rms_err"] < 0.2  # flat: nothing to follow
+    assert res.extra["topics"]["/plan"]
+    assert res.sim_s < 8.0  # 30 m at 10 m/s plus the hold, no take-off
+    assert "truth_rows" not in res.as_dict()
