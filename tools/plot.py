@@ -42,7 +42,15 @@ def load_companion(path) -> dict[str, np.ndarray]:
     """Beam hits and the plan, from a companion log (missing topics give empty arrays)."""
     hits = read_json_topic(path, "/terrain/hit")
     plans = read_json_topic(path, "/plan")
+    # a few of the planner's whole look-ahead profiles, ~15 m apart along track
+    profiles, next_x = [], -np.inf
+    for p in plans:
+        x, ps, pa = p.get("x"), p.get("s") or [], p.get("alt") or []
+        if x is not None and len(ps) > 2 and x >= next_x:
+            profiles.append((np.array(ps, dtype=float), np.array(pa, dtype=float)))
+            next_x = x + 15.0
     out = {
+        "profiles": profiles,
         "hit_s": np.array([h["s"] for h in hits], dtype=float),
         "hit_h": np.array([h["h"] for h in hits], dtype=float),
         "plan_x": np.array([p.get("x", np.nan) for p in plans], dtype=float),
@@ -73,6 +81,9 @@ def flight_figure(
         ax.plot(
             companion["hit_s"], companion["hit_h"], ".", ms=1.5, color="tab:green", label="beam hits (map)"
         )
+    for i, (ps, pa) in enumerate(companion.get("profiles", []) if companion is not None else []):
+        label = "planned profile ahead (every ~15 m)" if i == 0 else None
+        ax.plot(ps, pa, "-", lw=0.8, color="tab:orange", alpha=0.6, label=label)
     if companion is not None and companion["plan_alt"].size and np.isfinite(companion["plan_x"]).any():
         ax.plot(
             companion["plan_x"],
