@@ -106,6 +106,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--truth-log", metavar="PATH.mcap", help="write ground truth (topic /truth, JSON) to this MCAP"
     )
     p.add_argument(
+        "--truth-rate",
+        type=_nonneg,
+        default=0.0,
+        metavar="HZ",
+        help="truth log rows per simulated second (0 = every physics step, 400 Hz)",
+    )
+    p.add_argument(
         "--physics",
         choices=["planar", "full"],
         default="planar",
@@ -196,6 +203,7 @@ def config_from_args(args):
         lockstep_timeout_s=args.lockstep_timeout,
         duration_s=args.duration,
         truth_log=args.truth_log,
+        truth_rate_hz=args.truth_rate,
         physics=args.physics,
         start_x=args.start_x,
         start_airborne=args.start_airborne,

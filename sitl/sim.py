@@ -49,6 +49,7 @@ class SimConfig:
     lockstep_timeout_s: float = 0.05  # s wall, wait for the companion per period
     duration_s: float | None = None  # s simulated, then stop
     truth_log: str | None = None  # path of the MCAP truth log
+    truth_rate_hz: float = 0.0  # Hz, truth log rows; 0 = every physics step (400 Hz)
     physics: str = "planar"  # "planar" | "full"
     start_x: float = 0.0  # m, start position along track
     start_airborne: bool = False  # start armed, in the air, in GUIDED/OFFBOARD, trimmed (the thesis's start)
@@ -101,6 +102,11 @@ class Simulator:
             self.model.trim(ground + cfg.start_alt_m, cfg.start_vx_mps)
         self.dt = self.preset.physics_dt_s
         self.substeps = max(1, round(cfg.period_s / self.dt))
+        if not (math.isfinite(cfg.truth_rate_hz) and cfg.truth_rate_hz >= 0):
+            raise ValueError(f"truth_rate_hz must be >= 0, got {cfg.truth_rate_hz}")
+        # physics steps per truth row (the log is the in-process flight's main cost after the companion)
+        self._truth_every = max(1, round(1.0 / (cfg.truth_rate_hz * self.dt))) if cfg.truth_rate_hz else 1
+        self._truth_n = 0
         self.period_dt = self.substeps * self.dt  # s, the control period actually run
         self.clock = VirtualClock(self.dt)
         orient = 100 if cfg.orientation == "custom" else 25
@@ -184,6 +190,7 @@ class Simulator:
         model, terrain, rf = self.model, self.terrain, self.rangefinder
         dt = self.dt
         tlog = self.truth_log
+        every, n = self._truth_every, self._truth_n
         truth = self.truth
         u, _ = ap.update(t, self.period_dt, truth, self.landed)
         attitude = ap.attitude
@@ -201,7 +208,9 @@ class Simulator:
             if rf.due(t):
                 self.reading = rf.sample(t, truth, terrain)
                 self._new_readings.append(self.reading)
-            if tlog is not None:
+            n += 1
+            if n >= every and tlog is not None:
+                n = 0
                 r = self.reading
                 tlog.write(
                     t,
@@ -218,6 +227,7 @@ class Simulator:
                     ap.mode.name,
                     self.crashed,
                 )
+        self._truth_n = n
         self.truth = truth
         self._stats["physics_steps"] += self.substeps
         self._emit(t)

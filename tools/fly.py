@@ -58,6 +58,7 @@ class Scenario:
     # at clearance_m above the terrain at x = 0, trimmed, at speed_mps (sitl --start-airborne)
     start: str = "ground"
     log_messages: bool = True  # the companion logs every MAVLink message ([log] every_message)
+    truth_rate_hz: float = 0.0  # Hz, SITL truth log rows; 0 = every physics step (400 Hz)
 
     def label(self) -> str:
         return f"{self.planner}+{self.controller if self.mode == 'attitude' else 'position'}"
@@ -123,6 +124,8 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
         "--noise", scn.noise, "--noise-m", str(scn.noise_m), "--dropout", str(scn.dropout),
         "--spike", str(scn.spike), "--duration", str(sim_timeout_s(scn)), "--truth-log", str(truth_log),
     ]  # fmt: skip
+    if scn.truth_rate_hz:
+        args += ["--truth-rate", str(scn.truth_rate_hz)]
     if scn.start == "airborne":
         args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
     if not scn.thrust_limits and scn.physics == "planar":
@@ -190,16 +193,20 @@ def read_topics(path: Path, topics) -> dict[str, list[dict]]:
 
 
 def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pipe", name: str | None = None,
-        progress=None, companion_topics=()) -> FlightResult:  # fmt: skip
+        progress=None, companion_topics=(), until: str = "done") -> FlightResult:  # fmt: skip
     """Fly ``scn``; ``companion_topics`` (e.g. "/plan") are read from the companion log in the same pass
-    as its /events and returned in ``FlightResult.extra["topics"]``."""
+    as its /events and returned in ``FlightResult.extra["topics"]``. ``until="holding"`` (pipe only) ends
+    the flight when the companion has flown the distance and asked for the hold, instead of when the
+    autopilot's next heartbeat confirms it (up to 1 s later; nothing of it is in the metrics' window)."""
+    if until not in ("done", "holding"):
+        raise ValueError(f"until must be 'done' or 'holding', not {until!r}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     name = name or scn.slug()
     truth_log, comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
     t0 = time.perf_counter()
     if transport == "pipe":
-        status, sim_s = _fly_pipe(scn, truth_log, comp_log, progress)
+        status, sim_s = _fly_pipe(scn, truth_log, comp_log, progress, until)
     elif transport == "udp":
         status, sim_s = _fly_udp(scn, truth_log, comp_log, progress)
     else:
@@ -215,7 +222,9 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng, extra, truth_rows=rows)
 
 
-def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
+def _fly_pipe(
+    scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done"
+) -> tuple[str, float]:
     from companion.app import Companion
     from companion.cli import config_from_args
     from companion.link.memory import pipe_pair
@@ -234,7 +243,8 @@ def _fly_pipe(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple
     limit = sim_timeout_s(scn)
     next_report = 0.0
     try:
-        while not comp.done and sim.t < limit:
+        stop_states = ("holding", "failsafe") if until == "holding" else ()
+        while not comp.done and sim.t < limit and comp.state not in stop_states:
             sim.step_period()
             comp.spin_once()
             if progress is not None and sim.t >= next_report:

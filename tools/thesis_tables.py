@@ -68,6 +68,7 @@ class Setup:
     seed: int = 0
     start: str = "airborne"  # the thesis flies from x = 0 already at c* and speed (B.1 Xp(6), Xp(10))
     log_messages: bool = False  # no per-message MAVLink log: the tables need /plan, /command, /truth only
+    truth_rate_hz: float = 100.0  # Hz: the thesis's sampling (0.01 s), at which its tables were taken
 
     def scenario(self, **kw) -> Scenario:
         base = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
@@ -195,6 +196,15 @@ def unique_scenarios(pairs: Sequence[tuple[str, Scenario]]) -> list[Scenario]:
     return list(seen)
 
 
+# relative wall cost of a flight per method (measured): the sweep starts the longest first, so no worker
+# is left with a long flight at the end while the other idles
+_COST = {("qp", "mpc"): 3.8, ("qp", "pid"): 2.3, ("cubic", "pid"): 1.6, ("linear", "pid"): 1.5}
+
+
+def longest_first(scns: Sequence[Scenario]) -> list[Scenario]:
+    return sorted(scns, key=lambda s: -_COST.get((s.planner, s.controller), 1.2))
+
+
 # ------------------------------------------------------------------ one flight -> one row
 
 
@@ -258,7 +268,7 @@ def table_flight(scn: Scenario, out_dir: str = "out/thesis_tables/flights") -> d
     from tools.fly import fly
 
     # one pass over each log: /events, /plan and /command together, /truth once (decoding dominates)
-    res = fly(scn, out_dir=out_dir, companion_topics=("/plan", "/command"))
+    res = fly(scn, out_dir=out_dir, companion_topics=("/plan", "/command"), until="holding")
     pre = load_preset(scn.preset)
     ter = make_terrain(scn.terrain, scn.seed)
     out = {
@@ -681,10 +691,12 @@ def findings(res: Results, orderings: list[dict], ctl: dict[str, list[dict]]) ->
         if free and lim_pid and math.isclose(free["rms_err"], lim_pid["rms_err"], rel_tol=1e-9):
             out.append(
                 f"Controllers on {ter}: PID with and without thrust limits fly identically (rms "
-                f"{_f(free['rms_err'])} m, ∫U² {_f(free['energy2'], 0)}): the plant clips the unlimited "
-                f"commands (outside 0..100 N at {_f(free.get('cmd_outside'))} steps) to the same "
-                "thrust, so "
-                "Fig. 4.4's better-but-costlier unconstrained PID cannot be reproduced over MAVLink."
+                f"{_f(free['rms_err'])} m, ∫U² {_f(free['energy2'], 0)}): its unlimited commands leave "
+                f"0..100 N at {_f(free.get('cmd_outside'))} steps, but the thrust that reaches the plant "
+                f"stays in {_f(free.get('truth_u_min'), 1)}..{_f(free.get('truth_u_max'), 1)} N — the "
+                "companion's SET_ATTITUDE_TARGET encoder clamps the normalised thrust to 0..1 (as any "
+                "autopilot does), so the SITL's unclamped research plant never sees them and Fig. 4.4's "
+                "better-but-costlier unconstrained PID is not reproduced over MAVLink."
             )
             free = None
         if free and lim_pid:
@@ -1065,8 +1077,8 @@ def run(
         command = command or old.get("command")
         setup = Setup(**old["setup"])
     else:
-        scns = unique_scenarios(
-            flight_set(setup, quick, terrains, angles) + noise_set(setup, terrains, quick)
+        scns = longest_first(
+            unique_scenarios(flight_set(setup, quick, terrains, angles) + noise_set(setup, terrains, quick))
         )
         rows = run_sweep(
             scns,
@@ -1165,8 +1177,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(r["console"])
     failed = [x for x in r["results"].rows if x.get("error")]
+    n = len(r["payload"]["flights"])
     print(
-        f"{len(r['results'].rows)} flights, {len(failed)} failed, {r['wall_s']:.0f} s -> {a.out}",
+        f"{n} flights, {len(failed)} failed, {r['wall_s']:.0f} s -> {a.out}",
         file=sys.stderr,
     )
     return 0 if len(failed) < len(r["results"].rows) else 1

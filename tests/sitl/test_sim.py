@@ -49,6 +49,17 @@ def test_garbage_and_bad_crc_are_counted_and_valid_messages_still_handled():
     assert sim.autopilot.streams.interval_us(30) == 100000
 
 
+def test_truth_log_at_a_lower_rate_keeps_every_nth_physics_step(tmp_path):
+    sim, b = _sim(tmp_path, terrain="step", truth_rate_hz=100.0)
+    _run(sim, b, 0.5)
+    sim.close()
+    rows = [json.loads(p) for topic, _, p in read_log(tmp_path / "truth.mcap").messages if topic == "/truth"]
+    assert len(rows) == 50  # 0.5 s at 100 Hz
+    assert [r["t"] for r in rows[:3]] == pytest.approx([0.01, 0.02, 0.03])
+    with pytest.raises(ValueError, match="truth_rate_hz"):
+        _sim(truth_rate_hz=-1.0)
+
+
 def test_truth_log_has_spec_fields_one_row_per_physics_step(tmp_path):
     sim, b = _sim(tmp_path, terrain="step")
     _run(sim, b, 0.5)
