@@ -996,7 +996,8 @@ def report(
             f"## Noise sensitivity (uniform ±{NOISE_M:g} m, {NOISE_ANGLE:g}°; vertical sensor at 0°)",
             "",
             "rms clearance error [m] noise-free → with the thesis's rangefinder noise (× the noise-free "
-            "value). The thesis PID differentiates the error (B.4), which amplifies the noise.",
+            "value). The thesis PID differentiates the error (B.4), so noise that reaches the altitude "
+            "reference or the measured clearance is amplified; how much reaches it depends on the planner.",
             "",
             noise_table(res, noisy),
             "",
