@@ -50,8 +50,12 @@ def beam_hit(x: float, alt: float) -> tuple[float, float]:
 
 def _stats(ts: list[float]) -> dict:
     a = np.asarray(ts) * 1e3
-    return {"median_ms": round(float(np.median(a)), 4), "p99_ms": round(float(np.percentile(a, 99)), 4),
-            "max_ms": round(float(a.max()), 4), "calls": int(a.size)}
+    return {
+        "median_ms": round(float(np.median(a)), 4),
+        "p99_ms": round(float(np.percentile(a, 99)), 4),
+        "max_ms": round(float(a.max()), 4),
+        "calls": int(a.size),
+    }
 
 
 def fly(planner_name: str, controller_name: str, cycles: int) -> tuple[list[float], list[float]]:
@@ -93,8 +97,15 @@ def fly(planner_name: str, controller_name: str, cycles: int) -> tuple[list[floa
 
 def run(cycles: int) -> dict:
     terrain = f"{STEP_H_M} m steps, {STEP_LEN_M} m long every {PERIOD_M} m; 45 deg beam"
-    out: dict = {"cycles": cycles, "dt_s": DT, "terrain": terrain, "python": sys.version.split()[0],
-                 "machine": platform.machine(), "planners": {}, "controllers": {}}
+    out: dict = {
+        "cycles": cycles,
+        "dt_s": DT,
+        "terrain": terrain,
+        "python": sys.version.split()[0],
+        "machine": platform.machine(),
+        "planners": {},
+        "controllers": {},
+    }
     for name in PLANNERS.names():
         out["planners"][name] = _stats(fly(name, "mpc", cycles)[0])
     cycle = None
@@ -114,8 +125,9 @@ def run(cycles: int) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.bench companion", description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=DEFAULT_OUT, help=f"JSON output path (default {DEFAULT_OUT})")
-    ap.add_argument("--cycles", type=int, default=3000,
-                    help="control cycles per flight (>= 2000; default 3000)")
+    ap.add_argument(
+        "--cycles", type=int, default=3000, help="control cycles per flight (>= 2000; default 3000)"
+    )
     args = ap.parse_args(argv)
     if args.cycles < 2000:
         ap.error("--cycles must be >= 2000 for a meaningful p99")
