@@ -28,7 +28,8 @@ log = logging.getLogger(__name__)
 CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
 FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
 LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
-FREE_RUN_SPEEDUP = 10.0  # x wall clock while free-running in lockstep (no setpoint stream)
+FREE_RUN_SPEEDUP = 4.0  # x wall clock while free-running in lockstep (no setpoint stream): slow enough for a
+# companion in another process to keep up under load (nothing but setpoints re-synchronises it)
 STREAMING_WITHIN_MS = 1000  # a setpoint newer than this (sim ms) means a companion is in the loop
 _LPN_ID = S.LOCAL_POSITION_NED
 _SETPOINT_IDS = frozenset(
