@@ -30,7 +30,7 @@ FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can rea
 LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
 FREE_RUN_SPEEDUP = 4.0  # x wall clock while free-running in lockstep (no setpoint stream): slow enough for a
 # companion in another process to keep up under load (nothing but setpoints re-synchronises it)
-STREAMING_WITHIN_MS = 1000  # a setpoint newer than this (sim ms) means a companion is in the loop
+STREAMING_WALL_S = 0.5  # s wall: a setpoint received this recently means a companion is in the loop
 _LPN_ID = S.LOCAL_POSITION_NED
 _SETPOINT_IDS = frozenset(
     (mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET)
@@ -144,6 +144,7 @@ class Simulator:
         self._answered_ms = -1  # time_boot_ms of the newest setpoint received
         self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup)
         self._free_pacer = Pacer(FREE_RUN_SPEEDUP)
+        self._setpoint_wall = -math.inf  # time.monotonic() of the last setpoint received
         self._free_running = False
         path = truth_log_path if truth_log_path is not None else cfg.truth_log
         self.truth_log = None
@@ -265,6 +266,7 @@ class Simulator:
                 self.codec.handle(msg, t)
                 if msg.get_msgId() in _SETPOINT_IDS:
                     got_setpoint = True
+                    self._setpoint_wall = time.monotonic()
                     ms = msg.time_boot_ms
                     self._answered_ms = max(self._answered_ms, ms if ms > 0 else self._await_ms)
         return got_setpoint
@@ -308,7 +310,9 @@ class Simulator:
         """
         if self._answered_ms >= self._await_ms:
             return
-        streaming = self._answered_ms >= 0 and self._answered_ms >= self._await_ms - STREAMING_WITHIN_MS
+        # A companion that is sending setpoints at all is in the loop, even if its stamps lag (it is
+        # working through a backlog): never free-run ahead of it, or it would never catch up.
+        streaming = time.monotonic() - self._setpoint_wall < STREAMING_WALL_S
         if streaming:
             self._free_running = False
         elif self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
