@@ -571,7 +571,12 @@ class Companion:
         if cmd.mode == "attitude":
             yaw = self._att.yaw if self._att is not None else 0.0
             msg = self.link.send_attitude_target(
-                t, float(cmd.pitch), float(cmd.thrust_n), self.cfg.vehicle.thrust_max_n, yaw
+                t,
+                float(cmd.pitch),
+                float(cmd.thrust_n),
+                self.cfg.vehicle.thrust_max_n,
+                yaw,
+                clamp=self.cfg.controller.thrust_limits,
             )
             self._record(msg)
         else:

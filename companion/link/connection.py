@@ -701,10 +701,16 @@ class Link:
         return msg
 
     def send_attitude_target(
-        self, t: float, pitch: float, thrust_n: float, thrust_max_n: float, yaw: float = 0.0
+        self,
+        t: float,
+        pitch: float,
+        thrust_n: float,
+        thrust_max_n: float,
+        yaw: float = 0.0,
+        clamp: bool = True,
     ):
         msg = encode.attitude_target(
-            t, self.target_system, self.target_component, pitch, thrust_n, thrust_max_n, yaw
+            t, self.target_system, self.target_component, pitch, thrust_n, thrust_max_n, yaw, clamp
         )
         self.send(msg)
         return msg

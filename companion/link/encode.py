@@ -190,11 +190,18 @@ def attitude_target(
     thrust_n: float,
     thrust_max_n: float,
     yaw: float = 0.0,
+    clamp: bool = True,
 ):
-    """SET_ATTITUDE_TARGET: roll 0, ``pitch`` (rad, nose up), ``yaw`` held; thrust normalised to [0, 1]."""
+    """SET_ATTITUDE_TARGET: roll 0, ``pitch`` (rad, nose up), ``yaw`` held; thrust normalised to [0, 1].
+
+    ``clamp=False`` (the thesis's unconstrained comparison, ``thrust_limits = false``) sends the
+    normalised thrust as it is: real autopilots clamp it, the SITL's ``--no-thrust-limits`` does not.
+    """
     if thrust_max_n <= 0:
         raise ValueError(f"thrust_max_n must be > 0 (got {thrust_max_n})")
-    thrust = min(max(thrust_n / thrust_max_n, 0.0), 1.0)
+    thrust = thrust_n / thrust_max_n
+    if clamp:
+        thrust = min(max(thrust, 0.0), 1.0)
     q = quaternion_from_euler(0.0, pitch, yaw)
     return mavlink.MAVLink_set_attitude_target_message(
         time_ms(t), target_system, target_component, ATT_MASK_IGNORE_RATES, list(q), 0.0, 0.0, 0.0, thrust

@@ -262,3 +262,12 @@ def test_open_connection_accepts_a_mavfile_and_rejects_junk():
     assert open_connection(b) is b
     with pytest.raises(Exception, match="connection"):
         open_connection("")
+
+
+def test_unconstrained_thrust_is_sent_unclamped():
+    # thrust_limits = false (the thesis comparison): -20 N and 150 N reach the SITL's research plant as is
+    from companion.link import encode as enc
+
+    assert enc.attitude_target(1.0, 1, 1, 0.0, -20.0, 100.0, clamp=False).thrust == pytest.approx(-0.2)
+    assert enc.attitude_target(1.0, 1, 1, 0.0, 150.0, 100.0, clamp=False).thrust == pytest.approx(1.5)
+    assert enc.attitude_target(1.0, 1, 1, 0.0, 150.0, 100.0).thrust == 1.0
