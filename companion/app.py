@@ -28,9 +28,8 @@ import math
 import time
 from collections import Counter
 
-import numpy as np
-
 from companion.config import CompanionConfig, ConfigError
+from companion.cycletime import CycleTimes
 from companion.link import encode
 from companion.link.connection import Link, Op
 from companion.link.encode import Flavor
@@ -44,7 +43,6 @@ TAKEOFF_VZ_TOL_MPS = 0.5  # m/s, the take-off is done only once the climb has st
 TAKEOFF_TOL_M = 1.0  # take-off done within this of the take-off altitude
 PX4_PRESTREAM_S = 0.5  # stream setpoints this long (autopilot time) before asking for OFFBOARD
 PX4_MIN_STREAM_HZ = 2.0
-MAX_CYCLE_SAMPLES = 200_000
 
 
 class StartCheckError(ValueError):
@@ -90,7 +88,7 @@ class Companion:
             self.status = "connecting"
             self.done = False
             self.counters: Counter[str] = Counter()
-            self.cycle_s: list[float] = []
+            self.cycle_times = CycleTimes()
             self.setpoints: list = []  # every SET_* message sent, in order (when record_setpoints)
             self._att: Attitude | None = None
             self._pos: Position | None = None
@@ -533,8 +531,7 @@ class Companion:
         self._send_command(t, cmd, pos)
         compute = time.perf_counter() - t0
         self.counters["cycles"] += 1
-        if len(self.cycle_s) < MAX_CYCLE_SAMPLES:
-            self.cycle_s.append(compute)
+        self.cycle_times.add(compute)
         if self.log is not None:
             self.log.cycle(t, compute, self.counters["cycles"])
             self.log.plan(t, fly, pos.x)
@@ -639,17 +636,7 @@ class Companion:
 
     def metrics(self) -> dict:
         """cycle_ms (median, p99, max, n) and every counter."""
-        c = np.asarray(self.cycle_s, dtype=float) * 1e3
-        cyc = (
-            {
-                "median": float(np.median(c)),
-                "p99": float(np.percentile(c, 99)),
-                "max": float(c.max()),
-                "n": int(c.size),
-            }
-            if c.size
-            else {"median": None, "p99": None, "max": None, "n": 0}
-        )
+        cyc = self.cycle_times.summary_ms()
         return {
             "status": self.status,
             "state": self.state,
