@@ -14,8 +14,15 @@ from __future__ import annotations
 class VelocityLoop:
     """Forward speed -> pitch command (rad, our sign convention)."""
 
-    def __init__(self, dt: float, kp: float = 9.0, ki: float = 0.0, kd: float = 0.5, max_pitch: float = 0.2,
-                 derivative_kick: bool = False):
+    def __init__(
+        self,
+        dt: float,
+        kp: float = 9.0,
+        ki: float = 0.0,
+        kd: float = 0.5,
+        max_pitch: float = 0.2,
+        derivative_kick: bool = False,
+    ):
         if dt <= 0:
             raise ValueError(f"VelocityLoop: dt must be > 0, got {dt}")
         self.dt = dt

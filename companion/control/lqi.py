@@ -58,8 +58,9 @@ def altitude_gains(mass_kg: float = 1.0, q=(0.01, 0.01, 10000.0), r: float = 10.
     return lqi_gain(a, b, c, np.diag(q), np.array([[r]]))[0]
 
 
-def pitch_gains(iyy: float = 0.002, g: float = 9.8, q=(100.0, 10.0, 10.0, 1000.0),
-                r: float = 10.0) -> np.ndarray:
+def pitch_gains(
+    iyy: float = 0.002, g: float = 9.8, q=(100.0, 10.0, 10.0, 1000.0), r: float = 10.0
+) -> np.ndarray:
     """K_pitch&x (4,) for ``[theta, thetadot, vx, xi]`` (B.2: [10.1344, 1.0201, 4.6564, -10]).
 
     B.2's system after ``minreal`` (position x removed), with Matlab's ``vx' = +g theta``.
@@ -77,9 +78,18 @@ class LqiController:
     name = "lqi"
     mode = "attitude"
 
-    def __init__(self, vehicle: VehicleParams | None = None, dt: float = 0.01, thrust_limits: bool = True,
-                 q=(0.01, 0.01, 10000.0), r: float = 10.0, form: str = "thesis",
-                 vel_kp: float = 9.0, vel_ki: float = 0.0, vel_kd: float = 0.5):
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        dt: float = 0.01,
+        thrust_limits: bool = True,
+        q=(0.01, 0.01, 10000.0),
+        r: float = 10.0,
+        form: str = "thesis",
+        vel_kp: float = 9.0,
+        vel_ki: float = 0.0,
+        vel_kd: float = 0.5,
+    ):
         if dt <= 0:
             raise ValueError(f"lqi: dt must be > 0, got {dt}")
         if form not in ("error", "thesis"):

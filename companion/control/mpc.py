@@ -49,9 +49,21 @@ class DoubleIntegratorMPC:
     ``solve(x0, ref, w_prev)`` -> the N planned inputs ``w``; ``ref`` is (N, 2) or (2,).
     """
 
-    def __init__(self, dt: float, n: int = 50, q=(100.0, 0.01), r: float = 0.01, p=(500.0, 500.0),
-                 gain: float = 1.0, w_min: float = -np.inf, w_max: float = np.inf, dw_max: float = np.inf,
-                 eps: float = 1e-3, max_iter: int = 4000, refine_iters: int = 8):
+    def __init__(
+        self,
+        dt: float,
+        n: int = 50,
+        q=(100.0, 0.01),
+        r: float = 0.01,
+        p=(500.0, 500.0),
+        gain: float = 1.0,
+        w_min: float = -np.inf,
+        w_max: float = np.inf,
+        dw_max: float = np.inf,
+        eps: float = 1e-3,
+        max_iter: int = 4000,
+        refine_iters: int = 8,
+    ):
         if dt <= 0 or n < 2:
             raise ValueError(f"DoubleIntegratorMPC: need dt > 0 and n >= 2, got dt={dt}, n={n}")
         self.dt, self.n, self.gain = dt, n, gain
@@ -64,11 +76,11 @@ class DoubleIntegratorMPC:
         powers = [np.eye(2)]
         for k in range(n):
             ak = a @ ak
-            phi[2 * k:2 * k + 2] = ak
+            phi[2 * k : 2 * k + 2] = ak
             powers.append(ak)
         for k in range(n):
             for j in range(k + 1):
-                gam[2 * k:2 * k + 2, j] = powers[k - j] @ b
+                gam[2 * k : 2 * k + 2, j] = powers[k - j] @ b
         wq = np.tile(np.asarray(q, dtype=float), n)
         wq[-2:] = np.asarray(p, dtype=float)
         self.phi, self.gam, self.wq = phi, gam, wq
@@ -84,10 +96,21 @@ class DoubleIntegratorMPC:
         self._l = np.concatenate([np.full(n, w_min), np.full(n, -dw_max)])
         self._u = np.concatenate([np.full(n, w_max), np.full(n, dw_max)])
         self._solver = osqp.OSQP()
-        self._solver.setup(sparse.triu(sparse.csc_matrix(h), format="csc"), np.zeros(n), ad,
-                           self._l.copy(), self._u.copy(), verbose=False, warm_starting=True,
-                           eps_abs=eps, eps_rel=eps, max_iter=max_iter, polishing=False,
-                           adaptive_rho=True, check_termination=10)
+        self._solver.setup(
+            sparse.triu(sparse.csc_matrix(h), format="csc"),
+            np.zeros(n),
+            ad,
+            self._l.copy(),
+            self._u.copy(),
+            verbose=False,
+            warm_starting=True,
+            eps_abs=eps,
+            eps_rel=eps,
+            max_iter=max_iter,
+            polishing=False,
+            adaptive_rho=True,
+            check_termination=10,
+        )
         self.last_status = ""
         self.last_iter = 0
         self.last_refined = False
@@ -155,8 +178,12 @@ class DoubleIntegratorMPC:
                 x = w_free - ah.T @ lam
                 y[rows] = lam
             ax = a @ x
-            if (np.all(ax <= hi + tol) and np.all(ax >= lo - tol) and np.all(y[up] >= -1e-9)
-                    and np.all(y[dn] <= 1e-9)):
+            if (
+                np.all(ax <= hi + tol)
+                and np.all(ax >= lo - tol)
+                and np.all(y[up] >= -1e-9)
+                and np.all(y[dn] <= 1e-9)
+            ):
                 return x
         return None
 
@@ -189,10 +216,22 @@ class MpcController:
     name = "mpc"
     mode = "attitude"
 
-    def __init__(self, vehicle: VehicleParams | None = None, dt: float = 0.01, thrust_limits: bool = True,
-                 horizon: int = 50, q=(100.0, 0.01), r: float = 0.01, p: float = 500.0,
-                 max_slew_n: float = 3.0, use_profile: bool = True, eps: float = 1e-3,
-                 vel_kp: float = 9.0, vel_ki: float = 0.0, vel_kd: float = 0.5):
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        dt: float = 0.01,
+        thrust_limits: bool = True,
+        horizon: int = 50,
+        q=(100.0, 0.01),
+        r: float = 0.01,
+        p: float = 500.0,
+        max_slew_n: float = 3.0,
+        use_profile: bool = True,
+        eps: float = 1e-3,
+        vel_kp: float = 9.0,
+        vel_ki: float = 0.0,
+        vel_kd: float = 0.5,
+    ):
         if dt <= 0:
             raise ValueError(f"mpc: dt must be > 0, got {dt}")
         self.vehicle = v = vehicle or VehicleParams()
@@ -202,8 +241,9 @@ class MpcController:
         self.hover = v.mass_kg * v.g
         w_min = v.thrust_min_n - self.hover if thrust_limits else -np.inf
         w_max = v.thrust_max_n - self.hover if thrust_limits else np.inf
-        self.core = DoubleIntegratorMPC(dt, horizon, q, r, (p, p), 1.0 / v.mass_kg, w_min, w_max, max_slew_n,
-                                        eps=eps)
+        self.core = DoubleIntegratorMPC(
+            dt, horizon, q, r, (p, p), 1.0 / v.mass_kg, w_min, w_max, max_slew_n, eps=eps
+        )
         self.velocity = VelocityLoop(dt, vel_kp, vel_ki, vel_kd, v.max_pitch_rad)
         self.reset()
 

@@ -30,10 +30,19 @@ class PidController:
     name = "pid"
     mode = "attitude"
 
-    def __init__(self, vehicle: VehicleParams | None = None, dt: float = 0.01, thrust_limits: bool = True,
-                 kp: float = 13.8, ki: float = 8.27, kd: float = 6.07,
-                 vel_kp: float = 9.0, vel_ki: float = 0.0, vel_kd: float = 0.5,
-                 derivative_kick: bool = False):
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        dt: float = 0.01,
+        thrust_limits: bool = True,
+        kp: float = 13.8,
+        ki: float = 8.27,
+        kd: float = 6.07,
+        vel_kp: float = 9.0,
+        vel_ki: float = 0.0,
+        vel_kd: float = 0.5,
+        derivative_kick: bool = False,
+    ):
         if dt <= 0:
             raise ValueError(f"pid: dt must be > 0, got {dt}")
         self.vehicle = vehicle or VehicleParams()

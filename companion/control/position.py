@@ -20,8 +20,13 @@ class PositionController:
     name = "position"
     mode = "position"
 
-    def __init__(self, vehicle: VehicleParams | None = None, dt: float = 0.01, thrust_limits: bool = True,
-                 max_lead_m: float = 5.0):
+    def __init__(
+        self,
+        vehicle: VehicleParams | None = None,
+        dt: float = 0.01,
+        thrust_limits: bool = True,
+        max_lead_m: float = 5.0,
+    ):
         if max_lead_m <= 0:
             raise ValueError(f"position: max_lead_m must be > 0, got {max_lead_m}")
         self.vehicle = vehicle or VehicleParams()
@@ -40,5 +45,12 @@ class PositionController:
             self._x += plan.speed_ref * max(t - self._t, 0.0)
         self._t = t
         self._x = min(max(self._x, state.x - self.max_lead_m), state.x + self.max_lead_m)
-        return Command(t=t, mode="position", alt=plan.alt_ref, climb=plan.climb_ref, vx=plan.speed_ref,
-                       x=self._x, controller=self.name)
+        return Command(
+            t=t,
+            mode="position",
+            alt=plan.alt_ref,
+            climb=plan.climb_ref,
+            vx=plan.speed_ref,
+            x=self._x,
+            controller=self.name,
+        )

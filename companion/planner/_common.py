@@ -31,8 +31,9 @@ def fill_unknown(h: np.ndarray, known: np.ndarray) -> np.ndarray | None:
     return h[src]
 
 
-def propagate(p: float, v: float, accels: np.ndarray, dt: float,
-              elapsed: float) -> tuple[float, float, float]:
+def propagate(
+    p: float, v: float, accels: np.ndarray, dt: float, elapsed: float
+) -> tuple[float, float, float]:
     """Position, rate and current acceleration after ``elapsed`` s of a piecewise-constant
     acceleration profile (``accels[k]`` over ``[k dt, (k+1) dt)``; held after the last knot)."""
     left = max(elapsed, 0.0)

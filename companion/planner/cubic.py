@@ -55,8 +55,9 @@ class _SplinePlanner:
         ys = self.interpolate(xk, yk, np.append(xs, state.x + self.action_m))
         alt_ref = float(ys[-1])
         ys = ys[:-1]
-        return Plan(t=t, alt_ref=alt_ref, climb_ref=0.0, speed_ref=self.ctx.speed_mps, s=xs, alt=ys,
-                    planner=self.name)
+        return Plan(
+            t=t, alt_ref=alt_ref, climb_ref=0.0, speed_ref=self.ctx.speed_mps, s=xs, alt=ys, planner=self.name
+        )
 
 
 @PLANNERS.register("cubic", "thesis cubic spline (pchip) through 2.5/3.8/5 m, command 2 m ahead (B.1 case 2)")

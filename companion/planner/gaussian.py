@@ -43,8 +43,15 @@ class GaussianPlanner:
 
     name = "gaussian"
 
-    def __init__(self, ctx: PlannerContext | None = None, samples: int = 11, sigma_up: float = 25.0,
-                 sigma_down: float = 5.0, high_m: float = 3.5, low_m: float = 2.0):
+    def __init__(
+        self,
+        ctx: PlannerContext | None = None,
+        samples: int = 11,
+        sigma_up: float = 25.0,
+        sigma_down: float = 5.0,
+        high_m: float = 3.5,
+        low_m: float = 2.0,
+    ):
         self.ctx = ctx or PlannerContext()
         if samples < 1:
             raise ValueError(f"gaussian: samples must be >= 1, got {samples}")
@@ -75,5 +82,12 @@ class GaussianPlanner:
             alt_ref = state.alt
         else:
             alt_ref = float(np.dot(h + self.ctx.clearance_m, self._w[self.sigma(state.alt)]))
-        return Plan(t=t, alt_ref=alt_ref, climb_ref=0.0, speed_ref=self.ctx.speed_mps,
-                    s=np.array([state.x]), alt=np.array([alt_ref]), planner=self.name)
+        return Plan(
+            t=t,
+            alt_ref=alt_ref,
+            climb_ref=0.0,
+            speed_ref=self.ctx.speed_mps,
+            s=np.array([state.x]),
+            alt=np.array([alt_ref]),
+            planner=self.name,
+        )

@@ -37,9 +37,17 @@ class MpcPathPlanner:
 
     name = "mpc_path"
 
-    def __init__(self, ctx: PlannerContext | None = None, horizon: int = 50, target_cells: int = 25,
-                 q=(100.0, 0.01), r: float = 0.01, p: float = 500.0, max_jerk_step: float = 3.0,
-                 init: str = "plan"):
+    def __init__(
+        self,
+        ctx: PlannerContext | None = None,
+        horizon: int = 50,
+        target_cells: int = 25,
+        q=(100.0, 0.01),
+        r: float = 0.01,
+        p: float = 500.0,
+        max_jerk_step: float = 3.0,
+        init: str = "plan",
+    ):
         self.ctx = ctx or PlannerContext()
         self.target_cells = target_cells
         a_up = self.ctx.max_vert_accel_mps2
@@ -70,5 +78,12 @@ class MpcPathPlanner:
         self.anchor.commit(t, p0, v0, acc, self.dt)
         s = state.x + max(state.vx, 0.0) * self.dt * np.arange(0, self.core.n + 1)
         alt = np.concatenate([[p0], xs[:, 0]])
-        return Plan(t=t, alt_ref=float(xs[0, 0]), climb_ref=float(xs[0, 1]), speed_ref=self.ctx.speed_mps,
-                    s=s, alt=alt, planner=self.name)
+        return Plan(
+            t=t,
+            alt_ref=float(xs[0, 0]),
+            climb_ref=float(xs[0, 1]),
+            speed_ref=self.ctx.speed_mps,
+            s=s,
+            alt=alt,
+            planner=self.name,
+        )

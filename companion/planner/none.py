@@ -38,5 +38,12 @@ class NonePlanner:
         if known.size:
             self._last = float(win.h[known[-1]]) + self.ctx.clearance_m
         alt_ref = self._last if self._last is not None else state.alt
-        return Plan(t=t, alt_ref=alt_ref, climb_ref=0.0, speed_ref=self.ctx.speed_mps,
-                    s=np.array([state.x]), alt=np.array([alt_ref]), planner=self.name)
+        return Plan(
+            t=t,
+            alt_ref=alt_ref,
+            climb_ref=0.0,
+            speed_ref=self.ctx.speed_mps,
+            s=np.array([state.x]),
+            alt=np.array([alt_ref]),
+            planner=self.name,
+        )

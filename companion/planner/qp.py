@@ -58,11 +58,22 @@ class QpPlanner:
 
     name = "qp"
 
-    def __init__(self, ctx: PlannerContext | None = None, knots: int = 40, dt_knot: float = 0.15,
-                 w_track: float = 1.0, w_rate: float = 0.01, w_acc: float = 0.05, w_jerk: float = 0.02,
-                 down_accel_frac: float = 0.8,
-                 lead_s: float | None = None, init: str = "plan", eps: float = 1e-4,
-                 behind_m: float = 2.0, polish: bool = True):
+    def __init__(
+        self,
+        ctx: PlannerContext | None = None,
+        knots: int = 40,
+        dt_knot: float = 0.15,
+        w_track: float = 1.0,
+        w_rate: float = 0.01,
+        w_acc: float = 0.05,
+        w_jerk: float = 0.02,
+        down_accel_frac: float = 0.8,
+        lead_s: float | None = None,
+        init: str = "plan",
+        eps: float = 1e-4,
+        behind_m: float = 2.0,
+        polish: bool = True,
+    ):
         self.ctx = c = ctx or PlannerContext()
         if knots < 2 or dt_knot <= 0:
             raise ValueError(f"qp: need knots >= 2 and dt_knot > 0, got {knots}, {dt_knot}")
@@ -100,11 +111,23 @@ class QpPlanner:
         self._q = np.zeros(nv)
         self._l = np.zeros(5 * n)
         self._u = np.zeros(5 * n)
-        self._l[3 * n:4 * n], self._u[3 * n:4 * n] = -self.a_dn, self.a_up
-        self._u[4 * n:] = np.inf
+        self._l[3 * n : 4 * n], self._u[3 * n : 4 * n] = -self.a_dn, self.a_up
+        self._u[4 * n :] = np.inf
         self._solver = osqp.OSQP()
-        self._solver.setup(self._p, self._q, self._a, self._l, self._u, verbose=False, warm_starting=True,
-                           eps_abs=eps, eps_rel=eps, max_iter=4000, polishing=polish, polish_refine_iter=3)
+        self._solver.setup(
+            self._p,
+            self._q,
+            self._a,
+            self._l,
+            self._u,
+            verbose=False,
+            warm_starting=True,
+            eps_abs=eps,
+            eps_rel=eps,
+            max_iter=4000,
+            polishing=polish,
+            polish_refine_iter=3,
+        )
         self._mask: np.ndarray | None = None
         self._tk = dt * np.arange(1, n + 1)
 
@@ -164,9 +187,9 @@ class QpPlanner:
         no_descent = ~known_k
         no_descent[:-1] |= ~known_k[1:]
         v_lo = np.where(no_descent, 0.0, -c.max_descent_mps)
-        lo[2 * n:3 * n] = np.minimum(v_lo, v0 + self.a_up * self._tk)
-        hi[2 * n:3 * n] = np.maximum(c.max_climb_mps, v0 - self.a_dn * self._tk)
-        lo[4 * n:5 * n] = np.minimum(floor_k - p0, self._reachable(v0) - 1e-6)
+        lo[2 * n : 3 * n] = np.minimum(v_lo, v0 + self.a_up * self._tk)
+        hi[2 * n : 3 * n] = np.maximum(c.max_climb_mps, v0 - self.a_dn * self._tk)
+        lo[4 * n : 5 * n] = np.minimum(floor_k - p0, self._reachable(v0) - 1e-6)
         self._solver.update(q=q, l=lo, u=hi)
         res = self._solver.solve(raise_error=False)
         self.last_status, self.last_iter = res.info.status, res.info.iter
@@ -175,7 +198,7 @@ class QpPlanner:
             acc = np.full(n, self.a_up)
             y = self._rollout(v0, acc)
         else:
-            y, acc = res.x[:n], res.x[2 * n:3 * n]
+            y, acc = res.x[:n], res.x[2 * n : 3 * n]
         self.anchor.commit(t, p0, v0, acc, self.dt)
         lead = self.lead_s
         a0 = float(acc[0])
@@ -183,8 +206,15 @@ class QpPlanner:
         climb_ref = v0 + a0 * lead
         s = state.x + speed * np.concatenate([[0.0], self._tk])
         alt = p0 + np.concatenate([[0.0], y])
-        return Plan(t=t, alt_ref=float(alt_ref), climb_ref=float(climb_ref), speed_ref=c.speed_mps,
-                    s=s, alt=alt, planner=self.name)
+        return Plan(
+            t=t,
+            alt_ref=float(alt_ref),
+            climb_ref=float(climb_ref),
+            speed_ref=c.speed_mps,
+            s=s,
+            alt=alt,
+            planner=self.name,
+        )
 
     def _reachable(self, v0: float) -> np.ndarray:
         """Highest altitude (relative to p0) reachable at each knot: climb as hard as allowed."""

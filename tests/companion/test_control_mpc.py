@@ -41,14 +41,22 @@ def _independent_first_move(z, v, ref, u_last):
         return np.concatenate([3.0 - du, 3.0 + du])
 
     u0 = np.full(N, u_last)
-    res = minimize(cost, u0, jac=grad, method="SLSQP", bounds=[(0.0, 100.0)] * N,
-                   constraints=[{"type": "ineq", "fun": slew}], options={"ftol": 1e-15, "maxiter": 1000})
+    res = minimize(
+        cost,
+        u0,
+        jac=grad,
+        method="SLSQP",
+        bounds=[(0.0, 100.0)] * N,
+        constraints=[{"type": "ineq", "fun": slew}],
+        options={"ftol": 1e-15, "maxiter": 1000},
+    )
     assert res.success, res.message
     return res.x[0]
 
 
-@pytest.mark.parametrize(("z", "v", "u_last", "ref"), [(40.0, 0.0, 9.8, 45.0), (44.95, 0.3, 10.5, 45.0),
-                                                       (45.5, -0.2, 9.0, 45.0)])
+@pytest.mark.parametrize(
+    ("z", "v", "u_last", "ref"), [(40.0, 0.0, 9.8, 45.0), (44.95, 0.3, 10.5, 45.0), (45.5, -0.2, 9.0, 45.0)]
+)
 def test_first_move_matches_an_independent_solve(z, v, u_last, ref):
     c = CONTROLLERS.create("mpc", vehicle=VehicleParams(), dt=DT)
     c._u_last = u_last

@@ -5,8 +5,9 @@ from companion.messages import VehicleState
 from companion.planner import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
 
-CTX = PlannerContext(clearance_m=40.0, max_climb_mps=5.0, max_descent_mps=3.0, max_vert_accel_mps2=5.0,
-                     min_clearance_m=10.0)
+CTX = PlannerContext(
+    clearance_m=40.0, max_climb_mps=5.0, max_descent_mps=3.0, max_vert_accel_mps2=5.0, min_clearance_m=10.0
+)
 
 
 def _map(h, s1: float, s0: float = 0.0) -> TerrainMap:
