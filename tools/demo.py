@@ -133,7 +133,7 @@ def _limits(preset: str) -> tuple[float, float]:
 
 def _progress(t, truth, line: str) -> None:
     if line:
-        print(f"   companion: {line}", flush=True)
+        print(f"   {line}", flush=True)
 
 
 if __name__ == "__main__":

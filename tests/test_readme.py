@@ -1,0 +1,25 @@
+"""The README documents every command-line option of both programs (it must stay true)."""
+
+from pathlib import Path
+
+import pytest
+
+README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+
+
+def _options(parser) -> set[str]:
+    out = set()
+    for action in parser._actions:
+        out.update(o for o in action.option_strings if o.startswith("--") and o != "--help")
+        choices = getattr(action, "choices", None)
+        if isinstance(choices, dict):  # sub-commands
+            for sub in choices.values():
+                out |= _options(sub)
+    return out
+
+
+@pytest.mark.parametrize("module", ["sitl.cli", "companion.cli"])
+def test_every_option_is_in_the_readme(module):
+    mod = __import__(module, fromlist=["build_parser"])
+    missing = sorted(o for o in _options(mod.build_parser()) if o not in README)
+    assert not missing, f"README.md does not mention {missing}"
