@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         [n for n, _, _ in results],
         load_companion(results[0][2].companion_log),
         scn.clearance_m,
-        (0.0, 100.0) if scn.preset.startswith("thesis") else _limits(scn.preset),
+        _limits(scn.preset),
         f"{scn.terrain}: {' vs '.join(n for n, _, _ in results)}",
         out / "demo.png",
     )

@@ -18,7 +18,6 @@ import argparse
 import csv
 import dataclasses
 import functools
-import hashlib
 import itertools
 import json
 import logging
@@ -166,7 +165,7 @@ def fly_metrics(scn: Scenario, out_dir: str = "out/sweep", transport: str = "pip
     """The default flight function: ``tools.fly.fly`` -> its metrics plus status and timings."""
     from tools.fly import fly
 
-    res = fly(scn, out_dir=out_dir, transport=transport, name=flight_name(scn))
+    res = fly(scn, out_dir=out_dir, transport=transport)  # Scenario.slug() is unique per scenario
     return {
         **res.metrics,
         "status": res.status,
@@ -175,13 +174,6 @@ def fly_metrics(scn: Scenario, out_dir: str = "out/sweep", transport: str = "pip
         "truth_log": str(res.truth_log),
         "companion_log": str(res.companion_log),
     }
-
-
-def flight_name(scn: Scenario) -> str:
-    """A log name unique per scenario (``Scenario.slug`` leaves out noise, limits, ...: parallel
-    flights differing only there would overwrite each other's logs)."""
-    digest = hashlib.sha1(repr(scn).encode()).hexdigest()[:8]
-    return f"{scn.slug()}-{digest}"
 
 
 def _run_one(fly_fn: FlyFn, scn: Scenario) -> dict:
