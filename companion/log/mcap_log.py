@@ -6,6 +6,8 @@ readable up to its last complete chunk.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import json
 import logging
 import math
@@ -13,6 +15,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from mcap.writer import CompressionType, Writer
 
 log = logging.getLogger(__name__)
@@ -22,16 +25,35 @@ class LogPathError(OSError):
     """The log path cannot be written (reported before take-off)."""
 
 
-def _clean(value: Any) -> Any:
-    # JSON has no NaN/inf: write null so every reader can parse the file.
-    if isinstance(value, float):
+def jsonable(value: Any) -> Any:
+    """``value`` as plain JSON types, in one pass: dataclasses and dicts -> objects, sequences and
+    numpy arrays -> lists, numpy scalars -> numbers, enums -> their value, bytes -> text, and
+    NaN/inf -> null (JSON has none; every reader can then parse the file)."""
+    t = type(value)
+    if t is float:
         return value if math.isfinite(value) else None
+    if t is int or t is str or t is bool or value is None:
+        return value
+    if t is dict:
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if t is list or t is tuple:
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return jsonable(value.item())
+    if isinstance(value, enum.Enum):
+        return jsonable(value.value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, bytes):
+        return value.decode("ascii", "replace")
+    if isinstance(value, float):
+        return float(value) if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if hasattr(value, "tolist"):
-        return _clean(value.tolist())
+        return [jsonable(v) for v in value]
     return value
 
 
@@ -84,7 +106,7 @@ class McapLog:
         return cid
 
     def write(self, topic: str, t: float, data: dict) -> None:
-        self.write_bytes(topic, t, json.dumps(_clean(data), separators=(",", ":")).encode())
+        self.write_bytes(topic, t, json.dumps(jsonable(data), separators=(",", ":")).encode())
 
     def write_bytes(self, topic: str, t: float, payload: bytes) -> None:
         if self.closed:

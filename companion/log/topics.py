@@ -20,13 +20,11 @@ Topics (``t`` = autopilot time in seconds, also the MCAP log time):
 from __future__ import annotations
 
 import base64
-import dataclasses
 import math
-from typing import Any
 
 import numpy as np
 
-from companion.log.mcap_log import McapLog
+from companion.log.mcap_log import McapLog, jsonable
 
 _NUM = {"type": ["number", "null"]}
 _INT = {"type": "integer"}
@@ -118,24 +116,6 @@ SCHEMAS: dict[str, dict] = {
 }
 
 
-def _jsonable(obj: Any) -> Any:
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: _jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, bytes):
-        return obj.decode("ascii", "replace")
-    if hasattr(obj, "value") and hasattr(obj, "name") and not isinstance(obj, (int, float, str)):
-        return obj.value  # an Enum
-    return obj
-
-
 def decimate(s: np.ndarray, alt: np.ndarray, max_points: int = 60) -> tuple[list, list]:
     """At most ``max_points`` evenly spaced samples of the planned profile (always keeps the last)."""
     n = len(s)
@@ -176,13 +156,13 @@ class CompanionLog:
                 "sysid": msg.get_srcSystem(),
                 "compid": msg.get_srcComponent(),
                 "raw": base64.b64encode(raw).decode("ascii"),
-                "fields": _jsonable(fields),
+                "fields": fields,
                 "n_in": n_in,
             },
         )
 
     def write(self, topic: str, t: float, data: dict) -> None:
-        self.mcap.write(topic, t, {"t": t, **_jsonable(data)})
+        self.mcap.write(topic, t, {"t": t, **data})  # McapLog makes it JSON in one pass
 
     def config(self, t: float, cfg) -> None:
         self.write("/config", t, {"config": cfg.to_dict() if hasattr(cfg, "to_dict") else cfg})
@@ -207,7 +187,7 @@ class CompanionLog:
         )
 
     def command(self, t: float, cmd, speed_scale: float) -> None:
-        d = _jsonable(cmd)
+        d = jsonable(cmd)
         d.pop("t", None)
         self.write("/command", t, {**d, "speed_scale": speed_scale})
 
