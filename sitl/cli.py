@@ -9,6 +9,8 @@ import signal
 import sys
 
 EXIT_USAGE = 2
+DEFAULT_SPEEDUP = 1.0  # x wall clock without --lockstep
+FREE_RUN_SPEEDUP = 4.0  # x wall clock, --lockstep free-run pace without --speedup (sitl.sim.FREE_RUN_SPEEDUP)
 
 
 def _positive(kind):
@@ -74,18 +76,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="rangefinder tilt from body down toward the nose, degrees",
     )
     p.add_argument("--seed", type=int, default=0, help="seed for the random terrain and the sensor noise")
-    pace = p.add_mutually_exclusive_group()
-    pace.add_argument(
+    p.add_argument(
         "--speedup",
         type=_nonneg,
-        default=1.0,
+        default=argparse.SUPPRESS,  # its default depends on --lockstep (named in the help)
         metavar="N",
-        help="simulated time runs at N x wall clock (0 = as fast as possible)",
+        help="simulated time runs at N x wall clock (0 = as fast as possible) (default: 1). With --lockstep: "
+        "the free-run pace while the companion is not answering (no setpoint stream, e.g. the take-off); "
+        "must be > 0 there, since an unpaced free run floods a listening companion's UDP receive buffer "
+        f"(default: {FREE_RUN_SPEEDUP:g})",
     )
-    pace.add_argument(
+    p.add_argument(
         "--lockstep",
         action="store_true",
-        help="advance one 10 ms period only after a peer answered (or --lockstep-timeout)",
+        help="advance one 10 ms period only after a peer answered (or --lockstep-timeout); free-run at "
+        "--speedup x wall clock while no setpoint stream runs",
     )
     p.add_argument(
         "--lockstep-timeout",
@@ -198,8 +203,9 @@ def config_from_args(args):
         terrain=args.terrain,
         tilt_deg=args.tilt_deg,
         seed=args.seed,
-        speedup=0.0 if args.lockstep else args.speedup,
+        speedup=0.0 if args.lockstep else getattr(args, "speedup", DEFAULT_SPEEDUP),
         lockstep=args.lockstep,
+        free_run_speedup=getattr(args, "speedup", FREE_RUN_SPEEDUP) if args.lockstep else FREE_RUN_SPEEDUP,
         lockstep_timeout_s=args.lockstep_timeout,
         duration_s=args.duration,
         truth_log=args.truth_log,
@@ -252,6 +258,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--tilt-deg must be in [0, 90), got {args.tilt_deg}")
     if args.no_thrust_limits and args.physics != "planar":
         parser.error("--no-thrust-limits needs --physics planar (the full model's rotors cannot reverse)")
+    if args.lockstep and getattr(args, "speedup", None) == 0:
+        parser.error(
+            "--speedup 0 cannot be used with --lockstep: with --lockstep, --speedup is the free-run pace "
+            "while the companion is not answering, and an unpaced free run would flood a listening "
+            "companion's UDP receive buffer and lose datagrams; give N > 0 (default 4)"
+        )
     if args.range_min >= args.range_max:
         parser.error(f"--range-min ({args.range_min}) must be below --range-max ({args.range_max})")
     cfg = config_from_args(args)

@@ -28,7 +28,7 @@ log = logging.getLogger(__name__)
 CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
 FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
 LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
-FREE_RUN_SPEEDUP = 4.0  # x wall clock while free-running in lockstep (no setpoint stream): slow enough for a
+FREE_RUN_SPEEDUP = 4.0  # x wall clock, default lockstep free-run pace (no setpoint stream): slow enough for a
 # companion in another process to keep up under load (nothing but setpoints re-synchronises it)
 STREAMING_WALL_S = 0.5  # s wall: a setpoint received this recently means a companion is in the loop
 _LPN_ID = S.LOCAL_POSITION_NED
@@ -48,6 +48,9 @@ class SimConfig:
     speedup: float = 1.0  # x wall clock; 0 = as fast as possible
     lockstep: bool = False  # advance a period only when the companion answered (or timeout)
     lockstep_timeout_s: float = 0.05  # s wall, wait for the companion per period
+    # x wall clock, lockstep only: the pace while free-running (no setpoint stream); > 0, since an unpaced
+    # free run floods a companion that only listens (its UDP receive buffer overflows, datagrams are lost)
+    free_run_speedup: float = FREE_RUN_SPEEDUP
     duration_s: float | None = None  # s simulated, then stop
     truth_log: str | None = None  # path of the MCAP truth log
     truth_rate_hz: float = 0.0  # Hz, truth log rows; 0 = every physics step (400 Hz)
@@ -74,9 +77,22 @@ class SimConfig:
 class Simulator:
     """One simulated vehicle. ``links`` are pymavlink ``mavfile``s (or in-memory pipe ends)."""
 
-    def __init__(self, cfg: SimConfig, links: list, truth_log_path: str | None = None):
+    def __init__(
+        self,
+        cfg: SimConfig,
+        links: list,
+        truth_log_path: str | None = None,
+        wall=time.monotonic,
+        sleep=time.sleep,
+    ):
+        """``wall``/``sleep`` are the wall clock and sleep of the pacing and lockstep logic (tests inject them)."""
         if cfg.flavor not in FLAVORS:
             raise ValueError(f"unknown flavor {cfg.flavor!r}; choose one of: {', '.join(FLAVORS)}")
+        if cfg.lockstep and not (math.isfinite(cfg.free_run_speedup) and cfg.free_run_speedup > 0):
+            raise ValueError(
+                f"free_run_speedup must be > 0 in lockstep, got {cfg.free_run_speedup} (an unpaced free run "
+                "would flood a listening companion's UDP receive buffer and lose datagrams)"
+            )
         self.cfg = cfg
         self.links = list(links)
         self.preset = load_preset(cfg.preset)
@@ -142,9 +158,10 @@ class Simulator:
         self._got_setpoint = False
         self._await_ms = -1  # time_boot_ms of the last LOCAL_POSITION_NED sent (lockstep)
         self._answered_ms = -1  # time_boot_ms of the newest setpoint received
-        self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup)
-        self._free_pacer = Pacer(FREE_RUN_SPEEDUP)
-        self._setpoint_wall = -math.inf  # time.monotonic() of the last setpoint received
+        self._wall = wall
+        self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup, wall=wall, sleep=sleep)
+        self._free_pacer = Pacer(cfg.free_run_speedup, wall=wall, sleep=sleep)
+        self._setpoint_wall = -math.inf  # wall() of the last setpoint received
         self._free_running = False
         path = truth_log_path if truth_log_path is not None else cfg.truth_log
         self.truth_log = None
@@ -266,7 +283,7 @@ class Simulator:
                 self.codec.handle(msg, t)
                 if msg.get_msgId() in _SETPOINT_IDS:
                     got_setpoint = True
-                    self._setpoint_wall = time.monotonic()
+                    self._setpoint_wall = self._wall()
                     ms = msg.time_boot_ms
                     self._answered_ms = max(self._answered_ms, ms if ms > 0 else self._await_ms)
         return got_setpoint
@@ -304,7 +321,7 @@ class Simulator:
         behind (e.g. after a free-running take-off) from being answered with its own stale replies.
         While no setpoint stream is running (take-off, a GCS alone), 3 timeouts in a row let the
         SITL free-run until a setpoint arrives, so those phases don't crawl -- paced at
-        FREE_RUN_SPEEDUP x wall time, so a companion that only listens keeps up and has no backlog
+        ``cfg.free_run_speedup`` (default FREE_RUN_SPEEDUP) x wall time, so a companion that only listens keeps up and has no backlog
         of stale messages when it engages; while a companion streams, the SITL never runs ahead
         of it by more than one timeout per period.
         """
@@ -312,7 +329,7 @@ class Simulator:
             return
         # A companion that is sending setpoints at all is in the loop, even if its stamps lag (it is
         # working through a backlog): never free-run ahead of it, or it would never catch up.
-        streaming = time.monotonic() - self._setpoint_wall < STREAMING_WALL_S
+        streaming = self._wall() - self._setpoint_wall < STREAMING_WALL_S
         if streaming:
             self._free_running = False
         elif self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
@@ -324,9 +341,9 @@ class Simulator:
                 return
             self._timeouts_in_row = 0
             self._free_running = False
-        deadline = time.monotonic() + self.cfg.lockstep_timeout_s
+        deadline = self._wall() + self.cfg.lockstep_timeout_s
         while True:
-            remaining = deadline - time.monotonic()
+            remaining = deadline - self._wall()
             if remaining <= 0 or not links_mod.wait_readable(self.links, remaining):
                 self._timeouts_in_row += 1
                 self._stats["lockstep_timeouts"] += 1

@@ -65,7 +65,7 @@ def test_defaults_match_spec():
     [
         ["--flavor", "inav"],
         ["--speedup", "-1"],
-        ["--lockstep", "--speedup", "2"],
+        ["--lockstep", "--speedup", "0"],  # an unpaced free run would flood a listening companion
         ["--dropout", "2"],
         ["--tilt-deg", "95"],
     ],
@@ -75,6 +75,38 @@ def test_bad_args_exit_2(argv, capsys):
         main(argv)
     assert e.value.code == 2
     assert capsys.readouterr().err
+
+
+def test_lockstep_speedup_0_is_refused_with_the_reason(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--lockstep", "--speedup", "0", "--out", "udpout:127.0.0.1:9"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--speedup 0" in err and "--lockstep" in err and "receive buffer" in err
+
+
+@pytest.mark.parametrize(
+    "argv, speedup, lockstep, free_run",
+    [
+        ([], 1.0, False, 4.0),
+        (["--speedup", "0"], 0.0, False, 4.0),
+        (["--speedup", "7.5"], 7.5, False, 4.0),
+        (["--lockstep"], 0.0, True, 4.0),  # the take-off free-runs at 4x by default
+        (["--lockstep", "--speedup", "20"], 0.0, True, 20.0),  # N is the free-run pace
+        (["--speedup", "40", "--lockstep"], 0.0, True, 40.0),
+    ],
+)
+def test_speedup_combines_with_lockstep_as_the_free_run_pace(argv, speedup, lockstep, free_run):
+    from sitl.cli import config_from_args
+
+    cfg = config_from_args(build_parser().parse_args(argv))
+    assert (cfg.speedup, cfg.lockstep, cfg.free_run_speedup) == (speedup, lockstep, free_run)
+
+
+def test_cli_free_run_default_is_the_simulators():
+    from sitl import cli, sim
+
+    assert cli.FREE_RUN_SPEEDUP == sim.FREE_RUN_SPEEDUP == sim.SimConfig().free_run_speedup == 4.0
 
 
 def test_bad_terrain_file_names_the_file(tmp_path, capsys):

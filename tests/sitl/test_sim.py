@@ -187,3 +187,51 @@ def test_lockstep_setpoint_stamped_zero_answers_the_latest_report():
     sim.wait_for_peer()  # drains the unstamped setpoint: the answer, no timeout
     assert sim.stats["lockstep_timeouts"] == 0
     assert sim._answered_ms == sim._await_ms
+
+
+class _FakeWall:
+    """A wall clock that only moves when slept on (the pace is then exactly the sleeps)."""
+
+    def __init__(self):
+        self.now = 100.0
+        self.slept = []
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, s: float) -> None:
+        self.slept.append(s)
+        self.now += s
+
+
+@pytest.mark.parametrize("free_run", [4.0, 20.0, 40.0])
+def test_lockstep_free_run_is_paced_at_free_run_speedup(free_run):
+    wall = _FakeWall()
+    a, b = pipe_pair()
+    cfg = SimConfig(terrain="flat", lockstep=True, lockstep_timeout_s=0.001, free_run_speedup=free_run)
+    sim = Simulator(cfg, [a], wall=wall, sleep=wall.sleep)
+    sim.run(duration_s=2.0)
+    assert sim.t == pytest.approx(2.0)
+    assert sim.stats["lockstep_timeouts"] == 3  # then free-running: no more waits
+    # free-running from the 4th period (t = 0.04 s, where the pacer is anchored) to t = 2.0 s
+    assert sum(wall.slept) == pytest.approx(1.96 / free_run)
+    assert len(wall.slept) == 196 and wall.slept[0] == pytest.approx(0.01 / free_run)
+
+
+def test_lockstep_free_run_pace_from_the_cli():
+    from sitl.cli import build_parser, config_from_args
+
+    wall = _FakeWall()
+    a, b = pipe_pair()
+    cfg = config_from_args(build_parser().parse_args(["--lockstep", "--speedup", "10", "--terrain", "flat"]))
+    sim = Simulator(cfg, [a], wall=wall, sleep=wall.sleep)
+    assert sim.pacer.speedup == 0.0  # lockstep: no pacing while the companion answers
+    sim.run(duration_s=1.04)
+    assert sum(wall.slept) == pytest.approx(1.0 / 10.0)
+
+
+def test_lockstep_free_run_speedup_must_be_positive():
+    a, b = pipe_pair()
+    with pytest.raises(ValueError, match="free_run_speedup must be > 0"):
+        Simulator(SimConfig(terrain="flat", lockstep=True, free_run_speedup=0.0), [a])
+    Simulator(SimConfig(terrain="flat", lockstep=False, free_run_speedup=0.0), [a]).close()  # unused: fine
