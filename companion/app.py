@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import select
 import time
 from collections import Counter
 
@@ -104,6 +105,10 @@ class Companion:
             self._y_hold = 0.0
             self._failsafe_reason = ""
             self._last_cmd = None
+            self.engaged_t: float | None = None  # autopilot time of the first engagement (s)
+            self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
+            self._logged_safety: tuple | None = None
+            self._logged_health: tuple | None = None
             if self.log is not None:
                 self.log.config(0.0, cfg)
             lc = cfg.link
@@ -276,6 +281,8 @@ class Companion:
                 continue
             self.feed(msg)
         self.tick()
+        if self.log is not None:
+            self.log.flush()  # after the answer went out: the autopilot computes meanwhile
         return n
 
     def tick(self) -> None:
@@ -287,14 +294,27 @@ class Companion:
                 "link_lost", "no autopilot heartbeat: stop sending", encode.mavlink.MAV_SEVERITY_WARNING
             )
 
-    def run(self, max_wall_s: float | None = None, idle_sleep_s: float = 0.001, on_tick=None) -> str:
-        """Block until ``done`` (or ``max_wall_s`` of wall time). Returns the final status."""
+    def run(self, max_wall_s: float | None = None, idle_wait_s: float = 0.01, on_tick=None) -> str:
+        """Block until ``done`` (or ``max_wall_s`` of wall time). Returns the final status.
+
+        With nothing to read it waits for the link's file descriptor (at most ``idle_wait_s``, so the
+        own heartbeat and the link-loss check still run): a message is handled the moment it arrives,
+        which is what lets a lockstep SITL run many times faster than real time. A link without a
+        descriptor (an in-memory pipe) is polled every millisecond instead.
+        """
         end = None if max_wall_s is None else time.monotonic() + max_wall_s
+        fd = getattr(self.link.mav, "fd", None)
         while not self.done:
             if end is not None and time.monotonic() >= end:
                 break
             if self.spin_once() == 0:
-                time.sleep(idle_sleep_s)
+                if fd is None:
+                    time.sleep(0.001)
+                else:
+                    try:
+                        select.select([fd], [], [], idle_wait_s)
+                    except (OSError, ValueError):  # closed under us: the next read reports it
+                        time.sleep(0.001)
             if on_tick is not None:
                 on_tick(self)
         return self.status
@@ -311,6 +331,8 @@ class Companion:
 
     def _process(self, msg) -> None:
         link = self.link
+        if self._first is None and link.t is not None:
+            self._first = (link.t, time.perf_counter())
         self._drain_link_events()
         if link.generation != self._gen:
             was = self.state
@@ -462,6 +484,8 @@ class Companion:
         self.safety.reset()
         self._x0 = pos.x if pos is not None else 0.0
         self._y_hold = pos.y if pos is not None else 0.0
+        if self.engaged_t is None:
+            self.engaged_t = self._t()
         m, c = self.cfg.mission, self.cfg.controller
         dist = "forever" if m.distance_m is None else f"{m.distance_m:g} m"
         self._transition(
@@ -533,15 +557,17 @@ class Companion:
         self.counters["cycles"] += 1
         self.cycle_times.add(compute)
         if self.log is not None:
-            self.log.cycle(t, compute, self.counters["cycles"])
             self.log.plan(t, fly, pos.x)
-            self.log.command(t, cmd, scale)
-            self.log.write(
-                "/safety",
-                t,
-                {"state": decision.state, "action": decision.action, "speed_scale": decision.speed_scale},
-            )
-            self.log.write("/health", t, dataclasses.asdict(health))
+            self.log.command(t, cmd, scale, compute, self.counters["cycles"])
+            safety = (decision.state, decision.action, decision.speed_scale)
+            if safety != self._logged_safety:  # a state topic: written when it changes
+                self._logged_safety = safety
+                state, action, speed_scale = safety
+                self.log.write("/safety", t, {"state": state, "action": action, "speed_scale": speed_scale})
+            key = (health.healthy, health.stuck, health.glitching, health.state, health.reason)
+            if key != self._logged_health:
+                self._logged_health = key
+                self.log.write("/health", t, dataclasses.asdict(health))
         for text in decision.events:
             self._event(text, source="safety", severity=encode.mavlink.MAV_SEVERITY_WARNING)
         for _t, text in self.estimator.pop_events():
@@ -605,11 +631,10 @@ class Companion:
                 "quality": sample.quality,
                 "hit_s": hit.s if hit else None,
                 "hit_h": hit.h if hit else None,
+                "variance": hit.variance if hit else None,
                 "accepted": hit is not None,
             },
         )
-        if hit is not None:
-            self.log.write("/terrain/hit", t, {"s": hit.s, "h": hit.h, "variance": hit.variance})
 
     # --- reporting ---------------------------------------------------------------------------
     def progress(self) -> dict:
@@ -634,13 +659,21 @@ class Companion:
             "mode": self.link.mode,
         }
 
+    def pace(self) -> dict:
+        """Autopilot seconds handled since the first message, the wall seconds that took, and the ratio."""
+        if self._first is None or self.link.t is None:
+            return {"sim_s": 0.0, "wall_s": 0.0, "x_real_time": None}
+        sim, wall = self.link.t - self._first[0], time.perf_counter() - self._first[1]
+        return {"sim_s": sim, "wall_s": wall, "x_real_time": sim / wall if wall > 0 else None}
+
     def metrics(self) -> dict:
-        """cycle_ms (median, p99, max, n) and every counter."""
+        """cycle_ms (median, p99, max, n), the pace (``pace()``) and every counter."""
         cyc = self.cycle_times.summary_ms()
         return {
             "status": self.status,
             "state": self.state,
             "cycle_ms": cyc,
+            "pace": self.pace(),
             "link": dict(self.link.counters),
             "reboots": self.link.reboots,
             "companion": dict(self.counters),

@@ -216,6 +216,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     cyc = m["cycle_ms"]
     if cyc["n"]:
         _err(f"cycles {cyc['n']}, compute median {cyc['median']:.3f} ms, p99 {cyc['p99']:.3f} ms")
+    pace = m["pace"]
+    if pace["x_real_time"]:
+        sim, wall, x = pace["sim_s"], pace["wall_s"], pace["x_real_time"]
+        _err(f"pace: {sim:.2f} s autopilot time in {wall:.2f} s wall ({x:.1f}x real time)")
     _err(f"final: {comp.status}")
     if comp.state == "error" or last["lost"] or not comp.done:
         return EXIT_FAIL

@@ -99,6 +99,10 @@ def test_two_processes_over_udp(tmp_path, mode):
     assert not m["crash"]
     assert m["min_clear"] >= res.scenario.clearance_m - 3.0, m
     assert m["rms_err"] < 0.7 * hold_rms(res), m
+    # the companion's pace line: from its first message to done, all of the take-off and the mission
+    pace = res.extra["pace"]
+    assert pace["sim_s"] > 30.0 + res.scenario.distance_m / res.scenario.speed_mps - 25.0, pace
+    assert pace["x_real_time"] == pytest.approx(pace["sim_s"] / pace["wall_s"])
 
 
 @pytest.mark.parametrize("planner", [*REPLICAS, "qp"])

@@ -23,7 +23,7 @@ def cycle_stats(companion_log: Path) -> dict:
     from companion.log.reader import read_json_topic
     from tools.metrics import percentiles_ms
 
-    cycles = read_json_topic(companion_log, "/cycle")
+    cycles = read_json_topic(companion_log, "/command")
     return percentiles_ms([c["compute_ms"] / 1e3 for c in cycles if c.get("compute_ms") is not None])
 
 

@@ -17,6 +17,7 @@ import argparse
 import dataclasses
 import hashlib
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -206,25 +207,31 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     truth_log, comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
     t0 = time.perf_counter()
     if transport == "pipe":
-        status, sim_s = _fly_pipe(scn, truth_log, comp_log, progress, until)
+        status, sim_s, eng = _fly_pipe(scn, truth_log, comp_log, progress, until)
     elif transport == "udp":
-        status, sim_s = _fly_udp(scn, truth_log, comp_log, progress)
+        status, sim_s, pace = _fly_udp(scn, truth_log, comp_log, progress)
+        eng = None
     else:
         raise ValueError(f"transport must be 'pipe' or 'udp', not {transport!r}")
     wall = time.perf_counter() - t0
     from companion.log.reader import read_json_topic
 
-    topics = read_topics(comp_log, ["/events", *companion_topics])
-    eng = _engage_from_events(topics.pop("/events"))
+    topics = {}
+    if eng is None or companion_topics:  # in-process, the companion told us when it engaged
+        topics = read_topics(comp_log, ["/events", *companion_topics])
+        events = topics.pop("/events")
+        eng = eng if eng is not None else _engage_from_events(events)
     rows = read_json_topic(truth_log, "/truth")
     metrics = evaluate(scn, truth_log, eng, rows)
     extra = {"topics": topics} if companion_topics else {}
+    if transport == "udp":
+        extra["pace"] = pace  # the companion's own: from its first message to done (no process start-up)
     return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng, extra, truth_rows=rows)
 
 
 def _fly_pipe(
     scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done"
-) -> tuple[str, float]:
+) -> tuple[str, float, float | None]:
     from companion.app import Companion
     from companion.cli import config_from_args
     from companion.link.memory import pipe_pair
@@ -253,10 +260,13 @@ def _fly_pipe(
     finally:
         comp.close()
         sim.close()
-    return comp.status, sim.t
+    return comp.status, sim.t, comp.engaged_t
 
 
-def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float]:
+_PACE = re.compile(r"pace: ([0-9.]+) s autopilot time in ([0-9.]+) s wall")
+
+
+def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float, dict]:
     port = free_udp_port()
     sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
     toml = log_config(scn)
@@ -270,13 +280,17 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
     comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
     time.sleep(0.3)  # let the companion bind its udpin port before the SITL speaks
     sitl = subprocess.Popen(sitl_cmd, stderr=subprocess.PIPE, text=True)
-    status = "unknown"
+    status, pace = "unknown", {}
     try:
         for line in comp.stderr:
             line = line.rstrip()
             if progress is not None:
                 progress(None, None, line)
             status = line
+            m = _PACE.search(line)
+            if m:
+                sim, wall = float(m.group(1)), float(m.group(2))
+                pace = {"sim_s": sim, "wall_s": wall, "x_real_time": sim / wall if wall > 0 else None}
         comp.wait(timeout=60)
     finally:
         if sitl.poll() is None:
@@ -287,7 +301,7 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
             sitl.kill()
     if comp.returncode != 0:
         raise RuntimeError(f"companion exited {comp.returncode}: {status}")
-    return status, float("nan")
+    return status, pace.get("sim_s", float("nan")), pace
 
 
 def main(argv: list[str] | None = None) -> int:

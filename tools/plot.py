@@ -40,7 +40,7 @@ def load_truth(path) -> dict[str, np.ndarray]:
 
 def load_companion(path) -> dict[str, np.ndarray]:
     """Beam hits and the plan, from a companion log (missing topics give empty arrays)."""
-    hits = read_json_topic(path, "/terrain/hit")
+    hits = [r for r in read_json_topic(path, "/range") if r.get("accepted")]
     plans = read_json_topic(path, "/plan")
     # a few of the planner's whole look-ahead profiles, ~15 m apart along track
     profiles, next_x = [], -np.inf
@@ -51,8 +51,8 @@ def load_companion(path) -> dict[str, np.ndarray]:
             next_x = x + 15.0
     out = {
         "profiles": profiles,
-        "hit_s": np.array([h["s"] for h in hits], dtype=float),
-        "hit_h": np.array([h["h"] for h in hits], dtype=float),
+        "hit_s": np.array([h["hit_s"] for h in hits], dtype=float),
+        "hit_h": np.array([h["hit_h"] for h in hits], dtype=float),
         "plan_x": np.array([p.get("x", np.nan) for p in plans], dtype=float),
         "plan_alt": np.array([p["alt_ref"] for p in plans], dtype=float),
     }

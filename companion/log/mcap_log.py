@@ -57,6 +57,10 @@ def jsonable(value: Any) -> Any:
     return value
 
 
+# allow_nan=False: NaN/inf raise instead of being written as the non-JSON tokens NaN/Infinity
+_ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
+
+
 class _WriteThrough:
     """A file the MCAP writer cannot buffer: each record reaches the OS as it is written."""
 
@@ -106,7 +110,11 @@ class McapLog:
         return cid
 
     def write(self, topic: str, t: float, data: dict) -> None:
-        self.write_bytes(topic, t, json.dumps(jsonable(data), separators=(",", ":")).encode())
+        try:  # plain dicts of finite floats, ints, strings (nearly every message): the C encoder alone
+            text = _ENCODER.encode(data)
+        except (TypeError, ValueError):  # numpy values, dataclasses, NaN/inf: convert, then encode
+            text = _ENCODER.encode(jsonable(data))
+        self.write_bytes(topic, t, text.encode())
 
     def write_bytes(self, topic: str, t: float, payload: bytes) -> None:
         if self.closed:

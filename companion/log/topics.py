@@ -4,15 +4,15 @@ Topics (``t`` = autopilot time in seconds, also the MCAP log time):
 
 * ``/mavlink/in``, ``/mavlink/out`` -- every MAVLink message: ``msgid``, ``type``, ``sysid``, ``compid``,
   ``raw`` (the packet bytes, base64) and ``fields`` (``msg.to_dict()``). Replay reads ``raw``.
-* ``/range`` -- one filtered range sample and its earth-frame hit (m).
-* ``/terrain/hit`` -- accepted terrain hits ``s``, ``h`` (m), ``variance`` (m^2).
+* ``/range`` -- every range sample and, when the terrain stage accepted it, the terrain hit written to
+  the map: ``hit_s``, ``hit_h`` (m, earth frame) and its ``variance`` (m^2) -- the map updates.
 * ``/plan`` -- ``alt_ref`` (m), ``climb_ref`` (m/s), ``speed_ref`` (m/s), vehicle ``x`` (m), and the
   planned profile ``s``/``alt`` (m), decimated.
-* ``/command`` -- the controller output after safety (N, rad, m, m/s).
-* ``/safety`` -- the safety decision: state, action, speed_scale.
-* ``/health`` -- rangefinder health (healthy, stuck, glitching, state, reason).
+* ``/command`` -- the controller output after safety (N, rad, m, m/s), with the cycle's compute time
+  ``compute_ms`` (ms, wall clock) and the cycle number ``n``.
+* ``/safety`` -- the safety decision: state, action, speed_scale; written when it changes.
+* ``/health`` -- rangefinder health (healthy, stuck, glitching, state, reason); written when it changes.
 * ``/state`` -- app state transitions with their reason and the inbound message index ``n_in``.
-* ``/cycle`` -- compute time of each control cycle, ``compute_ms`` (ms, wall clock).
 * ``/config`` -- the full config once.
 * ``/events`` -- every event/transition text (``t``, ``source``, ``text``).
 """
@@ -20,11 +20,13 @@ Topics (``t`` = autopilot time in seconds, also the MCAP log time):
 from __future__ import annotations
 
 import base64
+import dataclasses
 import math
 
 import numpy as np
 
-from companion.log.mcap_log import McapLog, jsonable
+from companion.log.mcap_log import McapLog
+from companion.messages import Command
 
 _NUM = {"type": ["number", "null"]}
 _INT = {"type": "integer"}
@@ -62,10 +64,10 @@ SCHEMAS: dict[str, dict] = {
             "quality": _INT,
             "hit_s": _NUM,
             "hit_h": _NUM,
+            "variance": _NUM,
             "accepted": _BOOL,
         },
     ),
-    "/terrain/hit": _schema("companion.terrain_hit", {"s": _NUM, "h": _NUM, "variance": _NUM}, ["s", "h"]),
     "/plan": _schema(
         "companion.plan",
         {
@@ -91,6 +93,8 @@ SCHEMAS: dict[str, dict] = {
             "x": _NUM,
             "controller": _STR,
             "speed_scale": _NUM,
+            "compute_ms": {"type": "number", "description": "wall-clock compute time of the cycle, ms"},
+            "n": _INT,
         },
     ),
     "/safety": _schema(
@@ -110,7 +114,6 @@ SCHEMAS: dict[str, dict] = {
     "/state": _schema(
         "companion.state", {"state": _STR, "previous": _STR, "reason": _STR, "n_in": _INT}, ["state"]
     ),
-    "/cycle": _schema("companion.cycle", {"compute_ms": _NUM, "n": _INT}, ["compute_ms"]),
     "/config": _schema("companion.config", {"config": {"type": "object"}}),
     "/events": _schema("companion.events", {"source": _STR, "text": _STR}, ["text"]),
 }
@@ -125,8 +128,19 @@ def decimate(s: np.ndarray, alt: np.ndarray, max_points: int = 60) -> tuple[list
     return s[idx].astype(float).tolist(), alt[idx].astype(float).tolist()
 
 
+_COMMAND_FIELDS = tuple(f.name for f in dataclasses.fields(Command) if f.name != "t")  # t is the log's own
+
+
 class CompanionLog:
-    """The companion's MCAP log. ``every_message=False`` skips the /mavlink topics."""
+    """The companion's MCAP log. ``every_message=False`` skips the /mavlink topics.
+
+    Writing is deferred: ``write``/``mavlink`` queue the record and ``flush()`` (the app calls it once it
+    has answered the autopilot, at the end of each ``spin_once``) converts and writes the queue in order.
+    Over a link the encoding then runs while the autopilot computes its next period instead of delaying
+    the setpoint. At most ``MAX_PENDING`` records wait; ``close()`` flushes.
+    """
+
+    MAX_PENDING = 512
 
     def __init__(self, path, every_message: bool = True):
         self.mcap = McapLog(path)
@@ -134,10 +148,30 @@ class CompanionLog:
         self.every_message = every_message
         for topic, schema in SCHEMAS.items():
             self.mcap.channel(topic, schema)
+        self._pending: list[tuple] = []
 
     def mavlink(self, direction: str, t: float, msg, n_in: int | None = None) -> None:
-        if not self.every_message:
-            return
+        if self.every_message:
+            self._queue((None, direction, t, msg, n_in))  # messages are never reused: encode it later
+
+    def write(self, topic: str, t: float, data: dict) -> None:
+        self._queue((topic, t, {"t": t, **data}))  # callers build ``data`` per call and never change it
+
+    def _queue(self, item: tuple) -> None:
+        self._pending.append(item)
+        if len(self._pending) >= self.MAX_PENDING:
+            self.flush()
+
+    def flush(self) -> None:
+        pending, self._pending = self._pending, []
+        write = self.mcap.write
+        for item in pending:
+            if item[0] is None:
+                self._write_mavlink(*item[1:])
+            else:
+                write(*item)  # McapLog makes it JSON in one pass
+
+    def _write_mavlink(self, direction: str, t: float, msg, n_in: int | None) -> None:
         try:
             raw = bytes(msg.get_msgbuf())
         except Exception:  # an unpacked message has no buffer: still log its fields
@@ -161,9 +195,6 @@ class CompanionLog:
             },
         )
 
-    def write(self, topic: str, t: float, data: dict) -> None:
-        self.mcap.write(topic, t, {"t": t, **data})  # McapLog makes it JSON in one pass
-
     def config(self, t: float, cfg) -> None:
         self.write("/config", t, {"config": cfg.to_dict() if hasattr(cfg, "to_dict") else cfg})
 
@@ -186,16 +217,15 @@ class CompanionLog:
             },
         )
 
-    def command(self, t: float, cmd, speed_scale: float) -> None:
-        d = jsonable(cmd)
-        d.pop("t", None)
-        self.write("/command", t, {**d, "speed_scale": speed_scale})
-
-    def cycle(self, t: float, compute_s: float, n: int) -> None:
-        self.write("/cycle", t, {"compute_ms": compute_s * 1e3, "n": n})
+    def command(self, t: float, cmd, speed_scale: float, compute_s: float, n: int) -> None:
+        d = {f: getattr(cmd, f) for f in _COMMAND_FIELDS}
+        self.write("/command", t, {**d, "speed_scale": speed_scale, "compute_ms": compute_s * 1e3, "n": n})
 
     def close(self) -> None:
-        self.mcap.close()
+        try:
+            self.flush()
+        finally:
+            self.mcap.close()
 
 
 def finite_or_none(v) -> float | None:

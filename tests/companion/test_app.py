@@ -173,13 +173,11 @@ def test_log_has_every_topic(tmp_path):
         "/mavlink/in",
         "/mavlink/out",
         "/range",
-        "/terrain/hit",
         "/plan",
         "/command",
         "/safety",
         "/health",
         "/state",
-        "/cycle",
         "/config",
         "/events",
     ):
@@ -187,4 +185,9 @@ def test_log_has_every_topic(tmp_path):
     out = read_json_topic(path, "/mavlink/out")
     assert {"msgid", "sysid", "compid", "raw", "fields"} <= set(out[0])
     assert any("engaged" in e["text"] for e in read_json_topic(path, "/events"))
-    assert read_json_topic(path, "/cycle")[0]["compute_ms"] > 0
+    cmd = read_json_topic(path, "/command")
+    assert cmd[0]["compute_ms"] > 0 and [c["n"] for c in cmd] == list(range(1, len(cmd) + 1))
+    hits = [r for r in read_json_topic(path, "/range") if r["accepted"]]
+    assert hits and all(r["variance"] > 0 for r in hits)
+    # state topics are written when they change, not every cycle
+    assert len(read_json_topic(path, "/health")) < len(cmd) / 10

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from tools.fly import Scenario, companion_args, fly, log_config, sim_timeout_s, sitl_args
+from tools.fly import Scenario, companion_args, engage_time, fly, log_config, sim_timeout_s, sitl_args
 
 
 def test_slug_is_unique_for_every_field_that_differs_from_the_defaults():
@@ -48,6 +48,7 @@ def test_airborne_flight_engages_at_once_at_clearance_and_speed(tmp_path):
     res = fly(scn, out_dir=tmp_path, companion_topics=("/plan",))
     assert res.status.startswith("done")
     assert res.engage_t is not None and res.engage_t <= 0.05  # no take-off
+    assert res.engage_t == engage_time(res.companion_log)  # the in-memory time is the logged event's
     first = res.truth_rows[0]
     assert first["alt"] == 40.0 and first["vx"] == 10.0 and first["x"] < 0.05
     assert res.metrics["min_clear"] > 39.5 and res.metrics["rms_err"] < 0.2  # flat: nothing to follow
