@@ -80,6 +80,8 @@ class TerrainEstimator:
         self.events: list[tuple[float, str]] = []
         self._last: TerrainHit | None = None  # last hit written to the map (smoothed)
         self._was_stuck = False
+        self._health_key: tuple | None = None
+        self._health: SensorHealth | None = None
 
     # --- public -------------------------------------------------------------------------------
     def on_range(self, sample: RangeSample, att: Attitude, pos: Position) -> TerrainHit | None:
@@ -130,9 +132,13 @@ class TerrainEstimator:
     def health(self) -> SensorHealth:
         m = self.monitor
         stuck = self.stuck.stuck
+        key = (m.state, m.reason, m.last_good_t, stuck, bool(self.glitch.held))
+        if key == self._health_key:  # asked every cycle, changes a few times per flight
+            return self._health
         state = "stuck" if stuck and m.state == "healthy" else m.state
         reason = "range frozen while moving" if state == "stuck" else m.reason
-        return SensorHealth(
+        self._health_key = key
+        self._health = SensorHealth(
             healthy=m.healthy and not stuck,
             stuck=stuck,
             glitching=self.glitch.holding,
@@ -140,6 +146,7 @@ class TerrainEstimator:
             state=state,
             reason=reason,
         )
+        return self._health
 
     def pop_events(self) -> list[tuple[float, str]]:
         ev, self.events = self.events, []

@@ -27,8 +27,6 @@ from __future__ import annotations
 import math
 from collections import deque
 
-import numpy as np
-
 from companion.messages import TerrainHit
 from companion.terrain.map import TerrainMap
 
@@ -55,12 +53,13 @@ class GlitchFilter:
 
     def reference(self, s: float, terrain: TerrainMap) -> tuple[float, float] | None:
         """(lowest, highest) reference height within ``radius_m`` of ``s``; None if nothing is known there."""
-        w = terrain.window(s - self.radius_m, s + self.radius_m)
-        hs = [x.h for x in self.recent if abs(x.s - s) <= self.radius_m]
-        if w.known.any():
-            hs.extend((float(np.min(w.h[w.known])), float(np.max(w.h[w.known]))))
+        r = self.radius_m
+        near = terrain.mean_range(s - r, s + r)
+        hs = [x.h for x in self.recent if abs(x.s - s) <= r]
         if not hs:
-            return None
+            return near
+        if near is not None:
+            hs.extend(near)
         return min(hs), max(hs)
 
     def update(self, hit: TerrainHit, terrain: TerrainMap) -> tuple[list[TerrainHit], str]:

@@ -93,23 +93,44 @@ class StuckDetector:
         self.tol_m = tol_m
         self.min_speed = min_speed
         self._buf: deque[tuple[float, float]] = deque()
+        # monotonic queues of (sample number, range) over the window: its max and min in O(1)
+        self._hi: deque[tuple[int, float]] = deque()
+        self._lo: deque[tuple[int, float]] = deque()
+        self._seq = 0  # number of the next sample
+        self._first = 0  # number of the oldest sample in the window
         self.stuck = False
 
     def reset(self) -> None:
         self._buf.clear()
+        self._hi.clear()
+        self._lo.clear()
+        self._first = self._seq
         self.stuck = False
 
     def update(self, t: float, distance_m: float, speed_mps: float) -> bool:
         if self.stuck_s <= 0:
             return False
         if speed_mps <= self.min_speed:
-            self._buf.clear()
-            self.stuck = False
+            self.reset()
             return False
-        self._buf.append((t, distance_m))
-        while len(self._buf) > 1 and t - self._buf[1][0] >= self.stuck_s:
-            self._buf.popleft()
-        vals = [d for _, d in self._buf]
-        span_t = t - self._buf[0][0]
-        self.stuck = span_t >= self.stuck_s and max(vals) - min(vals) <= self.tol_m
+        buf, hi, lo = self._buf, self._hi, self._lo
+        seq = self._seq
+        self._seq = seq + 1
+        buf.append((t, distance_m))
+        while hi and hi[-1][1] <= distance_m:
+            hi.pop()
+        hi.append((seq, distance_m))
+        while lo and lo[-1][1] >= distance_m:
+            lo.pop()
+        lo.append((seq, distance_m))
+        while len(buf) > 1 and t - buf[1][0] >= self.stuck_s:
+            buf.popleft()
+            self._first += 1
+        first = self._first
+        while hi[0][0] < first:
+            hi.popleft()
+        while lo[0][0] < first:
+            lo.popleft()
+        span_t = t - buf[0][0]
+        self.stuck = span_t >= self.stuck_s and hi[0][1] - lo[0][1] <= self.tol_m
         return self.stuck

@@ -82,11 +82,19 @@ def beam_from_quaternion(q) -> tuple[float, float, float] | None:
     return (v[0] / m, v[1] / m, v[2] / m)
 
 
-def _finite(*vals) -> bool:
+def _floats(msg, names: tuple[str, ...]) -> tuple[float, ...] | None:
+    """The message fields ``names`` as floats; None if one is missing, not a number, nan or inf."""
     try:
-        return all(math.isfinite(float(v)) for v in vals)
-    except (TypeError, ValueError):
-        return False
+        vals = tuple([float(getattr(msg, n)) for n in names])
+    except (TypeError, ValueError, AttributeError):
+        return None
+    isfinite = math.isfinite
+    return vals if all(isfinite(v) for v in vals) else None
+
+
+_ATTITUDE_FIELDS = ("roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed")
+_POSITION_FIELDS = ("x", "y", "z", "vx", "vy", "vz")
+_RANGE_FIELDS = ("current_distance", "min_distance", "max_distance")
 
 
 class Ingest:
@@ -106,6 +114,8 @@ class Ingest:
         self.t_latest: float | None = None
         self.attitude: Attitude | None = None  # newest decoded
         self.position: Position | None = None
+        self._last_q: tuple | None = None  # the last good custom-orientation quaternion and its beam
+        self._last_beam: tuple[float, float, float] | None = None
 
     def reset(self) -> None:
         """Forget time and the last attitude/position (after an autopilot reboot)."""
@@ -157,24 +167,24 @@ class Ingest:
         return True  # slightly out of order between streams: fine
 
     def _attitude(self, msg, t: float) -> Attitude | None:
-        vals = (msg.roll, msg.pitch, msg.yaw, msg.rollspeed, msg.pitchspeed, msg.yawspeed)
-        if not _finite(*vals):
+        vals = _floats(msg, _ATTITUDE_FIELDS)
+        if vals is None:
             return self._reject("attitude_nan")
-        self.attitude = Attitude(t, *(float(v) for v in vals))
+        self.attitude = Attitude(t, *vals)
         return self.attitude
 
     def _position(self, msg, t: float) -> Position | None:
-        vals = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
-        if not _finite(*vals):
+        vals = _floats(msg, _POSITION_FIELDS)
+        if vals is None:
             return self._reject("position_nan")
-        self.position = Position(t, *(float(v) for v in vals))
+        self.position = Position(t, *vals)
         return self.position
 
     def _range(self, msg, t: float) -> RangeSample | None:
         cfg = self.cfg
         if cfg.sensor_id is not None and msg.id != cfg.sensor_id:
             return self._reject("wrong_sensor_id")
-        if not _finite(msg.current_distance, msg.min_distance, msg.max_distance):
+        if _floats(msg, _RANGE_FIELDS) is None:
             return self._reject("range_nan")
         d, lo, hi = msg.current_distance / 100.0, msg.min_distance / 100.0, msg.max_distance / 100.0
         if hi <= 0 or hi <= lo:
@@ -208,9 +218,17 @@ class Ingest:
         if self.cfg.tilt_override:
             return self._override_beam
         if msg.orientation == ORIENTATION_CUSTOM:
-            beam = beam_from_quaternion(getattr(msg, "quaternion", None) or (0, 0, 0, 0))
+            q = getattr(msg, "quaternion", None) or (0, 0, 0, 0)
+            try:
+                key = tuple(q)
+            except TypeError:
+                key = None
+            if key is not None and key == self._last_q:  # a fixed sensor sends the same one every time
+                return self._last_beam
+            beam = beam_from_quaternion(q)
             if beam is None:
                 return self._reject("bad_quaternion")
+            self._last_q, self._last_beam = key, beam
             return beam
         beam = ENUM_ORIENTATIONS.get(int(msg.orientation))
         if beam is None:

@@ -14,7 +14,7 @@ def cells_ahead(terrain: TerrainMap, x: float, n_ahead: int, n_behind: int = 0) 
     the floating-point value of ``x``.
     """
     i0 = terrain.cell_of(x)
-    return terrain.window((i0 - n_behind) * terrain.cell_m, (i0 + n_ahead) * terrain.cell_m)
+    return terrain.window_cells(i0 - n_behind, i0 + n_ahead)
 
 
 def fill_unknown(h: np.ndarray, known: np.ndarray) -> np.ndarray | None:
@@ -22,6 +22,8 @@ def fill_unknown(h: np.ndarray, known: np.ndarray) -> np.ndarray | None:
 
     Returns None when no cell is known.
     """
+    if known.all() and known.size:
+        return h
     if not known.any():
         return None
     idx = np.arange(h.size)

@@ -27,8 +27,6 @@ import logging
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from companion.filter.health import SensorHealth
 from companion.messages import Plan, VehicleState
 from companion.terrain.map import TerrainMap
@@ -213,9 +211,7 @@ class Safety:
 
     def _ground_below(self, x: float, terrain: TerrainMap) -> float | None:
         """Highest sample seen within ``below_m`` of the vehicle (conservative), None if unknown."""
-        w = terrain.window(x - self.cfg.below_m, x + self.cfg.below_m)
-        return float(np.max(w.upper[w.known])) if w.known.any() else None
+        return terrain.highest(x - self.cfg.below_m, x + self.cfg.below_m)
 
     def _highest_nearby(self, x: float, terrain: TerrainMap) -> float | None:
-        w = terrain.window(x - self.cfg.near_behind_m, x + self.cfg.near_ahead_m)
-        return float(np.max(w.upper[w.known])) if w.known.any() else None
+        return terrain.highest(x - self.cfg.near_behind_m, x + self.cfg.near_ahead_m)

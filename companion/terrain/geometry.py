@@ -27,11 +27,17 @@ def rotation_body_to_ned(roll: float, pitch: float, yaw: float) -> tuple[tuple[f
 
 def beam_world(att: Attitude, beam_body) -> tuple[float, float, float]:
     """Unit beam direction (n, e, d) in LOCAL_NED for body beam ``beam_body`` (FRD) at attitude ``att``."""
-    r = rotation_body_to_ned(att.roll, att.pitch, att.yaw)
+    # rotation_body_to_ned(...) @ beam_body, written out: this runs once per range sample
+    roll, pitch, yaw = att.roll, att.pitch, att.yaw
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    cy, sy = math.cos(yaw), math.sin(yaw)
     bx, by, bz = beam_body
-    v = tuple(row[0] * bx + row[1] * by + row[2] * bz for row in r)
-    m = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    return (v[0] / m, v[1] / m, v[2] / m)
+    v0 = cy * cp * bx + (cy * sp * sr - sy * cr) * by + (cy * sp * cr + sy * sr) * bz
+    v1 = sy * cp * bx + (sy * sp * sr + cy * cr) * by + (sy * sp * cr - cy * sr) * bz
+    v2 = -sp * bx + cp * sr * by + cp * cr * bz
+    m = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    return (v0 / m, v1 / m, v2 / m)
 
 
 def beam_hit(pos: Position, att: Attitude, distance_m: float, beam_body) -> tuple[float, float]:

@@ -3,8 +3,15 @@
 Each cell keeps the count, mean and variance (Welford) of the terrain heights
 that fell in it, plus the highest one seen. Cells never hit stay *unknown*
 (occlusion behind a crest, dropouts): the planners must treat them as such.
-The grid is a ring buffer of ``ahead_m + behind_m`` metres that follows the
-vehicle: cells that fall behind ``behind_m`` are recycled.
+The map holds the ``ahead_m + behind_m`` metres that follow the vehicle: cells that fall
+behind ``behind_m`` are forgotten.
+
+Storage is a sliding array of twice the window, so every read is a contiguous slice (no
+wrap-around, no index arithmetic per cell): absolute cell ``i`` lives at ``i - base``. When the
+window reaches the end of the array the live part is moved to the front (once every
+``ahead_m + behind_m`` metres flown) and the rest cleared, so an unwritten slot is always empty.
+The per-cell arrays are kept in their read form -- mean ``nan``, variance ``inf``, highest
+``-inf`` where unknown -- so the readers copy slices instead of masking them.
 """
 
 from __future__ import annotations
@@ -33,13 +40,15 @@ class TerrainMap:
         self.cell_m = cell_m
         self.ahead_m = ahead_m
         self.behind_m = behind_m
-        self._n = int(math.ceil((ahead_m + behind_m) / cell_m)) + 1
-        self._count = np.zeros(self._n, dtype=np.int64)
-        self._mean = np.full(self._n, np.nan)
-        self._m2 = np.zeros(self._n)
-        self._svar = np.zeros(self._n)  # mean of the samples' own variances
-        self._upper = np.full(self._n, np.nan)
-        self._idx = np.full(self._n, np.iinfo(np.int64).min, dtype=np.int64)  # absolute cell index held
+        self._n = int(math.ceil((ahead_m + behind_m) / cell_m)) + 1  # cells in the window
+        size = 2 * self._n
+        self._count = np.zeros(size, dtype=np.int64)
+        self._mean = np.full(size, np.nan)  # nan = unknown
+        self._m2 = np.zeros(size)
+        self._svar = np.zeros(size)  # mean of the samples' own variances
+        self._var = np.full(size, np.inf)  # sample variance + svar; inf = unknown
+        self._upper = np.full(size, -np.inf)  # -inf = unknown
+        self._base = 0  # absolute cell index held at array position 0
         self._origin = 0  # absolute index of the oldest cell allowed (vehicle - behind)
         self.hits = 0
         self.rejected_out_of_window = 0
@@ -54,30 +63,56 @@ class TerrainMap:
 
     def follow(self, s_vehicle: float) -> None:
         """Move the window with the vehicle: cells more than ``behind_m`` behind are dropped."""
-        self._origin = max(self._origin, self.cell_of(s_vehicle - self.behind_m))
+        origin = int(math.floor((s_vehicle - self.behind_m) / self.cell_m + 0.5))
+        if origin > self._origin:
+            self._origin = origin
+            if origin + self._n > self._base + 2 * self._n:
+                self._slide()
+
+    def _slide(self) -> None:
+        """Move the live window ``[origin, origin + n)`` to the front of the arrays, clear the rest."""
+        shift = self._origin - self._base
+        n2 = 2 * self._n
+        keep = max(n2 - shift, 0)
+        for arr, empty in (
+            (self._count, 0),
+            (self._mean, np.nan),
+            (self._m2, 0.0),
+            (self._svar, 0.0),
+            (self._var, np.inf),
+            (self._upper, -np.inf),
+        ):
+            if keep:
+                arr[:keep] = arr[shift:]
+            arr[keep:] = empty
+        self._base = self._origin
 
     # --- writing ------------------------------------------------------------------------------
     def add_hit(self, s: float, h: float, variance: float = 0.0) -> bool:
         """Add one terrain sample. Returns False if ``s`` is outside the map's window."""
-        idx = self.cell_of(s)
+        idx = int(math.floor(s / self.cell_m + 0.5))
         if idx < self._origin or idx >= self._origin + self._n:
             self.rejected_out_of_window += 1
             return False
-        k = idx % self._n
-        if self._idx[k] != idx:  # recycle the slot
-            self._idx[k] = idx
-            self._count[k] = 0
-            self._mean[k] = 0.0
-            self._m2[k] = 0.0
-            self._svar[k] = 0.0
-            self._upper[k] = -np.inf
-        c = self._count[k] + 1
-        d = h - self._mean[k]
-        self._mean[k] += d / c
-        self._m2[k] += d * (h - self._mean[k])
-        self._svar[k] += (variance - self._svar[k]) / c
-        self._upper[k] = max(self._upper[k], h)
+        k = idx - self._base
+        c0 = int(self._count[k])
+        if c0 == 0:
+            mean = m2 = svar = 0.0
+            upper = -math.inf
+        else:
+            mean, m2, svar = float(self._mean[k]), float(self._m2[k]), float(self._svar[k])
+            upper = float(self._upper[k])
+        c = c0 + 1
+        d = h - mean
+        mean += d / c
+        m2 += d * (h - mean)
+        svar += (variance - svar) / c
         self._count[k] = c
+        self._mean[k] = mean
+        self._m2[k] = m2
+        self._svar[k] = svar
+        self._var[k] = (m2 / (c - 1) if c > 1 else 0.0) + svar
+        self._upper[k] = max(upper, h)
         self.hits += 1
         return True
 
@@ -95,42 +130,82 @@ class TerrainMap:
             return
         step = 1 if c1 > c0 else -1
         start = c0 if include_start else c0 + step
+        cell = self.cell_m
         for idx in range(start, c1 + step, step):
-            s = self.centre(idx)
+            s = idx * cell
             w = (s - s0) / (s1 - s0) if s1 != s0 else 1.0
             w = min(max(w, 0.0), 1.0)
             self.add_hit(s, h0 + w * (h1 - h0), variance)
 
     # --- reading ------------------------------------------------------------------------------
+    def _span(self, i0: int, i1: int) -> tuple[int, int]:
+        """Array positions ``[a, b)`` of the cells of ``[i0, i1]`` that are inside the window."""
+        lo = max(i0, self._origin)
+        hi = min(i1, self._origin + self._n - 1)
+        if hi < lo:
+            return 0, 0
+        return lo - self._base, hi + 1 - self._base
+
     def window(self, s0: float, s1: float) -> MapWindow:
         """Cells whose centres lie in ``[s0, s1]``."""
-        i0, i1 = self.cell_of(s0), self.cell_of(s1)
-        idx = np.arange(i0, i1 + 1, dtype=np.int64)
-        k = idx % self._n
-        known = (self._idx[k] == idx) & (self._count[k] > 0) & (idx >= self._origin)
-        h = np.where(known, self._mean[k], np.nan)
-        cnt = np.maximum(self._count[k], 1)
-        sample_var = np.where(self._count[k] > 1, self._m2[k] / np.maximum(cnt - 1, 1), 0.0)
-        var = np.where(known, sample_var + self._svar[k], np.inf)
-        upper = np.where(known, self._upper[k], np.nan)
-        return MapWindow(s=idx * self.cell_m, h=h, var=var, upper=upper, known=known)
+        return self.window_cells(self.cell_of(s0), self.cell_of(s1))
+
+    def window_cells(self, i0: int, i1: int) -> MapWindow:
+        """Cells ``i0 .. i1`` (absolute indices, both included)."""
+        s = np.arange(i0, i1 + 1, dtype=np.int64) * self.cell_m
+        a, b = self._span(i0, i1)
+        if b - a == s.size:  # the whole window is inside the map: copies of slices
+            h = self._mean[a:b].copy()
+            var = self._var[a:b].copy()
+            known = self._count[a:b] > 0
+            upper = self._upper[a:b].copy()
+            upper[~known] = np.nan
+            return MapWindow(s=s, h=h, var=var, upper=upper, known=known)
+        m = max(s.size, 0)
+        h, var, upper = np.full(m, np.nan), np.full(m, np.inf), np.full(m, np.nan)
+        known = np.zeros(m, dtype=bool)
+        if b > a:
+            j = a + self._base - i0  # output position of array position a
+            sl = slice(j, j + b - a)
+            known[sl] = self._count[a:b] > 0
+            h[sl] = self._mean[a:b]
+            var[sl] = self._var[a:b]
+            upper[sl] = np.where(known[sl], self._upper[a:b], np.nan)
+        return MapWindow(s=s, h=h, var=var, upper=upper, known=known)
+
+    def highest(self, s0: float, s1: float) -> float | None:
+        """Highest sample seen in the known cells with centres in ``[s0, s1]``; None if none is known."""
+        a, b = self._span(self.cell_of(s0), self.cell_of(s1))
+        if b <= a:
+            return None
+        v = float(self._upper[a:b].max())
+        return None if v == -math.inf else v
+
+    def mean_range(self, s0: float, s1: float) -> tuple[float, float] | None:
+        """(lowest, highest) cell mean over the known cells with centres in ``[s0, s1]``; None if none."""
+        a, b = self._span(self.cell_of(s0), self.cell_of(s1))
+        if b <= a:
+            return None
+        hs = [v for v in self._mean[a:b].tolist() if v == v]  # nan (unknown) != nan
+        if not hs:
+            return None
+        return min(hs), max(hs)
 
     def count_at(self, s: float) -> int:
         """Number of samples in the cell containing ``s`` (0 when unknown)."""
-        idx = self.cell_of(s)
-        k = idx % self._n
-        if self._idx[k] != idx or idx < self._origin:
-            return 0
-        return int(self._count[k])
+        i = self.cell_of(s)
+        a, b = self._span(i, i)
+        return int(self._count[a]) if b > a else 0
 
     def height_at(self, s: float) -> float | None:
         """Mean height of the cell containing ``s``, or None when unknown."""
-        idx = self.cell_of(s)
-        k = idx % self._n
-        if self._idx[k] != idx or self._count[k] == 0 or idx < self._origin:
+        i = self.cell_of(s)
+        a, b = self._span(i, i)
+        if b <= a or self._count[a] == 0:
             return None
-        return float(self._mean[k])
+        return float(self._mean[a])
 
     @property
     def nbytes(self) -> int:
-        return sum(a.nbytes for a in (self._count, self._mean, self._m2, self._svar, self._upper, self._idx))
+        arrays = (self._count, self._mean, self._m2, self._svar, self._var, self._upper)
+        return sum(a.nbytes for a in arrays)

@@ -203,6 +203,48 @@ def test_stuck_detector():
     assert not any(sd3.update(0.01 * i, 56.57 + 0.1 * math.sin(i), 10.0) for i in range(1000))
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_stuck_detector_matches_the_max_minus_min_over_its_window(seed):
+    """The O(1) running max/min gives what max(window) - min(window) over the last stuck_s gives."""
+    rng = np.random.default_rng(seed)
+    sd = StuckDetector(stuck_s=0.5, tol_m=0.05, min_speed=1.0)
+    buf, t = [], 0.0
+    for _ in range(3000):
+        t += rng.uniform(0.001, 0.03)
+        r = 30.0 + (rng.uniform(-0.04, 0.04) if rng.random() < 0.9 else rng.uniform(-1.0, 1.0))
+        speed = 10.0 if rng.random() > 0.005 else 0.5  # now and then a slow sample restarts the window
+        got = sd.update(t, r, speed)
+        if speed <= 1.0:
+            buf = []
+            assert not got
+            continue
+        buf.append((t, r))
+        while len(buf) > 1 and t - buf[1][0] >= 0.5:
+            buf.pop(0)
+        vals = [d for _, d in buf]
+        assert got == (t - buf[0][0] >= 0.5 and max(vals) - min(vals) <= 0.05)
+    sd.reset()
+    assert not sd.update(t + 1.0, 30.0, 10.0) and not sd.stuck
+
+
+def test_estimator_health_snapshot_follows_every_change():
+    """health is cached between changes; each change (streak, timeout, glitch hold) shows at once."""
+    m = TerrainMap()
+    est = TerrainEstimator(FilterConfig(kind="none"), m)
+    pos = Position(t=0.0, x=0.0, y=0.0, z=-40.0, vx=0.0, vy=0.0, vz=0.0)
+    assert est.health.state == "init" and est.health is est.health
+    for i in range(3):
+        est.on_range(RangeSample(0.01 * i, 40.0, 0.2, 70.0, DOWN), LEVEL, pos)
+    h = est.health
+    assert h.healthy and h.last_good_t == pytest.approx(0.02) and not h.glitching
+    est.on_range(RangeSample(0.03, 40.0, 0.2, 70.0, DOWN), LEVEL, pos)
+    assert est.health.last_good_t == pytest.approx(0.03)
+    est.on_range(RangeSample(0.04, 35.0, 0.2, 70.0, DOWN), LEVEL, pos)  # a 5 m jump: held
+    assert est.health.glitching
+    est.tick(1.5)
+    assert not est.health.healthy and est.health.state == "unhealthy"
+
+
 def test_estimator_reports_stuck_as_unhealthy_with_events():
     m = TerrainMap()
     est = TerrainEstimator(FilterConfig(kind="none"), m)

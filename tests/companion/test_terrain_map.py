@@ -181,3 +181,85 @@ def test_noisy_beams_with_spikes_thesis_noise(seed):
     assert not w.known[(w.s > 80.5) & (w.s < 84.5)].any()  # the shadow stays unknown
     assert est.counters["glitch_dropped"] + est.counters["gated"] <= spikes + 2
     assert est.health.healthy
+
+
+class _ReferenceMap:
+    """The map's rules, cell by cell in a dict: what TerrainMap must agree with."""
+
+    def __init__(self, cell=0.1, ahead=12.0, behind=6.0):
+        self.cell, self.n = cell, int(math.ceil((ahead + behind) / cell)) + 1
+        self.behind, self.origin, self.cells = behind, 0, {}
+
+    def idx(self, s):
+        return int(math.floor(s / self.cell + 0.5))
+
+    def follow(self, x):
+        self.origin = max(self.origin, self.idx(x - self.behind))
+
+    def add_hit(self, s, h, var):
+        i = self.idx(s)
+        if not self.origin <= i < self.origin + self.n:
+            return False
+        self.cells.setdefault(i, []).append((h, var))
+        return True
+
+    def cell_stats(self, i):
+        """(mean, variance, highest) of cell i, or None when unknown."""
+        if not self.origin <= i < self.origin + self.n or i not in self.cells:
+            return None
+        hs = np.array([h for h, _ in self.cells[i]])
+        vs = np.array([v for _, v in self.cells[i]])
+        sample_var = hs.var(ddof=1) if hs.size > 1 else 0.0
+        return hs.mean(), sample_var + vs.mean(), hs.max()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_map_agrees_with_a_cell_by_cell_reference_while_sliding(seed):
+    """Random hits and window reads over ~400 m with an 18 m map: the storage slides ~20 times."""
+    rng = np.random.default_rng(seed)
+    m, ref = TerrainMap(cell_m=0.1, ahead_m=12.0, behind_m=6.0), _ReferenceMap()
+    x = 0.0
+    for _ in range(1200):
+        x += rng.uniform(0.0, 0.3) if rng.random() > 0.01 else rng.uniform(10.0, 40.0)  # some jumps
+        m.follow(x)
+        ref.follow(x)
+        for _ in range(int(rng.integers(0, 4))):
+            s, h, v = x + rng.uniform(-8.0, 14.0), rng.normal(3.0, 2.0), rng.uniform(0.0, 0.2)
+            assert m.add_hit(s, h, v) == ref.add_hit(s, h, v)
+        i0 = m.cell_of(x) + int(rng.integers(-70, 40))
+        i1 = i0 + int(rng.integers(0, 250))
+        w = m.window_cells(i0, i1)
+        stats = [ref.cell_stats(i) for i in range(i0, i1 + 1)]
+        known = np.array([st is not None for st in stats])
+        np.testing.assert_array_equal(w.known, known)
+        np.testing.assert_allclose(w.s, np.arange(i0, i1 + 1) * 0.1)
+        if known.any():
+            got = np.column_stack([w.h, w.var, w.upper])[known]
+            want = np.array([st for st in stats if st is not None])
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+        unknown = ~known
+        assert np.isnan(w.h[unknown]).all() and np.isinf(w.var[unknown]).all()
+        assert np.isnan(w.upper[unknown]).all()
+        s0, s1 = i0 * 0.1, i1 * 0.1
+        hi, rng_h = m.highest(s0, s1), m.mean_range(s0, s1)
+        if known.any():
+            assert hi == pytest.approx(float(np.max(w.upper[known])), abs=1e-12)
+            assert rng_h == pytest.approx((float(np.min(w.h[known])), float(np.max(w.h[known]))), abs=1e-12)
+        else:
+            assert hi is None and rng_h is None
+        sq = x + rng.uniform(-8.0, 14.0)
+        st = ref.cell_stats(ref.idx(sq))
+        assert m.count_at(sq) == (0 if st is None else len(ref.cells[ref.idx(sq)]))
+        assert m.height_at(sq) == (None if st is None else pytest.approx(st[0], abs=1e-9))
+    assert m._base > 2000  # it slid
+
+
+def test_window_by_position_equals_window_by_cells():
+    m = TerrainMap()
+    m.add_segment(5.0, 1.0, 9.0, 3.0)
+    a, b = m.window(4.96, 9.34), m.window_cells(50, 93)
+    for f in ("s", "h", "var", "upper", "known"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    assert a.known.sum() == 41 and a.h[a.known][-1] == pytest.approx(3.0)
+    assert m.highest(0.0, 7.0) == pytest.approx(2.0) and m.highest(0.0, 4.9) is None
+    assert m.mean_range(6.0, 8.0) == pytest.approx((1.5, 2.5))
