@@ -32,6 +32,7 @@ import numpy as np
 import osqp
 from scipy import sparse
 
+from companion.control._osqp import OsqpCycle
 from companion.control._velocity import VelocityLoop
 from companion.control.base import CONTROLLERS, VehicleParams
 from companion.messages import Command, Plan, VehicleState
@@ -111,6 +112,7 @@ class DoubleIntegratorMPC:
             adaptive_rho=True,
             check_termination=10,
         )
+        self._fast = OsqpCycle(self._solver)
         self.last_status = ""
         self.last_iter = 0
         self.last_refined = False
@@ -123,21 +125,21 @@ class DoubleIntegratorMPC:
         q = self._m_x0 @ np.asarray(x0, dtype=float) - self._m_ref @ ref
         self._l[self.n] = w_prev - self.dw_max
         self._u[self.n] = w_prev + self.dw_max
-        self._solver.update(q=q, l=self._l, u=self._u)
-        res = self._solver.solve(raise_error=False)
-        self.last_status = res.info.status
-        self.last_iter = res.info.iter
-        if res.x is None or not np.all(np.isfinite(res.x)):
-            raise MpcSolveError(f"OSQP failed: status {res.info.status!r}")
+        self._fast.update(q=q, l=self._l, u=self._u)
+        res = self._fast.solve()
+        self.last_status = res.status
+        self.last_iter = res.iter
+        if res.x is None or not np.isfinite(res.x).all():
+            raise MpcSolveError(f"OSQP failed: status {res.status!r}")
         w = self._refine(q, res.x, res.y)
         if w is None:
             # Rare (a few per thousand in a saturated step): finish the ADMM to a tight tolerance.
             self._solver.update_settings(eps_abs=self.eps_fallback, eps_rel=self.eps_fallback)
-            res = self._solver.solve(raise_error=False)
+            res = self._fast.solve()
             self._solver.update_settings(eps_abs=self.eps, eps_rel=self.eps)
-            self.last_iter += res.info.iter
+            self.last_iter += res.iter
             if res.x is None or not np.all(np.isfinite(res.x)):
-                raise MpcSolveError(f"OSQP failed: status {res.info.status!r}")
+                raise MpcSolveError(f"OSQP failed: status {res.status!r}")
             w = self._refine(q, res.x, res.y)
         self.last_refined = w is not None
         return res.x if w is None else w
@@ -155,6 +157,7 @@ class DoubleIntegratorMPC:
         w_free = -(hinv @ q)
         key_prev = None
         tol = 1e-7
+        hi_tol, lo_tol = hi + tol, lo - tol
         for _ in range(self.refine_iters):
             ax = a @ x
             up = (y + (ax - hi)) > 0
@@ -163,26 +166,33 @@ class DoubleIntegratorMPC:
             if key == key_prev:
                 return None  # settled on a set that failed the check below
             key_prev = key
-            rows = np.flatnonzero(up | dn)
-            y = np.zeros_like(y)
-            if rows.size == 0:
+            act = up | dn
+            if not act.any():  # the usual case: the unconstrained optimum, if it is feasible
                 x = w_free
-            else:
-                a_act = a[rows]
-                ah = a_act @ hinv
-                b = np.where(up[rows], hi[rows], lo[rows])
-                try:
-                    lam = np.linalg.solve(ah @ a_act.T, a_act @ w_free - b)
-                except np.linalg.LinAlgError:
-                    return None
-                x = w_free - ah.T @ lam
-                y[rows] = lam
+                ax = a @ x
+                if (ax <= hi_tol).all() and (ax >= lo_tol).all():
+                    return x
+                y = np.zeros_like(y)
+                continue
+            rows = np.flatnonzero(act)
+            a_act = a[rows]
+            ah = a_act @ hinv
+            up_act = up[rows]
+            b = np.where(up_act, hi[rows], lo[rows])
+            try:
+                lam = np.linalg.solve(ah @ a_act.T, a_act @ w_free - b)
+            except np.linalg.LinAlgError:
+                return None
+            x = w_free - ah.T @ lam
+            y = np.zeros_like(y)
+            y[rows] = lam
             ax = a @ x
+            # y is lam on the active rows and 0 elsewhere: only lam's signs need checking
             if (
-                np.all(ax <= hi + tol)
-                and np.all(ax >= lo - tol)
-                and np.all(y[up] >= -1e-9)
-                and np.all(y[dn] <= 1e-9)
+                (ax <= hi_tol).all()
+                and (ax >= lo_tol).all()
+                and (lam[up_act] >= -1e-9).all()
+                and (lam[dn[rows]] <= 1e-9).all()
             ):
                 return x
         return None
@@ -197,16 +207,51 @@ class DoubleIntegratorMPC:
         return min(max(w0, lo), hi)
 
 
+def gradient(f: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``np.gradient(f, x)`` for 1-D float arrays (same formulas, so the same bits) without its
+    generic-array overhead: second-order central differences inside, one-sided at the ends."""
+    dx = x[1:] - x[:-1]
+    out = np.empty(f.size)
+    d0 = dx[0]
+    if (dx == d0).all():
+        out[1:-1] = (f[2:] - f[:-2]) / (2.0 * d0)
+        out[0] = (f[1] - f[0]) / d0
+        out[-1] = (f[-1] - f[-2]) / d0
+        return out
+    dx1, dx2 = dx[:-1], dx[1:]
+    a = -(dx2) / (dx1 * (dx1 + dx2))
+    b = (dx2 - dx1) / (dx1 * dx2)
+    c = dx1 / (dx2 * (dx1 + dx2))
+    out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+    out[0] = (f[1] - f[0]) / d0
+    out[-1] = (f[-1] - f[-2]) / dx[-1]
+    return out
+
+
 def profile_reference(plan: Plan, state: VehicleState, n: int, dt: float) -> np.ndarray:
     """(n, 2) reference [alt, vz] at t + k dt, k = 1..n, from the plan's profile if it has one."""
-    if plan.s.size >= 2 and plan.s[-1] > plan.s[0]:
+    ps = plan.s
+    if ps.size >= 2 and ps[-1] > ps[0]:
+        ps = np.asarray(ps, dtype=float)
+        pa = np.asarray(plan.alt, dtype=float)
         speed = max(state.vx, 0.0)
-        sk = state.x + speed * dt * np.arange(1, n + 1)
-        alt = np.interp(sk, plan.s, plan.alt)
-        slope = np.gradient(plan.alt, plan.s)
-        vz = np.interp(sk, plan.s, slope) * speed
-        return np.column_stack([alt, vz])
+        sk = state.x + speed * dt * _steps(n)
+        out = np.empty((n, 2))
+        out[:, 0] = np.interp(sk, ps, pa)
+        out[:, 1] = np.interp(sk, ps, gradient(pa, ps)) * speed
+        return out
     return np.array([plan.alt_ref, plan.climb_ref])
+
+
+_STEPS: dict[int, np.ndarray] = {}
+
+
+def _steps(n: int) -> np.ndarray:
+    """1, 2, ..., n (cached: the horizon does not change)."""
+    k = _STEPS.get(n)
+    if k is None:
+        k = _STEPS[n] = np.arange(1, n + 1)
+    return k
 
 
 @CONTROLLERS.register("mpc", "thesis MPC (Table 4.2): N=50, OSQP; thrust + pitch")

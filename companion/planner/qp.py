@@ -37,11 +37,13 @@ profile ``s``, ``alt`` = the knots.
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 import osqp
 from scipy import sparse
 
+from companion.control._osqp import OsqpCycle
 from companion.messages import Plan, VehicleState
 from companion.planner._common import ReferenceAnchor, cells_ahead
 from companion.planner.base import PLANNERS, PlannerContext
@@ -128,8 +130,11 @@ class QpPlanner:
             polishing=polish,
             polish_refine_iter=3,
         )
-        self._mask: np.ndarray | None = None
+        self._fast = OsqpCycle(self._solver)
+        self._mask: bytes | None = None  # known_k of the last cycle, as bytes
         self._tk = dt * np.arange(1, n + 1)
+        self._tk0 = np.concatenate([[0.0], self._tk])
+        self._mid = np.arange(n) + 0.5
 
     def reset(self) -> None:
         self.anchor.reset()
@@ -142,16 +147,18 @@ class QpPlanner:
         c = self.ctx
         ds = speed * self.dt
         behind = int(round(self.behind_m / terrain.cell_m))
-        win = cells_ahead(terrain, x, int(np.ceil((self.n + 0.5) * ds / terrain.cell_m)) + 1, behind)
+        win = cells_ahead(terrain, x, math.ceil((self.n + 0.5) * ds / terrain.cell_m) + 1, behind)
         s, known = win.s, win.known
         up = np.where(known, win.upper, -np.inf)
-        edges = x + ds * (np.arange(self.n) + 0.5)
+        edges = x + ds * self._mid
         edges[0] = x  # knot 1 also covers the cells between the vehicle and its own span
         starts = np.minimum(np.searchsorted(s, edges - 1e-9), s.size - 1)
         up_k = np.maximum.reduceat(up, starts)
         cnt_k = np.add.reduceat(known.astype(float), starts)
         h_k = np.add.reduceat(np.where(known, win.h, 0.0), starts)
         known_k = cnt_k > 0
+        if known_k.all():  # the usual case: what the general expressions below give, fewer steps
+            return h_k / cnt_k + c.clearance_m, up_k + c.min_clearance_m, known_k
         d_k = np.where(known_k, h_k / np.maximum(cnt_k, 1.0), np.nan) + c.clearance_m
         # unknown knots: the highest upper of the nearest known knots before and after
         behind_up = up[: behind + 1].max(initial=-np.inf)
@@ -170,31 +177,35 @@ class QpPlanner:
         p0, v0, a_prev, _ = self.anchor.start(t, state.alt, state.vz_up)
         speed = max(state.vx, 0.0)
         d_k, floor_k, known_k = self.knot_terrain(state.x, speed, terrain)
-        if self._mask is None or not np.array_equal(known_k, self._mask):
+        mask = known_k.tobytes()
+        if mask != self._mask:
             w = np.where(known_k, self.w_track, 1e-6 * self.w_track)
             self._solver.update(Px=2.0 * w, Px_idx=self._p_y_idx)
-            self._mask = known_k.copy()
+            self._mask = mask
             self._wk = w
+            self._all_known = bool(known_k.all())
+            # rate bounds: no descent over unknown knots -- v_k >= 0 on unknown knots and on the
+            # known knot before one: the rate is linear between knots, so the altitude cannot
+            # decrease from the last known knot into the unknown
+            no_descent = ~known_k
+            no_descent[:-1] |= ~known_k[1:]
+            self._v_lo = np.where(no_descent, 0.0, -c.max_descent_mps)
         q, lo, hi = self._q, self._l, self._u
-        q[:n] = -2.0 * self._wk * np.where(known_k, d_k - p0, 0.0)
+        q[:n] = -2.0 * self._wk * (d_k - p0 if self._all_known else np.where(known_k, d_k - p0, 0.0))
         q[self._ia] = -2.0 * (self._w_jerk / self.dt) * a_prev
         # first dynamics rows carry the initial state
         lo[0] = hi[0] = v0 * self.dt
         lo[n] = hi[n] = v0
-        # rate bounds, relaxed to what is reachable from v0; no descent over unknown knots
-        # v_k >= 0 on unknown knots and on the known knot before one: the rate is linear between
-        # knots, so the altitude cannot decrease from the last known knot into the unknown
-        no_descent = ~known_k
-        no_descent[:-1] |= ~known_k[1:]
-        v_lo = np.where(no_descent, 0.0, -c.max_descent_mps)
+        # rate bounds, relaxed to what is reachable from v0
+        v_lo = self._v_lo
         lo[2 * n : 3 * n] = np.minimum(v_lo, v0 + self.a_up * self._tk)
         hi[2 * n : 3 * n] = np.maximum(c.max_climb_mps, v0 - self.a_dn * self._tk)
         lo[4 * n : 5 * n] = np.minimum(floor_k - p0, self._reachable(v0) - 1e-6)
-        self._solver.update(q=q, l=lo, u=hi)
-        res = self._solver.solve(raise_error=False)
-        self.last_status, self.last_iter = res.info.status, res.info.iter
-        if res.x is None or not np.all(np.isfinite(res.x)):
-            log.warning("qp: OSQP failed (%s); climbing at the limit", res.info.status)
+        self._fast.update(q=q, l=lo, u=hi)
+        res = self._fast.solve()
+        self.last_status, self.last_iter = res.status, res.iter
+        if res.x is None or not np.isfinite(res.x).all():
+            log.warning("qp: OSQP failed (%s); climbing at the limit", res.status)
             acc = np.full(n, self.a_up)
             y = self._rollout(v0, acc)
         else:
@@ -204,8 +215,10 @@ class QpPlanner:
         a0 = float(acc[0])
         alt_ref = p0 + v0 * lead + 0.5 * a0 * lead * lead
         climb_ref = v0 + a0 * lead
-        s = state.x + speed * np.concatenate([[0.0], self._tk])
-        alt = p0 + np.concatenate([[0.0], y])
+        s = state.x + speed * self._tk0
+        alt = np.empty(n + 1)
+        alt[0] = p0 + 0.0
+        alt[1:] = p0 + y
         return Plan(
             t=t,
             alt_ref=float(alt_ref),

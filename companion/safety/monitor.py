@@ -152,11 +152,10 @@ class Safety:
             if lost_for >= c.terrain_failsafe_s:
                 new = "terrain_failsafe"
                 action = c.failsafe_action
-                why = f"{lost_reason} for {lost_for:.1f} s >= {c.terrain_failsafe_s:.1f} s: {action}"
             else:
                 new = "sensor_lost"
-                why = f"{lost_reason}: stop descending, climb to {alt_ref:.1f} m and hold"
             scale = 0.0
+            clear = None
         else:
             if self._lost_since is not None:
                 events.append(f"rangefinder recovered after {t - self._lost_since:.1f} s")
@@ -173,10 +172,9 @@ class Safety:
                 alt_ref = max(alt_ref, floor, state.alt)
                 climb_ref = max(climb_ref, 0.0)
                 new = "low_clearance"
-                why = f"clearance {clear:.1f} m < min {c.min_clearance_m:.1f} m: climb to {alt_ref:.1f} m"
             else:
                 new = "nominal"
-                why = "clearance ok" if clear is None else f"clearance {clear:.1f} m ok"
+            lost_for = 0.0
             climb_ref = min(max(climb_ref, -c.max_descent_mps), c.max_climb_mps)
             scale = speed_scale(alt_ref - state.alt, c.ter_margin_m, c.min_speed_scale)
 
@@ -190,6 +188,7 @@ class Safety:
             )
             self._ceiling = clamped
         if new != self.state:
+            why = self._why(new, lost_reason, lost_for, action, alt_ref, clear)
             events.append(f"safety {self.state} -> {new}: {why}")
             log.info("safety %s -> %s: %s", self.state, new, why)
             self.state = new
@@ -198,6 +197,19 @@ class Safety:
         return SafetyDecision(plan=plan, speed_scale=scale, state=new, action=action, events=tuple(events))
 
     # --- internals ----------------------------------------------------------------------------
+    def _why(
+        self, new: str, lost_reason: str | None, lost_for: float, action: str | None, alt_ref: float, clear
+    ) -> str:
+        """The reason of a transition to ``new`` (formatted only when the state changes)."""
+        c = self.cfg
+        if new == "terrain_failsafe":
+            return f"{lost_reason} for {lost_for:.1f} s >= {c.terrain_failsafe_s:.1f} s: {action}"
+        if new == "sensor_lost":
+            return f"{lost_reason}: stop descending, climb to {alt_ref:.1f} m and hold"
+        if new == "low_clearance":
+            return f"clearance {clear:.1f} m < min {c.min_clearance_m:.1f} m: climb to {alt_ref:.1f} m"
+        return "clearance ok" if clear is None else f"clearance {clear:.1f} m ok"
+
     def _lost_reason(self, t: float, health: SensorHealth) -> str | None:
         if health.stuck:
             return f"rangefinder stuck ({health.reason})"

@@ -90,3 +90,14 @@ def test_tracks_the_plan_profile_over_the_horizon():
     flat = CONTROLLERS.create("mpc", vehicle=VehicleParams(), dt=DT, use_profile=False)
     u = flat.update(0.0, VehicleState(t=0.0, x=0.0, alt=40.0, vx=10.0, vz_up=0.0), plan).thrust_n
     assert u == pytest.approx(9.8, abs=1e-6)
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_gradient_is_numpys_gradient_bit_for_bit(uniform):
+    from companion.control.mpc import gradient
+
+    rng = np.random.default_rng(3)
+    for n in (2, 3, 41):
+        x = np.arange(n) * 0.25 + 3.0 if uniform else np.cumsum(rng.uniform(0.1, 2.0, n))
+        f = rng.normal(40.0, 5.0, n)
+        np.testing.assert_array_equal(gradient(f, x), np.gradient(f, x))

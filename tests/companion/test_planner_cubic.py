@@ -42,3 +42,20 @@ def test_knot_values_use_d_and_the_current_altitude():
     plan = p.plan(0.0, VehicleState(t=0.0, x=10.0, alt=35.0, vx=10.0, vz_up=0.0), m)
     ref = PchipInterpolator([10.0, 12.5, 13.8, 15.0], [35.0, 32.0, 32.0, 32.0])
     assert plan.alt_ref == pytest.approx(float(ref(12.0)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_pchip_is_scipys_pchip_bit_for_bit(seed):
+    """Our plain-Python pchip (no scipy object per cycle) against scipy, including flats, sign
+    changes, extrapolation both sides and points exactly on the knots."""
+    from companion.planner.cubic import pchip
+
+    rng = np.random.default_rng(seed)
+    for n in (2, 3, 4, 6):
+        xk = np.cumsum(rng.uniform(0.05, 3.0, n)) + rng.uniform(-50.0, 50.0)
+        yk = rng.choice([0.0, 5.0, -3.0, 40.0], n) + (rng.normal(0.0, 2.0, n) if seed % 2 else 0.0)
+        xs = np.concatenate([rng.uniform(xk[0] - 3.0, xk[-1] + 3.0, 40), xk])
+        want = PchipInterpolator(xk, yk, extrapolate=True)(xs)
+        np.testing.assert_array_equal(np.array(pchip(xk, yk, xs)), want)
+    with pytest.raises(ValueError, match="strictly increasing"):
+        pchip([0.0, 1.0, 1.0], [0.0, 1.0, 2.0], [0.5])
