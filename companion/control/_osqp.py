@@ -44,6 +44,9 @@ class OsqpCycle:
             u = np.minimum(u, self._inf)
         self._inner.update_data_vec(q=q, l=l, u=u)
 
+    def warm_start(self, x: np.ndarray, y: np.ndarray | None = None) -> None:
+        self.solver.warm_start(x=x, y=y)
+
     def solve(self) -> OsqpResult:
         if self._inner is None:
             res = self.solver.solve(raise_error=False)

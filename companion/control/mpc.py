@@ -16,7 +16,9 @@ speed; its slope times the speed is the climb reference) when the plan has one, 
 Condensed QP in the N inputs: ``X = Phi x0 + Gamma W``; the Hessian and the constraint matrix are
 fixed, so the OSQP problem is built once and each cycle only ``q``, ``l``, ``u`` change (warm
 start from the previous solution). The first move is projected onto the thrust and slew limits
-so that the tolerance of the iterative solver never shows up as a violated limit.
+so that the tolerance of the iterative solver never shows up as a violated limit. When the
+unconstrained optimum ``-H^-1 q`` already satisfies every limit (most cycles) it is the solution
+and OSQP is skipped (``unconstrained_first``).
 
 Deviations: B.2's state bounds (``0 <= alt <= 50``, ``|vz| <= 10``) are omitted -- with a terrain
 follower the altitude band is the planner's business and an altitude of 50 m is a normal
@@ -64,6 +66,7 @@ class DoubleIntegratorMPC:
         eps: float = 1e-3,
         max_iter: int = 4000,
         refine_iters: int = 8,
+        unconstrained_first: bool = True,
     ):
         if dt <= 0 or n < 2:
             raise ValueError(f"DoubleIntegratorMPC: need dt > 0 and n >= 2, got dt={dt}, n={n}")
@@ -119,12 +122,23 @@ class DoubleIntegratorMPC:
         self.refine_iters = refine_iters
         self.eps = eps
         self.eps_fallback = 1e-7
+        self.unconstrained_first = unconstrained_first
 
     def solve(self, x0: np.ndarray, ref: np.ndarray, w_prev: float) -> np.ndarray:
         ref = np.broadcast_to(np.asarray(ref, dtype=float), (self.n, 2)).reshape(-1)
         q = self._m_x0 @ np.asarray(x0, dtype=float) - self._m_ref @ ref
         self._l[self.n] = w_prev - self.dw_max
         self._u[self.n] = w_prev + self.dw_max
+        if self.unconstrained_first:
+            # Most cycles no limit is active: then the unconstrained optimum -H^-1 q is the answer
+            # (what _refine returns from OSQP's iterate then, to the same tolerance) and OSQP is
+            # not needed; it is warm-started there for the next constrained cycle.
+            w = -(self._hinv @ q)
+            aw = self._ad @ w
+            if (aw <= self._u + 1e-7).all() and (aw >= self._l - 1e-7).all():
+                self.last_status, self.last_iter, self.last_refined = "unconstrained", 0, True
+                self._fast.warm_start(w)
+                return w
         self._fast.update(q=q, l=self._l, u=self._u)
         res = self._fast.solve()
         self.last_status = res.status

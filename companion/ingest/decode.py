@@ -88,8 +88,7 @@ def _floats(msg, names: tuple[str, ...]) -> tuple[float, ...] | None:
         vals = tuple([float(getattr(msg, n)) for n in names])
     except (TypeError, ValueError, AttributeError):
         return None
-    isfinite = math.isfinite
-    return vals if all(isfinite(v) for v in vals) else None
+    return vals if all(map(math.isfinite, vals)) else None
 
 
 _ATTITUDE_FIELDS = ("roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed")

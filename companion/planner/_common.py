@@ -17,6 +17,12 @@ def cells_ahead(terrain: TerrainMap, x: float, n_ahead: int, n_behind: int = 0) 
     return terrain.window_cells(i0 - n_behind, i0 + n_ahead)
 
 
+def heights_ahead(terrain: TerrainMap, x: float, n_ahead: int, n_behind: int = 0) -> np.ndarray:
+    """``cells_ahead(...).h`` alone (nan where unknown), for planners that need no more."""
+    i0 = terrain.cell_of(x)
+    return terrain.heights_cells(i0 - n_behind, i0 + n_ahead)
+
+
 def fill_unknown(h: np.ndarray, known: np.ndarray) -> np.ndarray | None:
     """``h`` with each unknown cell replaced by the nearest known cell behind it (else ahead).
 

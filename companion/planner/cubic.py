@@ -22,7 +22,7 @@ from bisect import bisect_right
 import numpy as np
 
 from companion.messages import Plan, VehicleState
-from companion.planner._common import cells_ahead, fill_unknown
+from companion.planner._common import fill_unknown, heights_ahead
 from companion.planner.base import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
 
@@ -106,12 +106,13 @@ class _SplinePlanner:
 
     def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan:
         far = self.knot_cells[-1]
-        win = cells_ahead(terrain, state.x, far)
-        h = fill_unknown(win.h, win.known)
+        h = heights_ahead(terrain, state.x, far)
+        h = fill_unknown(h, h == h)  # nan (unknown) != nan
         if h is None:
             return Plan(t=t, alt_ref=state.alt, speed_ref=self.ctx.speed_mps, planner=self.name)
         knots = list(self.knot_cells)
-        xk = [state.x, *win.s[knots].tolist()]
+        i0, cell = terrain.cell_of(state.x), terrain.cell_m
+        xk = [state.x, *[(i0 + k) * cell for k in knots]]  # the cell centres, as TerrainMap.window
         yk = [state.alt, *(h[knots] + self.ctx.clearance_m).tolist()]
         xs = np.arange(state.x, xk[-1] + 1e-9, self.grid_m)
         ys = self.interpolate(xk, yk, [*xs.tolist(), state.x + self.action_m])

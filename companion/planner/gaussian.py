@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from companion.messages import Plan, VehicleState
-from companion.planner._common import cells_ahead, fill_unknown
+from companion.planner._common import fill_unknown, heights_ahead
 from companion.planner.base import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
 
@@ -76,8 +76,8 @@ class GaussianPlanner:
         return sigma
 
     def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan:
-        win = cells_ahead(terrain, state.x, self.samples - 1)
-        h = fill_unknown(win.h, win.known)
+        h = heights_ahead(terrain, state.x, self.samples - 1)
+        h = fill_unknown(h, h == h)  # nan (unknown) != nan
         if h is None:
             alt_ref = state.alt
         else:

@@ -24,7 +24,7 @@ import numpy as np
 
 from companion.control.mpc import DoubleIntegratorMPC, MpcSolveError
 from companion.messages import Plan, VehicleState
-from companion.planner._common import ReferenceAnchor, cells_ahead, fill_unknown
+from companion.planner._common import ReferenceAnchor, fill_unknown, heights_ahead
 from companion.planner.base import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
 
@@ -63,8 +63,8 @@ class MpcPathPlanner:
 
     def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan:
         p0, v0, a_prev, _ = self.anchor.start(t, state.alt, state.vz_up)
-        win = cells_ahead(terrain, state.x, self.target_cells)
-        h = fill_unknown(win.h, win.known)
+        h = heights_ahead(terrain, state.x, self.target_cells)
+        h = fill_unknown(h, h == h)  # nan (unknown) != nan
         if h is not None:
             self._ys = float(h[-1]) + self.ctx.clearance_m
         ys = self._ys if self._ys is not None else p0

@@ -173,6 +173,13 @@ class TerrainMap:
             upper[sl] = np.where(known[sl], self._upper[a:b], np.nan)
         return MapWindow(s=s, h=h, var=var, upper=upper, known=known)
 
+    def heights_cells(self, i0: int, i1: int) -> np.ndarray:
+        """Mean heights of cells ``i0 .. i1`` (a copy; nan where unknown): ``window_cells(i0, i1).h``."""
+        a, b = self._span(i0, i1)
+        if b - a == i1 - i0 + 1:
+            return self._mean[a:b].copy()
+        return self.window_cells(i0, i1).h
+
     def highest(self, s0: float, s1: float) -> float | None:
         """Highest sample seen in the known cells with centres in ``[s0, s1]``; None if none is known."""
         a, b = self._span(self.cell_of(s0), self.cell_of(s1))

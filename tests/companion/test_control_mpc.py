@@ -101,3 +101,22 @@ def test_gradient_is_numpys_gradient_bit_for_bit(uniform):
         x = np.arange(n) * 0.25 + 3.0 if uniform else np.cumsum(rng.uniform(0.1, 2.0, n))
         f = rng.normal(40.0, 5.0, n)
         np.testing.assert_array_equal(gradient(f, x), np.gradient(f, x))
+
+
+def test_unconstrained_shortcut_gives_the_osqp_answer():
+    """Skipping OSQP when no limit is active returns what the OSQP + active-set path returns."""
+    from companion.control.mpc import DoubleIntegratorMPC
+
+    rng = np.random.default_rng(7)
+    fast = DoubleIntegratorMPC(0.01, 50, w_min=-9.8, w_max=90.2, dw_max=3.0)
+    slow = DoubleIntegratorMPC(0.01, 50, w_min=-9.8, w_max=90.2, dw_max=3.0, unconstrained_first=False)
+    skipped = 0
+    for _ in range(300):
+        near = rng.random() < 0.5  # a small tracking error (no limit active) or a large one
+        x0 = np.array([rng.uniform(35.0, 45.0), rng.uniform(-0.05, 0.05) if near else rng.uniform(-2.0, 2.0)])
+        ref = x0 + [rng.uniform(-0.05, 0.05), 0.0] if near else np.array([rng.uniform(35.0, 45.0), 0.0])
+        w_prev = rng.uniform(-0.5, 0.5) if near else rng.uniform(-3.0, 3.0)
+        a, b = fast.solve(x0, ref, w_prev), slow.solve(x0, ref, w_prev)
+        skipped += fast.last_status == "unconstrained"
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    assert 50 < skipped < 250  # both kinds of cycle were exercised
