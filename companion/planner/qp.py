@@ -162,6 +162,11 @@ class QpPlanner:
         d_k = np.where(known_k, h_k / np.maximum(cnt_k, 1.0), np.nan) + c.clearance_m
         # unknown knots: the highest upper of the nearest known knots before and after
         behind_up = up[: behind + 1].max(initial=-np.inf)
+        nk = int(np.count_nonzero(known_k))
+        if known_k[:nk].all():  # known knots, then the unknown ones beyond the beam's reach: usual
+            floor_up = up_k.copy()  # (no known knot after an unknown one: the one before rules)
+            floor_up[nk:] = up_k[nk - 1] if nk else behind_up
+            return d_k, floor_up + c.min_clearance_m, known_k
         idx = np.arange(self.n)
         prev_i = np.maximum.accumulate(np.where(known_k, idx, -1))
         nxt = np.where(known_k, idx, self.n)

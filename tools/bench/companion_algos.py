@@ -39,11 +39,15 @@ def beam_hit(x: float, alt: float) -> tuple[float, float]:
     """First hit of the tilted beam on the step terrain (vertical faces included)."""
     dx, dz = math.sin(TILT), -math.cos(TILT)
     flat_r = alt / -dz
+    # nothing stands higher than STEP_H_M: the beam cannot hit before this range (with a margin,
+    # so the marched ranges -- and the hits -- are exactly those of marching from 0)
+    r_min = (alt - STEP_H_M) / -dz - 0.1
     r = 0.0
     while r < 70.0:
-        sx = x + r * dx
-        if alt + r * dz <= terrain_h(sx):
-            return sx, terrain_h(sx)
+        if r >= r_min:
+            sx = x + r * dx
+            if alt + r * dz <= terrain_h(sx):
+                return sx, terrain_h(sx)
         r += 0.02
     return x + flat_r * dx, 0.0
 
