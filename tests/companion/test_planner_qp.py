@@ -87,3 +87,47 @@ def test_consecutive_plans_continue_the_previous_one():
     assert b.alt[0] == pytest.approx(a.alt_ref, abs=1e-6)  # started from the previous plan at t + dt
     c = p.plan(0.02, _state(x=20.2, t=0.02, alt=30.0), m)  # drifted 10 m: re-anchored on the vehicle
     assert c.alt[0] == 30.0 and p.anchor.reanchored == 1
+
+
+def _floor_by_definition(d_known, up_k, behind_up):
+    """Unknown knot floor = max(upper of the nearest known knot before (else behind), after)."""
+    out = []
+    for i, k in enumerate(d_known):
+        if k:
+            out.append(up_k[i])
+            continue
+        before = [up_k[j] for j in range(i) if d_known[j]]
+        after = [up_k[j] for j in range(i + 1, len(d_known)) if d_known[j]]
+        out.append(max(before[-1] if before else behind_up, after[0] if after else -np.inf))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("pattern", ["all", "prefix", "holes", "none"])
+def test_knot_floor_follows_its_definition_for_every_known_pattern(pattern):
+    ctx = PlannerContext(clearance_m=40.0, min_clearance_m=10.0)
+    qp = PLANNERS.create("qp", ctx=ctx)
+    rng = np.random.default_rng(1)
+    m = TerrainMap()
+    for i in range(-20, 700):
+        s = 10.0 + 0.1 * i
+        seen = {"all": True, "prefix": s < 40.0, "holes": (s % 9.0) < 5.0, "none": s < 9.5}[pattern]
+        if seen:
+            m.add_hit(s, rng.uniform(0.0, 6.0))
+    d_k, floor_k, known_k = qp.knot_terrain(10.0, 10.0, m)
+    ds = 1.5  # 10 m/s * 0.15 s per knot
+    w = m.window_cells(100, 100 + int(np.ceil((qp.n + 0.5) * ds / 0.1)) + 1)  # what the planner reads
+    edges = 10.0 + ds * (np.arange(qp.n) + 0.5)
+    edges[0] = 10.0
+    ends = np.append(edges[1:], np.inf)
+    up_k, mean_k = [], []
+    for e0, e1 in zip(edges, ends, strict=True):
+        sel = w.known & (w.s >= e0 - 1e-9) & (w.s < e1 - 1e-9)
+        up_k.append(w.upper[sel].max() if sel.any() else -np.inf)
+        mean_k.append(w.h[sel].mean() if sel.any() else np.nan)
+    want_known = np.isfinite(mean_k)
+    np.testing.assert_array_equal(known_k, want_known)
+    np.testing.assert_allclose(d_k[known_k], np.array(mean_k)[known_k] + 40.0, rtol=1e-12)
+    behind = m.window(8.0, 10.0)
+    behind_up = behind.upper[behind.known].max() if behind.known.any() else -np.inf
+    np.testing.assert_array_equal(floor_k, _floor_by_definition(want_known, up_k, behind_up) + 10.0)
+    assert {"all": known_k.all(), "prefix": 0 < known_k.sum() < qp.n, "holes": True, "none": True}[pattern]
