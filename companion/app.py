@@ -61,12 +61,14 @@ class Companion:
         replay: bool = False,
         engage_at: list[int] | None = None,
         record_setpoints: bool = False,
+        keep_topics: tuple[str, ...] = (),
     ):
         """``link``: a pymavlink connection string or an open ``mavfile`` (e.g. a memory PipeEnd).
 
         ``log_path`` overrides ``cfg.log.path``. ``replay``: no autopilot to talk to (a sink link):
         no stream requests or parameter checks; engage at the inbound message indices ``engage_at``
         (from the log's /state) or, without them, when the recorded vehicle is in GUIDED/OFFBOARD in the air.
+        ``keep_topics``: log topics also kept in memory (``self.log.mcap.kept(topic)``, after a flush).
         Raises ConfigError (bad stage params), StartCheckError, LogPathError (unwritable log) at once.
         """
         self.cfg = cfg
@@ -79,7 +81,7 @@ class Companion:
         if path:
             from companion.log.topics import CompanionLog
 
-            self.log = CompanionLog(path, cfg.log.every_message)
+            self.log = CompanionLog(path, cfg.log.every_message, keep=keep_topics)
         try:
             self._build_stages()
             problems = self.safety.start_check()

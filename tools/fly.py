@@ -206,8 +206,8 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     name = name or scn.slug()
     truth_log, comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
     t0 = time.perf_counter()
-    if transport == "pipe":
-        status, sim_s, eng = _fly_pipe(scn, truth_log, comp_log, progress, until)
+    if transport == "pipe":  # the companion kept the topics (and its engage time) in memory
+        status, sim_s, eng, topics = _fly_pipe(scn, truth_log, comp_log, progress, until, companion_topics)
     elif transport == "udp":
         status, sim_s, pace = _fly_udp(scn, truth_log, comp_log, progress)
         eng = None
@@ -216,11 +216,9 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     wall = time.perf_counter() - t0
     from companion.log.reader import read_json_topic
 
-    topics = {}
-    if eng is None or companion_topics:  # in-process, the companion told us when it engaged
+    if transport == "udp":
         topics = read_topics(comp_log, ["/events", *companion_topics])
-        events = topics.pop("/events")
-        eng = eng if eng is not None else _engage_from_events(events)
+        eng = _engage_from_events(topics.pop("/events"))
     rows = read_json_topic(truth_log, "/truth")
     metrics = evaluate(scn, truth_log, eng, rows)
     extra = {"topics": topics} if companion_topics else {}
@@ -230,8 +228,8 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
 
 
 def _fly_pipe(
-    scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done"
-) -> tuple[str, float, float | None]:
+    scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done", topics=()
+) -> tuple[str, float, float | None, dict[str, list[dict]]]:
     from companion.app import Companion
     from companion.cli import config_from_args
     from companion.link.memory import pipe_pair
@@ -246,7 +244,7 @@ def _fly_pipe(
     cfg = config_from_args(companion_args(scn, "pipe", comp_log))
     if not scn.log_messages:
         cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
-    comp = Companion(cfg, b, log_path=comp_log, clock=clock)
+    comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
     limit = sim_timeout_s(scn)
     next_report = 0.0
     try:
@@ -260,7 +258,7 @@ def _fly_pipe(
     finally:
         comp.close()
         sim.close()
-    return comp.status, sim.t, comp.engaged_t
+    return comp.status, sim.t, comp.engaged_t, {t: comp.log.mcap.kept(t) for t in topics}
 
 
 _PACE = re.compile(r"pace: ([0-9.]+) s autopilot time in ([0-9.]+) s wall")

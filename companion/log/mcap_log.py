@@ -12,6 +12,7 @@ import json
 import logging
 import math
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -81,9 +82,14 @@ class _WriteThrough:
 
 
 class McapLog:
-    """Write JSON messages on named topics. ``t`` is simulated/autopilot time in seconds."""
+    """Write JSON messages on named topics. ``t`` is simulated/autopilot time in seconds.
 
-    def __init__(self, path: str | os.PathLike, chunk_size: int = 256 * 1024):
+    ``keep``: topics whose messages are also kept in memory, as ``kept(topic)`` returns them -- what
+    ``companion.log.reader.read_json_topic`` would read back from the file, without reading it (the
+    in-process flight runner's metrics).
+    """
+
+    def __init__(self, path: str | os.PathLike, chunk_size: int = 256 * 1024, keep: Iterable[str] = ()):
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -96,6 +102,7 @@ class McapLog:
         self._writer.start(profile="", library="terrain-lookahead")
         self._channels: dict[str, int] = {}
         self._seq = 0
+        self._kept: dict[str, list[tuple[int, bytes]]] = {topic: [] for topic in keep}
         self.closed = False
 
     def channel(self, topic: str, schema: dict | None = None, encoding: str = "json") -> int:
@@ -127,6 +134,18 @@ class McapLog:
             channel_id=cid, log_time=ns, publish_time=ns, data=payload, sequence=self._seq
         )
         self._seq += 1
+        kept = self._kept.get(topic)
+        if kept is not None:
+            kept.append((ns, payload))
+
+    def kept(self, topic: str) -> list[dict]:
+        """The decoded JSON messages of a ``keep`` topic so far, with ``_t`` (log time, s) as read back."""
+        rows = []
+        for ns, payload in self._kept[topic]:
+            d = json.loads(payload)
+            d.setdefault("_t", ns / 1e9)
+            rows.append(d)
+        return rows
 
     def close(self) -> None:
         if self.closed:

@@ -132,7 +132,8 @@ _COMMAND_FIELDS = tuple(f.name for f in dataclasses.fields(Command) if f.name !=
 
 
 class CompanionLog:
-    """The companion's MCAP log. ``every_message=False`` skips the /mavlink topics.
+    """The companion's MCAP log. ``every_message=False`` skips the /mavlink topics; ``keep``: topics also
+    kept in memory (``McapLog.kept``).
 
     Writing is deferred: ``write``/``mavlink`` queue the record and ``flush()`` (the app calls it once it
     has answered the autopilot, at the end of each ``spin_once``) converts and writes the queue in order.
@@ -142,8 +143,8 @@ class CompanionLog:
 
     MAX_PENDING = 512
 
-    def __init__(self, path, every_message: bool = True):
-        self.mcap = McapLog(path)
+    def __init__(self, path, every_message: bool = True, keep=()):
+        self.mcap = McapLog(path, keep=keep)
         self.path = self.mcap.path
         self.every_message = every_message
         for topic, schema in SCHEMAS.items():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+from companion.log.reader import read_json_topic
 from tools.fly import Scenario, companion_args, engage_time, fly, log_config, sim_timeout_s, sitl_args
 
 
@@ -53,5 +54,7 @@ def test_airborne_flight_engages_at_once_at_clearance_and_speed(tmp_path):
     assert first["alt"] == 40.0 and first["vx"] == 10.0 and first["x"] < 0.05
     assert res.metrics["min_clear"] > 39.5 and res.metrics["rms_err"] < 0.2  # flat: nothing to follow
     assert res.extra["topics"]["/plan"]
+    # kept in memory by the in-process runner: exactly what reading the log back gives
+    assert res.extra["topics"]["/plan"] == read_json_topic(res.companion_log, "/plan")
     assert res.sim_s < 8.0  # 30 m at 10 m/s plus the hold, no take-off
     assert "truth_rows" not in res.as_dict()

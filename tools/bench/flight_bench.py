@@ -4,7 +4,8 @@
 
 * ``pipe``: in-process flight of the default scenario (SITL + companion, in-memory MAVLink pipe,
   lockstep) -- simulated seconds per wall second, for the best and the thesis method.
-* ``udp``: the same flight as two processes over UDP loopback (SITL ``--lockstep``).
+* ``udp``: the same flight as two processes over UDP loopback (SITL ``--lockstep``), end to end
+  (process start to exit) and, as ``loop``, the companion's own pace from its first message to done.
 * ``cycle_ms``: the companion's cycle compute time (median, p99) in an in-process flight, for
   every planner x controller.
 * ``replay``: ``companion replay`` of the pipe flight's log -- messages/s and x real time.
@@ -57,6 +58,8 @@ def bench_flights(out_dir: Path) -> dict:
                 "x_real_time": sim_s / r.wall_s,
                 "rms_err": r.metrics["rms_err"],
             }
+            if transport == "udp":  # without the processes' start-up (imports, ~1 s): the companion's pace
+                res[f"{name}_{transport}"]["loop"] = r.extra.get("pace", {})
     return res
 
 
