@@ -294,11 +294,15 @@ def main(argv: list[str] | None = None) -> int:
         sim.close()
     s = sim.stats
     logging.getLogger("sitl").info(
-        "stopped at t=%.2f s: %d periods, %d crashes, %d malformed messages",
+        "stopped at t=%.2f s: %d periods, %d crashes, %d malformed messages, %d messages out (%d bytes), "
+        "%d lockstep timeouts",
         sim.t,
         s["periods"],
         s["crashes"],
         s["malformed_messages"],
+        s["messages_out"],
+        s["bytes_out"],
+        s["lockstep_timeouts"],
     )
     return 0
 

@@ -85,7 +85,7 @@ class Simulator:
         wall=time.monotonic,
         sleep=time.sleep,
     ):
-        """``wall``/``sleep`` are the wall clock and sleep of the pacing and lockstep logic (tests inject them)."""
+        """``wall``/``sleep``: the wall clock and sleep of pacing and lockstep (tests inject them)."""
         if cfg.flavor not in FLAVORS:
             raise ValueError(f"unknown flavor {cfg.flavor!r}; choose one of: {', '.join(FLAVORS)}")
         if cfg.lockstep and not (math.isfinite(cfg.free_run_speedup) and cfg.free_run_speedup > 0):
@@ -321,9 +321,9 @@ class Simulator:
         behind (e.g. after a free-running take-off) from being answered with its own stale replies.
         While no setpoint stream is running (take-off, a GCS alone), 3 timeouts in a row let the
         SITL free-run until a setpoint arrives, so those phases don't crawl -- paced at
-        ``cfg.free_run_speedup`` (default FREE_RUN_SPEEDUP) x wall time, so a companion that only listens keeps up and has no backlog
-        of stale messages when it engages; while a companion streams, the SITL never runs ahead
-        of it by more than one timeout per period.
+        ``cfg.free_run_speedup`` (default FREE_RUN_SPEEDUP) x wall time, so a companion that only
+        listens keeps up and has no backlog of stale messages when it engages; while a companion
+        streams, the SITL never runs ahead of it by more than one timeout per period.
         """
         if self._answered_ms >= self._await_ms:
             return

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 from sitl.dynamics.preset import Preset
-from sitl.dynamics.truth import VehicleTruth
+from sitl.dynamics.truth import VehicleTruth, planar_truth
 from sitl.dynamics.wind import Wind, WindConfig
 
 
@@ -35,14 +35,19 @@ def planar_derivative(s: tuple, u: tuple, p: Preset) -> tuple:
 def planar_rk4_step(s: tuple, u: tuple, p: Preset, dt: float) -> tuple:
     """``rk4(planar_derivative, s, u, p, dt)`` unrolled by hand: the SITL's hot path (about 3x faster than the
     generic loop; ``tests/sitl/test_dynamics.py`` checks the two agree)."""
-    x0, a0, t0, vx0, vz0, q0, f0, m0 = s
     uc, tc, wx, wz = u
+    return _rk4(s, uc, tc, wx, wz, *_constants(p), dt)
+
+
+def _constants(p: Preset) -> tuple:
+    """(m, g, k/m, Iyy, 1/motor_tau or 0) of ``_rk4``, computed once per model."""
     m = p.mass_kg
-    g = p.g
-    km = p.linear_drag_n_per_mps / m
-    iyy = p.iyy
     lag = p.motor_tau_s
-    rl = 1.0 / lag if lag > 0.0 else 0.0
+    return m, p.g, p.linear_drag_n_per_mps / m, p.iyy, (1.0 / lag if lag > 0.0 else 0.0)
+
+
+def _rk4(s, uc, tc, wx, wz, m, g, km, iyy, rl, dt) -> tuple:
+    x0, a0, t0, vx0, vz0, q0, f0, m0 = s
     h = 0.5 * dt
     sin, cos = math.sin, math.cos
     # stage 1
@@ -116,6 +121,9 @@ class PlanarModel:
         inf = math.inf
         self._u_lo, self._u_hi = (preset.thrust_min_n, preset.thrust_max_n) if thrust_limits else (-inf, inf)
         self._wind = Wind(wind) if wind is not None and wind.enabled else None
+        self._k = _constants(preset)
+        self._tmax = preset.torque_max_nm
+        self._no_lag = preset.motor_tau_s <= 0.0
         self._s = (float(x), float(alt), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._truth: VehicleTruth | None = None
 
@@ -135,28 +143,30 @@ class PlanarModel:
     def truth(self) -> VehicleTruth:
         if self._truth is None:
             x, alt, th, vx, vz, q, thrust, _ = self._s
-            self._truth = VehicleTruth(x, 0.0, alt, vx, 0.0, vz, 0.0, th, 0.0, 0.0, q, 0.0, thrust)
+            self._truth = planar_truth(x, alt, vx, vz, th, q, thrust)
         return self._truth
 
     def step(
         self, dt: float, thrust_n: float, tau_roll: float = 0.0, tau_pitch: float = 0.0, tau_yaw: float = 0.0
     ) -> None:
         """Advance one RK4 step of ``dt`` s; roll and yaw torques are ignored by this model."""
-        p = self.preset
         if not (math.isfinite(thrust_n) and math.isfinite(tau_pitch)):
             raise ValueError(f"non-finite command: thrust_n={thrust_n}, tau_pitch={tau_pitch}")
-        tmax = p.torque_max_nm
-        uc = min(max(thrust_n, self._u_lo), self._u_hi)
-        tc = min(max(tau_pitch, -tmax), tmax)
+        # the conditionals pick the same operand as min(max(v, lo), hi), without two calls
+        lo, hi = self._u_lo, self._u_hi
+        uc = lo if thrust_n < lo else thrust_n
+        uc = hi if uc > hi else uc
+        tmax = self._tmax
+        tc = -tmax if tau_pitch < -tmax else tau_pitch
+        tc = tmax if tc > tmax else tc
         s = self._s
-        if p.motor_tau_s <= 0.0:
+        if self._no_lag:
             s = (s[0], s[1], s[2], s[3], s[4], s[5], uc, tc)
         if self._wind is None:
-            u = (uc, tc, 0.0, 0.0)
+            self._s = _rk4(s, uc, tc, 0.0, 0.0, *self._k, dt)
         else:
             wx, _, wup = self._wind.advance(dt)
-            u = (uc, tc, wx, wup)
-        self._s = planar_rk4_step(s, u, p, dt)
+            self._s = _rk4(s, uc, tc, wx, wup, *self._k, dt)
         self._truth = None
 
     def trim(self, alt: float, vx: float) -> None:

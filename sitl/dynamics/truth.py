@@ -23,6 +23,36 @@ class VehicleTruth:
     thrust_n: float  # N, total thrust actually applied (after clamping, mixer limits and motor lag)
 
 
+_new = object.__new__
+
+
+def planar_truth(
+    x: float, alt: float, vx: float, vz_up: float, pitch: float, pitch_rate: float, thrust_n: float
+) -> VehicleTruth:
+    """``VehicleTruth`` of the planar model (y, roll, yaw and their rates 0.0): the same object the
+    constructor builds, ~2.5x faster (it fills ``__dict__`` at once instead of one frozen ``__setattr__``
+    per field); the SITL builds one every physics step."""
+    o = _new(VehicleTruth)
+    o.__dict__.update(
+        {
+            "x": x,
+            "y": 0.0,
+            "alt": alt,
+            "vx": vx,
+            "vy": 0.0,
+            "vz_up": vz_up,
+            "roll": 0.0,
+            "pitch": pitch,
+            "yaw": 0.0,
+            "roll_rate": 0.0,
+            "pitch_rate": pitch_rate,
+            "yaw_rate": 0.0,
+            "thrust_n": thrust_n,
+        }
+    )
+    return o
+
+
 class Model(Protocol):
     """One vehicle model: advanced by fixed RK4 steps with the commanded wrench."""
 

@@ -22,6 +22,7 @@ log = logging.getLogger(__name__)
 NOISE_KINDS = ("uniform", "gaussian", "none")
 ORIENTATIONS = ("custom", "pitch270")
 _RATE_EPS_S = 1e-9  # s, absorbs float drift of the simulated clock when gating the rate
+_BLOCK_SAMPLES = 256  # samples of uniforms drawn per numpy call (non-gaussian noise)
 
 
 @dataclass(frozen=True, slots=True)
@@ -69,9 +70,11 @@ class Reading:
 def beam_direction_world(truth: VehicleTruth, tilt_rad: float) -> tuple[float, float, float]:
     """Unit beam direction (north, east, up) for the vehicle's attitude (R = Rz(yaw) Ry(pitch) Rx(roll))."""
     bx, bz = math.sin(tilt_rad), math.cos(tilt_rad)  # body FRD, by = 0
-    sph, cph = math.sin(truth.roll), math.cos(truth.roll)
+    roll, yaw = truth.roll, truth.yaw
+    # sin(+-0) = +-0 and cos(0) = 1 exactly: the planar model's zero roll/yaw skip four trig calls
+    sph, cph = (roll, 1.0) if roll == 0.0 else (math.sin(roll), math.cos(roll))
     sth, cth = math.sin(truth.pitch), math.cos(truth.pitch)
-    sps, cps = math.sin(truth.yaw), math.cos(truth.yaw)
+    sps, cps = (yaw, 1.0) if yaw == 0.0 else (math.sin(yaw), math.cos(yaw))
     north = cps * cth * bx + (cps * sth * cph + sps * sph) * bz
     east = sps * cth * bx + (sps * sth * cph - cps * sph) * bz
     down = -sth * bx + cth * cph * bz
@@ -102,6 +105,10 @@ class Rangefinder:
         self.config = config if config is not None else RangefinderConfig()
         self._rng = np.random.default_rng(seed)
         self._next_t: float | None = None
+        # Without gaussian noise each sample draws exactly 4 uniforms: drawn in blocks (the same sequence as
+        # one random(4) per sample, as Python floats), since one numpy call costs more than the draws.
+        self._block: list[float] = []
+        self._bi = 0
 
     def due(self, t: float) -> bool:
         """True when a sample is due at simulated time ``t`` [s] (the first call always is)."""
@@ -115,8 +122,16 @@ class Rangefinder:
         self._next_t = nxt if nxt > t else t + period  # fell behind: restart the schedule from now
         true_m = true_range(truth, terrain, cfg.tilt_rad, cfg.max_m)
         # Draw the same random numbers every sample so a seed's sequence does not depend on the terrain.
-        u_drop, u_spike, u_mag, u_noise = self._rng.random(4)
-        gauss = float(self._rng.standard_normal()) if cfg.noise == "gaussian" else 0.0
+        if cfg.noise == "gaussian":
+            u_drop, u_spike, u_mag, u_noise = self._rng.random(4)
+            gauss = float(self._rng.standard_normal())
+        else:
+            i = self._bi
+            if i + 4 > len(self._block):
+                self._block, i = self._rng.random(4 * _BLOCK_SAMPLES).tolist(), 0
+            u_drop, u_spike, u_mag, u_noise = self._block[i : i + 4]
+            self._bi = i + 4
+            gauss = 0.0
         if true_m is None or true_m < cfg.min_m:
             return Reading(t, None, true_m, False, False)
         if u_drop < cfg.dropout_prob:
