@@ -45,7 +45,7 @@ from scipy import sparse
 
 from companion.control._osqp import OsqpCycle
 from companion.messages import Plan, VehicleState
-from companion.planner._common import ReferenceAnchor, cells_ahead
+from companion.planner._common import ReferenceAnchor
 from companion.planner.base import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
 
@@ -146,27 +146,36 @@ class QpPlanner:
         """(D_k, floor_k, known_k) for knots 1..N: desired altitude, min altitude, any cell known."""
         c = self.ctx
         ds = speed * self.dt
-        behind = int(round(self.behind_m / terrain.cell_m))
-        win = cells_ahead(terrain, x, math.ceil((self.n + 0.5) * ds / terrain.cell_m) + 1, behind)
-        s, known = win.s, win.known
-        up = np.where(known, win.upper, -np.inf)
+        cell = terrain.cell_m
+        behind = int(round(self.behind_m / cell))
+        i0 = terrain.cell_of(x)
+        lo_i, hi_i = i0 - behind, i0 + math.ceil((self.n + 0.5) * ds / cell) + 1
+        raw = terrain.raw_cells(lo_i, hi_i)
+        if raw is not None:  # all inside the map (the usual case): reduce the map's own arrays
+            mean, up, count = raw  # up is -inf where unknown
+            known = count > 0
+            s = np.arange(lo_i, hi_i + 1, dtype=np.int64) * cell  # = TerrainMap.window's cell centres
+        else:
+            win = terrain.window_cells(lo_i, hi_i)
+            s, known, mean = win.s, win.known, win.h
+            up = np.where(known, win.upper, -np.inf)
         edges = x + ds * self._mid
         edges[0] = x  # knot 1 also covers the cells between the vehicle and its own span
         starts = np.minimum(np.searchsorted(s, edges - 1e-9), s.size - 1)
         up_k = np.maximum.reduceat(up, starts)
-        cnt_k = np.add.reduceat(known.astype(float), starts)
-        h_k = np.add.reduceat(np.where(known, win.h, 0.0), starts)
+        cnt_k = np.add.reduceat(known, starts, dtype=float)
+        h_k = np.add.reduceat(np.where(known, mean, 0.0), starts)
         known_k = cnt_k > 0
-        if known_k.all():  # the usual case: what the general expressions below give, fewer steps
+        nk = int(np.count_nonzero(known_k))
+        if nk == self.n:  # all known: what the general expressions below give, in fewer steps
             return h_k / cnt_k + c.clearance_m, up_k + c.min_clearance_m, known_k
         d_k = np.where(known_k, h_k / np.maximum(cnt_k, 1.0), np.nan) + c.clearance_m
         # unknown knots: the highest upper of the nearest known knots before and after
-        behind_up = up[: behind + 1].max(initial=-np.inf)
-        nk = int(np.count_nonzero(known_k))
-        if known_k[:nk].all():  # known knots, then the unknown ones beyond the beam's reach: usual
+        if nk and known_k[:nk].all():  # known knots, then unknown ones beyond the beam's reach: usual
             floor_up = up_k.copy()  # (no known knot after an unknown one: the one before rules)
-            floor_up[nk:] = up_k[nk - 1] if nk else behind_up
+            floor_up[nk:] = up_k[nk - 1]
             return d_k, floor_up + c.min_clearance_m, known_k
+        behind_up = up[: behind + 1].max(initial=-np.inf)
         idx = np.arange(self.n)
         prev_i = np.maximum.accumulate(np.where(known_k, idx, -1))
         nxt = np.where(known_k, idx, self.n)

@@ -173,6 +173,18 @@ class TerrainMap:
             upper[sl] = np.where(known[sl], self._upper[a:b], np.nan)
         return MapWindow(s=s, h=h, var=var, upper=upper, known=known)
 
+    def raw_cells(self, i0: int, i1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """Views ``(mean, highest, count)`` of cells ``i0 .. i1`` -- mean nan and highest -inf where
+        unknown (count 0) -- or None unless all of them are inside the map's window.
+
+        No copies, for hot readers that reduce them at once: do not write to them; they are valid
+        until the next write or follow().
+        """
+        a, b = self._span(i0, i1)
+        if b - a != i1 - i0 + 1:
+            return None
+        return self._mean[a:b], self._upper[a:b], self._count[a:b]
+
     def heights_cells(self, i0: int, i1: int) -> np.ndarray:
         """Mean heights of cells ``i0 .. i1`` (a copy; nan where unknown): ``window_cells(i0, i1).h``."""
         a, b = self._span(i0, i1)

@@ -263,3 +263,11 @@ def test_window_by_position_equals_window_by_cells():
     assert a.known.sum() == 41 and a.h[a.known][-1] == pytest.approx(3.0)
     assert m.highest(0.0, 7.0) == pytest.approx(2.0) and m.highest(0.0, 4.9) is None
     assert m.mean_range(6.0, 8.0) == pytest.approx((1.5, 2.5))
+    mean, upper, count = m.raw_cells(50, 93)
+    np.testing.assert_array_equal(count > 0, b.known)
+    np.testing.assert_array_equal(mean, b.h)  # nan where unknown
+    np.testing.assert_array_equal(upper[b.known], b.upper[b.known])
+    assert np.all(upper[~b.known] == -np.inf)
+    assert m.raw_cells(-5, 10) is None  # reaches outside the map's window
+    np.testing.assert_array_equal(m.heights_cells(50, 93), b.h)
+    np.testing.assert_array_equal(m.heights_cells(-5, 10), m.window_cells(-5, 10).h)
