@@ -212,26 +212,29 @@ class Simulator:
         every, n = self._truth_every, self._truth_n
         truth = self.truth
         u, _ = ap.update(t, self.period_dt, truth, self.landed)
-        attitude = ap.attitude
+        attitude, step, height, due = ap.attitude, model.step, terrain.height, rf.due
+        row = None if tlog is None else tlog.write
+        clock = self.clock
+        h = self.terrain_h
         for _ in range(self.substeps):
             tr, tp, ty = attitude(dt, truth)
-            model.step(dt, u, tr, tp, ty)
-            t = self.clock.advance()
+            step(dt, u, tr, tp, ty)
+            t = clock.advance()
             truth = model.truth
-            h = terrain.height(truth.x)
-            self.landed = False
+            h = height(truth.x)
             if truth.alt <= h + 1e-6:
                 self._contact(t, truth, h)
                 truth = model.truth
-            self.terrain_h = h
-            if rf.due(t):
+            else:
+                self.landed = False
+            if due(t):
                 self.reading = rf.sample(t, truth, terrain)
                 self._new_readings.append(self.reading)
             n += 1
-            if n >= every and tlog is not None:
+            if n >= every and row is not None:
                 n = 0
                 r = self.reading
-                tlog.write(
+                row(
                     t,
                     truth.x,
                     truth.alt,
@@ -246,6 +249,7 @@ class Simulator:
                     ap.mode.name,
                     self.crashed,
                 )
+        self.terrain_h = h
         self._truth_n = n
         self.truth = truth
         self._stats["physics_steps"] += self.substeps

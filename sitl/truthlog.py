@@ -72,8 +72,8 @@ FIELDS = tuple(TRUTH_SCHEMA["properties"])
 
 _ROW = (
     '{"t":%.4f,"x":%.4f,"alt":%.4f,"vx":%.4f,"vz_up":%.4f,"pitch":%.6f,"terrain":%.4f,"clearance":%.4f,'
-    '"range_true":%s,"range_meas":%s,"thrust":%.4f'
-)
+    '"range_true":%s,"thrust":%.4f'
+)  # the %s is range_true and range_meas
 
 
 def _opt(v) -> str:
@@ -90,6 +90,9 @@ class TruthLog:
         self.log.channel(TOPIC, TRUTH_SCHEMA)
         self.flavor = flavor
         self._tails: dict[tuple[bool, str, bool], str] = {}
+        self._write = self.log.write_bytes
+        self._rt = self._rm = self  # the range values the cached ``_ranges`` text is for (none yet)
+        self._ranges = ""
         self.rows = 0
 
     def write(
@@ -143,20 +146,12 @@ class TruthLog:
                 self.flavor,
             )
             self._tails[key] = tail
-        row = _ROW % (
-            t,
-            x,
-            alt,
-            vx,
-            vz_up,
-            pitch,
-            terrain,
-            alt - terrain,
-            _opt(range_true),
-            _opt(range_meas),
-            thrust,
-        )
-        self.log.write_bytes(TOPIC, t, (row + tail).encode())
+        # The range fields change once per rangefinder sample, not per row: format them once.
+        if range_true is not self._rt or range_meas is not self._rm:
+            self._rt, self._rm = range_true, range_meas
+            self._ranges = f'{_opt(range_true)},"range_meas":{_opt(range_meas)}'
+        row = _ROW % (t, x, alt, vx, vz_up, pitch, terrain, alt - terrain, self._ranges, thrust)
+        self._write(TOPIC, t, (row + tail).encode())
         self.rows += 1
 
     def close(self) -> None:
