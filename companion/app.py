@@ -518,6 +518,8 @@ class Companion:
     def _on_cycle_clock(self, pos: Position) -> None:
         if not self._streaming():
             self._stream_since = None
+            if self.cfg.link.lockstep and not self.replay:
+                self.link.send_timesync(pos.t)  # the lockstep answer when no setpoint is due
             return
         if self._stream_since is None:
             self._stream_since, self._stream_count = pos.t, 0

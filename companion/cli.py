@@ -93,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--exit-on-link-loss", action="store_true", help="exit (code 1) when the autopilot link is lost"
     )
     run.add_argument(
+        "--lockstep",
+        action="store_true",
+        default=None,
+        help="with `sitl --lockstep`: answer every LOCAL_POSITION_NED (a TIMESYNC request stamped with its "
+        "time when no setpoint is due), so the SITL never runs ahead, take-off included",
+    )
+    run.add_argument(
         "--max-wall", type=float, metavar="S", help="give up after this many seconds of wall time"
     )
     run.add_argument("--progress-s", type=float, default=5.0, metavar="S", help="progress line period, s (5)")
@@ -115,7 +122,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict]:
     """CLI flags -> {section: {key: value}} (None = not given, the file wins)."""
     g = lambda name: getattr(args, name, None)  # noqa: E731
     return {
-        "link": {"connect": g("connect"), "baud": g("baud"), "sysid": g("sysid")},
+        "link": {"connect": g("connect"), "baud": g("baud"), "sysid": g("sysid"), "lockstep": g("lockstep")},
         "mission": {
             "clearance_m": g("clearance"),
             "speed_mps": g("speed"),

@@ -11,6 +11,7 @@ section       key                 unit        meaning (default)
 [link]        heartbeat_hz        Hz          own HEARTBEAT rate, autopilot time (1.0)
 [link]        link_timeout_s      s           no autopilot heartbeat this long = link lost (3.0)
 [link]        stream_hz           Hz          requested ATTITUDE/LOCAL_POSITION_NED/DISTANCE_SENSOR rate (100)
+[link]        lockstep            bool        answer every LOCAL_POSITION_NED, setpoint or TIMESYNC (false)
 [mission]     clearance_m         m           desired clearance above the terrain c* (40)
 [mission]     speed_mps           m/s         forward speed along +x (10)
 [mission]     distance_m          m           fly this far along track, then hold; omit/inf = forever
@@ -109,6 +110,9 @@ class LinkConfig:
     heartbeat_hz: float = 1.0  # Hz of autopilot time
     link_timeout_s: float = 3.0  # s of local time without an autopilot heartbeat
     stream_hz: float = 100.0  # Hz, requested sensor/state message rate
+    # SITL lockstep (sitl --lockstep): answer every LOCAL_POSITION_NED -- with the setpoint when one is
+    # due, else with a TIMESYNC request stamped with its time -- so the take-off is in lockstep too
+    lockstep: bool = False
 
 
 @dataclass(frozen=True, slots=True)

@@ -32,6 +32,7 @@ FREE_RUN_SPEEDUP = 4.0  # x wall clock, default lockstep free-run pace (no setpo
 # companion in another process to keep up under load (nothing but setpoints re-synchronises it)
 STREAMING_WALL_S = 0.5  # s wall: a setpoint received this recently means a companion is in the loop
 _LPN_ID = S.LOCAL_POSITION_NED
+_TIMESYNC_ID = mavlink.MAVLINK_MSG_ID_TIMESYNC
 _SETPOINT_IDS = frozenset(
     (mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET)
 )
@@ -276,20 +277,32 @@ class Simulator:
         self.landed = True
 
     def _handle_input(self, t: float) -> bool:
-        """Handle every pending message; note the newest setpoint's time_boot_ms (the lockstep answer).
+        """Handle every pending message; note the newest answer's time_boot_ms (the lockstep answer).
 
-        A setpoint stamped 0 (a client that does not stamp) answers the latest LOCAL_POSITION_NED.
-        Returns whether a setpoint arrived (only setpoints end a lockstep free-run: a client that
-        heartbeats every period must not make every period wait for a timeout)."""
+        Answers are setpoints and the TIMESYNC ticks of ``companion --lockstep`` (sent when no setpoint
+        is due, e.g. during the take-off). A setpoint stamped 0 (a client that does not stamp) answers
+        the latest LOCAL_POSITION_NED. Returns whether an answer arrived (only answers end a lockstep
+        free-run: a client that heartbeats every period must not make every period wait for a timeout)."""
         got_setpoint = False
         for link in self.links:
             for msg in links_mod.drain(link):
                 self.codec.handle(msg, t)
-                if msg.get_msgId() in _SETPOINT_IDS:
-                    got_setpoint = True
-                    self._setpoint_wall = self._wall()
+                mid = msg.get_msgId()
+                if mid in _SETPOINT_IDS:
                     ms = msg.time_boot_ms
-                    self._answered_ms = max(self._answered_ms, ms if ms > 0 else self._await_ms)
+                    ms = ms if ms > 0 else self._await_ms
+                elif mid == _TIMESYNC_ID and msg.tc1 == 0 and msg.ts1 % 1_000_000 == 0:
+                    # a lockstep companion's tick (companion --lockstep): a TIMESYNC request stamped with
+                    # the autopilot time it answers, in whole ms. A GCS's own clock is ignored: stamps
+                    # from the future (or not whole ms) would release periods nobody answered.
+                    ms = msg.ts1 // 1_000_000
+                    if ms > self._await_ms:
+                        continue
+                else:
+                    continue
+                got_setpoint = True
+                self._setpoint_wall = self._wall()
+                self._answered_ms = max(self._answered_ms, ms)
         return got_setpoint
 
     def _emit(self, t: float) -> None:

@@ -94,7 +94,11 @@ def test_same_seed_same_metrics(tmp_path):
 
 @pytest.mark.parametrize("mode", ["attitude", "position"])
 def test_two_processes_over_udp(tmp_path, mode):
-    res = fly(Scenario(planner="qp", controller="mpc", mode=mode), out_dir=tmp_path, transport="udp")
+    scn = Scenario(planner="qp", controller="mpc", mode=mode)
+    res = fly(scn, out_dir=tmp_path, transport="udp")
+    # the companion answers every period (take-off included), so the two-process flight is the
+    # in-process one, metric for metric, bit for bit
+    assert res.metrics == fly(scn, out_dir=tmp_path / "pipe").metrics
     m = res.metrics
     assert not m["crash"]
     assert m["min_clear"] >= res.scenario.clearance_m - 3.0, m

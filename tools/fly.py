@@ -27,6 +27,7 @@ from pathlib import Path
 
 from tools.metrics import flight_metrics
 
+LOCKSTEP_TIMEOUT_S = 1.0  # s wall, sitl --lockstep-timeout for two-process flights
 THESIS_METHOD = ("gaussian", "pid")  # the thesis's own method (Ch. 3 / 5: Gaussian planner + PID)
 BEST_METHOD = ("qp", "mpc")  # this project's best method
 
@@ -131,16 +132,19 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
         args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
     if not scn.thrust_limits and scn.physics == "planar":
         args.append("--no-thrust-limits")  # the full model's rotors cannot reverse: its plant keeps them
-    return [*args, "--lockstep"] if lockstep else args
+    # the companion answers every period (companion --lockstep): a timeout means it stalled (a loaded
+    # machine), not that it stopped answering, so wait long enough that it never decides a flight
+    return [*args, "--lockstep", "--lockstep-timeout", str(LOCKSTEP_TIMEOUT_S)] if lockstep else args
 
 
 def companion_args(scn: Scenario, connect: str, log: Path, config: Path | None = None) -> list[str]:
-    """``companion`` argv; ``config`` is a TOML file with what has no flag (``log_config``)."""
+    """``companion`` argv; ``config`` is a TOML file with what has no flag (``log_config``). The companion
+    answers every period (``--lockstep``), so the SITL's lockstep holds through the take-off too."""
     return [
         "run", "--connect", connect, "--planner", scn.planner, "--controller", scn.controller,
         "--mode", scn.mode, "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
         "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m), "--filter", scn.filter,
-        "--auto-takeoff", "--log", str(log),
+        "--auto-takeoff", "--lockstep", "--log", str(log),
     ] + ([] if scn.thrust_limits else ["--no-thrust-limits"]) + (
         [] if config is None else ["--config", str(config)]
     )  # fmt: skip

@@ -11,9 +11,12 @@ its extension solver the way 1.x does, it falls back to the public API.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import osqp
+
+if TYPE_CHECKING:
+    import osqp
 
 
 @dataclass(frozen=True, slots=True)

@@ -32,7 +32,6 @@ The pitch&x gains are still computed and exposed (``pitch_gains``) and tested.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
 
 from companion.control._velocity import VelocityLoop
 from companion.control.base import CONTROLLERS, VehicleParams
@@ -46,6 +45,8 @@ def lqi_gain(a: np.ndarray, b: np.ndarray, c: np.ndarray, q: np.ndarray, r: np.n
     aa = np.block([[a, np.zeros((n, ny))], [-c, np.zeros((ny, ny))]])
     ba = np.vstack([b, np.zeros((ny, b.shape[1]))])
     r = np.atleast_2d(r)
+    from scipy.linalg import solve_continuous_are  # here: scipy.linalg costs ~0.2 s to import
+
     p = solve_continuous_are(aa, ba, q, r)
     return np.linalg.solve(r, ba.T @ p)
 

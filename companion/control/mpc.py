@@ -31,8 +31,6 @@ from __future__ import annotations
 import logging
 
 import numpy as np
-import osqp
-from scipy import sparse
 
 from companion.control._osqp import OsqpCycle
 from companion.control._velocity import VelocityLoop
@@ -92,6 +90,9 @@ class DoubleIntegratorMPC:
         h = qg @ gam + r * np.eye(n)
         self._m_x0 = qg @ phi  # q = M_x0 x0 - M_ref ref
         self._m_ref = qg
+        import osqp  # here, not at import: a flight without an OSQP stage starts ~0.3 s sooner
+        from scipy import sparse
+
         ad = sparse.vstack([sparse.eye(n), sparse.eye(n) - sparse.eye(n, k=-1)], format="csc")
         self._h = h
         self._hinv = np.linalg.inv(h)

@@ -469,6 +469,10 @@ class Link:
         self._last_own_hb_t = self.t
         self._last_own_hb_clock = self.clock()
 
+    def send_timesync(self, t: float) -> None:
+        """A TIMESYNC request (tc1 = 0) stamped ts1 = ``t`` in ns: our clock is the autopilot's time."""
+        self.send(mavlink.MAVLink_timesync_message(0, int(round(t * 1000.0)) * 1_000_000))
+
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
         """STATUSTEXT in <= 50-character chunks (MAVLink 2 chunk ids for multi-part text)."""
         chunks = encode.statustext_chunks(text)

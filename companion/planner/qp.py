@@ -40,8 +40,6 @@ import logging
 import math
 
 import numpy as np
-import osqp
-from scipy import sparse
 
 from companion.control._osqp import OsqpCycle
 from companion.messages import Plan, VehicleState
@@ -91,6 +89,9 @@ class QpPlanner:
 
     # --- problem structure (fixed) --------------------------------------------------------------
     def _build(self, w_rate, w_acc, w_jerk, eps, polish) -> None:
+        import osqp  # here, not at import: a flight without an OSQP stage starts ~0.3 s sooner
+        from scipy import sparse
+
         n, dt = self.n, self.dt
         self._ia = 2 * n
         nv = 3 * n

@@ -191,3 +191,23 @@ def test_log_has_every_topic(tmp_path):
     assert hits and all(r["variance"] > 0 for r in hits)
     # state topics are written when they change, not every cycle
     assert len(read_json_topic(path, "/health")) < len(cmd) / 10
+
+
+def test_lockstep_answers_every_report_with_a_timesync_while_it_sends_no_setpoint():
+    ap, comp = make(link__lockstep=True)  # on the ground, no auto take-off: waits, sends no setpoint
+    fly(ap, comp, 1.0)
+    ticks = sent(ap, "TIMESYNC")
+    assert len(ticks) >= 90 and all(m.tc1 == 0 and m.ts1 % 1_000_000 == 0 for m in ticks)
+    ms = [m.ts1 // 1_000_000 for m in ticks]  # one per report, stamped with its time (10 ms apart)
+    assert all(b - a == 10 for a, b in zip(ms, ms[1:], strict=False)) and ms[-1] >= comp._pos.t * 1000 - 10
+    assert not sent(ap, "SET_ATTITUDE_TARGET") and not sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
+    # engaged, the setpoints are the answer: no more ticks
+    ap, comp = make(link__lockstep=True, ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 1.0)
+    n = len(sent(ap, "TIMESYNC"))
+    fly(ap, comp, 1.0)
+    assert comp.state == "engaged" and len(sent(ap, "TIMESYNC")) == n
+    # without lockstep a companion never sends them
+    ap, comp = make()
+    fly(ap, comp, 1.0)
+    assert not sent(ap, "TIMESYNC")

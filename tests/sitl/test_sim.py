@@ -189,6 +189,43 @@ def test_lockstep_setpoint_stamped_zero_answers_the_latest_report():
     assert sim._answered_ms == sim._await_ms
 
 
+def test_lockstep_timesync_tick_answers_like_a_setpoint():
+    # companion --lockstep: with no setpoint due (take-off), a TIMESYNC request stamped with the report's
+    # time in ns answers it; the SITL waits for nothing and does not free-run
+    sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
+    for _ in range(10):
+        sim.step_period()
+        b.mav.timesync_send(0, sim._await_ms * 1_000_000)
+        sim.wait_for_peer()
+    assert sim.stats["lockstep_timeouts"] == 0 and not sim._free_running
+    assert sim._answered_ms == sim._await_ms >= 90  # the latest of 10 periods of 10 ms
+    replies = [m for m in _drain(b) if m.get_type() == "TIMESYNC"]
+    assert replies and replies[-1].tc1 > 0  # still answered as a TIMESYNC request
+
+
+@pytest.mark.parametrize(
+    "ts1_of",
+    [
+        lambda ms: (ms + 10) * 1_000_000,  # from the future: not an answer to anything sent
+        lambda ms: ms * 1_000_000 + 1,  # not whole ms: some other clock (a GCS's own)
+        lambda ms: 1_765_000_000 * 10**9,  # a unix-epoch clock
+    ],
+)
+def test_lockstep_ignores_timesync_from_other_clocks(ts1_of):
+    sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
+    sim.step_period()
+    b.mav.timesync_send(0, ts1_of(sim._await_ms))
+    sim.wait_for_peer()
+    assert sim.stats["lockstep_timeouts"] == 1 and sim._answered_ms < sim._await_ms
+
+
+def _drain(b) -> list:
+    out = []
+    while (m := b.recv_msg()) is not None:
+        out.append(m)
+    return out
+
+
 class _FakeWall:
     """A wall clock that only moves when slept on (the pace is then exactly the sleeps)."""
 
