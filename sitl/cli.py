@@ -9,6 +9,12 @@ import signal
 import sys
 
 EXIT_USAGE = 2
+
+
+class _Stopped(Exception):
+    """SIGTERM while waiting for the lockstep answer."""
+
+
 DEFAULT_SPEEDUP = 1.0  # x wall clock without --lockstep
 FREE_RUN_SPEEDUP = 4.0  # x wall clock, --lockstep free-run pace without --speedup (sitl.sim.FREE_RUN_SPEEDUP)
 
@@ -283,11 +289,13 @@ def main(argv: list[str] | None = None) -> int:
 
     def on_term(signum, frame):
         stopping.append(signum)
+        if sim.waiting:  # blocked up to --lockstep-timeout: stop now; nothing is half-written there
+            raise _Stopped
 
     old = signal.signal(signal.SIGTERM, on_term)
     try:
         sim.run(stop=lambda: bool(stopping))
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, _Stopped):
         pass
     finally:
         signal.signal(signal.SIGTERM, old)

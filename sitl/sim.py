@@ -125,6 +125,8 @@ class Simulator:
         # physics steps per truth row (the log is the in-process flight's main cost after the companion)
         self._truth_every = max(1, round(1.0 / (cfg.truth_rate_hz * self.dt))) if cfg.truth_rate_hz else 1
         self._truth_n = 0
+        self._truth_rows: list[tuple] = []  # this period's truth rows, written after its messages
+        self.waiting = False  # blocked waiting for the lockstep answer
         self.period_dt = self.substeps * self.dt  # s, the control period actually run
         self.clock = VirtualClock(self.dt)
         orient = 100 if cfg.orientation == "custom" else 25
@@ -215,6 +217,7 @@ class Simulator:
         u, _ = ap.update(t, self.period_dt, truth, self.landed)
         attitude, step, height, due = ap.attitude, model.step, terrain.height, rf.due
         row = None if tlog is None else tlog.write
+        rows = self._truth_rows
         clock = self.clock
         h = self.terrain_h
         for _ in range(self.substeps):
@@ -235,26 +238,33 @@ class Simulator:
             if n >= every and row is not None:
                 n = 0
                 r = self.reading
-                row(
-                    t,
-                    truth.x,
-                    truth.alt,
-                    truth.vx,
-                    truth.vz_up,
-                    truth.pitch,
-                    h,
-                    None if r is None else r.true_m,
-                    None if r is None else r.distance_m,
-                    truth.thrust_n,
-                    ap.armed,
-                    ap.mode.name,
-                    self.crashed,
+                rows.append(
+                    (
+                        t,
+                        truth.x,
+                        truth.alt,
+                        truth.vx,
+                        truth.vz_up,
+                        truth.pitch,
+                        h,
+                        None if r is None else r.true_m,
+                        None if r is None else r.distance_m,
+                        truth.thrust_n,
+                        ap.armed,
+                        ap.mode.name,
+                        self.crashed,
+                    )
                 )
         self.terrain_h = h
         self._truth_n = n
         self.truth = truth
         self._stats["physics_steps"] += self.substeps
         self._emit(t)
+        # the truth rows are written after the period's messages went out: over a link the companion
+        # computes its answer meanwhile
+        for args in rows:
+            row(*args)
+        rows.clear()
         self.period += 1
         self._stats["periods"] += 1
 
@@ -361,7 +371,12 @@ class Simulator:
         deadline = self._wall() + self.cfg.lockstep_timeout_s
         while True:
             remaining = deadline - self._wall()
-            if remaining <= 0 or not links_mod.wait_readable(self.links, remaining):
+            self.waiting = True  # a SIGTERM may interrupt the wait itself (sitl.cli), not a log write
+            try:
+                readable = remaining > 0 and links_mod.wait_readable(self.links, remaining)
+            finally:
+                self.waiting = False
+            if not readable:
                 self._timeouts_in_row += 1
                 self._stats["lockstep_timeouts"] += 1
                 return

@@ -280,9 +280,12 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
         sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log, conf)
     ]  # fmt: skip
     comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.3)  # let the companion bind its udpin port before the SITL speaks
+    # its first line comes once its udpin port is bound (or it failed to start): the SITL may speak now
+    first = comp.stderr.readline()
     sitl = subprocess.Popen(sitl_cmd, stderr=subprocess.PIPE, text=True)
-    status, pace = "unknown", {}
+    status, pace = first.rstrip() or "unknown", {}
+    if progress is not None and first:
+        progress(None, None, first.rstrip())
     try:
         for line in comp.stderr:
             line = line.rstrip()
