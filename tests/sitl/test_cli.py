@@ -149,3 +149,27 @@ def test_duration_exits_0_and_writes_truth(tmp_path):
     assert r.returncode == 0, r.stderr
     rows = [json.loads(p) for _, _, p in read_log(log).messages]
     assert len(rows) == 800 and rows[-1]["t"] == pytest.approx(2.0) and rows[-1]["mode"] == "POSCTL"
+
+
+def test_sigterm_ends_a_lockstep_wait_at_once_and_closes_the_truth_log(tmp_path):
+    import signal
+    import socket
+    import time
+
+    log = tmp_path / "t.mcap"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:  # listens, never answers
+        peer.bind(("127.0.0.1", 0))
+        port = peer.getsockname()[1]
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "sitl", "--out", f"udpout:127.0.0.1:{port}", "--lockstep",
+             "--lockstep-timeout", "60", "--duration", "100", "--truth-log", str(log)],
+            stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        peer.settimeout(30)
+        peer.recv(4096)  # it has started: the first period's messages arrived; now it waits 60 s
+        time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=20)  # far below the 60 s the wait would otherwise take
+    assert rc == 0, proc.stderr.read()
+    rows = [json.loads(p) for _, _, p in read_log(log).messages]
+    assert 1 <= len(rows) <= 8 and rows[0]["t"] == pytest.approx(0.0025)  # the first period only, complete
