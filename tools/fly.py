@@ -137,15 +137,18 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
     return [*args, "--lockstep", "--lockstep-timeout", str(LOCKSTEP_TIMEOUT_S)] if lockstep else args
 
 
-def companion_args(scn: Scenario, connect: str, log: Path, config: Path | None = None) -> list[str]:
-    """``companion`` argv; ``config`` is a TOML file with what has no flag (``log_config``). The companion
-    answers every period (``--lockstep``), so the SITL's lockstep holds through the take-off too."""
+def companion_args(
+    scn: Scenario, connect: str, log: Path, config: Path | None = None, lockstep: bool = True
+) -> list[str]:
+    """``companion`` argv; ``config`` is a TOML file with what has no flag (``log_config``). With
+    ``lockstep`` the companion answers every period (``--lockstep``), so a SITL in another process stays
+    in lockstep through the take-off too (in-process, the runner steps both itself)."""
     return [
         "run", "--connect", connect, "--planner", scn.planner, "--controller", scn.controller,
         "--mode", scn.mode, "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
         "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m), "--filter", scn.filter,
-        "--auto-takeoff", "--lockstep", "--log", str(log),
-    ] + ([] if scn.thrust_limits else ["--no-thrust-limits"]) + (
+        "--auto-takeoff", "--log", str(log),
+    ] + (["--lockstep"] if lockstep else []) + ([] if scn.thrust_limits else ["--no-thrust-limits"]) + (
         [] if config is None else ["--config", str(config)]
     )  # fmt: skip
 
@@ -245,7 +248,7 @@ def _fly_pipe(
     sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(truth_log))
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
-    cfg = config_from_args(companion_args(scn, "pipe", comp_log))
+    cfg = config_from_args(companion_args(scn, "pipe", comp_log, lockstep=False))
     if not scn.log_messages:
         cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
     comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
