@@ -93,5 +93,9 @@ class ReferenceAnchor:
             self.reanchored += 1
         return alt, vz, 0.0, True
 
+    def at(self, t: float) -> tuple[float, float, float]:
+        """(alt, rate, acceleration) of the committed plan at ``t`` (after a ``commit``)."""
+        return propagate(self._p, self._v, self._acc, self._dt, t - self._t)
+
     def commit(self, t: float, p0: float, v0: float, accels: np.ndarray, dt: float) -> None:
         self._t, self._p, self._v, self._acc, self._dt = t, p0, v0, np.asarray(accels, dtype=float), dt

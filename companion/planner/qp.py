@@ -32,6 +32,11 @@ vehicle). The OSQP problem is built once; each cycle updates ``q``, ``l``, ``u``
 tracking weights on P's diagonal only when the known/unknown pattern changes) and warm-starts.
 Output: ``alt_ref``/``climb_ref`` = the plan ``lead_s`` (default one control step) ahead; the
 profile ``s``, ``alt`` = the knots.
+
+It is solved every ``replan_s`` (default 0.05 s: 20 Hz, 0.5 m of flight at 10 m/s, against a horizon
+of 6 s; 0 = every cycle). In between, the last plan is flown on -- its own trajectory ``lead_s``
+ahead and its profile -- unless the vehicle has drifted from it, which solves at once. The solve is
+most of the companion's compute, so this cuts the cycle's mean cost about fivefold.
 """
 
 from __future__ import annotations
@@ -73,10 +78,14 @@ class QpPlanner:
         eps: float = 1e-4,
         behind_m: float = 2.0,
         polish: bool = True,
+        replan_s: float = 0.05,
     ):
         self.ctx = c = ctx or PlannerContext()
         if knots < 2 or dt_knot <= 0:
             raise ValueError(f"qp: need knots >= 2 and dt_knot > 0, got {knots}, {dt_knot}")
+        if not replan_s >= 0:
+            raise ValueError(f"qp: need replan_s >= 0, got {replan_s}")
+        self.replan_s = replan_s
         self.n, self.dt = knots, dt_knot
         self.w_track = w_track
         self.a_up = c.max_vert_accel_mps2
@@ -141,6 +150,8 @@ class QpPlanner:
         self.anchor.reset()
         self.last_status = ""
         self.last_iter = 0
+        self.solves = 0
+        self._last: tuple[float, Plan] | None = None  # (t, plan) of the last solve
 
     # --- terrain at the knots -------------------------------------------------------------------
     def knot_terrain(self, x: float, speed: float, terrain: TerrainMap):
@@ -189,7 +200,10 @@ class QpPlanner:
     # --- one cycle --------------------------------------------------------------------------------
     def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan:
         c, n = self.ctx, self.n
-        p0, v0, a_prev, _ = self.anchor.start(t, state.alt, state.vz_up)
+        p0, v0, a_prev, anchored = self.anchor.start(t, state.alt, state.vz_up)
+        last = self._last
+        if last is not None and not anchored and t - last[0] < self.replan_s - 1e-9:
+            return self._continue(t, last[1])
         speed = max(state.vx, 0.0)
         d_k, floor_k, known_k = self.knot_terrain(state.x, speed, terrain)
         mask = known_k.tobytes()
@@ -218,6 +232,7 @@ class QpPlanner:
         lo[4 * n : 5 * n] = np.minimum(floor_k - p0, self._reachable(v0) - 1e-6)
         self._fast.update(q=q, l=lo, u=hi)
         res = self._fast.solve()
+        self.solves += 1
         self.last_status, self.last_iter = res.status, res.iter
         if res.x is None or not np.isfinite(res.x).all():
             log.warning("qp: OSQP failed (%s); climbing at the limit", res.status)
@@ -234,13 +249,29 @@ class QpPlanner:
         alt = np.empty(n + 1)
         alt[0] = p0 + 0.0
         alt[1:] = p0 + y
-        return Plan(
+        plan = Plan(
             t=t,
             alt_ref=float(alt_ref),
             climb_ref=float(climb_ref),
             speed_ref=c.speed_mps,
             s=s,
             alt=alt,
+            planner=self.name,
+        )
+        self._last = (t, plan)
+        return plan
+
+    def _continue(self, t: float, last: Plan) -> Plan:
+        """Between solves: the last plan flown on -- its trajectory ``lead_s`` ahead, its profile (in
+        along-track distance, still valid as the vehicle moves along it)."""
+        alt_ref, climb_ref, _ = self.anchor.at(t + self.lead_s)
+        return Plan(
+            t=t,
+            alt_ref=alt_ref,
+            climb_ref=climb_ref,
+            speed_ref=last.speed_ref,
+            s=last.s,
+            alt=last.alt,
             planner=self.name,
         )
 

@@ -81,12 +81,37 @@ def test_unknown_cells_never_lead_to_a_planned_descent():
 def test_consecutive_plans_continue_the_previous_one():
     h = lambda s: 5.0 if s >= 40.0 else 0.0  # noqa: E731
     m = _map(h, 100.0)
-    p = PLANNERS.create("qp", ctx=CTX)
+    p = PLANNERS.create("qp", ctx=CTX, replan_s=0.0)  # a solve every cycle
     a = p.plan(0.0, _state(x=20.0), m)
     b = p.plan(0.01, _state(x=20.1, t=0.01), m)
     assert b.alt[0] == pytest.approx(a.alt_ref, abs=1e-6)  # started from the previous plan at t + dt
     c = p.plan(0.02, _state(x=20.2, t=0.02, alt=30.0), m)  # drifted 10 m: re-anchored on the vehicle
     assert c.alt[0] == 30.0 and p.anchor.reanchored == 1
+
+
+def test_between_solves_the_last_plan_is_flown_on():
+    h = lambda s: 5.0 if s >= 40.0 else 0.0  # noqa: E731
+    m = _map(h, 100.0)
+    p = PLANNERS.create("qp", ctx=CTX)  # replan_s 0.05: a solve every 5th cycle at 100 Hz
+    every = PLANNERS.create("qp", ctx=CTX, replan_s=0.0)
+    plans = [p.plan(0.01 * k, _state(x=20.0 + 0.1 * k, t=0.01 * k), m) for k in range(10)]
+    assert p.solves == 2  # t = 0 and t = 0.05
+    first = every.plan(0.0, _state(x=20.0), m)
+    assert plans[0].alt_ref == first.alt_ref and np.array_equal(plans[0].alt, first.alt)  # same solve
+    for k in range(1, 5):  # in between: the solved trajectory one control step ahead, the same profile
+        alt, climb, _ = every.anchor.at(0.01 * k + p.lead_s)
+        assert plans[k].alt_ref == pytest.approx(alt, abs=1e-12)
+        assert plans[k].climb_ref == pytest.approx(climb, abs=1e-12)
+        assert plans[k].s is plans[0].s and plans[k].t == pytest.approx(0.01 * k)
+    assert plans[5].s[0] == pytest.approx(20.5)  # solved again from where the vehicle is
+    # a vehicle that drifted off the plan gets a new one at once, not at the next solve time
+    p.plan(0.06, _state(x=20.6, t=0.06, alt=30.0), m)
+    assert p.solves == 3 and p.anchor.reanchored == 1
+
+
+def test_replan_period_must_not_be_negative():
+    with pytest.raises(ValueError, match="replan_s"):
+        PLANNERS.create("qp", ctx=CTX, replan_s=-0.01)
 
 
 def _floor_by_definition(d_known, up_k, behind_up):
