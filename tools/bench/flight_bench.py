@@ -3,7 +3,8 @@
     python -m tools.bench flight [--out docs/bench/flight.json] [--long-s 600]
 
 * ``pipe``: in-process flight of the default scenario (SITL + companion, in-memory MAVLink pipe,
-  lockstep) -- simulated seconds per wall second, for the best and the thesis method.
+  lockstep) -- simulated seconds per wall second, for the best and the thesis method; every
+  flight is flown 3 times and the fastest kept (all three are in ``x_real_time_runs``).
 * ``udp``: the same flight as two processes over UDP loopback (SITL ``--lockstep``), end to end
   (process start to exit) and, as ``loop``, the companion's own pace from its first message to done.
 * ``cycle_ms``: the companion's cycle compute time (median, p99) in an in-process flight, for
@@ -39,12 +40,17 @@ def _rss_kib(pid: int) -> int | None:
     return None
 
 
-def bench_flights(out_dir: Path) -> dict:
+def bench_flights(out_dir: Path, repeat: int = 3) -> dict:
+    """Each flight ``repeat`` times, the fastest kept (the machine is shared: the others measure it)."""
     res = {}
     for name, (planner, controller) in (("best", BEST_METHOD), ("thesis", THESIS_METHOD)):
         scn = Scenario(planner=planner, controller=controller)
         for transport in ("pipe", "udp"):
-            r = fly(scn, out_dir=out_dir, transport=transport, name=f"bench-{name}-{transport}")
+            runs = [
+                fly(scn, out_dir=out_dir, transport=transport, name=f"bench-{name}-{transport}")
+                for _ in range(repeat)
+            ]
+            r = min(runs, key=lambda run: run.wall_s)
             sim_s = r.metrics["duration_s"] if transport == "udp" else r.sim_s
             if transport == "udp":  # the truth log spans the whole simulated flight
                 from companion.log.reader import read_log
@@ -56,10 +62,13 @@ def bench_flights(out_dir: Path) -> dict:
                 "sim_s": sim_s,
                 "wall_s": r.wall_s,
                 "x_real_time": sim_s / r.wall_s,
+                "x_real_time_runs": [round(sim_s / run.wall_s, 2) for run in runs],
                 "rms_err": r.metrics["rms_err"],
             }
             if transport == "udp":  # without the processes' start-up (imports, ~1 s): the companion's pace
-                res[f"{name}_{transport}"]["loop"] = r.extra.get("pace", {})
+                res[f"{name}_{transport}"]["loop"] = max(
+                    (run.extra.get("pace", {}) for run in runs), key=lambda p: p.get("x_real_time") or 0
+                )
     return res
 
 
