@@ -95,8 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--lockstep",
         action="store_true",
-        help="advance one 10 ms period only after a peer answered (or --lockstep-timeout); free-run at "
-        "--speedup x wall clock while no setpoint stream runs",
+        help="advance one 10 ms period only after a peer answered it -- a setpoint, or the TIMESYNC tick "
+        "of `companion run --lockstep` -- (or --lockstep-timeout); free-run at --speedup x wall clock "
+        "while nobody answers",
     )
     p.add_argument(
         "--lockstep-timeout",
@@ -104,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.05,
         metavar="S",
         help="lockstep: wall seconds to wait for a peer per period; after 3 timeouts in a row "
-        "free-run until a setpoint arrives again",
+        "free-run until an answer arrives again",
     )
     p.add_argument(
         "--duration",
