@@ -21,6 +21,7 @@ import re
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -202,10 +203,11 @@ def read_topics(path: Path, topics) -> dict[str, list[dict]]:
 
 def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pipe", name: str | None = None,
         progress=None, companion_topics=(), until: str = "done") -> FlightResult:  # fmt: skip
-    """Fly ``scn``; ``companion_topics`` (e.g. "/plan") are read from the companion log in the same pass
-    as its /events and returned in ``FlightResult.extra["topics"]``. ``until="holding"`` (pipe only) ends
-    the flight when the companion has flown the distance and asked for the hold, instead of when the
-    autopilot's next heartbeat confirms it (up to 1 s later; nothing of it is in the metrics' window)."""
+    """Fly ``scn``; ``companion_topics`` (e.g. "/plan") are returned in ``FlightResult.extra["topics"]``
+    (in-process kept in memory as they are logged; over UDP read from the log with its /events).
+    ``until="holding"`` (pipe only) ends the flight when the companion has flown the distance and asked
+    for the hold, instead of when the autopilot's next heartbeat confirms it (up to 1 s later; nothing
+    of it is in the metrics' window)."""
     if until not in ("done", "holding"):
         raise ValueError(f"until must be 'done' or 'holding', not {until!r}")
     out_dir = Path(out_dir)
@@ -279,13 +281,23 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
     if toml is not None:
         conf = comp_log.with_suffix(".toml")
         conf.write_text(toml)
+    # a SITL that dies makes the companion exit (link loss), one that never speaks makes it give up
+    # after the flight's simulated budget in wall seconds: a broken flight fails, it never hangs
     comp_cmd = [
-        sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log, conf)
+        sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log, conf),
+        "--exit-on-link-loss", "--max-wall", str(sim_timeout_s(scn)),
     ]  # fmt: skip
     comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
     # its first line comes once its udpin port is bound (or it failed to start): the SITL may speak now
     first = comp.stderr.readline()
-    sitl = subprocess.Popen(sitl_cmd, stderr=subprocess.PIPE, text=True)
+    sitl_err = open(truth_log.with_suffix(".sitl.log"), "w")  # noqa: SIM115 - closed below
+    sitl = subprocess.Popen(sitl_cmd, stderr=sitl_err, text=True)  # a file: a pipe nobody reads can fill
+
+    def stop_companion_if_sitl_fails() -> None:
+        if sitl.wait() != 0 and comp.poll() is None:
+            comp.terminate()  # a SITL that failed at start never speaks: don't wait for --max-wall
+
+    threading.Thread(target=stop_companion_if_sitl_fails, daemon=True).start()
     status, pace = first.rstrip() or "unknown", {}
     if progress is not None and first:
         progress(None, None, first.rstrip())
@@ -307,8 +319,12 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
             sitl.wait(timeout=10)
         except subprocess.TimeoutExpired:
             sitl.kill()
+        sitl_err.close()
     if comp.returncode != 0:
-        raise RuntimeError(f"companion exited {comp.returncode}: {status}")
+        raise RuntimeError(
+            f"companion exited {comp.returncode}: {status} "
+            f"(sitl exit {sitl.returncode}, its log: {sitl_err.name})"
+        )
     return status, pace.get("sim_s", float("nan")), pace
 
 

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
+
+import pytest
 
 from companion.log.reader import read_json_topic
 from tools.fly import Scenario, companion_args, engage_time, fly, log_config, sim_timeout_s, sitl_args
@@ -58,3 +61,11 @@ def test_airborne_flight_engages_at_once_at_clearance_and_speed(tmp_path):
     assert res.extra["topics"]["/plan"] == read_json_topic(res.companion_log, "/plan")
     assert res.sim_s < 8.0  # 30 m at 10 m/s plus the hold, no take-off
     assert "truth_rows" not in res.as_dict()
+
+
+def test_a_udp_flight_whose_sitl_fails_raises_and_names_its_log(tmp_path):
+    scn = Scenario(terrain="file:/nonexistent/terrain.csv")  # the SITL exits 2 at start
+    with pytest.raises(RuntimeError, match=r"sitl exit 2, its log: .*\.sitl\.log") as err:
+        fly(scn, out_dir=tmp_path, transport="udp")
+    log = str(err.value).rsplit("its log: ", 1)[1].rstrip(")")
+    assert "terrain.csv" in Path(log).read_text()  # the SITL's own error message is kept
