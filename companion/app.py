@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import select
 import time
 from collections import Counter
 
@@ -299,24 +298,19 @@ class Companion:
     def run(self, max_wall_s: float | None = None, idle_wait_s: float = 0.01, on_tick=None) -> str:
         """Block until ``done`` (or ``max_wall_s`` of wall time). Returns the final status.
 
-        With nothing to read it waits for the link's file descriptor (at most ``idle_wait_s``, so the
-        own heartbeat and the link-loss check still run): a message is handled the moment it arrives,
-        which is what lets a lockstep SITL run many times faster than real time. A link without a
-        descriptor (an in-memory pipe) is polled every millisecond instead.
+        With nothing to read it waits for the link's input (pymavlink's ``select`` on its current file
+        descriptor, which a tcpin link changes on accept; at most ``idle_wait_s``, so the own heartbeat
+        and the link-loss check still run): a message is handled the moment it arrives, which is what
+        lets a lockstep SITL run many times faster than real time. A link without a descriptor (an
+        in-memory pipe) is polled every millisecond instead.
         """
         end = None if max_wall_s is None else time.monotonic() + max_wall_s
-        fd = getattr(self.link.mav, "fd", None)
+        mav = self.link.mav
         while not self.done:
             if end is not None and time.monotonic() >= end:
                 break
             if self.spin_once() == 0:
-                if fd is None:
-                    time.sleep(0.001)
-                else:
-                    try:
-                        select.select([fd], [], [], idle_wait_s)
-                    except (OSError, ValueError):  # closed under us: the next read reports it
-                        time.sleep(0.001)
+                mav.select(idle_wait_s if getattr(mav, "fd", None) is not None else 0.001)
             if on_tick is not None:
                 on_tick(self)
         return self.status

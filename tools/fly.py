@@ -191,13 +191,11 @@ def _engage_from_events(events: list[dict]) -> float | None:
 
 def read_topics(path: Path, topics) -> dict[str, list[dict]]:
     """The JSON rows of several topics in one pass over the log (MCAP decoding dominates reading)."""
-    from companion.log.reader import read_log
+    from companion.log.reader import json_row, read_log
 
     out: dict[str, list[dict]] = {t: [] for t in topics}
     for topic, t, data in read_log(path, list(topics)).messages:
-        d = json.loads(data)
-        d.setdefault("_t", t)
-        out[topic].append(d)
+        out[topic].append(json_row(data, t))
     return out
 
 

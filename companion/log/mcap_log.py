@@ -140,12 +140,9 @@ class McapLog:
 
     def kept(self, topic: str) -> list[dict]:
         """The decoded JSON messages of a ``keep`` topic so far, with ``_t`` (log time, s) as read back."""
-        rows = []
-        for ns, payload in self._kept[topic]:
-            d = json.loads(payload)
-            d.setdefault("_t", ns / 1e9)
-            rows.append(d)
-        return rows
+        from companion.log.reader import json_row
+
+        return [json_row(payload, ns / 1e9) for ns, payload in self._kept[topic]]
 
     def close(self) -> None:
         if self.closed:

@@ -61,14 +61,16 @@ def read_log(path: str | os.PathLike, topics: Iterable[str] | None = None) -> Lo
     return out
 
 
+def json_row(payload: bytes, t: float) -> dict:
+    """One JSON message as the tools read it: its fields plus ``_t`` (log time, s) unless it has one."""
+    d = json.loads(payload)
+    d.setdefault("_t", t)
+    return d
+
+
 def read_json_topic(path: str | os.PathLike, topic: str) -> list[dict]:
     """Decoded JSON payloads of one topic, with ``_t`` (log time, s) added."""
-    rows = []
-    for _, t, data in read_log(path, [topic]).messages:
-        d = json.loads(data)
-        d.setdefault("_t", t)
-        rows.append(d)
-    return rows
+    return [json_row(data, t) for _, t, data in read_log(path, [topic]).messages]
 
 
 def _bad_magic(path) -> bool:

@@ -12,12 +12,10 @@ qp + mpc cycle p99 <= 2 ms.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import platform
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -25,6 +23,7 @@ from companion.control import CONTROLLERS, VehicleParams
 from companion.messages import VehicleState
 from companion.planner import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
+from tools.bench import write_result
 
 DEFAULT_OUT = "docs/bench/companion_algos.json"
 DT, SPEED, CLEARANCE, TILT = 0.01, 10.0, 40.0, math.radians(45.0)
@@ -136,11 +135,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cycles < 2000:
         ap.error("--cycles must be >= 2000 for a meaningful p99")
     result = run(args.cycles)
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    return 0
+    return write_result(args.out, result)
 
 
 if __name__ == "__main__":

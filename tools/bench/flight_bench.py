@@ -19,13 +19,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+from tools.bench import write_result
 from tools.fly import BEST_METHOD, THESIS_METHOD, Scenario, companion_args, fly, free_udp_port, sitl_args
 
 
@@ -152,11 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         "replay": bench_replay(work),
         "memory": bench_memory(work, a.long_s),
     }
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    return 0
+    return write_result(a.out, result)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,6 @@ Three numbers, written as JSON (default ``docs/bench/sitl.json``):
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import platform
@@ -21,7 +20,8 @@ import socket
 import struct
 import sys
 import time
-from pathlib import Path
+
+from tools.bench import write_result
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -240,11 +240,7 @@ def main(argv: list[str] | None = None) -> int:
         "physics": bench_physics(40000),
         "target_udp_lockstep_speedup": 50.0,
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    return 0
+    return write_result(args.out, result)
 
 
 if __name__ == "__main__":
