@@ -28,8 +28,9 @@ class LogPathError(OSError):
 
 def jsonable(value: Any) -> Any:
     """``value`` as plain JSON types, in one pass: dataclasses and dicts -> objects, sequences and
-    numpy arrays -> lists, numpy scalars -> numbers, enums -> their value, bytes -> text, and
-    NaN/inf -> null (JSON has none; every reader can then parse the file)."""
+    numpy arrays -> lists, numpy scalars -> numbers, enums -> their value, bytes -> text, bytearrays ->
+    lists of byte values, anything else -> its ``str``, and NaN/inf -> null (JSON has none; every
+    reader can then parse the file)."""
     t = type(value)
     if t is float:
         return value if math.isfinite(value) else None
@@ -49,13 +50,17 @@ def jsonable(value: Any) -> Any:
         return {f.name: jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, bytes):
         return value.decode("ascii", "replace")
+    if isinstance(value, (bytearray, memoryview)):  # e.g. MAVLink_unknown.data: a frame of an unknown id
+        return list(bytes(value))
+    if isinstance(value, int):
+        return int(value)
     if isinstance(value, float):
         return float(value) if math.isfinite(value) else None
     if isinstance(value, dict):
         return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [jsonable(v) for v in value]
-    return value
+    return str(value)  # anything else: its text, never an encoder error out of the control loop
 
 
 # allow_nan=False: NaN/inf raise instead of being written as the non-JSON tokens NaN/Infinity

@@ -60,3 +60,19 @@ def test_non_json_values_are_converted_not_lost(tmp_path):
     row = read_json_topic(tmp_path / "c.mcap", "/plan")[0]
     row.pop("_t")  # the reader adds the log time
     assert row == {"t": 1.0, "alt_ref": None, "climb_ref": 0.5, "x": 3, "s": [1.0, 2.0], "alt": [None, 41.0]}
+
+
+def test_log_survives_a_frame_of_an_unknown_message_id(tmp_path):
+    """pymavlink hands a frame of an id outside its dialect over as MAVLink_unknown with a bytearray
+    field (real PX4 sends ids 8, 380, 410, 411): logging it must not raise out of the loop."""
+    import json
+
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from companion.log.mcap_log import jsonable
+
+    unknown = mavlink.MAVLink_unknown(410, bytearray(b"\x01\x02\xff"))
+    row = jsonable(unknown.to_dict())
+    assert row["data"] == [1, 2, 255]
+    json.dumps(row)  # plain JSON now
+    assert jsonable(object.__new__(type("Odd", (), {}))).startswith("<")
