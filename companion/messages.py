@@ -8,6 +8,7 @@ LOCAL_NED (x north = along track, z down); ``alt = -z``. Body frame is FRD.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -103,6 +104,13 @@ class Plan:
     s: np.ndarray = field(default_factory=lambda: np.empty(0))  # m
     alt: np.ndarray = field(default_factory=lambda: np.empty(0))  # m
     planner: str = ""
+
+
+class CommandMode(StrEnum):
+    """How the companion commands the autopilot: attitude + thrust, or a position/velocity target."""
+
+    ATTITUDE = "attitude"
+    POSITION = "position"
 
 
 @dataclass(frozen=True, slots=True)

@@ -214,11 +214,12 @@ def replay(
 ) -> ReplayResult:
     """Feed ``rec`` through a Companion built from ``cfg``; compare its setpoints with the recorded ones."""
     from companion.app import Companion
+    from companion.policy import ReplayPolicy
 
     now = [rec.inbound[0][0] if rec.inbound else 0.0]
     sink = PipeEnd("replay-sink", 1, COMPANION_COMPONENT)  # no peer: every write goes nowhere
-    engage_at = rec.engage_at if rec.engage_at is not None else None
-    comp = Companion(cfg, sink, log_path=out_log, clock=lambda: now[0], replay=True, engage_at=engage_at)
+    policy = ReplayPolicy(rec.engage_at)
+    comp = Companion(cfg, sink, log_path=out_log, clock=lambda: now[0], policy=policy)
     wall0 = time.perf_counter()
     try:
         for i, (t, msg) in enumerate(rec.inbound):

@@ -1,5 +1,5 @@
 """Safety between planner and controller: clearance floor, sensor-loss failsafe, ceiling, rate limits."""
 
-from companion.safety.monitor import STATES, Safety, SafetyConfig, SafetyDecision, speed_scale
+from companion.safety.monitor import STATES, Safety, SafetyConfig, SafetyDecision, speed_scale, speed_to_fly
 
-__all__ = ["STATES", "Safety", "SafetyConfig", "SafetyDecision", "speed_scale"]
+__all__ = ["STATES", "Safety", "SafetyConfig", "SafetyDecision", "speed_scale", "speed_to_fly"]

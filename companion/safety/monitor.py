@@ -77,6 +77,12 @@ def speed_scale(e: float, margin_m: float, min_scale: float = 0.01) -> float:
     return min(max(1.0 - (abs(e) - half) / half, min_scale), 1.0)
 
 
+def speed_to_fly(decision: SafetyDecision, holding: bool) -> float:
+    """The forward-speed factor to fly: 0 once the mission is over or a failsafe asked for a hold (the
+    vehicle waits in place for the autopilot's mode switch), else the decision's slow-down."""
+    return 0.0 if holding else decision.speed_scale
+
+
 class Safety:
     def __init__(self, cfg: SafetyConfig | None, clearance_m: float, tilt_rad: float, max_range_m: float):
         self.cfg = cfg or SafetyConfig()

@@ -5,7 +5,7 @@ import pytest
 from companion.app import Companion
 from companion.config import load_config
 from companion.link.memory import pipe_pair
-from companion.link.scripted import ScriptedAutopilot
+from tests.companion.scripted import ScriptedAutopilot
 
 
 def make(flavor="ardupilot", log_path=None, ap_kw=None, **ov):
@@ -94,7 +94,7 @@ def test_auto_takeoff_flies_the_distance_then_holds(flavor, hold):
     fly(ap, comp, 30.0)
     assert comp.done and comp.state == "done", comp.status
     assert ap.mode == hold and ap.armed
-    assert 50.0 <= ap.x - comp._x0 <= 56.0  # the distance, plus braking from 10 m/s in LOITER
+    assert 50.0 <= ap.x - comp.mission.x0 <= 56.0  # the distance, plus braking from 10 m/s in LOITER
     assert ap.alt == pytest.approx(25.0, abs=2.0)  # 20 m above the 5 m step
     if flavor == "px4":
         # OFFBOARD requested only after streaming setpoints, and no NAV_TAKEOFF (the stream lifts it)

@@ -9,10 +9,11 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from companion.link import encode  # noqa: E402
-from companion.link.connection import Link, open_connection  # noqa: E402
+from companion.link.connection import open_connection  # noqa: E402
 from companion.link.encode import Flavor  # noqa: E402
+from companion.link.facade import Link  # noqa: E402
 from companion.link.memory import pipe_pair  # noqa: E402
-from companion.link.scripted import ScriptedAutopilot  # noqa: E402
+from tests.companion.scripted import ScriptedAutopilot  # noqa: E402
 
 M = mavutil.mavlink
 

@@ -10,9 +10,9 @@ from companion.app import Companion
 from companion.cli import main
 from companion.config import load_config
 from companion.link.memory import pipe_pair
-from companion.link.scripted import ScriptedAutopilot
 from companion.log.reader import read_log
 from companion.replay import ReplayError, read_recording, replay, replay_config, replay_file
+from tests.companion.scripted import ScriptedAutopilot
 
 
 def flight(path, seconds, sections, ap_kw):

@@ -1,0 +1,178 @@
+"""The companion's side of the MAVLink link: one object over four parts, in the way a client library
+exposes ``cf.param`` or ``cf.commander``:
+
+* ``link.conn`` -- :class:`~companion.link.connection.Connection`: open, send, receive, own heartbeat, loss;
+* ``link.autopilot`` -- :class:`~companion.link.state.AutopilotState`: what is known of the autopilot
+  (flavor, mode, armed, time, reboots), fed message by message, pure;
+* ``link.ops`` -- :class:`~companion.link.operations.Operations`: commands, modes, arming, parameters;
+* ``link.setpoints`` -- :class:`~companion.link.setpoints.Setpoints`: position/attitude targets.
+
+There is one read path, :meth:`Link.receive`: every message read is handled by the parts (state,
+then the ``on_recv`` hook, then the ops) before it is handed to the caller. ``poll()`` is
+``receive()`` drained, then ``tick()``; replay feeds recorded messages through :meth:`Link.handle`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Iterator
+
+from companion.link.connection import Connection, LinkState
+from companion.link.encode import mavlink, statustext_chunks
+from companion.link.operations import Operations
+from companion.link.setpoints import Setpoints
+from companion.link.state import AutopilotState
+
+log = logging.getLogger(__name__)
+
+Hook = Callable[[float, object, int], None]  # (autopilot time s, message, inbound messages so far)
+
+
+class Link:
+    def __init__(
+        self,
+        conn,
+        *,
+        baud: int = 57600,
+        sysid: int = 0,
+        heartbeat_hz: float = 1.0,
+        link_timeout_s: float = 3.0,
+        streams: dict[int, float] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        on_send: Hook | None = None,
+        on_recv: Hook | None = None,
+        request_streams: bool = True,
+    ):
+        """``sysid``: the vehicle's system id (0 = adopt the first autopilot heard). ``streams``: message
+        id -> rate (Hz) requested after every (re)connect. ``on_send``/``on_recv``: logging hooks."""
+        self.events: list[tuple[float, str]] = []
+        self.on_recv = on_recv
+        self.generation = 0  # +1 on every (re)initialisation: first heartbeat, reboot
+        self.autopilot = AutopilotState(sysid, event=self.event)
+        self.conn = Connection(
+            conn,
+            baud=baud,
+            sysid=sysid,
+            heartbeat_hz=heartbeat_hz,
+            link_timeout_s=link_timeout_s,
+            clock=clock,
+            on_send=None if on_send is None else (lambda t, m: on_send(t, m, self.conn.counters["in"])),
+            event=self.event,
+            autopilot_time=lambda: self.autopilot.t,
+        )
+        self.ops = Operations(self, streams, request_streams)
+        self.setpoints = Setpoints(self)
+        self.conn.send_heartbeat()
+        self.conn.state = LinkState.WAITING_AUTOPILOT
+
+    # --- what the parts know, for the ops and the app ------------------------------------------------
+    mav = property(lambda self: self.conn.mav)
+    state = property(lambda self: self.conn.state)
+    counters = property(lambda self: self.conn.counters)
+    t = property(lambda self: self.autopilot.t)
+    flavor = property(lambda self: self.autopilot.flavor)
+    target_system = property(lambda self: self.autopilot.target_system)
+    target_component = property(lambda self: self.autopilot.target_component)
+    custom_mode = property(lambda self: self.autopilot.custom_mode)
+    armed = property(lambda self: self.autopilot.armed)
+    mode = property(lambda self: self.autopilot.mode)
+    landed_state = property(lambda self: self.autopilot.landed_state)
+    reboots = property(lambda self: self.autopilot.reboots)
+    statustext_seq = property(lambda self: self.autopilot.statustext_seq)
+    last_statustext = property(lambda self: self.autopilot.last_statustext)
+    streams_ready = property(lambda self: self.ops.streams_ready)
+
+    def in_mode(self, name: str) -> bool:
+        return self.autopilot.in_mode(name)
+
+    def intent_mode(self, intent: str) -> str:
+        return self.autopilot.intent_mode(intent)
+
+    def is_autopilot(self, msg) -> bool:
+        return self.autopilot.is_autopilot(msg)
+
+    def event(self, text: str, level: int = logging.INFO) -> None:
+        log.log(level, "%s", text)
+        self.events.append((self.autopilot.t or 0.0, text))
+
+    def pop_events(self) -> list[tuple[float, str]]:
+        ev, self.events = self.events, []
+        return ev
+
+    # --- I/O ----------------------------------------------------------------------------------------
+    def send(self, msg) -> None:
+        self.conn.send(msg)
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> None:
+        """STATUSTEXT in <= 50-character chunks (MAVLink 2 chunk ids for multi-part text)."""
+        chunks = statustext_chunks(text)
+        msg_id = (self.counters["out"] % 255) + 1 if len(chunks) > 1 else 0
+        for i, chunk in enumerate(chunks):
+            self.send(mavlink.MAVLink_statustext_message(severity, chunk, msg_id, i))
+
+    def receive(self, max_messages: int = 100000) -> Iterator:
+        """The one read path: every pending message (non-blocking), each handled by the link first."""
+        for msg in self.conn.receive(max_messages):
+            self._handle(msg)
+            yield msg
+
+    def poll(self, max_messages: int = 100000) -> list:
+        """Read and handle every pending message, then ``tick()``; returns them (BAD_DATA excluded)."""
+        out = list(self.receive(max_messages))
+        self.tick()
+        return out
+
+    def handle(self, msg) -> None:
+        """Handle one message that arrived by other means (replay)."""
+        self.conn.counters["in"] += 1
+        self._handle(msg)
+
+    def tick(self) -> None:
+        """Time-driven work: own heartbeat, link loss."""
+        self.conn.tick()
+
+    def _handle(self, msg) -> None:
+        fed = self.autopilot.feed(msg)
+        if fed.heartbeat:
+            regained = self.conn.on_autopilot_heartbeat()
+            if fed.first:
+                ap = self.autopilot
+                self.conn.adopt(ap.target_system, ap.target_component)
+                self._reinit()
+            else:
+                if regained:
+                    self.event("link regained")
+                self.autopilot.report_changes()
+        elif fed.reboot:
+            self.conn.rebooted()
+            self._reinit()
+        if fed.heartbeat:
+            self.ops.on_heartbeat()
+        if self.on_recv is not None:
+            self.on_recv(self.t or 0.0, msg, self.conn.counters["in"])
+        self.ops.on_message(msg)
+
+    def _reinit(self) -> None:
+        self.generation += 1
+        self.conn.state = LinkState.CONNECTED
+        self.ops.reinit()
+
+    # --- shortcuts to the operations (scripts and tests) ---------------------------------------------
+    def set_mode(self, mode: str):
+        return self.ops.set_mode(mode)
+
+    def arm(self):
+        return self.ops.arm()
+
+    def takeoff(self, alt_m: float):
+        return self.ops.takeoff(alt_m)
+
+    def ensure_param_bits(self, param: str, mask: int):
+        return self.ops.ensure_param_bits(param, mask)
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+__all__ = ["Link", "LinkState"]

@@ -1,0 +1,189 @@
+"""What the companion knows about the autopilot, fed message by message: pure (no I/O, no clock).
+
+Identity (the first autopilot heartbeat: flavor, system/component ids), mode, armed, landed state,
+autopilot time (the newest ``time_boot_ms``), reboots (``time_boot_ms`` going back on one message
+type), and the autopilot's STATUSTEXT (multi-chunk texts joined).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import os
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+from companion.link import encode  # noqa: E402
+from companion.link.encode import Flavor  # noqa: E402
+
+mavlink = mavutil.mavlink
+
+# Heartbeats from these vehicle types are never the autopilot.
+_NOT_AUTOPILOT_TYPES = {
+    mavlink.MAV_TYPE_GCS,
+    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+    mavlink.MAV_TYPE_GIMBAL,
+    mavlink.MAV_TYPE_ADSB,
+    mavlink.MAV_TYPE_CAMERA,
+    mavlink.MAV_TYPE_ANTENNA_TRACKER,
+}
+_TIMED_TYPES = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR", "SYSTEM_TIME", "GLOBAL_POSITION_INT")
+REBOOT_BACKSTEP_S = 0.05  # time_boot_ms going back more than this on one message type = reboot
+
+
+class Intent(enum.StrEnum):
+    """What the companion asks of the autopilot; each flavor names it with its own mode."""
+
+    OFFBOARD = "offboard"
+    HOLD = "hold"
+    LAND = "land"
+
+
+@dataclass(frozen=True, slots=True)
+class Fed:
+    """What one message changed: ``heartbeat`` (an autopilot heartbeat), ``first`` (its first one),
+    ``reboot`` (the autopilot restarted)."""
+
+    heartbeat: bool = False
+    first: bool = False
+    reboot: bool = False
+
+
+_NOTHING = Fed()
+
+
+class AutopilotState:
+    def __init__(self, sysid_wanted: int = 0, event=None):
+        """``sysid_wanted``: the vehicle's system id (0 = adopt the first autopilot heard).
+        ``event(text, level)``: where state changes are reported."""
+        self.sysid_wanted = sysid_wanted
+        self._event = event or (lambda text, level=logging.INFO: None)
+        self.flavor: Flavor | None = None
+        self.target_system = sysid_wanted or 1
+        self.target_component = 1
+        self.autopilot_type: int | None = None
+        self.custom_mode: int | None = None
+        self.base_mode = 0
+        self.system_status = 0
+        self.landed_state: int | None = None
+        self.t: float | None = None  # latest autopilot time (s)
+        self.reboots = 0
+        self.last_statustext = ""
+        self.statustext_seq = 0
+        self._st_chunks: dict[int, list[str]] = {}
+        self._last_type_t: dict[str, float] = {}
+
+    # --- queries ---------------------------------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        return bool(self.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> str:
+        if self.custom_mode is None or self.flavor is None:
+            return "UNKNOWN"
+        return encode.mode_name(self.flavor, self.custom_mode)
+
+    def in_mode(self, name: str) -> bool:
+        return (
+            self.flavor is not None
+            and self.custom_mode is not None
+            and encode.mode_matches(self.flavor, self.custom_mode, name)
+        )
+
+    def intent_mode(self, intent: str) -> str:
+        """The flavor's mode for ``"offboard"``, ``"hold"`` or ``"land"``."""
+        return encode.INTENT_MODES[self.flavor or Flavor.GENERIC][intent]
+
+    def is_autopilot(self, msg) -> bool:
+        """Whether ``msg`` comes from the autopilot we talk to (after the first heartbeat)."""
+        return (
+            self.flavor is not None
+            and msg.get_srcSystem() == self.target_system
+            and msg.get_srcComponent() == self.target_component
+        )
+
+    def _is_autopilot_heartbeat(self, msg) -> bool:
+        if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.type in _NOT_AUTOPILOT_TYPES:
+            return False
+        if self.flavor is not None:
+            return self.is_autopilot(msg)
+        return not self.sysid_wanted or msg.get_srcSystem() == self.sysid_wanted
+
+    # --- feeding ---------------------------------------------------------------------------------
+    def feed(self, msg) -> Fed:
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT":
+            return self._on_heartbeat(msg)
+        if self.flavor is not None and self.is_autopilot(msg):
+            if mtype in _TIMED_TYPES and hasattr(msg, "time_boot_ms"):
+                return self._on_time(mtype, msg.time_boot_ms / 1000.0)
+            if mtype == "EXTENDED_SYS_STATE":
+                self.landed_state = msg.landed_state
+            elif mtype == "STATUSTEXT":
+                self._on_statustext(msg)
+        return _NOTHING
+
+    def _on_heartbeat(self, msg) -> Fed:
+        if not self._is_autopilot_heartbeat(msg):
+            return _NOTHING
+        first = self.flavor is None
+        if first:
+            self.flavor = encode.flavor_of(msg.autopilot)
+            self.target_system = msg.get_srcSystem()
+            self.target_component = msg.get_srcComponent()
+            self.autopilot_type = msg.type
+        self._old = (self.custom_mode, self.armed)
+        self.custom_mode, self.base_mode, self.system_status = (
+            msg.custom_mode,
+            msg.base_mode,
+            msg.system_status,
+        )
+        if first:
+            self._event(
+                f"autopilot {self.target_system}/{self.target_component}: {self.flavor.value}, "
+                f"mode {self.mode}, {'armed' if self.armed else 'disarmed'}"
+            )
+        return Fed(heartbeat=True, first=first)
+
+    def report_changes(self) -> None:
+        """Events for the mode/armed change of the last heartbeat (after the link's own events)."""
+        old_mode, old_armed = self._old
+        if old_mode != self.custom_mode:
+            self._event(f"autopilot mode {self.mode}")
+        if old_armed != self.armed:
+            self._event("autopilot armed" if self.armed else "autopilot disarmed")
+
+    def _on_statustext(self, msg) -> None:
+        text = msg.text if isinstance(msg.text, str) else msg.text.decode("ascii", "replace")
+        text = text.rstrip("\x00")
+        if msg.id:  # a multi-chunk text: a chunk shorter than 50 ends it
+            parts = self._st_chunks.setdefault(msg.id, [])
+            parts.append(text)
+            if len(text) >= 50:
+                return
+            text = "".join(self._st_chunks.pop(msg.id))
+        self.last_statustext = text
+        self.statustext_seq += 1
+        self._event(f"autopilot says: {text}")
+
+    def _on_time(self, mtype: str, t: float) -> Fed:
+        prev = self._last_type_t.get(mtype)
+        reboot = prev is not None and t < prev - REBOOT_BACKSTEP_S
+        if reboot:
+            self.reboots += 1
+            self._event(
+                f"autopilot reboot: {mtype} time_boot_ms went back {prev:.3f} s -> {t:.3f} s", logging.WARNING
+            )
+            self._last_type_t.clear()
+            self.t = t
+            self.landed_state = None
+        self._last_type_t[mtype] = t
+        if self.t is None or t > self.t:
+            self.t = t
+        return Fed(reboot=True) if reboot else _NOTHING
+
+
+__all__ = ["AutopilotState", "Fed", "Intent", "REBOOT_BACKSTEP_S"]

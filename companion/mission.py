@@ -1,0 +1,378 @@
+"""The mission state machine: when to take off, engage, hand back, hold, give up.
+
+States::
+
+    waiting_autopilot -> [auto take-off: takeoff] -> waiting_for_pilot -> engaged -> holding -> done
+    engaged --(pilot changes mode / disarms)--> waiting_for_pilot   (hand back: stop sending)
+    engaged --(safety hold/land)--> failsafe -> done
+    any --(no heartbeat 3 s)--> link_lost --(heartbeat)--> waiting_autopilot
+    any --(reboot: time_boot_ms back)--> waiting_autopilot
+    error (a refused take-off step, GUID_OPTIONS not settable): done, ``status`` says why
+
+The machine does no I/O: it reads a :class:`Snapshot` of what the link and the stages know and answers
+with :class:`Action` values (announce a state, set a mode, arm, take off, set a parameter's bits,
+reset the stages). Whoever runs an action that starts an operation hands the operation back with
+:meth:`Mission.started`; the machine watches it in the next snapshots. Without auto take-off it never
+arms or takes off: it waits for the pilot to put the vehicle in GUIDED (ArduPilot) / OFFBOARD (PX4)
+in the air. PX4 refuses OFFBOARD without a setpoint stream, so on PX4 it streams "hold here" setpoints
+while it waits (:meth:`Mission.on_position`).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from companion.config import CompanionConfig
+from companion.link.connection import LinkState
+from companion.link.encode import GUID_OPTIONS_THRUST_BIT, INTENT_MODES, Flavor, mavlink
+from companion.messages import CommandMode, Position
+from companion.policy import Engagement, LivePolicy
+
+MAV_LANDED_STATE_IN_AIR = 2
+IN_AIR_ALT_M = 1.0  # without EXTENDED_SYS_STATE: "in the air" = this far above the origin
+TAKEOFF_VZ_TOL_MPS = 0.5  # m/s, the take-off is done only once the climb has stopped
+TAKEOFF_TOL_M = 1.0  # take-off done within this of the take-off altitude
+PX4_PRESTREAM_S = 0.5  # stream setpoints this long (autopilot time) before asking for OFFBOARD
+PX4_MIN_STREAM_HZ = 2.0
+
+INFO, WARNING = mavlink.MAV_SEVERITY_INFO, mavlink.MAV_SEVERITY_WARNING
+ERROR, CRITICAL = mavlink.MAV_SEVERITY_ERROR, mavlink.MAV_SEVERITY_CRITICAL
+
+
+class State(enum.StrEnum):
+    CONNECTING = "connecting"
+    WAITING_AUTOPILOT = "waiting_autopilot"
+    TAKEOFF = "takeoff"
+    WAITING_FOR_PILOT = "waiting_for_pilot"
+    ENGAGED = "engaged"
+    HOLDING = "holding"
+    FAILSAFE = "failsafe"
+    LINK_LOST = "link_lost"
+    DONE = "done"
+    ERROR = "error"
+
+
+FLYING = (State.ENGAGED, State.HOLDING, State.FAILSAFE)  # the plan is streamed
+OVER = (State.DONE, State.ERROR)
+
+
+class Output(enum.Enum):
+    """What one position report is answered with."""
+
+    IDLE = "idle"  # nothing due (lockstep: a TIMESYNC tick)
+    HOLD_HERE = "hold_here"  # a position setpoint holding ``alt`` here (take-off / PX4 pre-streaming)
+    CYCLE = "cycle"  # a control cycle
+
+
+@dataclass(frozen=True, slots=True)
+class Snapshot:
+    """What the mission decides on; the app builds one from the link and the stages."""
+
+    t: float | None = None  # autopilot time (s)
+    flavor: Flavor | None = None
+    mode: str = "UNKNOWN"
+    offboard: bool = False  # in the flavor's offboard mode (GUIDED / OFFBOARD)
+    armed: bool = False
+    landed_state: int | None = None
+    link: LinkState = LinkState.WAITING_AUTOPILOT
+    n_in: int = 0  # inbound messages handled
+    pos: Position | None = None
+    have_attitude: bool = False
+
+    @property
+    def px4(self) -> bool:
+        return self.flavor is not None and self.flavor is not Flavor.ARDUPILOT
+
+    @property
+    def in_air(self) -> bool:
+        if self.landed_state:  # 0 = undefined
+            return self.landed_state == MAV_LANDED_STATE_IN_AIR
+        return self.pos is not None and self.pos.alt > IN_AIR_ALT_M
+
+    def intent_mode(self, intent: str) -> str:
+        return INTENT_MODES[self.flavor or Flavor.GENERIC][intent]
+
+
+# --- actions --------------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class Announce:
+    """A state change: log it (/state, /events) and say it (STATUSTEXT)."""
+
+    state: State
+    previous: State
+    reason: str
+    severity: int = INFO
+
+
+@dataclass(frozen=True, slots=True)
+class SetMode:
+    mode: str
+    slot: str
+
+
+@dataclass(frozen=True, slots=True)
+class Arm:
+    slot: str
+
+
+@dataclass(frozen=True, slots=True)
+class TakeOff:
+    alt_m: float
+    slot: str
+
+
+@dataclass(frozen=True, slots=True)
+class EnsureParamBits:
+    param: str
+    mask: int
+    slot: str
+
+
+@dataclass(frozen=True, slots=True)
+class ResetStages:
+    """Planner, controller and safety start over (engagement)."""
+
+
+Action = Announce | SetMode | Arm | TakeOff | EnsureParamBits | ResetStages
+STEP, GUID, HOLD = "step", "guid", "hold"  # operation slots: the take-off step, GUID_OPTIONS, the hold
+
+
+class Mission:
+    def __init__(self, cfg: CompanionConfig, policy: LivePolicy | None = None):
+        self.cfg = cfg
+        self.policy = policy or LivePolicy()
+        self.state = State.CONNECTING
+        self.status = "connecting"
+        self.done = False
+        self.x0 = 0.0  # along-track position at engagement (m)
+        self.y_hold = 0.0  # cross-track position held (m)
+        self.engaged_t: float | None = None  # autopilot time of the first engagement (s)
+        self._ops: dict[str, object] = {}
+        self._takeoff_sent = False
+        self._stream_since: float | None = None
+        self._stream_count = 0
+        self._failsafe_reason = ""
+        self._out: list[Action] = []
+
+    # --- entry points ------------------------------------------------------------------------------
+    def started(self, action: Action, op) -> None:
+        """The operation that ``action`` started (a link Op: ``pending``, ``ok``, ``error``, ``name``)."""
+        self._ops[action.slot] = op
+
+    def connected(self, where: str) -> list[Action]:
+        self._go(State.WAITING_AUTOPILOT, f"connected on {where}")
+        return self._flush()
+
+    def reinit(self, snap: Snapshot) -> list[Action]:
+        """A new autopilot or a reboot: operations forgotten; ArduPilot attitude mode checks GUID_OPTIONS."""
+        was = self.state
+        self._ops.pop(STEP, None)
+        self._ops.pop(GUID, None)
+        self._stream_since = None
+        if (
+            self.policy.talks_to_autopilot
+            and self.cfg.controller.mode == CommandMode.ATTITUDE
+            and snap.flavor is Flavor.ARDUPILOT
+        ):
+            # ArduPilot reads SET_ATTITUDE_TARGET thrust as a climb rate unless GUID_OPTIONS bit 3 is set.
+            self._out.append(EnsureParamBits("GUID_OPTIONS", GUID_OPTIONS_THRUST_BIT, GUID))
+        if was not in (State.CONNECTING, State.WAITING_AUTOPILOT):
+            self._go(State.WAITING_AUTOPILOT, "autopilot rebooted: re-initialising")
+        return self._flush()
+
+    def on_link(self, snap: Snapshot) -> list[Action]:
+        if snap.link == LinkState.LINK_LOST and self.state not in (State.LINK_LOST, *OVER):
+            self._go(State.LINK_LOST, "no autopilot heartbeat: stop sending", WARNING)
+        elif self.state == State.LINK_LOST and snap.link == LinkState.CONNECTED:
+            self._go(State.WAITING_AUTOPILOT, "link regained")
+        return self._flush()
+
+    def transition(self, snap: Snapshot) -> list[Action]:
+        """One step on a new message."""
+        if self.done:
+            return []
+        st = self.state
+        if st in (State.WAITING_AUTOPILOT, State.WAITING_FOR_PILOT):
+            rec = self.policy.recorded_engagement(snap.n_in, snap.pos is not None)
+            if rec is Engagement.NOW:
+                self._engage(snap, "as recorded")
+                return self._flush()
+            if rec is Engagement.WAIT:
+                if st == State.WAITING_AUTOPILOT:
+                    self._wait_autopilot(snap)
+                return self._flush()
+        if st == State.WAITING_AUTOPILOT:
+            self._wait_autopilot(snap)
+        elif st == State.TAKEOFF:
+            self._takeoff_step(snap)
+        elif st == State.WAITING_FOR_PILOT:
+            if self._pilot_ready(snap) and self.policy.pilot_may_engage:
+                self._engage(snap, f"vehicle in {snap.mode}, armed, in the air")
+        elif st == State.ENGAGED:
+            if not snap.armed:
+                self._hand_back("vehicle disarmed")
+            elif not snap.offboard:
+                self._hand_back(f"pilot switched to {snap.mode}")
+        elif st in (State.HOLDING, State.FAILSAFE):
+            op = self._ops.get(HOLD)
+            if op is not None and not op.pending:
+                if self.policy.hold_confirmed(op):
+                    self._go(State.DONE, self._failsafe_reason or f"holding in {snap.mode}")
+                else:
+                    self._go(State.DONE, f"{op.name} refused ({op.error}); stopped sending", WARNING)
+        return self._flush()
+
+    def on_position(self, snap: Snapshot) -> tuple[Output, float]:
+        """What a position report is answered with, and (HOLD_HERE) the altitude to hold (m)."""
+        pos = snap.pos
+        if not self._streaming(snap):
+            self._stream_since = None
+            return Output.IDLE, 0.0
+        if self._stream_since is None:
+            self._stream_since, self._stream_count = pos.t, 0
+        self._stream_count += 1
+        if self.state in (State.TAKEOFF, State.WAITING_FOR_PILOT):
+            return Output.HOLD_HERE, (
+                self.cfg.mission.takeoff_alt if self.state == State.TAKEOFF else pos.alt
+            )
+        return Output.CYCLE, 0.0
+
+    def after_cycle(self, snap: Snapshot, safety_action: str | None, safety_state: str) -> list[Action]:
+        """The cycle's outcome: a safety hold/land request, or the distance flown."""
+        pos = snap.pos
+        if safety_action in ("hold", "land") and self.state == State.ENGAGED:
+            self._failsafe_reason = f"safety {safety_action}: {safety_state}"
+            self._request(snap, safety_action)
+            self._go(
+                State.FAILSAFE,
+                f"asking the autopilot for {snap.intent_mode(safety_action)} ({safety_state})",
+                CRITICAL,
+            )
+            return self._flush()
+        d = self.cfg.mission.distance_m
+        if self.state == State.ENGAGED and d is not None and pos.x - self.x0 >= d:
+            self._request(snap, "hold")
+            self._go(
+                State.HOLDING,
+                f"flew {pos.x - self.x0:.1f} m of {d:g} m; asking for {snap.intent_mode('hold')}",
+            )
+        return self._flush()
+
+    @property
+    def holding(self) -> bool:
+        """The vehicle waits in place for the autopilot's hold (no forward speed)."""
+        return self.state in (State.HOLDING, State.FAILSAFE)
+
+    # --- internals ---------------------------------------------------------------------------------
+    def _flush(self) -> list[Action]:
+        out, self._out = self._out, []
+        return out
+
+    def _go(self, state: State, reason: str, severity: int = INFO) -> None:
+        prev, self.state = self.state, state
+        self.status = f"{state}: {reason}" if reason else str(state)
+        self._out.append(Announce(state, prev, reason, severity))
+        if state in OVER:
+            self.done = True
+
+    def _pilot_ready(self, snap: Snapshot) -> bool:
+        return snap.offboard and snap.armed and snap.in_air
+
+    def _streaming(self, snap: Snapshot) -> bool:
+        if self.state in FLYING:
+            return True
+        return (
+            snap.px4
+            and self.policy.talks_to_autopilot
+            and self.state in (State.TAKEOFF, State.WAITING_FOR_PILOT)
+        )
+
+    def _wait_autopilot(self, snap: Snapshot) -> None:
+        if snap.flavor is None or not snap.have_attitude or snap.pos is None:
+            return
+        guid = self._ops.get(GUID)
+        if guid is not None:
+            if guid.pending:
+                return
+            if not guid.ok:
+                self._go(
+                    State.ERROR,
+                    f"attitude mode needs GUID_OPTIONS bit 3 (thrust as thrust): {guid.error}",
+                    ERROR,
+                )
+                return
+        if self.policy.may_take_off(bool(self.cfg.mission.auto_takeoff)):
+            if self._pilot_ready(snap):
+                self._engage(snap, f"already flying in {snap.mode}")
+            else:
+                self._takeoff_sent = False
+                self._go(State.TAKEOFF, f"auto take-off to {self.cfg.mission.takeoff_alt:g} m")
+                self._takeoff_step(snap)
+        else:
+            self._go(
+                State.WAITING_FOR_PILOT,
+                f"waiting for the pilot to switch to {snap.intent_mode('offboard')} in the air "
+                "(never arms by itself)",
+            )
+
+    def _takeoff_step(self, snap: Snapshot) -> None:
+        alt = self.cfg.mission.takeoff_alt
+        op = self._ops.get(STEP)
+        if op is not None:
+            if op.pending:
+                return
+            if not op.ok:
+                self._go(State.ERROR, f"take-off: {op.name} failed: {op.error}", ERROR)
+                return
+            del self._ops[STEP]
+        pos = snap.pos
+        if not snap.offboard:
+            if snap.px4 and not self._prestreamed(snap):
+                return  # on_position streams the take-off setpoint meanwhile
+            self._out.append(SetMode(snap.intent_mode("offboard"), STEP))
+        elif not snap.armed:
+            self._out.append(Arm(STEP))
+        elif not snap.px4 and not self._takeoff_sent and not snap.in_air:
+            self._takeoff_sent = True
+            self._out.append(TakeOff(alt, STEP))
+        elif (
+            pos is not None
+            and abs(pos.alt - alt) <= TAKEOFF_TOL_M
+            and abs(pos.vz_up) <= TAKEOFF_VZ_TOL_MPS  # not still climbing through the target
+        ):
+            self._engage(snap, f"take-off done at {pos.alt:.1f} m")
+
+    def _prestreamed(self, snap: Snapshot) -> bool:
+        if self._stream_since is None or snap.t is None:
+            return False
+        span = snap.t - self._stream_since
+        return span >= PX4_PRESTREAM_S and self._stream_count / max(span, 1e-9) > PX4_MIN_STREAM_HZ
+
+    def _engage(self, snap: Snapshot, reason: str) -> None:
+        pos = snap.pos
+        self._out.append(ResetStages())
+        self.x0 = pos.x if pos is not None else 0.0
+        self.y_hold = pos.y if pos is not None else 0.0
+        if self.engaged_t is None:
+            self.engaged_t = snap.t or 0.0
+        m, c = self.cfg.mission, self.cfg.controller
+        dist = "forever" if m.distance_m is None else f"{m.distance_m:g} m"
+        self._go(
+            State.ENGAGED,
+            f"{reason}; following terrain at {m.clearance_m:g} m, {m.speed_mps:g} m/s "
+            f"for {dist} ({self.cfg.planner.name} + {c.name}, {c.mode} mode)",
+        )
+
+    def _hand_back(self, reason: str) -> None:
+        self._stream_since = None
+        self._go(State.WAITING_FOR_PILOT, f"{reason}: handing back, stopped sending", WARNING)
+
+    def _request(self, snap: Snapshot, intent: str) -> None:
+        self._out.append(SetMode(snap.intent_mode(intent), HOLD))
+
+
+__all__ = [
+    "Action", "Announce", "Arm", "EnsureParamBits", "FLYING", "Mission", "Output", "ResetStages", "SetMode",
+    "Snapshot", "State", "TakeOff",
+]  # fmt: skip

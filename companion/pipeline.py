@@ -1,0 +1,145 @@
+"""The stages wired in order, without I/O: ingest -> filter/terrain -> planner -> safety -> controller.
+
+``Pipeline.step(t, inputs) -> CycleResult`` is one control cycle on the newest vehicle state: pure
+apart from the stages' own memory (no link, no log, no wall clock), so it is tested on its own and
+replay runs exactly the same code.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from companion.config import CompanionConfig, ConfigError
+from companion.filter.health import SensorHealth
+from companion.messages import Attitude, Command, Plan, Position, RangeSample, TerrainHit, VehicleState
+from companion.safety import SafetyDecision, speed_to_fly
+
+
+class StartCheckError(ValueError):
+    """The configuration cannot be flown (e.g. clearance beyond the rangefinder's range)."""
+
+
+@dataclass(frozen=True, slots=True)
+class CycleInputs:
+    state: VehicleState  # the newest vehicle state
+    holding: bool = False  # the mission is over / a failsafe asked for a hold: fly no forward speed
+
+
+@dataclass(frozen=True, slots=True)
+class CycleResult:
+    plan: Plan  # what is flown (after safety and the hold)
+    decision: SafetyDecision
+    command: Command
+    speed_scale: float  # the forward-speed factor flown
+    health: SensorHealth
+    events: tuple[tuple[str, str], ...]  # (source, text): safety transitions, then filter events
+
+
+def vehicle_state(pos: Position, att: Attitude | None) -> VehicleState:
+    return VehicleState(
+        t=pos.t,
+        x=pos.x,
+        alt=pos.alt,
+        vx=pos.vx,
+        vz_up=pos.vz_up,
+        pitch=att.pitch if att else 0.0,
+        roll=att.roll if att else 0.0,
+        yaw=att.yaw if att else 0.0,
+        pitch_rate=att.pitch_rate if att else 0.0,
+    )
+
+
+class Pipeline:
+    def __init__(self, cfg: CompanionConfig, sysid: int | None = None):
+        """Builds every stage from ``cfg``; raises ConfigError (bad stage params), StartCheckError."""
+        import companion.control  # noqa: F401 - registers the controllers
+        import companion.planner  # noqa: F401 - registers the planners
+        from companion.control.base import CONTROLLERS
+        from companion.planner.base import PLANNERS, PlannerContext
+        from companion.registry import UnknownNameError
+        from companion.safety import Safety
+
+        self.cfg = cfg
+        m, s = cfg.mission, cfg.safety
+        self.dt = 1.0 / cfg.link.stream_hz
+        ctx = PlannerContext(
+            clearance_m=m.clearance_m,
+            speed_mps=m.speed_mps,
+            tilt_rad=m.tilt_rad,
+            max_range_m=m.max_range_m,
+            dt_s=self.dt,
+            max_climb_mps=s.max_climb_mps,
+            max_descent_mps=s.max_descent_mps,
+            min_clearance_m=s.min_clearance_m,
+        )
+        try:
+            self.planner = PLANNERS.create(cfg.planner.name, ctx=ctx, **cfg.planner.params)
+        except (TypeError, ValueError, UnknownNameError) as e:
+            raise ConfigError(f"[planner.{cfg.planner.name}] {e}") from e
+        try:
+            self.controller = CONTROLLERS.create(
+                cfg.controller.name,
+                vehicle=cfg.vehicle,
+                dt=self.dt,
+                thrust_limits=cfg.controller.thrust_limits,
+                **cfg.controller.params,
+            )
+        except (TypeError, ValueError, UnknownNameError) as e:
+            raise ConfigError(f"[controller.{cfg.controller.name}] {e}") from e
+        if getattr(self.controller, "mode", cfg.controller.mode) != cfg.controller.mode:
+            raise ConfigError(
+                f"[controller] mode {cfg.controller.mode!r} but controller {cfg.controller.name!r} "
+                f"is a {self.controller.mode}-mode controller"
+            )
+        self.safety = Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m)
+        problems = self.safety.start_check()
+        if problems:
+            raise StartCheckError("start check failed: " + "; ".join(problems))
+        self._fresh(sysid if sysid is not None else (cfg.link.sysid or 1))
+
+    def reinit(self, sysid: int) -> None:
+        """A new autopilot or a reboot: fresh ingest (its sysid), filter and map; every stage reset."""
+        self._fresh(sysid)
+        self.reset()
+
+    def _fresh(self, sysid: int) -> None:
+        from companion.filter import TerrainEstimator
+        from companion.ingest import Ingest
+        from companion.terrain import TerrainMap
+
+        t = self.cfg.terrain
+        self.terrain = TerrainMap(t.cell_m, t.ahead_m, t.behind_m)
+        self.estimator = TerrainEstimator(self.cfg.filter, self.terrain)
+        self.ingest = Ingest(self.cfg.ingest_config(sysid))
+
+    def reset(self) -> None:
+        """Planner, controller and safety start over (engagement); the map is kept."""
+        self.planner.reset()
+        self.controller.reset()
+        self.safety.reset()
+
+    def decode(self, msg):
+        return self.ingest.decode(msg)
+
+    def on_range(self, sample: RangeSample, att: Attitude, pos: Position) -> TerrainHit | None:
+        """A range sample into the map (every one, between cycles too)."""
+        return self.estimator.on_range(sample, att, pos)
+
+    def step(self, t: float, inputs: CycleInputs) -> CycleResult:
+        vs = inputs.state
+        self.terrain.follow(vs.x)
+        self.estimator.tick(t)
+        plan = self.planner.plan(t, vs, self.terrain)
+        health = self.estimator.health
+        decision = self.safety.check(t, vs, plan, health, self.terrain)
+        scale = speed_to_fly(decision, inputs.holding)
+        fly = dataclasses.replace(decision.plan, speed_ref=decision.plan.speed_ref * scale)
+        cmd = self.controller.update(t, vs, fly)
+        events = tuple(("safety", text) for text in decision.events) + tuple(
+            ("filter", text) for _t, text in self.estimator.pop_events()
+        )
+        return CycleResult(fly, decision, cmd, scale, health, events)
+
+
+__all__ = ["CycleInputs", "CycleResult", "Pipeline", "StartCheckError", "vehicle_state"]
