@@ -173,6 +173,8 @@ def test_replay_engages_where_the_recording_did_and_not_by_the_pilot():
     assert m2.transition(snap(**ready)) == [] and m2.state == State.WAITING_FOR_PILOT
 
 
-@pytest.mark.parametrize("landed,alt,air", [(2, 0.0, True), (1, 30.0, False), (None, 1.5, True), (None, 0.5, False)])
+@pytest.mark.parametrize(
+    "landed,alt,air", [(2, 0.0, True), (1, 30.0, False), (None, 1.5, True), (None, 0.5, False)]
+)
 def test_in_air_from_landed_state_or_altitude(landed, alt, air):
     assert replace(snap(), landed_state=landed, pos=pos(alt=alt)).in_air is air
