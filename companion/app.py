@@ -30,8 +30,10 @@ from companion.mission import (
     Announce,
     Arm,
     EnsureParamBits,
+    Freshness,
     Mission,
     Output,
+    ReadParam,
     ResetStages,
     SetMode,
     Snapshot,
@@ -40,6 +42,7 @@ from companion.mission import (
 )
 from companion.pipeline import CycleInputs, Pipeline, StartCheckError, vehicle_state
 from companion.policy import LivePolicy
+from companion.safety.freshness import Freshness as FreshnessMonitor
 from companion.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
@@ -74,12 +77,14 @@ class Companion:
         try:
             self.pipeline = Pipeline(cfg)
             self.mission = Mission(cfg, self.policy)
+            self.freshness = FreshnessMonitor(cfg.safety.stale_s, cfg.safety.reengage_s)
             self.counters: Counter[str] = Counter()
             self.cycle_times = CycleTimes()
             self.setpoints: list = []  # every SET_* message sent, in order (when record_setpoints)
             self._att: Attitude | None = None
             self._pos: Position | None = None
             self._range: RangeSample | None = None
+            self._unanswered: Position | None = None  # the newest position report, not answered yet
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
             self.telemetry.config(cfg)
@@ -124,7 +129,7 @@ class Companion:
         self.mission.done = value
 
     def _snapshot(self) -> Snapshot:
-        link = self.link
+        link, last = self.link, self.freshness.last_t
         return Snapshot(
             t=link.t,
             flavor=link.flavor,
@@ -136,6 +141,7 @@ class Companion:
             n_in=link.counters["in"],
             pos=self._pos,
             have_attitude=self._att is not None,
+            silent_s=0.0 if last is None or link.t is None else link.t - last,
         )
 
     def _run(self, actions) -> None:
@@ -156,6 +162,8 @@ class Companion:
                 self.mission.started(a, ops.takeoff(a.alt_m))
             elif isinstance(a, EnsureParamBits):
                 self.mission.started(a, ops.ensure_param_bits(a.param, a.mask))
+            elif isinstance(a, ReadParam):
+                self.mission.started(a, ops.read_param(a.param))
             else:
                 raise TypeError(f"unknown mission action {a!r}")
 
@@ -168,11 +176,13 @@ class Companion:
         return self.link.t or 0.0
 
     # --- the loop --------------------------------------------------------------------------------
-    def spin_once(self, max_messages: int = 200) -> int:
-        """Process the pending messages (non-blocking, at most ``max_messages``). Returns how many.
+    def spin_once(self, max_messages: int = 100_000) -> int:
+        """Handle everything the link has (non-blocking), then answer the newest position report once.
+        Returns how many messages were handled.
 
-        The cap matters in lockstep: every answer releases the next period, so the queue is never
-        empty, and the own heartbeat and link-loss checks below must still run.
+        Every message updates what is known (every range sample goes into the map); only the newest
+        state is flown, so a backlog can never build: a wake after a stall or under load runs one
+        control cycle, not one per queued report.
         """
         n = 0
         if not self.done:
@@ -181,6 +191,7 @@ class Companion:
                 self._safely(msg)
                 if self.done:
                     break
+            self.answer()
         self.tick()
         self.telemetry.flush()  # after the answer went out: the autopilot computes meanwhile
         return n
@@ -211,8 +222,20 @@ class Companion:
                 on_tick(self)
         return self.status
 
+    def answer(self) -> None:
+        """Answer the newest position report (if one arrived since the last answer)."""
+        pos, self._unanswered = self._unanswered, None
+        if pos is None or self.done:
+            return
+        try:
+            self._on_cycle_clock(pos)
+        except Exception:  # never crash on one cycle: count it, log it, go on
+            self.counters["errors"] += 1
+            if self.counters["errors"] <= 10:
+                log.exception("error in the control cycle at t=%.3f s", pos.t)
+
     def feed(self, msg) -> None:
-        """Handle one inbound message that arrived by other means (replay)."""
+        """Handle one inbound message that arrived by other means (replay; ``answer()`` is separate)."""
         try:
             self.link.handle(msg)
         except Exception:
@@ -239,7 +262,8 @@ class Companion:
         if link.generation != self._gen:
             self._gen = link.generation
             self.pipeline.reinit(link.target_system)
-            self._att = self._pos = self._range = None
+            self._att = self._pos = self._range = self._unanswered = None
+            self.freshness.reset()
             self._run(self.mission.reinit(self._snapshot()))
         self._run(self.mission.on_link(self._snapshot()))
         out = self.pipeline.decode(msg)
@@ -248,30 +272,32 @@ class Companion:
         if isinstance(out, Attitude):
             self._att = out
         elif isinstance(out, Position):
-            self._pos = out
+            self._pos = self._unanswered = out
         elif isinstance(out, RangeSample):
             self._range = out
             if self._att is not None and self._pos is not None:
                 self.telemetry.range(out, self.pipeline.on_range(out, self._att, self._pos))
         if self.done:
             return
-        snap = self._snapshot()
-        self._run(self.mission.transition(snap))
-        if isinstance(out, Position) and not self.done:
-            self._on_cycle_clock(out, snap)
+        self._run(self.mission.transition(self._snapshot()))
 
     def _drain_link_events(self) -> None:
         for _t, text in self.link.pop_events():
             self.telemetry.event(self._t(), "link", text)
 
     # --- the answer to a position report ----------------------------------------------------------
-    def _on_cycle_clock(self, pos: Position, snap: Snapshot) -> None:
-        output, alt = self.mission.on_position(snap)
-        if output is Output.IDLE:
+    def _on_cycle_clock(self, pos: Position) -> None:
+        # in lockstep the autopilot waits for the answer: only the companion's own gaps make data stale
+        age = 0.0 if self.cfg.link.lockstep else self.link.clock.age(pos.t)
+        why = self.freshness.check(pos.t, age)
+        snap = self._snapshot()
+        answer, actions = self.mission.on_position(snap, Freshness(why, self.freshness.fresh_for(pos.t)))
+        self._run(actions)
+        if answer.output is Output.IDLE:
             if self.policy.lockstep_ticks(self.cfg.link.lockstep):
                 self.link.setpoints.timesync(pos.t)  # the lockstep answer when no setpoint is due
-        elif output is Output.HOLD_HERE:
-            self._send_position(pos.t, alt, 0.0, 0.0, pos.x)
+        elif answer.output is Output.HOLD_HERE:
+            self._send_position(pos.t, answer.alt, 0.0, 0.0, answer.x)
         else:
             self._cycle(pos, snap)
 

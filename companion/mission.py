@@ -4,6 +4,7 @@ States::
 
     waiting_autopilot -> [auto take-off: takeoff] -> waiting_for_pilot -> engaged -> holding -> done
     engaged --(pilot changes mode / disarms)--> waiting_for_pilot   (hand back: stop sending)
+    engaged --(stale data)--> stale --(fresh data for reengage_s)--> engaged
     engaged --(safety hold/land)--> failsafe -> done
     any --(no heartbeat 3 s)--> link_lost --(heartbeat)--> waiting_autopilot
     any --(reboot: time_boot_ms back)--> waiting_autopilot
@@ -46,6 +47,7 @@ class State(enum.StrEnum):
     TAKEOFF = "takeoff"
     WAITING_FOR_PILOT = "waiting_for_pilot"
     ENGAGED = "engaged"
+    STALE = "stale"  # data too old to command attitude: the autopilot holds until fresh data
     HOLDING = "holding"
     FAILSAFE = "failsafe"
     LINK_LOST = "link_lost"
@@ -61,8 +63,23 @@ class Output(enum.Enum):
     """What one position report is answered with."""
 
     IDLE = "idle"  # nothing due (lockstep: a TIMESYNC tick)
-    HOLD_HERE = "hold_here"  # a position setpoint holding ``alt`` here (take-off / PX4 pre-streaming)
+    HOLD_HERE = "hold_here"  # a position setpoint holding ``alt`` at ``x`` (take-off, pre-streaming, stale)
     CYCLE = "cycle"  # a control cycle
+
+
+@dataclass(frozen=True, slots=True)
+class Answer:
+    output: Output
+    alt: float = 0.0  # m, HOLD_HERE
+    x: float = 0.0  # m, HOLD_HERE
+
+
+@dataclass(frozen=True, slots=True)
+class Freshness:
+    """The safety's verdict on the state being answered (:mod:`companion.safety.freshness`)."""
+
+    stale: str | None = None  # why it is stale, None = fresh
+    fresh_for_s: float = 0.0  # s of fresh data without a break
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,6 +96,7 @@ class Snapshot:
     n_in: int = 0  # inbound messages handled
     pos: Position | None = None
     have_attitude: bool = False
+    silent_s: float = 0.0  # autopilot time since the companion's last answer (s)
 
     @property
     def px4(self) -> bool:
@@ -130,12 +148,22 @@ class EnsureParamBits:
 
 
 @dataclass(frozen=True, slots=True)
+class ReadParam:
+    param: str
+    slot: str
+
+
+@dataclass(frozen=True, slots=True)
 class ResetStages:
     """Planner, controller and safety start over (engagement)."""
 
 
-Action = Announce | SetMode | Arm | TakeOff | EnsureParamBits | ResetStages
-STEP, GUID, HOLD = "step", "guid", "hold"  # operation slots: the take-off step, GUID_OPTIONS, the hold
+Action = Announce | SetMode | Arm | TakeOff | EnsureParamBits | ReadParam | ResetStages
+# how long each flavor flies a held setpoint before its own failsafe (attitude mode checks them)
+HOLD_PARAMS = {Flavor.ARDUPILOT: ("GUID_TIMEOUT",), Flavor.PX4: ("COM_OF_LOSS_T", "COM_OBL_RC_ACT")}
+PX4_SAFE_LOSS_ACTIONS = {0: "position/return", 3: "return", 4: "land", 5: "hold"}  # COM_OBL_RC_ACT
+# operation slots: the take-off / re-engage step, GUID_OPTIONS, the final hold, the stale hold
+STEP, GUID, HOLD, STALE_HOLD = "step", "guid", "hold", "stale_hold"
 
 
 class Mission:
@@ -153,6 +181,7 @@ class Mission:
         self._stream_since: float | None = None
         self._stream_count = 0
         self._failsafe_reason = ""
+        self._stale_at: tuple[float, float] = (0.0, 0.0)  # (alt, x) held while stale (position mode)
         self._out: list[Action] = []
 
     # --- entry points ------------------------------------------------------------------------------
@@ -167,16 +196,15 @@ class Mission:
     def reinit(self, snap: Snapshot) -> list[Action]:
         """A new autopilot or a reboot: operations forgotten; ArduPilot attitude mode checks GUID_OPTIONS."""
         was = self.state
-        self._ops.pop(STEP, None)
-        self._ops.pop(GUID, None)
+        for slot in [k for k in self._ops if k != HOLD]:
+            del self._ops[slot]
         self._stream_since = None
-        if (
-            self.policy.talks_to_autopilot
-            and self.cfg.controller.mode == CommandMode.ATTITUDE
-            and snap.flavor is Flavor.ARDUPILOT
-        ):
-            # ArduPilot reads SET_ATTITUDE_TARGET thrust as a climb rate unless GUID_OPTIONS bit 3 is set.
-            self._out.append(EnsureParamBits("GUID_OPTIONS", GUID_OPTIONS_THRUST_BIT, GUID))
+        if self.policy.talks_to_autopilot and self._attitude:
+            if snap.flavor is Flavor.ARDUPILOT:
+                # ArduPilot reads SET_ATTITUDE_TARGET thrust as a climb rate unless GUID_OPTIONS bit 3 is set.
+                self._out.append(EnsureParamBits("GUID_OPTIONS", GUID_OPTIONS_THRUST_BIT, GUID))
+            for name in HOLD_PARAMS.get(snap.flavor, ()):
+                self._out.append(ReadParam(name, "param:" + name))
         if was not in (State.CONNECTING, State.WAITING_AUTOPILOT):
             self._go(State.WAITING_AUTOPILOT, "autopilot rebooted: re-initialising")
         return self._flush()
@@ -212,8 +240,16 @@ class Mission:
         elif st == State.ENGAGED:
             if not snap.armed:
                 self._hand_back("vehicle disarmed")
+            elif not snap.offboard and snap.silent_s > self.cfg.safety.stale_s:
+                # not the pilot: the autopilot's own failsafe, after the companion went silent
+                self._go_stale(
+                    snap, f"autopilot switched to {snap.mode} after {snap.silent_s:.2f} s without setpoints"
+                )
             elif not snap.offboard:
                 self._hand_back(f"pilot switched to {snap.mode}")
+        elif st == State.STALE:
+            if not snap.armed:
+                self._hand_back("vehicle disarmed")
         elif st in (State.HOLDING, State.FAILSAFE):
             op = self._ops.get(HOLD)
             if op is not None and not op.pending:
@@ -223,20 +259,27 @@ class Mission:
                     self._go(State.DONE, f"{op.name} refused ({op.error}); stopped sending", WARNING)
         return self._flush()
 
-    def on_position(self, snap: Snapshot) -> tuple[Output, float]:
-        """What a position report is answered with, and (HOLD_HERE) the altitude to hold (m)."""
+    def on_position(self, snap: Snapshot, fresh: Freshness = Freshness()) -> tuple[Answer, list[Action]]:
+        """What the newest position report is answered with, given how fresh it is."""
         pos = snap.pos
+        if self.state == State.ENGAGED and fresh.stale:
+            self._go_stale(snap, fresh.stale)
+        elif self.state == State.STALE and not fresh.stale:
+            self._stale_step(snap, fresh.fresh_for_s)
         if not self._streaming(snap):
             self._stream_since = None
-            return Output.IDLE, 0.0
+            return Answer(Output.IDLE), self._flush()
         if self._stream_since is None:
             self._stream_since, self._stream_count = pos.t, 0
         self._stream_count += 1
-        if self.state in (State.TAKEOFF, State.WAITING_FOR_PILOT):
-            return Output.HOLD_HERE, (
-                self.cfg.mission.takeoff_alt if self.state == State.TAKEOFF else pos.alt
-            )
-        return Output.CYCLE, 0.0
+        if self.state == State.TAKEOFF:
+            return Answer(Output.HOLD_HERE, self.cfg.mission.takeoff_alt, pos.x), self._flush()
+        if self.state == State.WAITING_FOR_PILOT:
+            return Answer(Output.HOLD_HERE, pos.alt, pos.x), self._flush()
+        if self.state == State.STALE:  # position mode: where it was detected; attitude (PX4): here
+            alt, x = self._stale_at if not self._attitude else (pos.alt, pos.x)
+            return Answer(Output.HOLD_HERE, alt, x), self._flush()
+        return Answer(Output.CYCLE), self._flush()
 
     def after_cycle(self, snap: Snapshot, safety_action: str | None, safety_state: str) -> list[Action]:
         """The cycle's outcome: a safety hold/land request, or the distance flown."""
@@ -282,6 +325,8 @@ class Mission:
     def _streaming(self, snap: Snapshot) -> bool:
         if self.state in FLYING:
             return True
+        if self.state == State.STALE:  # position mode: a hold target; PX4: the stream OFFBOARD needs
+            return not self._attitude or (snap.px4 and self.policy.talks_to_autopilot)
         return (
             snap.px4
             and self.policy.talks_to_autopilot
@@ -302,6 +347,13 @@ class Mission:
                     ERROR,
                 )
                 return
+        if self.policy.talks_to_autopilot and self._attitude:
+            why = self._hold_params_check(snap)
+            if why == "pending":
+                return
+            if why is not None:
+                self._go(State.ERROR, f"attitude mode refused: {why}", ERROR)
+                return
         if self.policy.may_take_off(bool(self.cfg.mission.auto_takeoff)):
             if self._pilot_ready(snap):
                 self._engage(snap, f"already flying in {snap.mode}")
@@ -315,6 +367,35 @@ class Mission:
                 f"waiting for the pilot to switch to {snap.intent_mode('offboard')} in the air "
                 "(never arms by itself)",
             )
+
+    def _hold_params_check(self, snap: Snapshot) -> str | None:
+        """Why a held attitude target could outlive the airframe's safe hold time ("pending": not read)."""
+        from companion.safety.authority import hold_check
+
+        values = {}
+        for name in HOLD_PARAMS.get(snap.flavor, ()):
+            op = self._ops.get("param:" + name)
+            if op is None:
+                continue
+            if op.pending:
+                return "pending"
+            if not op.ok:
+                return f"cannot read {name} ({op.error})"
+            values[name] = op.value
+        sc = self.cfg.safety
+        limits = (sc.max_accel_up_mps2, sc.max_accel_down_mps2, sc.safe_hold_vz_mps)
+        for name in ("GUID_TIMEOUT", "COM_OF_LOSS_T"):
+            if name in values:
+                why = hold_check(values[name], name, *limits)
+                if why is not None:
+                    return why
+        act = values.get("COM_OBL_RC_ACT")
+        if act is not None and int(act) not in PX4_SAFE_LOSS_ACTIONS:
+            return (
+                f"COM_OBL_RC_ACT = {int(act)}: after an offboard loss PX4 would neither hold, land nor "
+                "return; set COM_OBL_RC_ACT to 5 (hold) or 4 (land)"
+            )
+        return None
 
     def _takeoff_step(self, snap: Snapshot) -> None:
         alt = self.cfg.mission.takeoff_alt
@@ -364,6 +445,59 @@ class Mission:
             f"for {dist} ({self.cfg.planner.name} + {c.name}, {c.mode} mode)",
         )
 
+    @property
+    def _attitude(self) -> bool:
+        return self.cfg.controller.mode == CommandMode.ATTITUDE
+
+    def _go_stale(self, snap: Snapshot, why: str) -> None:
+        pos = snap.pos
+        self._stale_at = (pos.alt, pos.x)
+        self._ops.pop(STEP, None)
+        self._ops.pop(STALE_HOLD, None)
+        if self._attitude and not snap.offboard:
+            text = f"{why}: stopped commanding attitude, the autopilot flies {snap.mode}"
+        elif self._attitude:
+            hold = snap.intent_mode("hold")
+            self._out.append(SetMode(hold, STALE_HOLD))
+            text = f"{why}: stopped commanding attitude, asking for {hold}"
+        else:
+            text = f"{why}: holding position at {pos.x:.1f} m, {pos.alt:.1f} m"
+        self._go(State.STALE, text, CRITICAL)
+
+    def _stale_step(self, snap: Snapshot, fresh_for_s: float) -> None:
+        """Fresh again: after ``reengage_s``, back to the offboard mode (attitude) and engaged."""
+        if fresh_for_s < self.cfg.safety.reengage_s:
+            return
+        why = f"data fresh for {fresh_for_s:.2f} s: re-engaged"
+        if not self._attitude:
+            self._resume(snap, why)
+            return
+        hold = self._ops.get(STALE_HOLD)
+        if hold is not None and hold.pending:
+            return
+        if snap.offboard:
+            self._resume(snap, why)
+            return
+        if snap.mode != snap.intent_mode("hold"):
+            self._hand_back(f"autopilot in {snap.mode}, not {snap.intent_mode('hold')}")
+            return
+        step = self._ops.get(STEP)
+        if step is not None:
+            if step.pending:
+                return
+            if not step.ok:
+                self._hand_back(f"could not re-engage ({step.name}: {step.error})")
+                return
+        if snap.px4 and not self._prestreamed(snap):
+            return
+        self._out.append(SetMode(snap.intent_mode("offboard"), STEP))
+
+    def _resume(self, snap: Snapshot, reason: str) -> None:
+        """Engaged again after a stale hold: the same mission (distance from the same start)."""
+        self._ops.pop(STEP, None)
+        self._out.append(ResetStages())
+        self._go(State.ENGAGED, f"{reason} (flown {snap.pos.x - self.x0:.1f} m)", WARNING)
+
     def _hand_back(self, reason: str) -> None:
         self._stream_since = None
         self._go(State.WAITING_FOR_PILOT, f"{reason}: handing back, stopped sending", WARNING)
@@ -373,6 +507,6 @@ class Mission:
 
 
 __all__ = [
-    "Action", "Announce", "Arm", "EnsureParamBits", "FLYING", "Mission", "Output", "ResetStages", "SetMode",
-    "Snapshot", "State", "TakeOff",
+    "Action", "Announce", "Answer", "Arm", "EnsureParamBits", "FLYING", "Freshness", "Mission", "Output",
+    "ReadParam", "ResetStages", "SetMode", "Snapshot", "State", "TakeOff",
 ]  # fmt: skip

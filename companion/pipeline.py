@@ -12,8 +12,18 @@ from dataclasses import dataclass
 
 from companion.config import CompanionConfig, ConfigError
 from companion.filter.health import SensorHealth
-from companion.messages import Attitude, Command, Plan, Position, RangeSample, TerrainHit, VehicleState
+from companion.messages import (
+    Attitude,
+    Command,
+    CommandMode,
+    Plan,
+    Position,
+    RangeSample,
+    TerrainHit,
+    VehicleState,
+)
 from companion.safety import SafetyDecision, speed_to_fly
+from companion.safety.authority import bound_thrust, thrust_bounds
 
 
 class StartCheckError(ValueError):
@@ -77,10 +87,17 @@ class Pipeline:
             self.planner = PLANNERS.create(cfg.planner.name, ctx=ctx, **cfg.planner.params)
         except (TypeError, ValueError, UnknownNameError) as e:
             raise ConfigError(f"[planner.{cfg.planner.name}] {e}") from e
+        vehicle = cfg.vehicle
+        if cfg.controller.mode == CommandMode.ATTITUDE and cfg.controller.thrust_limits:
+            # bounded authority: the controller plans within hover +- the vertical-acceleration limits
+            v = vehicle
+            lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, s.max_accel_up_mps2, s.max_accel_down_mps2)
+            lo, hi = max(v.thrust_min_n, lo), min(v.thrust_max_n, hi)
+            vehicle = dataclasses.replace(v, thrust_min_n=lo, thrust_max_n=hi)
         try:
             self.controller = CONTROLLERS.create(
                 cfg.controller.name,
-                vehicle=cfg.vehicle,
+                vehicle=vehicle,
                 dt=self.dt,
                 thrust_limits=cfg.controller.thrust_limits,
                 **cfg.controller.params,
@@ -136,6 +153,9 @@ class Pipeline:
         scale = speed_to_fly(decision, inputs.holding)
         fly = dataclasses.replace(decision.plan, speed_ref=decision.plan.speed_ref * scale)
         cmd = self.controller.update(t, vs, fly)
+        if cmd.mode == CommandMode.ATTITUDE and self.cfg.controller.thrust_limits:
+            sc, v = self.cfg.safety, self.cfg.vehicle
+            cmd = bound_thrust(cmd, v.mass_kg, v.g, sc.max_accel_up_mps2, sc.max_accel_down_mps2)
         events = tuple(("safety", text) for text in decision.events) + tuple(
             ("filter", text) for _t, text in self.estimator.pop_events()
         )

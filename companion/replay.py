@@ -2,7 +2,10 @@
 
 Input: our MCAP logs (``/mavlink/in`` raw bytes, ``/config``, ``/state``) or pymavlink ``.tlog``
 files. Every recorded inbound message is fed, in order, to a :class:`~companion.app.Companion`
-whose link is a sink (nothing is sent anywhere): the same ``feed`` code path as a live flight.
+whose link is a sink (nothing is sent anywhere): the same ``feed`` code path as a live flight. A live
+companion answers the newest position report once per wake (after draining what had arrived), so the
+replay answers where the recording did: after the inbound message each recorded answer (setpoint or
+lockstep tick) followed; a log without them is answered after every position report.
 The companion engages where the log did (``/state`` "engaged" transitions, by inbound message
 index); a .tlog has no such record, so there it engages when the recorded vehicle is in
 GUIDED/OFFBOARD, armed and in the air.
@@ -32,7 +35,7 @@ from companion.link.memory import PipeEnd  # noqa: E402
 log = logging.getLogger(__name__)
 mavlink = mavutil.mavlink
 SETPOINT_TYPES = ("SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET")
-_FLYING = ("engaged", "holding", "failsafe")
+_FLYING = ("engaged", "stale", "holding", "failsafe")
 
 
 class ReplayError(ValueError):
@@ -47,6 +50,7 @@ class Recording:
     recorded_setpoints: list = field(default_factory=list)  # decoded SET_* messages the companion sent
     config: dict | None = None  # the recorded CompanionConfig.to_dict()
     engage_at: list[int] | None = None  # inbound message indices (1-based) where the companion engaged
+    answers_at: set[int] | None = None  # inbound message counts after which the companion answered
     error: str | None = None  # where reading stopped, if the log is damaged
     bad: int = 0  # unparseable records skipped
 
@@ -65,6 +69,11 @@ def _parser():
     p = mavlink.MAVLink(None)
     p.robust_parsing = True
     return p
+
+
+def is_lockstep_tick(msg) -> bool:
+    """The companion's lockstep answer when no setpoint is due: TIMESYNC tc1 = 0, whole milliseconds."""
+    return msg.get_type() == "TIMESYNC" and msg.tc1 == 0 and msg.ts1 % 1_000_000 == 0
 
 
 def decode_packet(raw: bytes, parser=None):
@@ -90,6 +99,7 @@ def read_mcap(path: str | Path) -> Recording:
     engage: list[int] = []
     windows: list[list[float]] = []  # [n_in start, n_in end) while the companion was streaming its plan
     out_sp: list[tuple[int, object]] = []
+    answers: set[int] = set()
     for i, (topic, t, payload) in enumerate(res.messages):
         try:
             d = json.loads(payload)
@@ -120,9 +130,14 @@ def read_mcap(path: str | Path) -> Recording:
                 rec.inbound.append((t, msg))
             elif msg.get_type() in SETPOINT_TYPES:
                 out_sp.append((int(d.get("n_in") or 0), msg))
+                answers.add(int(d.get("n_in") or 0))
+            elif is_lockstep_tick(msg):
+                answers.add(int(d.get("n_in") or 0))
     rec.engage_at = engage
-    # Only what the companion sent while flying its plan (PX4's pre-OFFBOARD stream is not replayed).
-    rec.recorded_setpoints = [m for n, m in out_sp if any(a <= n < b for a, b in windows)]
+    rec.answers_at = answers or None
+    # Only what the companion sent while flying its plan (PX4's pre-OFFBOARD stream is not replayed);
+    # an answer follows the messages it drained, so the one after the last message of a window is in it.
+    rec.recorded_setpoints = [m for n, m in out_sp if any(a <= n <= b for a, b in windows)]
     if rec.bad:
         log.warning("%s: %d unreadable records skipped", path, rec.bad)
     return rec
@@ -135,6 +150,7 @@ def read_tlog(path: str | Path) -> Recording:
     except Exception as e:
         raise ReplayError(f"{path}: cannot open tlog: {e}") from e
     rec = Recording()
+    answers: set[int] = set()
     n = 0
     try:
         while True:
@@ -156,10 +172,13 @@ def read_tlog(path: str | Path) -> Recording:
             if msg.get_srcComponent() == COMPANION_COMPONENT:
                 if msg.get_type() in SETPOINT_TYPES:
                     rec.recorded_setpoints.append(msg)
+                if msg.get_type() in SETPOINT_TYPES or is_lockstep_tick(msg):
+                    answers.add(len(rec.inbound))
                 continue
             rec.inbound.append((getattr(msg, "_timestamp", 0.0), msg))
     finally:
         mlog.close()
+    rec.answers_at = answers or None
     return rec
 
 
@@ -225,6 +244,8 @@ def replay(
         for i, (t, msg) in enumerate(rec.inbound):
             now[0] = t
             comp.feed(msg)
+            if rec.answers_at is None or i + 1 in rec.answers_at:
+                comp.answer()
             if i % tick_every == 0:
                 comp.tick()
         wall = time.perf_counter() - wall0

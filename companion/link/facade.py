@@ -5,7 +5,8 @@ exposes ``cf.param`` or ``cf.commander``:
 * ``link.autopilot`` -- :class:`~companion.link.state.AutopilotState`: what is known of the autopilot
   (flavor, mode, armed, time, reboots), fed message by message, pure;
 * ``link.ops`` -- :class:`~companion.link.operations.Operations`: commands, modes, arming, parameters;
-* ``link.setpoints`` -- :class:`~companion.link.setpoints.Setpoints`: position/attitude targets.
+* ``link.setpoints`` -- :class:`~companion.link.setpoints.Setpoints`: position/attitude targets;
+* ``link.clock`` -- :class:`~companion.link.clock.AutopilotClock`: autopilot time now, the age of a state.
 
 There is one read path, :meth:`Link.receive`: every message read is handled by the parts (state,
 then the ``on_recv`` hook, then the ops) before it is handed to the caller. ``poll()`` is
@@ -18,6 +19,7 @@ import logging
 import time
 from collections.abc import Callable, Iterator
 
+from companion.link.clock import AutopilotClock
 from companion.link.connection import Connection, LinkState
 from companion.link.encode import mavlink, statustext_chunks
 from companion.link.operations import Operations
@@ -50,6 +52,7 @@ class Link:
         self.on_recv = on_recv
         self.generation = 0  # +1 on every (re)initialisation: first heartbeat, reboot
         self.autopilot = AutopilotState(sysid, event=self.event)
+        self.clock = AutopilotClock(clock)
         self.conn = Connection(
             conn,
             baud=baud,
@@ -146,7 +149,10 @@ class Link:
                 self.autopilot.report_changes()
         elif fed.reboot:
             self.conn.rebooted()
+            self.clock.reset()
             self._reinit()
+        if fed.stamp is not None:
+            self.clock.on_time(fed.stamp)
         if fed.heartbeat:
             self.ops.on_heartbeat()
         if self.on_recv is not None:

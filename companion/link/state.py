@@ -7,7 +7,6 @@ type), and the autopilot's STATUSTEXT (multi-chunk texts joined).
 
 from __future__ import annotations
 
-import enum
 import logging
 import os
 from dataclasses import dataclass
@@ -33,22 +32,15 @@ _TIMED_TYPES = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR", "SYSTEM_TIM
 REBOOT_BACKSTEP_S = 0.05  # time_boot_ms going back more than this on one message type = reboot
 
 
-class Intent(enum.StrEnum):
-    """What the companion asks of the autopilot; each flavor names it with its own mode."""
-
-    OFFBOARD = "offboard"
-    HOLD = "hold"
-    LAND = "land"
-
-
 @dataclass(frozen=True, slots=True)
 class Fed:
     """What one message changed: ``heartbeat`` (an autopilot heartbeat), ``first`` (its first one),
-    ``reboot`` (the autopilot restarted)."""
+    ``reboot`` (the autopilot restarted), ``stamp`` (its time_boot_ms, s)."""
 
     heartbeat: bool = False
     first: bool = False
     reboot: bool = False
+    stamp: float | None = None
 
 
 _NOTHING = Fed()
@@ -183,7 +175,7 @@ class AutopilotState:
         self._last_type_t[mtype] = t
         if self.t is None or t > self.t:
             self.t = t
-        return Fed(reboot=True) if reboot else _NOTHING
+        return Fed(reboot=reboot, stamp=t)
 
 
-__all__ = ["AutopilotState", "Fed", "Intent", "REBOOT_BACKSTEP_S"]
+__all__ = ["AutopilotState", "Fed", "REBOOT_BACKSTEP_S"]

@@ -1,16 +1,20 @@
-"""The safety monitor: it may only make a plan safer, never let missing data cause a descent.
+"""The safety monitor: it may only make a plan safer, and no missing data can fly the vehicle away.
 
 Each :meth:`Safety.check` takes the planner's :class:`Plan` and returns a possibly modified one:
 
 * ``sensor_lost`` (rangefinder unhealthy/stuck, or no good reading for ``sensor_timeout_s``):
-  stop descending (``alt_ref >= alt``, ``climb_ref >= 0``), climb to ``safe_clearance_m`` above the
-  highest known terrain nearby (capped by the ceiling, but never below the current altitude) and
-  hold (``speed_scale = 0``); after ``terrain_failsafe_s`` more -> ``terrain_failsafe`` with
-  ``action`` = ``failsafe_action`` ("hold" / "land"), as ArduPilot's terrain failsafe.
+  hold (``speed_scale = 0``) at ``safe_clearance_m`` above the highest known terrain nearby -- climbing
+  to it when below, descending to it when above; with no terrain known, at the altitude where the loss
+  began (never the current altitude, which would ratchet up with a climbing vehicle); capped by the
+  ceiling. After ``terrain_failsafe_s`` more -> ``terrain_failsafe`` with ``action`` =
+  ``failsafe_action`` ("hold" / "land"), as ArduPilot's terrain failsafe.
+* ``too_high``: no range while above the ceiling is the vehicle out of the beam's reach, not a lost
+  sensor: descend to the ceiling (or the highest known terrain + safe clearance, if lower).
 * ``low_clearance`` (clearance above the known terrain below the vehicle < ``min_clearance_m``):
   climb, ``alt_ref >= ground + min_clearance_m + hysteresis_m`` (which is above the current
   altitude), ``climb_ref >= 0``; cleared at ``min_clearance_m + hysteresis_m``.
-* always: ceiling ``alt_ref <= ground below + ceiling_agl_m`` (when the ground is known) and
+* always: ceiling ``alt_ref <= min(ceiling_m above the take-off point (the local origin), ground below
+  + ceiling_agl_m)`` (the ground when known) and
   ``-max_descent_mps <= climb_ref <= max_climb_mps``, so a sensor gone wild cannot fly the
   vehicle away.
 * horizontal slow-down exactly as ArduPilot's WPNAV_TER_MARGIN: with ``e = alt_ref - alt`` and
@@ -33,7 +37,7 @@ from companion.terrain.map import TerrainMap
 
 log = logging.getLogger(__name__)
 
-STATES = ("nominal", "low_clearance", "sensor_lost", "terrain_failsafe")
+STATES = ("nominal", "low_clearance", "sensor_lost", "too_high", "terrain_failsafe")
 ACTIONS = ("hold", "land")
 
 
@@ -54,6 +58,15 @@ class SafetyConfig:
     near_behind_m: float = 10.0  # m; "nearby" terrain for the sensor-loss climb ...
     near_ahead_m: float = 80.0  # m; ... (covers what the beam has seen ahead)
     range_margin: float = 0.9  # use at most this fraction of the rangefinder's max range
+    # never act on stale data
+    stale_s: float = 0.1  # s; newest state older than this, or no control cycle for this long = stale: hold
+    reengage_s: float = 0.5  # s of fresh data before re-engaging by itself after a stale hold
+    # bounded authority (attitude mode): thrust within hover +- these vertical accelerations
+    max_accel_up_mps2: float = 6.0  # m/s^2 (1 kg, 9.8 N hover: at most 15.8 N)
+    max_accel_down_mps2: float = 6.0  # m/s^2 (1 kg: at least 3.8 N)
+    # a target the autopilot holds (its GUID_TIMEOUT / COM_OF_LOSS_T) may build at most this vertical speed
+    safe_hold_vz_mps: float = 20.0  # m/s (6 m/s^2: a target may be held 3.3 s; ArduPilot's default is 3 s)
+    ceiling_m: float = 150.0  # m above the take-off point (the local origin); never exceeded
 
     def __post_init__(self):
         if self.failsafe_action not in ACTIONS:
@@ -94,6 +107,7 @@ class Safety:
     def reset(self) -> None:
         self.state = "nominal"
         self._lost_since: float | None = None
+        self._lost_alt = 0.0
         self._ceiling = False
 
     # --- start check --------------------------------------------------------------------------
@@ -125,6 +139,12 @@ class Safety:
                 f"ceiling {c.ceiling_agl_m:.1f} m AGL must be above the clearance "
                 f"and the safe clearance ({top:.1f} m)"
             )
+        if c.ceiling_m <= top:
+            p.append(f"ceiling {c.ceiling_m:.1f} m above take-off must be above {top:.1f} m")
+        if c.stale_s <= 0 or c.reengage_s < 0:
+            p.append("stale_s must be > 0 and reengage_s >= 0")
+        if c.max_accel_up_mps2 <= 0 or not 0 < c.max_accel_down_mps2 < 9.8 or c.safe_hold_vz_mps <= 0:
+            p.append("max_accel_up_mps2 > 0, max_accel_down_mps2 in (0, g) and safe_hold_vz_mps > 0 needed")
         if c.max_climb_mps <= 0 or c.max_descent_mps <= 0:
             p.append("max_climb_mps and max_descent_mps must be > 0")
         if c.ter_margin_m <= 0 or not 0.0 < c.min_speed_scale <= 1.0:
@@ -143,19 +163,23 @@ class Safety:
         lost_reason = self._lost_reason(t, health)
         alt_ref, climb_ref = plan.alt_ref, plan.climb_ref
         action = None
-        ceiling = None if ground is None else ground + c.ceiling_agl_m
+        # the absolute ceiling above the take-off point (the local origin), and the one above the ground
+        ceiling = c.ceiling_m if ground is None else min(c.ceiling_m, ground + c.ceiling_agl_m)
 
         if lost_reason is not None:
             if self._lost_since is None:
                 self._lost_since = t
+                self._lost_alt = state.alt
             lost_for = t - self._lost_since
             high = self._highest_nearby(state.x, terrain)
-            target = state.alt if high is None else high + c.safe_clearance_m
-            if ceiling is not None:
-                target = min(target, ceiling)
-            alt_ref = max(target, state.alt)  # never descend on missing data
-            climb_ref = min(max(climb_ref, 0.0, min(alt_ref - state.alt, c.max_climb_mps)), c.max_climb_mps)
-            if lost_for >= c.terrain_failsafe_s:
+            # at most the highest known terrain + the safe clearance (or, with none known, the altitude
+            # where the loss began): never the current altitude, which would ratchet up with a fly-away
+            target = self._lost_alt if high is None else high + c.safe_clearance_m
+            alt_ref = min(target, ceiling)
+            climb_ref = self._toward(alt_ref, state.alt)
+            if state.alt > ceiling:
+                new = "too_high"  # out of the beam's reach because too high: come down, no failsafe
+            elif lost_for >= c.terrain_failsafe_s:
                 new = "terrain_failsafe"
                 action = c.failsafe_action
             else:
@@ -166,8 +190,9 @@ class Safety:
             if self._lost_since is not None:
                 events.append(f"rangefinder recovered after {t - self._lost_since:.1f} s")
             self._lost_since = None
-            if ceiling is not None and alt_ref > ceiling:
+            if alt_ref > ceiling:
                 alt_ref = ceiling
+                climb_ref = min(climb_ref, self._toward(ceiling, state.alt))
             clear = None if ground is None else state.alt - ground
             floor = None if ground is None else ground + c.min_clearance_m + c.hysteresis_m
             low = clear is not None and (
@@ -184,11 +209,15 @@ class Safety:
             climb_ref = min(max(climb_ref, -c.max_descent_mps), c.max_climb_mps)
             scale = speed_scale(alt_ref - state.alt, c.ter_margin_m, c.min_speed_scale)
 
-        clamped = ceiling is not None and plan.alt_ref > ceiling
+        clamped = plan.alt_ref > ceiling
         if clamped != self._ceiling:
+            above = (
+                f"{c.ceiling_m:.0f} m above take-off"
+                if ground is None or c.ceiling_m <= ground + c.ceiling_agl_m
+                else f"{c.ceiling_agl_m:.0f} m above ground {ground:.1f} m"
+            )
             events.append(
-                f"ceiling: alt_ref {plan.alt_ref:.1f} m clamped to {ceiling:.1f} m "
-                f"({c.ceiling_agl_m:.0f} m above ground {ground:.1f} m)"
+                f"ceiling: alt_ref {plan.alt_ref:.1f} m clamped to {ceiling:.1f} m ({above})"
                 if clamped
                 else "ceiling: no longer clamping"
             )
@@ -211,10 +240,16 @@ class Safety:
         if new == "terrain_failsafe":
             return f"{lost_reason} for {lost_for:.1f} s >= {c.terrain_failsafe_s:.1f} s: {action}"
         if new == "sensor_lost":
-            return f"{lost_reason}: stop descending, climb to {alt_ref:.1f} m and hold"
+            return f"{lost_reason}: hold at {alt_ref:.1f} m (highest known terrain + safe clearance)"
+        if new == "too_high":
+            return f"{lost_reason} above the ceiling: too high, descend to {alt_ref:.1f} m"
         if new == "low_clearance":
             return f"clearance {clear:.1f} m < min {c.min_clearance_m:.1f} m: climb to {alt_ref:.1f} m"
         return "clearance ok" if clear is None else f"clearance {clear:.1f} m ok"
+
+    def _toward(self, alt_ref: float, alt: float) -> float:
+        """Climb rate (m/s) toward ``alt_ref``: 1/s of the error, within the climb/descent limits."""
+        return min(max(alt_ref - alt, -self.cfg.max_descent_mps), self.cfg.max_climb_mps)
 
     def _lost_reason(self, t: float, health: SensorHealth) -> str | None:
         if health.stuck:

@@ -54,7 +54,9 @@ class ScriptedAutopilot:
         self.pitch = 0.0
         self.armed = armed
         self.mode = mode or ("STABILIZE" if flavor == "ardupilot" else "POSCTL")
-        self.params = {"GUID_OPTIONS": float(guid_options)}
+        self.params = {"GUID_OPTIONS": float(guid_options), "GUID_TIMEOUT": 3.0}
+        if flavor != "ardupilot":
+            self.params = {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 0.0}
         self.guid_options_settable = guid_options_settable
         self.tau_s = tau_s
         self.two_mode_acks = two_mode_acks

@@ -211,3 +211,49 @@ def test_lockstep_answers_every_report_with_a_timesync_while_it_sends_no_setpoin
     ap, comp = make()
     fly(ap, comp, 1.0)
     assert not sent(ap, "TIMESYNC")
+
+
+def test_a_burst_of_queued_reports_is_answered_once_on_the_newest_with_every_range_in_the_map():
+    ap, comp = make(ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 2.0)
+    assert comp.state == "engaged"
+    cycles, ranges = comp.counters["cycles"], comp.pipeline.estimator.counters.copy()
+    ap._read()  # what the companion sent before the burst
+    n_sent = len(sent(ap, "SET_POSITION_TARGET_LOCAL_NED"))
+    for _ in range(5):  # five periods queued (0.05 s: not stale)
+        ap.step(0.01)
+    comp.spin_once()
+    ap._read()
+    assert comp.counters["cycles"] == cycles + 1  # one cycle, not five
+    sps = sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
+    assert len(sps) == n_sent + 1
+    assert sps[-1].time_boot_ms == round(ap.t * 1000)  # on the newest state
+    seen = {
+        k: comp.pipeline.estimator.counters[k] - ranges.get(k, 0) for k in comp.pipeline.estimator.counters
+    }
+    assert sum(seen.values()) >= 5, seen  # every one of the five range samples reached the map stage
+    assert comp.state == "engaged"
+
+
+def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_by_itself():
+    ap, comp = make(controller__name="pid", ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 2.0)
+    assert comp.state == "engaged"
+    for _ in range(30):  # the companion stalls 0.3 s; the autopilot goes on
+        ap.step(0.01)
+    n_att = len(sent(ap, "SET_ATTITUDE_TARGET"))
+    fly(ap, comp, 0.05)
+    assert (
+        comp.state == "stale" and "no control cycle for 0.31 s" in comp.status
+    )  # 30 periods + the one it wakes on
+    assert len(sent(ap, "SET_ATTITUDE_TARGET")) == n_att  # no attitude target on stale data
+    fly(ap, comp, 1.5, until=lambda: ap.mode == "LOITER")
+    assert ap.mode == "LOITER"
+    texts = "".join(m.text for m in sent(ap, "STATUSTEXT"))
+    assert "stale" in texts and "stopped commanding attitude" in texts
+    fly(ap, comp, 3.0, until=lambda: comp.state == "engaged")
+    assert comp.state == "engaged" and ap.mode == "GUIDED" and "re-engaged" in comp.status
+    n_att = len(sent(ap, "SET_ATTITUDE_TARGET"))
+    fly(ap, comp, 0.5)
+    assert len(sent(ap, "SET_ATTITUDE_TARGET")) > n_att + 40  # streaming again
+    comp.close()

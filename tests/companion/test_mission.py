@@ -10,10 +10,13 @@ from companion.link.encode import Flavor
 from companion.messages import Position
 from companion.mission import (
     Announce,
+    Answer,
     Arm,
     EnsureParamBits,
+    Freshness,
     Mission,
     Output,
+    ReadParam,
     ResetStages,
     SetMode,
     Snapshot,
@@ -80,7 +83,7 @@ def test_auto_takeoff_on_ardupilot_mode_arm_takeoff_then_engage():
     acts = m.transition(snap(**flying, pos=pos(x=3.0, alt=40.2)))
     assert isinstance(acts[0], ResetStages) and states(acts) == [State.ENGAGED]
     assert m.x0 == 3.0 and m.y_hold == 0.5 and m.engaged_t == 1.0
-    assert m.on_position(snap(**flying, pos=pos(x=3.0, alt=40.2))) == (Output.CYCLE, 0.0)
+    assert m.on_position(snap(**flying, pos=pos(x=3.0, alt=40.2)))[0].output is Output.CYCLE
 
 
 def test_refused_takeoff_step_is_an_error_that_ends_the_mission():
@@ -96,7 +99,7 @@ def test_without_auto_takeoff_it_waits_for_the_pilot_and_hands_back():
     m = mission()
     m.connected("pipe")
     assert states(m.transition(snap())) == [State.WAITING_FOR_PILOT]
-    assert m.on_position(snap())[0] is Output.IDLE  # ArduPilot: nothing streamed while waiting
+    assert m.on_position(snap())[0].output is Output.IDLE  # ArduPilot: nothing streamed while waiting
     ready = dict(mode="GUIDED", offboard=True, armed=True, pos=pos(alt=30.0))
     assert states(m.transition(snap(**ready))) == [State.ENGAGED]
     acts = m.transition(snap(**{**ready, "mode": "LOITER", "offboard": False}))
@@ -111,7 +114,7 @@ def test_px4_prestreams_hold_setpoints_before_asking_for_offboard():
     acts = []
     for i in range(60):  # 10 ms apart: 0.59 s of stream
         s = snap(**px4, t=1.0 + 0.01 * i, pos=pos(t=1.0 + 0.01 * i))
-        assert m.on_position(s) == (Output.HOLD_HERE, 20.0)
+        assert m.on_position(s)[0] == Answer(Output.HOLD_HERE, 20.0, 0.0)
         acts = m.transition(s)
         if acts:
             break
@@ -149,8 +152,12 @@ def test_link_loss_and_reboot():
     m = mission(controller={"name": "pid"})
     m.connected("pipe")
     acts = m.reinit(snap())
-    assert acts == [EnsureParamBits("GUID_OPTIONS", 8, "guid")]  # attitude mode on ArduPilot
-    (guid,) = started(m, acts)
+    # attitude mode on ArduPilot: GUID_OPTIONS set, GUID_TIMEOUT read
+    assert acts == [
+        EnsureParamBits("GUID_OPTIONS", 8, "guid"),
+        ReadParam("GUID_TIMEOUT", "param:GUID_TIMEOUT"),
+    ]
+    guid, _ = started(m, acts)
     assert m.transition(snap()) == []  # waits for GUID_OPTIONS
     assert states(m.on_link(snap(link=LinkState.LINK_LOST))) == [State.LINK_LOST]
     assert states(m.on_link(snap(link=LinkState.CONNECTED))) == [State.WAITING_AUTOPILOT]
@@ -178,3 +185,88 @@ def test_replay_engages_where_the_recording_did_and_not_by_the_pilot():
 )
 def test_in_air_from_landed_state_or_altitude(landed, alt, air):
     assert replace(snap(), landed_state=landed, pos=pos(alt=alt)).in_air is air
+
+
+def engaged(m, **kw):
+    m.connected("pipe")
+    m.transition(snap(**kw))
+    ready = dict(kw, mode="GUIDED", offboard=True, armed=True, pos=pos(alt=30.0))
+    m.transition(snap(**ready))
+    assert m.state == State.ENGAGED
+    return ready
+
+
+def test_stale_data_in_attitude_mode_asks_for_the_hold_then_reengages_only_on_fresh_data():
+    m = mission(controller={"name": "pid"})
+    ready = engaged(m)
+    why = "no control cycle for 1.00 s (> 0.1 s)"
+    answer, acts = m.on_position(snap(**ready), Freshness(stale=why))
+    assert answer.output is Output.IDLE  # no attitude target any more
+    assert SetMode("LOITER", "stale_hold") in acts and states(acts) == [State.STALE]
+    assert why in m.status and "stopped commanding attitude" in m.status
+    (hold,) = started(m, acts)
+    hold.finish()
+    loiter = dict(ready, mode="LOITER", offboard=False)
+    # fresh, but not for long enough: stays in the hold
+    assert m.on_position(snap(**loiter), Freshness(fresh_for_s=0.3))[1] == []
+    answer, acts = m.on_position(snap(**loiter), Freshness(fresh_for_s=0.5))
+    assert acts == [SetMode("GUIDED", "step")] and m.state == State.STALE
+    started(m, acts)[0].finish()
+    answer, acts = m.on_position(snap(**{**ready, "pos": pos(x=12.0, alt=30.0)}), Freshness(fresh_for_s=0.6))
+    assert states(acts) == [State.ENGAGED] and ResetStages() in acts and answer.output is Output.CYCLE
+    assert "re-engaged" in m.status and "flown 12.0 m" in m.status and m.x0 == 0.0  # the same mission
+
+
+def test_stale_in_position_mode_holds_the_position_where_it_was_detected():
+    m = mission()
+    ready = engaged(m)
+    here = dict(ready, pos=pos(x=7.0, alt=31.0))
+    answer, acts = m.on_position(snap(**here), Freshness(stale="newest state 0.30 s old (> 0.1 s)"))
+    assert answer == Answer(Output.HOLD_HERE, 31.0, 7.0) and states(acts) == [State.STALE]
+    assert not [a for a in acts if isinstance(a, SetMode)]  # no mode change: a hold target
+    later = dict(ready, pos=pos(x=9.0, alt=32.0))
+    assert m.on_position(snap(**later), Freshness(fresh_for_s=0.1))[0] == Answer(Output.HOLD_HERE, 31.0, 7.0)
+    answer, acts = m.on_position(snap(**later), Freshness(fresh_for_s=0.5))
+    assert states(acts) == [State.ENGAGED] and answer.output is Output.CYCLE
+
+
+def test_a_pilot_who_takes_over_during_a_stale_hold_is_handed_back():
+    m = mission(controller={"name": "pid"})
+    ready = engaged(m)
+    (hold,) = started(m, m.on_position(snap(**ready), Freshness(stale="stale"))[1])
+    hold.finish()
+    alt_hold = dict(ready, mode="ALT_HOLD", offboard=False)
+    answer, acts = m.on_position(snap(**alt_hold), Freshness(fresh_for_s=1.0))
+    assert states(acts) == [State.WAITING_FOR_PILOT] and "autopilot in ALT_HOLD" in m.status
+
+
+@pytest.mark.parametrize(
+    "flavor,values,refused",
+    [
+        (Flavor.ARDUPILOT, {"GUID_TIMEOUT": 3.0}, None),
+        # 6 m/s^2 for 5 s builds 30 m/s > 20 m/s: at most 20 / 6 = 3.3 s
+        (Flavor.ARDUPILOT, {"GUID_TIMEOUT": 5.0}, "set GUID_TIMEOUT to at most 3.3 s"),
+        (Flavor.ARDUPILOT, {"GUID_TIMEOUT": 0.0}, "forever"),
+        (Flavor.PX4, {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5.0}, None),
+        (Flavor.PX4, {"COM_OF_LOSS_T": 4.0, "COM_OBL_RC_ACT": 5.0}, "set COM_OF_LOSS_T to at most 3.3 s"),
+        (Flavor.PX4, {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 2.0}, "set COM_OBL_RC_ACT to 5 (hold)"),
+    ],
+)
+def test_attitude_mode_refuses_an_autopilot_that_would_hold_a_target_too_long(flavor, values, refused):
+    m = mission(controller={"name": "pid"})
+    m.connected("pipe")
+    acts = m.reinit(snap(flavor=flavor))
+    reads = {a.param: op for a, op in zip(acts, started(m, acts), strict=True) if isinstance(a, ReadParam)}
+    assert set(reads) == set(values)
+    for a in acts:
+        if isinstance(a, EnsureParamBits):
+            m._ops[a.slot].finish()
+    assert m.transition(snap(flavor=flavor)) == []  # waits for the parameters
+    for name, op in reads.items():
+        op.value = values[name]
+        op.finish()
+    acts = m.transition(snap(flavor=flavor))
+    if refused is None:
+        assert states(acts) == [State.WAITING_FOR_PILOT]
+    else:
+        assert states(acts) == [State.ERROR] and refused in m.status and "attitude mode refused" in m.status

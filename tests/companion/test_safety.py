@@ -70,20 +70,51 @@ def test_sensor_loss_climbs_over_highest_known_terrain_and_holds():
     assert d.plan.alt_ref == pytest.approx(70.0)  # hill 30 + safe 40
     assert d.plan.climb_ref == pytest.approx(5.0)  # max climb
     assert d.speed_scale == 0.0
-    assert "stop descending, climb to 70.0 m and hold" in d.events[0]
+    assert "hold at 70.0 m (highest known terrain + safe clearance)" in d.events[0]
 
 
-def test_sensor_loss_never_descends_whatever_the_plan():
+def test_sensor_loss_never_climbs_without_a_bound_whatever_the_plan():
+    # the fly-away: the vehicle climbs away while the range is lost; the hold target must not
+    # follow it up (it stays at the highest known terrain + safe clearance, or where the loss began)
     rng = np.random.default_rng(0)
-    s = Safety(SafetyConfig(), 40.0, A45, 70.0)
-    terrain = ground()
-    for i in range(500):
-        alt = rng.uniform(5.0, 150.0)
-        plan = Plan(t=float(i), alt_ref=rng.uniform(-50.0, 300.0), climb_ref=rng.uniform(-20.0, 20.0))
-        known = terrain if i % 2 else TerrainMap()  # with and without any known terrain
-        d = s.check(0.01 * i, vs(t=0.01 * i, alt=alt), plan, LOST, known)
-        assert d.plan.alt_ref >= alt and 0.0 <= d.plan.climb_ref <= 5.0
-        assert d.speed_scale == 0.0
+    for known, bound in ((ground(), 0.0 + 40.0), (TerrainMap(), 40.0)):
+        s = Safety(SafetyConfig(), 40.0, A45, 70.0)
+        for i in range(500):
+            alt = 40.0 + 0.5 * i  # climbing 50 m/s, up to 290 m
+            plan = Plan(t=float(i), alt_ref=rng.uniform(-50.0, 300.0), climb_ref=rng.uniform(-20.0, 20.0))
+            d = s.check(0.01 * i, vs(t=0.01 * i, alt=alt), plan, LOST, known)
+            assert d.plan.alt_ref <= bound + 1e-9 and d.speed_scale == 0.0
+            assert -3.0 <= d.plan.climb_ref <= 5.0
+            if alt > bound + 3.0:
+                assert d.plan.climb_ref == -3.0  # above it: descend at the limit
+            assert d.state in ("sensor_lost", "too_high", "terrain_failsafe")
+        assert d.state == "too_high"  # 290 m > the 150 m ceiling above take-off: too high, not lost
+
+
+def test_no_range_above_the_ceiling_is_too_high_and_descends_to_it():
+    s = Safety(SafetyConfig(ceiling_m=150.0), 40.0, A45, 70.0)
+    d = s.check(1.0, vs(t=1.0, alt=400.0), Plan(t=1.0, alt_ref=420.0, climb_ref=3.0), LOST, TerrainMap())
+    assert d.state == "too_high" and d.action is None
+    assert d.plan.alt_ref == 150.0 and d.plan.climb_ref == -3.0  # lost up there: the ceiling is the most
+    assert "too high, descend to 150.0 m" in d.events[-1]
+    for k in range(100):  # 10 s too high: no terrain failsafe (the sensor is not lost, it is out of reach)
+        d = s.check(
+            1.0 + 0.1 * k, vs(t=1.0 + 0.1 * k, alt=400.0), Plan(t=1.0, alt_ref=420.0), LOST, TerrainMap()
+        )
+    assert d.state == "too_high" and d.action is None
+
+
+def test_absolute_ceiling_above_take_off_is_never_exceeded_by_the_plan():
+    s = Safety(SafetyConfig(ceiling_m=150.0, ceiling_agl_m=120.0), 40.0, A45, 70.0)
+    m = TerrainMap(behind_m=100.0)
+    m.follow(100.0)
+    for k in range(200):
+        m.add_hit(90.0 + 0.1 * k, 100.0)  # a 100 m plateau below: 120 m above it is 220 m
+    d = s.check(1.0, vs(t=1.0, alt=140.0), Plan(t=1.0, alt_ref=200.0, climb_ref=4.0), good_at(1.0), m)
+    assert d.plan.alt_ref == 150.0 and d.plan.climb_ref == pytest.approx(4.0)
+    assert "150 m above take-off" in d.events[0]
+    d = s.check(1.1, vs(t=1.1, alt=160.0), Plan(t=1.1, alt_ref=200.0, climb_ref=4.0), good_at(1.1), m)
+    assert d.plan.alt_ref == 150.0 and d.plan.climb_ref == -3.0
 
 
 def test_stale_reading_counts_as_lost():
@@ -137,3 +168,22 @@ def test_start_check():
     )
     with pytest.raises(ValueError, match="failsafe_action"):
         SafetyConfig(failsafe_action="rtl")
+
+
+def test_thrust_bounded_around_hover_so_a_held_target_builds_a_bounded_vertical_speed():
+    from companion.messages import Command
+    from companion.safety.authority import bound_thrust, thrust_bounds
+
+    # the stall: about 60 N held on a 1 kg vehicle; bounded to hover + 3 m/s^2 at the pitch
+    cmd = bound_thrust(Command(t=0.0, mode="attitude", thrust_n=60.0, pitch=-0.1), 1.0, 9.8, 3.0, 3.0)
+    assert cmd.thrust_n == pytest.approx((9.8 + 3.0) / math.cos(0.1))
+    az = cmd.thrust_n * math.cos(0.1) / 1.0 - 9.8
+    assert az == pytest.approx(3.0)
+    # held for ArduPilot's GUID_TIMEOUT (3 s): 9 m/s, 13.5 m -- not 126 m/s
+    assert az * 3.0 == pytest.approx(9.0) and 0.5 * az * 3.0**2 == pytest.approx(13.5)
+    lo, hi = thrust_bounds(1.0, 9.8, 0.0, 3.0, 3.0)
+    assert (lo, hi) == pytest.approx((6.8, 12.8))
+    low = bound_thrust(Command(t=0.0, mode="attitude", thrust_n=0.0, pitch=0.0), 1.0, 9.8, 3.0, 3.0)
+    assert low.thrust_n == pytest.approx(6.8)  # a descent of at most 3 m/s^2, never free fall
+    within = Command(t=0.0, mode="attitude", thrust_n=10.0, pitch=0.0)
+    assert bound_thrust(within, 1.0, 9.8, 3.0, 3.0) is within

@@ -1,0 +1,69 @@
+"""Autopilot time now, from the local clock: how old a message is when the companion acts on it.
+
+Every message stamped with ``time_boot_ms`` gives one sample of the offset between the autopilot's
+clock and the local one, ``t_autopilot - t_local`` at arrival; transport and queueing only delay a
+message, so the largest offset seen is the best estimate (the least-delayed message). It decays by
+``DRIFT_S_PER_S`` so that clock drift is followed. The age of a state is then ``now() - state.t``: a
+message read late because it was queued or delayed is old even though it was read just now.
+
+This holds only while the autopilot's clock runs at the local clock's rate (a real autopilot). A
+simulator that runs faster than real time, or waits in lockstep, does not: the rate of autopilot
+time over local time is measured every ``RATE_WINDOW_S`` and, when it is not within
+``REAL_TIME_TOL`` of 1, :meth:`age` reports 0 (the companion's own gaps are measured in autopilot
+time and need no local clock).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+DRIFT_S_PER_S = 0.01  # s/s: how fast the offset estimate may fall back
+RATE_WINDOW_S = 1.0  # s of local time per rate measurement
+REAL_TIME_TOL = 0.05  # |rate - 1| within this = autopilot time runs in real time
+
+
+class AutopilotClock:
+    def __init__(self, clock: Callable[[], float]):
+        self.clock = clock
+        self.reset()
+
+    def reset(self) -> None:
+        """No estimate (start, or the autopilot rebooted: its clock started again)."""
+        self.offset: float | None = None  # autopilot - local (s)
+        self.rate: float | None = None  # autopilot s per local s, over the last window
+        self._at = 0.0
+        self._ref: tuple[float, float] | None = None  # (local, autopilot) at the window's start
+
+    def on_time(self, t_autopilot: float) -> None:
+        """A message stamped ``t_autopilot`` (s) arrived now."""
+        now = self.clock()
+        sample = t_autopilot - now
+        if self.offset is None:
+            self.offset = sample
+        else:
+            self.offset = max(sample, self.offset - DRIFT_S_PER_S * max(now - self._at, 0.0))
+        self._at = now
+        if self._ref is None:
+            self._ref = (now, t_autopilot)
+        elif now - self._ref[0] >= RATE_WINDOW_S:
+            self.rate = (t_autopilot - self._ref[1]) / (now - self._ref[0])
+            self._ref = (now, t_autopilot)
+
+    @property
+    def real_time(self) -> bool:
+        return self.rate is not None and abs(self.rate - 1.0) <= REAL_TIME_TOL
+
+    def now(self) -> float | None:
+        """Autopilot time now (s), or None before the first stamped message."""
+        return None if self.offset is None else self.clock() + self.offset
+
+    def age(self, t_autopilot: float) -> float:
+        """How old a state stamped ``t_autopilot`` is now (s); 0 when it cannot be measured (no estimate
+        yet, or autopilot time not running in real time)."""
+        now = self.now()
+        if now is None or not self.real_time:
+            return 0.0
+        return max(now - t_autopilot, 0.0)
+
+
+__all__ = ["AutopilotClock"]
