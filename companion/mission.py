@@ -454,8 +454,8 @@ class Mission:
         self._stale_at = (pos.alt, pos.x)
         self._ops.pop(STEP, None)
         self._ops.pop(STALE_HOLD, None)
-        if self._attitude and not snap.offboard:
-            text = f"{why}: stopped commanding attitude, the autopilot flies {snap.mode}"
+        if not snap.offboard:
+            text = f"{why}: stopped commanding, the autopilot flies {snap.mode}"
         elif self._attitude:
             hold = snap.intent_mode("hold")
             self._out.append(SetMode(hold, STALE_HOLD))
@@ -465,13 +465,11 @@ class Mission:
         self._go(State.STALE, text, CRITICAL)
 
     def _stale_step(self, snap: Snapshot, fresh_for_s: float) -> None:
-        """Fresh again: after ``reengage_s``, back to the offboard mode (attitude) and engaged."""
+        """Fresh again: after ``reengage_s``, back to the offboard mode (if the autopilot left it: our hold
+        request, or its own failsafe into its hold mode) and engaged."""
         if fresh_for_s < self.cfg.safety.reengage_s:
             return
         why = f"data fresh for {fresh_for_s:.2f} s: re-engaged"
-        if not self._attitude:
-            self._resume(snap, why)
-            return
         hold = self._ops.get(STALE_HOLD)
         if hold is not None and hold.pending:
             return

@@ -32,6 +32,19 @@ STEP_M = 5.0  # the step terrain's face
 
 
 def stalled_flight(tmp_path, mode: str, flavor: str, stall_s: float, stall_after_s: float = 2.0) -> dict:
+    stall = []
+
+    def runs(t: float, engaged_t: float, period: int) -> bool:
+        if not stall and t >= engaged_t + stall_after_s:
+            stall.append((t, t + stall_s))
+        return not (stall and stall[0][0] <= t < stall[0][1])  # stopped; the SITL flies on, reports queue
+
+    return flight(tmp_path, mode, flavor, runs, extra_s=stall_s)
+
+
+def flight(tmp_path, mode: str, flavor: str, runs, extra_s: float = 0.0) -> dict:
+    """An airborne flight over the step; ``runs(t, engaged_t, period)`` says whether the companion runs
+    in this 10 ms period of autopilot time once engaged (it always does before)."""
     scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=70.0)
     a, b = pipe_pair()
     args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", tmp_path / "truth.mcap", lockstep=False))
@@ -41,10 +54,9 @@ def stalled_flight(tmp_path, mode: str, flavor: str, stall_s: float, stall_after
     cfg = config_from_args(companion_args(scn, "pipe", tmp_path / "c.mcap", lockstep=False))
     cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
     comp = Companion(cfg, b, log_path=tmp_path / "c.mcap", clock=lambda: sim.t)
-    out = {"max_above_plan": -math.inf, "min_clear": math.inf, "max_vz": 0.0, "states": set()}
-    stall = None
+    out = {"max_above_plan": -math.inf, "min_clear": math.inf, "max_vz": 0.0, "states": set(), "wakes": 0}
     try:
-        while not comp.done and sim.t < sim_timeout_s(scn) + stall_s:
+        while not comp.done and sim.t < sim_timeout_s(scn) + extra_s:
             sim.step_period()
             tr, h = sim.truth, sim.terrain_h
             if comp.engaged_t is None:
@@ -53,13 +65,13 @@ def stalled_flight(tmp_path, mode: str, flavor: str, stall_s: float, stall_after
             out["min_clear"] = min(out["min_clear"], tr.alt - h)
             out["max_above_plan"] = max(out["max_above_plan"], tr.alt - (h + scn.clearance_m))
             out["max_vz"] = max(out["max_vz"], abs(tr.vz_up))
-            if stall is None and sim.t >= comp.engaged_t + stall_after_s:
-                stall = (sim.t, sim.t + stall_s)
-            if stall is not None and stall[0] <= sim.t < stall[1]:
-                continue  # the companion is stopped; the SITL flies on, its reports queue up
+            if not runs(sim.t, comp.engaged_t, sim.period):
+                continue
             comp.spin_once()
+            out["wakes"] += 1
             out["states"].add(str(comp.state))
         out.update(status=comp.status, crashed=sim.crashed, flown=sim.truth.x - comp.mission.x0)
+        out.update(cycles=comp.counters["cycles"], errors=comp.counters["errors"])
     finally:
         comp.close()
         sim.close()
@@ -80,3 +92,85 @@ def test_a_stall_never_flies_away(tmp_path, mode, flavor, stall_s):
     assert "stale" in r["states"], r  # it noticed
     assert r["status"].startswith("done: holding"), r  # re-engaged by itself and finished the mission
     assert r["flown"] >= 70.0, r
+
+
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_a_companion_too_slow_for_the_stream_drains_the_backlog_every_wake(tmp_path, mode):
+    # CPU starvation: every control cycle takes 8 periods (80 ms of autopilot time, e.g. 20 ms of wall
+    # time beside a SITL at 4x). Each wake drains the 8 queued periods and flies the newest: no backlog
+    # builds, the mission is flown at 12.5 Hz instead of 100 Hz.
+    r = flight(tmp_path, mode, "ardupilot", lambda t, t0, period: period % 8 == 0)
+    assert r["status"].startswith("done: holding") and r["flown"] >= 70.0, r
+    assert "stale" not in r["states"] and r["errors"] == 0, r
+    assert r["cycles"] == pytest.approx(r["wakes"], abs=2)  # one cycle per wake, not one per report
+    assert not r["crashed"] and r["min_clear"] > 40.0 - STEP_M - 3.0, r
+
+
+def test_a_companion_slower_than_the_stale_bound_holds_and_never_flies_away(tmp_path):
+    # 15 periods per cycle: its answers are 0.15 s apart, more than the 0.1 s bound: it holds (LOITER)
+    # and, the data never being fresh, does not re-engage; the flight ends in the hold.
+    r = flight(tmp_path, "attitude", "ardupilot", lambda t, t0, period: t < t0 + 2.0 or period % 15 == 0)
+    assert r["states"] == {"engaged", "stale"} or r["states"] >= {"stale"}, r
+    assert r["status"].startswith("stale"), r
+    assert not r["crashed"] and r["max_above_plan"] < STEP_M + 5.0 and r["max_vz"] < 6.0, r
+
+
+def test_the_issue_reproduction_sigstop_of_the_companion_process_over_udp(tmp_path):
+    # Two processes over UDP, the SITL at real time (not in lockstep), attitude mode on ArduPilot:
+    # SIGSTOP the companion for 1 s in cruise, then SIGCONT. Before: a climb at 126 m/s to 1266 m.
+    import signal
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    from companion.log.reader import read_json_topic
+    from tools.fly import free_udp_port
+
+    scn = Scenario(mode="attitude", start="airborne", log_messages=False, distance_m=70.0)
+    port = free_udp_port()
+    truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
+    conf = tmp_path / "c.toml"
+    conf.write_text("[log]\nevery_message = false\n")
+    comp_cmd = [sys.executable, "-m", "companion",
+                *companion_args(scn, f"udpin:127.0.0.1:{port}", clog, conf, lockstep=False),
+                "--exit-on-link-loss", "--max-wall", "60"]  # fmt: skip
+    comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
+    lines: list[str] = [comp.stderr.readline()]
+    sitl = subprocess.Popen(
+        [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth, lockstep=False)],
+        stderr=subprocess.DEVNULL,
+    )
+    engaged = threading.Event()
+
+    def read() -> None:
+        for line in comp.stderr:
+            lines.append(line.rstrip())
+            if "engaged" in line:
+                engaged.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert engaged.wait(20.0), lines
+        time.sleep(2.0)
+        comp.send_signal(signal.SIGSTOP)
+        time.sleep(1.0)
+        comp.send_signal(signal.SIGCONT)
+        comp.wait(timeout=60)
+        reader.join(5.0)
+    finally:
+        for p in (comp, sitl):
+            if p.poll() is None:
+                p.send_signal(signal.SIGCONT)
+                p.terminate()
+                p.wait(timeout=10)
+    rows = read_json_topic(truth, "/truth")
+    flying = [r for r in rows if r["t"] > 1.0]
+    above = max(r["alt"] - (r["terrain"] + scn.clearance_m) for r in flying)
+    clear = min(r["alt"] - r["terrain"] for r in flying)
+    events = " | ".join(e["text"] for e in read_json_topic(clog, "/events"))
+    print(f"SIGSTOP 1 s over UDP: max above plan {above:.2f} m, min clearance {clear:.2f} m; {lines[-1]}")
+    assert "stale: no control cycle for" in events, events
+    assert above < STEP_M + 5.0 and clear > 40.0 - STEP_M - 3.0, (above, clear)
+    assert lines[-1].startswith("companion: final: done: holding"), lines[-5:]

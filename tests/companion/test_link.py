@@ -272,3 +272,37 @@ def test_unconstrained_thrust_is_sent_unclamped():
     assert enc.attitude_target(1.0, 1, 1, 0.0, -20.0, 100.0, clamp=False).thrust == pytest.approx(-0.2)
     assert enc.attitude_target(1.0, 1, 1, 0.0, 150.0, 100.0, clamp=False).thrust == pytest.approx(1.5)
     assert enc.attitude_target(1.0, 1, 1, 0.0, 150.0, 100.0).thrust == 1.0
+
+
+def test_one_read_path_handles_each_message_before_handing_it_over():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a, custom_mode=4)  # GUIDED
+    a.mav.attitude_send(1000, 0, 0, 0, 0, 0, 0)
+    a.write(b"\x00" * 20)  # garbage: counted, not handed over
+    seen = []
+    for msg in link.receive():
+        seen.append((msg.get_type(), link.mode, link.t))  # the link already knows what the message says
+    assert seen == [("HEARTBEAT", "GUIDED", None), ("ATTITUDE", "GUIDED", 1.0)]
+    assert link.counters["in"] == 2 and link.counters["bad_data"] >= 1
+
+
+def test_autopilot_clock_measures_the_age_of_a_state_in_real_time_only():
+    from companion.link.clock import AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    assert clock.age(5.0) == 0.0  # nothing known yet
+    for k in range(150):  # 1.5 s of reports, each 20 ms in transit, autopilot time = local - 90 s
+        local.t = 100.0 + 0.01 * k
+        clock.on_time(local.t - 90.0 - 0.02)
+    assert clock.real_time and clock.rate == pytest.approx(1.0)
+    assert clock.now() == pytest.approx(local.t - 90.02)
+    # a report read now but stamped 0.5 s ago (queued behind a stall) is 0.5 s old
+    assert clock.age(local.t - 90.02 - 0.5) == pytest.approx(0.5)
+    # a simulator at 4x real time: autopilot time is not the local clock's, the age is not measured
+    fast = AutopilotClock(local)
+    for k in range(150):
+        local.t = 200.0 + 0.01 * k
+        fast.on_time(4.0 * (local.t - 200.0))
+    assert fast.rate == pytest.approx(4.0) and not fast.real_time and fast.age(0.0) == 0.0

@@ -187,3 +187,17 @@ def test_thrust_bounded_around_hover_so_a_held_target_builds_a_bounded_vertical_
     assert low.thrust_n == pytest.approx(6.8)  # a descent of at most 3 m/s^2, never free fall
     within = Command(t=0.0, mode="attitude", thrust_n=10.0, pitch=0.0)
     assert bound_thrust(within, 1.0, 9.8, 3.0, 3.0) is within
+
+
+def test_freshness_gap_and_age_and_reengagement_after_fresh_data():
+    from companion.safety.freshness import Freshness
+
+    f = Freshness(stale_s=0.1, reengage_s=0.5)
+    assert f.check(1.00, 0.0) is None and f.check(1.01, 0.0) is None  # 10 ms apart: fresh
+    assert f.check(2.01, 0.0) == "no control cycle for 1.00 s (> 0.1 s)"  # a 1 s stall
+    assert f.check(2.02, 0.25) == "newest state 0.25 s old (> 0.1 s)"  # delayed on the way
+    for k in range(1, 50):
+        assert f.check(2.02 + 0.01 * k, 0.0) is None
+    assert f.fresh_for(2.51) == pytest.approx(0.48) and not f.may_reengage(2.51)
+    f.check(2.53, 0.0)
+    assert f.may_reengage(2.53)
