@@ -67,6 +67,13 @@ section       key                 unit        meaning (default)
 [safety]      near_behind_m       m           nearby terrain behind, for the sensor-loss climb (10)
 [safety]      near_ahead_m        m           nearby terrain ahead, for the sensor-loss climb (80)
 [safety]      range_margin        --          use at most this fraction of the max range (0.9)
+[safety]      stale_s             s           newest state older / no cycle this long = stale: hold (0.1)
+[safety]      reengage_s          s           fresh data this long before re-engaging (0.5)
+[safety]      bounded_authority   bool        attitude mode: thrust within hover +- the limits below (true)
+[safety]      max_accel_up_mps2   m/s^2       vertical acceleration a held target may command up (6)
+[safety]      max_accel_down_mps2 m/s^2       ... and down (6)
+[safety]      safe_hold_vz_mps    m/s         speed a target held for the autopilot's timeout may build (20)
+[safety]      ceiling_m           m           never above this over the take-off point (150)
 [log]         path                --          MCAP log path; omit = no log
 [log]         every_message       bool        log every MAVLink message in and out (true)
 ============  ==================  ==========  =====================================================

@@ -347,7 +347,7 @@ class Mission:
                     ERROR,
                 )
                 return
-        if self.policy.talks_to_autopilot and self._attitude:
+        if self.policy.talks_to_autopilot and self._attitude and self.cfg.safety.bounded_authority:
             why = self._hold_params_check(snap)
             if why == "pending":
                 return

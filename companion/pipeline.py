@@ -88,7 +88,12 @@ class Pipeline:
         except (TypeError, ValueError, UnknownNameError) as e:
             raise ConfigError(f"[planner.{cfg.planner.name}] {e}") from e
         vehicle = cfg.vehicle
-        if cfg.controller.mode == CommandMode.ATTITUDE and cfg.controller.thrust_limits:
+        self.bounded = (
+            cfg.controller.mode == CommandMode.ATTITUDE
+            and cfg.controller.thrust_limits
+            and s.bounded_authority
+        )
+        if self.bounded:
             # bounded authority: the controller plans within hover +- the vertical-acceleration limits
             v = vehicle
             lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, s.max_accel_up_mps2, s.max_accel_down_mps2)
@@ -153,7 +158,7 @@ class Pipeline:
         scale = speed_to_fly(decision, inputs.holding)
         fly = dataclasses.replace(decision.plan, speed_ref=decision.plan.speed_ref * scale)
         cmd = self.controller.update(t, vs, fly)
-        if cmd.mode == CommandMode.ATTITUDE and self.cfg.controller.thrust_limits:
+        if self.bounded and cmd.mode == CommandMode.ATTITUDE:
             sc, v = self.cfg.safety, self.cfg.vehicle
             cmd = bound_thrust(cmd, v.mass_kg, v.g, sc.max_accel_up_mps2, sc.max_accel_down_mps2)
         events = tuple(("safety", text) for text in decision.events) + tuple(

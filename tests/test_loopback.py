@@ -9,8 +9,10 @@ Every planner x controller flies the thesis ``step`` scenario (5 m step on 50-80
 * A purely reactive method meets the 5 m step face with its clearance 5 m short, so no
   method may dip below c* - 5 m (minus the rangefinder's 0.5 m noise). A look-ahead
   planner (qp) starts climbing before the face and keeps at least c* - 3 m.
-* The thesis replicas are flown as the thesis did in its tables: the ideal (noise-free) sensor.
-  Our planner flies with the thesis's +-0.5 m noise.
+* The thesis replicas are flown as the thesis did in its tables: the ideal (noise-free) sensor and
+  the vehicle's whole thrust range (``bounded_authority=False``: its PID and LQI have no anti-windup and
+  were tuned for 0-100 N; within the companion's +-6 m/s^2 around hover they wind up and undershoot the
+  step by up to 16 m). Our planner flies with the thesis's +-0.5 m noise and bounded authority.
 """
 
 from __future__ import annotations
@@ -52,7 +54,8 @@ def check_common(res) -> None:
 @pytest.mark.parametrize("controller", ["lqi", "mpc"])
 @pytest.mark.parametrize("planner", REPLICAS)
 def test_thesis_replicas_follow_the_step(tmp_path, planner, controller):
-    res = fly(Scenario(planner=planner, controller=controller, noise="none"), out_dir=tmp_path)
+    scn = Scenario(planner=planner, controller=controller, noise="none", bounded_authority=False)
+    res = fly(scn, out_dir=tmp_path)
     check_common(res)
     assert res.metrics["rms_err"] < hold_rms(res), (res.metrics, hold_rms(res))
 
@@ -63,7 +66,9 @@ def test_thesis_replicas_with_pid(tmp_path, planner):
     # vehicle overshoots (the thesis's Fig. 4.4 shows the constrained PID overshooting too), and it
     # cannot come down faster than free fall. Bound: the overshoot stays within one more step height
     # (max_err < 2 x 5 m) and the error within 1.5x that of not following at all.
-    res = fly(Scenario(planner=planner, controller="pid", noise="none"), out_dir=tmp_path)
+    res = fly(
+        Scenario(planner=planner, controller="pid", noise="none", bounded_authority=False), out_dir=tmp_path
+    )
     check_common(res)
     assert res.metrics["max_err"] < 2 * STEP_M, res.metrics
     assert res.metrics["rms_err"] < 1.5 * hold_rms(res), (res.metrics, hold_rms(res))
@@ -127,3 +132,13 @@ def test_px4_flavor_flies_the_step(tmp_path, mode):
     check_common(res)
     assert res.metrics["min_clear"] >= res.scenario.clearance_m - 3.0, res.metrics
     assert res.metrics["rms_err"] < 0.7 * hold_rms(res), (res.metrics, hold_rms(res))
+
+
+@pytest.mark.parametrize("controller", ["pid", "lqi"])
+def test_thesis_controllers_within_bounded_authority_never_touch_the_ground(tmp_path, controller):
+    # the price of bounded authority for controllers without anti-windup: measured, not hidden
+    res = fly(Scenario(planner="gaussian", controller=controller, noise="none"), out_dir=tmp_path)
+    m = res.metrics
+    assert res.status.startswith("done: holding") and not m["crash"], res.status
+    assert m["distance_m"] > 0.95 * res.scenario.distance_m
+    assert m["min_clear"] > res.scenario.clearance_m - 4 * STEP_M, m  # measured: 24.0 m (lqi), 35.0 m (pid)

@@ -61,6 +61,9 @@ class Scenario:
     # at clearance_m above the terrain at x = 0, trimmed, at speed_mps (sitl --start-airborne)
     start: str = "ground"
     log_messages: bool = True  # the companion logs every MAVLink message ([log] every_message)
+    # False: the thesis's authority (the vehicle's whole thrust range, no hold-time check) instead of the
+    # companion's bounded authority around hover ([safety] bounded_authority)
+    bounded_authority: bool = True
     truth_rate_hz: float = 0.0  # Hz, SITL truth log rows; 0 = every physics step (400 Hz)
 
     def label(self) -> str:
@@ -156,7 +159,10 @@ def companion_args(
 
 def log_config(scn: Scenario) -> str | None:
     """TOML for the companion settings without a CLI flag (None: the defaults do)."""
-    return None if scn.log_messages else "[log]\nevery_message = false\n"
+    toml = ("" if scn.log_messages else "[log]\nevery_message = false\n") + (
+        "" if scn.bounded_authority else "[safety]\nbounded_authority = false\n"
+    )
+    return toml or None
 
 
 def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None, rows: list | None = None) -> dict:
@@ -251,6 +257,8 @@ def _fly_pipe(
     cfg = config_from_args(companion_args(scn, "pipe", comp_log, lockstep=False))
     if not scn.log_messages:
         cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
+    if not scn.bounded_authority:
+        cfg = dataclasses.replace(cfg, safety=dataclasses.replace(cfg.safety, bounded_authority=False))
     comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
     limit = sim_timeout_s(scn)
     next_report = 0.0

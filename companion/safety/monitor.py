@@ -61,7 +61,9 @@ class SafetyConfig:
     # never act on stale data
     stale_s: float = 0.1  # s; newest state older than this, or no control cycle for this long = stale: hold
     reengage_s: float = 0.5  # s of fresh data before re-engaging by itself after a stale hold
-    # bounded authority (attitude mode): thrust within hover +- these vertical accelerations
+    # bounded authority (attitude mode): thrust within hover +- these vertical accelerations; false = the
+    # vehicle's whole thrust range and no hold-time check (research: the thesis's own controllers)
+    bounded_authority: bool = True
     max_accel_up_mps2: float = 6.0  # m/s^2 (1 kg, 9.8 N hover: at most 15.8 N)
     max_accel_down_mps2: float = 6.0  # m/s^2 (1 kg: at least 3.8 N)
     # a target the autopilot holds (its GUID_TIMEOUT / COM_OF_LOSS_T) may build at most this vertical speed
