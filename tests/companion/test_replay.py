@@ -138,3 +138,26 @@ def test_cli_replay_writes_metrics(pilot_log, tmp_path, capsys):
     m = json.loads(out.read_text())
     assert m["replay"]["mismatches"] == 0 and m["cycle_ms"]["n"] > 100
     assert m["cycle_ms"]["median"] > 0
+
+
+def test_replay_reproduces_a_stale_episode_and_the_re_engagement(tmp_path):
+    # the live companion stalls 0.3 s (the autopilot goes on), goes stale, holds, re-engages; the
+    # replay answers where the log did, so it sees the same gap and sends the same setpoints
+    path = tmp_path / "stall.mcap"
+    a, b = pipe_pair()
+    ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
+    comp = Companion(load_config(None, {"planner": {"name": "gaussian"}}), b, log_path=path)
+    for i in range(600):
+        ap.step(0.01)
+        if not 200 <= i < 230:
+            comp.spin_once()
+    comp.close()
+    res = replay_file(path)
+    assert _states(path)[-3:] == ["stale", "engaged", "closed"], _states(path)
+    assert res.compared > 300 and res.mismatches == 0
+
+
+def _states(path):
+    from companion.log.reader import read_json_topic
+
+    return [r["state"] for r in read_json_topic(path, "/state")]
