@@ -6,6 +6,11 @@ message, so the largest offset seen is the best estimate (the least-delayed mess
 ``DRIFT_S_PER_S`` so that clock drift is followed. The age of a state is then ``now() - state.t``: a
 message read late because it was queued or delayed is old even though it was read just now.
 
+TIMESYNC measures the offset better (the transport latency included): the link sends a request
+stamped with the local clock every ``TIMESYNC_PERIOD_S``; the autopilot answers with its own time, and
+``offset = tc1 - (ts1 + now) / 2``. The latest answer with a round trip under ``MAX_RTT_S`` is used
+while one is known; the arrivals otherwise.
+
 This holds only while the autopilot's clock runs at the local clock's rate (a real autopilot). A
 simulator that runs faster than real time, or waits in lockstep, does not: the rate of autopilot
 time over local time is measured every ``RATE_WINDOW_S`` and, when it is not within
@@ -20,6 +25,8 @@ from collections.abc import Callable
 DRIFT_S_PER_S = 0.01  # s/s: how fast the offset estimate may fall back
 RATE_WINDOW_S = 1.0  # s of local time per rate measurement
 REAL_TIME_TOL = 0.05  # |rate - 1| within this = autopilot time runs in real time
+TIMESYNC_PERIOD_S = 1.0  # s of local time between TIMESYNC requests
+MAX_RTT_S = 0.2  # s, a TIMESYNC round trip longer than this is not used
 
 
 class AutopilotClock:
@@ -29,10 +36,13 @@ class AutopilotClock:
 
     def reset(self) -> None:
         """No estimate (start, or the autopilot rebooted: its clock started again)."""
-        self.offset: float | None = None  # autopilot - local (s)
+        self.offset: float | None = None  # autopilot - local (s), from arrivals
+        self.sync_offset: float | None = None  # autopilot - local (s), from TIMESYNC
+        self.sync_rtt: float | None = None  # s, its round trip
         self.rate: float | None = None  # autopilot s per local s, over the last window
         self._at = 0.0
         self._ref: tuple[float, float] | None = None  # (local, autopilot) at the window's start
+        self.sync_offset = self.sync_rtt = None
 
     def on_time(self, t_autopilot: float) -> None:
         """A message stamped ``t_autopilot`` (s) arrived now."""
@@ -49,13 +59,27 @@ class AutopilotClock:
             self.rate = (t_autopilot - self._ref[1]) / (now - self._ref[0])
             self._ref = (now, t_autopilot)
 
+    def request_stamp(self) -> int:
+        """ts1 (ns) of a TIMESYNC request: the local clock, never a whole millisecond (a lockstep tick is)."""
+        ns = int(self.clock() * 1e9)
+        return ns + 1 if ns % 1_000_000 == 0 else ns
+
+    def on_timesync(self, tc1_ns: int, ts1_ns: int) -> None:
+        """The autopilot's answer (its time ``tc1``) to our request stamped ``ts1``."""
+        now = self.clock()
+        rtt = now - ts1_ns * 1e-9
+        if 0.0 <= rtt <= MAX_RTT_S:
+            self.sync_offset = tc1_ns * 1e-9 - (ts1_ns * 1e-9 + now) / 2.0
+            self.sync_rtt = rtt
+
     @property
     def real_time(self) -> bool:
         return self.rate is not None and abs(self.rate - 1.0) <= REAL_TIME_TOL
 
     def now(self) -> float | None:
         """Autopilot time now (s), or None before the first stamped message."""
-        return None if self.offset is None else self.clock() + self.offset
+        offset = self.sync_offset if self.sync_offset is not None else self.offset
+        return None if offset is None else self.clock() + offset
 
     def age(self, t_autopilot: float) -> float:
         """How old a state stamped ``t_autopilot`` is now (s); 0 when it cannot be measured (no estimate

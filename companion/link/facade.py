@@ -19,7 +19,7 @@ import logging
 import time
 from collections.abc import Callable, Iterator
 
-from companion.link.clock import AutopilotClock
+from companion.link.clock import TIMESYNC_PERIOD_S, AutopilotClock
 from companion.link.connection import Connection, LinkState
 from companion.link.encode import mavlink, statustext_chunks
 from companion.link.operations import Operations
@@ -65,6 +65,8 @@ class Link:
             autopilot_time=lambda: self.autopilot.t,
         )
         self.ops = Operations(self, streams, request_streams)
+        self._timesync_at: float | None = None  # local time of the last TIMESYNC request
+        self._timesync_ts1: set[int] = set()
         self.setpoints = Setpoints(self)
         self.conn.send_heartbeat()
         self.conn.state = LinkState.WAITING_AUTOPILOT
@@ -132,8 +134,18 @@ class Link:
         self._handle(msg)
 
     def tick(self) -> None:
-        """Time-driven work: own heartbeat, link loss."""
+        """Time-driven work: own heartbeat, link loss, a TIMESYNC request every second (clock offset)."""
         self.conn.tick()
+        now = self.conn.clock()
+        if (
+            self.ops.request_streams
+            and self.flavor is not None
+            and (self._timesync_at is None or now - self._timesync_at >= TIMESYNC_PERIOD_S)
+        ):
+            self._timesync_at = now
+            ts1 = self.clock.request_stamp()
+            self._timesync_ts1 = {ts1}
+            self.send(mavlink.MAVLink_timesync_message(0, ts1))
 
     def _handle(self, msg) -> None:
         fed = self.autopilot.feed(msg)
@@ -153,6 +165,9 @@ class Link:
             self._reinit()
         if fed.stamp is not None:
             self.clock.on_time(fed.stamp)
+        elif msg.get_type() == "TIMESYNC" and msg.tc1 != 0 and msg.ts1 in self._timesync_ts1:
+            self._timesync_ts1.clear()
+            self.clock.on_timesync(msg.tc1, msg.ts1)
         if fed.heartbeat:
             self.ops.on_heartbeat()
         if self.on_recv is not None:

@@ -193,24 +193,30 @@ def test_log_has_every_topic(tmp_path):
     assert len(read_json_topic(path, "/health")) < len(cmd) / 10
 
 
+def ticks_of(ap):
+    """The lockstep ticks: TIMESYNC requests stamped with a report's time in whole ms (the clock-offset
+    requests the link sends every second are stamped with the local clock, never a whole ms)."""
+    return [m for m in sent(ap, "TIMESYNC") if m.tc1 == 0 and m.ts1 % 1_000_000 == 0]
+
+
 def test_lockstep_answers_every_report_with_a_timesync_while_it_sends_no_setpoint():
     ap, comp = make(link__lockstep=True)  # on the ground, no auto take-off: waits, sends no setpoint
     fly(ap, comp, 1.0)
-    ticks = sent(ap, "TIMESYNC")
-    assert len(ticks) >= 90 and all(m.tc1 == 0 and m.ts1 % 1_000_000 == 0 for m in ticks)
+    ticks = ticks_of(ap)
+    assert len(ticks) >= 90
     ms = [m.ts1 // 1_000_000 for m in ticks]  # one per report, stamped with its time (10 ms apart)
     assert all(b - a == 10 for a, b in zip(ms, ms[1:], strict=False)) and ms[-1] >= comp._pos.t * 1000 - 10
     assert not sent(ap, "SET_ATTITUDE_TARGET") and not sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
     # engaged, the setpoints are the answer: no more ticks
     ap, comp = make(link__lockstep=True, ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
     fly(ap, comp, 1.0)
-    n = len(sent(ap, "TIMESYNC"))
+    n = len(ticks_of(ap))
     fly(ap, comp, 1.0)
-    assert comp.state == "engaged" and len(sent(ap, "TIMESYNC")) == n
-    # without lockstep a companion never sends them
+    assert comp.state == "engaged" and len(ticks_of(ap)) == n
+    # without lockstep a companion never sends them (only the 1 Hz clock-offset requests)
     ap, comp = make()
     fly(ap, comp, 1.0)
-    assert not sent(ap, "TIMESYNC")
+    assert not ticks_of(ap) and 1 <= len(sent(ap, "TIMESYNC")) <= 2
 
 
 def test_a_burst_of_queued_reports_is_answered_once_on_the_newest_with_every_range_in_the_map():

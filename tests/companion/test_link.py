@@ -306,3 +306,38 @@ def test_autopilot_clock_measures_the_age_of_a_state_in_real_time_only():
         local.t = 200.0 + 0.01 * k
         fast.on_time(4.0 * (local.t - 200.0))
     assert fast.rate == pytest.approx(4.0) and not fast.real_time and fast.age(0.0) == 0.0
+
+
+def test_timesync_offset_from_the_autopilots_answer():
+    from companion.link.clock import AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    ts1 = clock.request_stamp()
+    assert ts1 % 1_000_000 != 0  # never mistaken for a lockstep tick
+    local.t += 0.04  # 40 ms round trip; the autopilot (its clock 90 s behind ours) answered half-way
+    clock.on_timesync(int((100.02 - 90.0) * 1e9), ts1)
+    assert clock.sync_rtt == pytest.approx(0.04) and clock.sync_offset == pytest.approx(-90.0)
+    assert clock.now() == pytest.approx(local.t - 90.0)
+    clock.on_timesync(int(10.0 * 1e9), ts1 - 10**9)  # a 1 s round trip: not used
+    assert clock.sync_offset == pytest.approx(-90.0)
+
+
+def test_the_link_requests_timesync_every_second_and_uses_the_answer():
+    a, b = pipe_pair()
+    clock = FakeClock()
+    link = Link(b, clock=clock, request_streams=True)
+    hb(a)
+    link.poll()
+    req = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
+    assert len(req) == 1 and req[0].tc1 == 0
+    clock.t += 0.01
+    a.mav.timesync_send(int(5.0 * 1e9), req[0].ts1)  # the autopilot's time: 5 s
+    link.poll()
+    assert link.clock.sync_offset == pytest.approx(5.0 - (req[0].ts1 * 1e-9 + clock.t) / 2)
+    clock.t += 0.5
+    link.poll()
+    assert not [m for m in drain(a) if m.get_type() == "TIMESYNC"]  # not before a second has passed
+    clock.t += 0.5
+    link.poll()
+    assert len([m for m in drain(a) if m.get_type() == "TIMESYNC"]) == 1
