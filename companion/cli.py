@@ -43,6 +43,12 @@ def _add_stage_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--filter", choices=("none", "lowpass", "median"), help="range filter (default median)")
     p.add_argument("--max-range", type=float, metavar="M", help="rangefinder maximum range, m (default 70)")
     p.add_argument(
+        "--airframe",
+        metavar="NAME|PATH.toml",
+        help="airframe file (the one `sitl --preset` reads): mass, thrust range, tilt and comfort limits "
+        "for the controllers and planner; config [vehicle] airframe (default thesis)",
+    )
+    p.add_argument(
         "--no-thrust-limits",
         action="store_true",
         default=None,
@@ -139,6 +145,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict]:
             "thrust_limits": False if g("no_thrust_limits") else None,
         },
         "filter": {"kind": g("filter")},
+        "vehicle": {"airframe": g("airframe")},
         "log": {"path": g("log")} if g("command") == "run" else {},
     }
 

@@ -23,12 +23,17 @@ section       key                 unit        meaning (default)
 [controller]  name                --          controller (``position``); ``[controller.NAME]`` = params
 [controller]  mode                --          ``position`` | ``attitude``; omit = from the controller
 [controller]  thrust_limits       bool        respect the thrust limits (true)
-[vehicle]     mass_kg             kg          vehicle mass (1.0)
-[vehicle]     g                   m/s^2       gravity (9.8)
-[vehicle]     thrust_min_n        N           minimum thrust (0)
-[vehicle]     thrust_max_n        N           maximum thrust; normalises SET_ATTITUDE_TARGET (100)
-[vehicle]     iyy                 kg m^2      pitch inertia (0.002)
-[vehicle]     max_pitch_rad       rad         pitch command limit (0.2)
+[vehicle]     airframe            --          airframe file, bundled name or .toml path (``thesis``)
+[vehicle]     mass_kg             kg          vehicle mass; omit = from the airframe (each [vehicle] number)
+[vehicle]     g                   m/s^2       gravity
+[vehicle]     thrust_min_n        N           minimum thrust
+[vehicle]     thrust_max_n        N           maximum thrust; normalises SET_ATTITUDE_TARGET
+[vehicle]     iyy                 kg m^2      pitch inertia
+[vehicle]     max_pitch_rad       rad         pitch command limit (the airframe's tilt limit)
+[vehicle]     max_climb_mps       m/s         comfort climb rate
+[vehicle]     max_descent_mps     m/s         comfort descent rate
+[vehicle]     max_vert_accel_mps2 m/s^2       comfort vertical acceleration
+[vehicle]     max_accel_mps2      m/s^2       comfort horizontal acceleration
 [ingest]      stale_s             s           older than the newest autopilot time by more = stale (0.5)
 [ingest]      tilt_override       bool        use tilt_deg instead of the reported orientation (false)
 [ingest]      sensor_id           --          DISTANCE_SENSOR id to use; omit = any
@@ -52,14 +57,14 @@ section       key                 unit        meaning (default)
 [terrain]     cell_m              m           terrain map grid (0.1)
 [terrain]     ahead_m             m           map extent ahead of the vehicle (120)
 [terrain]     behind_m            m           map extent kept behind the vehicle (60)
-[safety]      min_clearance_m     m           clearance floor: climb when below (10)
+[safety]      min_clearance_m     m           clearance floor: climb when below (0.25 x clearance_m)
 [safety]      safe_clearance_m    m           clearance to climb to on sensor loss (40)
 [safety]      sensor_timeout_s    s           no healthy range this long = sensor-loss failsafe (1)
 [safety]      terrain_failsafe_s  s           sensor loss this long = hold/land (5)
 [safety]      failsafe_action     --          ``hold`` | ``land`` (hold)
 [safety]      ceiling_agl_m       m           never command more than this above ground (120)
-[safety]      max_climb_mps       m/s         climb-rate limit (5)
-[safety]      max_descent_mps     m/s         descent-rate limit (3)
+[safety]      max_climb_mps       m/s         climb-rate limit (the airframe's)
+[safety]      max_descent_mps     m/s         descent-rate limit (the airframe's)
 [safety]      ter_margin_m        m           WPNAV_TER_MARGIN-like slow-down margin M (10)
 [safety]      min_speed_scale     --          lowest forward-speed scale (0.01)
 [safety]      hysteresis_m        m           low-clearance exit margin (2.0)
@@ -92,8 +97,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from companion.airframe import AirframeError
 from companion.control.base import VehicleParams
 
+DEFAULT_AIRFRAME = "thesis"
+# [safety] min_clearance_m, when not set: this fraction of [mission] clearance_m (10 m at the default 40 m)
+MIN_CLEARANCE_FRACTION = 0.25
 DEFAULT_ATTITUDE_CONTROLLER = "mpc"  # what ``--mode attitude`` picks when no controller is named
 POSITION_CONTROLLERS = ("position",)
 
@@ -157,6 +166,33 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class VehicleConfig:
+    """The ``[vehicle]`` section: an airframe file and, optionally, numbers that override it."""
+
+    airframe: str = DEFAULT_AIRFRAME  # bundled airframe name or an airframe .toml path
+    mass_kg: float | None = None  # kg; None = from the airframe
+    g: float | None = None  # m/s^2
+    thrust_min_n: float | None = None  # N
+    thrust_max_n: float | None = None  # N; normalises SET_ATTITUDE_TARGET thrust
+    iyy: float | None = None  # kg m^2
+    max_pitch_rad: float | None = None  # rad; None = the airframe's tilt_max_rad
+    max_climb_mps: float | None = None  # m/s
+    max_descent_mps: float | None = None  # m/s
+    max_vert_accel_mps2: float | None = None  # m/s^2
+    max_accel_mps2: float | None = None  # m/s^2
+
+    def resolve(self) -> VehicleParams:
+        """The airframe's model with the numbers set here instead. Raises AirframeError."""
+        base = VehicleParams.load(self.airframe)
+        set_here = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "airframe"}
+        return dataclasses.replace(base, **{k: v for k, v in set_here.items() if v is not None})
+
+
+def _default_vehicle() -> VehicleParams:
+    return VehicleParams.load(DEFAULT_AIRFRAME)
+
+
+@dataclass(frozen=True, slots=True)
 class TerrainConfig:
     cell_m: float = 0.1  # m
     ahead_m: float = 120.0  # m
@@ -175,7 +211,7 @@ class CompanionConfig:
     mission: MissionConfig = field(default_factory=MissionConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    vehicle: VehicleParams = field(default_factory=_default_vehicle)  # [vehicle], resolved
     ingest: Any = None  # companion.ingest.IngestConfig
     filter: Any = None  # companion.filter.FilterConfig
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
@@ -229,7 +265,11 @@ _RANGES: dict[tuple[str, str], tuple] = {
     ("vehicle", "thrust_min_n"): _NONNEG,
     ("vehicle", "thrust_max_n"): _POS,
     ("vehicle", "iyy"): _POS,
-    ("vehicle", "max_pitch_rad"): _POS,
+    ("vehicle", "max_pitch_rad"): (lambda v: 0 < v < math.pi / 2, "in (0, pi/2)"),
+    ("vehicle", "max_climb_mps"): _POS,
+    ("vehicle", "max_descent_mps"): _POS,
+    ("vehicle", "max_vert_accel_mps2"): _POS,
+    ("vehicle", "max_accel_mps2"): _POS,
     ("terrain", "cell_m"): _POS,
     ("terrain", "ahead_m"): _POS,
     ("terrain", "behind_m"): _NONNEG,
@@ -254,7 +294,7 @@ def section_types() -> dict[str, type]:
         "mission": MissionConfig,
         "planner": PlannerConfig,
         "controller": ControllerConfig,
-        "vehicle": VehicleParams,
+        "vehicle": VehicleConfig,
         "ingest": st["ingest"],
         "filter": st["filter"],
         "terrain": TerrainConfig,
@@ -443,10 +483,35 @@ def load_config(
         else:
             built[section] = _build_section(section, values, where)
     built["controller"] = _resolve_mode(built["controller"], explicit_ctrl, where)
+    try:
+        built["vehicle"] = built["vehicle"].resolve()
+    except AirframeError as e:
+        raise ConfigError(f"{where('vehicle', 'airframe')}[vehicle] airframe: {e}") from None
+    built["safety"] = _resolve_safety(built, set(merged.get("safety", {})), where)
     cfg = CompanionConfig(**built, source=src)
     if check_components:
         check_stage_params(cfg, where)
     return cfg
+
+
+def _resolve_safety(built: dict, explicit: set[str], where: _Where):
+    """What ``[safety]`` leaves unset comes from the mission and the airframe: the floor ``min_clearance_m``
+    is ``MIN_CLEARANCE_FRACTION`` of the clearance, the climb/descent limits the airframe's comfort limits.
+    A floor at or above the clearance is an error naming both keys."""
+    s, m, v = built["safety"], built["mission"], built["vehicle"]
+    derived = {
+        "min_clearance_m": MIN_CLEARANCE_FRACTION * m.clearance_m,
+        "max_climb_mps": v.max_climb_mps,
+        "max_descent_mps": v.max_descent_mps,
+    }
+    s = dataclasses.replace(s, **{k: val for k, val in derived.items() if k not in explicit})
+    if not 0.0 < s.min_clearance_m < m.clearance_m:
+        at = where("safety", "min_clearance_m") if "min_clearance_m" in explicit else where("mission")
+        raise ConfigError(
+            f"{at}[safety] min_clearance_m {s.min_clearance_m:g} m must be above 0 and below "
+            f"[mission] clearance_m {m.clearance_m:g} m (unset, it is {MIN_CLEARANCE_FRACTION:g} x clearance_m)"
+        )
+    return s
 
 
 def _resolve_mode(ctrl: ControllerConfig, explicit: set[str], where: _Where) -> ControllerConfig:
@@ -524,6 +589,7 @@ __all__ = [
     "MissionConfig",
     "PlannerConfig",
     "TerrainConfig",
+    "VehicleConfig",
     "check_stage_params",
     "config_data",
     "load_config",

@@ -148,7 +148,7 @@ def companion_args(
         "run", "--connect", connect, "--planner", scn.planner, "--controller", scn.controller,
         "--mode", scn.mode, "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
         "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m), "--filter", scn.filter,
-        "--auto-takeoff", "--log", str(log),
+        "--airframe", scn.preset, "--auto-takeoff", "--log", str(log),
     ] + (["--lockstep"] if lockstep else []) + ([] if scn.thrust_limits else ["--no-thrust-limits"]) + (
         [] if config is None else ["--config", str(config)]
     )  # fmt: skip

@@ -81,7 +81,7 @@ class LqiController:
 
     def __init__(
         self,
-        vehicle: VehicleParams | None = None,
+        vehicle: VehicleParams,
         dt: float = 0.01,
         thrust_limits: bool = True,
         q=(0.01, 0.01, 10000.0),
@@ -95,7 +95,7 @@ class LqiController:
             raise ValueError(f"lqi: dt must be > 0, got {dt}")
         if form not in ("error", "thesis"):
             raise ValueError(f"lqi: form must be 'error' or 'thesis', got {form!r}")
-        self.vehicle = vehicle or VehicleParams()
+        self.vehicle = vehicle
         self.dt = dt
         self.thrust_limits = thrust_limits
         self.form = form

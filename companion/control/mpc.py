@@ -278,7 +278,7 @@ class MpcController:
 
     def __init__(
         self,
-        vehicle: VehicleParams | None = None,
+        vehicle: VehicleParams,
         dt: float = 0.01,
         thrust_limits: bool = True,
         horizon: int = 50,
@@ -294,7 +294,7 @@ class MpcController:
     ):
         if dt <= 0:
             raise ValueError(f"mpc: dt must be > 0, got {dt}")
-        self.vehicle = v = vehicle or VehicleParams()
+        self.vehicle = v = vehicle
         self.dt = dt
         self.thrust_limits = thrust_limits
         self.use_profile = use_profile

@@ -32,7 +32,7 @@ class PidController:
 
     def __init__(
         self,
-        vehicle: VehicleParams | None = None,
+        vehicle: VehicleParams,
         dt: float = 0.01,
         thrust_limits: bool = True,
         kp: float = 13.8,
@@ -45,7 +45,7 @@ class PidController:
     ):
         if dt <= 0:
             raise ValueError(f"pid: dt must be > 0, got {dt}")
-        self.vehicle = vehicle or VehicleParams()
+        self.vehicle = vehicle
         self.dt = dt
         self.thrust_limits = thrust_limits
         self.kp, self.ki, self.kd = kp, ki, kd

@@ -22,14 +22,14 @@ class PositionController:
 
     def __init__(
         self,
-        vehicle: VehicleParams | None = None,
+        vehicle: VehicleParams,
         dt: float = 0.01,
         thrust_limits: bool = True,
         max_lead_m: float = 5.0,
     ):
         if max_lead_m <= 0:
             raise ValueError(f"position: max_lead_m must be > 0, got {max_lead_m}")
-        self.vehicle = vehicle or VehicleParams()
+        self.vehicle = vehicle
         self.dt = dt
         self.max_lead_m = max_lead_m
         self.reset()

@@ -108,13 +108,19 @@ class AttitudeController:
 
     def reset(self) -> None:
         self._e_old = None
+        self._owed = 0.0  # N m s, angular impulse the torque limit held back
 
     def update(self, dt: float, angle_cmd: float, angle: float) -> float:
         e = angle_cmd - angle
         e_old = e if self._e_old is None else self._e_old
         self._e_old = e
-        tau = self.kp * e + self.kd * (e - e_old) / dt
-        return clamp(tau, -self.tau_max, self.tau_max)
+        tau = self.kp * e + self.kd * (e - e_old) / dt + self._owed / dt
+        out = clamp(tau, -self.tau_max, self.tau_max)
+        # A derivative-only law answers a change of the error once: what the torque limit cut off is
+        # never asked again, so a step larger than tau_max dt / kd would leave the angle short of the
+        # command for good. The cut-off impulse is delivered in the next steps instead (0 unsaturated).
+        self._owed = (tau - out) * dt
+        return out
 
 
 class RateDamper:

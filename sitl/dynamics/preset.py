@@ -1,16 +1,20 @@
-"""Airframe parameter presets: frozen data loaded from TOML (``sitl/presets/*.toml``), one unit per line."""
+"""Airframe parameter presets: frozen data loaded from TOML (``sitl/presets/*.toml``), one unit per line.
+
+The same files are the companion's airframes (``companion.airframe``, ``companion run --airframe``): the
+file reading is shared; the comfort limits (``LIMIT_KEYS``) are the companion's and the physics ignores them.
+"""
 
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, fields
-from pathlib import Path
 
-PRESET_DIR = Path(__file__).resolve().parent.parent / "presets"
+from companion.airframe import AIRFRAME_DIR, LIMIT_KEYS, AirframeError, list_airframes, read_airframe_file
+
+PRESET_DIR = AIRFRAME_DIR
 
 
-class PresetError(ValueError):
+class PresetError(AirframeError):
     """A preset could not be found or its file is malformed (message names the key and the file)."""
 
 
@@ -64,31 +68,22 @@ _POSITIVE = {
 
 def list_presets() -> list[str]:
     """Names of the bundled presets (``sitl/presets/*.toml``)."""
-    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+    return list_airframes()
 
 
 def load_preset(name_or_path: str) -> Preset:
     """Load a bundled preset by name (``thesis``) or any ``.toml`` file by path."""
-    path = Path(name_or_path)
-    if path.suffix != ".toml":
-        path = PRESET_DIR / f"{name_or_path}.toml"
-        if not path.is_file():
-            raise PresetError(
-                f"unknown preset {name_or_path!r}; choose one of: {', '.join(list_presets())} "
-                "or give a path to a .toml file"
-            )
     try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise PresetError(f"preset file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise PresetError(f"preset file {path}: invalid TOML: {exc}") from None
-    return preset_from_dict(data, source=str(path), default_name=path.stem)
+        data, source, stem = read_airframe_file(name_or_path, kind="preset")
+    except AirframeError as e:
+        raise PresetError(str(e)) from None
+    return preset_from_dict(data, source=source, default_name=stem)
 
 
 def preset_from_dict(data: dict, source: str = "<dict>", default_name: str = "custom") -> Preset:
-    """Validate a mapping of preset keys (as in the TOML files) and build a Preset."""
-    unknown = sorted(set(data) - set(_NUMERIC) - {"name"})
+    """Validate a mapping of preset keys (as in the TOML files) and build a Preset; the companion's comfort
+    limits (``LIMIT_KEYS``) may be present and are not the physics' business."""
+    unknown = sorted(set(data) - set(_NUMERIC) - {"name", *LIMIT_KEYS})
     if unknown:
         raise PresetError(f"{source}: unknown key {unknown[0]!r} (known: {', '.join(_NUMERIC)})")
     values: dict[str, float] = {}

@@ -34,7 +34,7 @@ def run(model, seconds, thrust, tau_roll=0.0, tau_pitch=0.0, tau_yaw=0.0, dt=DT)
 
 
 def test_bundled_presets_and_thesis_values():
-    assert list_presets() == ["realistic", "thesis", "thesis_table31"]
+    assert list_presets() == ["hexa_spray", "quad_fast", "realistic", "thesis", "thesis_table31"]
     p = THESIS
     assert (p.mass_kg, p.ixx, p.iyy, p.izz, p.g) == (1.0, 0.002, 0.002, 0.01, 9.8)
     assert (p.thrust_min_n, p.thrust_max_n, p.torque_max_nm, p.physics_dt_s) == (0.0, 100.0, 5.0, 0.0025)

@@ -65,7 +65,7 @@ def fly(planner_name: str, controller_name: str, cycles: int) -> tuple[list[floa
     """Per-cycle plan and update times (s) of one closed-loop flight."""
     ctx = PlannerContext(clearance_m=CLEARANCE, speed_mps=SPEED, tilt_rad=TILT, dt_s=DT)
     planner = PLANNERS.create(planner_name, ctx=ctx)
-    vehicle = VehicleParams()
+    vehicle = VehicleParams.load("thesis")
     ctrl = CONTROLLERS.create(controller_name, vehicle=vehicle, dt=DT)
     terrain = TerrainMap()
     x, alt, vz = 0.0, CLEARANCE, 0.0

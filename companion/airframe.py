@@ -1,0 +1,147 @@
+"""Airframes as data: one TOML file per vehicle, read by the SITL (``sitl --preset``) and the companion
+(``companion run --airframe``), so both fly the same vehicle.
+
+A file holds the physics (mass, thrust range, tilt limit, drag, motor lag, inertia, rotor geometry; the SITL
+uses all of it) and the vehicle's comfort limits (climb, descent, vertical and horizontal acceleration; the
+companion's planner and safety stay inside them). Bundled files are in ``sitl/presets`` (``list_airframes``);
+any ``.toml`` path works too. Each number in a bundled file carries a comment with its source or reasoning.
+
+``Airframe`` is what the companion reads from a file; ``calibrate`` (``companion.control.calibration``) turns
+it, with what a real autopilot reports, into the model the controllers use.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+AIRFRAME_DIR = Path(__file__).resolve().parent.parent / "sitl" / "presets"
+
+
+class AirframeError(ValueError):
+    """An airframe could not be found or its file is malformed (the message names the file and key)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Airframe:
+    """The numbers the companion takes from an airframe file (SI units)."""
+
+    name: str
+    mass_kg: float  # kg
+    g: float  # m/s^2
+    thrust_min_n: float  # N, total thrust at zero throttle
+    thrust_max_n: float  # N, total thrust at full throttle
+    tilt_max_rad: float  # rad, tilt limit (the autopilot's ANGLE_MAX / MPC_TILTMAX_AIR)
+    iyy: float  # kg m^2, pitch inertia
+    linear_drag_n_per_mps: float  # N/(m/s), horizontal and vertical drag
+    motor_tau_s: float  # s, first-order motor lag
+    max_climb_mps: float  # m/s, comfort climb rate
+    max_descent_mps: float  # m/s, comfort descent rate (below the vortex-ring onset)
+    max_vert_accel_mps2: float  # m/s^2, comfort vertical acceleration
+    max_accel_mps2: float  # m/s^2, comfort horizontal acceleration / braking
+
+    @property
+    def hover_thrust_n(self) -> float:
+        return self.mass_kg * self.g
+
+    @property
+    def hover_throttle(self) -> float:
+        """Throttle 0..1 at hover with a linear thrust curve: what MOT_THST_HOVER / MPC_THR_HOVER report."""
+        return (self.hover_thrust_n - self.thrust_min_n) / (self.thrust_max_n - self.thrust_min_n)
+
+    @property
+    def thrust_to_weight(self) -> float:
+        return self.thrust_max_n / self.hover_thrust_n
+
+
+# Keys only the companion uses (the SITL ignores them); required in every file.
+LIMIT_KEYS = ("max_climb_mps", "max_descent_mps", "max_vert_accel_mps2", "max_accel_mps2")
+_KEYS = [f.name for f in fields(Airframe) if f.name != "name"]
+
+
+def list_airframes() -> list[str]:
+    """Names of the bundled airframes."""
+    return sorted(p.stem for p in AIRFRAME_DIR.glob("*.toml"))
+
+
+def airframe_path(name_or_path: str, kind: str = "airframe") -> Path:
+    """The file of a bundled airframe name, or ``name_or_path`` itself when it ends in ``.toml``."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml":
+        return path
+    path = AIRFRAME_DIR / f"{name_or_path}.toml"
+    if not path.is_file():
+        raise AirframeError(
+            f"unknown {kind} {name_or_path!r}; choose one of: {', '.join(list_airframes())} "
+            "or give a path to a .toml file"
+        )
+    return path
+
+
+def read_airframe_file(name_or_path: str, kind: str = "airframe") -> tuple[dict, str, str]:
+    """(the TOML data, its path for messages, the default name) of a bundled name or a ``.toml`` path;
+    ``kind`` is the word the messages use (the SITL says "preset")."""
+    path = airframe_path(name_or_path, kind)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise AirframeError(f"{kind} file {path} does not exist") from None
+    except OSError as e:
+        raise AirframeError(f"{kind} file {path}: cannot read: {e.strerror or e}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise AirframeError(f"{kind} file {path}: invalid TOML: {e}") from None
+    return data, str(path), path.stem
+
+
+def number(data: dict, key: str, source: str, positive: bool = False) -> float:
+    """``data[key]`` as a finite float (>= 0, or > 0 with ``positive``), or an AirframeError naming it."""
+    if key not in data:
+        raise AirframeError(f"{source}: missing key {key!r}")
+    v = data[key]
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise AirframeError(f"{source}: key {key!r} must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise AirframeError(f"{source}: key {key!r} must be > 0, got {v!r}")
+    if v < 0:
+        raise AirframeError(f"{source}: key {key!r} must be >= 0, got {v!r}")
+    return float(v)
+
+
+def airframe_from_dict(data: dict, source: str = "<dict>", default_name: str = "custom") -> Airframe:
+    """Validate the companion's keys of an airframe mapping (other keys are the SITL's business)."""
+    zero_ok = {"thrust_min_n", "linear_drag_n_per_mps", "motor_tau_s"}
+    values = {k: number(data, k, source, positive=k not in zero_ok) for k in _KEYS}
+    if values["thrust_min_n"] >= values["thrust_max_n"]:
+        raise AirframeError(f"{source}: key 'thrust_min_n' must be below 'thrust_max_n'")
+    if values["thrust_max_n"] <= values["mass_kg"] * values["g"]:
+        raise AirframeError(
+            f"{source}: thrust_max_n {values['thrust_max_n']:g} N cannot lift mass_kg "
+            f"{values['mass_kg']:g} kg (weight {values['mass_kg'] * values['g']:.1f} N)"
+        )
+    if values["tilt_max_rad"] >= math.pi / 2:
+        raise AirframeError(f"{source}: key 'tilt_max_rad' must be below pi/2, got {values['tilt_max_rad']}")
+    name = data.get("name", default_name)
+    if not isinstance(name, str):
+        raise AirframeError(f"{source}: key 'name' must be a string, got {name!r}")
+    return Airframe(name=name, **values)
+
+
+def load_airframe(name_or_path: str) -> Airframe:
+    """A bundled airframe by name (``thesis``, ``realistic``, ...) or any airframe ``.toml`` by path."""
+    data, source, stem = read_airframe_file(name_or_path)
+    return airframe_from_dict(data, source, stem)
+
+
+__all__ = [
+    "AIRFRAME_DIR",
+    "LIMIT_KEYS",
+    "Airframe",
+    "AirframeError",
+    "airframe_from_dict",
+    "airframe_path",
+    "list_airframes",
+    "load_airframe",
+    "read_airframe_file",
+]
