@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tools.metrics import flight_metrics
+from tools.metrics import failed, flight_metrics
 
 LOCKSTEP_TIMEOUT_S = 1.0  # s wall, sitl --lockstep-timeout for two-process flights
 THESIS_METHOD = ("gaussian", "pid")  # the thesis's own method (Ch. 3 / 5: Gaussian planner + PID)
@@ -69,7 +69,7 @@ class Scenario:
     def slug(self) -> str:
         """A file-name-safe name, unique per scenario: a short hash of every field that differs from the
         defaults is appended, so parallel flights never share a log."""
-        base = f"{self.terrain}-{self.label().replace('+', '_')}-{self.tilt_deg:g}deg-s{self.seed}"
+        base = f"{safe_name(self.terrain)}-{self.label().replace('+', '_')}-{self.tilt_deg:g}deg-s{self.seed}"
         diff = [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
         diff = [(k, v) for k, v in diff if v != _DEFAULTS[k]]
         if not diff:
@@ -79,6 +79,38 @@ class Scenario:
 
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
 STARTS = ("ground", "airborne")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be flown (bad terrain, preset or companion config): one line naming it."""
+
+
+def safe_name(text: str) -> str:
+    """``text`` as one file-name component: a ``file:PATH`` terrain becomes ``file-STEM``; anything but
+    letters, digits, ``.``, ``_`` and ``-`` becomes ``_`` (no folders, no drive letters, no ``..``)."""
+    if text.startswith("file:"):
+        text = "file-" + Path(text[5:]).stem
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip(".") or "_"
+
+
+def validate(scn: Scenario) -> None:
+    """Raise :class:`ScenarioError` (one line) for what would stop the flight before it starts: the start,
+    the terrain, the preset (SITL and companion read the same file) and the companion's config."""
+    from companion.cli import config_from_args
+    from companion.config import ConfigError
+    from sitl.dynamics import PresetError, load_preset
+    from sitl.terrain import make_terrain
+
+    if scn.start not in STARTS:
+        raise ScenarioError(f"start must be one of {', '.join(STARTS)}, not {scn.start!r}")
+    try:
+        load_preset(scn.preset)
+        make_terrain(scn.terrain, seed=scn.seed)
+        config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
+    except ConfigError as e:
+        raise ScenarioError(f"companion config: {e}") from None
+    except (PresetError, ValueError, OSError) as e:
+        raise ScenarioError(str(e)) from None
 
 
 @dataclass
@@ -94,6 +126,11 @@ class FlightResult:
     extra: dict = field(default_factory=dict)
     # the /truth rows the metrics came from (kept so callers need not decode the log again)
     truth_rows: list | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def failure(self) -> str | None:
+        """Why the mission failed (not completed, ground contact, never engaged), or None."""
+        return failed(self.metrics)
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(dataclasses.replace(self, truth_rows=None))
@@ -174,6 +211,8 @@ def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None, rows: list 
         t_from=engage_t,
         x_from=0.0,
         x_to=scn.distance_m,
+        distance_m=scn.distance_m,
+        speed_mps=scn.speed_mps,
     )
 
 
@@ -228,6 +267,8 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
         eng = _engage_from_events(topics.pop("/events"))
     rows = read_json_topic(truth_log, "/truth")
     metrics = evaluate(scn, truth_log, eng, rows)
+    if eng is None:
+        metrics["completed"], metrics["failure"] = False, f"the companion never engaged ({status})"
     extra = {"topics": topics} if companion_topics else {}
     if transport == "udp":
         extra["pace"] = pace  # the companion's own: from its first message to done (no process start-up)
@@ -343,13 +384,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     a = vars(p.parse_args(argv))
     transport, out_dir, as_json = a.pop("transport"), a.pop("out_dir"), a.pop("json")
-    res = fly(Scenario(**a), out_dir=out_dir, transport=transport)
+    scn = Scenario(**a)
+    try:
+        validate(scn)
+    except ScenarioError as e:
+        print(f"tools.fly: error: {e}", file=sys.stderr)
+        return 2
+    res = fly(scn, out_dir=out_dir, transport=transport)
     if as_json:
-        print(json.dumps(res.as_dict(), indent=2, default=str))
+        print(json.dumps(res.as_dict() | {"failure": res.failure}, indent=2, default=str))
     else:
         for k, v in res.metrics.items():
-            print(f"{k:>12}: {v}")
-        print(f"{'truth log':>12}: {res.truth_log}\n{'companion':>12}: {res.companion_log}")
+            print(f"{k:>18}: {v}")
+        print(f"{'truth log':>18}: {res.truth_log}\n{'companion':>18}: {res.companion_log}")
+    if res.failure:
+        print(f"tools.fly: FAILED: {res.failure}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -8,6 +8,19 @@
 ``energy``    integral of thrust dt (N s); ``energy2`` integral of thrust^2 dt (N^2 s)
 ``sat_frac``  fraction of the window with thrust at a limit
 ``plan_rms`` / ``plan_rss``: planned altitude vs h(x) + c* at the planner's own samples.
+
+Mission metrics (with ``distance_m``; over every row from ``t_from`` on, the engagement, to the end, not
+only the window): they say whether the mission was flown, and a failed one is a failure everywhere
+(``failure`` is its reason, ``None`` when the flight is good):
+
+``distance_asked_m``   the mission's distance; ``distance_flown_m`` the farthest along-track progress from
+                       the position at ``t_from``
+``completed``          the progress reached the asked distance (within ``COMPLETE_TOL_M`` plus one log row)
+``time_to_complete_s`` from ``t_from`` to reaching it (None when not completed)
+``mean_speed_mps``     along-track distance over time, to completion (or to the end when not completed)
+``min_speed_mps``      the lowest along-track speed between first reaching ``CRUISE_FRACTION`` of the
+                       commanded speed and completion (the whole mission when it never got there)
+``ground_contact``     clearance <= 0 or the SITL's crash flag at any time from ``t_from`` on
 """
 
 from __future__ import annotations
@@ -18,6 +31,8 @@ from collections.abc import Sequence
 import numpy as np
 
 THESIS_DT_S = 0.01  # s, the thesis sample period (B.1 PathData.dt); its RSS values count these
+COMPLETE_TOL_M = 0.1  # m, progress this short of the asked distance still completes it (log sampling)
+CRUISE_FRACTION = 0.95  # of the commanded speed: min_speed_mps is measured once the vehicle got there
 
 
 def flight_metrics(
@@ -29,8 +44,11 @@ def flight_metrics(
     x_from: float = 0.0,
     x_to: float | None = None,
     sat_tol_n: float = 1e-6,
+    distance_m: float | None = None,
+    speed_mps: float | None = None,
 ) -> dict:
-    """Metrics over the rows with ``t >= t_from`` and ``x_from <= x <= x_to`` (rows are /truth messages)."""
+    """Metrics over the rows with ``t >= t_from`` and ``x_from <= x <= x_to`` (rows are /truth messages);
+    with ``distance_m`` (and ``speed_mps``) also the mission metrics (module docstring)."""
     t = np.array([r["t"] for r in rows], dtype=float)
     x = np.array([r["x"] for r in rows], dtype=float)
     c = np.array([r["clearance"] for r in rows], dtype=float)
@@ -59,7 +77,61 @@ def flight_metrics(
         "duration_s": float(t[-1] - t[0]),
         "distance_m": float(x[-1] - x[0]),
         "samples": int(sel.sum()),
+    } | ({} if distance_m is None else mission_metrics(rows, distance_m, speed_mps, t_from))
+
+
+def mission_metrics(
+    rows: Sequence[dict], distance_m: float, speed_mps: float | None = None, t_from: float | None = None
+) -> dict:
+    """Was the mission flown? (module docstring). ``rows`` are /truth messages, from ``t_from`` on."""
+    mission = [r for r in rows if t_from is None or r["t"] >= t_from]
+    if len(mission) < 2:
+        raise ValueError("mission_metrics: fewer than 2 truth rows after the engagement")
+    t = np.array([r["t"] for r in mission], dtype=float)
+    x = np.array([r["x"] for r in mission], dtype=float)
+    c = np.array([r["clearance"] for r in mission], dtype=float)
+    vx = np.array([r["vx"] for r in mission], dtype=float) if "vx" in mission[0] else np.gradient(x, t)
+    progress = x - x[0]
+    # a log of fewer rows than physics steps sees the end up to one row's progress late
+    tol = COMPLETE_TOL_M + float(np.max(np.abs(np.diff(x))))
+    reached = np.flatnonzero(progress >= distance_m - tol)
+    completed = reached.size > 0
+    end = int(reached[0]) if completed else len(t) - 1
+    elapsed = float(t[end] - t[0])
+    cruise = np.flatnonzero(vx[: end + 1] >= CRUISE_FRACTION * speed_mps) if speed_mps else np.array([])
+    start = int(cruise[0]) if cruise.size else 0
+    contact = np.flatnonzero(c <= 0.0)
+    crashed = [i for i, r in enumerate(mission) if r.get("crashed")]
+    first_contact = min([*contact.tolist(), *crashed], default=None)
+    flown = float(np.max(progress))
+    if first_contact is not None:
+        failure = f"ground contact at x = {x[first_contact]:.1f} m, t = {t[first_contact]:.2f} s"
+    elif not completed:
+        failure = f"did not complete: flew {flown:.1f} m of {distance_m:g} m"
+    else:
+        failure = None
+    return {
+        "distance_asked_m": float(distance_m),
+        "distance_flown_m": flown,
+        "completed": bool(completed),
+        "time_to_complete_s": elapsed if completed else None,
+        "mean_speed_mps": float(progress[end] / elapsed) if elapsed > 0 else 0.0,
+        "min_speed_mps": float(np.min(vx[start : end + 1])),
+        "speed_asked_mps": None if speed_mps is None else float(speed_mps),
+        "ground_contact": first_contact is not None,
+        "failure": failure,
     }
+
+
+def failed(metrics: dict) -> str | None:
+    """The reason a flight failed (``failure``; an error or a crash without mission metrics), or None."""
+    if metrics.get("error"):
+        return f"error: {metrics['error']}"
+    if metrics.get("failure"):
+        return metrics["failure"]
+    if metrics.get("crash"):
+        return "crash"
+    return None
 
 
 def plan_metrics(plan_x: Sequence[float], plan_alt: Sequence[float], terrain_h, clearance_m: float) -> dict:

@@ -161,11 +161,13 @@ class FullModel:
         self._truth = None
 
     def trim(self, alt: float, vx: float) -> None:
-        """In the air at ``alt``, level (yaw kept), moving north at ``vx``, rotors at hover (U = m g)."""
+        """In the air at ``alt`` (yaw kept), moving north at ``vx``, trimmed (``Preset.cruise_trim``: level
+        with U = m g without drag, pitched against the drag with it); assumes yaw 0 for the drag's direction."""
         p = self.preset
         s = self._s
-        w = clamp_rotors(mix(p.mass_kg * p.g, 0.0, 0.0, 0.0, p), p)
-        self._s = (s[0], s[1], float(alt), float(vx), 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0, 0.0, *w)
+        pitch, thrust = p.cruise_trim(float(vx))
+        w = clamp_rotors(mix(thrust, 0.0, 0.0, 0.0, p), p)
+        self._s = (s[0], s[1], float(alt), float(vx), 0.0, 0.0, 0.0, pitch, s[8], 0.0, 0.0, 0.0, *w)
         self._truth = None
 
     def set_ground(self, alt: float) -> None:

@@ -170,11 +170,11 @@ class PlanarModel:
         self._truth = None
 
     def trim(self, alt: float, vx: float) -> None:
-        """In the air at ``alt``, level, moving at ``vx`` with thrust = m g (motors at trim): the thesis's
-        initial state (B.1 ``Xp``)."""
-        p = self.preset
+        """In the air at ``alt``, moving at ``vx``, trimmed (``Preset.cruise_trim``: level with thrust = m g
+        without drag, the thesis's initial state B.1 ``Xp``; pitched against the drag with it)."""
+        pitch, thrust = self.preset.cruise_trim(float(vx))
         s = self._s
-        self._s = (s[0], float(alt), 0.0, float(vx), 0.0, 0.0, p.mass_kg * p.g, 0.0)
+        self._s = (s[0], float(alt), pitch, float(vx), 0.0, 0.0, thrust, 0.0)
         self._truth = None
 
     def set_ground(self, alt: float) -> None:

@@ -42,6 +42,13 @@ class Preset:
     def hover_thrust_n(self) -> float:
         return self.mass_kg * self.g
 
+    def cruise_trim(self, vx: float) -> tuple[float, float]:
+        """(pitch rad, thrust N) that hold ``vx`` level in still air against the linear drag: the forward
+        component of the thrust balances ``k vx`` and the vertical one the weight (no drag: (0, m g))."""
+        drag = self.linear_drag_n_per_mps * vx
+        w = self.mass_kg * self.g
+        return -math.atan2(drag, w), math.hypot(drag, w)
+
     @property
     def rotor_thrust_max_n(self) -> float:
         """Thrust of one rotor at its speed limit [N]."""

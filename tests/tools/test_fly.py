@@ -69,3 +69,31 @@ def test_a_udp_flight_whose_sitl_fails_raises_and_names_its_log(tmp_path):
         fly(scn, out_dir=tmp_path, transport="udp")
     log = str(err.value).rsplit("its log: ", 1)[1].rstrip(")")
     assert "terrain.csv" in Path(log).read_text()  # the SITL's own error message is kept
+
+
+PRESET_SPEED_MPS = 10.0
+PRESET_DISTANCE_M = 60.0
+
+
+@pytest.mark.loopback
+@pytest.mark.parametrize("flavor", ["ardupilot", "px4"])
+@pytest.mark.parametrize("physics", ["planar", "full"])
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+@pytest.mark.parametrize("preset", ["thesis", "realistic", "hexa_spray", "quad_fast"])
+def test_every_preset_flies_the_commanded_speed_and_distance(tmp_path, preset, mode, physics, flavor):
+    """Flat ground, 10 m clearance, airborne at the commanded speed: the mission is flown at >= 95 % of the
+    commanded speed (the realistic preset flew ~1 m/s of 10 before the SITL's attitude loop kept the
+    impulse its torque limit cut off and the companion flew the airframe's own model)."""
+    scn = Scenario(
+        terrain="flat", preset=preset, mode=mode, physics=physics, flavor=flavor, planner="qp",
+        controller="mpc" if mode == "attitude" else "position", clearance_m=10.0,
+        speed_mps=PRESET_SPEED_MPS, distance_m=PRESET_DISTANCE_M, noise="none", start="airborne",
+        log_messages=False, truth_rate_hz=50.0,
+    )  # fmt: skip
+    res = fly(scn, out_dir=tmp_path, until="holding")
+    m = res.metrics
+    assert res.failure is None, res.failure
+    assert m["completed"] and m["distance_flown_m"] >= 0.99 * PRESET_DISTANCE_M
+    assert m["mean_speed_mps"] >= 0.95 * PRESET_SPEED_MPS, m
+    assert m["min_speed_mps"] >= 0.85 * PRESET_SPEED_MPS, m  # no crawl anywhere on the way
+    assert m["min_clear"] > 9.0 and not m["ground_contact"]
