@@ -509,7 +509,8 @@ def _resolve_safety(built: dict, explicit: set[str], where: _Where):
         at = where("safety", "min_clearance_m") if "min_clearance_m" in explicit else where("mission")
         raise ConfigError(
             f"{at}[safety] min_clearance_m {s.min_clearance_m:g} m must be above 0 and below "
-            f"[mission] clearance_m {m.clearance_m:g} m (unset, it is {MIN_CLEARANCE_FRACTION:g} x clearance_m)"
+            f"[mission] clearance_m {m.clearance_m:g} m (unset, it is {MIN_CLEARANCE_FRACTION:g} x "
+            "clearance_m)"
         )
     return s
 

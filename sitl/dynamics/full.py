@@ -162,7 +162,7 @@ class FullModel:
 
     def trim(self, alt: float, vx: float) -> None:
         """In the air at ``alt`` (yaw kept), moving north at ``vx``, trimmed (``Preset.cruise_trim``: level
-        with U = m g without drag, pitched against the drag with it); assumes yaw 0 for the drag's direction."""
+        with U = m g without drag, pitched against the drag with it); the drag taken along north (yaw 0)."""
         p = self.preset
         s = self._s
         pitch, thrust = p.cruise_trim(float(vx))

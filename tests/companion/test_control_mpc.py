@@ -6,6 +6,8 @@ from companion.control import CONTROLLERS, VehicleParams
 from companion.messages import Plan, VehicleState
 from tests.companion._closed_loop import altitude_step, overshoot_and_settling
 
+THESIS = VehicleParams.load("thesis")  # the thesis airframe's model (sitl/presets/thesis.toml)
+
 DT, N, G = 0.01, 50, 9.8
 
 
@@ -58,14 +60,14 @@ def _independent_first_move(z, v, ref, u_last):
     ("z", "v", "u_last", "ref"), [(40.0, 0.0, 9.8, 45.0), (44.95, 0.3, 10.5, 45.0), (45.5, -0.2, 9.0, 45.0)]
 )
 def test_first_move_matches_an_independent_solve(z, v, u_last, ref):
-    c = CONTROLLERS.create("mpc", vehicle=VehicleParams.load("thesis"), dt=DT)
+    c = CONTROLLERS.create("mpc", vehicle=THESIS, dt=DT)
     c._u_last = u_last
     u = c.update(0.0, VehicleState(t=0.0, x=0.0, alt=z, vx=10.0, vz_up=v), Plan(t=0.0, alt_ref=ref)).thrust_n
     assert u == pytest.approx(_independent_first_move(z, v, ref, u_last), abs=1e-3)
 
 
 def test_closed_loop_step_respects_thrust_and_slew_limits_on_every_step():
-    c = CONTROLLERS.create("mpc", vehicle=VehicleParams.load("thesis"), dt=DT)
+    c = CONTROLLERS.create("mpc", vehicle=THESIS, dt=DT)
     zs, us = altitude_step(c, seconds=8.0)
     assert us.min() >= 0.0 and us.max() <= 100.0
     du = np.diff(np.concatenate([[9.8], us]))
@@ -76,18 +78,18 @@ def test_closed_loop_step_respects_thrust_and_slew_limits_on_every_step():
     assert over < 0.3  # measured 0.17 m
     assert settle < 2.0  # measured 1.35 s to +-0.1 m
     # and down again: no negative thrust, so the descent is what gravity allows
-    c2 = CONTROLLERS.create("mpc", vehicle=VehicleParams.load("thesis"), dt=DT)
+    c2 = CONTROLLERS.create("mpc", vehicle=THESIS, dt=DT)
     zs, us = altitude_step(c2, z0=45.0, z1=40.0, seconds=8.0)
     assert us.min() >= 0.0 and zs[-1] == pytest.approx(40.0, abs=1e-3)
 
 
 def test_tracks_the_plan_profile_over_the_horizon():
-    c = CONTROLLERS.create("mpc", vehicle=VehicleParams.load("thesis"), dt=DT)
+    c = CONTROLLERS.create("mpc", vehicle=THESIS, dt=DT)
     # profile rising ahead: the MPC starts climbing now although alt_ref (now) equals the altitude
     plan = Plan(t=0.0, alt_ref=40.0, s=np.array([0.0, 5.0]), alt=np.array([40.0, 42.0]))
     u = c.update(0.0, VehicleState(t=0.0, x=0.0, alt=40.0, vx=10.0, vz_up=0.0), plan).thrust_n
     assert u == pytest.approx(12.8)
-    flat = CONTROLLERS.create("mpc", vehicle=VehicleParams.load("thesis"), dt=DT, use_profile=False)
+    flat = CONTROLLERS.create("mpc", vehicle=THESIS, dt=DT, use_profile=False)
     u = flat.update(0.0, VehicleState(t=0.0, x=0.0, alt=40.0, vx=10.0, vz_up=0.0), plan).thrust_n
     assert u == pytest.approx(9.8, abs=1e-6)
 

@@ -6,13 +6,15 @@ from companion.control import CONTROLLERS, VehicleParams
 from companion.messages import Plan, VehicleState
 from tests.companion._closed_loop import altitude_step, overshoot_and_settling
 
+THESIS = VehicleParams.load("thesis")  # the thesis airframe's model (sitl/presets/thesis.toml)
+
 
 def _st(alt, vx=10.0):
     return VehicleState(t=0.0, x=0.0, alt=alt, vx=vx, vz_up=0.0)
 
 
 def test_first_outputs_for_a_known_error_sequence():
-    c = CONTROLLERS.create("pid", vehicle=VehicleParams.load("thesis"), dt=0.01, thrust_limits=False)
+    c = CONTROLLERS.create("pid", vehicle=THESIS, dt=0.01, thrust_limits=False)
     plan = Plan(t=0.0, alt_ref=45.0)
     # e = 5, 4.9, 4.7: U = m (g + Kp e + Ki int + Kd de), trapezoidal int, backward difference
     u1 = c.update(0.0, _st(40.0), plan).thrust_n
@@ -25,19 +27,21 @@ def test_first_outputs_for_a_known_error_sequence():
 
 
 def test_with_limits_the_thrust_is_clamped_and_b4_derivative_kick_on_request():
-    c = CONTROLLERS.create("pid", vehicle=VehicleParams.load("thesis"), dt=0.01, thrust_limits=True, derivative_kick=True)
+    c = CONTROLLERS.create("pid", vehicle=THESIS, dt=0.01, thrust_limits=True, derivative_kick=True)
     plan = Plan(t=0.0, alt_ref=45.0)
     assert c.update(0.0, _st(40.0), plan).thrust_n == 100.0  # 9.8 + 69 + 0.21 + 6.07 * 500 -> 100
-    c = CONTROLLERS.create("pid", vehicle=VehicleParams.load("thesis"), dt=0.01, thrust_limits=True)
+    c = CONTROLLERS.create("pid", vehicle=THESIS, dt=0.01, thrust_limits=True)
     c.update(0.0, _st(40.0), plan)
     c.update(0.01, _st(40.1), plan)
     assert c.update(0.02, _st(40.3), plan).thrust_n == 0.0
-    heavy = CONTROLLERS.create("pid", vehicle=dataclasses.replace(VehicleParams.load("thesis"), mass_kg=2.0), dt=0.01, thrust_limits=False)
+    heavy = CONTROLLERS.create(
+        "pid", vehicle=dataclasses.replace(THESIS, mass_kg=2.0), dt=0.01, thrust_limits=False
+    )
     assert heavy.update(0.0, _st(40.0), Plan(t=0.0, alt_ref=40.0)).thrust_n == pytest.approx(2 * 9.8)
 
 
 def test_pitch_from_the_b5_speed_loop_with_our_sign():
-    c = CONTROLLERS.create("pid", vehicle=VehicleParams.load("thesis"), dt=0.01)
+    c = CONTROLLERS.create("pid", vehicle=THESIS, dt=0.01)
     plan = Plan(t=0.0, alt_ref=40.0, speed_ref=10.0)
     # too slow -> nose down (negative pitch) to accelerate (xddot = -g theta)
     assert c.update(0.0, _st(40.0, vx=9.99), plan).pitch == pytest.approx(-9 * 0.01)
@@ -49,7 +53,7 @@ def test_pitch_from_the_b5_speed_loop_with_our_sign():
 
 
 def test_step_response_settles():
-    zs, us = altitude_step(CONTROLLERS.create("pid", vehicle=VehicleParams.load("thesis"), dt=0.01), seconds=10.0)
+    zs, us = altitude_step(CONTROLLERS.create("pid", vehicle=THESIS, dt=0.01), seconds=10.0)
     over, settle = overshoot_and_settling(zs, 45.0)
     assert zs[-1] == pytest.approx(45.0, abs=0.01)
     assert 1.0 < over < 2.0  # measured 1.50 m with the 0..100 N limits
