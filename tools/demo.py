@@ -16,7 +16,8 @@ import sys
 import time
 from pathlib import Path
 
-from tools.fly import BEST_METHOD, THESIS_METHOD, Scenario, fly
+from tools.fly import BEST_METHOD, THESIS_METHOD, Scenario, ScenarioError, fly, validate
+from tools.metrics import failed
 
 
 def cycle_stats(companion_log: Path) -> dict:
@@ -29,6 +30,10 @@ def cycle_stats(companion_log: Path) -> dict:
 
 def table(rows: list[tuple[str, dict]]) -> str:
     cols = [
+        ("distance_flown_m", "flown [m]", "{:.1f}"),
+        ("mean_speed_mps", "mean speed [m/s]", "{:.2f}"),
+        ("min_speed_mps", "min speed [m/s]", "{:.2f}"),
+        ("time_to_complete_s", "time [s]", "{:.1f}"),
         ("rms_err", "rms_err [m]", "{:.2f}"),
         ("min_clear", "min_clear [m]", "{:.2f}"),
         ("max_err", "max_err [m]", "{:.2f}"),
@@ -42,8 +47,9 @@ def table(rows: list[tuple[str, dict]]) -> str:
     lines = [head, sep]
     for name, m in rows:
         cells = [fmt.format(m[k]) if isinstance(m.get(k), (int, float)) else "-" for k, _, fmt in cols]
-        crash = " **CRASH**" if m.get("crash") else ""
-        lines.append(f"| {name}{crash} | " + " | ".join(cells) + " |")
+        why = failed(m)
+        mark = f" **FAILED: {why}**" if why else ""
+        lines.append(f"| {name}{mark} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -79,6 +85,11 @@ def main(argv: list[str] | None = None) -> int:
         speed_mps=a.speed, clearance_m=a.clearance, distance_m=a.distance, noise_m=a.noise_m, seed=a.seed,
         flavor=a.flavor, preset=a.preset,
     )  # fmt: skip
+    try:
+        validate(scn)
+    except ScenarioError as e:
+        print(f"tools.demo: error: {e}", file=sys.stderr)
+        return 2
     flights = [("demo", scn)]
     if not a.no_baseline:
         thesis = dataclasses.replace(
@@ -97,7 +108,11 @@ def main(argv: list[str] | None = None) -> int:
         c = cycle_stats(res.companion_log)
         m["cycle_median_ms"], m["cycle_p99_ms"] = c.get("median_ms"), c.get("p99_ms")
         results.append((f"{s.label()}" + (" (thesis method)" if name == "demo-thesis" else ""), m, res))
-        summary = f"rms_err {m['rms_err']:.2f} m, min_clear {m['min_clear']:.2f} m"
+        summary = (
+            f"flew {m['distance_flown_m']:.1f} m of {m['distance_asked_m']:g} m at {m['mean_speed_mps']:.2f} "
+            f"m/s, rms_err {m['rms_err']:.2f} m, min_clear {m['min_clear']:.2f} m"
+            + (f" -- FAILED: {failed(m)}" if failed(m) else "")
+        )
         print(f"   done in {res.wall_s:.1f} s wall: {summary}", flush=True)
 
     print()
@@ -121,6 +136,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"logs: {r.truth_log}  {r.companion_log}")
     print(f"plot: {png}")
     print(f"total {time.perf_counter() - t0:.1f} s wall")
+    bad = [n for n, m, _ in results if failed(m)]
+    if bad:
+        print(f"tools.demo: FAILED: {', '.join(bad)}", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -103,14 +103,20 @@ def validate(scn: Scenario) -> None:
 
     if scn.start not in STARTS:
         raise ScenarioError(f"start must be one of {', '.join(STARTS)}, not {scn.start!r}")
+    from companion.safety import Safety
+
     try:
         load_preset(scn.preset)
         make_terrain(scn.terrain, seed=scn.seed)
-        config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
+        cfg = config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
     except ConfigError as e:
         raise ScenarioError(f"companion config: {e}") from None
     except (PresetError, ValueError, OSError) as e:
         raise ScenarioError(str(e)) from None
+    m = cfg.mission
+    problems = Safety(cfg.safety, m.clearance_m, m.tilt_rad, m.max_range_m).start_check()
+    if problems:  # what the companion's start check would refuse before take-off
+        raise ScenarioError(f"companion start check: {'; '.join(problems)}")
 
 
 @dataclass

@@ -32,11 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from tools.fly import Scenario
+from tools.fly import Scenario, ScenarioError, validate
+from tools.metrics import failed
 
 log = logging.getLogger(__name__)
 
-SUMMARY_METRICS = ("rms_err", "rss_err", "min_clear", "max_err", "energy", "sat_frac")
+SUMMARY_METRICS = ("rms_err", "rss_err", "min_clear", "max_err", "mean_speed_mps", "energy", "sat_frac")
 FlyFn = Callable[[Scenario], dict]
 
 
@@ -297,16 +298,17 @@ def _run_dask(scenarios, fly_fn, dask, bar: Progress) -> list[dict]:
 def summarize(
     rows: Sequence[dict], group_by: Sequence[str] = (), metrics: Sequence[str] = SUMMARY_METRICS
 ) -> list[dict]:
-    """mean/std/min/max of each metric per group (failed rows counted, not averaged)."""
+    """mean/std/min/max of each metric per group over the good flights; a failed one (an error, a mission
+    not completed, ground contact: ``tools.metrics.failed``) is counted in ``failed``, never averaged."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r.get(g) for g in group_by), []).append(r)
     out = []
     for key, rs in groups.items():
-        ok = [r for r in rs if not r.get("error")]
+        ok = [r for r in rs if failed(r) is None]
         s: dict = dict(zip(group_by, key, strict=True))
         s["runs"], s["failed"] = len(rs), len(rs) - len(ok)
-        s["crashes"] = sum(1 for r in ok if r.get("crash"))
+        s["crashes"] = sum(1 for r in rs if r.get("crash") or r.get("ground_contact"))
         for m in metrics:
             v = np.array([float(r[m]) for r in ok if isinstance(r.get(m), (int, float))], dtype=float)
             v = v[np.isfinite(v)]
@@ -407,6 +409,13 @@ def main(argv: list[str] | None = None, fly_fn: FlyFn | None = None) -> int:
         print(f"tools.sweep: {e}", file=sys.stderr)
         return 2
     out = Path(a.out)
+    if fly_fn is None:  # a real flight: a scenario that cannot fly is a usage error, before any flight
+        try:
+            for scn in {s.slug(): s for s in scns}.values():
+                validate(scn)
+        except ScenarioError as e:
+            print(f"tools.sweep: {e}", file=sys.stderr)
+            return 2
     fly_fn = fly_fn or functools.partial(fly_metrics, out_dir=str(out / "flights"), transport=a.transport)
     try:
         rows = run_sweep(scns, fly_fn, jobs=a.jobs, dask=a.dask, progress=not a.no_progress)
@@ -419,13 +428,11 @@ def main(argv: list[str] | None = None, fly_fn: FlyFn | None = None) -> int:
     write_rows(rows, out / "sweep.csv", out / "sweep.json")
     (out / "summary.md").write_text(md)
     print(md)
-    failed = [r for r in rows if r.get("error")]
-    for r in failed[:5]:
-        print(f"failed: seed={r.get('seed')} {r['error']}", file=sys.stderr)
-    print(
-        f"{len(rows)} runs, {len(failed)} failed -> {out}/sweep.csv, sweep.json, summary.md", file=sys.stderr
-    )
-    return 1 if failed and len(failed) == len(rows) else 0
+    bad = [(r, failed(r)) for r in rows if failed(r) is not None]
+    for r, why in bad[:5]:
+        print(f"failed: {r.get('terrain')} seed={r.get('seed')}: {why}", file=sys.stderr)
+    print(f"{len(rows)} runs, {len(bad)} failed -> {out}/sweep.csv, sweep.json, summary.md", file=sys.stderr)
+    return 1 if bad else 0
 
 
 if __name__ == "__main__":

@@ -32,6 +32,7 @@ import numpy as np
 
 from tools import thesis_numbers as tn
 from tools.fly import BEST_METHOD, THESIS_METHOD, Scenario
+from tools.metrics import failed as failure_of
 from tools.metrics import plan_metrics
 from tools.sweep import run_sweep, write_rows
 
@@ -436,10 +437,11 @@ def flight_table(res: Results, terrain: str, lim: bool) -> str:
             if r is None:
                 cells.append("—")
                 continue
-            crash = " CRASH" if r.get("crash") else ""
+            why = failure_of(r)  # not completed / ground contact: the cell says so, not only a number
+            mark = f" **FAILED: {why}**" if why else ""
             cells.append(
                 f"{_f(r['rms_err'])} (×{_f(res.ratio(terrain, p, c, ang, lim), 1)}) / "
-                f"{_f(r['min_clear'], 1)}{crash}"
+                f"{_f(r['min_clear'], 1)}{mark}"
             )
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -868,8 +870,12 @@ def report(
     ]
     free_rows = [r for r in res.rows if not r.get("thrust_limits") and not r.get("error")]
     ctl = {ter: controller_rows(res, ter) for ter in res.terrains()}
-    failed = [r for r in (*res.rows, *noisy.rows) if r.get("error")]
-    crashes = [r for r in (*res.rows, *noisy.rows) if not r.get("error") and r.get("crash")]
+    failed = [r for r in (*res.rows, *noisy.rows) if failure_of(r)]
+    crashes = [
+        r
+        for r in (*res.rows, *noisy.rows)
+        if not r.get("error") and (r.get("crash") or r.get("ground_contact"))
+    ]
     L = [
         "# Results: the thesis's tables reproduced, with the oracle",
         "",
@@ -1177,13 +1183,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tools.thesis_tables: {e}", file=sys.stderr)
         return 2
     print(r["console"])
-    failed = [x for x in r["results"].rows if x.get("error")]
+    failed = [x for x in r["results"].rows if failure_of(x)]
     n = len(r["payload"]["flights"])
+    for x in failed[:5]:
+        print(
+            f"failed: {x.get('terrain')} {x.get('planner')}+{x.get('controller')}: {failure_of(x)}",
+            file=sys.stderr,
+        )
     print(
         f"{n} flights, {len(failed)} failed, {r['wall_s']:.0f} s -> {a.out}",
         file=sys.stderr,
     )
-    return 0 if len(failed) < len(r["results"].rows) else 1
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -121,3 +121,46 @@ def test_to_dict_round_trips_through_config_data():
     cfg = config_from_args(["run", "--planner", "gaussian", "--controller", "pid", "--clearance", "30"])
     again = load_config(None, data=C.config_data(cfg.to_dict()))
     assert again.to_dict() | {"source": ""} == cfg.to_dict() | {"source": ""}
+
+
+def test_the_airframe_file_gives_the_controllers_model_and_the_limits(tmp_path):
+    thesis = load_config()
+    v = thesis.vehicle
+    assert (v.airframe, v.mass_kg, v.g, v.thrust_max_n, v.max_pitch_rad) == ("thesis", 1.0, 9.8, 100.0, 0.2)
+    assert (thesis.safety.max_climb_mps, thesis.safety.max_descent_mps) == (5.0, 3.0)
+    real = config_from_args(["run", "--airframe", "realistic"])
+    assert (real.vehicle.mass_kg, real.vehicle.thrust_max_n) == (1.5, 29.43)
+    assert real.vehicle.max_pitch_rad == pytest.approx(0.6108652382)
+    assert (real.safety.max_climb_mps, real.safety.max_descent_mps) == (4.0, 2.0)  # the airframe's
+    # a [vehicle] number overrides the file's; a [safety] limit set by hand wins over the airframe's
+    f = write(
+        tmp_path, '[vehicle]\nairframe = "hexa_spray"\nthrust_max_n = 300.0\n[safety]\nmax_climb_mps = 1.5\n'
+    )
+    cfg = load_config(f)
+    assert (cfg.vehicle.mass_kg, cfg.vehicle.thrust_max_n, cfg.safety.max_climb_mps) == (20.0, 300.0, 1.5)
+    with pytest.raises(ConfigError, match=r"c.toml:2: \[vehicle\] airframe: unknown airframe 'nope'"):
+        load_config(write(tmp_path, '[vehicle]\nairframe = "nope"\n'))
+
+
+def test_low_clearance_floor_is_a_fraction_and_a_floor_at_the_clearance_names_both_keys(tmp_path):
+    for c in (3.0, 5.0, 10.0, 15.0, 40.0):
+        cfg = config_from_args(["run", "--clearance", str(c)])
+        assert cfg.safety.min_clearance_m == pytest.approx(C.MIN_CLEARANCE_FRACTION * c)
+    assert load_config().safety.min_clearance_m == 10.0  # 0.25 x 40 m: the thesis mission unchanged
+    f = write(tmp_path, "[mission]\nclearance_m = 10.0\n[safety]\nmin_clearance_m = 10.0\n")
+    with pytest.raises(ConfigError) as e:
+        load_config(f)
+    assert "c.toml:4: [safety] min_clearance_m 10 m" in str(e.value)
+    assert "below [mission] clearance_m 10 m" in str(e.value)
+    assert load_config(f, {"safety": {"min_clearance_m": 4.0}}).safety.min_clearance_m == 4.0
+
+
+def test_a_config_mistake_exits_2_with_one_line(tmp_path, capsys):
+    from companion.cli import main
+
+    f = write(tmp_path, "[mission]\nclearance_m = 10.0\n[safety]\nmin_clearance_m = 12.0\n")
+    assert main(["run", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[safety] min_clearance_m 12 m" in err and "Traceback" not in err
+    assert main(["run", "--airframe", "nope"]) == 2
+    assert "unknown airframe 'nope'" in capsys.readouterr().err

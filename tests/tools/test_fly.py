@@ -97,3 +97,36 @@ def test_every_preset_flies_the_commanded_speed_and_distance(tmp_path, preset, m
     assert m["mean_speed_mps"] >= 0.95 * PRESET_SPEED_MPS, m
     assert m["min_speed_mps"] >= 0.85 * PRESET_SPEED_MPS, m  # no crawl anywhere on the way
     assert m["min_clear"] > 9.0 and not m["ground_contact"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--terrain", "file:/no/such.csv"], "/no/such.csv"),
+        (["--preset", "nope"], "unknown preset 'nope'"),
+        (["--start", "sideways"], "start must be one of ground, airborne"),
+        (["--clearance-m", "80"], "needs a range of"),
+        (["--speed-mps", "-1"], "[mission] speed_mps must be >= 0"),
+    ],
+)
+def test_scenario_mistakes_exit_2_with_one_line_and_no_flight(tmp_path, capsys, argv, says):
+    from tools.fly import main
+
+    assert main([*argv, "--out-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and "Traceback" not in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_low_clearance_scenarios_are_valid_and_file_terrains_make_flat_names(tmp_path):
+    from tools.fly import safe_name, validate
+
+    for c in (3.0, 5.0, 10.0, 40.0):
+        validate(Scenario(clearance_m=c))
+    csv = tmp_path / "hill.csv"
+    csv.write_text("distance_m,elevation_m\n0,0\n200,5\n")
+    scn = Scenario(terrain=f"file:{csv}")
+    validate(scn)
+    assert scn.slug().startswith("file-hill-qp_mpc-45deg-s0-") and "/" not in scn.slug()
+    assert safe_name("file:C:\\a\\b.csv") == "file-C_a_b"
+    assert safe_name("../x y") == "_x_y" and safe_name("step") == "step"

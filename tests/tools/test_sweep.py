@@ -154,3 +154,27 @@ def test_sweep_on_a_local_dask_cluster():
         rows = run_sweep(scns, fake_fly, dask=cluster.scheduler_address, progress=False)
     assert [r["seed"] for r in rows] == [0, 1, 2, 3, 4]
     assert [r["rms_err"] for r in rows] == pytest.approx([1.0, 1.01, 1.02, 1.03, 1.04])
+
+
+def short_fly(scn: Scenario) -> dict:
+    """A flight that flew only part of its mission on seed 1 (the metrics say so, no exception)."""
+    out = fake_fly(scn) | {"completed": True, "failure": None, "ground_contact": False}
+    if scn.seed == 1:
+        out |= {"completed": False, "failure": "did not complete: flew 55.0 m of 110 m", "rms_err": 0.01}
+    return out
+
+
+def test_a_mission_not_flown_is_a_failed_row_never_averaged(tmp_path, capsys):
+    rows = run_sweep([dataclasses.replace(Scenario(), seed=i) for i in range(3)], short_fly, progress=False)
+    s = summarize(rows)[0]
+    assert s["failed"] == 1 and s["rms_err_min"] == pytest.approx(1.0)  # its 0.01 m is not in the table
+    rc = sweep.main(
+        ["--grid", "seed=0..2", "--jobs", "1", "--no-progress", "--out", str(tmp_path)], short_fly
+    )
+    assert rc == 1 and "did not complete: flew 55.0 m of 110 m" in capsys.readouterr().err
+
+
+def test_a_scenario_that_cannot_fly_exits_2_in_one_line(tmp_path, capsys):
+    rc = sweep.main(["--grid", "preset=thesis,nope", "--no-progress", "--out", str(tmp_path)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "unknown preset 'nope'" in err and "Traceback" not in err and err.count("\n") == 1

@@ -145,6 +145,17 @@ def test_report_from_synthetic_rows(tmp_path):
     assert "thesis Table 3.3" in console
 
 
+def test_a_flight_that_did_not_complete_is_a_failing_cell_and_counted():
+    rows = _fake_rows()
+    short = next(r for r in rows if (r["terrain"], r["planner"], r["tilt_deg"], r["thrust_limits"]) == (
+        "step", "cubic", 45.0, True))  # fmt: skip
+    short |= {"completed": False, "failure": "did not complete: flew 60.0 m of 110 m"}
+    res = tt.Results(rows, {(t, lim): {"rms_err": 0.3} for t in ("step", "sine") for lim in (False, True)})
+    table = tt.flight_table(res, "step", True)
+    row45 = next(line for line in table.splitlines() if line.startswith("| 45 |"))
+    assert row45.count("**FAILED: did not complete: flew 60.0 m of 110 m**") == 1
+
+
 @pytest.mark.loopback
 def test_quick_run_end_to_end(tmp_path):
     """Real flights (needs sitl + companion): --quick regenerates tables, JSON, CSV and the report."""
@@ -159,6 +170,7 @@ def test_quick_run_end_to_end(tmp_path):
     )
     rows = r["results"].rows
     assert rows and not [x for x in rows if x.get("error")], [x.get("error") for x in rows]
+    assert all(x["completed"] and not x["ground_contact"] for x in rows), [x["failure"] for x in rows]
     g = r["results"].get("step", "gaussian", "pid", 45.0, True)
     assert g["plan_n"] > 500 and math.isfinite(g["plan_rss"])
     assert g["samples"] > 500 and g["rms_err"] > 0
