@@ -48,8 +48,9 @@ class Airframe:
 
     @property
     def hover_throttle(self) -> float:
-        """Throttle 0..1 at hover with a linear thrust curve: what MOT_THST_HOVER / MPC_THR_HOVER report."""
-        return (self.hover_thrust_n - self.thrust_min_n) / (self.thrust_max_n - self.thrust_min_n)
+        """Throttle 0..1 at hover, thrust = throttle x thrust_max_n (the normalisation of SET_ATTITUDE_TARGET
+        thrust): what the autopilot's MOT_THST_HOVER / MPC_THR_HOVER report for this vehicle."""
+        return self.hover_thrust_n / self.thrust_max_n
 
     @property
     def thrust_to_weight(self) -> float:

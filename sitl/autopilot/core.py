@@ -104,9 +104,14 @@ class Autopilot:
     def __init__(self, flavor: Flavor, preset, cfg: AutopilotConfig):
         self.flavor, self.preset, self.cfg = flavor, preset, cfg
         self.params: dict[str, float] = {k: float(p.value) for k, p in flavor.params.items()}
+        # the hover throttle (SET_ATTITUDE_TARGET thrust x thrust_max_n = m g) and tilt limit of the preset
+        hover = preset.mass_kg * preset.g / preset.thrust_max_n
         if flavor.is_px4:
             self.params["MAV_SYS_ID"] = cfg.sysid
+            self.params["MPC_THR_HOVER"] = hover
+            self.params["MPC_TILTMAX_AIR"] = math.degrees(preset.tilt_max_rad)
         else:
+            self.params["MOT_THST_HOVER"] = hover
             self.params["SYSID_THISMAV"] = cfg.sysid
             self.params["RNGFND1_ORIENT"] = cfg.rangefinder_orient
             self.params["RNGFND1_MIN"] = cfg.rangefinder_min_m

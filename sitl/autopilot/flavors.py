@@ -132,6 +132,7 @@ ARDUPILOT = Flavor(
         "PILOT_SPEED_UP": Param(250, INT32),  # cm/s
         "PILOT_SPEED_DN": Param(150, INT32),  # cm/s
         "ANGLE_MAX": Param(4500, INT32),  # cdeg, replaced by the preset's tilt limit
+        "MOT_THST_HOVER": Param(0.35, REAL32),  # 0..1, replaced by the preset's hover throttle
         "SYSID_THISMAV": Param(1, INT32),
     },
     flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | 0,
@@ -166,6 +167,10 @@ PX4 = Flavor(
         "COM_DISARM_LAND": Param(2.0, REAL32),  # s
         "MPC_TKO_SPEED": Param(1.5, REAL32),  # m/s
         "RTL_RETURN_ALT": Param(60.0, REAL32),  # m
+        "MPC_THR_HOVER": Param(0.5, REAL32),  # 0..1, replaced by the preset's hover throttle
+        "MPC_TILTMAX_AIR": Param(45.0, REAL32),  # deg, replaced by the preset's tilt limit
+        "MPC_Z_VEL_MAX_UP": Param(3.0, REAL32),  # m/s (= max_climb_mps below)
+        "MPC_Z_VEL_MAX_DN": Param(1.0, REAL32),  # m/s (= max_descent_mps below)
         "MAV_SYS_ID": Param(1, INT32),
     },
     flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 0,
