@@ -1,86 +1,18 @@
-"""The companion's configuration: one TOML file -> a frozen :class:`CompanionConfig`.
+"""The companion's configuration: one TOML file -> a frozen :class:`CompanionConfig`, and one schema.
 
-Every key, its unit and its default (``companion/configs/example.toml`` is the same, commented):
+The schema is the dataclass fields: each carries its unit, meaning and range check as metadata (``key()``;
+the ``[ingest]``, ``[filter]`` and ``[safety]`` dataclasses live with their stages, their metadata is
+``STAGE_KEYS`` here). ``companion/configs/example.toml`` and the config table of the README are generated
+from it and a test keeps them in sync:
 
-============  ==================  ==========  =====================================================
-section       key                 unit        meaning (default)
-============  ==================  ==========  =====================================================
-[link]        connect             --          pymavlink connection string (``udpin:0.0.0.0:14550``)
-[link]        baud                bit/s       serial baud rate (57600)
-[link]        sysid               --          vehicle system id; 0 = the first autopilot heard (1)
-[link]        heartbeat_hz        Hz          own HEARTBEAT rate, autopilot time (1.0)
-[link]        link_timeout_s      s           no autopilot heartbeat this long = link lost (3.0)
-[link]        stream_hz           Hz          requested ATTITUDE/LOCAL_POSITION_NED/DISTANCE_SENSOR rate (100)
-[link]        lockstep            bool        answer every LOCAL_POSITION_NED, setpoint or TIMESYNC (false)
-[mission]     clearance_m         m           desired clearance above the terrain c* (40)
-[mission]     speed_mps           m/s         forward speed along +x (10)
-[mission]     distance_m          m           fly this far along track, then hold; omit/inf = forever
-[mission]     tilt_deg            deg         beam tilt from body down toward the nose (45)
-[mission]     max_range_m         m           rangefinder maximum range (70)
-[mission]     auto_takeoff        bool        arm, take off and switch mode by itself (false; SITL use)
-[mission]     takeoff_alt_m       m           take-off altitude; omit = clearance_m
-[planner]     name                --          planner (``qp``); ``[planner.NAME]`` tables hold its params
-[controller]  name                --          controller (``position``); ``[controller.NAME]`` = params
-[controller]  mode                --          ``position`` | ``attitude``; omit = from the controller
-[controller]  thrust_limits       bool        respect the thrust limits (true)
-[vehicle]     airframe            --          airframe file, bundled name or .toml path (``thesis``)
-[vehicle]     mass_kg             kg          vehicle mass; omit = from the airframe (each [vehicle] number)
-[vehicle]     g                   m/s^2       gravity
-[vehicle]     thrust_min_n        N           minimum thrust
-[vehicle]     thrust_max_n        N           maximum thrust; normalises SET_ATTITUDE_TARGET
-[vehicle]     iyy                 kg m^2      pitch inertia
-[vehicle]     max_pitch_rad       rad         pitch command limit (the airframe's tilt limit)
-[vehicle]     max_climb_mps       m/s         comfort climb rate
-[vehicle]     max_descent_mps     m/s         comfort descent rate
-[vehicle]     max_vert_accel_mps2 m/s^2       comfort vertical acceleration
-[vehicle]     max_accel_mps2      m/s^2       comfort horizontal acceleration
-[ingest]      stale_s             s           older than the newest autopilot time by more = stale (0.5)
-[ingest]      tilt_override       bool        use tilt_deg instead of the reported orientation (false)
-[ingest]      sensor_id           --          DISTANCE_SENSOR id to use; omit = any
-[ingest]      reboot_back_s       s           autopilot time going back by more = reboot (2.0)
-[filter]      kind                --          ``none`` | ``lowpass`` | ``median`` (median)
-[filter]      cutoff_hz           Hz          lowpass cutoff (5.0)
-[filter]      window              samples     median window (5)
-[filter]      gate_m              m           outlier gate against the map (8.0)
-[filter]      glitch_m            m           a step larger than this is a glitch (2.0)
-[filter]      glitch_samples      samples     consistent glitches that re-base the level (3)
-[filter]      healthy_after       samples     good readings in a row to be healthy (3)
-[filter]      timeout_s           s           no good reading this long = unhealthy (1.0)
-[filter]      stuck_s             s           no variation this long while moving = stuck (3.0)
-[filter]      stuck_tol_m         m           variation below this counts as none (0.02)
-[filter]      fill_gap_m          m           gaps up to this are filled between hits (0.5)
-[filter]      gate_min_count      samples     samples a map cell needs before it may gate (3)
-[filter]      glitch_radius_m     m           along-track neighbourhood a new hit is compared with (2.0)
-[filter]      stuck_min_speed_mps m/s         the stuck check runs only while moving faster (1.0)
-[filter]      min_beam_down       --          beam world down component below this sees no terrain (0.05)
-[filter]      max_extrapolate_s   s           position moved to the range sample's time up to this (0.2)
-[terrain]     cell_m              m           terrain map grid (0.1)
-[terrain]     ahead_m             m           map extent ahead of the vehicle (120)
-[terrain]     behind_m            m           map extent kept behind the vehicle (60)
-[safety]      min_clearance_m     m           clearance floor: climb when below (0.25 x clearance_m)
-[safety]      safe_clearance_m    m           clearance to climb to on sensor loss (40)
-[safety]      sensor_timeout_s    s           no healthy range this long = sensor-loss failsafe (1)
-[safety]      terrain_failsafe_s  s           sensor loss this long = hold/land (5)
-[safety]      failsafe_action     --          ``hold`` | ``land`` (hold)
-[safety]      ceiling_agl_m       m           never command more than this above ground (120)
-[safety]      max_climb_mps       m/s         climb-rate limit (the airframe's)
-[safety]      max_descent_mps     m/s         descent-rate limit (the airframe's)
-[safety]      ter_margin_m        m           WPNAV_TER_MARGIN-like slow-down margin M (10)
-[safety]      min_speed_scale     --          lowest forward-speed scale (0.01)
-[safety]      hysteresis_m        m           low-clearance exit margin (2.0)
-[safety]      below_m             m           either side of the vehicle: "the ground below" (2.0)
-[safety]      near_behind_m       m           nearby terrain behind, for the sensor-loss climb (10)
-[safety]      near_ahead_m        m           nearby terrain ahead, for the sensor-loss climb (80)
-[safety]      range_margin        --          use at most this fraction of the max range (0.9)
-[log]         path                --          MCAP log path; omit = no log
-[log]         every_message       bool        log every MAVLink message in and out (true)
-============  ==================  ==========  =====================================================
+    python -m companion.config --example > companion/configs/example.toml
+    python -m companion.config --table          # the README's markdown table
 
-The ``[ingest]``, ``[filter]`` and ``[safety]`` keys are the fields of ``IngestConfig``,
-``FilterConfig`` and ``SafetyConfig``; ``[vehicle]`` those of ``VehicleParams``. Unknown keys,
-wrong types and out-of-range values raise :class:`ConfigError` naming the file, line, section
-and key (with close matches). Planner/controller params are checked against the constructor's
-signature at load time, and again when the stage is built.
+Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the file, line, section
+and key (with close matches). Planner/controller params are checked against the constructor's signature at
+load time, and again when the stage is built. What a section leaves unset may come from elsewhere: the
+``[vehicle]`` numbers from its airframe file, ``[safety] min_clearance_m`` from the clearance
+(``MIN_CLEARANCE_FRACTION``), ``[safety]`` climb/descent limits from the airframe.
 """
 
 from __future__ import annotations
@@ -88,8 +20,10 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import inspect
+import json
 import math
 import re
+import sys
 import tomllib
 import types
 import typing
@@ -97,8 +31,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from companion.airframe import AirframeError
+from companion.airframe import AirframeError, list_airframes
 from companion.control.base import VehicleParams
+from companion.filter import FilterConfig
+from companion.ingest import IngestConfig
+from companion.safety import SafetyConfig
 
 DEFAULT_AIRFRAME = "thesis"
 # [safety] min_clearance_m, when not set: this fraction of [mission] clearance_m (10 m at the default 40 m)
@@ -111,28 +48,88 @@ class ConfigError(ValueError):
     """A bad config: names the file, line, section and key."""
 
 
+# --- the schema -----------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Check:
+    ok: typing.Callable[[Any], bool]
+    text: str  # "must be ..." completion
+
+
+POSITIVE = Check(lambda v: v > 0, "> 0")
+NONNEG = Check(lambda v: v >= 0, ">= 0")
+
+
+def one_of(*choices: str) -> Check:
+    quoted = [repr(c) for c in choices]
+    return Check(lambda v: v in choices, f"{', '.join(quoted[:-1])} or {quoted[-1]}")
+
+
+def key(default=dataclasses.MISSING, *, unit: str = "", doc: str, check: Check | None = None,
+        example=None, unset: str = "", factory=None):  # fmt: skip
+    """A config field with its schema: ``unit`` (``""`` none, ``bool``, ``m`` ...), ``doc`` (one line),
+    ``check`` (range), ``example`` (shown for a key whose default is None) and ``unset`` (what leaving it
+    out means when the loader derives it)."""
+    md = {"unit": unit, "doc": doc, "check": check, "example": example, "unset": unset}
+    if factory is not None:
+        return field(default_factory=factory, metadata=md)
+    return field(default=default, metadata=md)
+
+
 @dataclass(frozen=True, slots=True)
 class LinkConfig:
-    connect: str = "udpin:0.0.0.0:14550"  # pymavlink connection string
-    baud: int = 57600  # bit/s, serial only
-    sysid: int = 1  # vehicle system id; 0 = the first autopilot heard
-    heartbeat_hz: float = 1.0  # Hz of autopilot time
-    link_timeout_s: float = 3.0  # s of local time without an autopilot heartbeat
-    stream_hz: float = 100.0  # Hz, requested sensor/state message rate
-    # SITL lockstep (sitl --lockstep): answer every LOCAL_POSITION_NED -- with the setpoint when one is
-    # due, else with a TIMESYNC request stamped with its time -- so the take-off is in lockstep too
-    lockstep: bool = False
+    connect: str = key(
+        "udpin:0.0.0.0:14550", doc="pymavlink connection: udpin:/udpout:/tcp:HOST:PORT or a serial device"
+    )
+    baud: int = key(57600, unit="bit/s", doc="serial baud rate (serial links only)", check=POSITIVE)
+    sysid: int = key(
+        1,
+        doc="vehicle system id; 0 = the first autopilot heard",
+        check=Check(lambda v: 0 <= v <= 255, "in 0..255"),
+    )
+    heartbeat_hz: float = key(1.0, unit="Hz", doc="own HEARTBEAT rate (autopilot time)", check=POSITIVE)
+    link_timeout_s: float = key(
+        3.0, unit="s", doc="no autopilot heartbeat this long (local time) = link lost", check=POSITIVE
+    )
+    stream_hz: float = key(
+        100.0,
+        unit="Hz",
+        check=POSITIVE,
+        doc="requested ATTITUDE / LOCAL_POSITION_NED / DISTANCE_SENSOR rate (= control rate)",
+    )
+    lockstep: bool = key(
+        False,
+        unit="bool",
+        doc="with `sitl --lockstep`: answer every LOCAL_POSITION_NED "
+        "(a TIMESYNC request when no setpoint is due)",
+    )
 
 
 @dataclass(frozen=True, slots=True)
 class MissionConfig:
-    clearance_m: float = 40.0  # m
-    speed_mps: float = 10.0  # m/s
-    distance_m: float | None = None  # m; None = forever
-    tilt_deg: float = 45.0  # deg from body down toward the nose
-    max_range_m: float = 70.0  # m, rangefinder maximum
-    auto_takeoff: bool = False
-    takeoff_alt_m: float | None = None  # m; None = clearance_m
+    clearance_m: float = key(40.0, unit="m", doc="desired clearance above the terrain (c*)", check=POSITIVE)
+    speed_mps: float = key(10.0, unit="m/s", doc="forward speed along +x", check=NONNEG)
+    distance_m: float | None = key(
+        None,
+        unit="m",
+        doc="fly this far along track, then hold; omit (or inf) = forever",
+        check=POSITIVE,
+        example=110.0,
+    )
+    tilt_deg: float = key(
+        45.0,
+        unit="deg",
+        doc="beam tilt from body down toward the nose",
+        check=Check(lambda v: 0 <= v < 90, "in [0, 90)"),
+    )
+    max_range_m: float = key(
+        70.0, unit="m", doc="rangefinder maximum range (start check, look-ahead)", check=POSITIVE
+    )
+    auto_takeoff: bool = key(False, unit="bool", doc="switch mode, arm and take off by itself (SITL use)")
+    takeoff_alt_m: float | None = key(
+        None, unit="m", doc="auto take-off altitude; omit = clearance_m", check=POSITIVE, example=40.0
+    )
 
     @property
     def takeoff_alt(self) -> float:
@@ -145,7 +142,11 @@ class MissionConfig:
 
 @dataclass(frozen=True, slots=True)
 class PlannerConfig:
-    name: str = "qp"
+    name: str = key(
+        "qp",
+        doc="planner (companion --list-planners): gaussian | cubic | linear | mpc_path | none "
+        "| qp; [planner.NAME] tables hold its keyword parameters",
+    )
     tables: dict[str, dict] = field(default_factory=dict)  # planner name -> its params
 
     @property
@@ -155,9 +156,19 @@ class PlannerConfig:
 
 @dataclass(frozen=True, slots=True)
 class ControllerConfig:
-    name: str = "position"
-    mode: str = "position"  # "position" | "attitude"
-    thrust_limits: bool = True
+    name: str = key(
+        "position",
+        doc="controller (companion --list-controllers): position | pid | lqi | mpc; "
+        "[controller.NAME] tables hold its keyword parameters",
+    )
+    mode: str = key(
+        "position",
+        doc="position (SET_POSITION_TARGET_LOCAL_NED, the autopilot tracks) | attitude "
+        "(SET_ATTITUDE_TARGET, our controller)",
+        unset="from the controller",
+        check=one_of("position", "attitude"),
+    )
+    thrust_limits: bool = key(True, unit="bool", doc="respect the airframe's thrust range")
     tables: dict[str, dict] = field(default_factory=dict)  # controller name -> its params
 
     @property
@@ -165,21 +176,32 @@ class ControllerConfig:
         return dict(self.tables.get(self.name, {}))
 
 
+def _from_airframe(unit: str, doc: str, check: Check = POSITIVE):
+    return key(None, unit=unit, doc=doc, check=check, unset="from the airframe")
+
+
 @dataclass(frozen=True, slots=True)
 class VehicleConfig:
     """The ``[vehicle]`` section: an airframe file and, optionally, numbers that override it."""
 
-    airframe: str = DEFAULT_AIRFRAME  # bundled airframe name or an airframe .toml path
-    mass_kg: float | None = None  # kg; None = from the airframe
-    g: float | None = None  # m/s^2
-    thrust_min_n: float | None = None  # N
-    thrust_max_n: float | None = None  # N; normalises SET_ATTITUDE_TARGET thrust
-    iyy: float | None = None  # kg m^2
-    max_pitch_rad: float | None = None  # rad; None = the airframe's tilt_max_rad
-    max_climb_mps: float | None = None  # m/s
-    max_descent_mps: float | None = None  # m/s
-    max_vert_accel_mps2: float | None = None  # m/s^2
-    max_accel_mps2: float | None = None  # m/s^2
+    airframe: str = key(DEFAULT_AIRFRAME, doc="airframe file (the one `sitl --preset` reads): "
+                        f"{', '.join(list_airframes())} or a .toml path")  # fmt: skip
+    mass_kg: float | None = _from_airframe("kg", "vehicle mass")
+    g: float | None = _from_airframe("m/s^2", "gravity")
+    thrust_min_n: float | None = _from_airframe("N", "thrust at throttle 0", NONNEG)
+    thrust_max_n: float | None = _from_airframe(
+        "N", "thrust at throttle 1; SET_ATTITUDE_TARGET thrust = thrust_n / thrust_max_n"
+    )
+    iyy: float | None = _from_airframe("kg m^2", "pitch inertia")
+    max_pitch_rad: float | None = _from_airframe(
+        "rad",
+        "pitch command limit (the airframe's tilt_max_rad)",
+        Check(lambda v: 0 < v < math.pi / 2, "in (0, pi/2)"),
+    )
+    max_climb_mps: float | None = _from_airframe("m/s", "comfort climb rate")
+    max_descent_mps: float | None = _from_airframe("m/s", "comfort descent rate")
+    max_vert_accel_mps2: float | None = _from_airframe("m/s^2", "comfort vertical acceleration")
+    max_accel_mps2: float | None = _from_airframe("m/s^2", "comfort horizontal acceleration")
 
     def resolve(self) -> VehicleParams:
         """The airframe's model with the numbers set here instead. Raises AirframeError."""
@@ -194,15 +216,119 @@ def _default_vehicle() -> VehicleParams:
 
 @dataclass(frozen=True, slots=True)
 class TerrainConfig:
-    cell_m: float = 0.1  # m
-    ahead_m: float = 120.0  # m
-    behind_m: float = 60.0  # m
+    cell_m: float = key(0.1, unit="m", doc="terrain map grid", check=POSITIVE)
+    ahead_m: float = key(120.0, unit="m", doc="map extent ahead of the vehicle", check=POSITIVE)
+    behind_m: float = key(60.0, unit="m", doc="map extent kept behind the vehicle", check=NONNEG)
 
 
 @dataclass(frozen=True, slots=True)
 class LogConfig:
-    path: str | None = None  # MCAP path; None = no log
-    every_message: bool = True  # every MAVLink message in and out
+    path: str | None = key(None, doc="MCAP log path; omit = no log", example="out/companion.mcap")
+    every_message: bool = key(True, unit="bool", doc="log every MAVLink message in and out")
+
+
+# The schema of the stage sections (their dataclasses live with the stages): (unit, doc[, check][, unset]).
+STAGE_KEYS: dict[str, dict[str, tuple]] = {
+    "ingest": {
+        "stale_s": ("s", "a message older than the newest autopilot time by more is stale"),
+        "tilt_override": ("bool", "use [mission] tilt_deg, not the reported sensor orientation"),
+        "sensor_id": ("", "DISTANCE_SENSOR id to use; omit = any", None, "", 0),
+        "reboot_back_s": ("s", "autopilot time going back by more = reboot"),
+    },
+    "filter": {
+        "kind": (
+            "",
+            "none | lowpass | median, on the earth-frame terrain height",
+            one_of("none", "lowpass", "median"),
+        ),
+        "cutoff_hz": ("Hz", "lowpass cutoff"),
+        "window": ("samples", "median window"),
+        "gate_m": ("m", "reject a height this far from a confident map cell"),
+        "gate_min_count": ("samples", "samples a map cell needs before it may gate"),
+        "glitch_m": ("m", "a step larger than this is a glitch (SURFTRAK_GLDST)"),
+        "glitch_samples": ("samples", "consistent glitches that re-base the level (SURFTRAK_GLSAM)"),
+        "glitch_radius_m": ("m", "along-track neighbourhood a new hit is compared with"),
+        "healthy_after": ("samples", "good readings in a row to be healthy"),
+        "timeout_s": ("s", "without a good reading this long = unhealthy"),
+        "stuck_s": ("s", "no variation this long while moving = stuck (<= 0 disables)"),
+        "stuck_tol_m": ("m", "variation below this counts as none"),
+        "stuck_min_speed_mps": ("m/s", "the stuck check runs only while moving faster"),
+        "fill_gap_m": ("m", "consecutive hits closer than this along track are joined"),
+        "min_beam_down": ("", "a beam whose world down component is below this cannot see terrain"),
+        "max_extrapolate_s": ("s", "the vehicle position is moved to the range sample's time up to this"),
+    },
+    "safety": {
+        "min_clearance_m": (
+            "m",
+            "below this above known ground: climb; must be below [mission] clearance_m",
+            None,
+            f"{MIN_CLEARANCE_FRACTION:g} x [mission] clearance_m",
+        ),
+        "safe_clearance_m": ("m", "climb to this above the highest known terrain on sensor loss"),
+        "sensor_timeout_s": ("s", "without a good reading this long = sensor lost"),
+        "terrain_failsafe_s": ("s", "sensor loss this long = ask the autopilot to hold/land"),
+        "failsafe_action": ("", "hold | land: what to ask the autopilot for", one_of("hold", "land")),
+        "ceiling_agl_m": ("m", "above the known ground, never commanded higher"),
+        "max_climb_mps": ("m/s", "climb-rate limit", None, "the airframe's max_climb_mps"),
+        "max_descent_mps": ("m/s", "descent-rate limit", None, "the airframe's max_descent_mps"),
+        "ter_margin_m": ("m", "WPNAV_TER_MARGIN-style forward slow-down margin"),
+        "min_speed_scale": ("", "lowest forward-speed scale"),
+        "hysteresis_m": ("m", "low-clearance exit margin"),
+        "below_m": ("m", 'either side of the vehicle: "the ground below"'),
+        "near_behind_m": ("m", "nearby terrain behind, for the sensor-loss climb"),
+        "near_ahead_m": ("m", "nearby terrain ahead, for the sensor-loss climb"),
+        "range_margin": ("", "use at most this fraction of the rangefinder's max range"),
+    },
+}
+_DERIVED = {"ingest": {"autopilot_sysid", "tilt_deg"}}  # owned by [link]/[mission], not settable here
+_TABLED = {"planner", "controller"}  # sections whose sub-tables are per-stage params
+
+SECTIONS: dict[str, type] = {
+    "link": LinkConfig,
+    "mission": MissionConfig,
+    "planner": PlannerConfig,
+    "controller": ControllerConfig,
+    "vehicle": VehicleConfig,
+    "ingest": IngestConfig,
+    "filter": FilterConfig,
+    "terrain": TerrainConfig,
+    "safety": SafetyConfig,
+    "log": LogConfig,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Key:
+    """One key of the schema."""
+
+    section: str
+    name: str
+    type: Any
+    default: Any  # None = unset
+    unit: str
+    doc: str
+    check: Check | None
+    example: Any  # shown (commented) for a key whose default is None
+    unset: str  # what leaving it out means when the loader derives it ("" = the default)
+
+
+def schema() -> list[Key]:
+    """Every settable key of every section, in file order."""
+    out = []
+    for section, cls in SECTIONS.items():
+        hints = typing.get_type_hints(cls)
+        for f in dataclasses.fields(cls):
+            if f.name == "tables" or f.name in _DERIVED.get(section, ()):
+                continue
+            if section in STAGE_KEYS:
+                unit, doc, check, unset, example = (*STAGE_KEYS[section][f.name], None, "", None)[:5]
+                md = {"unit": unit, "doc": doc, "check": check, "unset": unset, "example": example}
+            else:
+                md = f.metadata
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            out.append(Key(section, f.name, hints[f.name], default, md["unit"], md["doc"], md["check"],
+                           md["example"], md["unset"]))  # fmt: skip
+    return out
 
 
 @dataclass(frozen=True)
@@ -212,18 +338,12 @@ class CompanionConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     vehicle: VehicleParams = field(default_factory=_default_vehicle)  # [vehicle], resolved
-    ingest: Any = None  # companion.ingest.IngestConfig
-    filter: Any = None  # companion.filter.FilterConfig
+    ingest: IngestConfig = field(default_factory=IngestConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
     terrain: TerrainConfig = field(default_factory=TerrainConfig)
-    safety: Any = None  # companion.safety.SafetyConfig
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
     log: LogConfig = field(default_factory=LogConfig)
     source: str = ""  # the file it came from ("" = defaults)
-
-    def __post_init__(self):
-        types_ = _stage_types()
-        for name in ("ingest", "filter", "safety"):
-            if getattr(self, name) is None:
-                object.__setattr__(self, name, types_[name]())
 
     def to_dict(self) -> dict:
         out = {}
@@ -241,72 +361,14 @@ class CompanionConfig:
 
 # --- loading --------------------------------------------------------------------------------------------
 
-_DERIVED = {"ingest": {"autopilot_sysid", "tilt_deg"}}  # owned by [link]/[mission], not settable here
-_TABLED = {"planner", "controller"}  # sections whose sub-tables are per-stage params
-
-# Range checks for our own sections: (predicate, description).
-_POS = (lambda v: v > 0, "> 0")
-_NONNEG = (lambda v: v >= 0, ">= 0")
-_RANGES: dict[tuple[str, str], tuple] = {
-    ("link", "baud"): _POS,
-    ("link", "sysid"): (lambda v: 0 <= v <= 255, "in 0..255"),
-    ("link", "heartbeat_hz"): _POS,
-    ("link", "link_timeout_s"): _POS,
-    ("link", "stream_hz"): _POS,
-    ("mission", "clearance_m"): _POS,
-    ("mission", "speed_mps"): _NONNEG,
-    ("mission", "distance_m"): _POS,
-    ("mission", "tilt_deg"): (lambda v: 0 <= v < 90, "in [0, 90)"),
-    ("mission", "max_range_m"): _POS,
-    ("mission", "takeoff_alt_m"): _POS,
-    ("controller", "mode"): (lambda v: v in ("position", "attitude"), "'position' or 'attitude'"),
-    ("vehicle", "mass_kg"): _POS,
-    ("vehicle", "g"): _POS,
-    ("vehicle", "thrust_min_n"): _NONNEG,
-    ("vehicle", "thrust_max_n"): _POS,
-    ("vehicle", "iyy"): _POS,
-    ("vehicle", "max_pitch_rad"): (lambda v: 0 < v < math.pi / 2, "in (0, pi/2)"),
-    ("vehicle", "max_climb_mps"): _POS,
-    ("vehicle", "max_descent_mps"): _POS,
-    ("vehicle", "max_vert_accel_mps2"): _POS,
-    ("vehicle", "max_accel_mps2"): _POS,
-    ("terrain", "cell_m"): _POS,
-    ("terrain", "ahead_m"): _POS,
-    ("terrain", "behind_m"): _NONNEG,
-    ("filter", "kind"): (lambda v: v in ("none", "lowpass", "median"), "'none', 'lowpass' or 'median'"),
-    ("safety", "failsafe_action"): (lambda v: v in ("hold", "land"), "'hold' or 'land'"),
-}
-
-
-def _stage_types() -> dict[str, type]:
-    from companion.filter import FilterConfig
-    from companion.ingest import IngestConfig
-    from companion.safety import SafetyConfig
-
-    return {"ingest": IngestConfig, "filter": FilterConfig, "safety": SafetyConfig}
-
 
 def section_types() -> dict[str, type]:
     """Section name -> the dataclass it fills."""
-    st = _stage_types()
-    return {
-        "link": LinkConfig,
-        "mission": MissionConfig,
-        "planner": PlannerConfig,
-        "controller": ControllerConfig,
-        "vehicle": VehicleConfig,
-        "ingest": st["ingest"],
-        "filter": st["filter"],
-        "terrain": TerrainConfig,
-        "safety": st["safety"],
-        "log": LogConfig,
-    }
+    return dict(SECTIONS)
 
 
 def section_keys(section: str) -> list[str]:
-    cls = section_types()[section]
-    keys = [f.name for f in dataclasses.fields(cls) if f.name not in _DERIVED.get(section, ())]
-    return [k for k in keys if k != "tables"]
+    return [k.name for k in schema() if k.section == section]
 
 
 class _Where:
@@ -369,9 +431,11 @@ def _suggest(key: str, choices) -> str:
 
 
 def _build_section(section: str, values: dict, where: _Where):
-    cls = section_types()[section]
+    cls = SECTIONS[section]
     hints = typing.get_type_hints(cls)
-    allowed = section_keys(section)
+    keys = [k for k in schema() if k.section == section]
+    allowed = [k.name for k in keys]
+    checks = {k.name: k.check for k in keys}
     kwargs = {}
     for key, value in values.items():
         if key not in allowed:
@@ -399,9 +463,9 @@ def _build_section(section: str, values: dict, where: _Where):
             )
         if isinstance(conv, float) and not math.isfinite(conv):
             raise ConfigError(f"{where(section, key)}[{section}] {key} must be finite, got {value!r}")
-        check = _RANGES.get((section, key))
-        if check is not None and conv is not None and not check[0](conv):
-            raise ConfigError(f"{where(section, key)}[{section}] {key} must be {check[1]}, got {value!r}")
+        check = checks.get(key)
+        if check is not None and conv is not None and not check.ok(conv):
+            raise ConfigError(f"{where(section, key)}[{section}] {key} must be {check.text}, got {value!r}")
         kwargs[key] = conv
     try:
         return cls(**kwargs)
@@ -459,7 +523,7 @@ def load_config(
     elif path is not None:
         src = str(path)
     where = _Where(src, text)
-    known = section_types()
+    known = SECTIONS
     for section, values in data.items():
         if section not in known:
             raise ConfigError(
@@ -569,7 +633,7 @@ def check_stage_params(cfg: CompanionConfig, where: _Where | None = None) -> Non
                     f"{where(section + '.' + name)}[{section}.{name}]: no {section} named {name!r}"
                     f"{_suggest(name, reg.names())}"
                 )
-            accepted = _accepted_kwargs(reg._factories[name])
+            accepted = _accepted_kwargs(reg.factory(name))
             if accepted is None:
                 continue
             accepted -= _BUILT_IN_KWARGS[section]
@@ -581,6 +645,94 @@ def check_stage_params(cfg: CompanionConfig, where: _Where | None = None) -> Non
                     )
 
 
+# --- generated documents ---------------------------------------------------------------------------------
+
+EXAMPLE_HEAD = (
+    "# Terrain look-ahead companion: example config, generated by `python -m companion.config --example`\n"
+    "# from the schema in companion/config.py -- edit the schema, not this file. Every key with its unit;\n"
+    "# omit a key to use its default. Run: companion run --config companion/configs/example.toml\n"
+    "# (CLI flags override these values)\n"
+)
+_EXAMPLE_TABLES = {  # (commented line, its comment) after the section's keys
+    "planner": [
+        ("[planner.qp]", "one planner's keyword parameters (checked at start), e.g."),
+        ("replan_s = 0.05", "s, qp: solve every 0.05 s (20 Hz) and fly the last plan on"),
+    ],
+    "controller": [
+        ("[controller.pid]", "one controller's keyword parameters, e.g."),
+        ("kp = 13.8", "1/s^2, pid: altitude proportional gain"),
+    ],
+}
+
+
+def toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    return repr(v)
+
+
+def _comment(k: Key) -> str:
+    unit = k.unit or ""
+    return (f"{unit}, {k.doc}" if unit else k.doc) + (f"; omit = {k.unset}" if k.unset else "")
+
+
+def example_toml() -> str:
+    """``companion/configs/example.toml``: every key, its unit and meaning, at its default (commented out
+    when leaving it out means something else: derived or unset)."""
+    lines = [EXAMPLE_HEAD.rstrip("\n")]
+    section = None
+    for k in schema():
+        if k.section != section:
+            lines += [f"{'# ' + a:<32} # {c}" for a, c in _EXAMPLE_TABLES.get(section, ())]
+            section = k.section
+            lines += ["", f"[{section}]"]
+        if k.unset == "from the airframe":
+            value = getattr(_default_vehicle(), k.name)
+        elif k.default is None:
+            value = k.example
+        else:
+            value = k.default
+        assign = f"{k.name} = {toml_value(value)}"
+        commented = k.default is None or bool(k.unset)
+        left = f"# {assign}" if commented else assign
+        lines.append(f"{left:<32} # {_comment(k)}")
+    lines += [f"{'# ' + a:<32} # {c}" for a, c in _EXAMPLE_TABLES.get(section, ())]
+    return "\n".join(lines) + "\n"
+
+
+def _default_text(k: Key) -> str:
+    if k.unset:
+        return k.unset
+    if k.default is None:
+        return "unset"
+    return f"`{toml_value(k.default)}`"
+
+
+def markdown_table() -> str:
+    """The README's config table: section, key, unit, default, meaning."""
+    lines = ["| section | key | unit | default | meaning |", "|---|---|---|---|---|"]
+    for k in schema():
+        doc = k.doc.replace("|", "\\|")
+        lines.append(f"| `[{k.section}]` | `{k.name}` | {k.unit or '-'} | {_default_text(k)} | {doc} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(
+        prog="python -m companion.config", description="The config schema's documents."
+    )
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--example", action="store_true", help="print companion/configs/example.toml")
+    g.add_argument("--table", action="store_true", help="print the README's markdown config table")
+    a = p.parse_args(argv)
+    sys.stdout.write(example_toml() if a.example else markdown_table())
+    return 0
+
+
 __all__ = [
     "CompanionConfig",
     "ConfigError",
@@ -590,10 +742,18 @@ __all__ = [
     "MissionConfig",
     "PlannerConfig",
     "TerrainConfig",
+    "Key",
     "VehicleConfig",
     "check_stage_params",
+    "example_toml",
+    "markdown_table",
+    "schema",
     "config_data",
     "load_config",
     "section_keys",
     "section_types",
 ]
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -39,6 +39,15 @@ class Registry(Generic[T]):
             ) from None
         return factory(**kwargs)
 
+    def factory(self, name: str) -> Callable[..., T]:
+        """The registered factory (e.g. to check the keyword parameters a config gives it)."""
+        try:
+            return self._factories[name]
+        except KeyError:
+            raise UnknownNameError(
+                f"unknown {self.kind} {name!r}; choose one of: {', '.join(self.names())}"
+            ) from None
+
     def names(self) -> list[str]:
         return list(self._factories)
 

@@ -23,3 +23,18 @@ def test_every_option_is_in_the_readme(module):
     mod = __import__(module, fromlist=["build_parser"])
     missing = sorted(o for o in _options(mod.build_parser()) if o not in README)
     assert not missing, f"README.md does not mention {missing}"
+
+
+def test_the_config_table_is_the_schema():
+    from companion.config import markdown_table
+
+    start, end = "<!-- config-table:start -->\n", "<!-- config-table:end -->"
+    assert start in README and end in README
+    table = README[README.index(start) + len(start) : README.index(end)]
+    assert table == markdown_table(), "README config table is stale: python -m companion.config --table"
+
+
+def test_every_airframe_is_in_the_readme():
+    from companion.airframe import list_airframes
+
+    assert all(f"`{name}`" in README for name in list_airframes())

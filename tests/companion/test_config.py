@@ -1,5 +1,6 @@
 """Config loading: every key documented, unknown keys and bad types named, CLI overrides win."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -29,15 +30,26 @@ def test_defaults_match_the_thesis_mission():
     assert cfg.link.connect == "udpin:0.0.0.0:14550"
 
 
-def test_example_config_loads_and_documents_every_key():
+def test_example_config_is_generated_from_the_schema_and_loads_to_the_defaults():
+    assert EXAMPLE.read_text() == C.example_toml(), "stale: python -m companion.config --example > ..."
     cfg = load_config(EXAMPLE)
-    text = EXAMPLE.read_text()
-    for section in section_types():
-        assert f"[{section}]" in text
-        for key in section_keys(section):
-            assert key in text, f"example.toml lacks [{section}] {key}"
-            assert key in C.__doc__, f"config docstring lacks [{section}] {key}"
-    assert cfg.source == str(EXAMPLE)
+    assert cfg.to_dict() | {"source": ""} == load_config().to_dict() | {"source": ""}
+    keys = C.schema()
+    for section, cls in section_types().items():  # every settable field has a unit/doc entry
+        assert set(section_keys(section)) == {
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.name != "tables" and f.name not in C._DERIVED.get(section, ())
+        }
+    assert all(k.doc for k in keys) and len({(k.section, k.name) for k in keys}) == len(keys)
+
+
+def test_the_schema_checks_are_the_loaders(tmp_path):
+    bad = {k: k.check for k in C.schema() if k.check is not None}
+    assert bad, "no checked keys"
+    for k in bad:
+        with pytest.raises(ConfigError, match=rf"\[{k.section}\] {k.name} must be"):
+            load_config(None, data={k.section: {k.name: -1e9 if k.type not in (str,) else "??"}})
 
 
 def test_unknown_key_names_section_key_line_and_close_match(tmp_path):
