@@ -96,7 +96,6 @@ def safe_name(text: str) -> str:
 def validate(scn: Scenario) -> None:
     """Raise :class:`ScenarioError` (one line) for what would stop the flight before it starts: the start,
     the terrain, the preset (SITL and companion read the same file) and the companion's config."""
-    from companion.cli import config_from_args
     from companion.config import ConfigError
     from sitl.dynamics import PresetError, load_preset
     from sitl.terrain import make_terrain
@@ -108,7 +107,7 @@ def validate(scn: Scenario) -> None:
     try:
         load_preset(scn.preset)
         make_terrain(scn.terrain, seed=scn.seed)
-        cfg = config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
+        cfg = companion_config(scn, Path("x.mcap"))
     except ConfigError as e:
         raise ScenarioError(f"companion config: {e}") from None
     except (PresetError, ValueError, OSError) as e:
@@ -197,6 +196,47 @@ def companion_args(
     )  # fmt: skip
 
 
+def sim_config(scn: Scenario, out: str, truth_log: Path):
+    """The in-process SITL's config, built directly (``sitl_args`` renders the same for a ``sitl`` process
+    without ``--lockstep``; a test checks the two agree)."""
+    from sitl.cli import DEFAULT_SPEEDUP, FREE_RUN_SPEEDUP
+    from sitl.sim import SimConfig
+
+    _check(scn)
+    air = scn.start == "airborne"
+    d = SimConfig()
+    return SimConfig(
+        out=(out,), flavor=scn.flavor, preset=scn.preset, physics=scn.physics, terrain=scn.terrain,
+        tilt_deg=float(scn.tilt_deg), seed=scn.seed, noise=scn.noise, noise_m=float(scn.noise_m),
+        dropout=float(scn.dropout), spike=float(scn.spike), duration_s=sim_timeout_s(scn),
+        truth_log=str(truth_log), truth_rate_hz=float(scn.truth_rate_hz), start_airborne=air,
+        start_alt_m=float(scn.clearance_m) if air else d.start_alt_m,
+        start_vx_mps=float(scn.speed_mps) if air else d.start_vx_mps,
+        thrust_limits=scn.thrust_limits or scn.physics != "planar",
+        speedup=DEFAULT_SPEEDUP, free_run_speedup=FREE_RUN_SPEEDUP,
+    )  # fmt: skip
+
+
+def companion_config(scn: Scenario, log: Path, connect: str = "pipe"):
+    """The in-process companion's config, built directly (``companion_args`` + ``log_config`` render the
+    same for a ``companion`` process without ``--lockstep``; a test checks the two agree)."""
+    from companion.config import load_config
+
+    overrides = {
+        "link": {"connect": connect},
+        "mission": {"clearance_m": float(scn.clearance_m), "speed_mps": float(scn.speed_mps),
+                    "tilt_deg": float(scn.tilt_deg), "distance_m": float(scn.distance_m),
+                    "auto_takeoff": True},
+        "planner": {"name": scn.planner},
+        "controller": {"name": scn.controller, "mode": scn.mode,
+                       "thrust_limits": None if scn.thrust_limits else False},
+        "filter": {"kind": scn.filter},
+        "vehicle": {"airframe": scn.preset},
+        "log": {"path": str(log), "every_message": None if scn.log_messages else False},
+    }  # fmt: skip
+    return load_config(None, overrides)
+
+
 def log_config(scn: Scenario) -> str | None:
     """TOML for the companion settings without a CLI flag (None: the defaults do)."""
     return None if scn.log_messages else "[log]\nevery_message = false\n"
@@ -228,8 +268,9 @@ def engage_time(companion_log: Path) -> float | None:
 
 
 def _engage_from_events(events: list[dict]) -> float | None:
+    """The time of the companion's "engaged: ..." state event (its state machine's transition text)."""
     for ev in events:
-        if "engaged" in json.dumps(ev):
+        if ev.get("source") == "companion" and str(ev.get("text", "")).startswith("engaged"):
             return ev.get("t", ev.get("_t"))
     return None
 
@@ -285,19 +326,14 @@ def _fly_pipe(
     scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done", topics=()
 ) -> tuple[str, float, float | None, dict[str, list[dict]]]:
     from companion.app import Companion
-    from companion.cli import config_from_args
     from companion.link.memory import pipe_pair
-    from sitl import cli as sitl_cli
     from sitl.sim import Simulator
 
     a, b = pipe_pair()
-    sim_args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", truth_log, lockstep=False))
-    sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(truth_log))
+    sim = Simulator(sim_config(scn, "pipe", truth_log), [a], truth_log_path=str(truth_log))
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
-    cfg = config_from_args(companion_args(scn, "pipe", comp_log, lockstep=False))
-    if not scn.log_messages:
-        cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
+    cfg = companion_config(scn, comp_log)
     comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
     limit = sim_timeout_s(scn)
     next_report = 0.0

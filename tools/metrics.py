@@ -14,7 +14,7 @@ only the window): they say whether the mission was flown, and a failed one is a 
 (``failure`` is its reason, ``None`` when the flight is good):
 
 ``distance_asked_m``   the mission's distance; ``distance_flown_m`` the farthest along-track progress from
-                       the position at ``t_from``
+                       the position at ``t_from``, up to completion (the hold after it is not the mission)
 ``completed``          the progress reached the asked distance (within ``COMPLETE_TOL_M`` plus one log row)
 ``time_to_complete_s`` from ``t_from`` to reaching it (None when not completed)
 ``mean_speed_mps``     along-track distance over time, to completion (or to the end when not completed)
@@ -103,7 +103,7 @@ def mission_metrics(
     contact = np.flatnonzero(c <= 0.0)
     crashed = [i for i, r in enumerate(mission) if r.get("crashed")]
     first_contact = min([*contact.tolist(), *crashed], default=None)
-    flown = float(np.max(progress))
+    flown = float(np.max(progress[: end + 1]))  # the mission's, not the hold's drift after it
     if first_contact is not None:
         failure = f"ground contact at x = {x[first_contact]:.1f} m, t = {t[first_contact]:.2f} s"
     elif not completed:

@@ -1,7 +1,8 @@
 """The B.5 forward-speed loop shared by the attitude-mode controllers.
 
 Thesis B.5: ``e_v = Vx_d - Vx``, ``cmd = Kp e_v + Ki int(e_v) + Kd de_v/dt`` (rectangular
-integral, backward-difference derivative), clamped to +-0.2 rad. B.5 has no ``-1/g`` factor
+integral, backward-difference derivative), clamped to the airframe's pitch limit (B.5: +-0.2 rad, the
+thesis airframe's). B.5 has no ``-1/g`` factor
 although eq. 4.8 does; we follow B.5 (the gains of Table 4.1 were tuned with it). The thesis
 model accelerates forward with positive pitch (``xddot = +theta U/m``, B.3); in our convention
 (``xddot = -sin(theta) U/m``, pitch positive nose up) nose-down speeds up, so the pitch we
@@ -17,10 +18,10 @@ class VelocityLoop:
     def __init__(
         self,
         dt: float,
-        kp: float = 9.0,
-        ki: float = 0.0,
-        kd: float = 0.5,
-        max_pitch: float = 0.2,
+        kp: float,
+        ki: float,
+        kd: float,
+        max_pitch: float,  # rad, the airframe's tilt limit (VehicleParams.max_pitch_rad)
         derivative_kick: bool = False,
     ):
         if dt <= 0:

@@ -130,3 +130,33 @@ def test_low_clearance_scenarios_are_valid_and_file_terrains_make_flat_names(tmp
     assert scn.slug().startswith("file-hill-qp_mpc-45deg-s0-") and "/" not in scn.slug()
     assert safe_name("file:C:\\a\\b.csv") == "file-C_a_b"
     assert safe_name("../x y") == "_x_y" and safe_name("step") == "step"
+
+
+@pytest.mark.parametrize(
+    "scn",
+    [
+        Scenario(),
+        Scenario(start="airborne", thrust_limits=False, log_messages=False, preset="realistic",
+                 truth_rate_hz=50),
+        Scenario(physics="full", thrust_limits=False, flavor="px4", mode="position", controller="position",
+                 clearance_m=5.0, noise="none", filter="lowpass", planner="gaussian"),
+    ],
+)  # fmt: skip
+def test_direct_in_process_configs_are_what_the_two_processes_parse(tmp_path, scn):
+    """The in-process runner builds the SITL and companion configs directly; over UDP the same scenario is
+    rendered as argv: both must be the same flight."""
+    import dataclasses as dc
+
+    from companion.cli import config_from_args
+    from sitl import cli as sitl_cli
+    from tools.fly import companion_config, sim_config
+
+    t, c = tmp_path / "t.mcap", tmp_path / "c.mcap"
+    parsed = sitl_cli.config_from_args(sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", t, False)))
+    assert sim_config(scn, "pipe", t) == parsed
+    conf = None
+    if log_config(scn) is not None:
+        conf = tmp_path / "c.toml"
+        conf.write_text(log_config(scn))
+    from_argv = config_from_args(companion_args(scn, "pipe", c, config=conf, lockstep=False))
+    assert companion_config(scn, c).to_dict() == dc.replace(from_argv, source="").to_dict()

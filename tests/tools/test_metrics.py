@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from tools.metrics import flight_metrics
+from tools.metrics import failed, flight_metrics
 
 
 def rows(rate_hz: float, seconds: float = 2.0, thrust=lambda t: 9.8):
@@ -45,3 +45,43 @@ def test_window_and_crash():
     assert m["crash"] is True and m["min_clear"] == 0.0
     with pytest.raises(ValueError, match="fewer than 2"):
         flight_metrics(r, 40.0, 0.0, 100.0, x_from=100.0)
+
+
+def truth(speed=lambda t: 10.0, clearance=lambda t, x: 40.0, seconds=12.0, rate_hz=50.0):
+    out, x = [], 0.0
+    for k in range(int(seconds * rate_hz)):
+        t = k / rate_hz
+        v = speed(t)
+        out.append({"t": t, "x": x, "vx": v, "clearance": clearance(t, x), "thrust": 9.8})
+        x += v / rate_hz
+    return out
+
+
+def test_a_mission_flown_at_speed_completes():
+    m = flight_metrics(truth(), 40.0, 0.0, 100.0, x_to=100.0, distance_m=100.0, speed_mps=10.0)
+    assert m["completed"] and m["failure"] is None and not m["ground_contact"]
+    assert m["distance_asked_m"] == 100.0 and m["distance_flown_m"] == pytest.approx(100.0, abs=0.2)
+    assert m["time_to_complete_s"] == pytest.approx(10.0, abs=0.03)
+    assert m["mean_speed_mps"] == pytest.approx(10.0) and m["min_speed_mps"] == 10.0
+
+
+def test_a_crawl_that_tracks_the_clearance_perfectly_is_still_a_failure():
+    # the realistic preset: 1 m/s of 10 commanded, rms 0.0 -- it must not look like a good flight
+    m = flight_metrics(truth(speed=lambda t: 1.0), 40.0, 0.0, 100.0, x_to=100.0, distance_m=100.0,
+                       speed_mps=10.0)  # fmt: skip
+    assert m["rms_err"] == 0.0
+    assert not m["completed"] and m["time_to_complete_s"] is None
+    assert m["failure"] == "did not complete: flew 12.0 m of 100 m"
+    assert m["mean_speed_mps"] == pytest.approx(1.0) and m["min_speed_mps"] == 1.0
+
+
+def test_ground_contact_fails_and_min_speed_counts_once_at_cruise():
+    slow = lambda t: 5.0 + t if t < 5.0 else (6.0 if 7.0 <= t < 8.0 else 10.0)  # noqa: E731
+    hit = lambda t, x: 0.0 if 60.0 <= x < 61.0 else 40.0  # noqa: E731
+    m = flight_metrics(truth(speed=slow, clearance=hit, seconds=14.0), 40.0, 0.0, 100.0, x_to=100.0,
+                       distance_m=100.0, speed_mps=10.0)  # fmt: skip
+    assert m["ground_contact"] and m["completed"] and m["failure"].startswith("ground contact at x = 60.")
+    assert m["min_speed_mps"] == 6.0  # the dip in cruise, not the acceleration from 5 m/s
+    assert failed(m) == m["failure"]
+    assert failed({"error": "boom"}) == "error: boom" and failed({"crash": True}) == "crash"
+    assert failed({"failure": None, "crash": False}) is None
