@@ -409,6 +409,15 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
     return status, pace.get("sim_s", float("nan")), pace
 
 
+def _bool(text: str) -> bool:
+    t = text.lower()
+    if t in ("1", "true", "yes", "on"):
+        return True
+    if t in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m tools.fly", description="Fly one scenario and print its metrics."
@@ -417,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in dataclasses.fields(Scenario):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
-            p.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=f.default)
+            p.add_argument(flag, type=_bool, default=f.default, help=f"true|false (default {f.default})")
         else:
             kind = {"float": float, "int": int}.get(str(f.type), str)
             p.add_argument(flag, type=kind, default=getattr(defaults, f.name), help=f"(default {f.default})")
