@@ -252,3 +252,60 @@ def test_unrolled_planar_step_equals_generic_rk4_of_the_derivative(name):
     np.testing.assert_allclose(
         planar_rk4_step(s, u, p, 0.01), rk4(planar_derivative, s, u, p, 0.01), atol=1e-14
     )
+
+
+# --- airframes shared with the companion, cruise trim, the inner attitude loop ------------------------------
+
+
+@pytest.mark.parametrize("name", ["thesis", "realistic", "hexa_spray", "quad_fast"])
+def test_the_sitl_and_the_companion_read_the_same_airframe(name):
+    from companion.airframe import load_airframe
+
+    p, a = load_preset(name), load_airframe(name)
+    for key in ("mass_kg", "g", "thrust_min_n", "thrust_max_n", "tilt_max_rad", "iyy", "motor_tau_s"):
+        assert getattr(p, key) == getattr(a, key), key
+    assert a.linear_drag_n_per_mps == p.linear_drag_n_per_mps
+    assert a.max_descent_mps < a.max_climb_mps and a.max_accel_mps2 < a.g * math.tan(a.tilt_max_rad)
+
+
+@pytest.mark.parametrize(("name", "tw"), [("realistic", 2.0), ("hexa_spray", 1.6), ("quad_fast", 4.0)])
+def test_new_presets_are_what_they_say(name, tw):
+    p = load_preset(name)
+    assert p.thrust_max_n / (p.mass_kg * p.g) == pytest.approx(tw)
+    assert 4 * p.rotor_thrust_max_n == pytest.approx(p.thrust_max_n, rel=1e-4)
+    assert p.linear_drag_n_per_mps > 0 and p.motor_tau_s > 0
+
+
+@pytest.mark.parametrize("kind", ["planar", "full"])
+@pytest.mark.parametrize("name", ["thesis", "realistic", "hexa_spray", "quad_fast"])
+def test_cruise_trim_is_an_equilibrium_against_the_drag(kind, name):
+    p = load_preset(name)
+    m = make_model(kind, p, alt=40.0)
+    m.trim(40.0, 10.0)
+    pitch, thrust = p.cruise_trim(10.0)
+    tr = run(m, 2.0, thrust, dt=p.physics_dt_s)
+    assert tr.vx == pytest.approx(10.0, abs=1e-6) and tr.alt == pytest.approx(40.0, abs=1e-6)
+    assert tr.pitch == pytest.approx(pitch, abs=1e-9)
+    # drag k vx balanced by the thrust's forward part: tan(-pitch) = k vx / (m g)
+    assert math.tan(-pitch) == pytest.approx(p.linear_drag_n_per_mps * 10.0 / (p.mass_kg * p.g))
+    if p.linear_drag_n_per_mps == 0.0:
+        assert (pitch, thrust) == (0.0, p.mass_kg * p.g)  # the thesis start, bit for bit
+
+
+@pytest.mark.parametrize("name", ["thesis", "realistic", "hexa_spray", "quad_fast"])
+def test_the_autopilots_attitude_loop_reaches_the_tilt_limit_whatever_the_torque_limit(name):
+    """The derivative-only attitude law (B.4, Kd scaled with Iyy) answers a step once: on the realistic
+    airframe the 0.61 rad step asked 30 N m of a 1 N m limit, and the vehicle stayed at 0.04 rad -- it
+    crawled at ~1 m/s whatever was commanded. The impulse the limit cuts off is now delivered later."""
+    from sitl.autopilot.control import AttitudeController
+
+    p = load_preset(name)
+    ctl = AttitudeController(p.iyy, p.torque_max_nm)
+    model = make_model("planar", p, alt=40.0)
+    model.trim(40.0, 0.0)
+    ctl.update(p.physics_dt_s, 0.0, 0.0)  # level and flying: then the step
+    cmd = -p.tilt_max_rad
+    for _ in range(int(1.5 / p.physics_dt_s)):
+        tr = model.truth
+        model.step(p.physics_dt_s, p.mass_kg * p.g, tau_pitch=ctl.update(p.physics_dt_s, cmd, tr.pitch))
+    assert model.truth.pitch == pytest.approx(cmd, abs=0.03 * abs(cmd))
