@@ -19,11 +19,14 @@ Pure: no I/O, no clock.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 from companion.control.base import VehicleParams
+
+log = logging.getLogger(__name__)
 
 HOVER_RANGE = (0.05, 0.9)  # plausible hover throttles; outside, the parameter is not believed
 # (parameter, unit -> SI factor) per flavor and quantity
@@ -127,6 +130,8 @@ def calibrate(
             notes.append(f"{field} {si:.3g} {unit} from {name} {v:g} (tighter than the {src}'s {own:.3g})")
         else:
             notes.append(f"{field} {own:.3g} {unit} from the {src} ({name} {v:g} allows more)")
+    for note in notes:  # the caller sends them as STATUSTEXT / events too (``Calibration.text``)
+        log.info("thrust model: %s", note)
     return Calibration(dataclasses.replace(vehicle, **changes), tuple(read), tuple(notes))
 
 
