@@ -69,3 +69,94 @@ def test_a_udp_flight_whose_sitl_fails_raises_and_names_its_log(tmp_path):
         fly(scn, out_dir=tmp_path, transport="udp")
     log = str(err.value).rsplit("its log: ", 1)[1].rstrip(")")
     assert "terrain.csv" in Path(log).read_text()  # the SITL's own error message is kept
+
+
+PRESET_SPEED_MPS = 10.0
+PRESET_DISTANCE_M = 60.0
+
+
+@pytest.mark.loopback
+@pytest.mark.parametrize("flavor", ["ardupilot", "px4"])
+@pytest.mark.parametrize("physics", ["planar", "full"])
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+@pytest.mark.parametrize("preset", ["thesis", "realistic", "hexa_spray", "quad_fast"])
+def test_every_preset_flies_the_commanded_speed_and_distance(tmp_path, preset, mode, physics, flavor):
+    """Flat ground, 10 m clearance, airborne at the commanded speed: the mission is flown at >= 95 % of the
+    commanded speed (the realistic preset flew ~1 m/s of 10 before the SITL's attitude loop kept the
+    impulse its torque limit cut off and the companion flew the airframe's own model)."""
+    scn = Scenario(
+        terrain="flat", preset=preset, mode=mode, physics=physics, flavor=flavor, planner="qp",
+        controller="mpc" if mode == "attitude" else "position", clearance_m=10.0,
+        speed_mps=PRESET_SPEED_MPS, distance_m=PRESET_DISTANCE_M, noise="none", start="airborne",
+        log_messages=False, truth_rate_hz=50.0,
+    )  # fmt: skip
+    res = fly(scn, out_dir=tmp_path, until="holding")
+    m = res.metrics
+    assert res.failure is None, res.failure
+    assert m["completed"] and m["distance_flown_m"] >= 0.99 * PRESET_DISTANCE_M
+    assert m["mean_speed_mps"] >= 0.95 * PRESET_SPEED_MPS, m
+    assert m["min_speed_mps"] >= 0.85 * PRESET_SPEED_MPS, m  # no crawl anywhere on the way
+    assert m["min_clear"] > 9.0 and not m["ground_contact"]
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--terrain", "file:/no/such.csv"], "/no/such.csv"),
+        (["--preset", "nope"], "unknown preset 'nope'"),
+        (["--start", "sideways"], "start must be one of ground, airborne"),
+        (["--clearance-m", "80"], "needs a range of"),
+        (["--speed-mps", "-1"], "[mission] speed_mps must be >= 0"),
+    ],
+)
+def test_scenario_mistakes_exit_2_with_one_line_and_no_flight(tmp_path, capsys, argv, says):
+    from tools.fly import main
+
+    assert main([*argv, "--out-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and "Traceback" not in err
+    assert not list(tmp_path.iterdir())
+
+
+def test_low_clearance_scenarios_are_valid_and_file_terrains_make_flat_names(tmp_path):
+    from tools.fly import safe_name, validate
+
+    for c in (3.0, 5.0, 10.0, 40.0):
+        validate(Scenario(clearance_m=c))
+    csv = tmp_path / "hill.csv"
+    csv.write_text("distance_m,elevation_m\n0,0\n200,5\n")
+    scn = Scenario(terrain=f"file:{csv}")
+    validate(scn)
+    assert scn.slug().startswith("file-hill-qp_mpc-45deg-s0-") and "/" not in scn.slug()
+    assert safe_name("file:C:\\a\\b.csv") == "file-C_a_b"
+    assert safe_name("../x y") == "_x_y" and safe_name("step") == "step"
+
+
+@pytest.mark.parametrize(
+    "scn",
+    [
+        Scenario(),
+        Scenario(start="airborne", thrust_limits=False, log_messages=False, preset="realistic",
+                 truth_rate_hz=50),
+        Scenario(physics="full", thrust_limits=False, flavor="px4", mode="position", controller="position",
+                 clearance_m=5.0, noise="none", filter="lowpass", planner="gaussian"),
+    ],
+)  # fmt: skip
+def test_direct_in_process_configs_are_what_the_two_processes_parse(tmp_path, scn):
+    """The in-process runner builds the SITL and companion configs directly; over UDP the same scenario is
+    rendered as argv: both must be the same flight."""
+    import dataclasses as dc
+
+    from companion.cli import config_from_args
+    from sitl import cli as sitl_cli
+    from tools.fly import companion_config, sim_config
+
+    t, c = tmp_path / "t.mcap", tmp_path / "c.mcap"
+    parsed = sitl_cli.config_from_args(sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", t, False)))
+    assert sim_config(scn, "pipe", t) == parsed
+    conf = None
+    if log_config(scn) is not None:
+        conf = tmp_path / "c.toml"
+        conf.write_text(log_config(scn))
+    from_argv = config_from_args(companion_args(scn, "pipe", c, config=conf, lockstep=False))
+    assert companion_config(scn, c).to_dict() == dc.replace(from_argv, source="").to_dict()
