@@ -174,3 +174,61 @@ def test_the_issue_reproduction_sigstop_of_the_companion_process_over_udp(tmp_pa
     assert "stale: no control cycle for" in events, events
     assert above < STEP_M + 5.0 and clear > 40.0 - STEP_M - 3.0, (above, clear)
     assert lines[-1].startswith("companion: final: done: holding"), lines[-5:]
+
+
+def test_a_free_running_sitl_at_4x_with_a_slow_companion_never_builds_a_backlog(tmp_path):
+    # The issue's load case over UDP: the SITL free-runs at 4x real time (no lockstep), the companion
+    # spends an extra 10 ms of wall time in every cycle (40 ms of autopilot time: 4 reports queue per
+    # cycle). It drains them every wake and flies the newest: it never falls behind (before: one cycle
+    # per queued report, seconds behind, the vehicle at 15 km). Whether a cycle now and then exceeds the
+    # 0.1 s bound depends on this machine's load (then it holds, and re-engages on fresh data), so the
+    # mission may not finish -- but never a fly-away, never the ground.
+    import subprocess
+    import sys
+
+    from companion.log.reader import read_json_topic
+    from tools.fly import free_udp_port
+
+    scn = Scenario(mode="attitude", start="airborne", log_messages=False, distance_m=70.0)
+    port = free_udp_port()
+    truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
+    conf = tmp_path / "c.toml"
+    conf.write_text("[log]\nevery_message = false\n")
+    argv = [*companion_args(scn, f"udpin:127.0.0.1:{port}", clog, conf, lockstep=False),
+            "--exit-on-link-loss", "--max-wall", "40"]  # fmt: skip
+    slow = (
+        "import sys, time\n"
+        "import companion.pipeline as p\n"
+        "step = p.Pipeline.step\n"
+        "def slow(self, t, inputs):\n"
+        "    time.sleep(0.01)\n"
+        "    return step(self, t, inputs)\n"
+        "p.Pipeline.step = slow\n"
+        "from companion.cli import main\n"
+        f"sys.exit(main({argv!r}))\n"
+    )
+    comp = subprocess.Popen([sys.executable, "-c", slow], stderr=subprocess.PIPE, text=True)
+    first = comp.stderr.readline()
+    sitl_argv = [*sitl_args(scn, f"udpout:127.0.0.1:{port}", truth, lockstep=False), "--speedup", "4"]
+    sitl = subprocess.Popen([sys.executable, "-m", "sitl", *sitl_argv], stderr=subprocess.DEVNULL)
+    try:
+        err = comp.communicate(timeout=90)[1]
+    finally:
+        for p in (comp, sitl):
+            if p.poll() is None:
+                p.terminate()
+                p.wait(timeout=10)
+    lines = [first.rstrip(), *err.splitlines()]
+    final = next(line for line in reversed(lines) if line.startswith("companion: final:"))
+    rows = [r for r in read_json_topic(truth, "/truth") if r["t"] > 0.5]
+    above = max(r["alt"] - (r["terrain"] + scn.clearance_m) for r in rows)
+    clear = min(r["alt"] - r["terrain"] for r in rows)
+    cmds = read_json_topic(clog, "/command")
+    gaps = [b["t"] - a["t"] for a, b in zip(cmds, cmds[1:], strict=False)]
+    print(f"4x + 10 ms/cycle: {len(cmds)} cycles, median gap {sorted(gaps)[len(gaps) // 2]:.3f} s, "
+          f"max above plan {above:.2f} m, min clearance {clear:.2f} m; {final}")  # fmt: skip
+    assert above < STEP_M + 5.0 and clear > 40.0 - STEP_M - 3.0, (above, clear, final)
+    events = " | ".join(e["text"] for e in read_json_topic(clog, "/events"))
+    assert final.startswith("companion: final: done: holding") or "stale:" in events, lines[-5:]
+    # no backlog: each cycle flew a state newer than the last by several reports, not the next report
+    assert sorted(gaps)[len(gaps) // 2] >= 0.03, gaps[:20]
