@@ -36,6 +36,8 @@ TAKEOFF_VZ_TOL_MPS = 0.5  # m/s, the take-off is done only once the climb has st
 TAKEOFF_TOL_M = 1.0  # take-off done within this of the take-off altitude
 PX4_PRESTREAM_S = 0.5  # stream setpoints this long (autopilot time) before asking for OFFBOARD
 PX4_MIN_STREAM_HZ = 2.0
+STALE_MEMORY_S = 30.0  # s of autopilot time: stale episodes this recent make re-engaging wait longer
+STALE_BACKOFF_MAX = 4  # at most 2**4 x reengage_s
 
 INFO, WARNING = mavlink.MAV_SEVERITY_INFO, mavlink.MAV_SEVERITY_WARNING
 ERROR, CRITICAL = mavlink.MAV_SEVERITY_ERROR, mavlink.MAV_SEVERITY_CRITICAL
@@ -182,6 +184,7 @@ class Mission:
         self._stream_count = 0
         self._failsafe_reason = ""
         self._stale_at: tuple[float, float] = (0.0, 0.0)  # (alt, x) held while stale (position mode)
+        self._stale_times: list[float] = []  # autopilot times of the recent stale episodes
         self._out: list[Action] = []
 
     # --- entry points ------------------------------------------------------------------------------
@@ -452,6 +455,7 @@ class Mission:
     def _go_stale(self, snap: Snapshot, why: str) -> None:
         pos = snap.pos
         self._stale_at = (pos.alt, pos.x)
+        self._stale_times = [t for t in self._stale_times if pos.t - t < STALE_MEMORY_S] + [pos.t]
         self._ops.pop(STEP, None)
         self._ops.pop(STALE_HOLD, None)
         if not snap.offboard:
@@ -467,7 +471,7 @@ class Mission:
     def _stale_step(self, snap: Snapshot, fresh_for_s: float) -> None:
         """Fresh again: after ``reengage_s``, back to the offboard mode (if the autopilot left it: our hold
         request, or its own failsafe into its hold mode) and engaged."""
-        if fresh_for_s < self.cfg.safety.reengage_s:
+        if fresh_for_s < self.reengage_after_s:
             return
         why = f"data fresh for {fresh_for_s:.2f} s: re-engaged"
         hold = self._ops.get(STALE_HOLD)
@@ -489,6 +493,14 @@ class Mission:
         if snap.px4 and not self._prestreamed(snap):
             return
         self._out.append(SetMode(snap.intent_mode("offboard"), STEP))
+
+    @property
+    def reengage_after_s(self) -> float:
+        """Fresh data needed to re-engage: ``reengage_s``, doubled for every other stale episode of the last
+        ``STALE_MEMORY_S`` (a companion too slow for the stream stays in the hold longer each time instead
+        of switching modes every few seconds), at most ``2**STALE_BACKOFF_MAX`` times."""
+        n = len(self._stale_times)
+        return self.cfg.safety.reengage_s * 2.0 ** min(max(n - 1, 0), STALE_BACKOFF_MAX)
 
     def _resume(self, snap: Snapshot, reason: str) -> None:
         """Engaged again after a stale hold: the same mission (distance from the same start)."""

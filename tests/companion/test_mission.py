@@ -270,3 +270,20 @@ def test_attitude_mode_refuses_an_autopilot_that_would_hold_a_target_too_long(fl
         assert states(acts) == [State.WAITING_FOR_PILOT]
     else:
         assert states(acts) == [State.ERROR] and refused in m.status and "attitude mode refused" in m.status
+
+
+def test_repeated_stale_episodes_wait_longer_before_re_engaging():
+    m = mission()
+    ready = engaged(m)
+    waits = []
+    for k in range(6):
+        t = 1.0 + 2.0 * k
+        at = dict(ready, pos=pos(t=t, alt=30.0))
+        m.on_position(snap(**at, t=t), Freshness(stale="stale"))
+        waits.append(m.reengage_after_s)
+        m.on_position(snap(**at, t=t), Freshness(fresh_for_s=100.0))  # position mode: straight back
+        assert m.state == State.ENGAGED
+    assert waits == [0.5, 1.0, 2.0, 4.0, 8.0, 8.0]
+    later = dict(ready, pos=pos(t=100.0, alt=30.0))  # 30 s later the history is forgotten
+    m.on_position(snap(**later, t=100.0), Freshness(stale="stale"))
+    assert m.reengage_after_s == 0.5
