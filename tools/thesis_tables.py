@@ -70,6 +70,9 @@ class Setup:
     start: str = "airborne"  # the thesis flies from x = 0 already at c* and speed (B.1 Xp(6), Xp(10))
     log_messages: bool = False  # no per-message MAVLink log: the tables need /plan, /command, /truth only
     truth_rate_hz: float = 100.0  # Hz: the thesis's sampling (0.01 s), at which its tables were taken
+    # the thesis's PID/LQI/MPC fly its vehicle's whole 0-100 N (no anti-windup for a narrower band): the
+    # reproduction flies them so; the companion's default bounds thrust around hover ([safety])
+    bounded_authority: bool = False
 
     def scenario(self, **kw) -> Scenario:
         base = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
