@@ -11,16 +11,24 @@
 range sample goes into the map), the mission steps, and a LOCAL_POSITION_NED (the cycle clock,
 autopilot time) is answered: with a control cycle when the plan is streamed. Replay feeds recorded
 messages through the same ``feed``.
+
+Calibration (live): the mission's :class:`~companion.mission.Calibrate` rebuilds the stages with the model
+calibrated from the autopilot's parameters (``self.calibration``); without a hover parameter, attitude mode
+measures the hover throttle in the first seconds of steady flight and rebuilds the controller with it.
+Each is a /calibration record (every number and its source, ``n_from``: from which inbound message it
+applies) and STATUSTEXT lines; replay applies the recorded ones where they were applied.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
 from collections import Counter
 
-from companion.config import CompanionConfig
+from companion.config import AUTHORITY_MARGIN, CompanionConfig
+from companion.control.calibration import Calibration, HoverEstimator, calibrate
 from companion.cycletime import CycleTimes
 from companion.link import encode
 from companion.link.facade import Link
@@ -29,6 +37,7 @@ from companion.mission import (
     FLYING,
     Announce,
     Arm,
+    Calibrate,
     EnsureParamBits,
     Freshness,
     Mission,
@@ -87,6 +96,9 @@ class Companion:
             self._unanswered: Position | None = None  # the newest position report, not answered yet
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
+            self.calibration: Calibration | None = None  # the newest calibration (None: the file's model)
+            self._cal_read: Calibrate | None = None  # what the autopilot reported, for a measured hover
+            self._hover: HoverEstimator | None = None  # measuring hover (no hover parameter read)
             self.telemetry.config(cfg)
             lc = cfg.link
             self.link = Link(
@@ -163,7 +175,9 @@ class Companion:
             elif isinstance(a, EnsureParamBits):
                 self.mission.started(a, ops.ensure_param_bits(a.param, a.mask))
             elif isinstance(a, ReadParam):
-                self.mission.started(a, ops.read_param(a.param))
+                self.mission.started(a, ops.read_param(a.param, a.tries))
+            elif isinstance(a, Calibrate):
+                self._calibrate(a)
             else:
                 raise TypeError(f"unknown mission action {a!r}")
 
@@ -174,6 +188,60 @@ class Companion:
 
     def _t(self) -> float:
         return self.link.t or 0.0
+
+    # --- calibration -----------------------------------------------------------------------------
+    def _calibrate(self, read: Calibrate, measured_hover: float | None = None) -> None:
+        """The vehicle model from the autopilot's parameters (and a hover measured in flight): the stages
+        rebuilt with it, every number and its source in /calibration, what came from where said in
+        STATUSTEXT. Without a hover parameter (attitude mode) the hover is measured in steady flight."""
+        attitude = self.cfg.controller.mode == CommandMode.ATTITUDE
+        cal = calibrate(self.cfg.vehicle, read.params, read.flavor, measured_hover, climb_limits=not attitude)
+        measured = measured_hover is not None
+        if not measured:
+            self._hover = None  # a new autopilot (reboot): measured again only if it has no hover either
+        n_from = self.link.counters["in"] + (1 if measured else 0)  # measured: after this cycle
+        v = cal.vehicle
+        if read.band_note:  # a band narrowed to the hold time: the plan keeps the feedback its margin
+            v = dataclasses.replace(
+                v, max_vert_accel_mps2=min(v.max_vert_accel_mps2, min(read.band) / AUTHORITY_MARGIN)
+            )
+            cal = dataclasses.replace(cal, vehicle=v)
+        self.calibration, self._cal_read = cal, read
+        self.pipeline.set_vehicle(v, band=read.band, controller_only=measured)
+        self.telemetry.calibration(
+            self._t(),
+            {
+                "n_from": n_from,
+                "kind": "measured" if measured else "parameters",
+                "flavor": read.flavor,
+                "vehicle": dataclasses.asdict(v),
+                "sources": dict(cal.sources),
+                "params": dict(read.params),
+                "unread": dict(read.unread),
+                "measured_hover": measured_hover,
+                "band_mps2": list(read.band),
+                "notes": list(cal.notes) + ([read.band_note] if read.band_note else []),
+            },
+        )
+        for name, why in () if measured else read.unread.items():
+            self._event(f"calibration: {name} not read ({why}): from the airframe file", "calibration")
+        for note in cal.notes if measured else (*cal.notes, read.band_note):
+            if note:
+                self._event(f"calibration: {note}", "calibration")
+        hover_from_file = dict(cal.sources).get("thrust_max_n", "").startswith("airframe")
+        if attitude and not measured and hover_from_file:
+            self._hover = HoverEstimator()
+            text = "calibration: no hover parameter: measuring hover in the first seconds of steady flight"
+            self._event(text, "calibration")
+
+    def _apply_recorded(self, row: dict) -> None:
+        """Replay: the recorded calibration, where the recording applied it."""
+        from companion.control.base import VehicleParams
+
+        vehicle = VehicleParams(**row["vehicle"])
+        band = tuple(row["band_mps2"]) if row.get("band_mps2") else None
+        self.pipeline.set_vehicle(vehicle, band=band, controller_only=row.get("kind") == "measured")
+        self.telemetry.calibration(self._t(), dict(row))
 
     # --- the loop --------------------------------------------------------------------------------
     def spin_once(self, max_messages: int = 100_000) -> int:
@@ -258,6 +326,8 @@ class Companion:
         link = self.link
         if self._first is None and link.t is not None:
             self._first = (link.t, time.perf_counter())
+        for row in self.policy.recorded_calibrations(link.counters["in"]):
+            self._apply_recorded(row)
         self._drain_link_events()
         if link.generation != self._gen:
             self._gen = link.generation
@@ -304,7 +374,8 @@ class Companion:
     def _cycle(self, pos: Position, snap: Snapshot) -> None:
         t0 = time.perf_counter()
         t = pos.t
-        res = self.pipeline.step(t, CycleInputs(vehicle_state(pos, self._att), holding=self.mission.holding))
+        vs = vehicle_state(pos, self._att)
+        res = self.pipeline.step(t, CycleInputs(vs, holding=self.mission.holding))
         self._send_command(t, res.command, pos)
         compute = time.perf_counter() - t0
         self.counters["cycles"] += 1
@@ -314,6 +385,12 @@ class Companion:
             sev = SEV.MAV_SEVERITY_WARNING if source == "safety" else SEV.MAV_SEVERITY_NOTICE
             self._event(text, source=source, severity=sev)
         self._run(self.mission.after_cycle(snap, res.decision.action, res.decision.state))
+        if self._hover is not None and res.command.mode == CommandMode.ATTITUDE and self.state in FLYING:
+            throttle = float(res.command.thrust_n) / self.pipeline.vehicle.thrust_max_n
+            hover = self._hover.update(t, throttle, vs.pitch, vs.vz_up)
+            if hover is not None:  # from the next cycle on, with the measured thrust model
+                self._hover = None
+                self._calibrate(self._cal_read, measured_hover=hover)
 
     def _send_command(self, t: float, cmd, pos: Position) -> None:
         if cmd.mode == CommandMode.ATTITUDE:
@@ -322,7 +399,7 @@ class Companion:
                 t,
                 float(cmd.pitch),
                 float(cmd.thrust_n),
-                self.cfg.vehicle.thrust_max_n,
+                self.pipeline.vehicle.thrust_max_n,  # the calibrated thrust model
                 yaw,
                 clamp=self.cfg.controller.thrust_limits,
             )
@@ -379,6 +456,7 @@ class Companion:
             "ingest_accepted": dict(self.pipeline.ingest.accepted),
             "ingest_rejected": dict(self.pipeline.ingest.rejected),
             "filter": dict(self.pipeline.estimator.counters),
+            "calibration": None if self.calibration is None else list(self.calibration.notes),
         }
 
     def close(self) -> None:

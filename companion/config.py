@@ -40,6 +40,12 @@ from companion.safety import SafetyConfig
 DEFAULT_AIRFRAME = "thesis"
 # [safety] min_clearance_m, when not set: this fraction of [mission] clearance_m (10 m at the default 40 m)
 MIN_CLEARANCE_FRACTION = 0.25
+# [safety] max_accel_up/down_mps2 (the bounded-authority band), when not set: this multiple of the airframe's
+# comfort vertical acceleration (the planner plans within the comfort limit; the controller's feedback needs
+# room beyond it to correct a tracking error while the plan accelerates at its limit: 20 %), downward at most
+# AUTHORITY_DOWN_MAX_G x g (the thrust never goes near zero). The thesis airframe's 5 m/s^2 gives 6 m/s^2.
+AUTHORITY_MARGIN = 1.2
+AUTHORITY_DOWN_MAX_G = 0.8
 DEFAULT_ATTITUDE_CONTROLLER = "mpc"  # what ``--mode attitude`` picks when no controller is named
 POSITION_CONTROLLERS = ("position",)
 
@@ -281,8 +287,19 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "stale_s": ("s", "newest state older, or no control cycle this long = stale: ask for the hold"),
         "reengage_s": ("s", "fresh data this long before re-engaging after a stale hold"),
         "bounded_authority": ("bool", "attitude mode: thrust within hover +- the two accelerations below"),
-        "max_accel_up_mps2": ("m/s^2", "vertical acceleration an attitude target may command, up"),
-        "max_accel_down_mps2": ("m/s^2", "vertical acceleration an attitude target may command, down"),
+        "max_accel_up_mps2": (
+            "m/s^2",
+            "vertical acceleration an attitude target may command, up",
+            None,
+            f"{AUTHORITY_MARGIN:g} x the airframe's max_vert_accel_mps2, narrowed at start to what "
+            "GUID_TIMEOUT / COM_OF_LOSS_T allows",
+        ),
+        "max_accel_down_mps2": (
+            "m/s^2",
+            "vertical acceleration an attitude target may command, down",
+            None,
+            f"as max_accel_up_mps2, at most {AUTHORITY_DOWN_MAX_G:g} g",
+        ),
         "safe_hold_vz_mps": (
             "m/s",
             "vertical speed a target held for GUID_TIMEOUT / COM_OF_LOSS_T may build",
@@ -354,6 +371,11 @@ class CompanionConfig:
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     log: LogConfig = field(default_factory=LogConfig)
     source: str = ""  # the file it came from ("" = defaults)
+    # "section.key" of the values the loader derived (not set in the file or the overrides)
+    derived: tuple[str, ...] = ()
+
+    def is_derived(self, section: str, key: str) -> bool:
+        return f"{section}.{key}" in self.derived
 
     def to_dict(self) -> dict:
         out = {}
@@ -496,10 +518,15 @@ def _merge(file_data: dict, overrides: dict) -> dict:
 def config_data(cfg_dict: dict) -> dict:
     """``CompanionConfig.to_dict()`` (e.g. from a log's /config) -> TOML-shaped data for ``load_config``."""
     data: dict = {}
+    derived = set(cfg_dict.get("derived") or ())  # left out: derived again, the same way
     for section, values in cfg_dict.items():
         if not isinstance(values, dict):
-            continue  # "source"
-        values = {k: v for k, v in values.items() if k not in _DERIVED.get(section, ()) and v is not None}
+            continue  # "source", "derived"
+        values = {
+            k: v
+            for k, v in values.items()
+            if k not in _DERIVED.get(section, ()) and v is not None and f"{section}.{k}" not in derived
+        }
         if section in _TABLED:
             tables = values.pop("tables", {}) or {}
             values.update({k: dict(v) for k, v in tables.items()})
@@ -561,22 +588,32 @@ def load_config(
         built["vehicle"] = built["vehicle"].resolve()
     except AirframeError as e:
         raise ConfigError(f"{where('vehicle', 'airframe')}[vehicle] airframe: {e}") from None
-    built["safety"] = _resolve_safety(built, set(merged.get("safety", {})), where)
-    cfg = CompanionConfig(**built, source=src)
+    explicit_safety = set(merged.get("safety", {}))
+    built["safety"] = _resolve_safety(built, explicit_safety, where)
+    derived = tuple(f"safety.{k}" for k in SAFETY_DERIVED if k not in explicit_safety)
+    cfg = CompanionConfig(**built, source=src, derived=derived)
     if check_components:
         check_stage_params(cfg, where)
     return cfg
 
 
+SAFETY_DERIVED = ("min_clearance_m", "max_climb_mps", "max_descent_mps", "max_accel_up_mps2",
+                  "max_accel_down_mps2")  # fmt: skip
+
+
 def _resolve_safety(built: dict, explicit: set[str], where: _Where):
     """What ``[safety]`` leaves unset comes from the mission and the airframe: the floor ``min_clearance_m``
-    is ``MIN_CLEARANCE_FRACTION`` of the clearance, the climb/descent limits the airframe's comfort limits.
+    is ``MIN_CLEARANCE_FRACTION`` of the clearance, the climb/descent limits the airframe's comfort limits,
+    the bounded-authority band ``AUTHORITY_MARGIN`` x its comfort vertical acceleration.
     A floor at or above the clearance is an error naming both keys."""
     s, m, v = built["safety"], built["mission"], built["vehicle"]
+    band = AUTHORITY_MARGIN * v.max_vert_accel_mps2
     derived = {
         "min_clearance_m": MIN_CLEARANCE_FRACTION * m.clearance_m,
         "max_climb_mps": v.max_climb_mps,
         "max_descent_mps": v.max_descent_mps,
+        "max_accel_up_mps2": band,
+        "max_accel_down_mps2": min(band, AUTHORITY_DOWN_MAX_G * v.g),
     }
     s = dataclasses.replace(s, **{k: val for k, val in derived.items() if k not in explicit})
     if not 0.0 < s.min_clearance_m < m.clearance_m:

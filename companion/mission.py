@@ -10,6 +10,12 @@ States::
     any --(reboot: time_boot_ms back)--> waiting_autopilot
     error (a refused take-off step, GUID_OPTIONS not settable): done, ``status`` says why
 
+Live, ``waiting_autopilot`` first reads the autopilot's calibration parameters (hover throttle, tilt
+and climb limits: ``companion.control.calibration``; each read times out after ``CAL_TRIES`` tries, its
+number then comes from the airframe file) and, in attitude mode, its hold time; then a
+:class:`Calibrate` action carries what was read and the bounded-authority band (narrowed to the hold
+time when the config left it to the airframe). Nothing is taken off or engaged before that.
+
 The machine does no I/O: it reads a :class:`Snapshot` of what the link and the stages know and answers
 with :class:`Action` values (announce a state, set a mode, arm, take off, set a parameter's bits,
 reset the stages). Whoever runs an action that starts an operation hands the operation back with
@@ -25,6 +31,8 @@ import enum
 from dataclasses import dataclass
 
 from companion.config import CompanionConfig
+from companion.control.calibration import PARAMS as CAL_PARAMS
+from companion.control.calibration import param_names
 from companion.link.connection import LinkState
 from companion.link.encode import GUID_OPTIONS_THRUST_BIT, INTENT_MODES, Flavor, mavlink
 from companion.messages import CommandMode, Position
@@ -153,6 +161,19 @@ class EnsureParamBits:
 class ReadParam:
     param: str
     slot: str
+    tries: int | None = None  # PARAM_REQUEST_READ attempts (2 heartbeats apart); None = the link's default
+
+
+@dataclass(frozen=True, slots=True)
+class Calibrate:
+    """Calibrate the vehicle model from the autopilot's parameters (``companion.control.calibration``):
+    ``params`` the values read, ``unread`` why the others were not (they come from the airframe file)."""
+
+    flavor: str
+    params: dict[str, float]
+    unread: dict[str, str]
+    band: tuple[float, float]  # m/s^2 (up, down): the bounded-authority band flown
+    band_note: str = ""  # why the band is not the config's (narrowed to the autopilot's hold time)
 
 
 @dataclass(frozen=True, slots=True)
@@ -160,12 +181,16 @@ class ResetStages:
     """Planner, controller and safety start over (engagement)."""
 
 
-Action = Announce | SetMode | Arm | TakeOff | EnsureParamBits | ReadParam | ResetStages
+Action = Announce | SetMode | Arm | TakeOff | EnsureParamBits | ReadParam | Calibrate | ResetStages
 # how long each flavor flies a held setpoint before its own failsafe (attitude mode checks them)
 HOLD_PARAMS = {Flavor.ARDUPILOT: ("GUID_TIMEOUT",), Flavor.PX4: ("COM_OF_LOSS_T", "COM_OBL_RC_ACT")}
 PX4_SAFE_LOSS_ACTIONS = {0: "position/return", 3: "return", 4: "land", 5: "hold"}  # COM_OBL_RC_ACT
 # operation slots: the take-off / re-engage step, GUID_OPTIONS, the final hold, the stale hold
 STEP, GUID, HOLD, STALE_HOLD = "step", "guid", "hold", "stale_hold"
+CAL = "cal:"  # + parameter name: the calibration's reads
+# PARAM_REQUEST_READ attempts per calibration parameter: 2 heartbeats apart, so an autopilot that does not
+# answer one costs about 4 s before it is "not read, from the airframe file"
+CAL_TRIES = 2
 
 
 class Mission:
@@ -185,6 +210,9 @@ class Mission:
         self._failsafe_reason = ""
         self._stale_at: tuple[float, float] = (0.0, 0.0)  # (alt, x) held while stale (position mode)
         self._stale_times: list[float] = []  # autopilot times of the recent stale episodes
+        self._calibrated = False  # this autopilot's parameters were read (or not) and calibrated from
+        sc = cfg.safety
+        self.band = (sc.max_accel_up_mps2, sc.max_accel_down_mps2)  # bounded authority, m/s^2 (up, down)
         self._out: list[Action] = []
 
     # --- entry points ------------------------------------------------------------------------------
@@ -202,6 +230,10 @@ class Mission:
         for slot in [k for k in self._ops if k != HOLD]:
             del self._ops[slot]
         self._stream_since = None
+        self._calibrated = False
+        if self.policy.talks_to_autopilot and snap.flavor is not None and snap.flavor.value in CAL_PARAMS:
+            for name in param_names(snap.flavor.value):
+                self._out.append(ReadParam(name, CAL + name, CAL_TRIES))
         if self.policy.talks_to_autopilot and self._attitude:
             if snap.flavor is Flavor.ARDUPILOT:
                 # ArduPilot reads SET_ATTITUDE_TARGET thrust as a climb rate unless GUID_OPTIONS bit 3 is set.
@@ -350,6 +382,8 @@ class Mission:
                     ERROR,
                 )
                 return
+        if not self._calibration_step(snap):
+            return
         if self.policy.talks_to_autopilot and self._attitude and self.cfg.safety.bounded_authority:
             why = self._hold_params_check(snap)
             if why == "pending":
@@ -371,6 +405,45 @@ class Mission:
                 "(never arms by itself)",
             )
 
+    def _calibration_step(self, snap: Snapshot) -> bool:
+        """Whether the calibration is done. Live, once every calibration read (and, attitude mode, every
+        hold-time read) finished: a Calibrate action with what was read (a read that failed or timed out is
+        "not read": the airframe file's number) and the bounded-authority band."""
+        if self._calibrated or not self.policy.talks_to_autopilot:
+            return True
+        ops = {slot[len(CAL) :]: op for slot, op in self._ops.items() if slot.startswith(CAL)}
+        hold = [op for slot, op in self._ops.items() if slot.startswith("param:")]
+        if any(op.pending for op in (*ops.values(), *hold)):
+            return False
+        self._calibrated = True
+        if ops:
+            params = {n: op.value for n, op in ops.items() if op.ok}
+            unread = {n: op.error or "not answered" for n, op in ops.items() if not op.ok}
+            note = self._narrow_band()
+            self._out.append(Calibrate(snap.flavor.value, params, unread, self.band, note))
+        return True
+
+    def _narrow_band(self) -> str:
+        """A band the config did not set (it came from the airframe) is narrowed to what the autopilot's
+        hold time allows: a target held GUID_TIMEOUT / COM_OF_LOSS_T builds at most safe_hold_vz_mps."""
+        sc = self.cfg.safety
+        derived = all(self.cfg.is_derived("safety", k) for k in ("max_accel_up_mps2", "max_accel_down_mps2"))
+        if not (self._attitude and sc.bounded_authority and derived):
+            return ""
+        for name in ("GUID_TIMEOUT", "COM_OF_LOSS_T"):
+            op = self._ops.get("param:" + name)
+            if op is None or not op.ok or not op.value > 0:
+                continue
+            a = sc.safe_hold_vz_mps / op.value * (1.0 - 1e-9)  # hold_check's limit, just inside it
+            if max(self.band) > a:
+                was, self.band = self.band, (min(self.band[0], a), min(self.band[1], a))
+                return (
+                    f"bounded authority +{self.band[0]:.2f}/-{self.band[1]:.2f} m/s^2, not the airframe's "
+                    f"+{was[0]:g}/-{was[1]:g}: a target held {name} {op.value:g} s builds at most "
+                    f"{sc.safe_hold_vz_mps:g} m/s"
+                )
+        return ""
+
     def _hold_params_check(self, snap: Snapshot) -> str | None:
         """Why a held attitude target could outlive the airframe's safe hold time ("pending": not read)."""
         from companion.safety.authority import hold_check
@@ -385,8 +458,7 @@ class Mission:
             if not op.ok:
                 return f"cannot read {name} ({op.error})"
             values[name] = op.value
-        sc = self.cfg.safety
-        limits = (sc.max_accel_up_mps2, sc.max_accel_down_mps2, sc.safe_hold_vz_mps)
+        limits = (*self.band, self.cfg.safety.safe_hold_vz_mps)
         for name in ("GUID_TIMEOUT", "COM_OF_LOSS_T"):
             if name in values:
                 why = hold_check(values[name], name, *limits)
@@ -517,6 +589,6 @@ class Mission:
 
 
 __all__ = [
-    "Action", "Announce", "Answer", "Arm", "EnsureParamBits", "FLYING", "Freshness", "Mission", "Output",
-    "ReadParam", "ResetStages", "SetMode", "Snapshot", "State", "TakeOff",
+    "Action", "Announce", "Answer", "Arm", "CAL_TRIES", "Calibrate", "EnsureParamBits", "FLYING", "Freshness",
+    "Mission", "Output", "ReadParam", "ResetStages", "SetMode", "Snapshot", "State", "TakeOff",
 ]  # fmt: skip

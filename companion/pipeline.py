@@ -11,6 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from companion.config import CompanionConfig, ConfigError
+from companion.control.base import VehicleParams
 from companion.filter.health import SensorHealth
 from companion.messages import (
     Attitude,
@@ -65,14 +66,49 @@ class Pipeline:
         """Builds every stage from ``cfg``; raises ConfigError (bad stage params), StartCheckError."""
         import companion.control  # noqa: F401 - registers the controllers
         import companion.planner  # noqa: F401 - registers the planners
-        from companion.control.base import CONTROLLERS
-        from companion.planner.base import PLANNERS, PlannerContext
-        from companion.registry import UnknownNameError
-        from companion.safety import Safety
 
         self.cfg = cfg
-        m, s = cfg.mission, cfg.safety
         self.dt = 1.0 / cfg.link.stream_hz
+        s = cfg.safety
+        self.band = (s.max_accel_up_mps2, s.max_accel_down_mps2)  # bounded authority, m/s^2 up, down
+        self.set_vehicle(cfg.vehicle)
+        self._fresh(sysid if sysid is not None else (cfg.link.sysid or 1))
+
+    def set_vehicle(
+        self, vehicle: VehicleParams, band: tuple[float, float] | None = None, controller_only: bool = False
+    ) -> None:
+        """(Re)build the stages that depend on the vehicle model: the planner's and the safety's climb and
+        descent limits are the config's, capped where a calibration made the model's tighter than the file,
+        the controller flies the model within the bounded-authority ``band`` (up, down m/s^2; None = as
+        before). ``controller_only``: a new thrust model in flight (hover measured): the planner and the
+        safety keep their state. Raises ConfigError, StartCheckError."""  # fmt: skip
+        from companion.safety import Safety
+
+        cfg = self.cfg
+        self.vehicle = vehicle
+        if band is not None:
+            self.band = band
+        m, s = cfg.mission, cfg.safety
+        tighter = {  # what a calibration tightened below the airframe file caps the config's limit too
+            k: min(getattr(s, k), getattr(vehicle, k))
+            for k in ("max_climb_mps", "max_descent_mps")
+            if getattr(vehicle, k) < getattr(cfg.vehicle, k)
+        }
+        s = dataclasses.replace(s, **tighter)
+        self._build_controller(vehicle)
+        if controller_only:
+            return
+        self._build_planner(vehicle, s)
+        self.safety = Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m)
+        problems = self.safety.start_check()
+        if problems:
+            raise StartCheckError("start check failed: " + "; ".join(problems))
+
+    def _build_planner(self, vehicle: VehicleParams, s) -> None:
+        from companion.planner.base import PLANNERS, PlannerContext
+        from companion.registry import UnknownNameError
+
+        cfg, m = self.cfg, self.cfg.mission
         ctx = PlannerContext(
             clearance_m=m.clearance_m,
             speed_mps=m.speed_mps,
@@ -82,24 +118,29 @@ class Pipeline:
             max_climb_mps=s.max_climb_mps,
             max_descent_mps=s.max_descent_mps,
             min_clearance_m=s.min_clearance_m,
-            max_vert_accel_mps2=cfg.vehicle.max_vert_accel_mps2,  # the airframe's comfort limits
-            max_accel_mps2=cfg.vehicle.max_accel_mps2,
-            max_tilt_rad=cfg.vehicle.max_pitch_rad,
+            max_vert_accel_mps2=vehicle.max_vert_accel_mps2,  # the airframe's comfort limits
+            max_accel_mps2=vehicle.max_accel_mps2,
+            max_tilt_rad=vehicle.max_pitch_rad,
         )
         try:
             self.planner = PLANNERS.create(cfg.planner.name, ctx=ctx, **cfg.planner.params)
         except (TypeError, ValueError, UnknownNameError) as e:
             raise ConfigError(f"[planner.{cfg.planner.name}] {e}") from e
-        vehicle = cfg.vehicle
+
+    def _build_controller(self, vehicle: VehicleParams) -> None:
+        from companion.control.base import CONTROLLERS
+        from companion.registry import UnknownNameError
+
+        cfg = self.cfg
         self.bounded = (
             cfg.controller.mode == CommandMode.ATTITUDE
             and cfg.controller.thrust_limits
-            and s.bounded_authority
+            and cfg.safety.bounded_authority
         )
         if self.bounded:
             # bounded authority: the controller plans within hover +- the vertical-acceleration limits
             v = vehicle
-            lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, s.max_accel_up_mps2, s.max_accel_down_mps2)
+            lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, *self.band)
             lo, hi = max(v.thrust_min_n, lo), min(v.thrust_max_n, hi)
             vehicle = dataclasses.replace(v, thrust_min_n=lo, thrust_max_n=hi)
         try:
@@ -117,11 +158,6 @@ class Pipeline:
                 f"[controller] mode {cfg.controller.mode!r} but controller {cfg.controller.name!r} "
                 f"is a {self.controller.mode}-mode controller"
             )
-        self.safety = Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m)
-        problems = self.safety.start_check()
-        if problems:
-            raise StartCheckError("start check failed: " + "; ".join(problems))
-        self._fresh(sysid if sysid is not None else (cfg.link.sysid or 1))
 
     def reinit(self, sysid: int) -> None:
         """A new autopilot or a reboot: fresh ingest (its sysid), filter and map; every stage reset."""
@@ -162,8 +198,8 @@ class Pipeline:
         fly = dataclasses.replace(decision.plan, speed_ref=decision.plan.speed_ref * scale)
         cmd = self.controller.update(t, vs, fly)
         if self.bounded and cmd.mode == CommandMode.ATTITUDE:
-            sc, v = self.cfg.safety, self.cfg.vehicle
-            cmd = bound_thrust(cmd, v.mass_kg, v.g, sc.max_accel_up_mps2, sc.max_accel_down_mps2)
+            v = self.vehicle
+            cmd = bound_thrust(cmd, v.mass_kg, v.g, *self.band)
         events = tuple(("safety", text) for text in decision.events) + tuple(
             ("filter", text) for _t, text in self.estimator.pop_events()
         )

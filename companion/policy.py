@@ -37,17 +37,28 @@ class LivePolicy:
         """Whether the autopilot's answer to the hold request counts as holding."""
         return op.ok
 
+    def recorded_calibrations(self, n_in: int) -> list[dict]:
+        """Recorded /calibration rows due at inbound message count ``n_in`` (live: none, it calibrates)."""
+        return []
+
 
 class ReplayPolicy(LivePolicy):
     name = "replay"
     talks_to_autopilot = False
     record_setpoints = True
 
-    def __init__(self, engage_at: list[int] | None = None):
+    def __init__(self, engage_at: list[int] | None = None, calibrations: list[dict] | None = None):
         """``engage_at``: inbound message indices (1-based) where the recording engaged; None (a .tlog)
-        = engage when the recorded vehicle was in the offboard mode, armed, in the air."""
+        = engage when the recorded vehicle was in the offboard mode, armed, in the air. ``calibrations``:
+        the log's /calibration rows (each applied from its ``n_from``)."""
         self.pilot_may_engage = engage_at is None
         self._engage_at = sorted(engage_at or [])
+        self._calibrations = sorted(calibrations or [], key=lambda r: int(r.get("n_from") or 0))
+
+    def recorded_calibrations(self, n_in: int) -> list[dict]:
+        due = [r for r in self._calibrations if int(r.get("n_from") or 0) <= n_in]
+        self._calibrations = self._calibrations[len(due) :]
+        return due
 
     def lockstep_ticks(self, lockstep: bool) -> bool:
         return False

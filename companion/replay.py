@@ -51,6 +51,7 @@ class Recording:
     config: dict | None = None  # the recorded CompanionConfig.to_dict()
     engage_at: list[int] | None = None  # inbound message indices (1-based) where the companion engaged
     answers_at: set[int] | None = None  # inbound message counts after which the companion answered
+    calibrations: list[dict] = field(default_factory=list)  # the recorded /calibration rows
     error: str | None = None  # where reading stopped, if the log is damaged
     bad: int = 0  # unparseable records skipped
 
@@ -91,7 +92,7 @@ def read_mcap(path: str | Path) -> Recording:
     from companion.log.reader import LogFormatError, read_log
 
     try:
-        res = read_log(path, ["/mavlink/in", "/mavlink/out", "/config", "/state"])
+        res = read_log(path, ["/mavlink/in", "/mavlink/out", "/config", "/state", "/calibration"])
     except LogFormatError as e:
         raise ReplayError(str(e)) from e
     rec = Recording(error=res.error)
@@ -109,6 +110,8 @@ def read_mcap(path: str | Path) -> Recording:
             continue
         if topic == "/config":
             rec.config = d.get("config")
+        elif topic == "/calibration":
+            rec.calibrations.append(d)
         elif topic == "/state":
             n = int(d.get("n_in") or 0)
             if d.get("state") == "engaged":
@@ -237,7 +240,7 @@ def replay(
 
     now = [rec.inbound[0][0] if rec.inbound else 0.0]
     sink = PipeEnd("replay-sink", 1, COMPANION_COMPONENT)  # no peer: every write goes nowhere
-    policy = ReplayPolicy(rec.engage_at)
+    policy = ReplayPolicy(rec.engage_at, rec.calibrations)
     comp = Companion(cfg, sink, log_path=out_log, clock=lambda: now[0], policy=policy)
     wall0 = time.perf_counter()
     try:

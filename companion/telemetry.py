@@ -34,6 +34,12 @@ class Telemetry:
             row = {"state": str(state), "previous": str(previous), "reason": reason, "n_in": n_in}
             self.log.write("/state", t, row)
 
+    def calibration(self, t: float, row: dict) -> None:
+        """/calibration: the vehicle model flown from here on (``n_from``: from this inbound message count),
+        every number with its source, what the autopilot reported and what it did not."""
+        if self.log is not None:
+            self.log.write("/calibration", t, row)
+
     def event(self, t: float, source: str, text: str) -> None:
         log.info("[%s] %s", source, text)
         if self.log is not None:

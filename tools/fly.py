@@ -65,6 +65,13 @@ class Scenario:
     # companion's bounded authority around hover ([safety] bounded_authority)
     bounded_authority: bool = True
     truth_rate_hz: float = 0.0  # Hz, SITL truth log rows; 0 = every physics step (400 Hz)
+    # the airframe the companion is told ("" = the SITL's preset): another one flies a model the companion
+    # must calibrate from the autopilot's parameters
+    airframe: str = ""
+
+    @property
+    def companion_airframe(self) -> str:
+        return self.airframe or self.preset
 
     def label(self) -> str:
         return f"{self.planner}+{self.controller if self.mode == 'attitude' else 'position'}"
@@ -193,7 +200,7 @@ def companion_args(
         "run", "--connect", connect, "--planner", scn.planner, "--controller", scn.controller,
         "--mode", scn.mode, "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
         "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m), "--filter", scn.filter,
-        "--airframe", scn.preset, "--auto-takeoff", "--log", str(log),
+        "--airframe", scn.companion_airframe, "--auto-takeoff", "--log", str(log),
     ] + (["--lockstep"] if lockstep else []) + ([] if scn.thrust_limits else ["--no-thrust-limits"]) + (
         [] if config is None else ["--config", str(config)]
     )  # fmt: skip
@@ -234,7 +241,7 @@ def companion_config(scn: Scenario, log: Path, connect: str = "pipe"):
         "controller": {"name": scn.controller, "mode": scn.mode,
                        "thrust_limits": None if scn.thrust_limits else False},
         "filter": {"kind": scn.filter},
-        "vehicle": {"airframe": scn.preset},
+        "vehicle": {"airframe": scn.companion_airframe},
         "log": {"path": str(log), "every_message": None if scn.log_messages else False},
         "safety": {"bounded_authority": None if scn.bounded_authority else False},
     }  # fmt: skip
@@ -293,9 +300,11 @@ def read_topics(path: Path, topics) -> dict[str, list[dict]]:
 
 
 def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pipe", name: str | None = None,
-        progress=None, companion_topics=(), until: str = "done") -> FlightResult:  # fmt: skip
+        progress=None, companion_topics=(), until: str = "done", sim_setup=None) -> FlightResult:  # fmt: skip
     """Fly ``scn``; ``companion_topics`` (e.g. "/plan") are returned in ``FlightResult.extra["topics"]``
     (in-process kept in memory as they are logged; over UDP read from the log with its /events).
+    ``sim_setup(sim)`` (pipe only) changes the in-process Simulator before the flight (e.g. parameters its
+    autopilot does not have).
     ``until="holding"`` (pipe only) ends the flight when the companion has flown the distance and asked
     for the hold, instead of when the autopilot's next heartbeat confirms it (up to 1 s later; nothing
     of it is in the metrics' window)."""
@@ -307,8 +316,12 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     truth_log, comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
     t0 = time.perf_counter()
     if transport == "pipe":  # the companion kept the topics (and its engage time) in memory
-        status, sim_s, eng, topics = _fly_pipe(scn, truth_log, comp_log, progress, until, companion_topics)
+        status, sim_s, eng, topics = _fly_pipe(
+            scn, truth_log, comp_log, progress, until, companion_topics, sim_setup
+        )
     elif transport == "udp":
+        if sim_setup is not None:
+            raise ValueError("sim_setup needs transport='pipe' (the SITL is another process over UDP)")
         status, sim_s, pace = _fly_udp(scn, truth_log, comp_log, progress)
         eng = None
     else:
@@ -330,7 +343,7 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
 
 
 def _fly_pipe(
-    scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done", topics=()
+    scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done", topics=(), sim_setup=None
 ) -> tuple[str, float, float | None, dict[str, list[dict]]]:
     from companion.app import Companion
     from companion.link.memory import pipe_pair
@@ -338,6 +351,8 @@ def _fly_pipe(
 
     a, b = pipe_pair()
     sim = Simulator(sim_config(scn, "pipe", truth_log), [a], truth_log_path=str(truth_log))
+    if sim_setup is not None:
+        sim_setup(sim)
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
     cfg = companion_config(scn, comp_log)

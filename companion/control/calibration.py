@@ -44,6 +44,16 @@ PARAMS = {
         "descent": ("MPC_Z_VEL_MAX_DN", 1.0),  # m/s
     },
 }
+# A parameter within its own resolution of the file's number agrees with the file: the file's number is
+# kept exactly (PARAM_VALUE is a float32, ANGLE_MAX and PILOT_SPEED_* whole cdeg / cm/s), so an autopilot
+# that reports the airframe's own values flies the airframe's model bit for bit.
+FLOAT32_REL = 1e-6
+INTEGER_PARAMS = {"ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN"}  # whole units: +-0.5 of one
+
+
+def _agrees(name: str, value_si: float, k: float, own: float) -> bool:
+    tol = max(FLOAT32_REL * abs(own), 0.5 * k if name in INTEGER_PARAMS else 0.0)
+    return abs(value_si - own) <= tol
 
 
 def param_names(flavor: str) -> tuple[str, ...]:
@@ -56,6 +66,8 @@ class Calibration:
     vehicle: VehicleParams  # the model the controllers, the thrust normalisation and the planner use
     read: tuple[str, ...]  # parameters that were used
     notes: tuple[str, ...]  # one line per quantity: what it is now and where it came from
+    # (field, source) per calibrated quantity: "MOT_THST_HOVER 0.36", "airframe thesis", "hover measured ..."
+    sources: tuple[tuple[str, str], ...] = ()
 
     def text(self) -> str:
         return "; ".join(self.notes)
@@ -73,16 +85,22 @@ def calibrate(
     params: Mapping[str, float],
     flavor: str,
     measured_hover: float | None = None,
+    climb_limits: bool = True,
 ) -> Calibration:
     """``vehicle`` (from the airframe file) calibrated with the autopilot's ``params`` (name -> value as
     PARAM_VALUE reports it; missing names were not readable) and, failing a hover parameter, a
-    ``measured_hover`` throttle (``HoverEstimator``)."""
+    ``measured_hover`` throttle (``HoverEstimator``).
+
+    ``climb_limits`` False: the autopilot's climb/descent limits are read and reported but do not cap the
+    airframe's (attitude mode: the companion's thrust sets the climb; neither ArduPilot's pilot/position
+    limits nor PX4's MPC_Z_VEL_MAX_* act on an attitude target)."""
     if flavor not in PARAMS:
         raise ValueError(f"calibrate: flavor must be one of {', '.join(PARAMS)}, not {flavor!r}")
     names = PARAMS[flavor]
     changes: dict[str, float] = {}
     read: list[str] = []
     notes: list[str] = []
+    sources: list[tuple[str, str]] = []
     src = f"airframe {vehicle.airframe}"
 
     name, k = names["hover"]
@@ -98,14 +116,22 @@ def calibrate(
         notes.append(
             f"thrust_max_n {vehicle.thrust_max_n:.1f} N from the {src} (no {name}, no hover measured)"
         )
+        sources.append(("thrust_max_n", src))
     else:
         if how == name:
             read.append(name)
-        changes["thrust_max_n"] = vehicle.hover_thrust_n / (hover * k)
-        notes.append(
-            f"thrust_max_n {changes['thrust_max_n']:.1f} N from {how} {hover:.3f} "
-            f"({src}: {vehicle.thrust_max_n:.1f} N)"
-        )
+        own_hover = vehicle.hover_thrust_n / vehicle.thrust_max_n
+        if how == name and _agrees(name, hover * k, k, own_hover):
+            notes.append(
+                f"thrust_max_n {vehicle.thrust_max_n:.1f} N from the {src} ({name} {hover:.4g} agrees)"
+            )
+        else:
+            changes["thrust_max_n"] = vehicle.hover_thrust_n / (hover * k)
+            notes.append(
+                f"thrust_max_n {changes['thrust_max_n']:.1f} N from {how} {hover:.3f} "
+                f"({src}: {vehicle.thrust_max_n:.1f} N)"
+            )
+        sources.append(("thrust_max_n", f"{how} {hover:.6g}"))
 
     for qty, field, unit in (
         ("tilt", "max_pitch_rad", "rad"),
@@ -120,19 +146,28 @@ def calibrate(
         own = getattr(vehicle, field)
         if v is None or v <= 0:
             notes.append(f"{field} {own:.3g} {unit} from the {src} ({name} not reported)")
+            sources.append((field, src))
             continue
         read.append(name)
         si = v * k
         if qty == "tilt":
             si = min(si, math.radians(89.0))
-        if si < own:
+        if qty != "tilt" and not climb_limits:
+            notes.append(
+                f"{field} {own:.3g} {unit} from the {src} ({name} {v:g} does not limit attitude targets)"
+            )
+            sources.append((field, src))
+        elif si < own and not _agrees(name, si, k, own):
             changes[field] = si
             notes.append(f"{field} {si:.3g} {unit} from {name} {v:g} (tighter than the {src}'s {own:.3g})")
+            sources.append((field, f"{name} {v:g}"))
         else:
-            notes.append(f"{field} {own:.3g} {unit} from the {src} ({name} {v:g} allows more)")
+            how = "agrees" if _agrees(name, si, k, own) else "allows more"
+            notes.append(f"{field} {own:.3g} {unit} from the {src} ({name} {v:g} {how})")
+            sources.append((field, src))
     for note in notes:  # the caller sends them as STATUSTEXT / events too (``Calibration.text``)
         log.info("thrust model: %s", note)
-    return Calibration(dataclasses.replace(vehicle, **changes), tuple(read), tuple(notes))
+    return Calibration(dataclasses.replace(vehicle, **changes), tuple(read), tuple(notes), tuple(sources))
 
 
 class HoverEstimator:
@@ -142,10 +177,10 @@ class HoverEstimator:
     ``update(t, throttle, pitch, vz_up)`` once per cycle with the throttle just commanded (0..1) and the
     vehicle's state: a sample counts when the vehicle is near level (``|pitch| <= max_pitch_rad``: an
     autopilot that boosts the throttle by 1/cos(tilt) itself, as ArduCopter does, and one that does not,
-    then agree within 1 %), neither climbs (``|vz_up| <= max_vz_mps``) nor changes its climb rate faster than
-    ``max_az_mps2``; then the vertical component ``throttle cos(pitch)`` is what holds the weight.
-    ``hover`` is their mean once ``min_s`` seconds of samples are in (None before), taken from the first
-    samples after ``settle_s`` of flight.
+    then agree within 3 % at 0.25 rad; the thesis airframe cruises on its 0.2 rad limit), neither climbs
+    (``|vz_up| <= max_vz_mps``) nor changes its climb rate faster than ``max_az_mps2``; then the vertical
+    component ``throttle cos(pitch)`` is what holds the weight. ``hover`` is their mean once ``min_s``
+    seconds of samples are in (None before), taken from the first samples after ``settle_s`` of flight.
     """
 
     def __init__(
@@ -154,7 +189,7 @@ class HoverEstimator:
         min_s: float = 2.0,
         max_vz_mps: float = 0.3,
         max_az_mps2: float = 0.5,
-        max_pitch_rad: float = 0.15,
+        max_pitch_rad: float = 0.25,
     ):
         self.settle_s, self.min_s = settle_s, min_s
         self.max_vz, self.max_az, self.max_pitch = max_vz_mps, max_az_mps2, max_pitch_rad

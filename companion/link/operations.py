@@ -102,9 +102,10 @@ class Operations:
     def ensure_param_bits(self, param: str, mask: int) -> ParamBitOp:
         return self.submit(ParamBitOp(param, mask))
 
-    def read_param(self, param: str) -> ParamReadOp:
-        """Read a parameter's value (``op.value``, float) from the autopilot."""
-        return self.submit(ParamReadOp(param))
+    def read_param(self, param: str, max_tries: int | None = None) -> ParamReadOp:
+        """Read a parameter's value (``op.value``, float) from the autopilot; ``max_tries``
+        PARAM_REQUEST_READs two heartbeats apart (None: the op's default) before it fails."""
+        return self.submit(ParamReadOp(param) if max_tries is None else ParamReadOp(param, max_tries))
 
     def wait(self, op: Op, timeout_s: float = 10.0, sleep_s: float = 0.01) -> Op:
         """Block until ``op`` is no longer pending (or ``timeout_s`` of local time); for scripts."""

@@ -23,6 +23,21 @@ from companion.link.encode import ARDUPILOT_MODES, PX4_MODES  # noqa: E402
 mavlink = mavutil.mavlink
 
 
+def thesis_calibration(flavor: str) -> dict[str, float]:
+    """The calibration parameters of the thesis airframe (1 kg, 100 N, 0.2 rad, 5 / 3 m/s) as a
+    ``flavor`` autopilot reports them."""
+    hover = 9.81 / 100.0
+    if flavor == "ardupilot":
+        return {
+            "MOT_THST_HOVER": hover,
+            "ANGLE_MAX": 1146.0,
+            "PILOT_SPEED_UP": 500.0,
+            "PILOT_SPEED_DN": 300.0,
+        }
+    return {"MPC_THR_HOVER": hover, "MPC_TILTMAX_AIR": math.degrees(0.2), "MPC_Z_VEL_MAX_UP": 5.0,
+            "MPC_Z_VEL_MAX_DN": 3.0}  # fmt: skip
+
+
 class ScriptedAutopilot:
     def __init__(
         self,
@@ -40,7 +55,10 @@ class ScriptedAutopilot:
         tau_s: float = 0.5,
         two_mode_acks: bool = True,
         arm_requires_prestream_s: float = 0.0,
+        calibration: dict | None = None,
     ):
+        """``calibration``: the hover/tilt/climb parameters served (None: the thesis airframe's own values,
+        as the SITL reports its preset's; ``{}``: none, as an autopilot without them)."""
         self.mav = mav
         self.flavor = flavor
         self.terrain = terrain
@@ -57,6 +75,7 @@ class ScriptedAutopilot:
         self.params = {"GUID_OPTIONS": float(guid_options), "GUID_TIMEOUT": 3.0}
         if flavor != "ardupilot":
             self.params = {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 0.0}
+        self.params.update(thesis_calibration(flavor) if calibration is None else calibration)
         self.guid_options_settable = guid_options_settable
         self.tau_s = tau_s
         self.two_mode_acks = two_mode_acks

@@ -176,3 +176,20 @@ def test_a_config_mistake_exits_2_with_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "[safety] min_clearance_m 12 m" in err and "Traceback" not in err
     assert main(["run", "--airframe", "nope"]) == 2
     assert "unknown airframe 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "airframe,up,down",
+    [("thesis", 6.0, 6.0), ("realistic", 4.8, 4.8), ("hexa_spray", 2.4, 2.4), ("quad_fast", 9.6, 0.8 * 9.81)],
+)
+def test_the_bounded_authority_band_defaults_from_the_airframe_and_explicit_config_wins(airframe, up, down):
+    # 1.2 x the airframe's comfort vertical acceleration (5, 4, 2, 8 m/s^2), downward at most 0.8 g
+    cfg = C.load_config(None, {"vehicle": {"airframe": airframe}})
+    assert (cfg.safety.max_accel_up_mps2, cfg.safety.max_accel_down_mps2) == pytest.approx((up, down))
+    assert cfg.is_derived("safety", "max_accel_up_mps2") and cfg.is_derived("safety", "max_accel_down_mps2")
+    set_here = C.load_config(None, {"vehicle": {"airframe": airframe}, "safety": {"max_accel_up_mps2": 3.0}})
+    assert set_here.safety.max_accel_up_mps2 == 3.0 and not set_here.is_derived("safety", "max_accel_up_mps2")
+    assert set_here.safety.max_accel_down_mps2 == pytest.approx(down)
+    # a log's config loads back to the same band, derived again from the same airframe
+    again = C.load_config(None, data=C.config_data(set_here.to_dict()))
+    assert again == set_here

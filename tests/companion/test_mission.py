@@ -9,9 +9,11 @@ from companion.link.connection import LinkState
 from companion.link.encode import Flavor
 from companion.messages import Position
 from companion.mission import (
+    CAL_TRIES,
     Announce,
     Answer,
     Arm,
+    Calibrate,
     EnsureParamBits,
     Freshness,
     Mission,
@@ -152,12 +154,13 @@ def test_link_loss_and_reboot():
     m = mission(controller={"name": "pid"})
     m.connected("pipe")
     acts = m.reinit(snap())
-    # attitude mode on ArduPilot: GUID_OPTIONS set, GUID_TIMEOUT read
-    assert acts == [
+    # the calibration's parameters, then attitude mode on ArduPilot: GUID_OPTIONS set, GUID_TIMEOUT read
+    cal = ("MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN")
+    assert acts == [ReadParam(n, "cal:" + n, CAL_TRIES) for n in cal] + [
         EnsureParamBits("GUID_OPTIONS", 8, "guid"),
         ReadParam("GUID_TIMEOUT", "param:GUID_TIMEOUT"),
     ]
-    guid, _ = started(m, acts)
+    guid = started(m, acts)[len(cal)]
     assert m.transition(snap()) == []  # waits for GUID_OPTIONS
     assert states(m.on_link(snap(link=LinkState.LINK_LOST))) == [State.LINK_LOST]
     assert states(m.on_link(snap(link=LinkState.CONNECTED))) == [State.WAITING_AUTOPILOT]
@@ -253,23 +256,46 @@ def test_a_pilot_who_takes_over_during_a_stale_hold_is_handed_back():
     ],
 )
 def test_attitude_mode_refuses_an_autopilot_that_would_hold_a_target_too_long(flavor, values, refused):
-    m = mission(controller={"name": "pid"})
-    m.connected("pipe")
-    acts = m.reinit(snap(flavor=flavor))
-    reads = {a.param: op for a, op in zip(acts, started(m, acts), strict=True) if isinstance(a, ReadParam)}
-    assert set(reads) == set(values)
-    for a in acts:
-        if isinstance(a, EnsureParamBits):
-            m._ops[a.slot].finish()
-    assert m.transition(snap(flavor=flavor)) == []  # waits for the parameters
-    for name, op in reads.items():
-        op.value = values[name]
-        op.finish()
-    acts = m.transition(snap(flavor=flavor))
+    # the band set in the config: it is never narrowed, the companion refuses
+    m = mission(controller={"name": "pid"}, safety={"max_accel_up_mps2": 6.0, "max_accel_down_mps2": 6.0})
+    acts = start_with_hold_params(m, flavor, values)
     if refused is None:
         assert states(acts) == [State.WAITING_FOR_PILOT]
     else:
         assert states(acts) == [State.ERROR] and refused in m.status and "attitude mode refused" in m.status
+
+
+def start_with_hold_params(m, flavor, values):
+    """reinit, the calibration reads unanswered, the hold-time reads answered with ``values``."""
+    m.connected("pipe")
+    acts = m.reinit(snap(flavor=flavor))
+    ops = dict(zip(acts, started(m, acts), strict=True))
+    reads = {a.param: op for a, op in ops.items() if isinstance(a, ReadParam) and a.slot.startswith("param:")}
+    assert set(reads) == set(values)
+    for a, op in ops.items():
+        if isinstance(a, EnsureParamBits):
+            op.finish()
+    assert m.transition(snap(flavor=flavor)) == []  # waits for the parameters
+    for a, op in ops.items():
+        if isinstance(a, ReadParam) and a.slot.startswith("cal:"):
+            op.finish(ok=False, error=f"no PARAM_VALUE for {a.param} after 3 tries")
+    for name, op in reads.items():
+        op.value = values[name]
+        op.finish()
+    return m.transition(snap(flavor=flavor))
+
+
+def test_a_band_from_the_airframe_is_narrowed_to_the_autopilots_hold_time():
+    # thesis airframe: 1.2 x 5 m/s^2 = 6 m/s^2; GUID_TIMEOUT 5 s would build 30 m/s > 20 m/s: 4 m/s^2
+    m = mission(controller={"name": "pid"})
+    assert m.band == (6.0, 6.0)
+    acts = start_with_hold_params(m, Flavor.ARDUPILOT, {"GUID_TIMEOUT": 5.0})
+    cal = [a for a in acts if isinstance(a, Calibrate)]
+    assert len(cal) == 1 and cal[0].band == pytest.approx((4.0, 4.0), rel=1e-8) and max(cal[0].band) < 4.0
+    assert "not the airframe's +6/-6" in cal[0].band_note and "GUID_TIMEOUT 5 s" in cal[0].band_note
+    assert cal[0].params == {} and set(cal[0].unread) == {"MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP",
+                                                          "PILOT_SPEED_DN"}  # fmt: skip
+    assert states(acts) == [State.WAITING_FOR_PILOT]  # engaged within the narrowed band, not refused
 
 
 def test_repeated_stale_episodes_wait_longer_before_re_engaging():

@@ -51,3 +51,31 @@ def test_start_check_refuses_a_clearance_beyond_the_range():
     cfg = load_config(None, {"mission": {"clearance_m": 60.0}})  # 60 m at 45 deg needs 85 m of 70 m
     with pytest.raises(StartCheckError, match="needs a range"):
         Pipeline(cfg)
+
+
+def test_a_calibrated_model_rebuilds_the_stages_with_its_tighter_limits():
+    import dataclasses
+
+    cfg = load_config(None, {"planner": {"name": "qp"}, "controller": {"name": "position"}})
+    p = Pipeline(cfg)
+    assert p.safety.cfg.max_climb_mps == 5.0 and p.planner.ctx.max_climb_mps == 5.0
+    # PX4 SITL: MPC_Z_VEL_MAX_UP 3, MPC_Z_VEL_MAX_DN 1 (position mode: the autopilot enforces them)
+    p.set_vehicle(dataclasses.replace(cfg.vehicle, max_climb_mps=3.0, max_descent_mps=1.0))
+    assert (p.safety.cfg.max_climb_mps, p.safety.cfg.max_descent_mps) == (3.0, 1.0)
+    assert (p.planner.ctx.max_climb_mps, p.planner.ctx.max_descent_mps) == (3.0, 1.0)
+    # a model looser than the file does not loosen the config's limits
+    p.set_vehicle(dataclasses.replace(cfg.vehicle, max_climb_mps=9.0))
+    assert p.safety.cfg.max_climb_mps == 5.0
+
+
+def test_the_thrust_band_follows_the_calibrated_model():
+    import dataclasses
+
+    cfg = load_config(None, {"controller": {"name": "mpc"}})
+    p = Pipeline(cfg)
+    assert p.band == (6.0, 6.0) and p.vehicle.thrust_max_n == 100.0
+    # hover throttle 0.5 on the 1 kg thesis model: 19.6 N at full throttle, the band 9.8 +- 6 N within it
+    p.set_vehicle(dataclasses.replace(cfg.vehicle, thrust_max_n=19.6), band=(4.0, 5.0))
+    assert p.band == (4.0, 5.0) and p.vehicle.thrust_max_n == 19.6
+    v = p.controller.vehicle
+    assert (v.thrust_min_n, v.thrust_max_n) == pytest.approx((9.8 - 5.0, 9.8 + 4.0))  # m = 1 kg, within 19.6
