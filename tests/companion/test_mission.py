@@ -313,3 +313,26 @@ def test_repeated_stale_episodes_wait_longer_before_re_engaging():
     later = dict(ready, pos=pos(t=100.0, alt=30.0))  # 30 s later the history is forgotten
     m.on_position(snap(**later, t=100.0), Freshness(stale="stale"))
     assert m.reengage_after_s == 0.5
+
+
+def test_nothing_is_taken_off_before_the_calibration_reads_are_answered_or_timed_out():
+    m = mission(mission={"auto_takeoff": True})  # position mode: no hold-time reads
+    m.connected("pipe")
+    acts = m.reinit(snap())
+    ops = dict(zip(acts, started(m, acts), strict=True))
+    assert [a.param for a in acts] == ["MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN"]
+    assert m.transition(snap()) == []  # every read pending: waits
+    values = {"MOT_THST_HOVER": 0.36, "ANGLE_MAX": 3000.0, "PILOT_SPEED_UP": 250.0}
+    for a, op in ops.items():
+        if a.param in values:
+            op.value = values[a.param]
+            op.finish()
+    assert m.transition(snap()) == []  # PILOT_SPEED_DN still pending
+    ops[acts[-1]].finish(ok=False, error="no PARAM_VALUE for PILOT_SPEED_DN after 2 tries")
+    out = m.transition(snap())
+    cal = out[0]
+    assert isinstance(cal, Calibrate) and cal.flavor == "ardupilot" and cal.params == values
+    assert cal.unread == {"PILOT_SPEED_DN": "no PARAM_VALUE for PILOT_SPEED_DN after 2 tries"}
+    assert cal.band == (6.0, 6.0) and cal.band_note == ""  # position mode: never narrowed
+    assert State.TAKEOFF in states(out)
+    assert not any(isinstance(a, Calibrate) for a in m.transition(snap()))  # calibrated once
