@@ -1,0 +1,381 @@
+"""The studio's server side: options from the registries, every terrain x planner x controller flown through
+the studio, its metrics equal tools.fly's, Save/downloads, replay, field mode, and bad input from the page."""
+
+from __future__ import annotations
+
+import dataclasses
+import http.client
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+import companion.control  # noqa: F401 - registers the controllers
+import companion.planner  # noqa: F401 - registers the planners
+from companion.control.base import CONTROLLERS
+from companion.log.mcap_log import McapLog
+from companion.log.reader import read_json_topic, read_log
+from companion.planner.base import PLANNERS
+from sitl.dynamics import list_presets
+from sitl.terrain import PROFILES
+from tools.fly import Scenario, fly
+from tools.studio.engine import WATCHER_GRACE_S, Bench
+from tools.studio.server import make_server
+from tools.studio.sources import McapTail
+
+SHORT = {"start": "airborne", "log_messages": False, "distance_m": 60.0}  # the terrain's shapes start at 50 m
+
+
+def fly_in_studio(bench: Bench, scenario: dict, compare=None) -> dict:
+    bench.start_flight({"scenario": scenario, "speed": 0, "compare": compare}, require_watcher=False)
+    bench._thread.join(timeout=120)
+    assert not bench.busy()
+    return bench.last
+
+
+def test_options_are_the_registries():
+    from sitl.autopilot import FLAVORS
+    from tools.studio.options import options
+
+    opts = options()
+    names = lambda k: [x["name"] for x in opts[k]]  # noqa: E731
+    assert names("planner") == PLANNERS.names()
+    assert names("controller") == CONTROLLERS.names()
+    assert names("terrain") == list(PROFILES)
+    assert names("preset") == list_presets()
+    assert names("flavor") == list(FLAVORS)
+    assert names("filter") == ["none", "lowpass", "median"]
+    assert names("mode") == ["position", "attitude"]
+    assert opts["animation_speeds"][-1] == 0.0  # as fast as possible
+
+
+@pytest.mark.loopback
+@pytest.mark.parametrize("controller", CONTROLLERS.names())
+@pytest.mark.parametrize("planner", PLANNERS.names())
+@pytest.mark.parametrize("terrain", list(PROFILES))
+def test_studio_flies_every_combination(tmp_path, terrain, planner, controller):
+    end = fly_in_studio(
+        Bench(tmp_path), {**SHORT, "terrain": terrain, "planner": planner, "controller": controller}
+    )
+    (res,) = end["results"]
+    assert res["ok"], res["problems"]
+    assert res["status"].startswith("done: holding"), res["status"]
+    m = res["metrics"]
+    assert m["distance_m"] >= 0.95 * SHORT["distance_m"]
+    assert not m["crash"] and m["min_clear"] > 0.0
+    assert res["summary"]["mean_speed"] == pytest.approx(m["distance_m"] / m["duration_s"])
+
+
+@pytest.mark.loopback
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        {**SHORT, "terrain": "double_step", "planner": "cubic", "controller": "pid"},
+        {"terrain": "step", "planner": "qp", "controller": "mpc", "distance_m": 60.0},  # take-off included
+        {**SHORT, "terrain": "sine", "flavor": "px4", "mode": "position", "tilt_deg": 35.0},
+    ],
+)
+def test_studio_metrics_equal_tools_fly(tmp_path, scenario):
+    end = fly_in_studio(Bench(tmp_path / "studio"), scenario)
+    (res,) = end["results"]
+    scn = Scenario(**{k: v for k, v in scenario.items()})
+    if scn.mode == "position":
+        scn = dataclasses.replace(scn, controller="position")
+    ref = fly(scn, out_dir=tmp_path / "fly")
+    assert res["status"] == ref.status
+    assert res["metrics"] == ref.metrics  # the same flight, bit for bit, and the same metric code
+
+
+@pytest.mark.loopback
+def test_side_by_side_flies_both_methods_on_one_scenario(tmp_path):
+    end = fly_in_studio(
+        Bench(tmp_path), {**SHORT, "terrain": "step"}, {"planner": "gaussian", "controller": "pid"}
+    )
+    a, b = end["results"]
+    assert (a["label"], b["label"]) == ("qp+mpc", "gaussian+pid")
+    assert a["ok"] and b["ok"]
+    ref = fly(Scenario(terrain="step", planner="gaussian", controller="pid", **SHORT), out_dir=tmp_path / "f")
+    assert b["metrics"] == ref.metrics
+
+
+# ------------------------------------------------------------------ over HTTP, as the page talks to it
+class Studio:
+    """A studio server on a free port, with an event-stream reader like the page's EventSource."""
+
+    def __init__(self, out_dir):
+        self.server = make_server(Bench(out_dir), "127.0.0.1", 0)
+        self.port = self.server.server_address[1]
+        self.thread = threading.Thread(target=self.server.serve_forever, kwargs={"poll_interval": 0.05})
+        self.thread.start()
+        self.events: list[dict] = []
+        self.stream = None
+
+    def request(self, method: str, path: str, body=None, raw: bytes | None = None):
+        c = http.client.HTTPConnection("127.0.0.1", self.port, timeout=60)
+        data = raw if raw is not None else (None if body is None else json.dumps(body).encode())
+        c.request(method, path, body=data)
+        r = c.getresponse()
+        payload = r.read()
+        c.close()
+        if r.getheader("Content-Type", "").startswith("application/json"):
+            return r.status, json.loads(payload)
+        return r.status, payload
+
+    def watch(self) -> None:
+        """Open /api/events and collect the events in a thread (a tab that is open)."""
+        self.stream = socket.create_connection(("127.0.0.1", self.port))
+        self.stream.sendall(b"GET /api/events HTTP/1.1\r\nHost: x\r\n\r\n")
+        fh = self.stream.makefile("rb")
+
+        def read():
+            try:
+                for line in fh:
+                    if line.startswith(b"data: "):
+                        self.events.append(json.loads(line[6:]))
+            except (OSError, ValueError):
+                pass
+
+        threading.Thread(target=read, daemon=True).start()
+
+    def close_tab(self) -> None:
+        self.stream.shutdown(socket.SHUT_RDWR)
+        self.stream.close()
+
+    def wait_end(self, timeout=120.0) -> dict:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            starts = [i for i, e in enumerate(self.events) if e["type"] == "start"]
+            ends = [e for e in self.events[starts[-1] if starts else 0 :] if e["type"] == "end"]
+            if ends:  # the end of the latest job
+                return ends[-1]
+            time.sleep(0.05)
+        raise AssertionError("no end event")
+
+    def close(self) -> None:
+        self.server.shutdown_all()
+        self.thread.join(timeout=10)
+
+
+@pytest.fixture
+def studio(tmp_path):
+    s = Studio(tmp_path)
+    yield s
+    s.close()
+    assert not [t for t in threading.enumerate() if t.name == "studio-job"], "a flight thread leaked"
+
+
+@pytest.mark.parametrize(
+    "body, says",
+    [
+        ({"scenario": {"planner": "nope"}}, "unknown planner 'nope'; choose one of: "),
+        ({"scenario": {"terrain": "everest"}}, "unknown terrain 'everest'"),
+        ({"scenario": {"tilt_deg": 95}}, "tilt_deg) must be in [0, 75] deg, got 95"),
+        ({"scenario": {"speed_mps": "fast"}}, "speed_mps) must be a number, got 'fast'"),
+        ({"scenario": {"clearance_m": 1e9}}, "clearance_m) must be in [2, 60] m"),
+        ({"scenario": {"seed": 1.5}}, "seed) must be an integer"),
+        ({"scenario": {"clearence_m": 40}}, "unknown setting(s) clearence_m"),
+        ({"scenario": {"terrain": "file:x.csv"}}, "was not uploaded in this studio"),
+        ({"scenario": {}, "speed": 3}, "animation speed must be one of 1x, 2x, 5x"),
+        ({"scenario": {}, "compare": {"planner": "qp", "controller": "mpc"}}, "needs two different methods"),
+        ({"scenario": {"clearance_m": 60, "tilt_deg": 75}}, "start check failed"),  # beyond the beam's reach
+        ({"scenario": {"mode": "attitude", "controller": "position"}}, "needs an attitude controller"),
+        ([1, 2], "must be a JSON object"),
+    ],
+)
+def test_bad_start_requests_get_one_clear_message(studio, body, says):
+    status, r = studio.request("POST", "/api/start", body)
+    assert status == 400 and says in r["error"], r
+    assert not studio.server.bench.busy()
+    assert studio.request("GET", "/api/options")[0] == 200  # still serving
+
+
+def test_malformed_requests_and_uploads(studio):
+    assert studio.request("POST", "/api/start", raw=b"{not json")[1]["error"].startswith(
+        "the request is not valid JSON"
+    )
+    status, r = studio.request(
+        "POST", "/api/upload?name=bad.csv", raw=b"distance_m,elevation_m\n0,1\nten,2\n"
+    )
+    assert status == 400 and r["error"].startswith("uploaded terrain 'bad.csv': the file, line 3"), r
+    status, r = studio.request("POST", "/api/upload?name=bin.csv", raw=b"\xff\xfe\x00")
+    assert status == 400 and "not a UTF-8 text CSV" in r["error"]
+    assert studio.request("POST", "/api/save", {})[1]["error"] == "nothing to save yet: fly a flight first"
+    assert "no finished flight" in studio.request("POST", "/api/replay", {"id": "../etc"})[1]["error"]
+    assert "no finished flight" in studio.request("GET", "/files/../passwd")[1]["error"]
+    assert studio.request("GET", "/files/../../etc/passwd")[1]["error"] == "a file is /files/RUN/NAME"
+    assert studio.request("GET", "/nope")[0] == 404
+    assert (
+        "listens read-only" in studio.request("POST", "/api/field", {"udp": "udpout:1.2.3.4:5"})[1]["error"]
+    )
+    assert "needs a companion log" in studio.request("POST", "/api/field", {})[1]["error"]
+    status, r = studio.request("POST", "/api/stop", {})
+    assert status == 200 and r == {"stopped": False, "message": "nothing is running"}
+
+
+@pytest.mark.loopback
+def test_uploaded_terrain_flies(studio, tmp_path):
+    csv = "distance_m,elevation_m\n0,0\n30,0\n30,4\n45,4\n45,0\n200,0\n"
+    status, r = studio.request("POST", "/api/upload?name=wall.csv", raw=csv.encode())
+    assert status == 200 and r["terrain"] == "file:wall.csv"
+    assert "file:wall.csv" in studio.request("GET", "/api/options")[1]["uploads"]
+    studio.watch()
+    status, r = studio.request(
+        "POST", "/api/start", {"scenario": {**SHORT, "terrain": "file:wall.csv"}, "speed": 0}
+    )
+    assert status == 200, r
+    end = studio.wait_end()
+    assert end["results"][0]["ok"], end
+    start = next(e for e in studio.events if e["type"] == "start")
+    pts = list(zip(start["terrain"]["x"], start["terrain"]["h"], strict=True))
+    assert pts[1:5] == [(0.0, 0.0), (30.0, 0.0), (30.0, 4.0), (45.0, 4.0)]  # the vertical face, as uploaded
+    rows = read_json_topic(
+        tmp_path / "runs" / end["id"] / f"{end['results'][0]['name']}-truth.mcap", "/truth"
+    )
+    assert max(r["terrain"] for r in rows) == 4.0  # the SITL flew over the uploaded wall
+
+
+@pytest.mark.loopback
+def test_two_starts_stop_mid_flight_and_a_stopped_flight_is_failed(studio):
+    studio.watch()
+    body = {"scenario": {**SHORT, "distance_m": 500.0}, "speed": 1}  # 50 s at real time: stopped long before
+    assert studio.request("POST", "/api/start", body)[0] == 200
+    status, r = studio.request("POST", "/api/start", body)
+    assert status == 400 and r["error"] == "a job is already running; press Stop first"
+    time.sleep(1.0)
+    assert studio.request("POST", "/api/stop", {})[1] == {"stopped": True}
+    end = studio.wait_end(10)
+    (res,) = end["results"]
+    assert end["stopped"] == "stopped from the page"
+    assert res["ok"] is False and "stopped from the page" in res["problems"]
+    assert any("did not finish" in p for p in res["problems"])
+    seen = [e["runs"][0]["now"]["x"] for e in studio.events if e["type"] == "frame" and "now" in e["runs"][0]]
+    assert 0.0 < seen[-1] < 100.0  # it flew at 1x (about 10 m in the second), not at full speed
+
+
+@pytest.mark.loopback
+def test_closed_tab_stops_the_flight(studio):
+    studio.watch()
+    body = {"scenario": {**SHORT, "distance_m": 500.0}, "speed": 1}
+    assert studio.request("POST", "/api/start", body)[0] == 200
+    time.sleep(0.5)
+    studio.close_tab()
+    studio.server.bench._thread.join(timeout=WATCHER_GRACE_S + 15)
+    assert not studio.server.bench.busy()
+    res = studio.server.bench.last["results"][0]
+    assert res["ok"] is False and "the tab was closed" in res["problems"][0]
+    assert studio.request("GET", "/api/options")[0] == 200
+
+
+@pytest.mark.loopback
+def test_save_writes_the_cli_files_and_replay_shows_the_flight(studio, tmp_path):
+    studio.watch()
+    assert (
+        studio.request("POST", "/api/start", {"scenario": {**SHORT, "terrain": "ramp"}, "speed": 0})[0] == 200
+    )
+    end = studio.wait_end()
+    status, saved = studio.request("POST", "/api/save", {"id": end["id"]})
+    assert status == 200, saved
+    names = {f["name"] for f in saved["files"]}
+    name = end["results"][0]["name"]
+    assert names == {"report.png", "metrics.json", f"{name}-truth.mcap", f"{name}-companion.mcap"}
+    status, png = studio.request("GET", f"/files/{end['id']}/report.png")
+    assert status == 200 and png[:8] == b"\x89PNG\r\n\x1a\n"
+    status, mcap = studio.request("GET", f"/files/{end['id']}/{name}-truth.mcap")
+    assert status == 200 and mcap[:8] == b"\x89MCAP0\r\n"
+    assert (
+        studio.request("GET", f"/files/{end['id']}/metrics.json")[1][0]["metrics"]
+        == end["results"][0]["metrics"]
+    )
+    # a new flight keeps the saved one; the replay shows it from its logs
+    assert studio.request("POST", "/api/start", {"scenario": {**SHORT}, "speed": 0})[0] == 200
+    studio.wait_end()
+    assert end["id"] in [r["id"] for r in studio.request("GET", "/api/options")[1]["runs"]]
+    studio.events.clear()
+    assert studio.request("POST", "/api/replay", {"id": end["id"], "speed": 0})[0] == 200
+    rend = studio.wait_end()
+    assert rend["kind"] == "replay" and rend["results"][0]["metrics"] == end["results"][0]["metrics"]
+    path = [p for e in studio.events if e["type"] == "frame" for p in e["runs"][0].get("path", [])]
+    rows = read_json_topic(tmp_path / "runs" / end["id"] / f"{name}-truth.mcap", "/truth")
+    assert path[0][0] == pytest.approx(rows[0]["x"], abs=0.01) and path[-1][0] == pytest.approx(
+        rows[-1]["x"], abs=1
+    )
+    plan = [p for e in studio.events if e["type"] == "frame" for p in e["runs"][0].get("plan", [])]
+    assert len(plan) == len(
+        read_json_topic(tmp_path / "runs" / end["id"] / f"{name}-companion.mcap", "/plan")
+    )
+
+
+def test_mcap_tail_reads_a_growing_log_up_to_its_last_complete_chunk(tmp_path):
+    path = tmp_path / "grow.mcap"
+    log = McapLog(path, chunk_size=2048)
+    log.channel("/x")
+    tail = McapTail(path)
+    got = []
+    for i in range(400):
+        log.write("/x", i * 0.01, {"i": i})
+        if i % 37 == 0:
+            got += tail.poll()
+    assert len(got) < 400 and not tail.ended  # the open chunk is not readable yet
+    log.close()
+    got += tail.poll()
+    assert tail.ended
+    assert [json.loads(p)["i"] for _, _, p in got] == list(range(400))
+    assert got == read_log(path).messages
+
+
+@pytest.mark.loopback
+def test_field_mode_follows_a_flight_from_its_growing_logs(studio, tmp_path):
+    scn = Scenario(**SHORT)
+    out = tmp_path / "field"
+    name = "live"
+
+    def slow(t, truth, status):
+        time.sleep(0.3)  # the flight takes several polls: the view sees the logs grow
+
+    flight = threading.Thread(target=fly, args=(scn, out), kwargs={"name": name, "progress": slow})
+    studio.watch()
+    req = {"companion_log": str(out / f"{name}-companion.mcap"), "truth_log": str(out / f"{name}-truth.mcap")}
+    assert studio.request("POST", "/api/field", req)[0] == 200
+    flight.start()
+    end = studio.wait_end(120)
+    flight.join()
+    assert end["stopped"] == "the flight's logs were closed: it has ended"
+    frames = [e["runs"][0] for e in studio.events if e["type"] == "frame"]
+    seen_at = [f["now"]["x"] for f in frames if f.get("now")]
+    assert min(seen_at) < 0.7 * scn.distance_m  # it was drawn while it flew, not once at the end
+    rows = read_json_topic(out / f"{name}-truth.mcap", "/truth")
+    assert seen_at[-1] == pytest.approx(rows[-1]["x"], abs=1e-3)
+    plans = [p for f in frames for p in f.get("plan", [])]
+    assert len(plans) == len(read_json_topic(out / f"{name}-companion.mcap", "/plan"))
+    assert end["results"][0]["summary"]["distance_m"] == pytest.approx(scn.distance_m, abs=1.0)
+
+
+@pytest.mark.loopback
+def test_field_mode_listens_to_mavlink_on_udp(studio):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    studio.watch()
+    assert studio.request("POST", "/api/field", {"udp": f"udpin:127.0.0.1:{port}"})[0] == 200
+    sitl = subprocess.Popen(
+        [sys.executable, "-m", "sitl", "--out", f"udpout:127.0.0.1:{port}", "--start-airborne",
+         "--start-vx", "5", "--tilt-deg", "30", "--duration", "3", "--speedup", "2", "--noise", "none"],
+    )  # fmt: skip
+    try:
+        assert sitl.wait(timeout=30) == 0
+        time.sleep(0.5)
+    finally:
+        if sitl.poll() is None:
+            sitl.kill()
+    assert studio.request("POST", "/api/stop", {})[1] == {"stopped": True}
+    frames = [e["runs"][0] for e in studio.events if e["type"] == "frame" and e["runs"][0].get("now")]
+    last = frames[-1]
+    assert 10.0 < last["now"]["x"] < 16.0  # 5 m/s for ~3 s
+    assert last["now"]["alt"] == pytest.approx(40.0, abs=1.0)
+    x0, a0, x1, a1, hit = last["beam"]
+    assert hit and a1 == pytest.approx(0.0, abs=0.3)  # the flat ground, hit through the beam at 30 deg
+    assert (x1 - x0) / (a0 - a1) == pytest.approx(0.577, abs=0.03)  # tan(30 deg), level flight
