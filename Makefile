@@ -5,19 +5,27 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 ARGS ?=
 
-.PHONY: demo test test-quick lint bench clean
+.PHONY: demo test test-quick lint bench clean browser
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,plot,dask]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,plot,dask,studio]'
 	touch $(STAMP)
 
 demo: $(STAMP)
 	$(BIN)/python -m tools.demo $(ARGS)
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -q
+
+# The studio's browser test drives Debian's Chromium through its own chromedriver (selenium downloads
+# nothing). Installed when missing and we are root with apt-get (CI); otherwise that test says why it skips.
+browser:
+	@if test -x /usr/bin/chromium && test -x /usr/bin/chromedriver; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; \
+	else echo "browser: no /usr/bin/chromium + chromedriver and cannot apt-get them (not root): the studio browser test will skip"; fi
 
 test-quick: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not loopback"

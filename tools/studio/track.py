@@ -75,8 +75,9 @@ class Track:
 
     def live_metrics(self) -> dict | None:
         """The metrics of the flight so far (tools.metrics over the rows seen; the final ones come from the
-        truth log). None before two rows are in the window."""
-        if not self.rows or "clearance" not in self.rows[-1]:
+        truth log). None before the companion engaged (the take-off is outside the metrics' window), without
+        a known clearance, or before two rows are in the window."""
+        if self.engaged_t is None or not self.rows or "clearance" not in self.rows[-1]:
             return None
         try:
             m = flight_metrics(self.rows, self.clearance_m, *self.thrust_limits, t_from=self.engaged_t,

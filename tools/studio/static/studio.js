@@ -225,7 +225,7 @@ function renderMetrics() {
     cell(tr, r.label);
     if (!res) cell(tr, "flying (live)", "", null, `m-${i}-result`);
     else if (res.ok === null) cell(tr, "field view", "", null, `m-${i}-result`);
-    else if (res.ok) cell(tr, "ok", "ok", null, `m-${i}-result`);
+    else if (res.ok) cell(tr, "completed", "ok", null, `m-${i}-result`);
     else { cell(tr, "FAILED: " + res.problems.join("; "), "failed", null, `m-${i}-result`); tr.className = "failed"; }
     for (const [k, d] of [["rms_err", 3], ["min_clear", 2], ["distance_m", 1], ["mean_speed", 2], ["energy", 1]])
       cell(tr, m ? fmt(m[k], d) : "-", "", m ? m[k] : null, `m-${i}-${k}`);
@@ -360,10 +360,15 @@ function legend(g, items) {
 function drawBeam(cv, r, ter, i) {
   const n = r.now;
   if (!n) return;
-  const ahead = 70, behind = 25, span = ahead + behind; // m; equal scale on both axes: the beam angle is true
-  const H = (cv.height - 42) / (cv.width - 58) * span;
-  const x0 = n.x - behind, x1 = n.x + ahead;
-  const y1 = n.alt + 0.2 * H, y0 = y1 - H;
+  // equal scale on both axes, so the beam's angle is true; tall enough for the vehicle, the terrain below
+  // it and where the beam meets it, at least 80 m wide, the vehicle at a fifth of the width
+  const W = cv.width - 58, Hpx = cv.height - 42;
+  let lo = n.alt - 5;
+  for (const p of ter) if (p[0] >= n.x - 20 && p[0] <= n.x + 100) lo = Math.min(lo, p[1]);
+  if (r.beam) lo = Math.min(lo, r.beam[3]);
+  lo -= 5;
+  const spanX = Math.max(80, (n.alt + 8 - lo) * W / Hpx), spanY = spanX * Hpx / W;
+  const x0 = n.x - 0.2 * spanX, x1 = x0 + spanX, y0 = lo, y1 = lo + spanY;
   const g = frame(cv, x0, x1, y0, y1, `x [m] -- ${r.label}`, "altitude [m]");
   fillTerrain(g, ter.filter((p) => p[0] >= x0 - 30 && p[0] <= x1 + 30), y0);
   dots(g, r.hits.filter((p) => p[0] >= x0), "rgba(40,140,60,0.7)", 1.5);

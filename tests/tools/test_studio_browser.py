@@ -1,0 +1,125 @@
+"""The studio in a real browser: headless Chromium driven by selenium through the page's own controls.
+
+Needs Debian's ``chromium`` and ``chromium-driver`` (``make test`` installs them) and selenium (the
+``studio`` extra). The system chromedriver is used, so selenium downloads nothing.
+"""
+
+from __future__ import annotations
+
+import shutil
+import threading
+from pathlib import Path
+
+import pytest
+
+from tools.fly import Scenario, fly
+from tools.studio.engine import Bench
+from tools.studio.server import make_server
+
+CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
+OUT = Path(__file__).resolve().parents[2] / "out"
+
+selenium = pytest.importorskip("selenium", reason="selenium is not installed (pip install -e '.[studio]')")
+if not (shutil.which(CHROMIUM) and shutil.which(DRIVER)):
+    pytest.skip(
+        f"no browser: {CHROMIUM} and {DRIVER} are needed (apt-get install chromium chromium-driver; "
+        "`make test` does it as root)",
+        allow_module_level=True,
+    )
+
+from selenium import webdriver  # noqa: E402
+from selenium.webdriver.chrome.options import Options  # noqa: E402
+from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.webdriver.common.by import By  # noqa: E402
+from selenium.webdriver.support.ui import Select, WebDriverWait  # noqa: E402
+
+pytestmark = pytest.mark.loopback
+
+
+@pytest.fixture
+def studio(tmp_path):
+    server = make_server(Bench(tmp_path / "studio"), "127.0.0.1", 0)
+    t = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05})
+    t.start()
+    yield server
+    server.shutdown_all()
+    t.join(timeout=10)
+
+
+@pytest.fixture
+def browser():
+    o = Options()
+    o.binary_location = CHROMIUM
+    for a in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--window-size=1500,1020",
+    ):
+        o.add_argument(a)
+    d = webdriver.Chrome(service=Service(DRIVER), options=o)
+    yield d
+    d.quit()
+
+
+def open_page(d, server) -> None:
+    d.get(server.url)
+    WebDriverWait(d, 30).until(
+        lambda d: d.find_element(By.TAG_NAME, "body").get_attribute("data-ready") == "1"
+    )
+
+
+def test_a_flight_in_the_page_shows_the_metrics_tools_fly_returns(studio, browser, tmp_path):
+    d = browser
+    open_page(d, studio)
+    Select(d.find_element(By.ID, "in_terrain")).select_by_value("double_step")
+    Select(d.find_element(By.ID, "in_planner")).select_by_value("cubic")
+    Select(d.find_element(By.ID, "speed")).select_by_value("0")
+    d.find_element(By.ID, "start").click()
+    WebDriverWait(d, 180).until(lambda d: "ended" in d.find_element(By.ID, "job").text)
+    ref = fly(Scenario(terrain="double_step", planner="cubic"), out_dir=tmp_path / "fly")
+    m = ref.metrics
+    assert d.find_element(By.ID, "m-0-result").text == "completed"
+    shown = {
+        "rms_err": (m["rms_err"], 3),
+        "min_clear": (m["min_clear"], 2),
+        "distance_m": (m["distance_m"], 1),
+        "mean_speed": (m["distance_m"] / m["duration_s"], 2),
+        "energy": (m["energy"], 1),
+    }
+    for key, (value, digits) in shown.items():
+        cell = d.find_element(By.ID, f"m-0-{key}")
+        assert cell.text == f"{value:.{digits}f}", key
+        assert float(cell.get_attribute("data-value")) == pytest.approx(value, rel=1e-12), key
+    assert "qp" not in d.find_element(By.ID, "run-0").text  # the method picked in the page flew
+    assert d.find_element(By.ID, "run-0").text.startswith("cubic+mpc")
+    d.execute_script("window.scrollTo(0, 0)")
+    OUT.mkdir(exist_ok=True)
+    d.save_screenshot(str(OUT / "studio.png"))
+    # Save in the page: download links to the CLI's files
+    d.find_element(By.ID, "save").click()
+    WebDriverWait(d, 60).until(lambda d: d.find_elements(By.CSS_SELECTOR, "#downloads a"))
+    links = {a.text for a in d.find_elements(By.CSS_SELECTOR, "#downloads a")}
+    assert "report.png" in links and any(x.endswith("-truth.mcap") for x in links)
+
+
+def test_bad_input_is_a_message_in_the_page(studio, browser, tmp_path):
+    d = browser
+    open_page(d, studio)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("distance,height\n0,0\n")
+    d.find_element(By.ID, "upload").send_keys(str(bad))
+    msg = d.find_element(By.ID, "message")
+    WebDriverWait(d, 30).until(lambda d: "uploaded terrain" in msg.text)
+    assert "bad.csv" in msg.text and "missing column 'distance_m'" in msg.text
+    assert msg.get_attribute("class") == "error"
+    # Stop mid-flight: the flight ends as failed, not with good-looking numbers
+    Select(d.find_element(By.ID, "speed")).select_by_value("1")
+    d.find_element(By.ID, "start").click()
+    WebDriverWait(d, 30).until(lambda d: d.find_element(By.ID, "m-0-result").text == "flying (live)")
+    d.find_element(By.ID, "start").click()  # a second Start while flying
+    WebDriverWait(d, 30).until(lambda d: "already running" in msg.text)
+    d.find_element(By.ID, "stop").click()
+    WebDriverWait(d, 30).until(lambda d: "ended" in d.find_element(By.ID, "job").text)
+    assert d.find_element(By.ID, "m-0-result").text.startswith("FAILED: stopped from the page")
