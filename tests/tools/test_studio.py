@@ -379,3 +379,36 @@ def test_field_mode_listens_to_mavlink_on_udp(studio):
     x0, a0, x1, a1, hit = last["beam"]
     assert hit and a1 == pytest.approx(0.0, abs=0.3)  # the flat ground, hit through the beam at 30 deg
     assert (x1 - x0) / (a0 - a1) == pytest.approx(0.577, abs=0.03)  # tan(30 deg), level flight
+
+
+def test_the_command_prints_its_url_serves_and_stops_on_sigterm(tmp_path):
+    import signal
+    import urllib.request
+
+    p = subprocess.Popen(
+        [sys.executable, "-m", "tools.studio", "--port", "0", "--out-dir", str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = p.stdout.readline()
+        assert line.startswith("studio: serving on http://127.0.0.1:"), line
+        url = line.split()[3]
+        with urllib.request.urlopen(url, timeout=10) as r:
+            assert b"Building the trajectory" in r.read()
+        busy = subprocess.run(
+            [sys.executable, "-m", "tools.studio", "--port", url.rsplit(":", 1)[1].strip("/")],
+            capture_output=True,
+            text=True,
+            timeout=30,
+        )
+        assert busy.returncode == 2 and busy.stderr.startswith("studio: cannot serve on 127.0.0.1:"), (
+            busy.stderr
+        )
+        assert len(busy.stderr.strip().splitlines()) == 1
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=10) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()

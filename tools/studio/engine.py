@@ -357,9 +357,9 @@ class Bench:
                     raise RequestError(str(e)) from None
             run_id = "field-" + time.strftime("%H%M%S")
             what = ", ".join(f"{k} {v}" for k, v in src.items() if v)
-            start = {"type": "start", "id": run_id, "kind": "field", "labels": ["field: " + what],
-                     "clearance_m": None, "distance_m": None, "tilt_deg": None, "terrain": None,
-                     "terrain_name": "as flown", "x_range": None}  # fmt: skip
+            start = {"type": "start", "id": run_id, "kind": "field", "labels": ["field view"],
+                     "sources": what, "clearance_m": None, "distance_m": None, "tilt_deg": None,
+                     "terrain": None, "terrain_name": "as flown", "x_range": None}  # fmt: skip
             self._launch(self._field, (src, link, run_id), start, True)
         return {"id": run_id, "labels": start["labels"]}
 
@@ -452,7 +452,7 @@ class Bench:
     def _start_event(self, meta: dict, scenarios: list[Scenario]) -> dict:
         s = scenarios[0]
         x0 = -15.0
-        x1 = s.distance_m + 80.0
+        x1 = s.distance_m + 150.0  # the look-ahead panel shows up to ~100 m past the vehicle
         return {"type": "start", "id": meta["id"], "kind": meta["kind"], "speed": meta.get("speed"),
                 "labels": [x.label() for x in scenarios], "clearance_m": s.clearance_m,
                 "distance_m": s.distance_m, "tilt_deg": s.tilt_deg,
@@ -568,23 +568,34 @@ class Bench:
 
     def _field(self, src: dict, link, run_id: str) -> None:
         from sitl.links import drain
-        from tools.studio.sources import COMPANION_TOPICS, TRUTH_TOPICS, LogFeeder, MavlinkFeeder, McapTail
+        from tools.studio.sources import (
+            COMPANION_TOPICS,
+            TRUTH_TOPICS,
+            AlignedTails,
+            LogFeeder,
+            MavlinkFeeder,
+            McapTail,
+        )
 
-        tr = Track("field", 40.0, None)
-        feeder = LogFeeder(tr)
+        tr = Track("field view", 40.0, None)
+        # poses from the best source there is: the truth log (with the terrain), else MAVLink, else the
+        # companion log's own copy of the autopilot's messages
+        feeder = LogFeeder(tr, poses=link is None)
         tails = []
         if src["truth_log"]:
             tails.append(McapTail(src["truth_log"], TRUTH_TOPICS))
         if src["companion_log"]:
             tails.append(McapTail(src["companion_log"], COMPANION_TOPICS))
-        mav = MavlinkFeeder(tr) if link is not None else None
+        logs = AlignedTails(tails)
+        mav = None
+        if link is not None:
+            mav = MavlinkFeeder(tr, poses=not src["truth_log"], hits=not src["companion_log"])
         stopped = None
         unwatched = [None]
         try:
             while True:
-                for tail in tails:
-                    for topic, t, payload in tail.poll():
-                        feeder.feed(topic, t, payload)
+                for topic, t, payload in logs.poll():
+                    feeder.feed(topic, t, payload)
                 if mav is not None:
                     for msg in drain(link):
                         if msg.get_type() != "BAD_DATA":
@@ -593,7 +604,7 @@ class Bench:
                 stopped = self._should_stop(unwatched)
                 if stopped:
                     break
-                if tails and all(t.ended for t in tails):
+                if tails and logs.ended:
                     stopped = "the flight's logs were closed: it has ended"
                     break
                 self._stop.wait(0.1)

@@ -91,6 +91,43 @@ class McapTail:
 
 
 _READERS = {Opcode.CHUNK: Chunk, Opcode.CHANNEL: Channel, Opcode.MESSAGE: Message}
+
+
+class AlignedTails:
+    """Several growing logs of one flight (the SITL's, the companion's), each readable up to its last
+    complete chunk, released in time order up to the newest time every still-open log has reached, so the
+    panels never show one log's plan ahead of the other's vehicle."""
+
+    def __init__(self, tails: list[McapTail]):
+        self.tails = tails
+        self._pending: list[list] = [[] for _ in tails]
+        self._latest: list[float | None] = [None] * len(tails)
+
+    @property
+    def ended(self) -> bool:
+        return all(t.ended for t in self.tails)
+
+    def poll(self) -> list[tuple[str, float, bytes]]:
+        for i, tail in enumerate(self.tails):
+            recs = tail.poll()
+            if recs:
+                self._pending[i].extend(recs)
+                self._latest[i] = recs[-1][1]
+        open_ = [
+            self._latest[i] for i, t in enumerate(self.tails) if not t.ended and self._latest[i] is not None
+        ]
+        horizon = min(open_) if open_ else math.inf
+        out = []
+        for i, pend in enumerate(self._pending):
+            k = 0
+            while k < len(pend) and pend[k][1] <= horizon:
+                k += 1
+            out.extend(pend[:k])
+            self._pending[i] = pend[k:]
+        out.sort(key=lambda r: r[1])
+        return out
+
+
 TRUTH_TOPICS = ("/truth",)
 COMPANION_TOPICS = ("/config", "/plan", "/range", "/state", "/mavlink/in")
 
@@ -98,8 +135,10 @@ COMPANION_TOPICS = ("/config", "/plan", "/range", "/state", "/mavlink/in")
 class LogFeeder:
     """Turns log records (the SITL's /truth, the companion's topics) into Track updates."""
 
-    def __init__(self, track: Track, tilt_deg: float = 45.0, max_range_m: float = 70.0):
+    def __init__(self, track: Track, tilt_deg: float = 45.0, max_range_m: float = 70.0, poses: bool = True):
+        """``poses=False``: take no poses from the companion's /mavlink/in (another source has them)."""
         self.track = track
+        self.poses = poses
         self.tilt = math.radians(tilt_deg)
         self.max_range = max_range_m
         self.has_truth = False
@@ -123,6 +162,7 @@ class LogFeeder:
             self.config = d.get("config") or {}
             m = self.config.get("mission", {})
             self.tilt = math.radians(m.get("tilt_deg", math.degrees(self.tilt)))
+            tr.tilt_deg = math.degrees(self.tilt)
             self.max_range = m.get("max_range_m", self.max_range)
             tr.clearance_m = m.get("clearance_m", tr.clearance_m)
             tr.distance_m = m.get("distance_m", tr.distance_m)
@@ -137,7 +177,7 @@ class LogFeeder:
             tr.set_status(f"{d.get('state')}: {d.get('reason', '')}".rstrip(": "))
             if d.get("state") == "engaged" and tr.engaged_t is None:
                 tr.engaged_t = d.get("t", t)
-        elif topic == "/mavlink/in" and not self.has_truth:
+        elif topic == "/mavlink/in" and self.poses and not self.has_truth:
             fields = d.get("fields") or {}
             if d.get("type") == "ATTITUDE":
                 self._pitch = fields.get("pitch", 0.0)
@@ -151,8 +191,11 @@ class MavlinkFeeder:
     """MAVLink from the autopilot, heard read-only (this end never sends): LOCAL_POSITION_NED, ATTITUDE and
     DISTANCE_SENSOR -> pose, beam and beam hits (the companion's geometry)."""
 
-    def __init__(self, track: Track):
+    def __init__(self, track: Track, poses: bool = True, hits: bool = True):
+        """``poses=False``: no poses or beam (a truth log has them, with the terrain below); ``hits=False``:
+        no beam hits (the companion log has the map's own)."""
         self.track = track
+        self.poses, self.hits = poses, hits
         self._pitch = 0.0
         self._pos: dict | None = None
         self.messages = 0
@@ -165,17 +208,21 @@ class MavlinkFeeder:
         elif kind == "LOCAL_POSITION_NED":
             self._pos = {"t": msg.time_boot_ms / 1e3, "x": msg.x, "alt": -msg.z, "vx": msg.vx,
                          "vz_up": -msg.vz, "pitch": self._pitch}  # fmt: skip
-            tr.pose(dict(self._pos))
+            if self.poses:
+                tr.pose(dict(self._pos))
         elif kind == "DISTANCE_SENSOR" and self._pos is not None:
             beam = beam_from_quaternion(getattr(msg, "quaternion", None) or ())
             tilt = math.atan2(beam[0], beam[2]) if beam is not None else math.radians(45.0)
+            if self.poses:
+                tr.tilt_deg = math.degrees(tilt)
             x, alt = self._pos["x"], self._pos["alt"]
             dist = msg.current_distance / 100.0
             ok = msg.min_distance <= msg.current_distance < msg.max_distance
             x1, a1 = beam_line(x, alt, self._pitch, tilt, dist if ok else msg.max_distance / 100.0)
-            tr.set_beam(x, alt, x1, a1, ok)
-            if ok:
+            if self.poses:
+                tr.set_beam(x, alt, x1, a1, ok)
+            if ok and self.hits:
                 tr.hit(x1, a1)
-        elif kind == "HEARTBEAT":
+        elif kind == "HEARTBEAT" and self.hits:  # the companion log, when there is one, has the state
             tr.set_status(f"autopilot heard (sysid {msg.get_srcSystem()})")
         self.messages += 1

@@ -37,6 +37,7 @@ class Track:
         self.now: dict = {}
         self.beam: list | None = None  # [x0, alt0, x1, alt1, hit]
         self.ahead: dict | None = None  # the planner's profile ahead {s, alt}
+        self.tilt_deg: float | None = None  # beam tilt, when the source says (a companion log's /config)
         self._path: list = []
         self._plan: list = []
         self._hits: list = []
@@ -104,6 +105,7 @@ class Track:
             out["now"] = {
                 k: now.get(k) for k in ("t", "x", "alt", "vx", "vz_up", "pitch", "thrust", "clearance")
             }
+            out["now"]["tilt_deg"] = self.tilt_deg
         self._path, self._plan, self._hits, self._changed = [], [], [], False
         return out
 

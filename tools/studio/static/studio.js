@@ -170,7 +170,8 @@ function onEvent(ev) {
     job = { start: e, runs: e.labels.map((l) => ({ label: l, path: [], plan: [], hits: [], terrain: [] })), end: null };
     $("beam1").hidden = e.labels.length < 2;
     for (const id of ["beam0", "beam1"]) $(id).height = e.labels.length < 2 ? 380 : 186;
-    $("job").textContent = `${e.kind}: ${e.labels.join(" vs ")} over ${e.terrain_name}` + (e.speed ? ` at ${e.speed}x` : "");
+    $("job").textContent = e.kind === "field" ? `field view (read-only): ${e.sources}` :
+      `${e.kind}: ${e.labels.join(" vs ")} over ${e.terrain_name}` + (e.speed ? ` at ${e.speed}x` : "");
     renderMetrics();
   } else if (e.type === "frame" && job) {
     e.runs.forEach((d, i) => {
@@ -239,7 +240,7 @@ function renderMetrics() {
     const rows = [["X-position", fmt(n.x, 1) + " m"], ["Velocity in X", fmt(n.vx, 2) + " m/s"],
       ["Pitch angle", fmt(n.pitch != null ? n.pitch * 180 / Math.PI : null, 1) + "°"],
       ["Z (altitude)", fmt(n.alt, 1) + " m"], ["Clearance", fmt(n.clearance, 1) + " m"],
-      ["Angle of beam", job.start.tilt_deg != null ? job.start.tilt_deg + "°" : "-"],
+      ["Angle of beam", n.tilt_deg != null ? fmt(n.tilt_deg, 0) + "°" : job.start.tilt_deg != null ? job.start.tilt_deg + "°" : "-"],
       ["t", fmt(n.t, 2) + " s"]];
     box.innerHTML = `<h3>${r.label}</h3><dl>` + rows.map(([a, b]) => `<dt>${a}</dt><dd id="ro-${i}-${a.split(" ")[0]}">${b}</dd>`).join("") +
       `</dl><small>${r.status || ""}</small>`;
@@ -322,6 +323,7 @@ function draw() {
   const c = job.start.clearance_m;
   // trajectory panel: the whole flight
   let [x0, x1] = job.start.x_range || [0, 1];
+  if (job.start.distance_m != null) x1 = Math.min(x1, job.start.distance_m + 40); // the flight, not the terrain beyond
   if (!job.start.x_range) {
     const xs = job.runs[0].path.map((p) => p[0]).concat(job.runs[0].hits.map((p) => p[0]));
     if (xs.length) { x0 = Math.min(...xs) - 5; x1 = Math.max(...xs) + 20; }
@@ -346,13 +348,17 @@ function draw() {
   job.runs.forEach((r, i) => drawBeam($(`beam${i}`), r, ter, i));
 }
 
-function legend(g, items) {
+function legend(g, items, bottomRight) {
   const c = g.ctx;
   c.font = "11px system-ui"; c.textAlign = "left";
-  let y = g.T + 14;
+  const w = Math.max(...items.map(([t]) => c.measureText(t).width)) + 34, h = items.length * 14 + 4;
+  const x = bottomRight ? g.L + g.W - w - 4 : g.L + 4, top = bottomRight ? g.T + g.H - h - 3 : g.T + 3;
+  c.fillStyle = "rgba(255,255,255,0.85)";
+  c.fillRect(x, top, w, h);
+  let y = top + 13;
   for (const [t, col] of items) {
-    c.fillStyle = col; c.fillRect(g.L + 8, y - 8, 14, 4);
-    c.fillStyle = "#222"; c.fillText(t, g.L + 26, y - 3);
+    c.fillStyle = col; c.fillRect(x + 4, y - 8, 14, 4);
+    c.fillStyle = "#222"; c.fillText(t, x + 22, y - 3);
     y += 14;
   }
 }
@@ -367,7 +373,7 @@ function drawBeam(cv, r, ter, i) {
   for (const p of ter) if (p[0] >= n.x - 20 && p[0] <= n.x + 100) lo = Math.min(lo, p[1]);
   if (r.beam) lo = Math.min(lo, r.beam[3]);
   lo -= 5;
-  const spanX = Math.max(80, (n.alt + 8 - lo) * W / Hpx), spanY = spanX * Hpx / W;
+  const spanX = Math.max(80, (n.alt + 18 - lo) * W / Hpx), spanY = spanX * Hpx / W;
   const x0 = n.x - 0.2 * spanX, x1 = x0 + spanX, y0 = lo, y1 = lo + spanY;
   const g = frame(cv, x0, x1, y0, y1, `x [m] -- ${r.label}`, "altitude [m]");
   fillTerrain(g, ter.filter((p) => p[0] >= x0 - 30 && p[0] <= x1 + 30), y0);
@@ -385,7 +391,7 @@ function drawBeam(cv, r, ter, i) {
   }
   dots(g, [[n.x, n.alt]], COLORS[i], 5);
   g.ctx.restore();
-  legend(g, [["beam, hit point", "#d62728"], ["plan ahead (knots)", "#e67e22"], ["map hits", "rgb(40,140,60)"]]);
+  legend(g, [["beam, hit point", "#d62728"], ["plan ahead (knots)", "#e67e22"], ["map hits", "rgb(40,140,60)"]], true);
 }
 
 // ------------------------------------------------------------------ wiring
