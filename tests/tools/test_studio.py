@@ -148,9 +148,8 @@ class Studio:
     def wait_end(self, timeout=120.0) -> dict:
         t0 = time.monotonic()
         while time.monotonic() - t0 < timeout:
-            starts = [i for i, e in enumerate(self.events) if e["type"] == "start"]
-            ends = [e for e in self.events[starts[-1] if starts else 0 :] if e["type"] == "end"]
-            if ends:  # the end of the latest job
+            ends = [e for e in self.events if e["type"] == "end"]
+            if ends:  # (a test clears the events before it starts another job)
                 return ends[-1]
             time.sleep(0.05)
         raise AssertionError("no end event")
@@ -242,10 +241,22 @@ def test_uploaded_terrain_flies(studio, tmp_path):
 def test_two_starts_stop_mid_flight_and_a_stopped_flight_is_failed(studio):
     studio.watch()
     body = {"scenario": {**SHORT, "distance_m": 500.0}, "speed": 1}  # 50 s at real time: stopped long before
-    assert studio.request("POST", "/api/start", body)[0] == 200
-    status, r = studio.request("POST", "/api/start", body)
-    assert status == 400 and r["error"] == "a job is already running; press Stop first"
+    answers = []
+    both = [threading.Thread(target=lambda: answers.append(studio.request("POST", "/api/start", body)))
+            for _ in range(2)]  # fmt: skip
+    for t in both:
+        t.start()
+    for t in both:
+        t.join()
+    assert sorted(a[0] for a in answers) == [200, 400]  # two Starts at once: one flies
+    assert [a[1]["error"] for a in answers if a[0] == 400] == ["a job is already running; press Stop first"]
     time.sleep(1.0)
+    run_id = next(a[1]["id"] for a in answers if a[0] == 200)
+    status, r = studio.request("POST", "/api/save", {"id": run_id})
+    assert status == 400 and r["error"] == "the flight is still running; Save once it has ended (or Stop it)"
+    live = [e["runs"][0].get("live") for e in studio.events if e["type"] == "frame"]
+    live = [m for m in live if m]
+    assert live and live[-1]["cycle_ms"]["median"] > 0 and live[-1]["distance_m"] > 0  # the strip updates
     assert studio.request("POST", "/api/stop", {})[1] == {"stopped": True}
     end = studio.wait_end(10)
     (res,) = end["results"]
@@ -291,6 +302,7 @@ def test_save_writes_the_cli_files_and_replay_shows_the_flight(studio, tmp_path)
         == end["results"][0]["metrics"]
     )
     # a new flight keeps the saved one; the replay shows it from its logs
+    studio.events.clear()
     assert studio.request("POST", "/api/start", {"scenario": {**SHORT}, "speed": 0})[0] == 200
     studio.wait_end()
     assert end["id"] in [r["id"] for r in studio.request("GET", "/api/options")[1]["runs"]]

@@ -137,6 +137,7 @@ class LiveFlight:
         self.track = Track(
             scn.label(), scn.clearance_m, scn.distance_m, (preset.thrust_min_n, preset.thrust_max_n)
         )
+        self.track.cycle_ms = self._cycle_ms
         self.tilt = math.radians(scn.tilt_deg)
         self.max_range = self.sim.rf_cfg.max_m
         self._seen = dict.fromkeys(KEEP, 0)
@@ -145,6 +146,10 @@ class LiveFlight:
     @property
     def t(self) -> float:
         return self.sim.t
+
+    def _cycle_ms(self) -> dict:
+        c = self.comp.cycle_times.summary_ms()
+        return {"median": c["median"], "p99": c["p99"]}
 
     def step(self) -> bool:
         """One control period (SITL, then the companion: tools.fly's order); False once the flight is over."""
@@ -189,9 +194,8 @@ class LiveFlight:
                 self.comp.close()
             finally:
                 self.sim.close()
-        cyc = self.comp.cycle_times.summary_ms()
         out = {"label": self.scn.label(), "name": self.name, "status": self.comp.status, "sim_s": self.sim.t,
-               "cycle_ms": {"median": cyc["median"], "p99": cyc["p99"]}, "metrics": None}  # fmt: skip
+               "cycle_ms": self._cycle_ms(), "metrics": None}  # fmt: skip
         try:
             m = evaluate(self.scn, self.truth_log, self.comp.engaged_t)
         except ValueError as e:  # fewer than two truth rows in the window: it never got going

@@ -37,6 +37,9 @@ class Track:
         self.now: dict = {}
         self.beam: list | None = None  # [x0, alt0, x1, alt1, hit]
         self.ahead: dict | None = None  # the planner's profile ahead {s, alt}
+        self.cycle_ms = (
+            None  # () -> {"median", "p99"} ms: the companion's compute per cycle so far (live only)
+        )
         self.tilt_deg: float | None = None  # beam tilt, when the source says (a companion log's /config)
         self._path: list = []
         self._plan: list = []
@@ -85,7 +88,10 @@ class Track:
                                x_from=0.0, x_to=self.distance_m)  # fmt: skip
         except ValueError:
             return None
-        return summary(m)
+        out = summary(m)
+        if self.cycle_ms is not None:
+            out["cycle_ms"] = self.cycle_ms()
+        return out
 
     def delta(self) -> dict | None:
         """What changed since the last call (None: nothing)."""

@@ -230,7 +230,7 @@ function renderMetrics() {
     else { cell(tr, "FAILED: " + res.problems.join("; "), "failed", null, `m-${i}-result`); tr.className = "failed"; }
     for (const [k, d] of [["rms_err", 3], ["min_clear", 2], ["distance_m", 1], ["mean_speed", 2], ["energy", 1]])
       cell(tr, m ? fmt(m[k], d) : "-", "", m ? m[k] : null, `m-${i}-${k}`);
-    const c = res && res.cycle_ms;
+    const c = res ? res.cycle_ms : m && m.cycle_ms;
     cell(tr, c ? `${fmt(c.median, 3)} / ${fmt(c.p99, 3)}` : "-", "", c ? c.median : null, `m-${i}-cycle`);
     tb.appendChild(tr);
     const n = r.now || {};
