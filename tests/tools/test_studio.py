@@ -424,3 +424,21 @@ def test_the_command_prints_its_url_serves_and_stops_on_sigterm(tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
+
+
+def test_a_page_that_opens_mid_job_gets_the_start_and_the_recent_events():
+    from tools.studio.engine import HISTORY_MAX, Hub
+
+    hub = Hub()
+    hub.publish({"type": "start", "id": "a"}, new_job=True)
+    for i in range(HISTORY_MAX + 10):
+        hub.publish({"type": "frame", "i": i})
+    q = hub.subscribe()
+    got = [json.loads(q.get_nowait()) for _ in range(q.qsize())]
+    assert got[0] == {"type": "start", "id": "a"}
+    assert got[-1]["i"] == HISTORY_MAX + 9 and len(got) <= HISTORY_MAX + 1
+    assert [e["i"] for e in got[1:]] == list(
+        range(got[1]["i"], HISTORY_MAX + 10)
+    )  # no gap in the recent part
+    hub.unsubscribe(q)
+    assert hub.watchers == 0

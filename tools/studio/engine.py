@@ -33,6 +33,7 @@ WATCHER_GRACE_S = 3.0  # s wall without any open page before a running job is st
 MIN_SPEED_FRACTION = 0.5  # a flight whose mean speed is below this fraction of the asked speed failed
 MIN_DISTANCE_FRACTION = 0.95  # ... or that flew less than this fraction of the asked distance
 KEEP = ("/plan", "/range")
+HISTORY_MAX = 20_000  # events kept for a page that opens mid-job (~13 min of frames at 25 a second)
 
 
 class Hub:
@@ -67,6 +68,8 @@ class Hub:
             if new_job:
                 self._history = []
             self._history.append(text)
+            if len(self._history) > HISTORY_MAX:  # a long field view: keep its start and the recent part
+                del self._history[1 : len(self._history) - HISTORY_MAX // 2]
             for q in self._clients:
                 q.put(text)
 
