@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import http.client
 import json
+import re
 import socket
 import subprocess
 import sys
@@ -231,10 +232,13 @@ def test_uploaded_terrain_flies(studio, tmp_path):
     start = next(e for e in studio.events if e["type"] == "start")
     pts = list(zip(start["terrain"]["x"], start["terrain"]["h"], strict=True))
     assert pts[1:5] == [(0.0, 0.0), (30.0, 0.0), (30.0, 4.0), (45.0, 4.0)]  # the vertical face, as uploaded
-    rows = read_json_topic(
-        tmp_path / "runs" / end["id"] / f"{end['results'][0]['name']}-truth.mcap", "/truth"
-    )
+    name = end["results"][0]["name"]
+    assert re.fullmatch(r"a-wall-[0-9a-f]{6}-qp_mpc-45deg-s0", name), name  # a plain file name, no path
+    rows = read_json_topic(tmp_path / "runs" / end["id"] / f"{name}-truth.mcap", "/truth")
     assert max(r["terrain"] for r in rows) == 4.0  # the SITL flew over the uploaded wall
+    files = studio.request("POST", "/api/save", {"id": end["id"]})[1]["files"]
+    for f in files:
+        assert studio.request("GET", f["url"])[0] == 200, f
 
 
 @pytest.mark.loopback

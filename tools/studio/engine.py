@@ -15,6 +15,7 @@ import json
 import logging
 import math
 import queue
+import re
 import shutil
 import threading
 import time
@@ -210,6 +211,13 @@ class LiveFlight:
         return _finite(out)
 
 
+def log_name(i: int, scn: Scenario) -> str:
+    """A run's log name prefix: a/b (side by side), the terrain's name (an uploaded file's, not its path),
+    the method -- a plain file name, so the page can download it."""
+    raw = f"{'ab'[i]}-{Path(scn.terrain).stem}-{scn.label()}-{scn.tilt_deg:g}deg-s{scn.seed}"
+    return re.sub(r"[^A-Za-z0-9._-]", "_", raw.replace("+", "_"))
+
+
 def terrain_profile(spec: str, seed: int, x_from: float, x_to: float) -> dict:
     """The terrain's polyline vertices over [x_from, x_to] (with its heights at both ends)."""
     from sitl.terrain import make_terrain
@@ -295,16 +303,16 @@ class Bench:
             run_id = time.strftime("%Y%m%d-%H%M%S-") + uuid.uuid4().hex[:4]
             run_dir = self.runs_dir / run_id
             run_dir.mkdir(parents=True)
-            self._drop_unsaved(keep=run_id)
             flights = []
             try:
                 for i, s in enumerate(scenarios):
-                    flights.append(LiveFlight(s, run_dir, ("a-" if i == 0 else "b-") + s.slug()))
+                    flights.append(LiveFlight(s, run_dir, log_name(i, s)))
             except BaseException as e:
                 for f in flights:
                     f.finish("not started")
                 shutil.rmtree(run_dir, ignore_errors=True)
                 raise RequestError(_start_error(e)) from None
+            self._drop_unsaved(keep=run_id)
             meta = {"id": run_id, "kind": "flight", "speed": speed, "saved": False,
                     "scenarios": [dataclasses.asdict(s) for s in scenarios],
                     "names": [f.name for f in flights]}  # fmt: skip
