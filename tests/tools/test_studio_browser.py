@@ -102,6 +102,12 @@ def test_a_flight_in_the_page_shows_the_metrics_tools_fly_returns(studio, browse
     WebDriverWait(d, 60).until(lambda d: d.find_elements(By.CSS_SELECTOR, "#downloads a"))
     links = {a.text for a in d.find_elements(By.CSS_SELECTOR, "#downloads a")}
     assert "report.png" in links and any(x.endswith("-truth.mcap") for x in links)
+    # Replay the saved flight from its MCAP logs: the same panels, the same numbers at the end
+    rms = d.find_element(By.ID, "m-0-rms_err").text
+    d.find_element(By.ID, "replay_btn").click()
+    WebDriverWait(d, 120).until(lambda d: d.find_element(By.ID, "job").text.startswith("replay: cubic+mpc"))
+    WebDriverWait(d, 120).until(lambda d: "ended" in d.find_element(By.ID, "job").text)
+    assert d.find_element(By.ID, "m-0-rms_err").text == rms
 
 
 def test_bad_input_is_a_message_in_the_page(studio, browser, tmp_path):

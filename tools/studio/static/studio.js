@@ -15,9 +15,9 @@ const SELECTS = [
 ];
 const SLIDERS = ["clearance_m", "tilt_deg", "speed_mps", "noise_m", "distance_m", "dropout", "spike", "seed"];
 
-function option(sel, name, doc) {
+function option(sel, name, doc, label) {
   const o = document.createElement("option");
-  o.value = name; o.textContent = name; if (doc) o.title = doc;
+  o.value = name; o.textContent = label || name; if (doc) o.title = doc;
   sel.appendChild(o);
 }
 
@@ -92,7 +92,7 @@ function buildControls() {
 function fillRuns() {
   const sel = $("runs");
   sel.innerHTML = "";
-  for (const r of OPTS.runs) option(sel, r.id, r.title), (sel.lastChild.textContent = r.title + (r.saved ? " (saved)" : ""));
+  for (const r of OPTS.runs) option(sel, r.id, "", r.title + (r.saved ? " (saved)" : ""));
 }
 
 async function refreshOptions() {
@@ -330,7 +330,7 @@ function draw() {
   }
   let [y0, y1] = bounds(ter, Infinity, -Infinity);
   for (const r of job.runs) [y0, y1] = bounds(r.path.concat(r.hits), y0, y1);
-  if (c != null) y1 = Math.max(y1, y1 + 0, bounds(ter, Infinity, -Infinity)[1] + c);
+  if (c != null) y1 = Math.max(y1, bounds(ter, Infinity, -Infinity)[1] + c);
   if (!isFinite(y0)) { y0 = 0; y1 = 50; }
   y0 = Math.min(y0, 0) - 2; y1 = y1 + 8;
   const g = frame($("traj"), x0, x1, y0, y1, "distance along track x [m]", "altitude [m]");
