@@ -446,3 +446,26 @@ def test_a_page_that_opens_mid_job_gets_the_start_and_the_recent_events():
     )  # no gap in the recent part
     hub.unsubscribe(q)
     assert hub.watchers == 0
+
+
+@pytest.mark.loopback
+def test_replay_of_logs_from_disk_judges_them_with_the_cli_metrics(studio, tmp_path):
+    ref = fly(
+        Scenario(terrain="trapezoid", planner="linear", controller="lqi"), out_dir=tmp_path / "f", name="demo"
+    )
+    studio.watch()
+    req = {"truth_log": str(ref.truth_log), "companion_log": str(ref.companion_log), "speed": 0}
+    status, r = studio.request("POST", "/api/replay", req)
+    assert status == 200 and r["labels"] == ["linear+lqi"], r
+    end = studio.wait_end()
+    (res,) = end["results"]
+    assert res["ok"] is True and res["status"] == ref.status
+    assert res["metrics"] == ref.metrics  # its engagement time from the log's /state, the CLI's metric code
+    missing = studio.request("POST", "/api/replay", {"truth_log": str(tmp_path / "nope.mcap")})[1]["error"]
+    assert missing.startswith("truth_log: no such file")
+    not_mcap = tmp_path / "x.mcap"
+    not_mcap.write_text("hello")
+    assert (
+        "not an MCAP file"
+        in studio.request("POST", "/api/replay", {"companion_log": str(not_mcap)})[1]["error"]
+    )

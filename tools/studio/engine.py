@@ -23,6 +23,7 @@ import uuid
 from pathlib import Path
 
 from tools.fly import Scenario, companion_args, evaluate, sim_timeout_s, sitl_args
+from tools.metrics import flight_metrics
 from tools.studio.options import RequestError, animation_speed, options, scenario_from
 from tools.studio.track import Track, beam_line, summary
 
@@ -119,7 +120,6 @@ class LiveFlight:
         from companion.cli import config_from_args
         from companion.link.memory import pipe_pair
         from sitl import cli as sitl_cli
-        from sitl.dynamics import load_preset
         from sitl.sim import Simulator
 
         self.scn, self.name = scn, name
@@ -137,10 +137,7 @@ class LiveFlight:
             self.sim.close()
             raise
         self.limit = sim_timeout_s(scn)
-        preset = load_preset(scn.preset)
-        self.track = Track(
-            scn.label(), scn.clearance_m, scn.distance_m, (preset.thrust_min_n, preset.thrust_max_n)
-        )
+        self.track = _track(scn)
         self.track.cycle_ms = self._cycle_ms
         self.tilt = math.radians(scn.tilt_deg)
         self.max_range = self.sim.rf_cfg.max_m
@@ -322,13 +319,18 @@ class Bench:
         return {"id": run_id, "labels": [s.label() for s in scenarios]}
 
     def start_replay(self, req: dict) -> dict:
-        """Replay a finished flight from its MCAP logs at the animation speed (its numbers at the end)."""
+        """Replay a finished flight from its MCAP logs at the animation speed: a studio run (``id``, its
+        numbers at the end) or any pair of logs on disk (``truth_log``, ``companion_log``, e.g. make demo's:
+        judged at the end with tools.metrics over the truth log, from the companion's engagement on)."""
         if not isinstance(req, dict):
             raise RequestError("the request must be a JSON object")
+        speed = animation_speed(req.get("speed", 0.0))
+        files = {k: req.get(k) or None for k in ("truth_log", "companion_log")}
+        if any(files.values()):
+            return self._replay_files(files, speed)
         run_id = req.get("id")
         if not isinstance(run_id, str):
-            raise RequestError("replay needs the id of a finished flight")
-        speed = animation_speed(req.get("speed", 0.0))
+            raise RequestError("replay needs the id of a finished flight, or its truth and companion logs")
         with self._lock:
             if self.busy():
                 raise RequestError("a job is already running; press Stop first")
@@ -336,9 +338,46 @@ class Bench:
             if not meta.get("done"):
                 raise RequestError(f"flight {run_id} did not end; nothing to replay")
             scns = [Scenario(**s) for s in meta["scenarios"]]
+            logs = [(d / f"{n}-truth.mcap", d / f"{n}-companion.mcap") for n in meta["names"]]
+            tracks = [_track(s) for s in scns]
             start = self._start_event({**meta, "kind": "replay", "speed": speed}, scns)
-            self._launch(self._replay, (d, meta, scns, speed), start, True)
+            self._launch(
+                self._replay, (logs, tracks, speed, meta["id"], meta.get("results", [])), start, True
+            )
         return {"id": run_id, "labels": [s.label() for s in scns]}
+
+    def _replay_files(self, files: dict, speed: float) -> dict:
+        from companion.log.reader import LogFormatError, read_json_topic
+
+        for k, v in files.items():
+            if v is not None and (not isinstance(v, str) or not Path(v).is_file()):
+                raise RequestError(f"{k}: no such file {v!r}")
+        label, cfg = "logs", {}
+        if files["companion_log"]:
+            try:
+                conf = read_json_topic(files["companion_log"], "/config")
+            except LogFormatError as e:
+                raise RequestError(str(e)) from None
+            cfg = (conf[0].get("config") if conf else None) or {}
+            if cfg:
+                label = f"{cfg['planner']['name']}+{cfg['controller']['name']}"
+        m = cfg.get("mission", {})
+        v = cfg.get("vehicle", {})
+        limits = (v.get("thrust_min_n", 0.0), v.get("thrust_max_n", 100.0))
+        tr = Track(label, m.get("clearance_m", 40.0), m.get("distance_m"), limits)
+        tr.tilt_deg = m.get("tilt_deg")
+        with self._lock:
+            if self.busy():
+                raise RequestError("a job is already running; press Stop first")
+            run_id = "replay-" + time.strftime("%H%M%S")
+            what = ", ".join(f"{k} {v}" for k, v in files.items() if v)
+            start = {"type": "start", "id": run_id, "kind": "replay", "labels": [label], "sources": what,
+                     "speed": speed, "clearance_m": tr.clearance_m, "distance_m": tr.distance_m,
+                     "tilt_deg": m.get("tilt_deg"), "terrain": None, "terrain_name": "as flown",
+                     "x_range": None}  # fmt: skip
+            logs = [(files["truth_log"], files["companion_log"])]
+            self._launch(self._replay, (logs, [tr], speed, run_id, None), start, True)
+        return {"id": run_id, "labels": [label]}
 
     def start_field(self, req: dict) -> dict:
         """Attach read-only to a flight in progress: its companion log and/or truth log as they grow, and/or
@@ -551,18 +590,14 @@ class Bench:
             self.last = end
             self._end(end)
 
-    def _replay(self, d: Path, meta: dict, scns: list[Scenario], speed: float) -> None:
-        from sitl.dynamics import load_preset
+    def _replay(self, logs: list, tracks: list[Track], speed: float, run_id: str, results) -> None:
+        """Feed the logs' records to the tracks in time order, paced; ``results``: the run's own (a studio
+        run) or None (logs from elsewhere: judged here, from what they hold)."""
         from tools.studio.sources import LogFeeder
 
-        tracks, feeders = [], []
-        for s in scns:
-            p = load_preset(s.preset)
-            tr = Track(s.label(), s.clearance_m, s.distance_m, (p.thrust_min_n, p.thrust_max_n))
-            tracks.append(tr)
-            feeders.append(LogFeeder(tr, s.tilt_deg))
+        feeders = [LogFeeder(tr, tr.tilt_deg or 45.0) for tr in tracks]
         stopped = None
-        recs = _replay_records(d, meta["names"])
+        recs = _replay_records(logs)
         wall0, sim0 = time.perf_counter(), recs[0][0] if recs else 0.0
         next_frame = 0.0
         unwatched = [None]
@@ -576,10 +611,11 @@ class Bench:
                 if stopped:
                     break
             self._pace(wall0, sim0, t, speed)
-        self._frames(tracks, False)
-        end = {"type": "end", "id": meta["id"], "kind": "replay", "results": meta.get("results", []),
-               "stopped": stopped}  # fmt: skip
-        self._end(end)
+        self._frames(tracks, True)
+        if results is None:
+            results = [_judge_logged(tr, f) for tr, f in zip(tracks, feeders, strict=True)]
+        self._end(_finite({"type": "end", "id": run_id, "kind": "replay", "results": results,
+                           "stopped": stopped}))  # fmt: skip
 
     def _field(self, src: dict, link, run_id: str) -> None:
         from sitl.links import drain
@@ -646,18 +682,51 @@ def _start_error(e: BaseException) -> str:
     return str(e) or type(e).__name__
 
 
-def _replay_records(d: Path, names: list[str]):
-    """Every record of the runs' logs the panels use, in time order: (t, run index, topic, payload)."""
+def _replay_records(logs: list) -> list:
+    """Every record of the logs the panels use, in time order: (t, run index, topic, payload).
+    ``logs``: one (truth log | None, companion log | None) per run."""
     from companion.log.reader import read_log
     from tools.studio.sources import COMPANION_TOPICS, TRUTH_TOPICS
 
     recs = []
-    for i, n in enumerate(names):
-        for path, topics in (
-            (d / f"{n}-truth.mcap", TRUTH_TOPICS),
-            (d / f"{n}-companion.mcap", COMPANION_TOPICS),
-        ):
-            res = read_log(path, [t for t in topics if t != "/mavlink/in"])
+    for i, (truth, comp) in enumerate(logs):
+        for path, topics in ((truth, TRUTH_TOPICS), (comp, COMPANION_TOPICS)):
+            if path is None:
+                continue
+            topics = [t for t in topics if t != "/mavlink/in" or truth is None]  # truth has the poses
+            res = read_log(path, topics)
             recs.extend((t, i, topic, payload) for topic, t, payload in res.messages)
     recs.sort(key=lambda r: (r[0], r[1]))
     return recs
+
+
+def _track(scn: Scenario) -> Track:
+    from sitl.dynamics import load_preset
+
+    p = load_preset(scn.preset)
+    tr = Track(scn.label(), scn.clearance_m, scn.distance_m, (p.thrust_min_n, p.thrust_max_n))
+    tr.tilt_deg = scn.tilt_deg
+    return tr
+
+
+def _judge_logged(tr: Track, feeder) -> dict:
+    """A logged flight's result from its logs alone: tools.metrics over its truth rows from the
+    companion's engagement, and the verdict against the distance and speed its config asked for."""
+    m = (feeder.config or {}).get("mission", {})
+    status = feeder.final_status or tr.status
+    out = {"label": tr.label, "status": status, "metrics": None, "summary": None, "cycle_ms": None}
+    if tr.rows and "clearance" in tr.rows[-1] and tr.engaged_t is not None and m.get("distance_m"):
+        try:
+            metrics = flight_metrics(tr.rows, tr.clearance_m, *tr.thrust_limits, t_from=tr.engaged_t,
+                                     x_from=0.0, x_to=m["distance_m"])  # fmt: skip
+        except ValueError as e:
+            out["ok"], out["problems"] = False, [str(e)]
+            return out
+        scn = Scenario(distance_m=m["distance_m"], speed_mps=m.get("speed_mps", 10.0))
+        out["metrics"], out["summary"] = metrics, summary(metrics)
+        out["problems"] = verdict(scn, status, metrics, None)
+        out["ok"] = not out["problems"]
+    else:  # no truth log or no mission distance: shown, not judged
+        out["ok"], out["problems"] = None, []
+        out["summary"] = tr.live_metrics()
+    return out

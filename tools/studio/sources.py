@@ -145,6 +145,7 @@ class LogFeeder:
         self._pitch = 0.0
         self._pos: dict | None = None
         self.config: dict | None = None
+        self.final_status: str | None = None
 
     def feed(self, topic: str, t: float, payload: bytes) -> None:
         d = json.loads(payload)
@@ -175,6 +176,8 @@ class LogFeeder:
                     tr.set_beam(self._pos["x"], self._pos["alt"], d["hit_s"], d["hit_h"], True)
         elif topic == "/state":
             tr.set_status(f"{d.get('state')}: {d.get('reason', '')}".rstrip(": "))
+            if d.get("state") == "closed":  # the companion's last word: its final status
+                self.final_status = d.get("reason", "")
             if d.get("state") == "engaged" and tr.engaged_t is None:
                 tr.engaged_t = d.get("t", t)
         elif topic == "/mavlink/in" and self.poses and not self.has_truth:

@@ -170,7 +170,7 @@ function onEvent(ev) {
     job = { start: e, runs: e.labels.map((l) => ({ label: l, path: [], plan: [], hits: [], terrain: [] })), end: null };
     $("beam1").hidden = e.labels.length < 2;
     for (const id of ["beam0", "beam1"]) $(id).height = e.labels.length < 2 ? 380 : 186;
-    $("job").textContent = e.kind === "field" ? `field view (read-only): ${e.sources}` :
+    $("job").textContent = e.sources ? `${e.kind} (read-only): ${e.sources}` :
       `${e.kind}: ${e.labels.join(" vs ")} over ${e.terrain_name}` + (e.speed ? ` at ${e.speed}x` : "");
     renderMetrics();
   } else if (e.type === "frame" && job) {
@@ -225,7 +225,7 @@ function renderMetrics() {
     tr.id = `run-${i}`;
     cell(tr, r.label);
     if (!res) cell(tr, "flying (live)", "", null, `m-${i}-result`);
-    else if (res.ok === null) cell(tr, "field view", "", null, `m-${i}-result`);
+    else if (res.ok === null) cell(tr, "shown (not judged)", "", null, `m-${i}-result`);
     else if (res.ok) cell(tr, "completed", "ok", null, `m-${i}-result`);
     else { cell(tr, "FAILED: " + res.problems.join("; "), "failed", null, `m-${i}-result`); tr.className = "failed"; }
     for (const [k, d] of [["rms_err", 3], ["min_clear", 2], ["distance_m", 1], ["mean_speed", 2], ["energy", 1]])
@@ -410,6 +410,10 @@ async function main() {
   $("replay_btn").onclick = async () => {
     const r = await post("/api/replay", { id: $("runs").value, speed: Number($("speed").value) });
     if (r) say(`replaying ${r.labels.join(" vs ")}`);
+  };
+  $("replay_files").onclick = async () => {
+    const r = await post("/api/replay", { companion_log: $("f_comp").value, truth_log: $("f_truth").value, speed: Number($("speed").value) });
+    if (r) say(`replaying ${r.labels.join(", ")}`);
   };
   $("attach").onclick = async () => {
     const r = await post("/api/field", { companion_log: $("f_comp").value, truth_log: $("f_truth").value, udp: $("f_udp").value });
