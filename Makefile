@@ -24,7 +24,8 @@ test: $(STAMP) browser
 browser:
 	@if test -x /usr/bin/chromium && test -x /usr/bin/chromedriver; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
-		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; \
+		{ apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; } \
+		|| echo "browser: apt-get could not install chromium + chromium-driver: the studio browser test will skip"; \
 	else echo "browser: no /usr/bin/chromium + chromedriver and cannot apt-get them (not root): the studio browser test will skip"; fi
 
 test-quick: $(STAMP)
