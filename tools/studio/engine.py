@@ -5,7 +5,7 @@ A flight is built exactly as ``tools.fly`` builds its in-process flight (the sam
 argument lists, the in-memory MAVLink pipe, the same lockstep order: one SITL period, then the companion),
 so its metrics -- ``tools.fly.evaluate`` over the truth log, i.e. ``tools.metrics`` -- are the CLI's. The
 only difference is the pacing: the studio sleeps between periods to show the flight at the chosen
-animation speed, and checks its stop flag every period.
+animation speed, and checks its stop flag (Stop, a closed tab) with every frame it sends (25 a second).
 """
 
 from __future__ import annotations
