@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from tools.fly import Scenario, fly
-from tools.studio.engine import Bench
+from tools.studio.engine import WATCHER_GRACE_S, Bench
 from tools.studio.server import make_server
 
 CHROMIUM, DRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
@@ -63,6 +63,13 @@ def browser():
     d.quit()
 
 
+def text(d, element_id: str) -> str | None:
+    """An element's text, read in one go (the page redraws its tables with every frame)."""
+    return d.execute_script(
+        "const e = document.getElementById(arguments[0]); return e && e.innerText", element_id
+    )
+
+
 def open_page(d, server) -> None:
     d.get(server.url)
     WebDriverWait(d, 30).until(
@@ -77,10 +84,10 @@ def test_a_flight_in_the_page_shows_the_metrics_tools_fly_returns(studio, browse
     Select(d.find_element(By.ID, "in_planner")).select_by_value("cubic")
     Select(d.find_element(By.ID, "speed")).select_by_value("0")
     d.find_element(By.ID, "start").click()
-    WebDriverWait(d, 180).until(lambda d: "ended" in d.find_element(By.ID, "job").text)
+    WebDriverWait(d, 180).until(lambda d: "ended" in text(d, "job"))
     ref = fly(Scenario(terrain="double_step", planner="cubic"), out_dir=tmp_path / "fly")
     m = ref.metrics
-    assert d.find_element(By.ID, "m-0-result").text == "completed"
+    assert text(d, "m-0-result") == "completed"
     shown = {
         "rms_err": (m["rms_err"], 3),
         "min_clear": (m["min_clear"], 2),
@@ -92,8 +99,8 @@ def test_a_flight_in_the_page_shows_the_metrics_tools_fly_returns(studio, browse
         cell = d.find_element(By.ID, f"m-0-{key}")
         assert cell.text == f"{value:.{digits}f}", key
         assert float(cell.get_attribute("data-value")) == pytest.approx(value, rel=1e-12), key
-    assert "qp" not in d.find_element(By.ID, "run-0").text  # the method picked in the page flew
-    assert d.find_element(By.ID, "run-0").text.startswith("cubic+mpc")
+    assert "qp" not in text(d, "run-0")  # the method picked in the page flew
+    assert text(d, "run-0").startswith("cubic+mpc")
     d.execute_script("window.scrollTo(0, 0)")
     OUT.mkdir(exist_ok=True)
     d.save_screenshot(str(OUT / "studio.png"))
@@ -103,11 +110,11 @@ def test_a_flight_in_the_page_shows_the_metrics_tools_fly_returns(studio, browse
     links = {a.text for a in d.find_elements(By.CSS_SELECTOR, "#downloads a")}
     assert "report.png" in links and any(x.endswith("-truth.mcap") for x in links)
     # Replay the saved flight from its MCAP logs: the same panels, the same numbers at the end
-    rms = d.find_element(By.ID, "m-0-rms_err").text
+    rms = text(d, "m-0-rms_err")
     d.find_element(By.ID, "replay_btn").click()
-    WebDriverWait(d, 120).until(lambda d: d.find_element(By.ID, "job").text.startswith("replay: cubic+mpc"))
-    WebDriverWait(d, 120).until(lambda d: "ended" in d.find_element(By.ID, "job").text)
-    assert d.find_element(By.ID, "m-0-rms_err").text == rms
+    WebDriverWait(d, 120).until(lambda d: text(d, "job").startswith("replay: cubic+mpc"))
+    WebDriverWait(d, 120).until(lambda d: "ended" in text(d, "job"))
+    assert text(d, "m-0-rms_err") == rms
 
 
 def test_bad_input_is_a_message_in_the_page(studio, browser, tmp_path):
@@ -123,9 +130,17 @@ def test_bad_input_is_a_message_in_the_page(studio, browser, tmp_path):
     # Stop mid-flight: the flight ends as failed, not with good-looking numbers
     Select(d.find_element(By.ID, "speed")).select_by_value("1")
     d.find_element(By.ID, "start").click()
-    WebDriverWait(d, 30).until(lambda d: d.find_element(By.ID, "m-0-result").text == "flying (live)")
+    WebDriverWait(d, 30).until(lambda d: text(d, "m-0-result") == "flying (live)")
     d.find_element(By.ID, "start").click()  # a second Start while flying
     WebDriverWait(d, 30).until(lambda d: "already running" in msg.text)
     d.find_element(By.ID, "stop").click()
-    WebDriverWait(d, 30).until(lambda d: "ended" in d.find_element(By.ID, "job").text)
-    assert d.find_element(By.ID, "m-0-result").text.startswith("FAILED: stopped from the page")
+    WebDriverWait(d, 30).until(lambda d: "ended" in text(d, "job"))
+    assert text(d, "m-0-result").startswith("FAILED: stopped from the page")
+    # a tab closed mid-flight: the server stops the flight, nothing keeps flying
+    d.find_element(By.ID, "start").click()
+    WebDriverWait(d, 30).until(lambda d: text(d, "m-0-result") == "flying (live)")
+    d.get("about:blank")
+    bench = studio.bench
+    bench._thread.join(timeout=WATCHER_GRACE_S + 30)
+    assert not bench.busy()
+    assert "the tab was closed" in bench.last["results"][0]["problems"][0]
