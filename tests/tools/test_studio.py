@@ -54,6 +54,25 @@ def test_options_are_the_registries():
     assert opts["animation_speeds"][-1] == 0.0  # as fast as possible
 
 
+def test_a_new_preset_or_planner_appears_in_the_page_by_itself(tmp_path, monkeypatch):
+    import shutil as sh
+
+    import sitl.dynamics.preset as preset_mod
+    from tools.studio.options import options, scenario_from
+
+    presets = tmp_path / "presets"
+    sh.copytree(preset_mod.PRESET_DIR, presets)
+    sh.copy(presets / "thesis.toml", presets / "heavy_lifter.toml")
+    monkeypatch.setattr(preset_mod, "PRESET_DIR", presets)
+    monkeypatch.setitem(PLANNERS._factories, "hover", lambda **kw: None)
+    monkeypatch.setitem(PLANNERS._docs, "hover", "a planner registered after the studio was written")
+    opts = options()
+    assert "heavy_lifter" in [p["name"] for p in opts["preset"]]
+    assert {"name": "hover", "doc": "a planner registered after the studio was written"} in opts["planner"]
+    scn = scenario_from({"preset": "heavy_lifter", "planner": "hover"}, opts, {})
+    assert (scn.preset, scn.planner) == ("heavy_lifter", "hover")
+
+
 @pytest.mark.loopback
 @pytest.mark.parametrize("controller", CONTROLLERS.names())
 @pytest.mark.parametrize("planner", PLANNERS.names())
