@@ -106,6 +106,7 @@ class Track:
             "hits": self._hits,
             "beam": self.beam,
             "ahead": self.ahead,
+            "clearance_m": self.clearance_m,  # a log's /config may say it late (field view)
         }
         if now:
             out["now"] = {

@@ -184,6 +184,7 @@ function onEvent(ev) {
       if (d.beam) r.beam = d.beam;
       if (d.ahead) r.ahead = d.ahead;
       if (d.status) r.status = d.status;
+      if (d.clearance_m != null) r.c = d.clearance_m;
       if ("live" in d) r.live = d.live;
     });
     renderMetrics();
@@ -320,7 +321,7 @@ function draw() {
   drawQueued = false;
   if (!job) return;
   const ter = terrainPts();
-  const c = job.start.clearance_m;
+  const c = job.start.clearance_m != null ? job.start.clearance_m : job.runs[0].c;
   // trajectory panel: the whole flight
   let [x0, x1] = job.start.x_range || [0, 1];
   if (job.start.distance_m != null) x1 = Math.min(x1, job.start.distance_m + 40); // the flight, not the terrain beyond
@@ -335,7 +336,7 @@ function draw() {
   y0 = Math.min(y0, 0) - 2; y1 = y1 + 8;
   const g = frame($("traj"), x0, x1, y0, y1, "distance along track x [m]", "altitude [m]");
   fillTerrain(g, ter, y0);
-  if (c != null && job.start.terrain) line(g, ter.map((p) => [p[0], p[1] + c]), "#555", 1, [5, 4]);
+  if (c != null) line(g, ter.map((p) => [p[0], p[1] + c]), "#555", 1, [5, 4]);
   job.runs.forEach((r, i) => {
     dots(g, r.hits, "rgba(40,140,60,0.5)", 1.2);
     line(g, r.plan, i ? "#e39b4f" : "#e67e22", 1.4, i ? [4, 3] : []);
