@@ -360,6 +360,12 @@ def test_mcap_tail_reads_a_growing_log_up_to_its_last_complete_chunk(tmp_path):
     assert tail.ended
     assert [json.loads(p)["i"] for _, _, p in got] == list(range(400))
     assert got == read_log(path).messages
+    # the flight is restarted with the same log path: the tail reads the new file from its start
+    path.unlink()
+    with McapLog(path) as again:
+        again.channel("/x")
+        again.write("/x", 0.0, {"i": -1})
+    assert [json.loads(p)["i"] for _, _, p in tail.poll()] == [-1] and tail.ended
 
 
 @pytest.mark.loopback

@@ -39,6 +39,7 @@ class McapTail:
         self.offset = 0
         self.channels: dict[int, str] = {}
         self.ended = False  # the footer was read: the writer closed the file
+        self._file: tuple | None = None  # (inode, device) of the file being read
 
     def poll(self) -> list[tuple[str, float, bytes]]:
         out: list[tuple[str, float, bytes]] = []
@@ -49,6 +50,10 @@ class McapTail:
         except OSError as e:
             raise SourceError(f"{self.path}: {e.strerror or e}") from None
         with fh:
+            st = os.fstat(fh.fileno())
+            if (st.st_ino, st.st_dev) != self._file or st.st_size < self.offset:
+                # a new file at this path (the flight was restarted): read it from its start
+                self._file, self.offset, self.channels, self.ended = (st.st_ino, st.st_dev), 0, {}, False
             if self.offset == 0:
                 head = fh.read(len(MAGIC))
                 if len(head) < len(MAGIC):
