@@ -57,13 +57,13 @@ def test_options_are_the_registries():
 def test_a_new_preset_or_planner_appears_in_the_page_by_itself(tmp_path, monkeypatch):
     import shutil as sh
 
-    import sitl.dynamics.preset as preset_mod
+    import companion.airframe as airframes
     from tools.studio.options import options, scenario_from
 
-    presets = tmp_path / "presets"
-    sh.copytree(preset_mod.PRESET_DIR, presets)
+    presets = tmp_path / "presets"  # the airframe files SITL and companion share
+    sh.copytree(airframes.AIRFRAME_DIR, presets)
     sh.copy(presets / "thesis.toml", presets / "heavy_lifter.toml")
-    monkeypatch.setattr(preset_mod, "PRESET_DIR", presets)
+    monkeypatch.setattr(airframes, "AIRFRAME_DIR", presets)
     monkeypatch.setitem(PLANNERS._factories, "hover", lambda **kw: None)
     monkeypatch.setitem(PLANNERS._docs, "hover", "a planner registered after the studio was written")
     opts = options()
@@ -87,7 +87,8 @@ def test_studio_flies_every_combination(tmp_path, terrain, planner, controller):
     m = res["metrics"]
     assert m["distance_m"] >= 0.95 * SHORT["distance_m"]
     assert not m["crash"] and m["min_clear"] > 0.0
-    assert res["summary"]["mean_speed"] == pytest.approx(m["distance_m"] / m["duration_s"])
+    assert m["completed"] and m["failure"] is None and m["distance_flown_m"] >= SHORT["distance_m"] - 0.5
+    assert res["summary"]["mean_speed"] == m["mean_speed_mps"] > 0.9 * 10.0  # the asked 10 m/s, airborne
 
 
 @pytest.mark.loopback
@@ -200,7 +201,10 @@ def studio(tmp_path):
         ({"scenario": {"terrain": "file:x.csv"}}, "was not uploaded in this studio"),
         ({"scenario": {}, "speed": 3}, "animation speed must be one of 1x, 2x, 5x"),
         ({"scenario": {}, "compare": {"planner": "qp", "controller": "mpc"}}, "needs two different methods"),
-        ({"scenario": {"clearance_m": 60, "tilt_deg": 75}}, "start check failed"),  # beyond the beam's reach
+        (
+            {"scenario": {"clearance_m": 60, "tilt_deg": 75}},
+            "companion start check: clearance 60.0 m at tilt 75.0 deg",
+        ),
         ({"scenario": {"mode": "attitude", "controller": "position"}}, "needs an attitude controller"),
         ([1, 2], "must be a JSON object"),
     ],
@@ -252,7 +256,7 @@ def test_uploaded_terrain_flies(studio, tmp_path):
     pts = list(zip(start["terrain"]["x"], start["terrain"]["h"], strict=True))
     assert pts[1:5] == [(0.0, 0.0), (30.0, 0.0), (30.0, 4.0), (45.0, 4.0)]  # the vertical face, as uploaded
     name = end["results"][0]["name"]
-    assert re.fullmatch(r"a-wall-[0-9a-f]{6}-qp_mpc-45deg-s0", name), name  # a plain file name, no path
+    assert re.fullmatch(r"a-file-wall-[0-9a-f]{6}-qp_mpc-45deg-s0", name), name  # a plain file name, no path
     rows = read_json_topic(tmp_path / "runs" / end["id"] / f"{name}-truth.mcap", "/truth")
     assert max(r["terrain"] for r in rows) == 4.0  # the SITL flew over the uploaded wall
     files = studio.request("POST", "/api/save", {"id": end["id"]})[1]["files"]
@@ -285,7 +289,10 @@ def test_two_starts_stop_mid_flight_and_a_stopped_flight_is_failed(studio):
     (res,) = end["results"]
     assert end["stopped"] == "stopped from the page"
     assert res["ok"] is False and "stopped from the page" in res["problems"]
-    assert any("did not finish" in p for p in res["problems"])
+    assert res["problems"][1].startswith("did not complete: flew ") and res["problems"][1].endswith(
+        " of 500 m"
+    )
+    assert res["metrics"]["completed"] is False
     seen = [e["runs"][0]["now"]["x"] for e in studio.events if e["type"] == "frame" and "now" in e["runs"][0]]
     assert 0.0 < seen[-1] < 100.0  # it flew at 1x (about 10 m in the second), not at full speed
 

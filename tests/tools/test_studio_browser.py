@@ -92,7 +92,7 @@ def test_a_flight_in_the_page_shows_the_metrics_tools_fly_returns(studio, browse
         "rms_err": (m["rms_err"], 3),
         "min_clear": (m["min_clear"], 2),
         "distance_m": (m["distance_m"], 1),
-        "mean_speed": (m["distance_m"] / m["duration_s"], 2),
+        "mean_speed": (m["mean_speed_mps"], 2),
         "energy": (m["energy"], 1),
     }
     for key, (value, digits) in shown.items():

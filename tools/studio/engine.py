@@ -15,15 +15,23 @@ import json
 import logging
 import math
 import queue
-import re
 import shutil
 import threading
 import time
 import uuid
 from pathlib import Path
 
-from tools.fly import Scenario, companion_args, evaluate, sim_timeout_s, sitl_args
-from tools.metrics import flight_metrics
+from tools.fly import (
+    Scenario,
+    ScenarioError,
+    companion_config,
+    evaluate,
+    safe_name,
+    sim_config,
+    sim_timeout_s,
+    validate,
+)
+from tools.metrics import failed, flight_metrics
 from tools.studio.options import RequestError, animation_speed, options, scenario_from
 from tools.studio.track import Track, beam_line, summary
 
@@ -32,8 +40,6 @@ log = logging.getLogger(__name__)
 FRAME_S = 1.0 / 25.0  # s wall between frames sent to the page
 METRICS_S = 0.5  # s wall between live metric updates
 WATCHER_GRACE_S = 3.0  # s wall without any open page before a running job is stopped (a closed tab)
-MIN_SPEED_FRACTION = 0.5  # a flight whose mean speed is below this fraction of the asked speed failed
-MIN_DISTANCE_FRACTION = 0.95  # ... or that flew less than this fraction of the asked distance
 KEEP = ("/plan", "/range")
 HISTORY_MAX = 20_000  # events kept for a page that opens mid-job (~13 min of frames at 25 a second)
 
@@ -92,24 +98,12 @@ def _finite(v):
     return v
 
 
-def verdict(scn: Scenario, status: str, metrics: dict | None, stopped: str | None) -> list[str]:
-    """Why the flight failed (empty: it flew the asked distance at the asked speed and never touched
-    the ground). A flight that did not complete is a failure, whatever its numbers."""
-    problems = []
-    if stopped:
-        problems.append(stopped)
-    if not status.startswith("done: holding"):
-        problems.append(f"the companion did not finish the flight ({status})")
-    if metrics is None:
-        return problems
-    if metrics["crash"]:
-        problems.append(f"touched the terrain (min clearance {metrics['min_clear']:.2f} m)")
-    if metrics["distance_m"] < MIN_DISTANCE_FRACTION * scn.distance_m:
-        problems.append(f"flew {metrics['distance_m']:.1f} m of {scn.distance_m:g} m")
-    speed = metrics["distance_m"] / metrics["duration_s"] if metrics["duration_s"] > 0 else 0.0
-    if speed < MIN_SPEED_FRACTION * scn.speed_mps:
-        problems.append(f"mean speed {speed:.2f} m/s, asked {scn.speed_mps:g} m/s")
-    return problems
+def problems_of(metrics: dict | None, stopped: str | None, status: str) -> list[str]:
+    """Why the flight failed -- the project's one definition, ``tools.metrics.failed`` (not completed,
+    ground contact, never engaged) -- after a stop from the page; empty: a good flight."""
+    out = [stopped] if stopped else []
+    why = failed(metrics) if metrics is not None else f"no metrics ({status})"
+    return out + ([why] if why else [])
 
 
 class LiveFlight:
@@ -117,20 +111,15 @@ class LiveFlight:
 
     def __init__(self, scn: Scenario, out_dir: Path, name: str):
         from companion.app import Companion
-        from companion.cli import config_from_args
         from companion.link.memory import pipe_pair
-        from sitl import cli as sitl_cli
         from sitl.sim import Simulator
 
         self.scn, self.name = scn, name
         self.truth_log, self.comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
         a, b = pipe_pair()
-        sim_args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", self.truth_log, lockstep=False))
-        self.sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(self.truth_log))
+        self.sim = Simulator(sim_config(scn, "pipe", self.truth_log), [a], truth_log_path=str(self.truth_log))
         try:
-            cfg = config_from_args(companion_args(scn, "pipe", self.comp_log, lockstep=False))
-            if not scn.log_messages:
-                cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
+            cfg = companion_config(scn, self.comp_log)
             sim = self.sim
             self.comp = Companion(cfg, b, log_path=self.comp_log, clock=lambda: sim.t, keep_topics=KEEP)
         except BaseException:
@@ -197,13 +186,16 @@ class LiveFlight:
                 self.sim.close()
         out = {"label": self.scn.label(), "name": self.name, "status": self.comp.status, "sim_s": self.sim.t,
                "cycle_ms": self._cycle_ms(), "metrics": None}  # fmt: skip
+        eng = self.comp.engaged_t
         try:
-            m = evaluate(self.scn, self.truth_log, self.comp.engaged_t)
+            m = evaluate(self.scn, self.truth_log, eng)
         except ValueError as e:  # fewer than two truth rows in the window: it never got going
-            out["problems"] = verdict(self.scn, self.comp.status, None, stopped) + [str(e)]
+            out["problems"] = problems_of(None, stopped, f"{self.comp.status}; {e}")
         else:
+            if eng is None:  # as tools.fly judges it
+                m["completed"], m["failure"] = False, f"the companion never engaged ({self.comp.status})"
             out["metrics"], out["summary"] = m, summary(m)
-            out["problems"] = verdict(self.scn, self.comp.status, m, stopped)
+            out["problems"] = problems_of(m, stopped, self.comp.status)
         out["ok"] = not out["problems"]
         return _finite(out)
 
@@ -211,8 +203,7 @@ class LiveFlight:
 def log_name(i: int, scn: Scenario) -> str:
     """A run's log name prefix: a/b (side by side), the terrain's name (an uploaded file's, not its path),
     the method -- a plain file name, so the page can download it."""
-    raw = f"{'ab'[i]}-{Path(scn.terrain).stem}-{scn.label()}-{scn.tilt_deg:g}deg-s{scn.seed}"
-    return re.sub(r"[^A-Za-z0-9._-]", "_", raw.replace("+", "_"))
+    return safe_name(f"{'ab'[i]}-{safe_name(scn.terrain)}-{scn.label()}-{scn.tilt_deg:g}deg-s{scn.seed}")
 
 
 def terrain_profile(spec: str, seed: int, x_from: float, x_to: float) -> dict:
@@ -294,6 +285,11 @@ class Bench:
             if second.label() == scn.label():
                 raise RequestError(f"side by side needs two different methods; both are {scn.label()}")
             scenarios.append(second)
+        for s in scenarios:
+            try:
+                validate(s)  # tools.fly's check: what would stop the flight before it starts
+            except ScenarioError as e:
+                raise RequestError(str(e)) from None
         with self._lock:
             if self.busy():
                 raise RequestError("a job is already running; press Stop first")
@@ -711,22 +707,23 @@ def _track(scn: Scenario) -> Track:
 
 def _judge_logged(tr: Track, feeder) -> dict:
     """A logged flight's result from its logs alone: tools.metrics over its truth rows from the
-    companion's engagement, and the verdict against the distance and speed its config asked for."""
+    companion's engagement, with the mission its config asked for, judged by ``tools.metrics.failed``."""
     m = (feeder.config or {}).get("mission", {})
     status = feeder.final_status or tr.status
     out = {"label": tr.label, "status": status, "metrics": None, "summary": None, "cycle_ms": None}
-    if tr.rows and "clearance" in tr.rows[-1] and tr.engaged_t is not None and m.get("distance_m"):
-        try:
-            metrics = flight_metrics(tr.rows, tr.clearance_m, *tr.thrust_limits, t_from=tr.engaged_t,
-                                     x_from=0.0, x_to=m["distance_m"])  # fmt: skip
-        except ValueError as e:
-            out["ok"], out["problems"] = False, [str(e)]
-            return out
-        scn = Scenario(distance_m=m["distance_m"], speed_mps=m.get("speed_mps", 10.0))
-        out["metrics"], out["summary"] = metrics, summary(metrics)
-        out["problems"] = verdict(scn, status, metrics, None)
-        out["ok"] = not out["problems"]
-    else:  # no truth log or no mission distance: shown, not judged
-        out["ok"], out["problems"] = None, []
-        out["summary"] = tr.live_metrics()
+    if not (tr.rows and "clearance" in tr.rows[-1] and m.get("distance_m")):  # no truth, no mission
+        out["ok"], out["problems"], out["summary"] = None, [], tr.live_metrics()
+        return out
+    try:
+        metrics = flight_metrics(tr.rows, tr.clearance_m, *tr.thrust_limits, t_from=tr.engaged_t, x_from=0.0,
+                                 x_to=m["distance_m"], distance_m=m["distance_m"],
+                                 speed_mps=m.get("speed_mps"))  # fmt: skip
+    except ValueError as e:
+        out["ok"], out["problems"] = False, [str(e)]
+        return out
+    if tr.engaged_t is None:
+        metrics["completed"], metrics["failure"] = False, f"the companion never engaged ({status})"
+    out["metrics"], out["summary"] = metrics, summary(metrics)
+    out["problems"] = problems_of(metrics, None, status)
+    out["ok"] = not out["problems"]
     return out

@@ -125,7 +125,8 @@ def summary(m: dict) -> dict:
         "min_clear": m["min_clear"],
         "max_err": m["max_err"],
         "distance_m": m["distance_m"],
-        "mean_speed": m["distance_m"] / dur if dur > 0 else None,
+        # the mission's (tools.metrics) once judged; live, the window's distance over its duration
+        "mean_speed": m.get("mean_speed_mps", m["distance_m"] / dur if dur > 0 else None),
         "energy": m["energy"],
         "sat_frac": m["sat_frac"],
         "crash": m["crash"],
