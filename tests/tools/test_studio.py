@@ -237,6 +237,16 @@ def test_malformed_requests_and_uploads(studio):
     assert "needs a companion log" in studio.request("POST", "/api/field", {})[1]["error"]
     status, r = studio.request("POST", "/api/stop", {})
     assert status == 200 and r == {"stopped": False, "message": "nothing is running"}
+    c = http.client.HTTPConnection("127.0.0.1", studio.port, timeout=10)
+    c.request(
+        "POST", "/api/field", body=b'{"companion_log": "/etc/x"}', headers={"Origin": "http://evil.example"}
+    )
+    r = c.getresponse()
+    assert (
+        r.status == 403
+        and json.loads(r.read())["error"] == "cross-site request from http://evil.example refused"
+    )
+    c.close()
 
 
 @pytest.mark.loopback

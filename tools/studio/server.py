@@ -180,6 +180,11 @@ class Handler(BaseHTTPRequestHandler):
 
     # ---------------------------------------------------------------- POST
     def do_POST(self) -> None:
+        origin = self.headers.get("Origin")
+        if origin and urlparse(origin).netloc != self.headers.get("Host"):
+            # another web site's page posting to the local studio (it could start flights or read logs)
+            self._error(f"cross-site request from {origin} refused", 403)
+            return
         self._dispatch({"/api/start": self._start, "/api/stop": self._stop, "/api/save": self._save,
                         "/api/upload": self._upload, "/api/replay": self._replay,
                         "/api/field": self._field})  # fmt: skip
