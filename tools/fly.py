@@ -61,6 +61,9 @@ class Scenario:
     # at clearance_m above the terrain at x = 0, trimmed, at speed_mps (sitl --start-airborne)
     start: str = "ground"
     log_messages: bool = True  # the companion logs every MAVLink message ([log] every_message)
+    # False: the thesis's authority (the vehicle's whole thrust range, no hold-time check) instead of the
+    # companion's bounded authority around hover ([safety] bounded_authority)
+    bounded_authority: bool = True
     truth_rate_hz: float = 0.0  # Hz, SITL truth log rows; 0 = every physics step (400 Hz)
 
     def label(self) -> str:
@@ -233,13 +236,17 @@ def companion_config(scn: Scenario, log: Path, connect: str = "pipe"):
         "filter": {"kind": scn.filter},
         "vehicle": {"airframe": scn.preset},
         "log": {"path": str(log), "every_message": None if scn.log_messages else False},
+        "safety": {"bounded_authority": None if scn.bounded_authority else False},
     }  # fmt: skip
     return load_config(None, overrides)
 
 
 def log_config(scn: Scenario) -> str | None:
     """TOML for the companion settings without a CLI flag (None: the defaults do)."""
-    return None if scn.log_messages else "[log]\nevery_message = false\n"
+    toml = ("" if scn.log_messages else "[log]\nevery_message = false\n") + (
+        "" if scn.bounded_authority else "[safety]\nbounded_authority = false\n"
+    )
+    return toml or None
 
 
 def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None, rows: list | None = None) -> dict:
