@@ -52,6 +52,8 @@ def test_options_are_the_registries():
     assert names("filter") == ["none", "lowpass", "median"]
     assert names("mode") == ["position", "attitude"]
     assert opts["animation_speeds"][-1] == 0.0  # as fast as possible
+    bools = [f.name for f in dataclasses.fields(Scenario) if isinstance(f.default, bool)]
+    assert [sw["name"] for sw in opts["switches"]] == bools and "bounded_authority" in bools
 
 
 def test_a_new_preset_or_planner_appears_in_the_page_by_itself(tmp_path, monkeypatch):
@@ -206,6 +208,7 @@ def studio(tmp_path):
             "companion start check: clearance 60.0 m at tilt 75.0 deg",
         ),
         ({"scenario": {"mode": "attitude", "controller": "position"}}, "needs an attitude controller"),
+        ({"scenario": {"bounded_authority": "yes"}}, "bounded_authority must be true or false, got 'yes'"),
         ([1, 2], "must be a JSON object"),
     ],
 )

@@ -29,6 +29,18 @@ NUMBERS = {
 ANIMATION_SPEEDS = (1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 0.0)
 
 
+# on/off settings are every bool field of the Scenario (a new one appears by itself); nicer labels for some
+SWITCH_LABELS = {
+    "thrust_limits": "thrust limits",
+    "log_messages": "log every MAVLink message",
+    "bounded_authority": "bounded authority (the companion's thrust band around hover)",
+}
+
+
+def _switches() -> list[str]:
+    return [f.name for f in dataclasses.fields(Scenario) if isinstance(f.default, bool)]
+
+
 class RequestError(ValueError):
     """A request from the page that cannot be flown; the message names what was wrong."""
 
@@ -75,6 +87,7 @@ def options() -> dict:
             k: {"min": lo, "max": hi, "step": st, "unit": u, "label": lab}
             for k, (lo, hi, st, u, lab) in NUMBERS.items()
         },  # fmt: skip
+        "switches": [{"name": k, "label": SWITCH_LABELS.get(k, k.replace("_", " "))} for k in _switches()],
         "animation_speeds": list(ANIMATION_SPEEDS),
         "defaults": dataclasses.asdict(d),
     }
@@ -119,7 +132,7 @@ def scenario_from(req: dict, opts: dict, uploads: dict[str, str]) -> Scenario:
         if not lo <= v <= hi:
             raise RequestError(f"{label} ({key}) must be in [{lo:g}, {hi:g}] {unit}, got {v:g}".rstrip())
         kw[key] = int(v) if is_int else float(v)
-    for key in ("thrust_limits", "log_messages"):
+    for key in _switches():
         if key in req:
             if not isinstance(req[key], bool):
                 raise RequestError(f"{key} must be true or false, got {req[key]!r}")

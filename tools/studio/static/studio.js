@@ -46,11 +46,14 @@ function buildControls() {
     lab.append(inp, out);
     sl.appendChild(lab);
   }
-  const lim = document.createElement("label");
-  lim.innerHTML = '<input type="checkbox" id="in_thrust_limits" checked> thrust limits';
-  const lm = document.createElement("label");
-  lm.innerHTML = '<input type="checkbox" id="in_log_messages" checked> log every MAVLink message';
-  sl.append(lim, lm);
+  for (const sw of OPTS.switches) {
+    const lab = document.createElement("label");
+    lab.className = "switch";
+    const box = document.createElement("input");
+    box.type = "checkbox"; box.id = "in_" + sw.name; box.checked = OPTS.defaults[sw.name];
+    lab.append(box, " " + sw.label);
+    sl.appendChild(lab);
+  }
   const ch = $("choices");
   for (const [k, label] of SELECTS) {
     const lab = document.createElement("label");
@@ -105,8 +108,7 @@ function scenario() {
   const s = {};
   for (const [k] of SELECTS) s[k] = $("in_" + k).value;
   for (const k of SLIDERS) s[k] = Number($("in_" + k).value);
-  s.thrust_limits = $("in_thrust_limits").checked;
-  s.log_messages = $("in_log_messages").checked;
+  for (const sw of OPTS.switches) s[sw.name] = $("in_" + sw.name).checked;
   return s;
 }
 
