@@ -132,7 +132,8 @@ class Handler(BaseHTTPRequestHandler):
         self._dispatch({"/": self._static, "/static/": self._static, "/api/options": self._options,
                         "/api/events": self._events, "/files/": self._file})  # fmt: skip
 
-    do_HEAD = do_GET
+    def do_HEAD(self) -> None:  # the page and its files (an event stream has no head to give)
+        self._dispatch({"/": self._static, "/static/": self._static, "/api/options": self._options})
 
     def _static(self, url) -> None:
         name = "index.html" if url.path == "/" else url.path[len("/static/") :]
