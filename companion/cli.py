@@ -1,10 +1,18 @@
-"""``companion``: run the terrain-following companion, replay a log, list the stages.
+"""``companion``: run the terrain-following companion, check a vehicle, replay a log, list the stages.
 
     companion run --connect udpin:0.0.0.0:14550 --planner qp --controller mpc --mode attitude
+    companion check --connect /dev/ttyAMA0 --baud 921600 --log /var/log/companion/companion.mcap
     companion replay out/demo-companion.mcap --planner gaussian --out metrics.json
     companion --list-planners
 
-Config errors name the key and exit 2; start-check and log-path errors exit 2 before take-off.
+Exit codes (every subcommand): 0 done / check passed; 1 runtime failure (link lost with
+--exit-on-link-loss, a refused take-off step, a check that found a problem, an unreadable log);
+2 usage or config error (bad flag, config key, environment variable, start check, unwritable log,
+a serial link too slow for the control rate), reported before take-off; 130 interrupted.
+
+Configuration precedence: built-in defaults < the config file (``--config`` or ``$COMPANION_CONFIG``)
+< environment variables ``COMPANION_<SECTION>_<KEY>`` (e.g. ``COMPANION_LINK_CONNECT=/dev/ttyAMA0``,
+``COMPANION_MISSION_CLEARANCE_M=30``; the value is read as a TOML value, else as a string) < flags.
 """
 
 from __future__ import annotations
@@ -12,12 +20,29 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import time
+import tomllib
 
-from companion.config import CompanionConfig, ConfigError, load_config
+from companion.config import CompanionConfig, ConfigError, load_config, section_keys, section_types
 
-EXIT_OK, EXIT_FAIL, EXIT_CONFIG = 0, 1, 2
+EXIT_OK, EXIT_FAIL, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+ENV_PREFIX = "COMPANION_"
+ENV_CONFIG = "COMPANION_CONFIG"
+_QUIET = {"on": False}
+
+
+def version() -> str:
+    """The installed distribution's version (the package's own when run from a source tree)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("terrain-lookahead")
+    except metadata.PackageNotFoundError:
+        from companion import __version__
+
+        return __version__
 
 
 def _add_stage_options(p: argparse.ArgumentParser) -> None:
@@ -48,7 +73,34 @@ def _add_stage_options(p: argparse.ArgumentParser) -> None:
         default=None,
         help="ignore the thrust limits (thesis comparison)",
     )
+    _add_verbosity(p)
+
+
+def _add_verbosity(p: argparse.ArgumentParser) -> None:
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-vv: debug)")
+    p.add_argument(
+        "-q", "--quiet", action="store_true", help="errors only: no status or progress lines, no warnings"
+    )
+
+
+def _add_link_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--connect",
+        metavar="CONN",
+        help="pymavlink connection: udpin:HOST:PORT, udpout:, tcp:HOST:PORT, tcpin:HOST:PORT, or a serial "
+        "device (default udpin:0.0.0.0:14550)",
+    )
+    p.add_argument("--baud", type=int, metavar="BPS", help="serial baud rate, bit/s (default 57600)")
+    p.add_argument(
+        "--sysid", type=int, metavar="N", help="vehicle system id; 0 = first autopilot heard (default 1)"
+    )
+    p.add_argument(
+        "--stream-hz",
+        type=float,
+        metavar="HZ",
+        help="control rate = requested ATTITUDE/LOCAL_POSITION_NED/DISTANCE_SENSOR rate, Hz (default 100; "
+        "a 57600-baud serial link carries at most 34)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,9 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
         description="Terrain look-ahead companion: tilted rangefinder -> terrain map -> planner -> "
         "controller -> MAVLink (ArduPilot or PX4). Units: m, m/s, deg, s.",
     )
+    p.add_argument("--version", action="version", version=f"companion {version()}")
     p.add_argument("--list-planners", action="store_true", help="list the planners and exit")
     p.add_argument("--list-controllers", action="store_true", help="list the controllers and exit")
-    sub = p.add_subparsers(dest="command", help="run: fly; replay: replay a log")
+    p.epilog = (
+        "exit codes: 0 ok, 1 runtime failure (or check found a problem), 2 usage/config error, "
+        "130 interrupted. Config precedence: defaults < --config file ($COMPANION_CONFIG) < "
+        "COMPANION_<SECTION>_<KEY> environment variables < flags."
+    )
+    sub = p.add_subparsers(dest="command", help="run: fly; check: verify a vehicle; replay: replay a log")
     run = sub.add_parser(
         "run",
         help="connect to the autopilot and follow terrain",
@@ -67,16 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(ArduPilot) or OFFBOARD (PX4) in the air. Without --auto-takeoff it never arms or takes off "
         "by itself.",
     )
-    run.add_argument(
-        "--connect",
-        metavar="CONN",
-        help="pymavlink connection: udpin:HOST:PORT, udpout:, tcp:HOST:PORT, or a serial device "
-        "(default udpin:0.0.0.0:14550)",
-    )
-    run.add_argument("--baud", type=int, metavar="BPS", help="serial baud rate, bit/s (default 57600)")
-    run.add_argument(
-        "--sysid", type=int, metavar="N", help="vehicle system id; 0 = first autopilot heard (default 1)"
-    )
+    _add_link_options(run)
     run.add_argument(
         "--auto-takeoff",
         action="store_true",
@@ -88,6 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--log", metavar="PATH.mcap", help="MCAP log of every MAVLink message and internal topic"
+    )
+    run.add_argument(
+        "--tlog", metavar="PATH.tlog", help="also write a pymavlink/MAVProxy telemetry log of the link"
     )
     run.add_argument(
         "--exit-on-link-loss", action="store_true", help="exit (code 1) when the autopilot link is lost"
@@ -104,6 +156,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--progress-s", type=float, default=5.0, metavar="S", help="progress line period, s (5)")
     _add_stage_options(run)
+    chk = sub.add_parser(
+        "check",
+        help="verify the link, the autopilot, its parameters, the rangefinder and the log directory",
+        description="Without flying (no mode change, no arming, no parameter write): connect as `run` "
+        "would, measure the streams for a few seconds, read the parameters, check the rangefinder's "
+        "orientation and range against the altitude and the log directory; print a short report. "
+        "Exit 0 when ready to fly, 1 on a problem, 2 on a config error.",
+    )
+    _add_link_options(chk)
+    chk.add_argument(
+        "--log", metavar="PATH.mcap", help="the log path `run` will use (its directory is checked)"
+    )
+    chk.add_argument(
+        "--timeout", type=float, default=10.0, metavar="S", help="wait this long for a heartbeat, s (10)"
+    )
+    chk.add_argument(
+        "--sample-s", type=float, default=3.0, metavar="S", help="measure the streams this long, s (3)"
+    )
+    _add_stage_options(chk)
     rep = sub.add_parser(
         "replay",
         help="feed a recorded sensor stream (.mcap or .tlog) through the pipeline",
@@ -122,7 +193,13 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict]:
     """CLI flags -> {section: {key: value}} (None = not given, the file wins)."""
     g = lambda name: getattr(args, name, None)  # noqa: E731
     return {
-        "link": {"connect": g("connect"), "baud": g("baud"), "sysid": g("sysid"), "lockstep": g("lockstep")},
+        "link": {
+            "connect": g("connect"),
+            "baud": g("baud"),
+            "sysid": g("sysid"),
+            "lockstep": g("lockstep"),
+            "stream_hz": g("stream_hz"),
+        },
         "mission": {
             "clearance_m": g("clearance"),
             "speed_mps": g("speed"),
@@ -139,14 +216,66 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict]:
             "thrust_limits": False if g("no_thrust_limits") else None,
         },
         "filter": {"kind": g("filter")},
-        "log": {"path": g("log")} if g("command") == "run" else {},
+        "log": {"path": g("log")} if g("command") in ("run", "check") else {},
     }
 
 
-def config_from_args(argv: list[str]) -> CompanionConfig:
-    """The config ``companion ARGV...`` would run with (``argv`` includes ``run``). Raises ConfigError."""
+def overrides_from_env(environ=None) -> dict[str, dict]:
+    """``COMPANION_<SECTION>_<KEY>=VALUE`` -> {section: {key: value}}; VALUE is read as TOML, else text.
+
+    Raises ConfigError naming the variable when it names no section or key."""
+    environ = os.environ if environ is None else environ
+    out: dict[str, dict] = {}
+    sections = sorted(section_types(), key=len, reverse=True)
+    for name, raw in sorted(environ.items()):
+        if not name.startswith(ENV_PREFIX) or name == ENV_CONFIG:
+            continue
+        rest = name[len(ENV_PREFIX) :].lower()
+        section = next((s for s in sections if rest.startswith(s + "_")), None)
+        if section is None:
+            raise ConfigError(
+                f"environment {name}: no config section in it; use COMPANION_<SECTION>_<KEY> with a "
+                f"section of: {', '.join(section_types())}"
+            )
+        key = rest[len(section) + 1 :]
+        if key not in section_keys(section):
+            raise ConfigError(
+                f"environment {name}: [{section}] has no key {key!r}; known keys: "
+                f"{', '.join(section_keys(section))}"
+            )
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        out.setdefault(section, {})[key] = value
+    return out
+
+
+def resolve_config(args: argparse.Namespace, environ=None) -> CompanionConfig:
+    """defaults < config file (--config, else $COMPANION_CONFIG) < environment < flags."""
+    environ = os.environ if environ is None else environ
+    merged = overrides_from_env(environ)
+    if merged:
+        try:
+            load_config(None, merged, check_components=False)
+        except ConfigError as e:
+            names = ", ".join(f"{ENV_PREFIX}{s.upper()}_{k.upper()}" for s, kv in merged.items() for k in kv)
+            raise ConfigError(f"environment ({names}): {e}") from e
+    for section, values in overrides_from_args(args).items():
+        for k, v in values.items():
+            if v is not None:
+                merged.setdefault(section, {})[k] = v
+    path = args.config or environ.get(ENV_CONFIG) or None
+    return load_config(path, merged)
+
+
+def config_from_args(argv: list[str], environ=None) -> CompanionConfig:
+    """The config ``companion ARGV...`` would run with (``argv`` includes ``run``). Raises ConfigError.
+
+    ``environ`` defaults to none at all (``{}``): flights built from argv do not depend on the caller's
+    environment; the CLI itself reads ``os.environ``."""
     args = build_parser().parse_args(argv)
-    return load_config(args.config, overrides_from_args(args))
+    return resolve_config(args, {} if environ is None else environ)
 
 
 def _list(kind: str) -> int:
@@ -161,17 +290,55 @@ def _list(kind: str) -> int:
     return EXIT_OK
 
 
-def _setup_logging(verbose: int) -> None:
+def _setup_logging(verbose: int, quiet: bool = False) -> None:
     level = logging.WARNING if verbose == 0 else logging.INFO if verbose == 1 else logging.DEBUG
+    if quiet:
+        level = logging.ERROR
+    _QUIET["on"] = quiet
     logging.basicConfig(level=level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s")
 
 
 def _err(text: str) -> None:
+    """An error: always printed (stderr)."""
     print(f"companion: {text}", file=sys.stderr, flush=True)
+
+
+def _say(text: str) -> None:
+    """A status or progress line (stderr); not with -q."""
+    if not _QUIET["on"]:
+        print(f"companion: {text}", file=sys.stderr, flush=True)
 
 
 def _fmt(v, unit: str) -> str:
     return "-" if v is None else f"{v:.1f} {unit}"
+
+
+def _open_log(cfg: CompanionConfig):
+    """The rotating log when ``[log] rotate_mb`` is set (the Companion then gets none of its own)."""
+    if not (cfg.log.path and cfg.log.rotate_mb):
+        return cfg, None
+    import dataclasses
+
+    from companion.logrotate import RotatingCompanionLog
+
+    rot = RotatingCompanionLog(
+        cfg.log.path, cfg.log.every_message, int(cfg.log.rotate_mb * 1e6), cfg.log.keep_files, config=cfg
+    )
+    return dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, path=None)), rot
+
+
+def _link_budget_problem(cfg: CompanionConfig) -> str | None:
+    from companion.linkbudget import budget, is_serial
+
+    if not is_serial(cfg.link.connect):
+        return None
+    b = budget(cfg.link.baud, cfg.link.stream_hz, cfg.controller.mode)
+    if b.fits:
+        return None
+    return (
+        f"serial link too slow: {b.describe()}; set [link] stream_hz <= {b.max_stream_hz:g} "
+        f"(--stream-hz) or use a faster baud (921600)"
+    )
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -180,30 +347,46 @@ def cmd_run(args: argparse.Namespace) -> int:
     from companion.log.mcap_log import LogPathError
 
     try:
-        cfg = load_config(args.config, overrides_from_args(args))
+        cfg = resolve_config(args)
     except ConfigError as e:
         _err(f"config error: {e}")
         return EXIT_CONFIG
+    slow = _link_budget_problem(cfg)
+    if slow:
+        _err(slow)
+        return EXIT_CONFIG
+    rot = tlog = None
     try:
-        comp = Companion(cfg, cfg.link.connect)
+        run_cfg, rot = _open_log(cfg)
+        comp = Companion(run_cfg, cfg.link.connect)
+        if rot is not None:
+            comp.log = rot
+        if args.tlog:
+            from companion.tlog import attach
+
+            tlog = attach(comp.link, args.tlog)
     except (ConfigError, StartCheckError, LogPathError) as e:
+        if rot is not None:
+            rot.close()
         _err(str(e))
         return EXIT_CONFIG
     except LinkError as e:
+        if rot is not None:
+            rot.close()
         _err(str(e))
         return EXIT_FAIL
-    _err(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
+    _say(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
     last = {"status": comp.status, "t": time.monotonic(), "lost": False}
 
     def on_tick(c: Companion) -> None:
         if c.status != last["status"]:
             last["status"] = c.status
-            _err(c.status)
+            (_err if c.state in ("error", "link_lost", "failsafe") else _say)(c.status)
         now = time.monotonic()
         if now - last["t"] >= args.progress_s:
             last["t"] = now
             p = c.progress()
-            _err(
+            _say(
                 f"[{p['state']}] t={_fmt(p['t'], 's')} mode {p['mode']} flown {_fmt(p['flown_m'], 'm')} "
                 f"alt {_fmt(p['alt'], 'm')} clearance {_fmt(p['clearance_m'], 'm')}"
             )
@@ -216,21 +399,44 @@ def cmd_run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         _err("interrupted: stopped sending")
         comp.close()
-        return 130
+        return EXIT_INTERRUPTED
     finally:
         m = comp.metrics()
         comp.close()
+        if tlog is not None:
+            tlog.close()
     cyc = m["cycle_ms"]
     if cyc["n"]:
-        _err(f"cycles {cyc['n']}, compute median {cyc['median']:.3f} ms, p99 {cyc['p99']:.3f} ms")
+        _say(f"cycles {cyc['n']}, compute median {cyc['median']:.3f} ms, p99 {cyc['p99']:.3f} ms")
     pace = m["pace"]
     if pace["x_real_time"]:
         sim, wall, x = pace["sim_s"], pace["wall_s"], pace["x_real_time"]
-        _err(f"pace: {sim:.2f} s autopilot time in {wall:.2f} s wall ({x:.1f}x real time)")
-    _err(f"final: {comp.status}")
-    if comp.state == "error" or last["lost"] or not comp.done:
-        return EXIT_FAIL
-    return EXIT_OK
+        _say(f"pace: {sim:.2f} s autopilot time in {wall:.2f} s wall ({x:.1f}x real time)")
+    if rot is not None:
+        _say(f"logs: {', '.join(str(p) for p in rot.files)}")
+    failed = comp.state == "error" or last["lost"] or not comp.done
+    (_err if failed else _say)(f"final: {comp.status}")
+    return EXIT_FAIL if failed else EXIT_OK
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from companion.check import run_check
+
+    try:
+        cfg = resolve_config(args)
+    except ConfigError as e:
+        _err(f"config error: {e}")
+        return EXIT_CONFIG
+    if args.timeout <= 0 or args.sample_s <= 0:
+        _err("check: --timeout and --sample-s must be > 0")
+        return EXIT_CONFIG
+    report = run_check(cfg, timeout_s=args.timeout, sample_s=args.sample_s)
+    text = report.text()
+    if _QUIET["on"]:
+        text = "\n".join(line for line in text.splitlines() if line.lstrip().startswith("FAIL"))
+    if text:
+        print(text, flush=True)
+    return EXIT_OK if report.ok else EXIT_FAIL
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -239,8 +445,16 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from companion.replay import ReplayError, replay_file
 
     try:
+        overrides = overrides_from_env()
+        for section, values in overrides_from_args(args).items():
+            for k, v in values.items():
+                if v is not None:
+                    overrides.setdefault(section, {})[k] = v
         res = replay_file(
-            args.log_file, config_path=args.config, overrides=overrides_from_args(args), out_log=args.log
+            args.log_file,
+            config_path=args.config or os.environ.get(ENV_CONFIG) or None,
+            overrides=overrides,
+            out_log=args.log,
         )
     except ConfigError as e:
         _err(f"config error: {e}")
@@ -257,7 +471,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     if args.out:
         with open(args.out, "w", encoding="utf-8") as fh:
             fh.write(text + "\n")
-        _err(f"metrics written to {args.out}")
+        _say(f"metrics written to {args.out}")
     print(text)
     return EXIT_OK
 
@@ -272,9 +486,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_CONFIG
-    _setup_logging(args.verbose)
+    _setup_logging(args.verbose, args.quiet)
     if args.command == "run":
         return cmd_run(args)
+    if args.command == "check":
+        return cmd_check(args)
     return cmd_replay(args)
 
 

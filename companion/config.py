@@ -69,6 +69,8 @@ section       key                 unit        meaning (default)
 [safety]      range_margin        --          use at most this fraction of the max range (0.9)
 [log]         path                --          MCAP log path; omit = no log
 [log]         every_message       bool        log every MAVLink message in and out (true)
+[log]         rotate_mb           MB          start a new log file every this many MB; omit = one file
+[log]         keep_files          files       with rotate_mb: keep this many newest files; 0 = all (0)
 ============  ==================  ==========  =====================================================
 
 The ``[ingest]``, ``[filter]`` and ``[safety]`` keys are the fields of ``IngestConfig``,
@@ -167,6 +169,8 @@ class TerrainConfig:
 class LogConfig:
     path: str | None = None  # MCAP path; None = no log
     every_message: bool = True  # every MAVLink message in and out
+    rotate_mb: float | None = None  # MB per file, then the next file (companion.logrotate); None = one file
+    keep_files: int = 0  # with rotate_mb: newest files kept; 0 = all
 
 
 @dataclass(frozen=True)
@@ -234,6 +238,8 @@ _RANGES: dict[tuple[str, str], tuple] = {
     ("terrain", "ahead_m"): _POS,
     ("terrain", "behind_m"): _NONNEG,
     ("filter", "kind"): (lambda v: v in ("none", "lowpass", "median"), "'none', 'lowpass' or 'median'"),
+    ("log", "rotate_mb"): _POS,
+    ("log", "keep_files"): _NONNEG,
     ("safety", "failsafe_action"): (lambda v: v in ("hold", "land"), "'hold' or 'land'"),
 }
 

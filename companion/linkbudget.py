@@ -1,0 +1,89 @@
+"""The byte budget of a serial link: what the companion's streams need against what the baud carries.
+
+A UART with 8N1 framing moves 10 bits per byte, so ``baud / 10`` bytes per second in each direction.
+A MAVLink 2 frame is 10 header bytes + payload + 2 CRC bytes (+ 13 when signed); pymavlink trims
+trailing zero bytes of the payload, so the full payload size is the upper bound used here.
+
+Inbound (autopilot -> companion) the companion needs ATTITUDE, LOCAL_POSITION_NED and DISTANCE_SENSOR
+at the control rate ``stream_hz`` plus the HEARTBEAT and EXTENDED_SYS_STATE; outbound it sends one
+setpoint per control cycle plus its HEARTBEAT. 57600 baud (5760 B/s) cannot carry 100 Hz of either.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as _mav  # noqa: E402
+
+FRAME_OVERHEAD = 12  # MAVLink 2 header (10) + CRC (2), unsigned
+SIGNATURE_BYTES = 13
+BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
+USABLE = 0.8  # plan for at most this fraction of the raw budget (bursts, the autopilot's own traffic)
+
+# Messages per control cycle in (the control streams) and their fixed-rate companions.
+CONTROL_STREAMS = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR")
+SLOW_IN = {"HEARTBEAT": 1.0, "EXTENDED_SYS_STATE": 2.0}  # Hz
+SETPOINT = {"attitude": "SET_ATTITUDE_TARGET", "position": "SET_POSITION_TARGET_LOCAL_NED"}
+SLOW_OUT = {"HEARTBEAT": 1.0}
+
+
+def frame_bytes(msg_type: str, signed: bool = False) -> int:
+    """Largest MAVLink 2 frame of ``msg_type`` (e.g. ``"ATTITUDE"`` -> 40)."""
+    cls = getattr(_mav, f"MAVLink_{msg_type.lower()}_message")
+    return cls.unpacker.size + FRAME_OVERHEAD + (SIGNATURE_BYTES if signed else 0)
+
+
+def is_serial(conn: str) -> bool:
+    """A serial device rather than a network/file connection string."""
+    return not re.match(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin|pipe):", conn or "") and conn.startswith(
+        ("/dev/", "COM", "com", "serial:")
+    )
+
+
+@dataclass(frozen=True)
+class Budget:
+    baud: int
+    stream_hz: float
+    mode: str
+    need_in: float  # B/s, autopilot -> companion
+    need_out: float  # B/s, companion -> autopilot
+    capacity: float  # B/s, each direction
+
+    @property
+    def fits(self) -> bool:
+        return max(self.need_in, self.need_out) <= USABLE * self.capacity
+
+    @property
+    def max_stream_hz(self) -> float:
+        """The highest control rate whose traffic fits in ``USABLE`` of the link, Hz (whole Hz)."""
+        per_in = sum(frame_bytes(t) for t in CONTROL_STREAMS)
+        per_out = frame_bytes(SETPOINT[self.mode])
+        fixed_in = sum(frame_bytes(t) * hz for t, hz in SLOW_IN.items())
+        fixed_out = sum(frame_bytes(t) * hz for t, hz in SLOW_OUT.items())
+        room = USABLE * self.capacity
+        hz = min((room - fixed_in) / per_in, (room - fixed_out) / per_out)
+        return max(0.0, float(math.floor(hz)))
+
+    def describe(self) -> str:
+        return (
+            f"{self.baud} baud carries {self.capacity:.0f} B/s each way; {self.stream_hz:g} Hz control "
+            f"({self.mode} mode) needs {self.need_in:.0f} B/s in and {self.need_out:.0f} B/s out "
+            f"(plan for <= {USABLE:.0%}: {USABLE * self.capacity:.0f} B/s)"
+        )
+
+
+def budget(baud: int, stream_hz: float, mode: str = "attitude") -> Budget:
+    """What ``stream_hz`` of control needs on a ``baud`` serial link."""
+    need_in = stream_hz * sum(frame_bytes(t) for t in CONTROL_STREAMS)
+    need_in += sum(frame_bytes(t) * hz for t, hz in SLOW_IN.items())
+    need_out = stream_hz * frame_bytes(SETPOINT[mode]) + sum(
+        frame_bytes(t) * hz for t, hz in SLOW_OUT.items()
+    )
+    return Budget(baud, stream_hz, mode, need_in, need_out, baud / BITS_PER_BYTE)
+
+
+__all__ = ["Budget", "budget", "frame_bytes", "is_serial", "CONTROL_STREAMS", "USABLE"]
