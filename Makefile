@@ -10,7 +10,7 @@ ARGS ?=
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev,plot,dask]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,plot,dask,integration]'
 	touch $(STAMP)
 
 demo: $(STAMP)

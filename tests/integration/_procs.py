@@ -1,0 +1,143 @@
+"""Processes for the integration tests: the SITL, the companion and third-party tools, always stopped.
+
+A flight here is ``sitl`` and ``companion run`` as separate processes joined by whatever link the test
+is about (MAVProxy, a serial pty pair, TCP); its metrics come from the SITL's truth log, exactly as
+``tools.fly`` computes them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from tools.fly import Scenario, companion_args, engage_time, evaluate, sitl_args
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+# A short airborne mission over the flat part of `step` (the step is at 50 m): the link is the subject.
+SHORT = Scenario(start="airborne", distance_m=40.0, log_messages=False, truth_rate_hz=50.0)
+
+
+def env() -> dict:
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join([str(ROOT), e.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    e.setdefault("MAVLINK20", "1")
+    return {k: v for k, v in e.items() if not k.startswith("COMPANION_")}
+
+
+def free_port(kind=socket.SOCK_DGRAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Procs:
+    """Started processes, stopped in reverse order on exit (SIGTERM, then SIGKILL after 10 s)."""
+
+    def __init__(self, tmp: Path):
+        self.tmp = Path(tmp)
+        self.procs: list[tuple[str, subprocess.Popen, object]] = []
+
+    def start(
+        self, name: str, argv: list[str], stdin=None, stdout_file: bool = True, **kw
+    ) -> subprocess.Popen:
+        out = open(self.tmp / f"{name}.out", "w") if stdout_file else subprocess.PIPE  # noqa: SIM115
+        p = subprocess.Popen(
+            argv, stdin=stdin, stdout=out, stderr=subprocess.STDOUT, text=True, env=env(), cwd=self.tmp, **kw
+        )
+        self.procs.append((name, p, out))
+        return p
+
+    def output(self, name: str) -> str:
+        return (self.tmp / f"{name}.out").read_text(errors="replace")
+
+    def stop(self, name: str) -> int | None:
+        for n, p, _ in self.procs:
+            if n == name:
+                return _stop(p)
+        raise KeyError(name)
+
+    def __enter__(self) -> Procs:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for _n, p, out in reversed(self.procs):
+            _stop(p)
+            if hasattr(out, "close"):
+                out.close()
+
+
+def _stop(p: subprocess.Popen) -> int | None:
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(timeout=10)
+    return p.returncode
+
+
+def sitl_cmd(scn: Scenario, out: str | list[str], truth: Path, lockstep: bool = True, extra=()) -> list[str]:
+    outs = [out] if isinstance(out, str) else list(out)
+    args = sitl_args(scn, outs[0], truth, lockstep=lockstep)
+    for o in outs[1:]:
+        args += ["--out", o]
+    return [sys.executable, "-m", "sitl", *args, *extra]
+
+
+def companion_cmd(scn: Scenario, connect: str, log: Path, lockstep: bool = True, extra=()) -> list[str]:
+    args = companion_args(scn, connect, log, lockstep=lockstep)
+    budget = 120.0
+    return [sys.executable, "-m", "companion", *args, "--max-wall", str(budget), *extra]
+
+
+def wait_for(pred, timeout: float, what: str, step: float = 0.05):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        v = pred()
+        if v:
+            return v
+        time.sleep(step)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+@dataclasses.dataclass
+class Flown:
+    metrics: dict
+    status: str
+    output: str
+    engage_t: float | None
+
+
+def finish(
+    procs: Procs, comp: subprocess.Popen, scn: Scenario, truth: Path, log: Path, timeout=150.0
+) -> Flown:
+    """Wait for the companion, stop everything else, evaluate the flight from the truth log."""
+    try:
+        comp.wait(timeout=timeout)
+    finally:
+        for _n, p, _o in procs.procs:
+            if p is not comp:
+                _stop(p)
+    out = procs.output("companion")
+    assert comp.returncode == 0, f"companion exited {comp.returncode}:\n{out[-3000:]}"
+    final = [line for line in out.splitlines() if "final:" in line]
+    eng = engage_time(log)
+    return Flown(evaluate(scn, truth, eng), final[-1] if final else "", out, eng)
+
+
+def assert_mission_flown(f: Flown, scn: Scenario) -> None:
+    """Done in the hold, the whole distance, never below the clearance floor the scenario allows."""
+    m = f.metrics
+    assert "done: holding" in f.status, f.output[-2000:]
+    assert not m["crash"], m
+    assert m["distance_m"] >= 0.95 * scn.distance_m, m
+    # flat ground here: within 5 m of the clearance all the way (the sensor noise is 0.5 m)
+    assert m["min_clear"] >= scn.clearance_m - 5.0, m
+    assert m["max_err"] <= 5.0, m
