@@ -15,7 +15,10 @@ import sys
 import time
 from pathlib import Path
 
-from tools.fly import Scenario, companion_args, engage_time, evaluate, sitl_args
+from companion.log.reader import read_json_topic
+from sitl.dynamics import load_preset
+from tools.fly import Scenario, companion_args, engage_time, sitl_args
+from tools.metrics import flight_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -129,7 +132,16 @@ def finish(
     assert comp.returncode == 0, f"companion exited {comp.returncode}:\n{out[-3000:]}"
     final = [line for line in out.splitlines() if "final:" in line]
     eng = engage_time(log)
-    return Flown(evaluate(scn, truth, eng), final[-1] if final else "", out, eng)
+    assert eng is not None, f"the companion never engaged:\n{out[-2000:]}"
+    rows = read_json_topic(truth, "/truth")
+    # the window the companion flew: from where it engaged (the SITL may have cruised before it
+    # connected) for the mission's distance
+    x0 = next(r["x"] for r in rows if r["t"] >= eng)
+    pre = load_preset(scn.preset)
+    m = flight_metrics(
+        rows, scn.clearance_m, pre.thrust_min_n, pre.thrust_max_n, eng, x0, x0 + scn.distance_m
+    )
+    return Flown(m, final[-1] if final else "", out, eng)
 
 
 def assert_mission_flown(f: Flown, scn: Scenario) -> None:
@@ -137,7 +149,7 @@ def assert_mission_flown(f: Flown, scn: Scenario) -> None:
     m = f.metrics
     assert "done: holding" in f.status, f.output[-2000:]
     assert not m["crash"], m
-    assert m["distance_m"] >= 0.95 * scn.distance_m, m
+    assert m["distance_m"] >= 0.95 * scn.distance_m, m  # x at the last row in the window - x at engage
     # flat ground here: within 5 m of the clearance all the way (the sensor noise is 0.5 m)
     assert m["min_clear"] >= scn.clearance_m - 5.0, m
     assert m["max_err"] <= 5.0, m
