@@ -341,6 +341,18 @@ def _link_budget_problem(cfg: CompanionConfig) -> str | None:
     )
 
 
+def _serial_streams(link, cfg: CompanionConfig) -> None:
+    """On a serial link, ask the autopilot to stop the position/altitude streams the companion does not
+    read (GLOBAL_POSITION_INT, ALTITUDE): every byte of a slow link goes to the control streams."""
+    from companion.linkbudget import is_serial
+
+    if is_serial(cfg.link.connect):
+        from companion.link.connection import mavlink
+
+        for mid in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ALTITUDE):
+            link.optional_streams[mid] = 0.0  # SET_MESSAGE_INTERVAL -1: off (at the first heartbeat)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from companion.app import Companion, StartCheckError
     from companion.link.connection import LinkError
@@ -361,6 +373,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         comp = Companion(run_cfg, cfg.link.connect)
         if rot is not None:
             comp.log = rot
+        _serial_streams(comp.link, cfg)
         if args.tlog:
             from companion.tlog import attach
 
