@@ -136,6 +136,8 @@ def read_tlog(path: str | Path) -> Recording:
         raise ReplayError(f"{path}: cannot open tlog: {e}") from e
     rec = Recording()
     n = 0
+    engage: list[int] = []
+    flying: bool | None = None  # None: the tlog has no state STATUSTEXT of the companion's
     try:
         while True:
             try:
@@ -154,13 +156,33 @@ def read_tlog(path: str | Path) -> Recording:
                     )
                 continue
             if msg.get_srcComponent() == COMPANION_COMPONENT:
-                if msg.get_type() in SETPOINT_TYPES:
+                state = _state_of_statustext(msg)
+                if state is not None:  # `companion run --tlog`: its state changes, as MCAP's /state
+                    if state == "engaged":
+                        engage.append(len(rec.inbound))
+                    flying = state in _FLYING
+                if msg.get_type() in SETPOINT_TYPES and flying is not False:
                     rec.recorded_setpoints.append(msg)
                 continue
             rec.inbound.append((getattr(msg, "_timestamp", 0.0), msg))
     finally:
         mlog.close()
+    if flying is not None:
+        rec.engage_at = engage
     return rec
+
+
+_STATES = ("waiting_autopilot", "takeoff", "waiting_for_pilot", "engaged", "holding", "failsafe", "done",
+           "error", "link_lost")  # fmt: skip
+
+
+def _state_of_statustext(msg) -> str | None:
+    """The companion's state from the first chunk of its STATUSTEXT ``"state: reason"``, else None."""
+    if msg.get_type() != "STATUSTEXT" or getattr(msg, "chunk_seq", 0):
+        return None
+    text = msg.text if isinstance(msg.text, str) else msg.text.decode("ascii", "replace")
+    head = text.split(":", 1)[0].strip()
+    return head if head in _STATES and ":" in text else None
 
 
 def read_recording(path: str | Path) -> Recording:
