@@ -1,12 +1,13 @@
 """Size-based rotation of the companion's MCAP log, without a gap.
 
 ``companion run --log logs/companion.mcap`` with ``[log] rotate_mb = 64`` writes
-``logs/companion-00001.mcap``, ``-00002.mcap``, ...: when a file has reached ``rotate_mb`` the next
-record goes to a new file, in the same thread, between two records -- nothing is lost or written
-twice. Every file is a complete MCAP (schemas, channels, summary) that opens with ``/config``, so
-each one can be opened in Foxglove or replayed on its own. Numbering continues from the files
-already in the directory, so a restarted service never overwrites a log; ``keep_files`` (> 0)
-deletes the oldest files beyond that many.
+``logs/companion-00001.mcap``, ``-00002.mcap``, ...: when a file has reached ``rotate_mb`` on disk
+(MCAP writes 256 KiB chunks, so a file ends up to one chunk larger) the next record goes to a new
+file, in the same thread, between two records -- nothing is lost or written twice. Every file is a
+complete MCAP (schemas, channels, summary) that opens with ``/config``, so each one can be opened in
+Foxglove or replayed on its own. Numbering continues from the files already in the directory, so a
+restarted service never overwrites a log; ``keep_files`` (> 0) deletes the oldest files beyond that
+many.
 """
 
 from __future__ import annotations
