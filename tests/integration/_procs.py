@@ -46,12 +46,17 @@ class Procs:
         self.tmp = Path(tmp)
         self.procs: list[tuple[str, subprocess.Popen, object]] = []
 
-    def start(
-        self, name: str, argv: list[str], stdin=None, stdout_file: bool = True, **kw
-    ) -> subprocess.Popen:
-        out = open(self.tmp / f"{name}.out", "w") if stdout_file else subprocess.PIPE  # noqa: SIM115
+    def start(self, name: str, argv: list[str], stdin=None, env_=None) -> subprocess.Popen:
+        """``argv`` with its output in ``NAME.out`` in the test's directory (also its working directory)."""
+        out = open(self.tmp / f"{name}.out", "w")  # noqa: SIM115 - closed in __exit__
         p = subprocess.Popen(
-            argv, stdin=stdin, stdout=out, stderr=subprocess.STDOUT, text=True, env=env(), cwd=self.tmp, **kw
+            argv,
+            stdin=stdin,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            text=True,
+            env=env_ or env(),
+            cwd=self.tmp,
         )
         self.procs.append((name, p, out))
         return p
