@@ -23,6 +23,7 @@ from mcap.reader import make_reader
 
 from companion.logrotate import rotated_paths
 from tests.integration._procs import (
+    ROOT,
     SHORT,
     Procs,
     assert_mission_flown,
@@ -141,3 +142,44 @@ def test_every_logged_message_matches_its_schema(flight):
     for topic in ("/mavlink/in", "/mavlink/out", "/range", "/plan", "/command", "/state", "/config",
                   "/events", "/truth"):  # fmt: skip
         assert checked.get(topic, 0) > 0, (topic, checked)
+
+
+def _layout_paths():
+    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
+    panels = layout["configById"]
+
+    def leaves(node):
+        if isinstance(node, str):
+            yield node
+        else:
+            yield from leaves(node["first"])
+            yield from leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)  # every panel placed, none missing
+    for cfg in panels.values():
+        for p in cfg.get("paths", []):
+            yield p["value"]
+        if "xAxisPath" in cfg:
+            yield cfg["xAxisPath"]["value"]
+        if "topicPath" in cfg:
+            yield cfg["topicPath"]
+
+
+def test_the_foxglove_layout_shows_fields_the_flight_logged(flight):
+    """Every message path of docs/foxglove-layout.json names a topic and a field this flight's logs have
+    with a numeric/string value somewhere (so each panel draws something)."""
+    values: dict[str, dict[str, list]] = {}
+    for f in [*flight["files"], flight["truth"]]:
+        for _s, topic, m in _records(f):
+            d = json.loads(m.data)
+            slot = values.setdefault(topic, {})
+            for k, v in d.items():
+                if v is not None:
+                    slot.setdefault(k, []).append(v)
+    for path in _layout_paths():
+        topic, _, field = path.partition(".")
+        assert topic in values, (path, sorted(values))
+        if field:
+            assert values[topic].get(field), (path, sorted(values[topic]))
+    hits = values["/range"]["hit_h"]
+    assert len(hits) > 300 and max(hits) - min(hits) < 3.0  # flat ground: the beam hits around h = 0
