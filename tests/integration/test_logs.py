@@ -144,6 +144,13 @@ def test_every_logged_message_matches_its_schema(flight):
         assert checked.get(topic, 0) > 0, (topic, checked)
 
 
+def _rows(files, topic):
+    for f in files:
+        for _s, t, m in _records(f):
+            if t == topic:
+                yield json.loads(m.data)
+
+
 def _layout_paths():
     layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
     panels = layout["configById"]
@@ -181,5 +188,9 @@ def test_the_foxglove_layout_shows_fields_the_flight_logged(flight):
         assert topic in values, (path, sorted(values))
         if field:
             assert values[topic].get(field), (path, sorted(values[topic]))
-    hits = values["/range"]["hit_h"]
-    assert len(hits) > 300 and max(hits) - min(hits) < 3.0  # flat ground: the beam hits around h = 0
+    # the beam hits draw `step`: ground at 0 before 50 m, the 5 m step on 50-80 m (+-0.5 m noise)
+    hits = [(r["hit_s"], r["hit_h"]) for r in _rows(flight["files"], "/range") if r.get("hit_s") is not None]
+    assert len(hits) > 300
+    assert all(abs(h) <= 0.6 for s, h in hits if s < 49.5), [x for x in hits if x[0] < 49.5][:5]
+    assert all(abs(h - 5.0) <= 0.6 for s, h in hits if 50.5 < s < 80), [x for x in hits if x[0] > 50.5][:5]
+    assert max(s for s, _ in hits) > 70.0  # 40 m flown, the beam 40 m ahead at 40 m up
