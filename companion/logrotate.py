@@ -4,14 +4,16 @@
 ``logs/companion-00001.mcap``, ``-00002.mcap``, ...: when a file has reached ``rotate_mb`` on disk
 (MCAP writes 256 KiB chunks, so a file ends up to one chunk larger) the next record goes to a new
 file, in the same thread, between two records -- nothing is lost or written twice. Every file is a
-complete MCAP (schemas, channels, summary) that opens with ``/config``, so each one can be opened in
-Foxglove or replayed on its own. Numbering continues from the files already in the directory, so a
-restarted service never overwrites a log; ``keep_files`` (> 0) deletes the oldest files beyond that
-many.
+complete MCAP (schemas, channels, summary) that opens with ``/config`` and the companion's current
+``/state``, with its ``n_in`` indices counted from the file's own first inbound message, so each one
+opens in Foxglove and replays on its own. Numbering continues from the files already in the
+directory, so a restarted service never overwrites a log; ``keep_files`` (> 0) deletes the oldest
+files beyond that many.
 """
 
 from __future__ import annotations
 
+import base64
 import logging
 import re
 from pathlib import Path
@@ -49,6 +51,10 @@ class RotatingCompanionLog(CompanionLog):
         self.index = self._index_of(existing[-1]) + 1 if existing else 1
         self.files: list[Path] = []
         self._last_t = 0.0
+        self._n_in = 0  # the newest inbound-message index written (counted from the process start)
+        self._n_base = 0  # the current file's n_in are counted from here
+        self._state: dict | None = None  # the newest /state record: restated at the top of each file
+        self._heartbeat = None  # the newest autopilot HEARTBEAT received: restated too (mode, armed)
         super().__init__(self._path(self.index), every_message)
         self._opened()
 
@@ -67,7 +73,20 @@ class RotatingCompanionLog(CompanionLog):
 
     def write(self, topic: str, t: float, data: dict) -> None:
         self._last_t = t
+        if topic == "/state":
+            self._state = dict(data)
+            if data.get("n_in") is not None:
+                self._n_in = max(self._n_in, data["n_in"])
+                data = {**data, "n_in": max(0, data["n_in"] - self._n_base)}
         super().write(topic, t, data)
+
+    def mavlink(self, direction: str, t: float, msg, n_in: int | None = None) -> None:
+        if direction == "in" and msg.get_type() == "HEARTBEAT" and getattr(msg, "autopilot", 8) != 8:
+            self._heartbeat = (t, msg)  # autopilot 8 = MAV_AUTOPILOT_INVALID: not the vehicle
+        if n_in is not None:
+            self._n_in = max(self._n_in, n_in)
+            n_in = max(0, n_in - self._n_base)
+        super().mavlink(direction, t, msg, n_in)
 
     def flush(self) -> None:
         super().flush()
@@ -83,8 +102,22 @@ class RotatingCompanionLog(CompanionLog):
         self.mcap, self.path = new, new.path
         old.close()
         log.info("log rotated: %s -> %s", old.path, new.path)
+        self._n_base = self._n_in
         self._opened()
-        super().flush()  # the /config record
+        CompanionLog.flush(self)  # /config first
+        if self._heartbeat is not None:  # the vehicle's mode and armed state, marked "restated"
+            t, msg = self._heartbeat
+            new.write(
+                "/mavlink/in",
+                self._last_t,
+                {"t": self._last_t, "msgid": msg.get_msgId(), "type": msg.get_type(),
+                 "sysid": msg.get_srcSystem(), "compid": msg.get_srcComponent(),
+                 "raw": base64.b64encode(bytes(msg.get_msgbuf())).decode("ascii"), "fields": msg.to_dict(),
+                 "n_in": None, "restated": True},
+            )  # fmt: skip
+        if self._state is not None:  # where the companion is now: replay engages from the file's start
+            CompanionLog.write(self, "/state", self._last_t, {**self._state, "n_in": 0})
+            CompanionLog.flush(self)
 
     def _prune(self) -> None:
         if self.keep_files <= 0:

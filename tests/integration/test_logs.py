@@ -114,8 +114,8 @@ def test_rotation_splits_without_a_gap(flight):
         for _s, t, m in _records(f):
             if t == "/command":
                 cycles.append(json.loads(m.data)["n"])
-            elif t == "/mavlink/in":
-                inbound += 1
+            elif t == "/mavlink/in" and not json.loads(m.data).get("restated"):
+                inbound += 1  # (a continuation file restates the last autopilot HEARTBEAT)
     assert cycles == list(range(1, len(cycles) + 1))  # every control cycle once, in order
     mlog = mavutil.mavlink_connection(str(flight["tlog"]))
     tlog_in = 0
@@ -194,3 +194,17 @@ def test_the_foxglove_layout_shows_fields_the_flight_logged(flight):
     assert all(abs(h) <= 0.6 for s, h in hits if s < 49.5), [x for x in hits if x[0] < 49.5][:5]
     assert all(abs(h - 5.0) <= 0.6 for s, h in hits if 50.5 < s < 80), [x for x in hits if x[0] > 50.5][:5]
     assert max(s for s, _ in hits) > 70.0  # 40 m flown, the beam 40 m ahead at 40 m up
+
+
+def test_a_continuation_file_replays_on_its_own(flight, tmp_path):
+    third = flight["files"][2]
+    out = tmp_path / "m.json"
+    p = subprocess.run(
+        [sys.executable, "-m", "companion", "replay", str(third), "--out", str(out)],
+        env=env(), capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    r = json.loads(out.read_text())["replay"]
+    # it opens engaged (its /state, the restated HEARTBEAT: GUIDED, armed), so it flies every recorded
+    # cycle; not bit for bit: the terrain map and the controller start without the earlier history
+    assert r["recorded_setpoints"] > 50 and r["setpoints"] == r["recorded_setpoints"], r
