@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import select
+import signal
 import sys
 import threading
 import time
@@ -186,8 +187,16 @@ def main(argv=None) -> int:
     p.add_argument("--baud", type=int, default=57600, help="emulated UART rate, bit/s (default 57600)")
     p.add_argument("--buffer", type=int, default=1024, help="transmit buffer per direction, bytes (1024)")
     a = p.parse_args(argv)
+
+    def stop(_sig, _frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
     link = PtyLink(a.baud, a.buffer).start()
-    print(f"a: {link.a}\nb: {link.b}\n({a.baud} baud, {a.baud // BITS_PER_BYTE} B/s each way; Ctrl-C stops)")
+    print(
+        f"a: {link.a}\nb: {link.b}\n"
+        f"({a.baud} baud, {a.baud // BITS_PER_BYTE} B/s each way; Ctrl-C or SIGTERM stops)"
+    )
     sys.stdout.flush()
     try:
         while True:

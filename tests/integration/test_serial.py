@@ -23,6 +23,7 @@ from tests.integration._procs import (
     env,
     finish,
     sitl_cmd,
+    wait_for,
 )
 from tests.integration.ptylink import PtyLink
 
@@ -96,6 +97,10 @@ def test_loopback_mission_over_a_serial_link(tmp_path, baud, stream_hz, mode):
         )
         time.sleep(1.0)
         procs.start("sitl", sitl_cmd(scn, f"{link.a}:{baud}", truth))
+        # until the companion's SET_MESSAGE_INTERVALs arrive the SITL sends its default rates (more than
+        # 57600 baud carries; a real ArduPilot port with SRn_* = 0 sends nothing): measure from engagement
+        wait_for(lambda: "engaged:" in procs.output("companion") or comp.poll() is not None, 60, "engaged")
+        link.mark()
         flown = finish(procs, comp, scn, truth, log)
         st = link.stats()
     assert_mission_flown(flown, scn)
