@@ -28,6 +28,7 @@ import tomllib
 from companion.config import CompanionConfig, ConfigError, load_config, section_keys, section_types
 
 EXIT_OK, EXIT_FAIL, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+MAV_SEVERITY_WARNING = 4
 ENV_PREFIX = "COMPANION_"
 ENV_CONFIG = "COMPANION_CONFIG"
 _QUIET = {"on": False}
@@ -390,8 +391,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_FAIL
     _say(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
     last = {"status": comp.status, "t": time.monotonic(), "lost": False}
+    from companion.linkbudget import RateWatch
+
+    watch = RateWatch(cfg.link.stream_hz)
 
     def on_tick(c: Companion) -> None:
+        if c.link.streams_ready:  # the streams were asked for and acknowledged: are they arriving?
+            for text in watch.update(c.link.t, c.ingest.accepted):
+                _err(text)
+                c.link.statustext(text, MAV_SEVERITY_WARNING)
+                if c.log is not None:
+                    c.log.event(c.link.t or 0.0, "link", text)
         if c.status != last["status"]:
             last["status"] = c.status
             (_err if c.state in ("error", "link_lost", "failsafe") else _say)(c.status)

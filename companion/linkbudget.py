@@ -86,4 +86,50 @@ def budget(baud: int, stream_hz: float, mode: str = "attitude") -> Budget:
     return Budget(baud, stream_hz, mode, need_in, need_out, baud / BITS_PER_BYTE)
 
 
-__all__ = ["Budget", "budget", "frame_bytes", "is_serial", "CONTROL_STREAMS", "USABLE"]
+class RateWatch:
+    """Says when a control stream arrives slower than asked (a slow or lossy link), from message counts.
+
+    ``update(t, counts)`` with the autopilot time (s) and the running count of each stream's accepted
+    messages returns the warnings due: a stream below ``tolerance`` of ``stream_hz`` over the last
+    ``window_s`` of autopilot time, each stream at most once every ``repeat_s``. A count that goes back
+    (the pipeline was re-initialised) restarts the window.
+    """
+
+    def __init__(
+        self, stream_hz: float, window_s: float = 2.0, tolerance: float = 0.8, repeat_s: float = 30.0
+    ):
+        self.stream_hz = stream_hz
+        self.window_s = window_s
+        self.tolerance = tolerance
+        self.repeat_s = repeat_s
+        self._start: tuple[float, dict[str, int]] | None = None
+        self._said: dict[str, float] = {}
+
+    def update(self, t: float | None, counts: dict[str, int]) -> list[str]:
+        if t is None:
+            return []
+        if (
+            self._start is None
+            or t < self._start[0]
+            or any(counts.get(k, 0) < v for k, v in self._start[1].items())
+        ):
+            self._start = (t, dict(counts))
+            return []
+        t0, c0 = self._start
+        if t - t0 < self.window_s:
+            return []
+        out = []
+        for name in CONTROL_STREAMS:
+            hz = (counts.get(name, 0) - c0.get(name, 0)) / (t - t0)
+            last = self._said.get(name)
+            if hz < self.tolerance * self.stream_hz and (last is None or t - last >= self.repeat_s):
+                self._said[name] = t
+                out.append(
+                    f"link too slow: {name} at {hz:.1f} Hz of the {self.stream_hz:g} Hz asked "
+                    f"(a slow or lossy link, or the autopilot caps the rate)"
+                )
+        self._start = (t, dict(counts))
+        return out
+
+
+__all__ = ["Budget", "RateWatch", "budget", "frame_bytes", "is_serial", "CONTROL_STREAMS", "USABLE"]
