@@ -87,9 +87,16 @@ def test_replay_with_another_planner_engages_at_the_same_point(pilot_log):
     assert res.mismatches > 0  # a different planner flies differently
 
 
-def _write_tlog(mcap_path, tlog_path):
-    """A .tlog of the same flight: every packet in and out, in order, 8-byte timestamps."""
+def _write_tlog(mcap_path, tlog_path, keep_statustext=True):
+    """A .tlog of the same flight: every packet in and out, in order, 8-byte timestamps (without the
+    companion's STATUSTEXT unless ``keep_statustext``)."""
     res = read_log(mcap_path, ["/mavlink/in", "/mavlink/out"])
+    if not keep_statustext:
+        res.messages = [
+            m
+            for m in res.messages
+            if not (m[0] == "/mavlink/out" and json.loads(m[2])["type"] == "STATUSTEXT")
+        ]
     with open(tlog_path, "wb") as fh:
         for _topic, t, payload in res.messages:
             raw = base64.b64decode(json.loads(payload)["raw"])
@@ -98,9 +105,21 @@ def _write_tlog(mcap_path, tlog_path):
 
 def test_tlog_replay_engages_from_the_heartbeat_and_reproduces(pilot_log, tmp_path):
     tlog = tmp_path / "flight.tlog"
-    _write_tlog(pilot_log, tlog)
+    _write_tlog(pilot_log, tlog, keep_statustext=False)  # e.g. a ground station's tlog
     rec = read_recording(tlog)
     assert rec.engage_at is None and rec.recorded_setpoints
+    cfg = replay_config(rec, overrides={"planner": {"name": "cubic"}, "mission": {"distance_m": 30.0}})
+    res = replay(rec, cfg)
+    assert res.compared > 100 and res.mismatches == 0
+
+
+def test_tlog_replay_engages_where_the_companion_said_so(pilot_log, tmp_path):
+    """With the companion's own STATUSTEXT state texts in the tlog (``run --tlog``), replay engages at the
+    same inbound message as the MCAP's /state records."""
+    tlog = tmp_path / "flight.tlog"
+    _write_tlog(pilot_log, tlog)
+    rec = read_recording(tlog)
+    assert rec.engage_at == read_recording(pilot_log).engage_at and rec.engage_at
     cfg = replay_config(rec, overrides={"planner": {"name": "cubic"}, "mission": {"distance_m": 30.0}})
     res = replay(rec, cfg)
     assert res.compared > 100 and res.mismatches == 0
