@@ -134,8 +134,12 @@ def test_sitl_mavproxy_companion_and_ground_station_at_once(tmp_path):
             hb = gcs.wait_heartbeat(timeout=20)
             assert hb is not None and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
             # the GCS reads a parameter through MAVProxy while the companion flies
-            gcs.mav.param_request_read_send(1, 1, b"GUID_TIMEOUT", -1)
-            pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=10)
+            pv = None
+            for _ in range(10):  # as a ground station does: ask again until answered
+                gcs.mav.param_request_read_send(1, 1, b"GUID_TIMEOUT", -1)
+                pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=1)
+                if pv is not None:
+                    break
             assert pv is not None and pv.param_id == "GUID_TIMEOUT" and pv.param_value == 3.0
             xs = []
             end = time.monotonic() + 60
