@@ -72,7 +72,7 @@ def test_mavproxy_console_against_the_sitl(tmp_path, flavor):
     spec = ARDUPILOT if flavor == "ardupilot" else PX4
     with Procs(tmp_path) as procs:
         procs.start("sitl", sitl_cmd_plain(flavor, port))
-        con = Console(procs, f"udpin:127.0.0.1:{port}")
+        con = Console(procs, f"udpin:127.0.0.1:{port}", outs=[f"udpout:127.0.0.1:{free_port()}"])
         con.expect("Detected vehicle 1:1", 20)
         # the mode name MAVProxy derives from the heartbeat (type, autopilot, custom_mode)
         con.expect("Mode STABILIZE" if flavor == "ardupilot" else "Mode POSCTL")
