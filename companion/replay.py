@@ -137,6 +137,7 @@ def read_tlog(path: str | Path) -> Recording:
     rec = Recording()
     n = 0
     engage: list[int] = []
+    pending = False
     flying: bool | None = None  # None: the tlog has no state STATUSTEXT of the companion's
     try:
         while True:
@@ -160,9 +161,13 @@ def read_tlog(path: str | Path) -> Recording:
                 if state is not None:  # `companion run --tlog`: its state changes, as MCAP's /state
                     if state == "engaged":
                         engage.append(len(rec.inbound))
+                        pending = True
                     flying = state in _FLYING
                 if msg.get_type() in SETPOINT_TYPES and flying is not False:
                     rec.recorded_setpoints.append(msg)
+                    if pending:  # a recorder may log the state text after later inbound messages
+                        pending = False  # (MAVProxy): never later than the report the setpoint answered
+                        engage[-1] = min(engage[-1], _answered(rec.inbound, msg.time_boot_ms, engage[-1]))
                 continue
             rec.inbound.append((getattr(msg, "_timestamp", 0.0), msg))
     finally:
@@ -174,6 +179,17 @@ def read_tlog(path: str | Path) -> Recording:
 
 _STATES = ("waiting_autopilot", "takeoff", "waiting_for_pilot", "engaged", "holding", "failsafe", "done",
            "error", "link_lost")  # fmt: skip
+
+
+def _answered(inbound: list, time_boot_ms: int, default: int, back: int = 1000) -> int:
+    """The 1-based index of the LOCAL_POSITION_NED stamped ``time_boot_ms`` (the report a setpoint
+    answered) among the last ``back`` inbound messages; ``default`` if none. A recorder that interleaves
+    the two directions in its own order (MAVProxy's tlog) then engages replay where the companion did."""
+    for j in range(len(inbound) - 1, max(-1, len(inbound) - 1 - back), -1):
+        m = inbound[j][1]
+        if m.get_type() == "LOCAL_POSITION_NED" and m.time_boot_ms == time_boot_ms:
+            return j + 1
+    return default
 
 
 def _state_of_statustext(msg) -> str | None:

@@ -105,6 +105,26 @@ def companion_cmd(scn: Scenario, connect: str, log: Path, lockstep: bool = True,
     return [sys.executable, "-m", "companion", *args, "--max-wall", str(budget), *extra]
 
 
+def stage_flags(scn: Scenario) -> list[str]:
+    """The flags `companion replay` needs to fly a recorded ``scn`` as `companion run` did."""
+    return ["--planner", scn.planner, "--controller", scn.controller, "--mode", scn.mode,
+            "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
+            "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m),
+            "--filter", scn.filter]  # fmt: skip
+
+
+def replay_json(log: Path, scn: Scenario, out: Path) -> dict:
+    """`companion replay LOG` with the flight's flags; its "replay" metrics."""
+    p = subprocess.run(
+        [sys.executable, "-m", "companion", "replay", str(log), *stage_flags(scn), "--out", str(out)],
+        env=env(), capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert p.returncode == 0, p.stderr[-2000:]
+    import json
+
+    return json.loads(out.read_text())["replay"]
+
+
 def wait_for(pred, timeout: float, what: str, step: float = 0.05):
     end = time.monotonic() + timeout
     while time.monotonic() < end:

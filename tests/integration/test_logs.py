@@ -31,6 +31,7 @@ from tests.integration._procs import (
     env,
     finish,
     free_port,
+    replay_json,
     sitl_cmd,
 )
 
@@ -39,7 +40,6 @@ from pymavlink import mavutil  # noqa: E402
 
 pytestmark = [pytest.mark.integration, pytest.mark.loopback]
 ROTATE_MB = 0.25
-FLAGS = ["--mode", "attitude", "--controller", "mpc", "--distance", "40"]
 
 
 @pytest.fixture(scope="module")
@@ -86,13 +86,7 @@ def test_tlog_is_a_pymavlink_telemetry_log_of_both_directions(flight):
 
 
 def test_replay_of_the_tlog_reproduces_every_setpoint(flight, tmp_path):
-    out = tmp_path / "metrics.json"
-    p = subprocess.run(
-        [sys.executable, "-m", "companion", "replay", str(flight["tlog"]), *FLAGS, "--out", str(out)],
-        env=env(), capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert p.returncode == 0, p.stderr
-    r = json.loads(out.read_text())["replay"]
+    r = replay_json(flight["tlog"], flight["scn"], tmp_path / "metrics.json")
     assert r["recorded_setpoints"] >= 390 and r["setpoints"] == r["recorded_setpoints"], r
     assert r["mismatches"] == 0, r
 

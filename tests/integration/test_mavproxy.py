@@ -25,6 +25,7 @@ from tests.integration._procs import (
     companion_cmd,
     finish,
     free_port,
+    replay_json,
     sitl_cmd,
     wait_for,
 )
@@ -78,8 +79,8 @@ def test_mavproxy_console_against_the_sitl(tmp_path, flavor):
         con.expect("Mode STABILIZE" if flavor == "ardupilot" else "Mode POSCTL")
         if flavor == "ardupilot":
             con.send("mode GUIDED")
-            out = con.expect("Mode GUIDED")
-            assert "DO_SET_MODE: ACCEPTED" in out
+            con.expect("DO_SET_MODE: ACCEPTED")
+            con.expect("Mode GUIDED")  # (each expect reads everything printed since the command)
         else:
             # MAVProxy 1.8's `mode NAME` passes PX4's (base, main, sub) tuple as one float and fails for
             # every PX4; DO_SET_MODE by hand: custom, main mode 4 (AUTO), sub mode 3 (LOITER)
@@ -87,8 +88,8 @@ def test_mavproxy_console_against_the_sitl(tmp_path, flavor):
             con.send("long DO_SET_MODE 1 4 3")
             con.expect("Mode LOITER")
         con.send("arm throttle")
-        out = con.expect("ARMED")
-        assert "COMPONENT_ARM_DISARM: ACCEPTED" in out
+        con.expect("COMPONENT_ARM_DISARM: ACCEPTED")
+        con.expect("ARMED")
         con.send("mode LOITER" if flavor == "ardupilot" else "long DO_SET_MODE 1 3")
         con.expect("Mode LOITER" if flavor == "ardupilot" else "Mode POSCTL")
         con.send("param fetch")
@@ -153,3 +154,7 @@ def test_sitl_mavproxy_companion_and_ground_station_at_once(tmp_path):
     assert_mission_flown(flown, scn)
     # the GCS saw the vehicle fly the mission forward
     assert xs and max(xs) - min(xs) >= 0.95 * scn.distance_m, (min(xs), max(xs))
+    # MAVProxy's own telemetry log has both directions: replay reproduces every setpoint from it
+    r = replay_json(tmp_path / "mavproxy" / "mav.tlog", scn, tmp_path / "replay.json")
+    assert r["recorded_setpoints"] >= 390 and r["setpoints"] == r["recorded_setpoints"], r
+    assert r["mismatches"] == 0, r
