@@ -133,8 +133,8 @@ def test_every_logged_message_matches_its_schema(flight):
             errors = list(v.iter_errors(json.loads(m.data)))
             assert not errors, (f.name, topic, errors[0].message, json.loads(m.data))
             checked[topic] = checked.get(topic, 0) + 1
-    for topic in ("/mavlink/in", "/mavlink/out", "/range", "/plan", "/command", "/state", "/config",
-                  "/events", "/truth"):  # fmt: skip
+    for topic in ("/mavlink/in", "/mavlink/out", "/range", "/plan", "/command", "/safety", "/health",
+                  "/state", "/config", "/events", "/truth"):  # fmt: skip
         assert checked.get(topic, 0) > 0, (topic, checked)
 
 
