@@ -143,6 +143,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--tlog", metavar="PATH.tlog", help="also write a pymavlink/MAVProxy telemetry log of the link"
     )
     run.add_argument(
+        "--check",
+        action="store_true",
+        help="first verify the vehicle as `companion check` does; refuse to start (exit 2) on a problem",
+    )
+    run.add_argument(
         "--exit-on-link-loss", action="store_true", help="exit (code 1) when the autopilot link is lost"
     )
     run.add_argument(
@@ -368,6 +373,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     if slow:
         _err(slow)
         return EXIT_CONFIG
+    if args.check:
+        from companion.check import run_check
+
+        report = run_check(cfg)
+        for line in report.text().splitlines():
+            (_err if line.lstrip().startswith("FAIL") else _say)(f"check: {line.strip()}")
+        if not report.ok:
+            _err("refusing to start: the pre-flight check found a problem (see FAIL above)")
+            return EXIT_CONFIG
     rot = tlog = None
     try:
         run_cfg, rot = _open_log(cfg)

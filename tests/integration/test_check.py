@@ -103,3 +103,18 @@ def test_check_without_an_autopilot_fails_after_the_timeout():
         ln for ln in p.stdout.strip().splitlines() if ln.startswith("FAIL")
     ]
     assert "no autopilot heartbeat" in p.stdout and "within 1 s" in p.stdout
+
+
+def test_run_with_check_refuses_a_vehicle_that_fails_it(tmp_path):
+    port = free_port()
+    with Procs(tmp_path) as procs:
+        procs.start("sitl", [sys.executable, "-m", "sitl", "--tilt-deg", "30", "--start-airborne", "--out",
+                             f"udpout:127.0.0.1:{port}", "--duration", "120"])  # fmt: skip
+        p = subprocess.run(
+            [sys.executable, "-m", "companion", "run", "--check", "--connect", f"udpin:127.0.0.1:{port}"],
+            env=env(), capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+    assert p.returncode == 2, p.stderr
+    assert "check: FAIL  rangefinder" in p.stderr and "tilted 30.0 deg" in p.stderr
+    assert p.stderr.strip().splitlines()[-1].endswith("the pre-flight check found a problem (see FAIL above)")
+    assert "engaged" not in p.stderr  # it never started
