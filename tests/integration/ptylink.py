@@ -64,7 +64,8 @@ class _Direction:
             self.queued += len(frame)
 
     def take(self, dt: float) -> bytes:
-        self.tokens = min(self.tokens + self.rate * dt, max(64.0, self.rate * 0.002))  # ~2 ms burst
+        # at most 20 ms of backlog: the average stays baud/10 when this thread is scheduled late
+        self.tokens = min(self.tokens + self.rate * dt, max(64.0, self.rate * 0.02))
         n = int(self.tokens)
         out = bytearray()
         while self.queue and len(out) < n:
