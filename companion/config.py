@@ -288,6 +288,16 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "near_behind_m": ("m", "nearby terrain behind, for the sensor-loss climb"),
         "near_ahead_m": ("m", "nearby terrain ahead, for the sensor-loss climb"),
         "range_margin": ("", "use at most this fraction of the rangefinder's max range"),
+        "stale_s": ("s", "newest state older, or no control cycle this long = stale: ask for the hold"),
+        "reengage_s": ("s", "fresh data this long before re-engaging after a stale hold"),
+        "bounded_authority": ("bool", "attitude mode: thrust within hover +- the two accelerations below"),
+        "max_accel_up_mps2": ("m/s^2", "vertical acceleration an attitude target may command, up"),
+        "max_accel_down_mps2": ("m/s^2", "vertical acceleration an attitude target may command, down"),
+        "safe_hold_vz_mps": (
+            "m/s",
+            "vertical speed a target held for GUID_TIMEOUT / COM_OF_LOSS_T may build",
+        ),
+        "ceiling_m": ("m", "above the take-off point (the local origin), never exceeded"),
     },
 }
 _DERIVED = {"ingest": {"autopilot_sysid", "tilt_deg"}}  # owned by [link]/[mission], not settable here

@@ -1,0 +1,289 @@
+"""The mission state machine on its own: snapshots in, actions out, no link."""
+
+from dataclasses import replace
+
+import pytest
+
+from companion.config import load_config
+from companion.link.connection import LinkState
+from companion.link.encode import Flavor
+from companion.messages import Position
+from companion.mission import (
+    Announce,
+    Answer,
+    Arm,
+    EnsureParamBits,
+    Freshness,
+    Mission,
+    Output,
+    ReadParam,
+    ResetStages,
+    SetMode,
+    Snapshot,
+    State,
+    TakeOff,
+)
+from companion.policy import ReplayPolicy
+
+
+class FakeOp:
+    def __init__(self, name="op"):
+        self.name, self.pending, self.ok, self.error = name, True, False, ""
+
+    def finish(self, ok=True, error=""):
+        self.pending, self.ok, self.error = False, ok, error
+
+
+def pos(t=1.0, x=0.0, alt=0.0, vz_up=0.0):
+    return Position(t=t, x=x, y=0.5, z=-alt, vx=0.0, vy=0.0, vz=-vz_up)
+
+
+def snap(**kw):
+    base = dict(t=1.0, flavor=Flavor.ARDUPILOT, mode="STABILIZE", link=LinkState.CONNECTED,
+                pos=pos(), have_attitude=True)  # fmt: skip
+    base.update(kw)
+    return Snapshot(**base)
+
+
+def mission(policy=None, **sections):
+    return Mission(load_config(None, sections), policy)
+
+
+def started(m, actions):
+    ops = []
+    for a in actions:
+        if not isinstance(a, (Announce, ResetStages)):
+            op = FakeOp(type(a).__name__)
+            m.started(a, op)
+            ops.append(op)
+    return ops
+
+
+def states(actions):
+    return [a.state for a in actions if isinstance(a, Announce)]
+
+
+def test_auto_takeoff_on_ardupilot_mode_arm_takeoff_then_engage():
+    m = mission(mission={"auto_takeoff": True, "takeoff_alt_m": 40.0})
+    assert states(m.connected("pipe")) == [State.WAITING_AUTOPILOT]
+    acts = m.transition(snap())
+    assert states(acts) == [State.TAKEOFF] and SetMode("GUIDED", "step") in acts
+    (op,) = started(m, acts)
+    assert m.transition(snap()) == []  # the mode switch is pending
+    op.finish()
+    acts = m.transition(snap(mode="GUIDED", offboard=True))
+    assert acts == [Arm("step")]
+    started(m, acts)[0].finish()
+    acts = m.transition(snap(mode="GUIDED", offboard=True, armed=True))
+    assert acts == [TakeOff(40.0, "step")]
+    started(m, acts)[0].finish()
+    flying = dict(mode="GUIDED", offboard=True, armed=True)
+    # still climbing through the target: not done
+    assert m.transition(snap(**flying, pos=pos(alt=40.2, vz_up=1.0))) == []
+    acts = m.transition(snap(**flying, pos=pos(x=3.0, alt=40.2)))
+    assert isinstance(acts[0], ResetStages) and states(acts) == [State.ENGAGED]
+    assert m.x0 == 3.0 and m.y_hold == 0.5 and m.engaged_t == 1.0
+    assert m.on_position(snap(**flying, pos=pos(x=3.0, alt=40.2)))[0].output is Output.CYCLE
+
+
+def test_refused_takeoff_step_is_an_error_that_ends_the_mission():
+    m = mission(mission={"auto_takeoff": True})
+    m.connected("pipe")
+    (op,) = started(m, m.transition(snap()))
+    op.finish(ok=False, error="DENIED")
+    acts = m.transition(snap())
+    assert states(acts) == [State.ERROR] and m.done and "DENIED" in m.status
+
+
+def test_without_auto_takeoff_it_waits_for_the_pilot_and_hands_back():
+    m = mission()
+    m.connected("pipe")
+    assert states(m.transition(snap())) == [State.WAITING_FOR_PILOT]
+    assert m.on_position(snap())[0].output is Output.IDLE  # ArduPilot: nothing streamed while waiting
+    ready = dict(mode="GUIDED", offboard=True, armed=True, pos=pos(alt=30.0))
+    assert states(m.transition(snap(**ready))) == [State.ENGAGED]
+    acts = m.transition(snap(**{**ready, "mode": "LOITER", "offboard": False}))
+    assert states(acts) == [State.WAITING_FOR_PILOT] and "pilot switched to LOITER" in m.status
+
+
+def test_px4_prestreams_hold_setpoints_before_asking_for_offboard():
+    m = mission(mission={"auto_takeoff": True, "takeoff_alt_m": 20.0})
+    m.connected("pipe")
+    px4 = dict(flavor=Flavor.PX4, mode="POSCTL")
+    assert states(m.transition(snap(**px4))) == [State.TAKEOFF]  # no mode request yet
+    acts = []
+    for i in range(60):  # 10 ms apart: 0.59 s of stream
+        s = snap(**px4, t=1.0 + 0.01 * i, pos=pos(t=1.0 + 0.01 * i))
+        assert m.on_position(s)[0] == Answer(Output.HOLD_HERE, 20.0, 0.0)
+        acts = m.transition(s)
+        if acts:
+            break
+    assert acts == [SetMode("OFFBOARD", "step")] and i >= 50
+
+
+def test_distance_flown_asks_for_the_hold_then_done_when_confirmed():
+    m = mission(mission={"distance_m": 50.0})
+    m.connected("pipe")
+    m.transition(snap())
+    ready = dict(mode="GUIDED", offboard=True, armed=True, pos=pos(alt=30.0))
+    m.transition(snap(**ready))
+    assert m.after_cycle(snap(**{**ready, "pos": pos(x=49.0, alt=30.0)}), None, "nominal") == []
+    acts = m.after_cycle(snap(**{**ready, "pos": pos(x=50.0, alt=30.0)}), None, "nominal")
+    assert SetMode("LOITER", "hold") in acts and states(acts) == [State.HOLDING] and m.holding
+    (op,) = started(m, acts)
+    op.finish()
+    assert states(m.transition(snap(**{**ready, "mode": "LOITER"}))) == [State.DONE] and m.done
+
+
+def test_safety_action_is_a_failsafe_and_a_refused_hold_says_so():
+    m = mission()
+    m.connected("pipe")
+    m.transition(snap())
+    ready = dict(mode="GUIDED", offboard=True, armed=True, pos=pos(alt=30.0))
+    m.transition(snap(**ready))
+    acts = m.after_cycle(snap(**ready), "land", "terrain_failsafe")
+    assert SetMode("LAND", "hold") in acts and states(acts) == [State.FAILSAFE]
+    started(m, acts)[0].finish(ok=False, error="FAILED")
+    m.transition(snap(**ready))
+    assert m.state == State.DONE and "refused (FAILED)" in m.status
+
+
+def test_link_loss_and_reboot():
+    m = mission(controller={"name": "pid"})
+    m.connected("pipe")
+    acts = m.reinit(snap())
+    # attitude mode on ArduPilot: GUID_OPTIONS set, GUID_TIMEOUT read
+    assert acts == [
+        EnsureParamBits("GUID_OPTIONS", 8, "guid"),
+        ReadParam("GUID_TIMEOUT", "param:GUID_TIMEOUT"),
+    ]
+    guid, _ = started(m, acts)
+    assert m.transition(snap()) == []  # waits for GUID_OPTIONS
+    assert states(m.on_link(snap(link=LinkState.LINK_LOST))) == [State.LINK_LOST]
+    assert states(m.on_link(snap(link=LinkState.CONNECTED))) == [State.WAITING_AUTOPILOT]
+    m.transition(snap())
+    guid.finish(ok=False, error="kept 0")
+    assert states(m.transition(snap())) == [State.ERROR] and "GUID_OPTIONS" in m.status
+
+
+def test_replay_engages_where_the_recording_did_and_not_by_the_pilot():
+    m = mission(ReplayPolicy(engage_at=[5]), controller={"name": "pid"})
+    m.connected("sink")
+    assert m.reinit(snap()) == []  # replay checks no parameter
+    ready = dict(mode="GUIDED", offboard=True, armed=True, pos=pos(alt=30.0))
+    assert states(m.transition(snap(**ready, n_in=3))) == [State.WAITING_FOR_PILOT]
+    assert m.transition(snap(**ready, n_in=4)) == []
+    assert states(m.transition(snap(**ready, n_in=5))) == [State.ENGAGED]
+    m2 = mission(ReplayPolicy(engage_at=[]))
+    m2.connected("sink")
+    m2.transition(snap(**ready))
+    assert m2.transition(snap(**ready)) == [] and m2.state == State.WAITING_FOR_PILOT
+
+
+@pytest.mark.parametrize(
+    "landed,alt,air", [(2, 0.0, True), (1, 30.0, False), (None, 1.5, True), (None, 0.5, False)]
+)
+def test_in_air_from_landed_state_or_altitude(landed, alt, air):
+    assert replace(snap(), landed_state=landed, pos=pos(alt=alt)).in_air is air
+
+
+def engaged(m, **kw):
+    m.connected("pipe")
+    m.transition(snap(**kw))
+    ready = dict(kw, mode="GUIDED", offboard=True, armed=True, pos=pos(alt=30.0))
+    m.transition(snap(**ready))
+    assert m.state == State.ENGAGED
+    return ready
+
+
+def test_stale_data_in_attitude_mode_asks_for_the_hold_then_reengages_only_on_fresh_data():
+    m = mission(controller={"name": "pid"})
+    ready = engaged(m)
+    why = "no control cycle for 1.00 s (> 0.1 s)"
+    answer, acts = m.on_position(snap(**ready), Freshness(stale=why))
+    assert answer.output is Output.IDLE  # no attitude target any more
+    assert SetMode("LOITER", "stale_hold") in acts and states(acts) == [State.STALE]
+    assert why in m.status and "stopped commanding attitude" in m.status
+    (hold,) = started(m, acts)
+    hold.finish()
+    loiter = dict(ready, mode="LOITER", offboard=False)
+    # fresh, but not for long enough: stays in the hold
+    assert m.on_position(snap(**loiter), Freshness(fresh_for_s=0.3))[1] == []
+    answer, acts = m.on_position(snap(**loiter), Freshness(fresh_for_s=0.5))
+    assert acts == [SetMode("GUIDED", "step")] and m.state == State.STALE
+    started(m, acts)[0].finish()
+    answer, acts = m.on_position(snap(**{**ready, "pos": pos(x=12.0, alt=30.0)}), Freshness(fresh_for_s=0.6))
+    assert states(acts) == [State.ENGAGED] and ResetStages() in acts and answer.output is Output.CYCLE
+    assert "re-engaged" in m.status and "flown 12.0 m" in m.status and m.x0 == 0.0  # the same mission
+
+
+def test_stale_in_position_mode_holds_the_position_where_it_was_detected():
+    m = mission()
+    ready = engaged(m)
+    here = dict(ready, pos=pos(x=7.0, alt=31.0))
+    answer, acts = m.on_position(snap(**here), Freshness(stale="newest state 0.30 s old (> 0.1 s)"))
+    assert answer == Answer(Output.HOLD_HERE, 31.0, 7.0) and states(acts) == [State.STALE]
+    assert not [a for a in acts if isinstance(a, SetMode)]  # no mode change: a hold target
+    later = dict(ready, pos=pos(x=9.0, alt=32.0))
+    assert m.on_position(snap(**later), Freshness(fresh_for_s=0.1))[0] == Answer(Output.HOLD_HERE, 31.0, 7.0)
+    answer, acts = m.on_position(snap(**later), Freshness(fresh_for_s=0.5))
+    assert states(acts) == [State.ENGAGED] and answer.output is Output.CYCLE
+
+
+def test_a_pilot_who_takes_over_during_a_stale_hold_is_handed_back():
+    m = mission(controller={"name": "pid"})
+    ready = engaged(m)
+    (hold,) = started(m, m.on_position(snap(**ready), Freshness(stale="stale"))[1])
+    hold.finish()
+    alt_hold = dict(ready, mode="ALT_HOLD", offboard=False)
+    answer, acts = m.on_position(snap(**alt_hold), Freshness(fresh_for_s=1.0))
+    assert states(acts) == [State.WAITING_FOR_PILOT] and "autopilot in ALT_HOLD" in m.status
+
+
+@pytest.mark.parametrize(
+    "flavor,values,refused",
+    [
+        (Flavor.ARDUPILOT, {"GUID_TIMEOUT": 3.0}, None),
+        # 6 m/s^2 for 5 s builds 30 m/s > 20 m/s: at most 20 / 6 = 3.3 s
+        (Flavor.ARDUPILOT, {"GUID_TIMEOUT": 5.0}, "set GUID_TIMEOUT to at most 3.3 s"),
+        (Flavor.ARDUPILOT, {"GUID_TIMEOUT": 0.0}, "forever"),
+        (Flavor.PX4, {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 5.0}, None),
+        (Flavor.PX4, {"COM_OF_LOSS_T": 4.0, "COM_OBL_RC_ACT": 5.0}, "set COM_OF_LOSS_T to at most 3.3 s"),
+        (Flavor.PX4, {"COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 2.0}, "set COM_OBL_RC_ACT to 5 (hold)"),
+    ],
+)
+def test_attitude_mode_refuses_an_autopilot_that_would_hold_a_target_too_long(flavor, values, refused):
+    m = mission(controller={"name": "pid"})
+    m.connected("pipe")
+    acts = m.reinit(snap(flavor=flavor))
+    reads = {a.param: op for a, op in zip(acts, started(m, acts), strict=True) if isinstance(a, ReadParam)}
+    assert set(reads) == set(values)
+    for a in acts:
+        if isinstance(a, EnsureParamBits):
+            m._ops[a.slot].finish()
+    assert m.transition(snap(flavor=flavor)) == []  # waits for the parameters
+    for name, op in reads.items():
+        op.value = values[name]
+        op.finish()
+    acts = m.transition(snap(flavor=flavor))
+    if refused is None:
+        assert states(acts) == [State.WAITING_FOR_PILOT]
+    else:
+        assert states(acts) == [State.ERROR] and refused in m.status and "attitude mode refused" in m.status
+
+
+def test_repeated_stale_episodes_wait_longer_before_re_engaging():
+    m = mission()
+    ready = engaged(m)
+    waits = []
+    for k in range(6):
+        t = 1.0 + 2.0 * k
+        at = dict(ready, pos=pos(t=t, alt=30.0))
+        m.on_position(snap(**at, t=t), Freshness(stale="stale"))
+        waits.append(m.reengage_after_s)
+        m.on_position(snap(**at, t=t), Freshness(fresh_for_s=100.0))  # position mode: straight back
+        assert m.state == State.ENGAGED
+    assert waits == [0.5, 1.0, 2.0, 4.0, 8.0, 8.0]
+    later = dict(ready, pos=pos(t=100.0, alt=30.0))  # 30 s later the history is forgotten
+    m.on_position(snap(**later, t=100.0), Freshness(stale="stale"))
+    assert m.reengage_after_s == 0.5
