@@ -103,7 +103,9 @@ def run_check(
     cfg: CompanionConfig, timeout_s: float = 10.0, sample_s: float = 3.0, clock=time.monotonic
 ) -> CheckReport:
     """Connect with ``cfg.link``, measure for ``sample_s`` wall seconds, return the report."""
-    from companion.link.connection import Link, LinkError, mavlink
+    from companion.link.connection import LinkError
+    from companion.link.encode import mavlink
+    from companion.link.facade import Link
 
     report = CheckReport()
     check_log_dir(cfg, report)
@@ -152,7 +154,7 @@ def _check_vehicle(cfg, link, report, timeout_s, sample_s, clock, mavlink) -> No
         "autopilot",
         OK if link.flavor.value in ("ardupilot", "px4") else WARN,
         f"{link.flavor.value} system {link.target_system} component {link.target_component}, "
-        f"type {link.autopilot_type}, mode {link.mode}, {'armed' if link.armed else 'disarmed'}",
+        f"type {link.autopilot.autopilot_type}, mode {link.mode}, {'armed' if link.armed else 'disarmed'}",
     )
     names = ARDUPILOT_PARAMS if link.flavor.value == "ardupilot" else PX4_PARAMS
     ingest = Ingest(cfg.ingest_config(link.target_system))

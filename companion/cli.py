@@ -360,10 +360,10 @@ def _serial_streams(link, cfg: CompanionConfig) -> None:
     from companion.linkbudget import is_serial
 
     if is_serial(cfg.link.connect):
-        from companion.link.connection import mavlink
+        from companion.link.encode import mavlink
 
         for mid in (mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, mavlink.MAVLINK_MSG_ID_ALTITUDE):
-            link.optional_streams[mid] = 0.0  # SET_MESSAGE_INTERVAL -1: off (at the first heartbeat)
+            link.ops.optional_streams[mid] = 0.0  # SET_MESSAGE_INTERVAL -1: off (at the first heartbeat)
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -394,7 +394,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         run_cfg, rot = _open_log(cfg)
         comp = Companion(run_cfg, cfg.link.connect)
         if rot is not None:
-            comp.log = rot
+            comp.log = comp.telemetry.log = rot
         _serial_streams(comp.link, cfg)
         if args.tlog:
             from companion.tlog import attach
@@ -418,7 +418,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     def on_tick(c: Companion) -> None:
         if c.link.streams_ready:  # the streams were asked for and acknowledged: are they arriving?
-            for text in watch.update(c.link.t, c.ingest.accepted):
+            for text in watch.update(c.link.t, c.pipeline.ingest.accepted):
                 _err(text)
                 c.link.statustext(text, MAV_SEVERITY_WARNING)
                 if c.log is not None:

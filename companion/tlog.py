@@ -54,17 +54,18 @@ class TlogWriter:
 
 
 def attach(link, path) -> TlogWriter:
-    """Log ``link`` (a ``companion.link.connection.Link``) to ``path``, chaining its existing hooks."""
+    """Log ``link`` (a ``companion.link.facade.Link``) to ``path``: every message its connection sends and
+    every message it receives, chained before the existing hooks (whatever their arguments)."""
     tlog = TlogWriter(path)
-    for attr, write in (("on_recv", tlog.inbound), ("on_send", tlog.outbound)):
-        prev = getattr(link, attr)
+    for owner, attr, write in ((link.conn, "on_send", tlog.outbound), (link, "on_recv", tlog.inbound)):
+        prev = getattr(owner, attr)
 
-        def hook(t, msg, prev=prev, write=write):
+        def hook(t, msg, *rest, prev=prev, write=write):
             write(t, msg)
             if prev is not None:
-                prev(t, msg)
+                prev(t, msg, *rest)
 
-        setattr(link, attr, hook)
+        setattr(owner, attr, hook)
     return tlog
 
 

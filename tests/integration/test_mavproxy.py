@@ -66,6 +66,17 @@ class Console:
         wait_for(lambda: needle in self.text()[self.mark :], timeout, f"MAVProxy to print {needle!r}")
         return self.text()[self.mark :]
 
+    def until(self, line: str, needle: str, tries: int = 10, wait_s: float = 2.0) -> str:
+        """Type ``line`` again every ``wait_s`` until ``needle`` is printed (a script's retry loop: the
+        autopilot refuses until its position estimate is ready)."""
+        for _ in range(tries):
+            self.send(line)
+            try:
+                return self.expect(needle, wait_s)
+            except AssertionError:
+                continue
+        raise AssertionError(f"MAVProxy never printed {needle!r} after {tries} x {line!r}")
+
 
 @pytest.mark.parametrize("flavor", ["ardupilot", "px4"])
 def test_mavproxy_console_against_the_sitl(tmp_path, flavor):
@@ -78,17 +89,13 @@ def test_mavproxy_console_against_the_sitl(tmp_path, flavor):
         # the mode name MAVProxy derives from the heartbeat (type, autopilot, custom_mode)
         con.expect("Mode STABILIZE" if flavor == "ardupilot" else "Mode POSCTL")
         if flavor == "ardupilot":
-            con.send("mode GUIDED")
-            con.expect("DO_SET_MODE: ACCEPTED")
+            con.until("mode GUIDED", "DO_SET_MODE: ACCEPTED")
             con.expect("Mode GUIDED")  # (each expect reads everything printed since the command)
         else:
             # MAVProxy 1.8's `mode NAME` passes PX4's (base, main, sub) tuple as one float and fails for
             # every PX4; DO_SET_MODE by hand: custom, main mode 4 (AUTO), sub mode 3 (LOITER)
-            time.sleep(1.5)  # the SITL's position estimate (--ekf-delay 1)
-            con.send("long DO_SET_MODE 1 4 3")
-            con.expect("Mode LOITER")
-        con.send("arm throttle")
-        con.expect("COMPONENT_ARM_DISARM: ACCEPTED")
+            con.until("long DO_SET_MODE 1 4 3", "Mode LOITER")
+        con.until("arm throttle", "COMPONENT_ARM_DISARM: ACCEPTED")
         con.expect("ARMED")
         con.send("mode LOITER" if flavor == "ardupilot" else "long DO_SET_MODE 1 3")
         con.expect("Mode LOITER" if flavor == "ardupilot" else "Mode POSCTL")
