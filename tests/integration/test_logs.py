@@ -128,6 +128,8 @@ def test_every_logged_message_matches_its_schema(flight):
             v = validators.get(schema.id)
             if v is None:
                 s = json.loads(schema.data)
+                # a real schema, not the placeholder an unregistered topic gets ({"type": "object"})
+                assert s.get("title") and s.get("properties") and "t" in s["properties"], (topic, s)
                 jsonschema.Draft202012Validator.check_schema(s)
                 v = validators[schema.id] = jsonschema.Draft202012Validator(s)
             errors = list(v.iter_errors(json.loads(m.data)))
