@@ -231,6 +231,16 @@ class TerrainConfig:
 class LogConfig:
     path: str | None = key(None, doc="MCAP log path; omit = no log", example="out/companion.mcap")
     every_message: bool = key(True, unit="bool", doc="log every MAVLink message in and out")
+    rotate_mb: float | None = key(
+        None,
+        unit="MB",
+        doc="start a new file (PATH-00001.mcap, -00002 ...) every this many MB; omit = one file",
+        check=POSITIVE,
+        example=64.0,
+    )
+    keep_files: int = key(
+        0, unit="files", doc="with rotate_mb: keep this many newest files; 0 = all", check=NONNEG
+    )
 
 
 # The schema of the stage sections (their dataclasses live with the stages): (unit, doc[, check][, unset]).
