@@ -11,12 +11,9 @@ import pytest
 from tools import thesis_numbers as tn
 from tools import thesis_tables as tt
 
-THESIS_TXT = Path(__file__).resolve().parents[3] / "shared" / "thesis" / "000_b90e5f69a3686bcb.txt"
-if not THESIS_TXT.exists():
-    THESIS_TXT = Path("/work/shared/thesis/000_b90e5f69a3686bcb.txt")
+THESIS_TXT = Path(__file__).resolve().parent / "data" / "thesis_tables.txt"  # the printed tables, verbatim
 
 
-@pytest.mark.skipif(not THESIS_TXT.exists(), reason="thesis text not available")
 def test_thesis_numbers_are_exactly_as_printed():
     text = THESIS_TXT.read_text()
     for num, table in tn.TABLES.items():
