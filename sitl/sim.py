@@ -17,25 +17,21 @@ from dataclasses import dataclass, field
 from sitl import links as links_mod
 from sitl.autopilot import FLAVORS, Autopilot, AutopilotConfig, Codec
 from sitl.autopilot import streams as S
-from sitl.autopilot.codec import mavlink
+from sitl.autopilot.codec import orientation_number
 from sitl.clock import Pacer, VirtualClock
 from sitl.dynamics import load_preset, make_model
+from sitl.lockstep import FREE_RUN_SPEEDUP, Lockstep
 from sitl.rangefinder import Rangefinder, RangefinderConfig, sensor_quaternion
 from sitl.terrain import make_terrain
+from sitl.truthlog import TruthRow
 
 log = logging.getLogger(__name__)
 
 CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
 FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
-LOCKSTEP_FREE_RUN_AFTER = 3  # consecutive lockstep timeouts before free-running
-FREE_RUN_SPEEDUP = 4.0  # x wall clock, default lockstep free-run pace (no setpoint stream): slow enough for a
-# companion in another process to keep up under load (nothing but setpoints re-synchronises it)
-STREAMING_WALL_S = 0.5  # s wall: a setpoint received this recently means a companion is in the loop
+CONTACT_EPS_M = 1e-6  # m, at or below the terrain by this much is contact
 _LPN_ID = S.LOCAL_POSITION_NED
-_TIMESYNC_ID = mavlink.MAVLINK_MSG_ID_TIMESYNC
-_SETPOINT_IDS = frozenset(
-    (mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED, mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET)
-)
+__all__ = ["FREE_RUN_SPEEDUP", "SimConfig", "Simulator", "open_simulator"]
 
 
 @dataclass(frozen=True)
@@ -125,11 +121,9 @@ class Simulator:
         # physics steps per truth row (the log is the in-process flight's main cost after the companion)
         self._truth_every = max(1, round(1.0 / (cfg.truth_rate_hz * self.dt))) if cfg.truth_rate_hz else 1
         self._truth_n = 0
-        self._truth_rows: list[tuple] = []  # this period's truth rows, written after its messages
-        self.waiting = False  # blocked waiting for the lockstep answer
+        self._truth_rows: list[TruthRow] = []  # this period's truth rows, written after its messages
         self.period_dt = self.substeps * self.dt  # s, the control period actually run
         self.clock = VirtualClock(self.dt)
-        orient = 100 if cfg.orientation == "custom" else 25
         self.autopilot = Autopilot(
             FLAVORS[cfg.flavor],
             self.preset,
@@ -137,16 +131,15 @@ class Simulator:
                 sysid=cfg.sysid,
                 ekf_delay_s=cfg.ekf_delay_s,
                 home_alt_m=ground,
+                home_x_m=cfg.start_x,
                 rangefinder_min_m=cfg.range_min_m,
                 rangefinder_max_m=cfg.range_max_m,
-                rangefinder_orient=orient,
+                rangefinder_orient=orientation_number(cfg.orientation),
                 rangefinder_rate_hz=cfg.rate_hz,
                 period_s=self.period_dt,
                 attitude_thrust_clamp=cfg.thrust_limits,
             ),
         )
-        self.autopilot.home_x = cfg.start_x
-        self.autopilot._hold_x = cfg.start_x
         self.codec = Codec(self.autopilot, cfg.sysid, self.rf_cfg, sensor_quaternion(self.rf_cfg.tilt_rad))
         self.truth = self.model.truth
         self.terrain_h = ground
@@ -157,15 +150,8 @@ class Simulator:
         self.reading = None  # latest rangefinder Reading
         self._new_readings: list = []
         self.period = 0
-        self._timeouts_in_row = 0
-        self._got_setpoint = False
-        self._await_ms = -1  # time_boot_ms of the last LOCAL_POSITION_NED sent (lockstep)
-        self._answered_ms = -1  # time_boot_ms of the newest setpoint received
-        self._wall = wall
         self.pacer = Pacer(0.0 if cfg.lockstep else cfg.speedup, wall=wall, sleep=sleep)
-        self._free_pacer = Pacer(cfg.free_run_speedup, wall=wall, sleep=sleep)
-        self._setpoint_wall = -math.inf  # wall() of the last setpoint received
-        self._free_running = False
+        self.lockstep = Lockstep(cfg.lockstep_timeout_s, cfg.free_run_speedup, wall=wall, sleep=sleep)
         path = truth_log_path if truth_log_path is not None else cfg.truth_log
         self.truth_log = None
         if path:
@@ -176,7 +162,6 @@ class Simulator:
             "periods": 0,
             "physics_steps": 0,
             "crashes": 0,
-            "lockstep_timeouts": 0,
             "messages_out": 0,
             "bytes_out": 0,
         }
@@ -196,8 +181,20 @@ class Simulator:
         return self.autopilot.mode_name
 
     @property
+    def waiting(self) -> bool:
+        """Blocked waiting for the lockstep answer (a SIGTERM may interrupt that wait, not a log write)."""
+        return self.lockstep.waiting
+
+    # the lockstep state under its old names (the tests' view of it)
+    _timeouts_in_row = property(lambda self: self.lockstep.timeouts_in_row)
+    _free_running = property(lambda self: self.lockstep.free_running)
+    _await_ms = property(lambda self: self.lockstep.await_ms)
+    _answered_ms = property(lambda self: self.lockstep.answered_ms)
+
+    @property
     def stats(self) -> dict:
         out = dict(self._stats)
+        out["lockstep_timeouts"] = self.lockstep.timeouts
         out.update(self.codec.stats)
         out.update(self.autopilot.stats)
         return out
@@ -207,7 +204,7 @@ class Simulator:
         """Advance one control period (see the module docstring)."""
         ap = self.autopilot
         t = self.clock.t
-        self._got_setpoint = self._handle_input(t)
+        self.lockstep.got_answer = self._handle_input(t)
 
         model, terrain, rf = self.model, self.terrain, self.rangefinder
         dt = self.dt
@@ -226,7 +223,7 @@ class Simulator:
             t = clock.advance()
             truth = model.truth
             h = height(truth.x)
-            if truth.alt <= h + 1e-6:
+            if truth.alt <= h + CONTACT_EPS_M:
                 self._contact(t, truth, h)
                 truth = model.truth
             else:
@@ -239,7 +236,7 @@ class Simulator:
                 n = 0
                 r = self.reading
                 rows.append(
-                    (
+                    TruthRow(
                         t,
                         truth.x,
                         truth.alt,
@@ -262,8 +259,8 @@ class Simulator:
         self._emit(t)
         # the truth rows are written after the period's messages went out: over a link the companion
         # computes its answer meanwhile
-        for args in rows:
-            row(*args)
+        for r in rows:
+            row(r)
         rows.clear()
         self.period += 1
         self._stats["periods"] += 1
@@ -287,33 +284,17 @@ class Simulator:
         self.landed = True
 
     def _handle_input(self, t: float) -> bool:
-        """Handle every pending message; note the newest answer's time_boot_ms (the lockstep answer).
-
-        Answers are setpoints and the TIMESYNC ticks of ``companion --lockstep`` (sent when no setpoint
-        is due, e.g. during the take-off). A setpoint stamped 0 (a client that does not stamp) answers
-        the latest LOCAL_POSITION_NED. Returns whether an answer arrived (only answers end a lockstep
-        free-run: a client that heartbeats every period must not make every period wait for a timeout)."""
-        got_setpoint = False
+        """Handle every pending message; returns whether a lockstep answer arrived (``Lockstep.note``:
+        only answers end a lockstep free-run, so a client that heartbeats every period does not make
+        every period wait for a timeout)."""
+        answered = False
+        note = self.lockstep.note
         for link in self.links:
             for msg in links_mod.drain(link):
                 self.codec.handle(msg, t)
-                mid = msg.get_msgId()
-                if mid in _SETPOINT_IDS:
-                    ms = msg.time_boot_ms
-                    ms = ms if ms > 0 else self._await_ms
-                elif mid == _TIMESYNC_ID and msg.tc1 == 0 and msg.ts1 % 1_000_000 == 0:
-                    # a lockstep companion's tick (companion --lockstep): a TIMESYNC request stamped with
-                    # the autopilot time it answers, in whole ms. A GCS's own clock is ignored: stamps
-                    # from the future (or not whole ms) would release periods nobody answered.
-                    ms = msg.ts1 // 1_000_000
-                    if ms > self._await_ms:
-                        continue
-                else:
-                    continue
-                got_setpoint = True
-                self._setpoint_wall = self._wall()
-                self._answered_ms = max(self._answered_ms, ms)
-        return got_setpoint
+                if note(msg):
+                    answered = True
+        return answered
 
     def _emit(self, t: float) -> None:
         codec, ap = self.codec, self.autopilot
@@ -321,7 +302,7 @@ class Simulator:
         out = codec.flush_outbox(t, truth, reading)
         for mid in ap.streams.due(self.period):
             if mid == _LPN_ID:
-                self._await_ms = int(t * 1000.0)  # the codec's stamp: a setpoint this new answers it
+                self.lockstep.reported(int(t * 1000.0))  # the codec's stamp: a setpoint this new answers it
             b = codec.encode(mid, t, truth, reading)
             if b is not None:
                 out.append(b)
@@ -342,48 +323,8 @@ class Simulator:
 
     # -------------------------------------------------------------- loop
     def wait_for_peer(self) -> None:
-        """Lockstep: block until a setpoint stamped at (or after) the last LOCAL_POSITION_NED arrives.
-
-        Matching the answer's time_boot_ms, not just "some input", keeps a companion that fell
-        behind (e.g. after a free-running take-off) from being answered with its own stale replies.
-        While no setpoint stream is running (take-off, a GCS alone), 3 timeouts in a row let the
-        SITL free-run until a setpoint arrives, so those phases don't crawl -- paced at
-        ``cfg.free_run_speedup`` (default FREE_RUN_SPEEDUP) x wall time, so a companion that only
-        listens keeps up and has no backlog of stale messages when it engages; while a companion
-        streams, the SITL never runs ahead of it by more than one timeout per period.
-        """
-        if self._answered_ms >= self._await_ms:
-            return
-        # A companion that is sending setpoints at all is in the loop, even if its stamps lag (it is
-        # working through a backlog): never free-run ahead of it, or it would never catch up.
-        streaming = self._wall() - self._setpoint_wall < STREAMING_WALL_S
-        if streaming:
-            self._free_running = False
-        elif self._timeouts_in_row >= LOCKSTEP_FREE_RUN_AFTER:
-            if not self._got_setpoint:
-                if not self._free_running:
-                    self._free_running = True
-                    self._free_pacer.reset(self.t)
-                self._free_pacer.wait_until(self.t)
-                return
-            self._timeouts_in_row = 0
-            self._free_running = False
-        deadline = self._wall() + self.cfg.lockstep_timeout_s
-        while True:
-            remaining = deadline - self._wall()
-            self.waiting = True  # a SIGTERM may interrupt the wait itself (sitl.cli), not a log write
-            try:
-                readable = remaining > 0 and links_mod.wait_readable(self.links, remaining)
-            finally:
-                self.waiting = False
-            if not readable:
-                self._timeouts_in_row += 1
-                self._stats["lockstep_timeouts"] += 1
-                return
-            self._got_setpoint = self._handle_input(self.clock.t) or self._got_setpoint
-            if self._answered_ms >= self._await_ms:
-                self._timeouts_in_row = 0
-                return
+        """Lockstep: block until the last LOCAL_POSITION_NED is answered (``sitl.lockstep``)."""
+        self.lockstep.wait(self.clock.t, self.links, self._handle_input)
 
     def run(self, duration_s: float | None = None, stop=None) -> None:
         """Loop for ``duration_s`` simulated seconds (None: the config's, or forever) or until ``stop()``."""

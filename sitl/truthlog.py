@@ -28,6 +28,8 @@ simulated second.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from companion.log import McapLog
 
 TOPIC = "/truth"
@@ -82,6 +84,25 @@ def _opt(v) -> str:
     return f"{v:.4f}"
 
 
+@dataclass(frozen=True, slots=True)
+class TruthRow:
+    """One row of ``/truth`` (units in the module docstring); ``clearance`` and ``flavor`` are derived."""
+
+    t: float
+    x: float
+    alt: float
+    vx: float
+    vz_up: float
+    pitch: float
+    terrain: float
+    range_true: float | None
+    range_meas: float | None
+    thrust: float
+    armed: bool
+    mode: str
+    crashed: bool
+
+
 class TruthLog:
     """Append truth rows to an MCAP file (``companion.log.McapLog``)."""
 
@@ -95,22 +116,16 @@ class TruthLog:
         self._ranges = ""
         self.rows = 0
 
-    def write(
-        self,
-        t: float,
-        x: float,
-        alt: float,
-        vx: float,
-        vz_up: float,
-        pitch: float,
-        terrain: float,
-        range_true,
-        range_meas,
-        thrust: float,
-        armed: bool,
-        mode: str,
-        crashed: bool,
-    ) -> None:
+    def write(self, r: TruthRow) -> None:
+        t, x, alt, vx, vz_up, pitch, terrain = r.t, r.x, r.alt, r.vx, r.vz_up, r.pitch, r.terrain
+        range_true, range_meas, thrust, armed, mode, crashed = (
+            r.range_true,
+            r.range_meas,
+            r.thrust,
+            r.armed,
+            r.mode,
+            r.crashed,
+        )
         total = t + x + alt + vx + vz_up + pitch + terrain + thrust
         if total - total != 0.0:  # nan / inf slipped in: JSON has neither, let McapLog write nulls
             self.log.write(

@@ -16,6 +16,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from sitl.autopilot import core  # noqa: E402
+from sitl.autopilot import protocol as P  # noqa: E402
 from sitl.autopilot import streams as S  # noqa: E402
 
 log = logging.getLogger(__name__)
@@ -24,20 +25,12 @@ HOME_LAT_DEG = 47.397742  # deg, fixed home (the PX4 SITL default site)
 HOME_LON_DEG = 8.545594  # deg
 HOME_AMSL_M = 0.0  # m; 0 so PX4's AMSL take-off altitude equals the relative one
 EARTH_RADIUS_M = 6378137.0
-AUTOPILOT_VERSION, HOME_POSITION, TIMESYNC, SYSTEM_TIME = 148, 242, 111, 2
-REQUESTABLE = {
-    S.HEARTBEAT,
-    S.SYS_STATUS,
-    SYSTEM_TIME,
-    S.ATTITUDE,
-    S.LOCAL_POSITION_NED,
-    S.GLOBAL_POSITION_INT,
-    S.ALTITUDE,
-    S.EXTENDED_SYS_STATE,
-    S.DISTANCE_SENSOR,
-    AUTOPILOT_VERSION,
-    HOME_POSITION,
-}
+AUTOPILOT_VERSION, HOME_POSITION, SYSTEM_TIME = S.AUTOPILOT_VERSION, S.HOME_POSITION, S.SYSTEM_TIME
+REQUESTABLE = S.REQUESTABLE
+MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version (pymavlink's default for the v2 dialects)
+UID_BASE = 0x5349544C  # AUTOPILOT_VERSION.uid: "SITL" + sysid
+RANGE_NO_RETURN_QUALITY = 1  # signal_quality of a "no return" reading (1 = invalid signal)
+RANGE_GOOD_QUALITY = 100
 SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -61,7 +54,6 @@ CAPABILITIES = (
     | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
 )
-_INT_TYPES = {1, 2, 3, 4, 5, 6}  # MAV_PARAM_TYPE UINT8..INT32
 
 
 try:  # pymavlink's own CRC-16/MCRF4XX: the C one (fastcrc) when installed
@@ -124,7 +116,7 @@ class Codec:
             if rangefinder_cfg.orientation == "custom"
             else (0.0, 0.0, 0.0, 0.0)
         )
-        self.orientation = 100 if rangefinder_cfg.orientation == "custom" else 25
+        self.orientation = orientation_number(rangefinder_cfg.orientation)
         self.min_cm = int(round(rangefinder_cfg.min_m * 100))
         self.max_cm = int(round(rangefinder_cfg.max_m * 100))
         var_m2 = {
@@ -213,8 +205,8 @@ class Codec:
 
     def _set_mode(self, msg, t: float) -> None:
         self.ap.t = t
-        # ArduPilot acks SET_MODE with COMMAND_ACK.command = 11 (the message id).
-        self.ap.set_mode_request(msg.custom_mode, self._src(msg), command=11)
+        # ArduPilot acks SET_MODE with COMMAND_ACK.command = the message id.
+        self.ap.set_mode_request(msg.custom_mode, self._src(msg), command=P.MSG_SET_MODE)
 
     def _position_target(self, msg, t: float) -> None:
         self.ap.handle_position_target(
@@ -234,7 +226,7 @@ class Codec:
         name = self._param_name(msg.param_id)
         value = msg.param_value
         spec = self.ap.flavor.params.get(name)
-        if spec is not None and self.ap.flavor.is_px4 and spec.ptype in _INT_TYPES:
+        if spec is not None and self.ap.rules.int_params_bytewise and spec.ptype in P.INT_PARAM_TYPES:
             value = float(_f2i_bytes(value))  # PX4 sends integers bytewise in the float
         self.ap.handle_param_set(name, value)
 
@@ -267,7 +259,7 @@ class Codec:
                 continue
             elif isinstance(item, core.ParamOut):
                 value = item.value
-                if self.ap.flavor.is_px4 and item.ptype in _INT_TYPES:
+                if self.ap.rules.int_params_bytewise and item.ptype in P.INT_PARAM_TYPES:
                     value = _i2f_bytes(int(value))
                 m = mav.param_value_encode(item.name.encode(), value, item.ptype, item.count, item.index)
             elif isinstance(item, core.TimesyncOut):
@@ -336,7 +328,7 @@ class Codec:
                 ap.flavor.autopilot,
                 ap.base_mode,
                 ap.system_status,
-                3,  # mavlink_version (pymavlink's default for the v2 dialects)
+                MAVLINK_VERSION,
             )
         if mid == S.SYS_STATUS:
             health = SENSORS if ap.ekf_ready else SENSORS & ~NEEDS_EKF
@@ -367,7 +359,7 @@ class Codec:
                 [0] * 8,
                 0,
                 0,
-                0x5349544C + self.sysid,
+                UID_BASE + self.sysid,
             )
         elif mid == HOME_POSITION:
             lat = HOME_LAT_DEG + math.degrees(ap.home_x / EARTH_RADIUS_M)
@@ -391,9 +383,9 @@ class Codec:
     def encode_distance(self, reading) -> bytes:
         """DISTANCE_SENSOR: cm; no return = max_distance + 1 with signal_quality 1 (MAVLINK.md §1)."""
         if reading.distance_m is None:
-            cur, quality = self.max_cm + 1, 1
+            cur, quality = self.max_cm + 1, RANGE_NO_RETURN_QUALITY
         else:
-            cur, quality = max(0, min(65535, int(round(reading.distance_m * 100)))), 100
+            cur, quality = max(0, min(65535, int(round(reading.distance_m * 100)))), RANGE_GOOD_QUALITY
         q = self.quat
         return self._f_ds.pack(
             self._seq(),
@@ -413,6 +405,11 @@ class Codec:
             q[3],
             quality,
         )
+
+
+def orientation_number(orientation: str) -> int:
+    """The SITL's ``--orientation`` name -> MAV_SENSOR_ORIENTATION."""
+    return P.SENSOR_ROTATION_CUSTOM if orientation == "custom" else P.SENSOR_ROTATION_PITCH_270
 
 
 def _cm(v: float) -> int:

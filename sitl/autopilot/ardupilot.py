@@ -1,0 +1,213 @@
+"""The ArduPilot Copter flavor (ArduCopter 4.7): identity, modes, parameters and its rules."""
+
+from __future__ import annotations
+
+import math
+
+from sitl.autopilot import protocol as P
+from sitl.autopilot.rules import AxisTarget, Flavor, Mode, Param, Rules
+
+# modes whose HEARTBEAT base_mode has GUIDED_ENABLED (GCS_MAVLINK_Copter::base_mode)
+_NAV_MODES = ("AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "POSHOLD", "BRAKE", "SMART_RTL")
+_TAKEOFF_MODES = ("GUIDED", "LOITER", "ALT_HOLD")  # modes with a user take-off (do_user_takeoff)
+GUID_OPTIONS_THRUST = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
+
+
+def ardupilot_climb_rate(thrust: float, max_climb: float, max_descent: float) -> float:
+    """ArduPilot GUIDED attitude target, GUID_OPTIONS bit 3 clear: thrust 0.5 hold, 1 climb, 0 descend."""
+    t = min(max(thrust, 0.0), 1.0)
+    if t >= 0.5:
+        return (t - 0.5) * 2.0 * max_climb
+    return (t - 0.5) * 2.0 * max_descent
+
+
+class ArduPilotRules(Rules):
+    guided_kind = "guided"
+    guided_mode = "GUIDED"
+    land_mode = "LAND"
+    rtl_mode = "RTL"
+    # ArduCopter adds the vehicle's position for LOCAL_OFFSET_NED, BODY_NED and BODY_OFFSET_NED (yaw is 0
+    # here, so the body rotation is the identity)
+    relative_frames = (P.FRAME_LOCAL_OFFSET_NED, P.FRAME_BODY_NED, P.FRAME_BODY_OFFSET_NED)
+    disarm_refused = ("Disarm: not landed", P.FAILED)
+    armed_text = "Arming motors"
+    land_complete_text = "Land complete"
+
+    def init_params(self, params, cfg, preset) -> None:
+        params["SYSID_THISMAV"] = cfg.sysid
+        params["RNGFND1_ORIENT"] = cfg.rangefinder_orient
+        params["RNGFND1_MIN"] = cfg.rangefinder_min_m
+        params["RNGFND1_MAX"] = cfg.rangefinder_max_m
+        params["ANGLE_MAX"] = round(math.degrees(preset.tilt_max_rad) * 100)
+
+    def system_status(self) -> int:
+        # GCS_MAVLINK_Copter::vehicle_system_status(): CRITICAL on a failsafe, STANDBY while land_complete
+        # (on the ground, armed or not; disarming sets it), else ACTIVE.
+        ap = self.ap
+        if ap.failsafe or ap.crashed:
+            return P.CRITICAL
+        return P.STANDBY if ap.landed or not ap.armed else P.ACTIVE
+
+    def base_mode(self, mode: Mode, armed: bool) -> int:
+        # ArduCopter GCS_MAVLINK_Copter::base_mode(): always STABILIZE | MANUAL_INPUT, GUIDED in nav modes.
+        bm = P.CUSTOM_MODE_ENABLED | (P.SAFETY_ARMED if armed else 0) | P.STABILIZE_ENABLED
+        bm |= P.MANUAL_INPUT_ENABLED
+        if mode.name in _NAV_MODES:
+            bm |= P.GUIDED_ENABLED
+        return bm
+
+    def custom_mode(self, p: tuple) -> int:
+        return int(p[1])
+
+    def mode_refusal(self, custom_mode: int, mode: Mode | None) -> tuple[str, int] | None:
+        if mode is None:
+            return f"Flight mode change failed ({custom_mode})", P.FAILED
+        if mode.needs_position and not self.ap.ekf_ready:
+            return f"Flight mode change failed: {mode.name} requires position", P.FAILED
+        return None
+
+    def arm_refusal(self) -> str | None:
+        ap = self.ap
+        if not ap.ekf_ready:
+            return "PreArm: Need Position Estimate"
+        if not ap.mode.armable:
+            return "Arm: Mode not armable"
+        return None
+
+    def takeoff(self, p: tuple, src) -> None:
+        # ArduCopter do_user_takeoff: armed, a mode with user take-off, not already flying.
+        ap = self.ap
+        cmd = P.CMD_NAV_TAKEOFF
+        if not ap.armed:
+            ap.text(P.SEV_WARNING, "Takeoff: vehicle not armed")
+            ap.ack(cmd, P.FAILED, src)
+        elif ap.mode.name not in _TAKEOFF_MODES:
+            ap.text(P.SEV_WARNING, f"Takeoff: not supported in {ap.mode.name}")
+            ap.ack(cmd, P.FAILED, src)
+        elif not ap.landed:
+            ap.text(P.SEV_WARNING, "Takeoff: already flying")
+            ap.ack(cmd, P.FAILED, src)
+        else:
+            alt = p[6] if math.isfinite(p[6]) else 0.0
+            if alt <= 0:
+                ap.ack(cmd, P.FAILED, src)
+                return
+            ap.start_takeoff(alt)
+            ap.text(P.SEV_INFO, f"Takeoff to {alt:.1f} m")
+            ap.ack(cmd, P.ACCEPTED, src)
+
+    def airborne_target(self, t: float, truth) -> AxisTarget:
+        # posvel: ArduPilot moves the target along vx (and stops it after GUID_TIMEOUT, as for any target)
+        return AxisTarget(truth.x, truth.vx, truth.alt, 0.0, "posvel")
+
+    @staticmethod
+    def interpret_position_target(
+        type_mask: int, x: float, vx: float, alt: float, vz_up: float
+    ) -> AxisTarget:
+        """ArduPilot ignores whole groups: any position bit set => no position (MAVLink's group rule).
+
+        GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned(): force setpoints, non-finite
+        velocities (sane_vel_or_acc_vector) and "position + acceleration without velocity" are not valid:
+        the vehicle stops (mode_guided.init)."""
+        pos_ignore = bool(type_mask & (P.PT_X | P.PT_Y | P.PT_Z))
+        vel_ignore = bool(type_mask & (P.PT_VX | P.PT_VY | P.PT_VZ))
+        acc_ignore = bool(type_mask & (P.PT_AX | P.PT_AY | P.PT_AZ))
+        stop = AxisTarget(None, None, None, None, "stop")
+        if type_mask & P.PT_FORCE and not acc_ignore:
+            return stop
+        if not vel_ignore and not (math.isfinite(vx) and math.isfinite(vz_up)):
+            return stop
+        if not pos_ignore and not vel_ignore:
+            return AxisTarget(x, vx, alt, vz_up, "posvel")
+        if pos_ignore and not vel_ignore:
+            return AxisTarget(None, vx, None, vz_up, "vel")
+        if pos_ignore and not acc_ignore:
+            return AxisTarget(None, None, None, None, "accel")  # tracked as a stop here (no accel controller)
+        if not pos_ignore and acc_ignore:
+            return AxisTarget(x, None, alt, None, "pos")
+        return stop
+
+    def thrust_is_normalised(self) -> bool:
+        return bool(int(self.ap.params.get("GUID_OPTIONS", 0)) & GUID_OPTIONS_THRUST)
+
+    def thrust_climb_rate(self, thrust: float) -> float:
+        fv = self.ap.flavor
+        return ardupilot_climb_rate(thrust, fv.max_climb_mps, fv.max_descent_mps)
+
+    def track(self, t: float, dt: float, truth) -> tuple:
+        ap = self.ap
+        tg = ap.target
+        age = t - ap.target_t
+        kind = tg.kind
+        if kind == "posvel":
+            # ArduPilot moves the position target along the velocity until GUID_TIMEOUT zeroes the velocity.
+            tmo = ap.params["GUID_TIMEOUT"]
+            run = min(age, tmo) if tmo > 0 else age
+            vx = tg.vx if age <= tmo or tmo <= 0 else 0.0
+            vz = tg.vz_up if age <= tmo or tmo <= 0 else 0.0
+            return (tg.x + tg.vx * run, vx, *ap.alt_toward(dt, tg.alt + tg.vz_up * run, vz))
+        if kind == "pos":
+            return (tg.x, 0.0, *ap.alt_toward(dt, tg.alt, 0.0))
+        if kind == "vel":
+            return (None, tg.vx, *ap.alt_climb(dt, tg.vz_up))
+        return ap.hold_x, 0.0, ap.hold_alt, 0.0
+
+    def rtl_alt_rel(self) -> float:
+        return self.ap.params["RTL_ALT"] / 100  # cm
+
+    def land_disarm_delay(self) -> float:
+        return 0.0
+
+    def preflight_disarm_delay(self) -> float:
+        return self.ap.params["DISARM_DELAY"]
+
+    def setpoint_timeouts(self, t: float) -> None:
+        ap = self.ap
+        if ap.mode.kind != "guided" or ap.guided_timed_out:
+            return
+        tmo = ap.params["GUID_TIMEOUT"]
+        if tmo <= 0:
+            return
+        att_t = ap.attitude_target_t
+        if att_t is not None and t - att_t > tmo:
+            ap.end_setpoint("GUIDED: attitude target timeout, holding")  # ArduPilot: level, hold altitude
+        elif ap.target is not None and ap.target.kind == "vel" and t - ap.target_t > tmo:
+            ap.end_setpoint("GUIDED: velocity target timeout, stopping")
+
+
+ARDUPILOT = Flavor(
+    name="ardupilot",
+    autopilot=P.AUTOPILOT_ARDUPILOTMEGA,
+    modes=(
+        Mode("STABILIZE", 0, "stabilize", needs_position=False),
+        Mode("ALT_HOLD", 2, "althold", needs_position=False),
+        Mode("GUIDED", 4, "guided"),
+        Mode("LOITER", 5, "hold"),
+        Mode("RTL", 6, "rtl", armable=False),
+        Mode("LAND", 9, "land", needs_position=False, armable=False),
+        Mode("BRAKE", 17, "hold", armable=False),
+    ),
+    boot_mode="STABILIZE",
+    rules=ArduPilotRules,
+    params={
+        "GUID_OPTIONS": Param(0, P.INT32),
+        "GUID_TIMEOUT": Param(3.0, P.REAL32),  # s
+        "DISARM_DELAY": Param(10, P.INT8),  # s
+        "RNGFND1_TYPE": Param(10, P.INT8),  # MAVLink
+        "RNGFND1_ORIENT": Param(25, P.INT8),  # replaced by the configured orientation at start
+        "RNGFND1_MIN": Param(0.2, P.REAL32),  # m (4.7: metres)
+        "RNGFND1_MAX": Param(70.0, P.REAL32),  # m
+        "RTL_ALT": Param(1500, P.INT32),  # cm
+        "WPNAV_SPEED_UP": Param(250, P.REAL32),  # cm/s
+        "PILOT_SPEED_UP": Param(250, P.INT32),  # cm/s
+        "PILOT_SPEED_DN": Param(150, P.INT32),  # cm/s
+        "ANGLE_MAX": Param(4500, P.INT32),  # cdeg, replaced by the preset's tilt limit
+        "SYSID_THISMAV": Param(1, P.INT32),
+    },
+    flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | 0,
+    takeoff_speed_mps=2.5,
+    max_climb_mps=2.5,
+    max_descent_mps=1.5,
+    accel_z_mps2=2.5,  # WPNAV_ACCEL_Z 250 cm/s^2
+    return_speed_mps=10.0,
+)

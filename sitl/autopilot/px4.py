@@ -1,0 +1,197 @@
+"""The PX4 multicopter flavor (PX4 1.17): identity, modes, parameters and its rules."""
+
+from __future__ import annotations
+
+import math
+
+from sitl.autopilot import protocol as P
+from sitl.autopilot.rules import AxisTarget, Flavor, Mode, Param, Rules
+
+STREAM_GAP_S = 0.5  # s, a gap longer than this restarts PX4's "setpoints are streaming" clock
+OFFBOARD_AIR_S = 0.3  # s of stream before OFFBOARD is available in the air (observed on PX4 1.17)
+OFFBOARD_ARM_S = 1.0  # s of stream before arming in OFFBOARD is allowed (observed on PX4 1.17)
+# COM_OBL_RC_ACT -> the failsafe mode of an offboard loss (no RC here, so "position" means Return)
+OFFBOARD_LOSS_MODES = {4: "AUTO.LAND", 5: "AUTO.LOITER"}
+OFFBOARD_LOSS_DEFAULT = "AUTO.RTL"
+
+
+def px4_mode(main: int, sub: int = 0) -> int:
+    """PX4 custom_mode: main mode in byte 2, sub mode in byte 3."""
+    return (main << 16) | (sub << 24)
+
+
+class Px4Rules(Rules):
+    guided_kind = "offboard"
+    guided_mode = "OFFBOARD"
+    land_mode = "AUTO.LAND"
+    rtl_mode = "AUTO.RTL"
+    relative_frames = (P.FRAME_LOCAL_OFFSET_NED, P.FRAME_BODY_OFFSET_NED)
+    int_params_bytewise = True
+    acks_mode_twice = True  # PX4 main: the MAVLink receiver's ACCEPTED, then the commander's verdict
+    rejects_setpoints_outside_guided = False  # kept for the offboard checks, flown only in OFFBOARD
+    bad_frame_stops = False
+    attitude_required = False
+    arm_refused_result = P.TEMPORARILY_REJECTED
+    disarm_refused = ("Disarming denied: not landed", P.TEMPORARILY_REJECTED)
+    armed_text = "Armed by external command"
+    land_complete_text = "Landing detected"
+
+    def __init__(self, ap):
+        super().__init__(ap)
+        self.sp_last_t = -math.inf  # the offboard stream's bookkeeping
+        self.sp_stream_start = math.inf
+
+    def stream_age(self, t: float) -> float:
+        """s the setpoint stream has been running without a gap (0 when it is not)."""
+        return t - self.sp_stream_start if t - self.sp_last_t < STREAM_GAP_S else 0.0
+
+    def init_params(self, params, cfg, preset) -> None:
+        params["MAV_SYS_ID"] = cfg.sysid
+
+    def system_status(self) -> int:
+        # MavlinkStreamHeartbeat: by arming state; a failsafe shows (CRITICAL) only while armed.
+        ap = self.ap
+        if not ap.armed:
+            return P.STANDBY
+        return P.CRITICAL if ap.failsafe or ap.crashed else P.ACTIVE
+
+    def base_mode(self, mode: Mode, armed: bool) -> int:
+        # PX4 MavlinkStreamHeartbeat from vehicle_control_mode (commander ModeUtil/control_mode.cpp):
+        # MANUAL/ALTCTL/POSCTL have manual + attitude control -> MANUAL_INPUT | STABILIZE; the AUTO.*
+        # modes have auto control -> AUTO | STABILIZE | GUIDED; OFFBOARD (position, velocity or
+        # attitude setpoints) only attitude control -> STABILIZE, neither AUTO nor GUIDED.
+        bm = P.CUSTOM_MODE_ENABLED | (P.SAFETY_ARMED if armed else 0)
+        if mode.kind in ("stabilize", "althold") or mode.name == "POSCTL":
+            bm |= P.MANUAL_INPUT_ENABLED | P.STABILIZE_ENABLED
+        elif mode.kind == "offboard":
+            bm |= P.STABILIZE_ENABLED
+        else:
+            bm |= P.AUTO_ENABLED | P.STABILIZE_ENABLED | P.GUIDED_ENABLED
+        return bm
+
+    def custom_mode(self, p: tuple) -> int:
+        return px4_mode(int(p[1]), int(p[2]))
+
+    def mode_refusal(self, custom_mode: int, mode: Mode | None) -> tuple[str, int] | None:
+        ap = self.ap
+        if mode is None:
+            return f"Unknown mode {custom_mode:#x}", P.DENIED
+        if mode.needs_position and not ap.ekf_ready:
+            return "Switching to " + mode.name + " is currently not available", P.TEMPORARILY_REJECTED
+        if mode.kind == "offboard" and not ap.landed and self.stream_age(ap.t) < OFFBOARD_AIR_S:
+            return "Switching to Offboard is currently not available", P.TEMPORARILY_REJECTED
+        return None
+
+    def arm_refusal(self) -> str | None:
+        ap = self.ap
+        if not ap.ekf_ready or (ap.mode.kind == "offboard" and self.stream_age(ap.t) < OFFBOARD_ARM_S):
+            return "Arming denied: Resolve system health failures first"
+        return None
+
+    def takeoff(self, p: tuple, src) -> None:
+        ap = self.ap
+        if not ap.ekf_ready:
+            ap.text(P.SEV_CRITICAL, "Takeoff denied: no position estimate")
+            ap.ack(P.CMD_NAV_TAKEOFF, P.TEMPORARILY_REJECTED, src)
+            return
+        alt = self.auto_takeoff_alt(p[6])
+        ap.ack(P.CMD_NAV_TAKEOFF, P.ACCEPTED, src)
+        ap.set_mode(ap.flavor.mode("AUTO.TAKEOFF"), "takeoff command")
+        if ap.armed:
+            ap.start_takeoff(alt)
+
+    def auto_takeoff_alt(self, p7: float) -> float:
+        if math.isfinite(p7) and p7 > 0:
+            return p7  # home AMSL is 0 here, so AMSL = relative
+        return self.ap.params["MIS_TAKEOFF_ALT"]
+
+    def note_setpoint(self, t: float) -> None:
+        if t - self.sp_last_t >= STREAM_GAP_S:
+            self.sp_stream_start = t
+        self.sp_last_t = t
+
+    def airborne_target(self, t: float, truth) -> AxisTarget:
+        # PX4 cannot really boot in OFFBOARD: its offboard-loss clock starts here, as if a companion had
+        # been streaming before
+        self.sp_last_t = self.sp_stream_start = t
+        return AxisTarget(None, truth.vx, truth.alt, 0.0, "axes")
+
+    @staticmethod
+    def interpret_position_target(
+        type_mask: int, x: float, vx: float, alt: float, vz_up: float
+    ) -> AxisTarget:
+        """PX4 takes each axis alone (MavlinkReceiver: an ignored field becomes NaN)."""
+        return AxisTarget(
+            x=None if type_mask & P.PT_X else x,
+            vx=None if type_mask & P.PT_VX else vx,
+            alt=None if type_mask & P.PT_Z else alt,
+            vz_up=None if type_mask & P.PT_VZ else vz_up,
+            kind="axes",
+        )
+
+    def thrust_is_normalised(self) -> bool:
+        return True  # multicopter: thrust_body[2] = -thrust
+
+    def track(self, t: float, dt: float, truth) -> tuple:
+        ap = self.ap
+        tg = ap.target
+        x_t = tg.x if tg.x is not None else (None if tg.vx is not None else ap.hold_x)
+        vx_ff = tg.vx or 0.0
+        if tg.alt is not None:
+            return (x_t, vx_ff, *ap.alt_toward(dt, tg.alt, tg.vz_up or 0.0))
+        if tg.vz_up is not None:
+            return (x_t, vx_ff, *ap.alt_climb(dt, tg.vz_up))
+        return x_t, vx_ff, ap.hold_alt, 0.0
+
+    def rtl_alt_rel(self) -> float:
+        return self.ap.params["RTL_RETURN_ALT"]
+
+    def land_disarm_delay(self) -> float:
+        return self.ap.params.get("COM_DISARM_LAND", 0.0)
+
+    def preflight_disarm_delay(self) -> float:
+        return self.ap.params["COM_DISARM_PRFLT"]
+
+    def setpoint_timeouts(self, t: float) -> None:
+        ap = self.ap
+        if ap.mode.kind == "offboard" and t - self.sp_last_t > ap.params["COM_OF_LOSS_T"]:
+            action = int(ap.params["COM_OBL_RC_ACT"])
+            target = OFFBOARD_LOSS_MODES.get(action, OFFBOARD_LOSS_DEFAULT)
+            ap.text(P.SEV_CRITICAL, "Failsafe activated: offboard control lost")
+            ap.set_mode(ap.flavor.mode(target), "offboard loss")
+            ap.failsafe = True
+
+
+PX4 = Flavor(
+    name="px4",
+    autopilot=P.AUTOPILOT_PX4,
+    modes=(
+        Mode("MANUAL", px4_mode(1), "stabilize", needs_position=False),
+        Mode("ALTCTL", px4_mode(2), "althold", needs_position=False),
+        Mode("POSCTL", px4_mode(3), "hold"),
+        Mode("AUTO.TAKEOFF", px4_mode(4, 2), "takeoff"),
+        Mode("AUTO.LOITER", px4_mode(4, 3), "hold"),
+        Mode("AUTO.RTL", px4_mode(4, 5), "rtl"),
+        Mode("AUTO.LAND", px4_mode(4, 6), "land", needs_position=False),
+        Mode("OFFBOARD", px4_mode(6), "offboard"),
+    ),
+    boot_mode="POSCTL",
+    rules=Px4Rules,
+    params={
+        "COM_OF_LOSS_T": Param(1.0, P.REAL32),  # s
+        # 0 position (no RC here -> Return), 1 alt, 2 manual, 3 RTL, 4 land, 5 hold
+        "COM_OBL_RC_ACT": Param(0, P.INT32),
+        "MIS_TAKEOFF_ALT": Param(2.5, P.REAL32),  # m
+        "COM_DISARM_PRFLT": Param(10.0, P.REAL32),  # s
+        "COM_DISARM_LAND": Param(2.0, P.REAL32),  # s
+        "MPC_TKO_SPEED": Param(1.5, P.REAL32),  # m/s
+        "RTL_RETURN_ALT": Param(60.0, P.REAL32),  # m
+        "MAV_SYS_ID": Param(1, P.INT32),
+    },
+    flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 0,
+    takeoff_speed_mps=1.5,
+    max_climb_mps=3.0,  # MPC_Z_VEL_MAX_UP
+    max_descent_mps=1.0,  # MPC_Z_VEL_MAX_DN
+    accel_z_mps2=3.0,  # MPC_ACC_DOWN_MAX
+    return_speed_mps=5.0,
+)
