@@ -1,4 +1,4 @@
-"""``sitl`` command line (SPEC §9): fly the emulated autopilot over MAVLink links."""
+"""``sitl`` command line: fly the emulated autopilot over MAVLink links."""
 
 from __future__ import annotations
 

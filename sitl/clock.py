@@ -1,4 +1,4 @@
-"""Simulated time and its pacing against the wall clock (SPEC §3.5).
+"""Simulated time and its pacing against the wall clock.
 
 ``VirtualClock`` is the one time base of the emulator: every ``time_boot_ms``/``time_usec`` and every
 autopilot-side timeout (GUID_TIMEOUT, offboard loss) reads it. ``Pacer`` is the only thing that looks at

@@ -185,12 +185,6 @@ class Simulator:
         """Blocked waiting for the lockstep answer (a SIGTERM may interrupt that wait, not a log write)."""
         return self.lockstep.waiting
 
-    # the lockstep state under its old names (the tests' view of it)
-    _timeouts_in_row = property(lambda self: self.lockstep.timeouts_in_row)
-    _free_running = property(lambda self: self.lockstep.free_running)
-    _await_ms = property(lambda self: self.lockstep.await_ms)
-    _answered_ms = property(lambda self: self.lockstep.answered_ms)
-
     @property
     def stats(self) -> dict:
         out = dict(self._stats)

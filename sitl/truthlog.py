@@ -1,4 +1,4 @@
-"""Ground truth of a SITL flight: one JSON message per physics step on MCAP topic ``/truth`` (SPEC §9).
+"""Ground truth of a SITL flight: one JSON message per physics step on MCAP topic ``/truth``.
 
 Schema (``TRUTH_SCHEMA``, registered in the file so Foxglove and the tools can read it):
 

@@ -381,7 +381,7 @@ class Codec:
         return self._pack(m)
 
     def encode_distance(self, reading) -> bytes:
-        """DISTANCE_SENSOR: cm; no return = max_distance + 1 with signal_quality 1 (MAVLINK.md §1)."""
+        """DISTANCE_SENSOR: cm; no return = max_distance + 1 with signal_quality 1 (the common convention)."""
         if reading.distance_m is None:
             cur, quality = self.max_cm + 1, RANGE_NO_RETURN_QUALITY
         else:

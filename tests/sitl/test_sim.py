@@ -152,7 +152,7 @@ def _into_free_run(sim):
     for _ in range(3):
         sim.step_period()
         sim.wait_for_peer()
-    assert sim._timeouts_in_row == 3 and sim.stats["lockstep_timeouts"] == 3
+    assert sim.lockstep.timeouts_in_row == 3 and sim.stats["lockstep_timeouts"] == 3
     sim.step_period()
     sim.wait_for_peer()  # free-running: no wait, no new timeout counted
     assert sim.stats["lockstep_timeouts"] == 3
@@ -165,7 +165,7 @@ def test_lockstep_free_runs_after_three_timeouts_and_resumes_on_a_setpoint():
     b.mav.set_attitude_target_send(10, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, 0.0)
     sim.step_period()  # the message is drained here
     sim.wait_for_peer()
-    assert not sim._free_running
+    assert not sim.lockstep.free_running
     assert sim.stats["lockstep_timeouts"] == 4  # waiting again (and timed out once)
 
 
@@ -182,11 +182,11 @@ def test_lockstep_heartbeats_alone_do_not_end_free_run():
 def test_lockstep_setpoint_stamped_zero_answers_the_latest_report():
     sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
     sim.step_period()
-    assert sim._await_ms > 0  # a LOCAL_POSITION_NED went out, stamped with the sim time
+    assert sim.lockstep.await_ms > 0  # a LOCAL_POSITION_NED went out, stamped with the sim time
     b.mav.set_attitude_target_send(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0, 0.0)
     sim.wait_for_peer()  # drains the unstamped setpoint: the answer, no timeout
     assert sim.stats["lockstep_timeouts"] == 0
-    assert sim._answered_ms == sim._await_ms
+    assert sim.lockstep.answered_ms == sim.lockstep.await_ms
 
 
 def test_lockstep_timesync_tick_answers_like_a_setpoint():
@@ -195,10 +195,10 @@ def test_lockstep_timesync_tick_answers_like_a_setpoint():
     sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
     for _ in range(10):
         sim.step_period()
-        b.mav.timesync_send(0, sim._await_ms * 1_000_000)
+        b.mav.timesync_send(0, sim.lockstep.await_ms * 1_000_000)
         sim.wait_for_peer()
-    assert sim.stats["lockstep_timeouts"] == 0 and not sim._free_running
-    assert sim._answered_ms == sim._await_ms >= 90  # the latest of 10 periods of 10 ms
+    assert sim.stats["lockstep_timeouts"] == 0 and not sim.lockstep.free_running
+    assert sim.lockstep.answered_ms == sim.lockstep.await_ms >= 90  # the latest of 10 periods of 10 ms
     replies = [m for m in _drain(b) if m.get_type() == "TIMESYNC"]
     assert replies and replies[-1].tc1 > 0  # still answered as a TIMESYNC request
 
@@ -214,9 +214,9 @@ def test_lockstep_timesync_tick_answers_like_a_setpoint():
 def test_lockstep_ignores_timesync_from_other_clocks(ts1_of):
     sim, b = _sim(lockstep=True, lockstep_timeout_s=0.001)
     sim.step_period()
-    b.mav.timesync_send(0, ts1_of(sim._await_ms))
+    b.mav.timesync_send(0, ts1_of(sim.lockstep.await_ms))
     sim.wait_for_peer()
-    assert sim.stats["lockstep_timeouts"] == 1 and sim._answered_ms < sim._await_ms
+    assert sim.stats["lockstep_timeouts"] == 1 and sim.lockstep.answered_ms < sim.lockstep.await_ms
 
 
 def _drain(b) -> list:
