@@ -185,6 +185,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="DISTANCE_SENSOR orientation: custom (100, body quaternion) or pitch270 (25, enum only)",
     )
     p.add_argument(
+        "--rangefinder",
+        choices=["beam", "px4-sih"],
+        default="beam",
+        help="beam: the tilted beam of --tilt-deg and the options above; px4-sih: what PX4 1.17's SIH "
+        "simulator publishes (replaces --tilt-deg, --orientation, --range-min/max, --rate-hz): straight "
+        "down at the true height, orientation 25, 0-100 m, 10 Hz, 65535 cm when nothing is in range",
+    )
+    p.add_argument(
         "--sysid", type=int, default=1, metavar="ID", help="MAVLink system id of the vehicle (1-255)"
     )
     p.add_argument(
@@ -200,10 +208,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# --rangefinder px4-sih: PX4 SIH's distance sensor (SIH_DISTSNSR_MIN/MAX 0/100 m), observed on PX4 1.17
+PX4_SIH_RANGEFINDER = {
+    "tilt_deg": 0.0,
+    "orientation": "pitch270",
+    "range_min_m": 0.0,
+    "range_max_m": 100.0,
+    "rate_hz": 10.0,
+    "no_return_cm": 65535,
+}
+
+
 def config_from_args(args):
     from sitl.sim import SimConfig
 
-    return SimConfig(
+    sih = PX4_SIH_RANGEFINDER if args.rangefinder == "px4-sih" else {}
+    kw = dict(
         out=tuple(args.out or ["udpout:127.0.0.1:14550"]),
         flavor=args.flavor,
         preset=args.preset,
@@ -234,6 +254,7 @@ def config_from_args(args):
         sysid=args.sysid,
         ekf_delay_s=args.ekf_delay,
     )
+    return SimConfig(**{**kw, **sih})
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -65,6 +65,7 @@ class SimConfig:
     range_max_m: float = 70.0  # m
     rate_hz: float = 100.0  # Hz, rangefinder sample rate
     orientation: str = "custom"  # "custom" (quaternion) | "pitch270" (enum only)
+    no_return_cm: int | None = None  # DISTANCE_SENSOR current_distance of "no return"; None: max + 1
     sysid: int = 1  # MAVLink system id of the vehicle
     ekf_delay_s: float = 1.0  # s simulated before the position estimate is good (arming allowed)
     period_s: float = 0.01  # s, control period (message handling and telemetry granularity)
@@ -140,7 +141,13 @@ class Simulator:
                 attitude_thrust_clamp=cfg.thrust_limits,
             ),
         )
-        self.codec = Codec(self.autopilot, cfg.sysid, self.rf_cfg, sensor_quaternion(self.rf_cfg.tilt_rad))
+        self.codec = Codec(
+            self.autopilot,
+            cfg.sysid,
+            self.rf_cfg,
+            sensor_quaternion(self.rf_cfg.tilt_rad),
+            no_return_cm=cfg.no_return_cm,
+        )
         self.truth = self.model.truth
         self.terrain_h = ground
         self.landed = not cfg.start_airborne

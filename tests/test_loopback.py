@@ -127,3 +127,40 @@ def test_px4_flavor_flies_the_step(tmp_path, mode):
     check_common(res)
     assert res.metrics["min_clear"] >= res.scenario.clearance_m - 3.0, res.metrics
     assert res.metrics["rms_err"] < 0.7 * hold_rms(res), (res.metrics, hold_rms(res))
+
+
+def _flew_at_speed(res) -> None:
+    """The mission distance, at the asked speed (the window's mean), without touching the ground."""
+    m, scn = res.metrics, res.scenario
+    assert m["distance_m"] >= 0.95 * scn.distance_m, m
+    # after the acceleration from the engage point (tilt-limited, ~5 s to 10 m/s): cruising at speed
+    vx = [r["vx"] for r in res.truth_rows if scn.distance_m / 2 <= r["x"] <= scn.distance_m]
+    assert len(vx) > 100 and min(vx) >= 0.9 * scn.speed_mps and max(vx) <= 1.1 * scn.speed_mps
+    assert float(np.mean(vx)) == pytest.approx(scn.speed_mps, rel=0.03)
+    assert not m["crash"] and m["min_clear"] > 0.5 * scn.clearance_m, m
+
+
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_px4_real_input_rules_and_message_mix_with_logging_on(tmp_path, mode):
+    # The PX4 flavor enforces PX4's position-controller input check and sends what real PX4 sends,
+    # including messages outside pymavlink's dialect; the companion logs every message and still flies.
+    res = fly(Scenario(flavor="px4", mode=mode, log_messages=True), out_dir=tmp_path)
+    assert res.status.startswith("done: holding"), res.status
+    _flew_at_speed(res)
+    logged = {r["type"] for r in read_json_topic(res.companion_log, "/mavlink/in")}
+    assert {"UNKNOWN_8", "UNKNOWN_380", "UNKNOWN_410", "UNKNOWN_411"} <= logged, sorted(logged)
+    out = read_json_topic(res.companion_log, "/mavlink/out")
+    masks = {r["fields"]["type_mask"] for r in out if r["type"] == "SET_POSITION_TARGET_LOCAL_NED"}
+    assert masks == {0x0DC3}  # z + vx + vy + vz: valid for PX4
+
+
+def test_px4_flavor_refuses_the_old_z_vx_vz_mask(tmp_path, monkeypatch):
+    # Real PX4 1.17 with 0x0DD3 (vx without vy): "invalid setpoints", the vehicle sat on the ground.
+    from companion.link import encode
+
+    monkeypatch.setattr(encode, "MASK_PX4_Z_VEL", 0x0DD3)
+    scn = Scenario(flavor="px4", mode="position", log_messages=False)
+    res = fly(scn, out_dir=tmp_path)
+    assert not res.status.startswith("done"), res.status
+    assert max(r["alt"] for r in res.truth_rows) < 0.1  # armed in OFFBOARD, never left the ground
+    assert res.metrics["distance_m"] < 0.1

@@ -1,11 +1,14 @@
 """SI -> MAVLink: the one place the companion converts outbound units and frames.
 
 Pure functions: they build pymavlink message objects and never touch a connection.
-Flavor rules (../shared/MAVLINK.md §2-§4):
+Flavor rules (what the autopilots do, observed on ArduCopter 4.7 and PX4 1.17 SITLs):
 
 * ArduPilot Copter ignores whole groups of SET_POSITION_TARGET_LOCAL_NED: any of x/y/z ignored means
   the position is ignored. So it gets position + velocity (``0x0DC0``) with the along-track carrot x.
-* PX4 handles each axis alone: z + vx + vz (``0x0DD3``), frame LOCAL_NED.
+* PX4 handles each axis alone, but its position controller refuses a setpoint ("invalid setpoints",
+  "Failsafe: stop and wait") unless every axis has a position, velocity or acceleration and x/y come in
+  pairs for each of them: so z + vx + vy + vz (``0x0DC3``, vy = 0), frame LOCAL_NED. (z + vx + vz,
+  0x0DD3, leaves y without a setpoint and the vehicle does not move.)
 * SET_ATTITUDE_TARGET: quaternion from (roll 0, pitch, current yaw), thrust normalised by the maximum
   thrust, body rates ignored (type_mask 7). ArduPilot reads thrust as a climb rate unless GUID_OPTIONS
   bit 3 is set (the link verifies it before attitude mode engages).
@@ -40,7 +43,7 @@ def flavor_of(autopilot: int) -> Flavor:
 
 # type_mask bits: set = ignore.
 MASK_ARDUPILOT_POS_VEL = 0x0DC0  # x y z + vx vy vz; accel, yaw, yaw rate ignored
-MASK_PX4_Z_VX_VZ = 0x0DD3  # z + vx + vz; x, y, vy, accel, yaw, yaw rate ignored
+MASK_PX4_Z_VEL = 0x0DC3  # z + vx vy vz (vy = 0); x, y, accel, yaw, yaw rate ignored
 ATT_MASK_IGNORE_RATES = 0x07  # roll/pitch/yaw body rates ignored; attitude and thrust used
 FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 GUID_OPTIONS_THRUST_BIT = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
@@ -161,7 +164,7 @@ def position_target(
     if flavor is Flavor.ARDUPILOT:
         mask, px, py = MASK_ARDUPILOT_POS_VEL, x, y
     else:
-        mask, px, py = MASK_PX4_Z_VX_VZ, 0.0, 0.0
+        mask, px, py = MASK_PX4_Z_VEL, 0.0, 0.0
     return mavlink.MAVLink_set_position_target_local_ned_message(
         time_ms(t),
         target_system,

@@ -102,7 +102,7 @@ class ArduPilotRules(Rules):
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float
+        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
     ) -> AxisTarget:
         """ArduPilot ignores whole groups: any position bit set => no position (MAVLink's group rule).
 

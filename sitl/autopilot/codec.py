@@ -11,11 +11,12 @@ import logging
 import math
 import os
 import struct
+import zlib
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-from sitl.autopilot import core  # noqa: E402
+from sitl.autopilot import core, px4  # noqa: E402
 from sitl.autopilot import protocol as P  # noqa: E402
 from sitl.autopilot import streams as S  # noqa: E402
 
@@ -70,6 +71,21 @@ if _mcrf4xx is None:  # pragma: no cover - without fastcrc
 
 
 _HDR2 = struct.Struct("<BBBBBBBBBB")  # magic, len, incompat, compat, seq, sys, comp, msgid (3 bytes LE)
+# Messages real PX4 sends that pymavlink's dialects do not define (so a receiver gets MAVLink_unknown):
+# id -> (CRC_EXTRA, wire-order payload struct), from their mavlink XML definitions (development.xml,
+# common.xml); tests/sitl checks both against pymavlink's own XML parser.
+RAW_MESSAGES = {
+    # LINK_NODE_STATUS: timestamp ms, tx_rate, rx_rate, messages_sent/received/lost, rx_parse_err,
+    # tx_overflows, rx_overflows, tx_buf %, rx_buf %
+    px4.MSG_LINK_NODE_STATUS: (117, "<QIIIIIHHHBB"),
+    # TIME_ESTIMATE_TO_TARGET: safe_return, land, mission_next_item, mission_end, commanded_action (s, -1 n/a)
+    px4.MSG_TIME_ESTIMATE_TO_TARGET: (232, "<iiiii"),
+    # EVENT: id, event_time_boot_ms, sequence, destination_component, destination_system, log_levels,
+    # arguments[40]
+    px4.MSG_EVENT: (160, "<IIHBBB40B"),
+    # CURRENT_EVENT_SEQUENCE: sequence, flags
+    px4.MSG_CURRENT_EVENT_SEQUENCE: (106, "<HB"),
+}
 
 
 class Frame:
@@ -81,10 +97,20 @@ class Frame:
     __slots__ = ("_st", "_head", "_extra")
 
     def __init__(self, cls, sysid: int, compid: int):
-        self._st = cls.unpacker  # struct.Struct of the wire-order payload
-        mid = cls.id
+        self._set(cls.id, cls.crc_extra, cls.unpacker, sysid, compid)  # unpacker: the wire-order payload
+
+    def _set(self, mid: int, crc_extra: int, st: struct.Struct, sysid: int, compid: int) -> None:
+        self._st = st
         self._head = (sysid, compid, mid & 0xFF, (mid >> 8) & 0xFF, mid >> 16)
-        self._extra = bytes((cls.crc_extra,))
+        self._extra = bytes((crc_extra,))
+
+    @classmethod
+    def raw(cls, mid: int, sysid: int, compid: int) -> Frame:
+        """A message outside pymavlink's dialect (``RAW_MESSAGES``)."""
+        crc_extra, fmt = RAW_MESSAGES[mid]
+        f = cls.__new__(cls)
+        f._set(mid, crc_extra, struct.Struct(fmt), sysid, compid)
+        return f
 
     def pack(self, seq: int, *fields) -> bytes:
         payload = self._st.pack(*fields).rstrip(b"\x00") or b"\x00"
@@ -106,7 +132,9 @@ def _i2f_bytes(v: int) -> float:
 class Codec:
     """MAVLink boundary of one emulated vehicle (system ``sysid``, component 1)."""
 
-    def __init__(self, ap: core.Autopilot, sysid: int, rangefinder_cfg, sensor_quaternion):
+    def __init__(self, ap: core.Autopilot, sysid: int, rangefinder_cfg, sensor_quaternion, no_return_cm=None):
+        """``no_return_cm``: DISTANCE_SENSOR current_distance of a reading with nothing in range (None: the
+        common max_distance + 1; PX4 SIH sends 65535)."""
         self.ap = ap
         self.sysid = sysid
         self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=mavlink.MAV_COMP_ID_AUTOPILOT1)
@@ -119,6 +147,7 @@ class Codec:
         self.orientation = orientation_number(rangefinder_cfg.orientation)
         self.min_cm = int(round(rangefinder_cfg.min_m * 100))
         self.max_cm = int(round(rangefinder_cfg.max_m * 100))
+        self.no_return_cm = self.max_cm + 1 if no_return_cm is None else int(no_return_cm)
         var_m2 = {
             "uniform": rangefinder_cfg.noise_m**2 / 3.0,
             "gaussian": rangefinder_cfg.noise_m**2,
@@ -156,6 +185,8 @@ class Codec:
         self._f_alt = Frame(mavlink.MAVLink_altitude_message, sysid, comp)
         self._f_ess = Frame(mavlink.MAVLink_extended_sys_state_message, sysid, comp)
         self._f_ds = Frame(mavlink.MAVLink_distance_sensor_message, sysid, comp)
+        self._f_raw = {mid: Frame.raw(mid, sysid, comp) for mid in RAW_MESSAGES}
+        self._event_seq = 0  # sequence of the last EVENT sent (PX4's events interface)
 
     def _seq(self) -> int:
         """The next sequence number: one counter for every message this vehicle sends (MAVLink 2 seq)."""
@@ -210,7 +241,16 @@ class Codec:
 
     def _position_target(self, msg, t: float) -> None:
         self.ap.handle_position_target(
-            t, msg.coordinate_frame, msg.type_mask, msg.x, msg.y, -msg.z, msg.vx, msg.vy, -msg.vz
+            t,
+            msg.coordinate_frame,
+            msg.type_mask,
+            msg.x,
+            msg.y,
+            -msg.z,
+            msg.vx,
+            msg.vy,
+            -msg.vz,
+            (msg.afx, msg.afy, msg.afz),
         )
 
     def _attitude_target(self, msg, t: float) -> None:
@@ -256,6 +296,8 @@ class Codec:
                 )
             elif isinstance(item, core.Text):
                 out.extend(self._statustext(item))
+                if self.ap.rules.sends_events:
+                    out.append(self._event(item, t))
                 continue
             elif isinstance(item, core.ParamOut):
                 value = item.value
@@ -288,6 +330,17 @@ class Codec:
             self._pack(self.mav.statustext_encode(item.severity, c, self._text_id, k))
             for k, c in enumerate(chunks)
         ]
+
+    def _event(self, item, t: float) -> bytes:
+        """EVENT for a text: broadcast, log level = its severity (internal and external). The id is a
+        hash of the text, not PX4's event metadata id (the SITL has no metadata to publish)."""
+        self._event_seq = (self._event_seq + 1) & 0xFFFF
+        eid = zlib.crc32(item.text.encode("ascii", "replace")) & 0xFFFFFF
+        sev = item.severity & 0x0F
+        args = (0,) * 40
+        return self._f_raw[px4.MSG_EVENT].pack(
+            self._seq(), eid, int(t * 1000.0), self._event_seq, 0, 0, (sev << 4) | sev, *args
+        )
 
     def encode(self, mid: int, t: float, tr, reading) -> bytes | None:
         """One message by id, packed (the streamed ones by ``Frame``, the rest by pymavlink)."""
@@ -344,6 +397,13 @@ class Codec:
             if reading is None:
                 return None
             return self.encode_distance(reading)
+        if mid == px4.MSG_LINK_NODE_STATUS:
+            received = self.stats["messages_in"]
+            return self._f_raw[mid].pack(self._seq(), ms, 0, 0, self.mav.seq, received, 0, 0, 0, 0, 100, 100)
+        if mid == px4.MSG_TIME_ESTIMATE_TO_TARGET:
+            return self._f_raw[mid].pack(self._seq(), -1, -1, -1, -1, -1)  # -1: not available
+        if mid == px4.MSG_CURRENT_EVENT_SEQUENCE:
+            return self._f_raw[mid].pack(self._seq(), self._event_seq, 0)
         mav = self.mav
         if mid == SYSTEM_TIME:
             m = mav.system_time_encode(0, ms)
@@ -381,9 +441,10 @@ class Codec:
         return self._pack(m)
 
     def encode_distance(self, reading) -> bytes:
-        """DISTANCE_SENSOR: cm; no return = max_distance + 1 with signal_quality 1 (the common convention)."""
+        """DISTANCE_SENSOR: cm; no return = max_distance + 1 (the common convention; ``no_return_cm``)
+        with signal_quality 1."""
         if reading.distance_m is None:
-            cur, quality = self.max_cm + 1, RANGE_NO_RETURN_QUALITY
+            cur, quality = self.no_return_cm, RANGE_NO_RETURN_QUALITY
         else:
             cur, quality = max(0, min(65535, int(round(reading.distance_m * 100)))), RANGE_GOOD_QUALITY
         q = self.quat

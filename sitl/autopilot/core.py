@@ -103,7 +103,7 @@ class Autopilot:
         self.rules = flavor.rules(self)
         self.params: dict[str, float] = {k: float(p.value) for k, p in flavor.params.items()}
         self.rules.init_params(self.params, cfg, preset)
-        self.streams = StreamSchedule(cfg.period_s, cfg.rangefinder_rate_hz)
+        self.streams = StreamSchedule(cfg.period_s, cfg.rangefinder_rate_hz, self.rules.default_streams)
         self.outbox: list = []
         self.mode = flavor.mode(flavor.boot_mode)
         self.armed = False
@@ -139,7 +139,13 @@ class Autopilot:
         self._landed_since: float | None = None
         self.thrust_cmd = 0.0
         self.pitch_cmd = 0.0
-        self.stats = {"setpoints": 0, "setpoints_ignored": 0, "commands": 0, "unknown_params": 0}
+        self.stats = {
+            "setpoints": 0,
+            "setpoints_ignored": 0,
+            "invalid_setpoints": 0,
+            "commands": 0,
+            "unknown_params": 0,
+        }
 
     # ---------------------------------------------------------------- the rules' API
     def text(self, severity: int, text: str) -> None:
@@ -369,8 +375,10 @@ class Autopilot:
         vx: float,
         vy: float,
         vz_up: float,
+        accel: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED in SI (alt up, vz up). Frames 1, 7, 8, 9 (yaw is 0 here)."""
+        """SET_POSITION_TARGET_LOCAL_NED in SI (alt up, vz up; ``accel`` afx, afy, afz NED m/s^2). Frames 1,
+        7, 8, 9 (yaw is 0 here). Acceleration only takes part in the flavor's validity rules."""
         self.t = t
         rules = self.rules
         rules.note_setpoint(t)
@@ -385,8 +393,10 @@ class Autopilot:
             if not rules.bad_frame_stops:
                 return
             type_mask = P.PT_IGNORE_ALL  # ArduCopter: "input is not valid so stop"
-        target = rules.interpret_position_target(type_mask, x, vx, alt, vz_up)
+        target = rules.interpret_position_target(type_mask, x, vx, alt, vz_up, y=y, vy=vy, accel=accel)
         self.stats["setpoints"] += 1
+        if target.kind == "invalid":
+            self.stats["invalid_setpoints"] += 1
         self._takeoff_alt = None
         self._att = None
         self.guided_timed_out = False

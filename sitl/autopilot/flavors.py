@@ -16,10 +16,11 @@ FLAVORS = {"ardupilot": ARDUPILOT, "px4": PX4}
 
 
 def interpret_position_target(
-    flavor: Flavor, type_mask: int, x: float, vx: float, alt: float, vz_up: float
+    flavor: Flavor, type_mask: int, x: float, vx: float, alt: float, vz_up: float, **more
 ) -> AxisTarget:
-    """SET_POSITION_TARGET_LOCAL_NED as ``flavor`` reads it (ArduPilot: whole groups; PX4: per axis)."""
-    return flavor.rules.interpret_position_target(type_mask, x, vx, alt, vz_up)
+    """SET_POSITION_TARGET_LOCAL_NED as ``flavor`` reads it (ArduPilot: whole groups; PX4: per axis, with
+    its input check); ``more``: ``y``, ``vy``, ``accel`` (see ``Rules.interpret_position_target``)."""
+    return flavor.rules.interpret_position_target(type_mask, x, vx, alt, vz_up, **more)
 
 
 __all__ = [

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 
 from sitl.autopilot import protocol as P
@@ -13,6 +14,34 @@ OFFBOARD_ARM_S = 1.0  # s of stream before arming in OFFBOARD is allowed (observ
 # COM_OBL_RC_ACT -> the failsafe mode of an offboard loss (no RC here, so "position" means Return)
 OFFBOARD_LOSS_MODES = {4: "AUTO.LAND", 5: "AUTO.LOITER"}
 OFFBOARD_LOSS_DEFAULT = "AUTO.RTL"
+# MulticopterPositionControl: an invalid setpoint falls back to the last valid one for this long, then to
+# the failsafe setpoint; its warnings are rate-limited
+LAST_VALID_S = 0.2
+WARN_EVERY_S = 2.0
+# "Failsafe: stop and wait": zero horizontal and vertical velocity where the vehicle is
+STOP_AND_WAIT = AxisTarget(None, 0.0, None, 0.0, "axes")
+# messages PX4 streams on its onboard link that pymavlink's default dialect does not define, at 1 Hz:
+# LINK_NODE_STATUS (8), TIME_ESTIMATE_TO_TARGET (380), CURRENT_EVENT_SEQUENCE (411); EVENT (410) goes out
+# with each event
+MSG_LINK_NODE_STATUS, MSG_TIME_ESTIMATE_TO_TARGET, MSG_EVENT, MSG_CURRENT_EVENT_SEQUENCE = 8, 380, 410, 411
+
+log = logging.getLogger(__name__)
+
+
+def _set(mask: int, bit: int, v: float) -> bool:
+    """PX4's reading of one field: used unless its ignore bit is set, and only if finite (NaN = unset)."""
+    return not mask & bit and math.isfinite(v)
+
+
+def px4_input_valid(type_mask: int, x, y, z, vx, vy, vz, ax, ay, az) -> bool:
+    """PositionControl::_inputValid on a SET_POSITION_TARGET_LOCAL_NED: every axis needs a position,
+    velocity or acceleration setpoint, and x/y come in pairs for each of position, velocity and
+    acceleration (so "z + vx" or "z + vx + vz" are invalid; "z + vx + vy (+ vz)" is valid)."""
+    pos = (_set(type_mask, P.PT_X, x), _set(type_mask, P.PT_Y, y), _set(type_mask, P.PT_Z, z))
+    vel = (_set(type_mask, P.PT_VX, vx), _set(type_mask, P.PT_VY, vy), _set(type_mask, P.PT_VZ, vz))
+    acc = (_set(type_mask, P.PT_AX, ax), _set(type_mask, P.PT_AY, ay), _set(type_mask, P.PT_AZ, az))
+    every_axis = all(pos[i] or vel[i] or acc[i] for i in range(3))
+    return every_axis and pos[0] == pos[1] and vel[0] == vel[1] and acc[0] == acc[1]
 
 
 def px4_mode(main: int, sub: int = 0) -> int:
@@ -32,6 +61,12 @@ class Px4Rules(Rules):
     bad_frame_stops = False
     attitude_required = False
     arm_refused_result = P.TEMPORARILY_REJECTED
+    default_streams = {
+        MSG_LINK_NODE_STATUS: 1.0,
+        MSG_TIME_ESTIMATE_TO_TARGET: 1.0,
+        MSG_CURRENT_EVENT_SEQUENCE: 1.0,
+    }
+    sends_events = True
     disarm_refused = ("Disarming denied: not landed", P.TEMPORARILY_REJECTED)
     armed_text = "Armed by external command"
     land_complete_text = "Landing detected"
@@ -40,6 +75,8 @@ class Px4Rules(Rules):
         super().__init__(ap)
         self.sp_last_t = -math.inf  # the offboard stream's bookkeeping
         self.sp_stream_start = math.inf
+        self.last_valid: tuple[AxisTarget, float] | None = None  # (target, its time) last flown
+        self._warned_t = -math.inf
 
     def stream_age(self, t: float) -> float:
         """s the setpoint stream has been running without a gap (0 when it is not)."""
@@ -118,23 +155,38 @@ class Px4Rules(Rules):
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float
+        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
     ) -> AxisTarget:
-        """PX4 takes each axis alone (MavlinkReceiver: an ignored field becomes NaN)."""
+        """PX4 takes each axis alone (MavlinkReceiver: an ignored field becomes NaN); a setpoint that fails
+        the position controller's input check is kind "invalid" (not flown)."""
+        valid = px4_input_valid(type_mask, x, y, alt, vx, vy, vz_up, *accel)
         return AxisTarget(
-            x=None if type_mask & P.PT_X else x,
-            vx=None if type_mask & P.PT_VX else vx,
-            alt=None if type_mask & P.PT_Z else alt,
-            vz_up=None if type_mask & P.PT_VZ else vz_up,
-            kind="axes",
+            x=x if _set(type_mask, P.PT_X, x) else None,
+            vx=vx if _set(type_mask, P.PT_VX, vx) else None,
+            alt=alt if _set(type_mask, P.PT_Z, alt) else None,
+            vz_up=vz_up if _set(type_mask, P.PT_VZ, vz_up) else None,
+            kind="axes" if valid else "invalid",
         )
 
     def thrust_is_normalised(self) -> bool:
         return True  # multicopter: thrust_body[2] = -thrust
 
     def track(self, t: float, dt: float, truth) -> tuple:
+        """MulticopterPositionControl: a valid setpoint is flown; an invalid one falls back to the last
+        valid one for LAST_VALID_S, then to "stop and wait" with PX4's (console) warnings."""
         ap = self.ap
         tg = ap.target
+        if tg.kind != "invalid":
+            self.last_valid = (tg, ap.target_t)
+        elif self.last_valid is not None and t < self.last_valid[1] + LAST_VALID_S:
+            tg = self.last_valid[0]
+        else:
+            tg = STOP_AND_WAIT
+            if t - self._warned_t > WARN_EVERY_S:
+                # PX4_WARN: the console and the ulog, not STATUSTEXT (that carries mavlink_log only)
+                log.warning("invalid setpoints")
+                log.warning("Failsafe: stop and wait")
+                self._warned_t = t
         x_t = tg.x if tg.x is not None else (None if tg.vx is not None else ap.hold_x)
         vx_ff = tg.vx or 0.0
         if tg.alt is not None:

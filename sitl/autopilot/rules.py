@@ -43,7 +43,7 @@ class AxisTarget:
     vx: float | None  # m/s, forward velocity (feed-forward when x is set)
     alt: float | None  # m, altitude target
     vz_up: float | None  # m/s, climb (feed-forward when alt is set)
-    kind: str  # "posvel" | "pos" | "vel" | "accel" | "stop" (ArduPilot) / "axes" (PX4)
+    kind: str  # "posvel" | "pos" | "vel" | "accel" | "stop" (ArduPilot) / "axes" | "invalid" (PX4)
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,12 @@ class Rules:
     rtl_mode: ClassVar[str]  # the mode of NAV_RETURN_TO_LAUNCH
     relative_frames: ClassVar[tuple[int, ...]]  # position-target frames offset from the vehicle
     int_params_bytewise: ClassVar[bool] = False  # integer parameters travel bytewise in PARAM_VALUE's float
+    default_streams: ClassVar[
+        dict[int, float]
+    ] = {}  # message id -> Hz streamed unasked besides the common ones
+    sends_events: ClassVar[bool] = (
+        False  # every STATUSTEXT also goes out as an EVENT (PX4's events interface)
+    )
     acks_mode_twice: ClassVar[bool] = False  # an immediate ACCEPTED before the mode change's verdict
     # setpoints outside the guided mode: counted and rejected (ArduPilot), or kept quietly (PX4 keeps
     # the stream for its offboard checks)
@@ -148,8 +154,10 @@ class Rules:
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float
+        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
     ) -> AxisTarget:
+        """SET_POSITION_TARGET_LOCAL_NED (SI: alt and vz_up up; ``accel`` the NED afx, afy, afz) -> the
+        target this flavor flies (kind "invalid": one it refuses to fly)."""
         raise NotImplementedError
 
     def thrust_is_normalised(self) -> bool:

@@ -53,9 +53,12 @@ DEFAULT_RATES_HZ = {
 class StreamSchedule:
     """Per-message interval in periods; ``due(k)`` lists the ids to send in period ``k``."""
 
-    def __init__(self, period_s: float, rangefinder_rate_hz: float):
+    def __init__(
+        self, period_s: float, rangefinder_rate_hz: float, more_defaults: dict[int, float] | None = None
+    ):
+        """``more_defaults``: the flavor's own default streams (message id -> Hz)."""
         self.period_s = period_s
-        self.defaults = dict(DEFAULT_RATES_HZ)
+        self.defaults = {**DEFAULT_RATES_HZ, **(more_defaults or {})}
         self.defaults[DISTANCE_SENSOR] = rangefinder_rate_hz
         self._every: dict[int, int] = {}
         self._table: list[tuple[int, ...]] | None = None

@@ -102,7 +102,7 @@ def test_auto_takeoff_flies_the_distance_then_holds(flavor, hold):
             i for i, m in enumerate(ap.received) if m.get_type() == "COMMAND_LONG" and m.command == 176
         )
         before = [m for m in ap.received[:i_mode] if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
-        assert len(before) >= 50 and all(m.type_mask == 0x0DD3 for m in before)
+        assert len(before) >= 50 and all(m.type_mask == 0x0DC3 for m in before)
         assert 22 not in commands(ap)
     else:
         assert 22 in commands(ap)

@@ -111,10 +111,10 @@ def test_position_target_per_flavor_in_metres():
     assert (ap.x, ap.y, ap.z, ap.vx, ap.vy, ap.vz) == (55.0, 0.25, -40.0, 10.0, 0.0, -1.5)
     assert ap.time_boot_ms == 12345
     px4 = encode.position_target(Flavor.PX4, 1.0, 1, 1, alt=40.0, climb=-2.0, vx=10.0, x=55.0)
-    assert px4.type_mask == 0x0DD3 and px4.coordinate_frame == 1
-    assert (px4.z, px4.vx, px4.vz) == (-40.0, 10.0, 2.0)
-    # ignore bits: PX4 mask drops x, y, vy; ArduPilot keeps every position and velocity axis
-    assert px4.type_mask & 0b111111 == 0b010011 and ap.type_mask & 0b111111 == 0
+    assert px4.type_mask == 0x0DC3 and px4.coordinate_frame == 1
+    assert (px4.z, px4.vx, px4.vy, px4.vz) == (-40.0, 10.0, 0.0, 2.0)
+    # ignore bits: PX4 mask drops x, y (vx with vy = 0: PX4 wants x/y in pairs); ArduPilot keeps all
+    assert px4.type_mask & 0b111111 == 0b000011 and ap.type_mask & 0b111111 == 0
 
 
 def test_attitude_target_quaternion_and_normalised_thrust():

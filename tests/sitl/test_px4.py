@@ -9,6 +9,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import pytest
 
 from companion.link.memory import pipe_pair
+from sitl.autopilot.flavors import PX4, interpret_position_target
 from sitl.sim import SimConfig, Simulator
 
 OFFBOARD = (1, 6, 0)  # DO_SET_MODE params: custom, main 6
@@ -43,9 +44,10 @@ class Rig:
     def texts(self):
         return [m.text for m in self.seen if m.get_type() == "STATUSTEXT"]
 
-    def sp(self, alt=10.0, vx=0.0):
+    def sp(self, alt=10.0, vx=0.0, mask=0x0DE3):
+        """z + vx + vy (vy = 0): valid for PX4's position controller."""
         self.c.set_position_target_local_ned_send(
-            int(self.sim.t * 1000), 1, 1, 1, 0x0DF3, 0, 0, -alt, vx, 0, 0, 0, 0, 0, 0, 0
+            int(self.sim.t * 1000), 1, 1, 1, mask, 0, 0, -alt, vx, 0, 0, 0, 0, 0, 0, 0
         )
 
     @property
@@ -89,7 +91,7 @@ def test_offboard_refused_in_air_without_stream_then_accepted_after_stream():
     assert acks == [0, 0] and r.sim.mode_name == "OFFBOARD"
     hb = [m for m in r.run(1.0, lambda: r.sp(10.0, 3.0)) if m.get_type() == "HEARTBEAT"][-1]
     assert hb.custom_mode == 0x00060000
-    # per-axis: 0x0DF3 flies z + vx on PX4
+    # per-axis: z + vx + vy (0x0DE3) flies z and vx on PX4
     r.run(3.0, lambda: r.sp(12.0, 3.0))
     assert r.tr.vx == pytest.approx(3.0, abs=0.3) and r.tr.alt == pytest.approx(12.0, abs=0.5)
 
@@ -156,10 +158,10 @@ def struct_float_to_int(f: float) -> int:
 
 
 # ---------------------------------------------------------------- far position targets (the take-off flyaway)
-def sp_dd3(r: Rig, alt: float, vx: float = 0.0, vz_up: float = 0.0) -> None:
-    """The companion's PX4 setpoint: z + vx + vz used (0x0DD3), x/y/vy/accel/yaw ignored."""
+def sp_dc3(r: Rig, alt: float, vx: float = 0.0, vz_up: float = 0.0, mask: int = 0x0DC3) -> None:
+    """The companion's PX4 setpoint: z + vx + vy + vz used (0x0DC3, vy = 0), x/y/accel/yaw ignored."""
     r.c.set_position_target_local_ned_send(
-        int(r.sim.t * 1000), 1, 1, 1, 0x0DD3, 0, 0, -alt, vx, 0, -vz_up, 0, 0, 0, 0, 0
+        int(r.sim.t * 1000), 1, 1, 1, mask, 0, 0, -alt, vx, 0, -vz_up, 0, 0, 0, 0, 0
     )
 
 
@@ -179,14 +181,14 @@ def test_offboard_position_takeoff_to_40m_climbs_at_mpc_z_vel_max_up_without_ove
     r = Rig()
     r.run(1.1)
     assert r.cmd(176, *OFFBOARD) == [0, 0]
-    r.run(1.1, lambda: sp_dd3(r, 40.0))
+    r.run(1.1, lambda: sp_dc3(r, 40.0))
     r.c.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-    r.run(0.02, lambda: sp_dd3(r, 40.0))
+    r.run(0.02, lambda: sp_dc3(r, 40.0))
     assert r.sim.armed
-    vmax, vmin, amax = _fly_and_watch(r, 4.0, lambda: sp_dd3(r, 40.0))
+    vmax, vmin, amax = _fly_and_watch(r, 4.0, lambda: sp_dc3(r, 40.0))
     assert 2.9 <= vmax <= 3.0 * 1.05  # at the limit, not 40 m/s
     assert r.tr.alt == pytest.approx(3.0 * 4.0 - 1.0, abs=1.0)  # ~1 s of lift-off, then 3 m/s
-    vmax2, vmin2, amax2 = _fly_and_watch(r, 16.0, lambda: sp_dd3(r, 40.0))
+    vmax2, vmin2, amax2 = _fly_and_watch(r, 16.0, lambda: sp_dc3(r, 40.0))
     assert max(vmax, vmax2) <= 3.0 * 1.05
     assert amax2 <= 40.5  # braked onto the target (sqrt profile): no overshoot
     assert r.tr.alt == pytest.approx(40.0, abs=0.2) and abs(r.tr.vz_up) < 0.1
@@ -195,17 +197,17 @@ def test_offboard_position_takeoff_to_40m_climbs_at_mpc_z_vel_max_up_without_ove
 def test_offboard_position_target_from_hover_up_and_down_within_limits():
     r = Rig()
     _airborne(r, 10.0)
-    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.run(0.5, lambda: sp_dc3(r, 10.0))
     r.c.command_long_send(1, 1, 176, 0, *OFFBOARD, 0, 0, 0, 0)
-    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.run(0.5, lambda: sp_dc3(r, 10.0))
     assert r.sim.mode_name == "OFFBOARD"
-    vmax, _, amax = _fly_and_watch(r, 14.0, lambda: sp_dd3(r, 40.0))
+    vmax, _, amax = _fly_and_watch(r, 14.0, lambda: sp_dc3(r, 40.0))
     assert vmax <= 3.0 * 1.05 and amax <= 40.5
     assert r.tr.alt == pytest.approx(40.0, abs=0.2)
-    _, vmin, _ = _fly_and_watch(r, 5.0, lambda: sp_dd3(r, 30.0))  # down: MPC_Z_VEL_MAX_DN (1 m/s)
+    _, vmin, _ = _fly_and_watch(r, 5.0, lambda: sp_dc3(r, 30.0))  # down: MPC_Z_VEL_MAX_DN (1 m/s)
     assert -1.0 * 1.05 <= vmin <= -0.95
     assert r.tr.alt == pytest.approx(40.0 - 1.0 * 5.0, abs=0.5)
-    r.run(7.0, lambda: sp_dd3(r, 30.0))
+    r.run(7.0, lambda: sp_dc3(r, 30.0))
     assert r.tr.alt == pytest.approx(30.0, abs=0.2)
 
 
@@ -213,11 +215,11 @@ def test_offboard_consistent_moving_target_is_tracked_as_sent():
     # A stream whose altitude moves at its own climb rate (the companion's) is not delayed by the shaping.
     r = Rig()
     _airborne(r, 10.0)
-    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.run(0.5, lambda: sp_dc3(r, 10.0))
     r.c.command_long_send(1, 1, 176, 0, *OFFBOARD, 0, 0, 0, 0)
-    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.run(0.5, lambda: sp_dc3(r, 10.0))
     t0 = r.sim.t
-    r.run(4.0, lambda: sp_dd3(r, 10.0 + 2.0 * (r.sim.t - t0), 0.0, 2.0))
+    r.run(4.0, lambda: sp_dc3(r, 10.0 + 2.0 * (r.sim.t - t0), 0.0, 2.0))
     ref = r.sim.autopilot._alt_ref
     assert ref == pytest.approx(10.0 + 2.0 * (r.sim.t - t0), abs=0.03)  # the reference is the target
     assert r.tr.vz_up == pytest.approx(2.0, abs=0.05)
@@ -232,7 +234,142 @@ def test_heartbeat_flags_follow_px4_vehicle_control_mode():
     _airborne(r, 10.0)
     hb = [m for m in r.run(1.0) if m.get_type() == "HEARTBEAT"][-1]
     assert (hb.base_mode, hb.system_status) == (1 | 4 | 8 | 16 | 128, 4)  # AUTO.LOITER armed: ACTIVE
-    r.run(0.5, lambda: sp_dd3(r, 10.0))
+    r.run(0.5, lambda: sp_dc3(r, 10.0))
     r.c.command_long_send(1, 1, 176, 0, *OFFBOARD, 0, 0, 0, 0)
-    hb = [m for m in r.run(1.0, lambda: sp_dd3(r, 10.0)) if m.get_type() == "HEARTBEAT"][-1]
+    hb = [m for m in r.run(1.0, lambda: sp_dc3(r, 10.0)) if m.get_type() == "HEARTBEAT"][-1]
     assert hb.custom_mode == 0x00060000 and hb.base_mode == 1 | 16 | 128  # OFFBOARD: no AUTO, no GUIDED
+
+
+# ---------------------------------------------------------------- PX4's position-controller input check
+@pytest.mark.parametrize(
+    "mask, valid",
+    [
+        (0x0DF3, False),  # z + vx: vx without vy
+        (0x0DD3, False),  # z + vx + vz: vx without vy (the companion's old mask)
+        (0x0DC3, True),  # z + vx + vy + vz
+        (0x0DE3, True),  # z + vx + vy
+        (0x0DC0, True),  # x y z + vx vy vz
+        (0x0DF8, True),  # x y z
+        (0x0DC7, True),  # vx vy vz
+        (0x0DFB, False),  # z only: x and y have nothing
+        (0x0DF9, False),  # y + z: a position without its pair
+        (0x0C3B, True),  # z + ax ay (+ az): acceleration pairs count
+        (0x0CBB, False),  # z + ax + az: ax without ay
+    ],
+)
+def test_px4_input_check_every_axis_and_xy_pairs(mask, valid):
+    from sitl.autopilot.px4 import px4_input_valid
+
+    assert px4_input_valid(mask, 0, 0, -10, 1, 0, 0, 0, 0, 0) is valid
+    kind = interpret_position_target(PX4, mask, 0, 1, 10, 0, y=0, vy=0).kind
+    assert kind == ("axes" if valid else "invalid")
+
+
+def test_px4_input_check_nan_field_is_unset():
+    from sitl.autopilot.px4 import px4_input_valid
+
+    nan = float("nan")
+    assert not px4_input_valid(0x0DC3, 0, 0, -10, 1, nan, 0, 0, 0, 0)  # vy used but NaN: vx without vy
+    assert px4_input_valid(0x0DC3, 0, 0, -10, nan, nan, 0, 0, 0, 0) is False  # x/y: no setpoint at all
+
+
+def test_invalid_takeoff_setpoint_is_armed_but_not_flown(caplog):
+    # Real PX4 1.17 SIH: OFFBOARD, armed, 0x0DD3 take-off setpoint streamed -> "invalid setpoints",
+    # "Failsafe: stop and wait": the vehicle sits on the ground. The same stream with vy (0x0DC3) flies.
+    r = Rig()
+    r.run(1.1)
+    assert r.cmd(176, *OFFBOARD) == [0, 0]
+    r.run(1.1, lambda: sp_dc3(r, 40.0, mask=0x0DD3))
+    r.c.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="sitl.autopilot.px4"):
+        r.run(5.0, lambda: sp_dc3(r, 40.0, mask=0x0DD3))
+    assert r.sim.armed and r.sim.mode_name == "OFFBOARD"
+    assert r.tr.alt == pytest.approx(0.0, abs=0.01) and r.sim.stats["invalid_setpoints"] >= 500
+    warned = [rec.getMessage() for rec in caplog.records]
+    # rate-limited like PX4's (every 2 s): 5 s -> 3 pairs
+    assert warned.count("invalid setpoints") == 3 and warned.count("Failsafe: stop and wait") == 3
+    # PX4_WARN goes to the console and the ulog, not to STATUSTEXT
+    assert not any("invalid setpoints" in t or "stop and wait" in t for t in r.texts())
+    r.run(4.0, lambda: sp_dc3(r, 40.0))
+    assert r.tr.alt > 5.0 and r.tr.vz_up > 2.5  # valid: climbs at MPC_Z_VEL_MAX_UP
+
+
+def test_invalid_setpoint_in_flight_stops_and_waits_after_200ms():
+    r = Rig()
+    _airborne(r, 10.0)
+    r.run(0.5, lambda: r.sp(10.0))
+    r.c.command_long_send(1, 1, 176, 0, *OFFBOARD, 0, 0, 0, 0)
+    r.run(6.0, lambda: r.sp(10.0, 5.0))
+    assert r.sim.mode_name == "OFFBOARD" and r.tr.vx == pytest.approx(5.0, abs=0.3)
+    r.run(0.15, lambda: r.sp(14.0, 5.0, mask=0x0DF3))  # invalid: the last valid one is still flown
+    assert r.tr.vx == pytest.approx(5.0, abs=0.3)
+    r.run(8.0, lambda: r.sp(14.0, 5.0, mask=0x0DF3))  # then "stop and wait": no climb to 14 m, stopped
+    assert abs(r.tr.vx) < 0.2 and r.tr.alt == pytest.approx(10.0, abs=0.5)
+    assert r.sim.mode_name == "OFFBOARD"  # not a mode change: the stream keeps offboard alive
+
+
+# ---------------------------------------------------------------- what PX4 sends outside pymavlink's dialect
+def _unknown_frames(msgs):
+    out = {}
+    for m in msgs:
+        if m.get_type().startswith("UNKNOWN_"):
+            out.setdefault(int(m.get_type().split("_")[1]), []).append(bytes(m.data))
+    return out
+
+
+def test_px4_sends_link_node_status_time_estimate_events_as_raw_frames():
+    from pathlib import Path
+
+    from pymavlink.generator import mavcrc, mavparse
+
+    xml = mavparse.MAVXML(str(Path(__file__).with_name("px4_extra_messages.xml")), mavparse.PROTOCOL_2_0)
+    spec = {m.id: m for m in xml.message}
+    r = Rig()
+    r.cmd(176, *LOITER)  # refused before the EKF: a STATUSTEXT, and an EVENT with it
+    r.run(2.98)
+    got = r.seen
+    frames = _unknown_frames(got)
+    # 1 Hz each over 3 s; one EVENT per STATUSTEXT
+    assert {mid: len(f) for mid, f in frames.items() if mid != 410} == {8: 3, 380: 3, 411: 3}
+    texts = [m for m in got if m.get_type() == "STATUSTEXT"]
+    assert len(frames[410]) == 1 and len(texts) == 2  # one 51-character text: two STATUSTEXT chunks
+    for mid, fs in frames.items():
+        m = spec[mid]
+        for f in fs:
+            assert f[0] == 0xFD and (f[7] | f[8] << 8 | f[9] << 16) == mid and (f[5], f[6]) == (1, 1)
+            crc = mavcrc.x25crc(f[1:-2])
+            crc.accumulate(bytes((m.crc_extra,)))
+            assert crc.crc == f[-2] | f[-1] << 8  # CRC_EXTRA as the XML defines the message
+            assert f[1] <= m.wire_length  # MAVLink 2 payload, trailing zeros stripped
+    ev = frames[410][-1]
+    payload = ev[10:-2] + bytes(53 - ev[1])
+    import struct
+
+    eid, ev_ms, seq, dcomp, dsys, levels = struct.unpack_from("<IIHBBB", payload)
+    assert seq == 1 and (dcomp, dsys) == (0, 0) and levels == 0x22  # CRITICAL (2), internal and external
+    assert ev_ms == 10  # sent (and stamped) in the first period, with its STATUSTEXT
+
+
+@pytest.mark.parametrize("alt, cm", [(None, 0), (30.0, 3000), (120.0, 65535)])
+def test_px4_sih_rangefinder_conventions(alt, cm):
+    # PX4 1.17 SIH: DISTANCE_SENSOR 10 Hz unasked, orientation 25 (down), type 0, min 0, max 10000 cm,
+    # quaternion zeros, the true height; 0 on the ground, 65535 above its maximum.
+    from sitl.cli import build_parser, config_from_args
+
+    argv = ["--flavor", "px4", "--terrain", "flat", "--noise", "none", "--rangefinder", "px4-sih"]
+    if alt is not None:
+        argv += ["--start-airborne", "--start-alt", str(alt)]
+    a, b = pipe_pair()
+    sim = Simulator(config_from_args(build_parser().parse_args(argv)), [a])
+    got = []
+    for _ in range(100):
+        sim.step_period()
+        while (m := b.recv_msg()) is not None:
+            got.append(m)
+    ds = [m for m in got if m.get_type() == "DISTANCE_SENSOR"]
+    assert len(ds) == 10  # 1 s at 10 Hz
+    d = ds[-1]
+    assert (d.orientation, d.type, d.min_distance, d.max_distance) == (25, 0, 0, 10000)
+    assert list(d.quaternion) == [0.0, 0.0, 0.0, 0.0]
+    assert d.current_distance == pytest.approx(cm, abs=2)
