@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 
 from sitl.autopilot import protocol as P
@@ -11,6 +12,8 @@ from sitl.autopilot.rules import AxisTarget, Flavor, Mode, Param, Rules
 _NAV_MODES = ("AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "POSHOLD", "BRAKE", "SMART_RTL")
 _TAKEOFF_MODES = ("GUIDED", "LOITER", "ALT_HOLD")  # modes with a user take-off (do_user_takeoff)
 GUID_OPTIONS_THRUST = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
+
+log = logging.getLogger(__name__)
 
 
 def ardupilot_climb_rate(thrust: float, max_climb: float, max_descent: float) -> float:
@@ -30,6 +33,7 @@ class ArduPilotRules(Rules):
     # here, so the body rotation is the identity)
     relative_frames = (P.FRAME_LOCAL_OFFSET_NED, P.FRAME_BODY_NED, P.FRAME_BODY_OFFSET_NED)
     disarm_refused = ("Disarm: not landed", P.FAILED)
+    mode_refusal_severity = P.SEV_WARNING  # Copter::mode_change_failed, notify_no_such_mode
     armed_text = "Arming motors"
     land_complete_text = "Land complete"
 
@@ -60,13 +64,16 @@ class ArduPilotRules(Rules):
         return int(p[1])
 
     def mode_refusal(self, custom_mode: int, mode: Mode | None) -> tuple[str, int] | None:
+        # Copter::set_mode(): "allow switching to any mode if disarmed. We rely on the arming check";
+        # the position check of a mode that needs one bites only when armed (mode_change_failed text).
         if mode is None:
-            return f"Flight mode change failed ({custom_mode})", P.FAILED
-        if mode.needs_position and not self.ap.ekf_ready:
-            return f"Flight mode change failed: {mode.name} requires position", P.FAILED
+            return f"No such mode {custom_mode}", P.FAILED
+        if self.ap.armed and mode.needs_position and not self.ap.ekf_ready:
+            return f"Mode change to {mode.name} failed: requires position", P.FAILED
         return None
 
     def arm_refusal(self) -> str | None:
+        # AP_Arming_Copter: the pre-arm checks (a position estimate first), then the mode's own rule
         ap = self.ap
         if not ap.ekf_ready:
             return "PreArm: Need Position Estimate"
@@ -75,26 +82,23 @@ class ArduPilotRules(Rules):
         return None
 
     def takeoff(self, p: tuple, src) -> None:
-        # ArduCopter do_user_takeoff: armed, a mode with user take-off, not already flying.
+        # ArduCopter Mode::do_user_takeoff: armed, on the ground, a mode with user take-off, upwards;
+        # any refusal is a FAILED ack without a text.
         ap = self.ap
-        cmd = P.CMD_NAV_TAKEOFF
-        if not ap.armed:
-            ap.text(P.SEV_WARNING, "Takeoff: vehicle not armed")
-            ap.ack(cmd, P.FAILED, src)
-        elif ap.mode.name not in _TAKEOFF_MODES:
-            ap.text(P.SEV_WARNING, f"Takeoff: not supported in {ap.mode.name}")
-            ap.ack(cmd, P.FAILED, src)
-        elif not ap.landed:
-            ap.text(P.SEV_WARNING, "Takeoff: already flying")
-            ap.ack(cmd, P.FAILED, src)
-        else:
-            alt = p[6] if math.isfinite(p[6]) else 0.0
-            if alt <= 0:
-                ap.ack(cmd, P.FAILED, src)
-                return
-            ap.start_takeoff(alt)
-            ap.text(P.SEV_INFO, f"Takeoff to {alt:.1f} m")
-            ap.ack(cmd, P.ACCEPTED, src)
+        alt = p[6] if math.isfinite(p[6]) else 0.0
+        if not ap.armed or not ap.landed or ap.mode.name not in _TAKEOFF_MODES or alt <= 0:
+            log.info(
+                "NAV_TAKEOFF refused (armed %s, landed %s, %s, %.1f m)",
+                ap.armed,
+                ap.landed,
+                ap.mode.name,
+                alt,
+            )
+            ap.ack(P.CMD_NAV_TAKEOFF, P.FAILED, src)
+            return
+        ap.start_takeoff(alt)
+        ap.text(P.SEV_INFO, f"Takeoff to {alt:.1f} m")
+        ap.ack(P.CMD_NAV_TAKEOFF, P.ACCEPTED, src)
 
     def airborne_target(self, t: float, truth) -> AxisTarget:
         # posvel: ArduPilot moves the target along vx (and stops it after GUID_TIMEOUT, as for any target)

@@ -349,7 +349,7 @@ class Autopilot:
         refusal = self.rules.mode_refusal(custom_mode, mode)
         if refusal:
             text, result = refusal
-            self.text(P.SEV_CRITICAL, text)
+            self.text(self.rules.mode_refusal_severity, text)
             self.ack(command, result, src)
             return
         self.failsafe = False

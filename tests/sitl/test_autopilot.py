@@ -156,12 +156,15 @@ def test_distance_sensor_custom_quaternion_and_no_return():
 
 
 def test_arming_refused_before_position_estimate_then_accepted():
+    # ArduCopter 4.7: any mode change is accepted while disarmed; the position check bites at arming
     r = Rig()
-    r.cmd(176, 1, 4)  # GUIDED refused too before the EKF is ready
-    assert r.sim.mode_name == "STABILIZE"
+    assert r.cmd(176, 1, 4)[0].result == 0 and r.sim.mode_name == "GUIDED"
+    assert "Mode GUIDED" in r.texts()
     ack = r.cmd(400, 1)
     assert ack[0].result == 4  # FAILED
     assert "PreArm: Need Position Estimate" in r.texts()
+    st = [m for m in r.seen if m.get_type() == "STATUSTEXT" and m.text.startswith("PreArm")]
+    assert st[-1].severity == 2  # CRITICAL
     r.run(1.0)
     assert r.cmd(176, 1, 4)[0].result == 0
     assert r.cmd(400, 1)[0].result == 0 and r.sim.armed
@@ -353,3 +356,43 @@ def test_body_ned_position_is_an_offset_on_ardupilot_and_bad_frame_stops():
         int(r.sim.t * 1000), 1, 1, 21, 0x0DC0, r.tr.x + 0.1, 0, -10.0, 5.0, 0, 0, 0, 0, 0, 0, 0
     ))  # fmt: skip
     assert abs(r.tr.vx) < 0.5  # MAV_FRAME_LOCAL_FRD (21) is not supported: the vehicle stops
+
+
+def test_mode_requires_position_only_when_armed():
+    r = Rig(ekf_delay_s=30.0)
+    assert r.cmd(400, 1, 21196)[0].result == 0 and r.sim.armed  # forced: armed in STABILIZE, no estimate
+    ack = r.cmd(176, 1, 4)
+    assert ack[0].result == 4 and r.sim.mode_name == "STABILIZE"
+    st = [m for m in r.seen if m.get_type() == "STATUSTEXT"][-1]
+    assert (st.text, st.severity) == ("Mode change to GUIDED failed: requires position", 4)  # WARNING
+    assert r.cmd(176, 1, 2)[0].result == 0 and r.sim.mode_name == "ALT_HOLD"  # needs no position
+    assert r.cmd(176, 1, 99)[0].result == 4 and r.texts()[-1] == "No such mode 99"
+
+
+def test_takeoff_disarmed_fails_without_a_text():
+    r = Rig()
+    r.run(1.1)
+    assert r.cmd(176, 1, 4)[0].result == 0
+    n = len(r.texts())
+    assert r.cmd(22, 0, 0, 0, 0, 0, 0, 10.0)[0].result == 4  # FAILED, as do_user_takeoff returns false
+    assert len(r.texts()) == n
+
+
+def test_ground_station_script_for_the_real_arducopter():
+    # A script written against ArduCopter 4.7 SITL: set GUIDED right after boot, then arm in a retry loop
+    # (refused with "PreArm: Need Position Estimate" until the EKF has a position), then take off.
+    r = Rig(ekf_delay_s=5.0)
+    r.run(0.2)
+    assert [a.result for a in r.cmd(176, 1, 4)] == [0]  # MAV_RESULT_ACCEPTED at once
+    results = []
+    for _ in range(20):  # arm, retry every second
+        results.append(r.cmd(400, 1)[0].result)
+        if results[-1] == 0:
+            break
+        r.run(0.98)
+    assert results[0] == 4 and results[-1] == 0 and r.sim.armed
+    assert len(results) == 6  # refused at 0.2, 1.2, 2.2, 3.2 and 4.2 s; accepted at 5.2 s
+    assert r.texts().count("PreArm: Need Position Estimate") == 5
+    assert r.cmd(22, 0, 0, 0, 0, 0, 0, 10.0)[0].result == 0
+    r.run(10.0 / 2.5 + 3)
+    assert r.tr.alt == pytest.approx(10.0, abs=0.3) and r.sim.mode_name == "GUIDED"
