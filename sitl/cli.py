@@ -42,6 +42,14 @@ def _nonneg(s: str) -> float:
     return v
 
 
+ORIENTATIONS = ("custom", "pitch270", "pitch315", "none")  # sitl.autopilot.protocol.SENSOR_ORIENTATIONS
+
+
+def _orientation(s: str) -> str:
+    """``PITCH_315``, ``MAV_SENSOR_ROTATION_PITCH_315`` and ``pitch315`` are one name."""
+    return s.lower().removeprefix("mav_sensor_rotation_").replace("_", "")
+
+
 def _prob(s: str) -> float:
     v = _nonneg(s)
     if v > 1:
@@ -180,9 +188,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--orientation",
-        choices=["custom", "pitch270"],
+        type=_orientation,
+        choices=ORIENTATIONS,
         default="custom",
-        help="DISTANCE_SENSOR orientation: custom (100, body quaternion) or pitch270 (25, enum only)",
+        help="DISTANCE_SENSOR orientation reported: custom (100, the beam's quaternion) or a "
+        "MAV_SENSOR_ORIENTATION name (pitch270 = 25 down, pitch315 = 39 45 deg forward-down, none = 0 "
+        "forward; PITCH_315 or MAV_SENSOR_ROTATION_PITCH_315 spell the same); an enum is what the "
+        "autopilot is told, whatever --tilt-deg the beam has",
     )
     p.add_argument(
         "--rangefinder",

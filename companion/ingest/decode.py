@@ -7,10 +7,12 @@ the message's quaternion (w, x, y, z) -- MAVLink: "zero rotation points along bo
 tilted ``a`` from straight down toward the nose is q = (cos(b/2), 0, sin(b/2), 0) with
 b = -(90 deg - a), giving the FRD vector (sin a, 0, cos a).
 
-Enum orientations map to fixed body vectors (``ENUM_ORIENTATIONS``: 25 PITCH_270 -> down
-(0, 0, 1), 0 NONE -> forward (1, 0, 0), 24 PITCH_90 -> up (0, 0, -1), 1..7 yaw steps of 45 deg in
-the horizontal plane). That is what the autopilot believes; a tilted sensor is often reported as
-PITCH_270 because ArduPilot Copter only accepts a downward rangefinder. With
+Enum orientations 0-40 map to fixed body vectors (``ENUM_ORIENTATIONS``, from each value's defined
+rotation in ``SENSOR_ROTATIONS``: 25 PITCH_270 -> down (0, 0, 1), 39 PITCH_315 -> 45 deg forward-down,
+0 NONE -> forward (1, 0, 0), 24 PITCH_90 -> up (0, 0, -1), 2 YAW_90 -> right (FRD, as the autopilots
+use it; MAVLink's own text has left and right the wrong way round)). That is what the autopilot
+believes; a tilted sensor is often reported as PITCH_270 because ArduPilot Copter only accepts a
+downward rangefinder. With
 ``IngestConfig.tilt_override`` the configured ``tilt_deg`` replaces whatever orientation the
 message reports: beam = (sin tilt, 0, cos tilt).
 
@@ -34,18 +36,65 @@ from companion.messages import Attitude, Position, RangeSample
 log = logging.getLogger(__name__)
 
 ORIENTATION_CUSTOM = 100
-_S45 = math.sqrt(0.5)
+# MAV_SENSOR_ORIENTATION 0-40: (value, name without MAV_SENSOR_ROTATION_, roll, pitch, yaw in deg) as the
+# enum defines them (tests check every name and value against pymavlink's enum). The sensor's zero
+# orientation looks along body +x (forward).
+SENSOR_ROTATIONS: tuple[tuple[int, str, float, float, float], ...] = (
+    (0, "NONE", 0, 0, 0),
+    (1, "YAW_45", 0, 0, 45),
+    (2, "YAW_90", 0, 0, 90),
+    (3, "YAW_135", 0, 0, 135),
+    (4, "YAW_180", 0, 0, 180),
+    (5, "YAW_225", 0, 0, 225),
+    (6, "YAW_270", 0, 0, 270),
+    (7, "YAW_315", 0, 0, 315),
+    (8, "ROLL_180", 180, 0, 0),
+    (9, "ROLL_180_YAW_45", 180, 0, 45),
+    (10, "ROLL_180_YAW_90", 180, 0, 90),
+    (11, "ROLL_180_YAW_135", 180, 0, 135),
+    (12, "PITCH_180", 0, 180, 0),
+    (13, "ROLL_180_YAW_225", 180, 0, 225),
+    (14, "ROLL_180_YAW_270", 180, 0, 270),
+    (15, "ROLL_180_YAW_315", 180, 0, 315),
+    (16, "ROLL_90", 90, 0, 0),
+    (17, "ROLL_90_YAW_45", 90, 0, 45),
+    (18, "ROLL_90_YAW_90", 90, 0, 90),
+    (19, "ROLL_90_YAW_135", 90, 0, 135),
+    (20, "ROLL_270", 270, 0, 0),
+    (21, "ROLL_270_YAW_45", 270, 0, 45),
+    (22, "ROLL_270_YAW_90", 270, 0, 90),
+    (23, "ROLL_270_YAW_135", 270, 0, 135),
+    (24, "PITCH_90", 0, 90, 0),
+    (25, "PITCH_270", 0, 270, 0),
+    (26, "PITCH_180_YAW_90", 0, 180, 90),
+    (27, "PITCH_180_YAW_270", 0, 180, 270),
+    (28, "ROLL_90_PITCH_90", 90, 90, 0),
+    (29, "ROLL_180_PITCH_90", 180, 90, 0),
+    (30, "ROLL_270_PITCH_90", 270, 90, 0),
+    (31, "ROLL_90_PITCH_180", 90, 180, 0),
+    (32, "ROLL_270_PITCH_180", 270, 180, 0),
+    (33, "ROLL_90_PITCH_270", 90, 270, 0),
+    (34, "ROLL_180_PITCH_270", 180, 270, 0),
+    (35, "ROLL_270_PITCH_270", 270, 270, 0),
+    (36, "ROLL_90_PITCH_180_YAW_90", 90, 180, 90),
+    (37, "ROLL_90_YAW_270", 90, 0, 270),
+    (38, "ROLL_90_PITCH_68_YAW_293", 90, 68, 293),
+    (39, "PITCH_315", 0, 315, 0),
+    (40, "ROLL_90_PITCH_315", 90, 315, 0),
+)
+
+
+def rotation_beam(roll_deg: float, pitch_deg: float, yaw_deg: float) -> tuple[float, float, float]:
+    """Body +x rotated by R = Rz(yaw) Ry(pitch) Rx(roll) (the enum's Euler angles, FRD, as the autopilots
+    apply them): the beam's FRD unit vector. Roll turns the sensor about its own beam, so it does not move
+    it; PITCH_270 looks down (0, 0, 1), PITCH_315 45 deg forward-down, YAW_90 right."""
+    p, y = math.radians(pitch_deg), math.radians(yaw_deg)
+    v = (math.cos(p) * math.cos(y), math.cos(p) * math.sin(y), -math.sin(p))
+    return tuple(0.0 if abs(c) < 1e-12 else c for c in v)  # exact zeros for the 90 deg multiples
+
+
 ENUM_ORIENTATIONS: dict[int, tuple[float, float, float]] = {
-    0: (1.0, 0.0, 0.0),  # NONE: forward
-    1: (_S45, _S45, 0.0),  # YAW_45
-    2: (0.0, 1.0, 0.0),  # YAW_90: right (FRD, as the autopilots use it)
-    3: (-_S45, _S45, 0.0),  # YAW_135
-    4: (-1.0, 0.0, 0.0),  # YAW_180: back
-    5: (-_S45, -_S45, 0.0),  # YAW_225
-    6: (0.0, -1.0, 0.0),  # YAW_270: left
-    7: (_S45, -_S45, 0.0),  # YAW_315
-    24: (0.0, 0.0, -1.0),  # PITCH_90: up
-    25: (0.0, 0.0, 1.0),  # PITCH_270: down
+    value: rotation_beam(r, p, y) for value, _, r, p, y in SENSOR_ROTATIONS
 }
 DEFAULT_VARIANCE_M2 = 1.0 / 12.0  # uniform +-0.5 m noise (thesis 3.5), when covariance is unknown
 

@@ -470,7 +470,7 @@ class Codec:
 
 def orientation_number(orientation: str) -> int:
     """The SITL's ``--orientation`` name -> MAV_SENSOR_ORIENTATION."""
-    return P.SENSOR_ROTATION_CUSTOM if orientation == "custom" else P.SENSOR_ROTATION_PITCH_270
+    return P.SENSOR_ORIENTATIONS[orientation]
 
 
 def _cm(v: float) -> int:

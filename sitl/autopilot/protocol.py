@@ -85,6 +85,13 @@ AT_ATTITUDE_IGNORE = _m.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 # MAV_SENSOR_ORIENTATION
 SENSOR_ROTATION_PITCH_270 = _m.MAV_SENSOR_ROTATION_PITCH_270  # 25: down
 SENSOR_ROTATION_CUSTOM = _m.MAV_SENSOR_ROTATION_CUSTOM  # 100: the message's quaternion
+# sitl --orientation names (what a terrain-following rangefinder is reported as)
+SENSOR_ORIENTATIONS = {
+    "custom": SENSOR_ROTATION_CUSTOM,  # the beam's own quaternion
+    "pitch270": SENSOR_ROTATION_PITCH_270,  # down: what ArduPilot accepts (RNGFNDn_ORIENT 25)
+    "pitch315": _m.MAV_SENSOR_ROTATION_PITCH_315,  # 39: 45 deg forward-down
+    "none": _m.MAV_SENSOR_ROTATION_NONE,  # 0: forward
+}
 
 # message ids
 MSG_HEARTBEAT = _m.MAVLINK_MSG_ID_HEARTBEAT

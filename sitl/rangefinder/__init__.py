@@ -20,7 +20,12 @@ from sitl.terrain.polyline import Terrain
 log = logging.getLogger(__name__)
 
 NOISE_KINDS = ("uniform", "gaussian", "none")
-ORIENTATIONS = ("custom", "pitch270")
+ORIENTATIONS = (
+    "custom",
+    "pitch270",
+    "pitch315",
+    "none",
+)  # MAV_SENSOR_ORIENTATION reported (sitl --orientation)
 _RATE_EPS_S = 1e-9  # s, absorbs float drift of the simulated clock when gating the rate
 _BLOCK_SAMPLES = 256  # samples of uniforms drawn per numpy call (non-gaussian noise)
 
@@ -36,7 +41,7 @@ class RangefinderConfig:
     dropout_prob: float = 0.0  # probability that a sample has no return
     spike_prob: float = 0.0  # probability that a sample is an outlier
     spike_m: float = 20.0  # m, largest outlier offset
-    orientation: str = "custom"  # how it is reported over MAVLink: "custom" (quaternion) or "pitch270"
+    orientation: str = "custom"  # how it is reported over MAVLink: "custom" (quaternion) or an enum name
 
     def __post_init__(self):
         if self.noise not in NOISE_KINDS:

@@ -45,12 +45,60 @@ def test_quaternion_beam_is_sin_0_cos(tilt_deg):
     )
 
 
+_S = math.sqrt(0.5)
+
+
 @pytest.mark.parametrize(
-    ("orient", "beam"), [(25, (0, 0, 1)), (0, (1, 0, 0)), (24, (0, 0, -1)), (2, (0, 1, 0))]
+    ("orient", "beam"),
+    [
+        (25, (0, 0, 1)),  # PITCH_270: down
+        (39, (_S, 0, _S)),  # PITCH_315: the 45 deg forward-down mount
+        (40, (_S, 0, _S)),  # ROLL_90_PITCH_315: rolled about its own beam, same beam
+        (0, (1, 0, 0)),  # NONE: forward
+        (24, (0, 0, -1)),  # PITCH_90: up
+        (2, (0, 1, 0)),  # YAW_90: right (FRD)
+        (6, (0, -1, 0)),  # YAW_270: left
+        (12, (-1, 0, 0)),  # PITCH_180: back
+        (26, (0, -1, 0)),  # PITCH_180_YAW_90: (-1, 0, 0) turned 90 deg right -> left
+        (33, (0, 0, 1)),  # ROLL_90_PITCH_270: down
+    ],
 )
 def test_enum_orientations(orient, beam):
     r = Ingest().decode(wire(dist(orient=orient, q=(0, 0, 0, 0))))
-    assert r.beam_body == pytest.approx(beam)
+    assert r.beam_body == pytest.approx(beam, abs=1e-12)
+
+
+def _angles_from_name(name: str) -> tuple[float, float, float]:
+    """MAV_SENSOR_ROTATION_ROLL_90_PITCH_68_YAW_293 -> (90, 68, 293): the rotation the name defines."""
+    parts = name.removeprefix("MAV_SENSOR_ROTATION_").split("_")
+    angles = {"ROLL": 0.0, "PITCH": 0.0, "YAW": 0.0}
+    for axis, deg in zip(parts[::2], parts[1::2], strict=True):
+        angles[axis] = float(deg)
+    return angles["ROLL"], angles["PITCH"], angles["YAW"]
+
+
+@pytest.mark.parametrize("orient", range(41))
+def test_every_enum_orientation_is_its_defined_rotation(orient):
+    # pymavlink's MAV_SENSOR_ORIENTATION names the Euler angles; scipy rotates body +x by them
+    # (intrinsic Z-Y-X: yaw, then pitch, then roll, as ArduPilot's and PX4's rotation tables do).
+    from scipy.spatial.transform import Rotation
+
+    from companion.ingest.decode import SENSOR_ROTATIONS
+
+    entry = mav.enums["MAV_SENSOR_ORIENTATION"][orient]
+    roll, pitch, yaw = (0.0, 0.0, 0.0) if entry.name.endswith("_NONE") else _angles_from_name(entry.name)
+    value, name, *table = SENSOR_ROTATIONS[orient]
+    assert (value, "MAV_SENSOR_ROTATION_" + name, tuple(table)) == (orient, entry.name, (roll, pitch, yaw))
+    expected = Rotation.from_euler("ZYX", [yaw, pitch, roll], degrees=True).apply([1.0, 0.0, 0.0])
+    r = Ingest().decode(wire(dist(orient=orient, q=(0, 0, 0, 0))))
+    assert r is not None and r.beam_body == pytest.approx(tuple(expected), abs=1e-9)
+    assert math.isclose(sum(c * c for c in r.beam_body), 1.0)
+
+
+def test_orientation_custom_uses_the_quaternion_not_the_table():
+    q = tilt_quaternion(math.radians(30))
+    r = Ingest().decode(wire(dist(orient=100, q=q)))
+    assert r.beam_body == pytest.approx((0.5, 0.0, math.sqrt(3) / 2))
 
 
 def test_tilt_override_replaces_pitch270():
@@ -83,7 +131,7 @@ def test_each_rejection_reason_is_counted():
         (wire(dist(ms=10_000, q=(0.5, 0, 0.5, 0))), "bad_quaternion"),
         (wire(dist(ms=10_000, cm=3000, sq=1)), "signal_invalid"),
         (wire(dist(ms=10_000, sid=3)), "wrong_sensor_id"),
-        (wire(dist(ms=10_000, orient=40)), "unsupported_orientation"),
+        (wire(dist(ms=10_000, orient=41)), "unsupported_orientation"),  # 41-99: not defined
     ]
     for msg, reason in cases:
         before = ing.rejected[reason]

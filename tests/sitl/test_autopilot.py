@@ -396,3 +396,38 @@ def test_ground_station_script_for_the_real_arducopter():
     assert r.cmd(22, 0, 0, 0, 0, 0, 0, 10.0)[0].result == 0
     r.run(10.0 / 2.5 + 3)
     assert r.tr.alt == pytest.approx(10.0, abs=0.3) and r.sim.mode_name == "GUIDED"
+
+
+@pytest.mark.parametrize(
+    "name, number, beam",
+    [
+        ("pitch315", 39, (0.7071068, 0.0, 0.7071068)),
+        ("PITCH_315", 39, (0.7071068, 0.0, 0.7071068)),
+        ("MAV_SENSOR_ROTATION_PITCH_270", 25, (0.0, 0.0, 1.0)),
+        ("none", 0, (1.0, 0.0, 0.0)),
+    ],
+)
+def test_orientation_names_reach_the_companion_as_their_rotation(name, number, beam):
+    from companion.ingest import Ingest
+    from sitl.cli import build_parser, config_from_args
+
+    cfg = config_from_args(build_parser().parse_args(["--terrain", "flat", "--orientation", name]))
+    a, b = pipe_pair()
+    sim = Simulator(cfg, [a])
+    assert sim.autopilot.params["RNGFND1_ORIENT"] == number  # what ArduPilot is configured with
+    ing, got = Ingest(), []
+    for _ in range(5):
+        sim.step_period()
+        while (m := b.recv_msg()) is not None:
+            if m.get_type() == "DISTANCE_SENSOR":
+                got.append((m.orientation, ing.decode(m)))
+    assert got and all(o == number for o, _ in got)
+    assert got[-1][1].beam_body == pytest.approx(beam, abs=1e-6)
+
+
+def test_orientation_unknown_name_is_a_usage_error(capsys):
+    from sitl.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--orientation", "yaw90"])
+    assert e.value.code == 2 and "--orientation" in capsys.readouterr().err
