@@ -129,6 +129,18 @@ def fast_decode(mav, data: bytes):
     return m
 
 
+def _peer_closed(link) -> None:
+    """A ``tcpin:`` link read end-of-stream (pymavlink returns "" for "nothing yet" but b"" for EOF): the
+    client closed its end. pymavlink would keep the dead socket until a write fails (and its listening
+    socket readable state would make a lockstep wait spin); go back to listening for the next client now,
+    as ArduPilot SITL does on 5760."""
+    if isinstance(link, mavutil.mavtcpin) and link.port is not None:
+        log.info("%s: the client closed the connection; listening again", link.address)
+        link.port.close()
+        link.port = None
+        link.fd = link.listen.fileno()
+
+
 def _crc(buf: bytes) -> int:
     if _MCRF4XX is not None:
         return _MCRF4XX(buf, 0xFFFF)
@@ -146,6 +158,8 @@ def drain(link) -> list:
             log.debug("recv on %s: %s", getattr(link, "address", link), e)
             data = b""
         if not data:
+            if isinstance(data, bytes):
+                _peer_closed(link)
             break
         if not isinstance(data, (bytes, bytearray)):
             data = bytes(data, "latin-1")

@@ -1,0 +1,57 @@
+"""The SITL served over TCP (``--out tcpin:HOST:PORT``, as ArduPilot SITL serves 5760): a pymavlink ``tcp:``
+client connects, commands it and reconnects after it closed its end."""
+
+from __future__ import annotations
+
+import os
+import socket
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import pytest
+from pymavlink import mavutil
+
+from sitl.sim import SimConfig, open_simulator
+
+pytestmark = pytest.mark.loopback
+
+
+def _free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _run(sim, client, seconds: float) -> list:
+    got = []
+    for _ in range(int(round(seconds / 0.01))):
+        sim.step_period()
+        while (m := client.recv_msg()) is not None:
+            got.append(m)
+    return got
+
+
+def test_tcpin_serves_a_tcp_client_and_the_next_one():
+    port = _free_tcp_port()
+    sim = open_simulator(SimConfig(out=(f"tcpin:127.0.0.1:{port}",), terrain="flat", noise="none"))
+    try:
+        for _ in range(10):
+            sim.step_period()  # nobody connected yet: the writes go nowhere
+        for k in range(2):
+            c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, source_component=190)
+            got = _run(sim, c, 1.1)
+            hb = [m for m in got if m.get_type() == "HEARTBEAT"]
+            lpn = [m for m in got if m.get_type() == "LOCAL_POSITION_NED"]
+            assert hb and hb[0].autopilot == 3
+            assert 50 <= len(lpn) <= 56  # 50 Hz, the stream from the connection on
+            assert not [m for m in got if m.get_type() == "BAD_DATA"]
+            c.mav.command_long_send(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0)  # GUIDED
+            acks = [m for m in _run(sim, c, 0.05) if m.get_type() == "COMMAND_ACK"]
+            assert [(a.command, a.result) for a in acks] == [(176, 0)], k
+            c.close()
+            sim.step_period()  # reads the end of the stream: listening again at once
+            link = sim.links[0]
+            assert link.port is None and link.fd == link.listen.fileno()
+        assert sim.mode_name == "GUIDED" and sim.stats["malformed_messages"] == 0
+    finally:
+        sim.close()
