@@ -141,6 +141,17 @@ def _peer_closed(link) -> None:
         link.fd = link.listen.fileno()
 
 
+def waiting_for_client(links) -> list:
+    """The ``tcpin:`` links no client has connected to yet (each accept is tried here)."""
+    out = []
+    for link in links:
+        if isinstance(link, mavutil.mavtcpin) and link.port is None:
+            link.recv(0)  # pymavlink accepts a pending connection in recv (nothing is read)
+            if link.port is None:
+                out.append(link)
+    return out
+
+
 def _crc(buf: bytes) -> int:
     if _MCRF4XX is not None:
         return _MCRF4XX(buf, 0xFFFF)

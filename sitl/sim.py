@@ -30,6 +30,7 @@ log = logging.getLogger(__name__)
 CRASH_SPEED_MPS = 2.0  # m/s, touching the terrain faster than this is a crash
 FACE_PENETRATION_M = 0.1  # m, deeper than one physics step of a landing can reach: a vertical face was hit
 CONTACT_EPS_M = 1e-6  # m, at or below the terrain by this much is contact
+CLIENT_POLL_S = 0.2  # s wall, how often a wait for a tcpin: client checks for a stop request
 _LPN_ID = S.LOCAL_POSITION_NED
 __all__ = ["FREE_RUN_SPEEDUP", "SimConfig", "Simulator", "open_simulator"]
 
@@ -327,8 +328,25 @@ class Simulator:
         """Lockstep: block until the last LOCAL_POSITION_NED is answered (``sitl.lockstep``)."""
         self.lockstep.wait(self.clock.t, self.links, self._handle_input)
 
+    def wait_for_clients(self, stop=None, poll_s: float = CLIENT_POLL_S) -> bool:
+        """Before the clock starts: block until a client is connected to every ``tcpin:`` link, as
+        ArduPilot SITL waits on 5760 ("Waiting for connection"), so neither a lockstep companion nor a
+        ground station misses the start. False if ``stop()`` asked to stop first."""
+        waiting = links_mod.waiting_for_client(self.links)
+        if waiting:
+            log.warning("waiting for a connection on %s", ", ".join(link.address for link in waiting))
+        while waiting:
+            if stop is not None and stop():
+                return False
+            links_mod.wait_readable(waiting, poll_s)  # a listening socket is readable on a connection
+            waiting = links_mod.waiting_for_client(waiting)
+        return True
+
     def run(self, duration_s: float | None = None, stop=None) -> None:
-        """Loop for ``duration_s`` simulated seconds (None: the config's, or forever) or until ``stop()``."""
+        """Loop for ``duration_s`` simulated seconds (None: the config's, or forever) or until ``stop()``;
+        the clock starts once every ``tcpin:`` link has a client."""
+        if not self.wait_for_clients(stop):
+            return
         duration = self.cfg.duration_s if duration_s is None else duration_s
         end_t = math.inf if duration is None else self.t + duration
         lockstep = self.cfg.lockstep

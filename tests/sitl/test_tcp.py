@@ -55,3 +55,25 @@ def test_tcpin_serves_a_tcp_client_and_the_next_one():
         assert sim.mode_name == "GUIDED" and sim.stats["malformed_messages"] == 0
     finally:
         sim.close()
+
+
+def test_the_clock_starts_only_once_a_tcp_client_is_connected():
+    # ArduPilot SITL waits on 5760 ("Waiting for connection"): a lockstep companion or a GCS that connects
+    # after the SITL started does not miss the start (an airborne start would otherwise fly on alone).
+    port = _free_tcp_port()
+    sim = open_simulator(SimConfig(out=(f"tcpin:127.0.0.1:{port}",), terrain="flat", start_airborne=True))
+    try:
+        polls = []
+        sim.run(duration_s=1.0, stop=lambda: polls.append(1) or len(polls) > 2)
+        assert sim.t == 0.0 and len(polls) == 3  # nobody came: stopped while waiting, the clock at 0
+        c = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, source_component=190)
+        assert sim.wait_for_clients(poll_s=0.05)
+        sim.run(duration_s=0.5)
+        got = []
+        while (m := c.recv_msg()) is not None:
+            got.append(m)
+        lpn = [m for m in got if m.get_type() == "LOCAL_POSITION_NED"]
+        assert lpn[0].time_boot_ms == 10  # the client saw the first period
+        c.close()
+    finally:
+        sim.close()
