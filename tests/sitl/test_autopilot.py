@@ -431,3 +431,29 @@ def test_orientation_unknown_name_is_a_usage_error(capsys):
     with pytest.raises(SystemExit) as e:
         main(["--orientation", "yaw90"])
     assert e.value.code == 2 and "--orientation" in capsys.readouterr().err
+
+
+def test_each_flavor_implements_every_rule():
+    # The state machine asks the rules and never branches on the flavor: every rule must exist per flavor.
+    import inspect
+
+    from sitl.autopilot.rules import Rules
+
+    rules = [
+        n for n, f in vars(Rules).items() if callable(getattr(f, "__func__", f)) and not n.startswith("_")
+    ]
+    attrs = [n for n in Rules.__annotations__ if not n.startswith("_")]
+    assert len(rules) > 15 and "track" in rules and "guided_kind" in attrs
+    for flavor in (ARDUPILOT, PX4):
+        cls = flavor.rules
+        optional = {"note_setpoint"}  # a no-op by default
+        if not any(m.kind == "takeoff" for m in flavor.modes):
+            optional.add("auto_takeoff_alt")  # asked only in a take-off mode
+        if flavor is PX4:
+            optional.add("thrust_climb_rate")  # PX4's thrust is always normalised
+        for n in rules:
+            impl = inspect.getattr_static(cls, n)
+            overridden = impl is not inspect.getattr_static(Rules, n)
+            assert overridden or n in optional, (flavor.name, n)
+        for n in attrs:
+            assert hasattr(cls, n), (flavor.name, n)
