@@ -32,6 +32,8 @@ MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version (pymavlink's default for the v2
 UID_BASE = 0x5349544C  # AUTOPILOT_VERSION.uid: "SITL" + sysid
 RANGE_NO_RETURN_QUALITY = 1  # signal_quality of a "no return" reading (1 = invalid signal)
 RANGE_GOOD_QUALITY = 100
+RANGEFINDER_STALE_S = 0.5  # s without a reading: SYS_STATUS drops the laser-position health bit
+LOAD_PERMILLE, BATTERY_MV, BATTERY_REMAINING_PCT = 200, 12600, 100  # SYS_STATUS: 20 % load, a full 3S pack
 SENSORS = (
     mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -385,11 +387,27 @@ class Codec:
             )
         if mid == S.SYS_STATUS:
             health = SENSORS if ap.ekf_ready else SENSORS & ~NEEDS_EKF
-            if reading is None or (t - reading.t) > 0.5:
+            if reading is None or (t - reading.t) > RANGEFINDER_STALE_S:
                 health &= ~mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
             # wire order: ..., current_battery, drop_rate_comm, errors x5, battery_remaining, extended x3
             return self._f_sys.pack(
-                self._seq(), SENSORS, SENSORS, health, 200, 12600, -1, 0, 0, 0, 0, 0, 0, 100, 0, 0, 0
+                self._seq(),
+                SENSORS,
+                SENSORS,
+                health,
+                LOAD_PERMILLE,
+                BATTERY_MV,
+                -1,  # current_battery: not measured
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                BATTERY_REMAINING_PCT,
+                0,
+                0,
+                0,
             )
         if mid == S.EXTENDED_SYS_STATE:
             return self._f_ess.pack(self._seq(), 0, ap.landed_state)
