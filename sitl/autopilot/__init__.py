@@ -1,8 +1,10 @@
 """Autopilot emulation: an ArduPilot Copter (default) or PX4 multicopter at the MAVLink level.
 
-``flavors`` (identities, modes, parameters, setpoint rules), ``core`` (the state machine: arming, modes,
-take-off, failsafes), ``control`` (the thesis PID inner loops), ``streams`` (telemetry scheduling) and
-``codec`` (the only MAVLink <-> SI conversion).
+``core`` (the state machine: arming, modes, take-off, setpoints, failsafes) asks the flavor's rules
+(``rules``: the interface; ``ardupilot`` and ``px4``: ArduCopter 4.7's and PX4 1.17's behaviour, as
+docs/mavlink.md records it) wherever the autopilots differ; ``flavors`` lists them. ``control`` holds the
+thesis PID inner loops, ``streams`` the telemetry schedule, ``protocol`` the MAVLink numbers by name and
+``codec`` the only MAVLink <-> SI conversion.
 """
 
 from sitl.autopilot.codec import Codec

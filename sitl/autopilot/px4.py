@@ -9,8 +9,8 @@ from sitl.autopilot import protocol as P
 from sitl.autopilot.rules import AxisTarget, Flavor, Mode, Param, Rules
 
 STREAM_GAP_S = 0.5  # s, a gap longer than this restarts PX4's "setpoints are streaming" clock
-OFFBOARD_AIR_S = 0.3  # s of stream before OFFBOARD is available in the air (observed on PX4 1.17)
-OFFBOARD_ARM_S = 1.0  # s of stream before arming in OFFBOARD is allowed (observed on PX4 1.17)
+OFFBOARD_AIR_S = 0.3  # s of stream before OFFBOARD is available in the air (docs/mavlink.md: PX4 1.17)
+OFFBOARD_ARM_S = 1.0  # s of stream before arming in OFFBOARD is allowed (docs/mavlink.md: PX4 1.17)
 # COM_OBL_RC_ACT -> the failsafe mode of an offboard loss (no RC here, so "position" means Return)
 OFFBOARD_LOSS_MODES = {4: "AUTO.LAND", 5: "AUTO.LOITER"}
 OFFBOARD_LOSS_DEFAULT = "AUTO.RTL"
