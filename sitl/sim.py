@@ -142,6 +142,12 @@ class Simulator:
                 attitude_thrust_clamp=cfg.thrust_limits,
             ),
         )
+        if cfg.lockstep:
+            # every period sends the report a lockstep peer answers, from the first one on: whatever the
+            # peer sends because of period k then arrives before its answer, so no message lands in a
+            # period that nobody waited for (before a 100 Hz request, a 50 Hz default left every other
+            # period unsynchronised, and a two-process airborne start was not reproducible)
+            self.autopilot.streams.set_default(S.LOCAL_POSITION_NED, 1.0 / self.period_dt)
         self.codec = Codec(
             self.autopilot,
             cfg.sysid,

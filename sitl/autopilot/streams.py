@@ -75,6 +75,11 @@ class StreamSchedule:
             self._every[mid] = max(1, round(1.0 / (hz * self.period_s)))
         self._table = None
 
+    def set_default(self, mid: int, hz: float) -> None:
+        """Change a message's default rate (and its current one, which was the default)."""
+        self.defaults[mid] = hz
+        self._set_hz(mid, hz)
+
     def set_interval(self, mid: int, interval_us: float) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL: interval_us > 0 sets, 0 default, -1 off."""
         if interval_us == 0:

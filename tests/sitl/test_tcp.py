@@ -77,3 +77,53 @@ def test_the_clock_starts_only_once_a_tcp_client_is_connected():
         c.close()
     finally:
         sim.close()
+
+
+@pytest.mark.parametrize("flavor", ["ardupilot", "px4"])
+def test_companion_over_tcp_flies_the_in_process_flight_bit_for_bit(tmp_path, flavor):
+    # sitl --out tcpin: --lockstep (it waits for the client) and companion run --connect tcp: --lockstep,
+    # two processes: the same flight as the in-process one, metric for metric, from an airborne start.
+    import subprocess
+    import sys
+
+    from tools.fly import Scenario, companion_args, evaluate, fly, log_config, sim_timeout_s, sitl_args
+
+    scn = Scenario(flavor=flavor, start="airborne", log_messages=False)
+    port = _free_tcp_port()
+    truth, comp_log, conf = tmp_path / "t.mcap", tmp_path / "c.mcap", tmp_path / "c.toml"
+    conf.write_text(log_config(scn))
+    sitl = subprocess.Popen(
+        [sys.executable, "-m", "sitl", *sitl_args(scn, f"tcpin:127.0.0.1:{port}", truth)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert "waiting for a connection" in sitl.stderr.readline()  # listening: the client may connect
+        comp = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "companion",
+                *companion_args(scn, f"tcp:127.0.0.1:{port}", comp_log, conf),
+                "--exit-on-link-loss",
+                "--max-wall",
+                str(sim_timeout_s(scn)),
+            ],  # fmt: skip
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert comp.returncode == 0, comp.stderr[-500:]
+        assert "done: holding" in comp.stderr.splitlines()[-1]
+    finally:
+        sitl.terminate()
+        sitl.wait(timeout=10)
+    pipe = fly(scn, out_dir=tmp_path / "pipe")
+    over_tcp = evaluate(scn, truth, pipe.engage_t)
+    if flavor == "ardupilot":
+        assert over_tcp == pipe.metrics
+    else:
+        # the in-process flight's SITL is not in lockstep: LOCAL_POSITION_NED at its 50 Hz default until
+        # the companion's 100 Hz request, so PX4's first offboard setpoints (streamed per report) differ
+        assert over_tcp == pytest.approx(pipe.metrics, rel=1e-6)
+    assert pipe.metrics["distance_m"] > 0.95 * scn.distance_m and not pipe.metrics["crash"]
