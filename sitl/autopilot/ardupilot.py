@@ -38,6 +38,8 @@ class ArduPilotRules(Rules):
     land_complete_text = "Land complete"
 
     def init_params(self, params, cfg, preset) -> None:
+        # the hover throttle (SET_ATTITUDE_TARGET thrust x thrust_max_n = m g) and tilt limit of the preset
+        params["MOT_THST_HOVER"] = preset.mass_kg * preset.g / preset.thrust_max_n
         params["SYSID_THISMAV"] = cfg.sysid
         params["RNGFND1_ORIENT"] = cfg.rangefinder_orient
         params["RNGFND1_MIN"] = cfg.rangefinder_min_m
@@ -206,6 +208,7 @@ ARDUPILOT = Flavor(
         "PILOT_SPEED_UP": Param(250, P.INT32),  # cm/s
         "PILOT_SPEED_DN": Param(150, P.INT32),  # cm/s
         "ANGLE_MAX": Param(4500, P.INT32),  # cdeg, replaced by the preset's tilt limit
+        "MOT_THST_HOVER": Param(0.35, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "SYSID_THISMAV": Param(1, P.INT32),
     },
     flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | 0,

@@ -84,6 +84,9 @@ class Px4Rules(Rules):
 
     def init_params(self, params, cfg, preset) -> None:
         params["MAV_SYS_ID"] = cfg.sysid
+        # the hover throttle (SET_ATTITUDE_TARGET thrust x thrust_max_n = m g) and tilt limit of the preset
+        params["MPC_THR_HOVER"] = preset.mass_kg * preset.g / preset.thrust_max_n
+        params["MPC_TILTMAX_AIR"] = math.degrees(preset.tilt_max_rad)
 
     def system_status(self) -> int:
         # MavlinkStreamHeartbeat: by arming state; a failsafe shows (CRITICAL) only while armed.
@@ -238,6 +241,10 @@ PX4 = Flavor(
         "COM_DISARM_LAND": Param(2.0, P.REAL32),  # s
         "MPC_TKO_SPEED": Param(1.5, P.REAL32),  # m/s
         "RTL_RETURN_ALT": Param(60.0, P.REAL32),  # m
+        "MPC_THR_HOVER": Param(0.5, P.REAL32),  # 0..1, replaced by the preset's hover throttle
+        "MPC_TILTMAX_AIR": Param(45.0, P.REAL32),  # deg, replaced by the preset's tilt limit
+        "MPC_Z_VEL_MAX_UP": Param(3.0, P.REAL32),  # m/s (= max_climb_mps below)
+        "MPC_Z_VEL_MAX_DN": Param(1.0, P.REAL32),  # m/s (= max_descent_mps below)
         "MAV_SYS_ID": Param(1, P.INT32),
     },
     flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 0,

@@ -1,5 +1,6 @@
 """Config loading: every key documented, unknown keys and bad types named, CLI overrides win."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -29,15 +30,26 @@ def test_defaults_match_the_thesis_mission():
     assert cfg.link.connect == "udpin:0.0.0.0:14550"
 
 
-def test_example_config_loads_and_documents_every_key():
+def test_example_config_is_generated_from_the_schema_and_loads_to_the_defaults():
+    assert EXAMPLE.read_text() == C.example_toml(), "stale: python -m companion.config --example > ..."
     cfg = load_config(EXAMPLE)
-    text = EXAMPLE.read_text()
-    for section in section_types():
-        assert f"[{section}]" in text
-        for key in section_keys(section):
-            assert key in text, f"example.toml lacks [{section}] {key}"
-            assert key in C.__doc__, f"config docstring lacks [{section}] {key}"
-    assert cfg.source == str(EXAMPLE)
+    assert cfg.to_dict() | {"source": ""} == load_config().to_dict() | {"source": ""}
+    keys = C.schema()
+    for section, cls in section_types().items():  # every settable field has a unit/doc entry
+        assert set(section_keys(section)) == {
+            f.name
+            for f in dataclasses.fields(cls)
+            if f.name != "tables" and f.name not in C._DERIVED.get(section, ())
+        }
+    assert all(k.doc for k in keys) and len({(k.section, k.name) for k in keys}) == len(keys)
+
+
+def test_the_schema_checks_are_the_loaders(tmp_path):
+    bad = {k: k.check for k in C.schema() if k.check is not None}
+    assert bad, "no checked keys"
+    for k in bad:
+        with pytest.raises(ConfigError, match=rf"\[{k.section}\] {k.name} must be"):
+            load_config(None, data={k.section: {k.name: -1e9 if k.type not in (str,) else "??"}})
 
 
 def test_unknown_key_names_section_key_line_and_close_match(tmp_path):
@@ -121,3 +133,46 @@ def test_to_dict_round_trips_through_config_data():
     cfg = config_from_args(["run", "--planner", "gaussian", "--controller", "pid", "--clearance", "30"])
     again = load_config(None, data=C.config_data(cfg.to_dict()))
     assert again.to_dict() | {"source": ""} == cfg.to_dict() | {"source": ""}
+
+
+def test_the_airframe_file_gives_the_controllers_model_and_the_limits(tmp_path):
+    thesis = load_config()
+    v = thesis.vehicle
+    assert (v.airframe, v.mass_kg, v.g, v.thrust_max_n, v.max_pitch_rad) == ("thesis", 1.0, 9.8, 100.0, 0.2)
+    assert (thesis.safety.max_climb_mps, thesis.safety.max_descent_mps) == (5.0, 3.0)
+    real = config_from_args(["run", "--airframe", "realistic"])
+    assert (real.vehicle.mass_kg, real.vehicle.thrust_max_n) == (1.5, 29.43)
+    assert real.vehicle.max_pitch_rad == pytest.approx(0.6108652382)
+    assert (real.safety.max_climb_mps, real.safety.max_descent_mps) == (4.0, 2.0)  # the airframe's
+    # a [vehicle] number overrides the file's; a [safety] limit set by hand wins over the airframe's
+    f = write(
+        tmp_path, '[vehicle]\nairframe = "hexa_spray"\nthrust_max_n = 300.0\n[safety]\nmax_climb_mps = 1.5\n'
+    )
+    cfg = load_config(f)
+    assert (cfg.vehicle.mass_kg, cfg.vehicle.thrust_max_n, cfg.safety.max_climb_mps) == (20.0, 300.0, 1.5)
+    with pytest.raises(ConfigError, match=r"c.toml:2: \[vehicle\] airframe: unknown airframe 'nope'"):
+        load_config(write(tmp_path, '[vehicle]\nairframe = "nope"\n'))
+
+
+def test_low_clearance_floor_is_a_fraction_and_a_floor_at_the_clearance_names_both_keys(tmp_path):
+    for c in (3.0, 5.0, 10.0, 15.0, 40.0):
+        cfg = config_from_args(["run", "--clearance", str(c)])
+        assert cfg.safety.min_clearance_m == pytest.approx(C.MIN_CLEARANCE_FRACTION * c)
+    assert load_config().safety.min_clearance_m == 10.0  # 0.25 x 40 m: the thesis mission unchanged
+    f = write(tmp_path, "[mission]\nclearance_m = 10.0\n[safety]\nmin_clearance_m = 10.0\n")
+    with pytest.raises(ConfigError) as e:
+        load_config(f)
+    assert "c.toml:4: [safety] min_clearance_m 10 m" in str(e.value)
+    assert "below [mission] clearance_m 10 m" in str(e.value)
+    assert load_config(f, {"safety": {"min_clearance_m": 4.0}}).safety.min_clearance_m == 4.0
+
+
+def test_a_config_mistake_exits_2_with_one_line(tmp_path, capsys):
+    from companion.cli import main
+
+    f = write(tmp_path, "[mission]\nclearance_m = 10.0\n[safety]\nmin_clearance_m = 12.0\n")
+    assert main(["run", "--config", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[safety] min_clearance_m 12 m" in err and "Traceback" not in err
+    assert main(["run", "--airframe", "nope"]) == 2
+    assert "unknown airframe 'nope'" in capsys.readouterr().err
