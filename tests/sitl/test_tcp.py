@@ -125,5 +125,8 @@ def test_companion_over_tcp_flies_the_in_process_flight_bit_for_bit(tmp_path, fl
     else:
         # the in-process flight's SITL is not in lockstep: LOCAL_POSITION_NED at its 50 Hz default until
         # the companion's 100 Hz request, so PX4's first offboard setpoints (streamed per report) differ
-        assert over_tcp == pytest.approx(pipe.metrics, rel=1e-6)
+        assert over_tcp.keys() == pipe.metrics.keys()
+        for k, v in pipe.metrics.items():
+            num = isinstance(v, float)
+            assert over_tcp[k] == (pytest.approx(v, rel=1e-6) if num else v), k
     assert pipe.metrics["distance_m"] > 0.95 * scn.distance_m and not pipe.metrics["crash"]
