@@ -5,7 +5,7 @@ import pytest
 from companion.app import Companion
 from companion.config import load_config
 from companion.link.memory import pipe_pair
-from companion.link.scripted import ScriptedAutopilot
+from tests.companion.scripted import ScriptedAutopilot
 
 
 def make(flavor="ardupilot", log_path=None, ap_kw=None, **ov):
@@ -94,7 +94,7 @@ def test_auto_takeoff_flies_the_distance_then_holds(flavor, hold):
     fly(ap, comp, 30.0)
     assert comp.done and comp.state == "done", comp.status
     assert ap.mode == hold and ap.armed
-    assert 50.0 <= ap.x - comp._x0 <= 56.0  # the distance, plus braking from 10 m/s in LOITER
+    assert 50.0 <= ap.x - comp.mission.x0 <= 56.0  # the distance, plus braking from 10 m/s in LOITER
     assert ap.alt == pytest.approx(25.0, abs=2.0)  # 20 m above the 5 m step
     if flavor == "px4":
         # OFFBOARD requested only after streaming setpoints, and no NAV_TAKEOFF (the stream lifts it)
@@ -193,21 +193,73 @@ def test_log_has_every_topic(tmp_path):
     assert len(read_json_topic(path, "/health")) < len(cmd) / 10
 
 
+def ticks_of(ap):
+    """The lockstep ticks: TIMESYNC requests stamped with a report's time in whole ms (the clock-offset
+    requests the link sends every second are stamped with the local clock, never a whole ms)."""
+    return [m for m in sent(ap, "TIMESYNC") if m.tc1 == 0 and m.ts1 % 1_000_000 == 0]
+
+
 def test_lockstep_answers_every_report_with_a_timesync_while_it_sends_no_setpoint():
     ap, comp = make(link__lockstep=True)  # on the ground, no auto take-off: waits, sends no setpoint
     fly(ap, comp, 1.0)
-    ticks = sent(ap, "TIMESYNC")
-    assert len(ticks) >= 90 and all(m.tc1 == 0 and m.ts1 % 1_000_000 == 0 for m in ticks)
+    ticks = ticks_of(ap)
+    assert len(ticks) >= 90
     ms = [m.ts1 // 1_000_000 for m in ticks]  # one per report, stamped with its time (10 ms apart)
     assert all(b - a == 10 for a, b in zip(ms, ms[1:], strict=False)) and ms[-1] >= comp._pos.t * 1000 - 10
     assert not sent(ap, "SET_ATTITUDE_TARGET") and not sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
     # engaged, the setpoints are the answer: no more ticks
     ap, comp = make(link__lockstep=True, ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
     fly(ap, comp, 1.0)
-    n = len(sent(ap, "TIMESYNC"))
+    n = len(ticks_of(ap))
     fly(ap, comp, 1.0)
-    assert comp.state == "engaged" and len(sent(ap, "TIMESYNC")) == n
-    # without lockstep a companion never sends them
+    assert comp.state == "engaged" and len(ticks_of(ap)) == n
+    # without lockstep a companion never sends them (only the 1 Hz clock-offset requests)
     ap, comp = make()
     fly(ap, comp, 1.0)
-    assert not sent(ap, "TIMESYNC")
+    assert not ticks_of(ap) and 1 <= len(sent(ap, "TIMESYNC")) <= 2
+
+
+def test_a_burst_of_queued_reports_is_answered_once_on_the_newest_with_every_range_in_the_map():
+    ap, comp = make(ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 2.0)
+    assert comp.state == "engaged"
+    cycles, ranges = comp.counters["cycles"], comp.pipeline.estimator.counters.copy()
+    ap._read()  # what the companion sent before the burst
+    n_sent = len(sent(ap, "SET_POSITION_TARGET_LOCAL_NED"))
+    for _ in range(5):  # five periods queued (0.05 s: not stale)
+        ap.step(0.01)
+    comp.spin_once()
+    ap._read()
+    assert comp.counters["cycles"] == cycles + 1  # one cycle, not five
+    sps = sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
+    assert len(sps) == n_sent + 1
+    assert sps[-1].time_boot_ms == round(ap.t * 1000)  # on the newest state
+    seen = {
+        k: comp.pipeline.estimator.counters[k] - ranges.get(k, 0) for k in comp.pipeline.estimator.counters
+    }
+    assert sum(seen.values()) >= 5, seen  # every one of the five range samples reached the map stage
+    assert comp.state == "engaged"
+
+
+def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_by_itself():
+    ap, comp = make(controller__name="pid", ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
+    fly(ap, comp, 2.0)
+    assert comp.state == "engaged"
+    for _ in range(30):  # the companion stalls 0.3 s; the autopilot goes on
+        ap.step(0.01)
+    n_att = len(sent(ap, "SET_ATTITUDE_TARGET"))
+    fly(ap, comp, 0.05)
+    assert (
+        comp.state == "stale" and "no control cycle for 0.31 s" in comp.status
+    )  # 30 periods + the one it wakes on
+    assert len(sent(ap, "SET_ATTITUDE_TARGET")) == n_att  # no attitude target on stale data
+    fly(ap, comp, 1.5, until=lambda: ap.mode == "LOITER")
+    assert ap.mode == "LOITER"
+    texts = "".join(m.text for m in sent(ap, "STATUSTEXT"))
+    assert "stale" in texts and "stopped commanding attitude" in texts
+    fly(ap, comp, 3.0, until=lambda: comp.state == "engaged")
+    assert comp.state == "engaged" and ap.mode == "GUIDED" and "re-engaged" in comp.status
+    n_att = len(sent(ap, "SET_ATTITUDE_TARGET"))
+    fly(ap, comp, 0.5)
+    assert len(sent(ap, "SET_ATTITUDE_TARGET")) > n_att + 40  # streaming again
+    comp.close()
