@@ -1,4 +1,4 @@
-"""``sitl`` command line (SPEC §9): fly the emulated autopilot over MAVLink links."""
+"""``sitl`` command line: fly the emulated autopilot over MAVLink links."""
 
 from __future__ import annotations
 
@@ -40,6 +40,14 @@ def _nonneg(s: str) -> float:
     if not math.isfinite(v) or v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {s!r}")
     return v
+
+
+ORIENTATIONS = ("custom", "pitch270", "pitch315", "none")  # sitl.autopilot.protocol.SENSOR_ORIENTATIONS
+
+
+def _orientation(s: str) -> str:
+    """``PITCH_315``, ``MAV_SENSOR_ROTATION_PITCH_315`` and ``pitch315`` are one name."""
+    return s.lower().removeprefix("mav_sensor_rotation_").replace("_", "")
 
 
 def _prob(s: str) -> float:
@@ -180,9 +188,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--orientation",
-        choices=["custom", "pitch270"],
+        type=_orientation,
+        choices=ORIENTATIONS,
         default="custom",
-        help="DISTANCE_SENSOR orientation: custom (100, body quaternion) or pitch270 (25, enum only)",
+        help="DISTANCE_SENSOR orientation reported: custom (100, the beam's quaternion) or a "
+        "MAV_SENSOR_ORIENTATION name (pitch270 = 25 down, pitch315 = 39 45 deg forward-down, none = 0 "
+        "forward; PITCH_315 or MAV_SENSOR_ROTATION_PITCH_315 spell the same); an enum is what the "
+        "autopilot is told, whatever --tilt-deg the beam has",
+    )
+    p.add_argument(
+        "--rangefinder",
+        choices=["beam", "px4-sih"],
+        default="beam",
+        help="beam: the tilted beam of --tilt-deg and the options above; px4-sih: what PX4 1.17's SIH "
+        "simulator publishes (replaces --tilt-deg, --orientation, --range-min/max, --rate-hz): straight "
+        "down at the true height, orientation 25, 0-100 m, 10 Hz, 65535 cm when nothing is in range",
     )
     p.add_argument(
         "--sysid", type=int, default=1, metavar="ID", help="MAVLink system id of the vehicle (1-255)"
@@ -200,10 +220,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# --rangefinder px4-sih: PX4 SIH's distance sensor (SIH_DISTSNSR_MIN/MAX 0/100 m), observed on PX4 1.17
+PX4_SIH_RANGEFINDER = {
+    "tilt_deg": 0.0,
+    "orientation": "pitch270",
+    "range_min_m": 0.0,
+    "range_max_m": 100.0,
+    "rate_hz": 10.0,
+    "no_return_cm": 65535,
+}
+
+
 def config_from_args(args):
     from sitl.sim import SimConfig
 
-    return SimConfig(
+    sih = PX4_SIH_RANGEFINDER if args.rangefinder == "px4-sih" else {}
+    kw = dict(
         out=tuple(args.out or ["udpout:127.0.0.1:14550"]),
         flavor=args.flavor,
         preset=args.preset,
@@ -234,6 +266,7 @@ def config_from_args(args):
         sysid=args.sysid,
         ekf_delay_s=args.ekf_delay,
     )
+    return SimConfig(**{**kw, **sih})
 
 
 def main(argv: list[str] | None = None) -> int:

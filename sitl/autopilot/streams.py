@@ -8,8 +8,36 @@ from __future__ import annotations
 
 import math
 
-HEARTBEAT, SYS_STATUS, ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT = 0, 1, 30, 32, 33
-ALTITUDE, EXTENDED_SYS_STATE, DISTANCE_SENSOR = 141, 245, 132
+from sitl.autopilot import protocol as P
+
+HEARTBEAT, SYS_STATUS, ATTITUDE = P.MSG_HEARTBEAT, P.MSG_SYS_STATUS, P.MSG_ATTITUDE
+LOCAL_POSITION_NED, GLOBAL_POSITION_INT = P.MSG_LOCAL_POSITION_NED, P.MSG_GLOBAL_POSITION_INT
+ALTITUDE, EXTENDED_SYS_STATE, DISTANCE_SENSOR = (
+    P.MSG_ALTITUDE,
+    P.MSG_EXTENDED_SYS_STATE,
+    P.MSG_DISTANCE_SENSOR,
+)
+SYSTEM_TIME, AUTOPILOT_VERSION, HOME_POSITION = (
+    P.MSG_SYSTEM_TIME,
+    P.MSG_AUTOPILOT_VERSION,
+    P.MSG_HOME_POSITION,
+)
+# what REQUEST_MESSAGE may ask for (``sitl.autopilot.codec`` encodes each of them)
+REQUESTABLE = frozenset(
+    (
+        HEARTBEAT,
+        SYS_STATUS,
+        SYSTEM_TIME,
+        ATTITUDE,
+        LOCAL_POSITION_NED,
+        GLOBAL_POSITION_INT,
+        ALTITUDE,
+        EXTENDED_SYS_STATE,
+        DISTANCE_SENSOR,
+        AUTOPILOT_VERSION,
+        HOME_POSITION,
+    )
+)
 
 DEFAULT_RATES_HZ = {
     HEARTBEAT: 1.0,
@@ -25,9 +53,12 @@ DEFAULT_RATES_HZ = {
 class StreamSchedule:
     """Per-message interval in periods; ``due(k)`` lists the ids to send in period ``k``."""
 
-    def __init__(self, period_s: float, rangefinder_rate_hz: float):
+    def __init__(
+        self, period_s: float, rangefinder_rate_hz: float, more_defaults: dict[int, float] | None = None
+    ):
+        """``more_defaults``: the flavor's own default streams (message id -> Hz)."""
         self.period_s = period_s
-        self.defaults = dict(DEFAULT_RATES_HZ)
+        self.defaults = {**DEFAULT_RATES_HZ, **(more_defaults or {})}
         self.defaults[DISTANCE_SENSOR] = rangefinder_rate_hz
         self._every: dict[int, int] = {}
         self._table: list[tuple[int, ...]] | None = None
@@ -43,6 +74,11 @@ class StreamSchedule:
         else:
             self._every[mid] = max(1, round(1.0 / (hz * self.period_s)))
         self._table = None
+
+    def set_default(self, mid: int, hz: float) -> None:
+        """Change a message's default rate (and its current one, which was the default)."""
+        self.defaults[mid] = hz
+        self._set_hz(mid, hz)
 
     def set_interval(self, mid: int, interval_us: float) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL: interval_us > 0 sets, 0 default, -1 off."""
