@@ -19,6 +19,9 @@ DEFAULT_SPEEDUP = 1.0  # x wall clock without --lockstep
 FREE_RUN_SPEEDUP = 4.0  # x wall clock, --lockstep free-run pace without --speedup (sitl.sim.FREE_RUN_SPEEDUP)
 
 
+DEFAULT_OUT = "udpout:127.0.0.1:14550"  # where a SITL without --out sends (a ground station's port)
+
+
 def _positive(kind):
     def conv(s: str):
         try:
@@ -70,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CONN",
         help="MAVLink connection (repeatable; messages go to all, commands accepted from all): "
         "udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyUSB0:57600 "
-        "[default: udpout:127.0.0.1:14550]",
+        f"[default: {DEFAULT_OUT}]",
     )
     p.add_argument("--flavor", choices=["ardupilot", "px4"], default="ardupilot", help="autopilot to emulate")
     p.add_argument(
@@ -236,7 +239,7 @@ def config_from_args(args):
 
     sih = PX4_SIH_RANGEFINDER if args.rangefinder == "px4-sih" else {}
     kw = dict(
-        out=tuple(args.out or ["udpout:127.0.0.1:14550"]),
+        out=tuple(args.out or [DEFAULT_OUT]),
         flavor=args.flavor,
         preset=args.preset,
         terrain=args.terrain,
