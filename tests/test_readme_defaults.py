@@ -95,13 +95,13 @@ def test_companion_table_states_the_config_defaults():
     from companion.config import load_config
 
     parser = build_parser()
-    run = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices["run"]
-    actions = _actions(run)
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    actions = {**_actions(sub["check"]), **_actions(sub["run"])}  # check's own options are in the table too
     cfg = load_config(None, None)
     wrong, checked = [], 0
     for opt, stated in paired("## `companion`"):
         act = actions.get(opt)
-        assert act is not None, f"README lists {opt}, `companion run` has no such option"
+        assert act is not None, f"README lists {opt}, neither `companion run` nor `check` has it"
         where = _config_key(opt, act)
         if where is not None:
             section, key = where
