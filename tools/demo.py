@@ -1,7 +1,7 @@
 """``make demo``: SITL + companion as two processes over UDP loopback; metrics, logs and a plot.
 
 Flies the project's best method and, on the same scenario, the thesis's own
-method (Gaussian planner + PID), then prints the SPEC §6 metrics side by side.
+method (Gaussian planner + PID), then prints the docs/design.md §6 metrics side by side.
 Writes out/demo-truth.mcap and out/demo-companion.mcap (best method),
 out/demo-thesis-truth.mcap / -companion.mcap, and out/demo.png.
 

@@ -2,7 +2,7 @@
 
 Copied exactly as printed (tab-separated in the thesis text). The thesis calls them
 "Root mean square deviation" of the planned trajectory against the baseline h(x) + c*
-but states no unit; SPEC §6 explains why their size matches a root-*sum*-square over
+but states no unit; docs/design.md §6 explains why their size matches a root-*sum*-square over
 ~1100 samples rather than a mean RMS in metres. Compare orderings and ratios, not values.
 
 Only the 50-degree row carries a "Vertical Sensor" value (the vertical sensor has no

@@ -5,12 +5,12 @@
 Every flight goes through ``tools.fly.fly`` (SITL + companion over in-memory MAVLink). For each
 terrain x beam angle x planner x {without, with} input constraints it records the planner's
 ``plan_rms``/``plan_rss`` (the planned ``alt_ref`` at the vehicle's ``x`` against ``h(x) + c*``,
-from the companion's ``/plan`` topic) and the flight metrics of SPEC §6; then the controller
+from the companion's ``/plan`` topic) and the flight metrics of docs/design.md §6; then the controller
 comparison (pid with/without thrust limits, lqi, mpc on the gaussian plan at the thesis's angle),
 our methods (qp + pid, qp + mpc) as extra columns, and the oracle ratio ``rms_err / oracle rms``.
 Writes ``flights.csv``, ``results.json``, figures (PNG) into ``--out`` and the report ``--doc``.
 
-The thesis states no unit for its table values (SPEC §6): tables show our root-sum-square at
+The thesis states no unit for its table values (docs/design.md §6): tables show our root-sum-square at
 the thesis's 100 Hz sampling beside the thesis's numbers; compare orderings and ratios.
 """
 
@@ -65,7 +65,7 @@ class Setup:
     # the thesis GUI's default FilterMode = 1 "Ideal Case" (B.1 GUIProp.FilterMode): no sensor noise
     noise: str = "none"
     noise_m: float = 0.5
-    filter: str = "none"  # the thesis "low pass" is a no-op (SPEC §4.3): "none" replicates it
+    filter: str = "none"  # the thesis "low pass" is a no-op (docs/design.md §4): "none" replicates it
     seed: int = 0
     start: str = "airborne"  # the thesis flies from x = 0 already at c* and speed (B.1 Xp(6), Xp(10))
     log_messages: bool = False  # no per-message MAVLink log: the tables need /plan, /command, /truth only
@@ -928,7 +928,7 @@ def report(
         ),
         "",
         "**Units.** The thesis's table values have no unit; their size matches a root-*sum*-square over the "
-        "~1100 samples of a flight at 0.01 s (SPEC §6). The *ours* columns are `plan_rss`: "
+        "~1100 samples of a flight at 0.01 s (docs/design.md §6). The *ours* columns are `plan_rss`: "
         "root-sum-square of the "
         "planned altitude `alt_ref` minus h(x) + c*, at 100 Hz, over the flight window. Compare "
         "orderings and "
@@ -1012,7 +1012,7 @@ def report(
             "",
         ]
     L += [
-        "## The oracle (SPEC §6)",
+        "## The oracle (docs/design.md §6)",
         "",
         "One QP over the whole flight (`tools/oracle.py`): exact terrain, the thesis's linearised altitude "
         "dynamics (double integrator at 0.01 s, constant 10 m/s), the flights' thrust limits (none for the "

@@ -1,7 +1,7 @@
 """A tiny scripted autopilot over a MAVLink mavfile: for link/app tests and examples, not physics.
 
 It speaks enough of ArduPilot's or PX4's MAVLink dialect to exercise the companion's link
-(../shared/MAVLINK.md §4, §8, §9): heartbeat with flavor-specific custom_mode, COMMAND_ACK for
+(docs/mavlink.md §4): heartbeat with flavor-specific custom_mode, COMMAND_ACK for
 every COMMAND_LONG (PX4 >= 1.17: two ACKs for DO_SET_MODE), SET_MESSAGE_INTERVAL gating the
 ATTITUDE / LOCAL_POSITION_NED / DISTANCE_SENSOR / EXTENDED_SYS_STATE streams, arming, NAV_TAKEOFF,
 GUID_OPTIONS over the parameter protocol, and a first-order kinematic vehicle that tracks the

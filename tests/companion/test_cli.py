@@ -4,7 +4,7 @@ import pytest
 
 from companion.cli import build_parser, main
 
-SPEC9_RUN = [
+RUN_OPTIONS = [
     "--connect",
     "--config",
     "--planner",
@@ -17,7 +17,7 @@ SPEC9_RUN = [
     "--auto-takeoff",
     "--log",
 ]
-SPEC9_REPLAY = ["--config", "--planner", "--controller", "--out"]
+REPLAY_OPTIONS = ["--config", "--planner", "--controller", "--out"]
 
 
 def _help(capsys, argv) -> str:
@@ -31,13 +31,13 @@ def test_help_documents_every_spec_option_with_units(capsys):
     top = _help(capsys, ["--help"])
     assert "--list-planners" in top and "--list-controllers" in top and "run" in top and "replay" in top
     run = _help(capsys, ["run", "--help"])
-    for opt in SPEC9_RUN:
+    for opt in RUN_OPTIONS:
         assert opt in run, opt
     assert "udpin:0.0.0.0:14550" in run  # the default connection
     for unit in ("m (default 40)", "m/s (default 10)", "deg (default 45)"):
         assert unit in " ".join(run.split()), unit
     rep = _help(capsys, ["replay", "--help"])
-    for opt in SPEC9_REPLAY:
+    for opt in REPLAY_OPTIONS:
         assert opt in rep, opt
 
 

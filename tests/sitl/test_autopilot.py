@@ -169,7 +169,7 @@ def test_arming_refused_before_position_estimate_then_accepted():
     assert r.cmd(176, 1, 4)[0].result == 0
     assert r.cmd(400, 1)[0].result == 0 and r.sim.armed
     hb = [m for m in r.run(1.0) if m.get_type() == "HEARTBEAT"][-1]
-    assert hb.base_mode == 217 and hb.custom_mode == 4  # MAVLINK.md §8
+    assert hb.base_mode == 217 and hb.custom_mode == 4  # docs/mavlink.md §4
     # GCS_MAVLINK_Copter::vehicle_system_status(): STANDBY while land_complete, armed or not; ACTIVE flying
     assert hb.system_status == 3
     assert r.cmd(22, 0, 0, 0, 0, 0, 0, 5.0)[0].result == 0

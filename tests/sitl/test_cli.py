@@ -1,4 +1,4 @@
-"""The ``sitl`` command line (SPEC §9)."""
+"""The ``sitl`` command line."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from companion.log.reader import read_log
 from sitl.cli import build_parser, main
 
-SPEC_OPTIONS = [
+REQUIRED_OPTIONS = [
     "--out",
     "--flavor",
     "--preset",
@@ -45,7 +45,7 @@ def test_help_lists_every_option(capsys):
         main(["--help"])
     assert e.value.code == 0
     out = capsys.readouterr().out
-    for opt in SPEC_OPTIONS:
+    for opt in REQUIRED_OPTIONS:
         assert opt in out, opt
     # every option has a help text
     for action in build_parser()._actions:

@@ -1,4 +1,4 @@
-"""PX4-flavor behaviour (MAVLINK.md §9: what a real PX4 v1.17 SITL does), over the in-memory pipe."""
+"""PX4-flavor behaviour (docs/mavlink.md §4: what a real PX4 v1.17 SITL does), over the in-memory pipe."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""SPEC §6 metrics on hand-made truth rows."""
+"""docs/design.md §6 metrics on hand-made truth rows."""
 
 import math
 
