@@ -1,4 +1,4 @@
-"""Flight metrics (docs/design.md §6), computed from the SITL truth log. One definition for every tool and test.
+"""Flight metrics (docs/design.md §6), from the SITL truth log. One definition for every tool and test.
 
 ``rms_err``   RMS of clearance - c* over the evaluated window (m)
 ``rss_err``   root-sum-square of the same at the thesis's 100 Hz (m; the size of its table values):
