@@ -116,6 +116,22 @@ SCHEMAS: dict[str, dict] = {
     ),
     "/config": _schema("companion.config", {"config": {"type": "object"}}),
     "/events": _schema("companion.events", {"source": _STR, "text": _STR}, ["text"]),
+    "/calibration": _schema(
+        "companion.calibration",
+        {
+            "n_from": {"type": "integer", "description": "applies from this inbound message count"},
+            "kind": {"type": "string", "enum": ["parameters", "measured"]},
+            "flavor": _STR,
+            "vehicle": {"type": "object", "description": "the model flown: VehicleParams, SI units"},
+            "sources": {"type": "object", "description": "field -> where it came from (parameter or file)"},
+            "params": {"type": "object", "description": "autopilot parameter name -> value read"},
+            "unread": {"type": "object", "description": "parameter name -> why it was not read"},
+            "measured_hover": {"type": ["number", "null"], "description": "hover throttle measured, 0..1"},
+            "band_mps2": {"type": "array", "items": _NUM, "description": "thrust band: up, down, m/s^2"},
+            "notes": {"type": "array", "items": _STR},
+        },
+        ["n_from", "kind", "vehicle"],
+    ),
 }
 
 
