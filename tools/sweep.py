@@ -34,6 +34,7 @@ import numpy as np
 
 from tools.fly import Scenario, ScenarioError, validate
 from tools.metrics import failed
+from tools.progress import Progress
 
 log = logging.getLogger(__name__)
 
@@ -197,53 +198,27 @@ def make_row(scn: Scenario, result: dict) -> dict:
     return row
 
 
-class Progress:
-    """A one-line progress bar on stderr (no dependency)."""
-
-    def __init__(self, total: int, label: str = "flights", stream=None, enabled: bool = True):
-        self.total, self.label, self.done, self.failed = total, label, 0, 0
-        self.stream = stream or sys.stderr
-        self.enabled = enabled
-        self.t0 = time.perf_counter()
-        self._draw()
-
-    def update(self, ok: bool = True) -> None:
-        self.done += 1
-        self.failed += 0 if ok else 1
-        self._draw()
-
-    def _draw(self) -> None:
-        if not self.enabled:
-            return
-        frac = self.done / self.total if self.total else 1.0
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        el = time.perf_counter() - self.t0
-        eta = el / self.done * (self.total - self.done) if self.done else float("nan")
-        fail = f" {self.failed} failed" if self.failed else ""
-        self.stream.write(
-            f"\r[{bar}] {self.done}/{self.total} {self.label} {el:5.0f}s eta {eta:4.0f}s{fail} "
-        )
-        if self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
-
-
 def run_sweep(
     scenarios: Sequence[Scenario],
     fly_fn: FlyFn | None = None,
     jobs: int | None = None,
     dask=None,
-    progress: bool = True,
+    progress: bool | None = None,
     label: str = "flights",
 ) -> list[dict]:
     """Fly every scenario; rows in the order of ``scenarios``.
 
     ``fly_fn(scn) -> dict`` (default: ``fly_metrics``; must be picklable for parallel runs);
     ``jobs``: local worker processes (default all cores; 1 = in this process);
-    ``dask``: a scheduler address or a ``distributed.Client`` -> run on that cluster instead.
+    ``dask``: a scheduler address or a ``distributed.Client`` -> run on that cluster instead;
+    ``progress``: a bar on stderr (``None``: when stderr is a terminal, ``False``: never).
     """
     fly_fn = fly_fn or fly_metrics
-    bar = Progress(len(scenarios), label, enabled=progress)
+    with Progress(len(scenarios), label, enabled=progress) as bar:
+        return _run(scenarios, fly_fn, jobs, dask, bar)
+
+
+def _run(scenarios, fly_fn: FlyFn, jobs: int | None, dask, bar: Progress) -> list[dict]:
     if dask is not None:
         return _run_dask(scenarios, fly_fn, dask, bar)
     jobs = jobs or os.cpu_count() or 1
@@ -370,7 +345,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--group-by", nargs="*", default=None, help="summary groups (default: the grid fields except seed)"
     )
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (drawn only on a terminal)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     defaults = Scenario()
     for name, kind in scenario_fields().items():
         p.add_argument(
@@ -418,7 +394,9 @@ def main(argv: list[str] | None = None, fly_fn: FlyFn | None = None) -> int:
             return 2
     fly_fn = fly_fn or functools.partial(fly_metrics, out_dir=str(out / "flights"), transport=a.transport)
     try:
-        rows = run_sweep(scns, fly_fn, jobs=a.jobs, dask=a.dask, progress=not a.no_progress)
+        rows = run_sweep(
+            scns, fly_fn, jobs=a.jobs, dask=a.dask, progress=False if a.no_progress or a.quiet else None
+        )
     except SweepError as e:
         print(f"tools.sweep: {e}", file=sys.stderr)
         return 2

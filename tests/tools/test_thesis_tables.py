@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from tools import thesis_numbers as tn
-from tools import thesis_tables as tt
+from tools import thesis as tt
 
 THESIS_TXT = Path(__file__).resolve().parent / "data" / "thesis_tables.txt"  # the printed tables, verbatim
 

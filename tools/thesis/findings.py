@@ -1,0 +1,192 @@
+"""Plain statements generated from the numbers (no hand-written conclusions)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tools import thesis_numbers as tn
+from tools.fly import BEST_METHOD, THESIS_METHOD
+from tools.thesis.experiments import LIMITS, NOISE_ANGLE, NOISE_M, PLANNERS
+from tools.thesis.statistics import Results, spearman
+
+
+def fmt(v, nd=2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.{nd}f}"
+
+
+def lim_word(lim: bool) -> str:
+    return "with input constraints" if lim else "without input constraints"
+
+
+ANGLE_CLAIMS = {  # the thesis's stated angle trend of the planning error (§3.6.1, §5.3.3, §5.3.4)
+    "step": -1,  # "decreasing errors ... proportional to the increasing angle"
+    "sine": +1,  # "proportional to the decrease in the angle"
+    "step_sine": +1,
+}
+
+
+def findings(res: Results, orderings: list[dict], ctl: dict[str, list[dict]]) -> list[str]:
+    """Plain statements generated from the numbers (no hand-written conclusions)."""
+    out: list[str] = []
+    # 1. planner orderings vs the thesis
+    for table in tn.TABLES.values():
+        rows = [o for o in orderings if o["table"] == table.number]
+        if not rows:
+            continue
+        for lim in sorted({o["limits"] for o in rows}):
+            rs = [o for o in rows if o["limits"] == lim]
+            same = sum(o["same_order"] for o in rs)
+            agree = sum(o["pairs_agree"] for o in rs)
+            pairs = sum(o["pairs"] for o in rs)
+            r45 = next((o for o in rs if o["angle"] == 45.0), rs[0])
+            verdict = (
+                "reproduces"
+                if same == len(rs)
+                else ("partly reproduces" if agree > pairs / 2 else "does not reproduce")
+            )
+            out.append(
+                f"Table {table.number} ({table.terrain}, ours {lim_word(lim)}): our planner ranking "
+                f"{verdict} the thesis's — same full order at {same}/{len(rs)} angles, {agree}/{pairs} "
+                "planner "
+                f"pairs ordered alike. At {r45['angle']:g}°: thesis {' < '.join(r45['thesis_order'])}; "
+                f"ours {' < '.join(r45['our_order']) or '—'}."
+            )
+    # 2. angle trends
+    for ter, sign in ANGLE_CLAIMS.items():
+        if ter not in res.terrains():
+            continue
+        angs = res.angles(ter)
+        for lim in LIMITS:
+            rho = spearman(angs, [res.val("plan_rss", ter, "gaussian", "pid", a, lim) for a in angs])
+            if not math.isfinite(rho):
+                continue
+            claim = "shrink" if sign < 0 else "grow"
+            holds = rho * sign > 0.3
+            th = next((t for t in tn.tables_for_terrain(ter) if t.thrust_limits in (lim, None)), None)
+            th_rho = spearman(th.angles, [th.value("gaussian", a) for a in th.angles]) if th else math.nan
+            out.append(
+                f"Angle trend on {ter} ({lim_word(lim)}): the thesis says the planning error should {claim} "
+                f"with a larger beam angle; our gaussian plan_rss has Spearman ρ = {rho:+.2f} with the angle "
+                f"→ the claim {'holds' if holds else 'does not hold'} here (the thesis's own gaussian "
+                "column: "
+                f"ρ = {th_rho:+.2f})."
+            )
+    # 3. look-ahead vs the vertical sensor, flown
+    for lim in LIMITS:
+        wins, total = [], 0
+        for ter in res.terrains():
+            g = res.val("rms_err", ter, "gaussian", "pid", 45.0, lim)
+            v = res.val("rms_err", ter, "none", "pid", 0.0, lim)
+            if math.isfinite(g) and math.isfinite(v):
+                total += 1
+                if g < v:
+                    wins.append(ter)
+        if total:
+            out.append(
+                f"Flown ({lim_word(lim)}): the look-ahead gaussian+pid at 45° has a smaller rms clearance "
+                f"error than the vertical sensor on {len(wins)}/{total} terrains"
+                f"{' (' + ', '.join(wins) + ')' if wins else ''}."
+            )
+    # 4. controller claims (Figs. 4.4-4.6)
+    for ter, rows in ctl.items():
+        by = {r["label"]: r for r in rows}
+        free, lim_pid = by.get("pid, no thrust limits"), by.get("pid, thrust limits")
+        lqi, mpc = by.get("lqi"), by.get("mpc")
+        if free and lim_pid and math.isclose(free["rms_err"], lim_pid["rms_err"], rel_tol=1e-9):
+            out.append(
+                f"Controllers on {ter}: PID with and without thrust limits fly identically (rms "
+                f"{fmt(free['rms_err'])} m, ∫U² {fmt(free['energy2'], 0)}): its unlimited commands leave "
+                f"0..100 N at {fmt(free.get('cmd_outside'))} steps, but the thrust that reaches the plant "
+                f"stays in {fmt(free.get('truth_u_min'), 1)}..{fmt(free.get('truth_u_max'), 1)} N — the "
+                "companion's SET_ATTITUDE_TARGET encoder clamps the normalised thrust to 0..1 (as any "
+                "autopilot does), so the SITL's unclamped research plant never sees them and Fig. 4.4's "
+                "better-but-costlier unconstrained PID is not reproduced over MAVLink."
+            )
+            free = None
+        if free and lim_pid:
+            better = free["rms_err"] < lim_pid["rms_err"]
+            more = free["energy2"] > lim_pid["energy2"]
+            out.append(
+                f"Controllers on {ter}: PID without limits tracks {'better' if better else 'worse'} "
+                "than with "
+                f"limits ({fmt(free['rms_err'])} vs {fmt(lim_pid['rms_err'])} m) and uses "
+                f"{'more' if more else 'less'} ∫U² ({fmt(free['energy2'], 0)} vs "
+                f"{fmt(lim_pid['energy2'], 0)}) "
+                f"→ Fig. 4.4's claim {'holds' if better and more else 'does not hold'}; its commands leave "
+                f"0..100 N at {fmt(free.get('cmd_outside'))} steps."
+            )
+        limited = [r for r in (lim_pid, lqi, mpc) if r]
+        if mpc and len(limited) > 1:
+            best = min(limited, key=lambda r: r["rms_err"])
+            out.append(
+                f"Controllers on {ter}: among the thrust-limited thesis controllers the smallest rms "
+                "error is "
+                f"{best['label']} ({fmt(best['rms_err'])} m; mpc {fmt(mpc['rms_err'])} m) → the claim "
+                "'MPC is "
+                f"best' {'holds' if best is mpc else 'does not hold'}."
+            )
+        for r in (lqi, mpc):
+            if r and r.get("cmd_outside") is not None:
+                ok = r["cmd_outside"] == 0
+                out.append(
+                    f"Controllers on {ter}: {r['label']} commands stay within 0..100 N: "
+                    f"{'yes' if ok else 'no (' + str(r['cmd_outside']) + ' samples outside)'}; "
+                    f"|dU| > 3 N per step at {fmt(r.get('cmd_du_over'))} steps."
+                )
+    # 5. oracle
+    for ter in res.terrains():
+        o = res.oracle.get((ter, True))
+        if not o:
+            continue
+        cands = {
+            f"{p}+{c}": res.val("rms_err", ter, p, c, 45.0, True)
+            for p, c in (THESIS_METHOD, ("qp", "pid"), BEST_METHOD)
+        }
+        cands = {k: v for k, v in cands.items() if math.isfinite(v)}
+        if cands:
+            best = min(cands, key=cands.get)
+            below = [k for k, v in cands.items() if v < o["rms_err"]]
+            out.append(
+                f"Oracle on {ter} (limits on, 45°): lower bound {o['rms_err']:.3f} m; best flown {best} "
+                f"{cands[best]:.3f} m = ×{cands[best] / o['rms_err']:.1f} the bound"
+                + (
+                    f"; BELOW the bound: {', '.join(below)} (the bound's model differs from the flight)"
+                    if below
+                    else ""
+                )
+                + "."
+            )
+    return out
+
+
+def noise_findings(clean: Results, noisy: Results) -> list[str]:
+    out = []
+    for lim in LIMITS:
+        f = {}
+        for p, c in [(p, "pid") for p in (*PLANNERS, "none", "qp")] + [BEST_METHOD]:
+            ang = 0.0 if p == "none" else NOISE_ANGLE
+            ratios = [
+                noisy.val("rms_err", t, p, c, ang, lim) / clean.val("rms_err", t, p, c, ang, lim)
+                for t in noisy.terrains()
+            ]
+            ratios = [x for x in ratios if math.isfinite(x)]
+            if ratios:
+                f[f"{p}+{c}"] = float(np.median(ratios))
+        if f:
+            worst, least = max(f, key=f.get), min(f, key=f.get)
+            out.append(
+                f"Noise ({lim_word(lim)}, ±{NOISE_M:g} m uniform, {NOISE_ANGLE:g}°): the median over "
+                f"terrains of rms(noisy) / rms(noise-free) is ×{f[least]:.1f} for {least} (least) to "
+                f"×{f[worst]:.1f} for {worst} (most); "
+                + ", ".join(f"{k} ×{v:.1f}" for k, v in f.items())
+                + "."
+            )
+    return out
