@@ -72,11 +72,11 @@ class Progress:
         """End the line (once); further updates still count but draw nothing."""
         if self._closed:
             return
-        self._closed = True
         if self.enabled:
             self._draw(force=True)
             self.stream.write("\n")
             self.stream.flush()
+        self._closed = True
 
     def __enter__(self) -> Progress:
         return self
