@@ -3,6 +3,7 @@ run on ``tools.sweep`` (fly, then write CSV, JSON, figures and the report)."""
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import functools
 import json
@@ -122,8 +123,8 @@ def table_flight(scn: Scenario, out_dir: str | Path = FLIGHTS_DIR) -> dict:
     from sitl.terrain import make_terrain
     from tools.fly import fly
 
-    # one pass over each log: /events, /plan and /command together, /truth once (decoding dominates)
-    res = fly(scn, out_dir=str(out_dir), companion_topics=("/plan", "/command"), until="holding")
+    # one pass over each log: /events, /plan, /command and /range together, /truth once (decoding dominates)
+    res = fly(scn, out_dir=str(out_dir), companion_topics=("/plan", "/command", "/range"), until="holding")
     pre = load_preset(scn.preset)
     ter = make_terrain(scn.terrain, scn.seed)
     out = {
@@ -158,6 +159,37 @@ def table_flight(scn: Scenario, out_dir: str | Path = FLIGHTS_DIR) -> dict:
             pre.thrust_max_n,
         )
         out.update({f"cmd_{k}": val for k, val in v.items()})
+    out.update(range_losses(topics["/range"], win, res.engage_t))
+    out.update(
+        plan_hold_n=sum(1 for p in plans if p.get("speed_ref") == 0.0), failsafe=failsafe_of(res.status)
+    )
+    return out
+
+
+def failsafe_of(status: str) -> str | None:
+    """The safety's reason when a flight ended in a failsafe (``failsafe: ... (terrain_failsafe)``)."""
+    if not status.startswith("failsafe"):
+        return None
+    return status[status.rfind("(") + 1 : status.rfind(")")] if status.endswith(")") else "failsafe"
+
+
+def range_losses(ranges: Sequence[dict], truth: Sequence[dict], t_from: float | None) -> dict:
+    """Rangefinder answers without a return (out of range) over the flight window, and where the first
+    was: the vehicle's x and altitude then (truth), with the sensor's maximum range."""
+    if not truth:
+        return {}
+    t_end = truth[-1]["t"]
+    win = [r for r in _window_cmd(ranges, t_from) if r.get("t", math.inf) <= t_end]
+    lost = [r for r in win if r.get("distance_m") is None]
+    out = {
+        "range_n": len(win),
+        "range_lost_n": len(lost),
+        "range_max_m": win[0].get("max_m") if win else None,
+    }
+    if lost:
+        ts = [r["t"] for r in truth]
+        at = truth[min(bisect.bisect_left(ts, lost[0]["t"]), len(truth) - 1)]
+        out.update(range_lost_x=at["x"], range_lost_alt=at["alt"], range_lost_clearance=at["clearance"])
     return out
 
 
