@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tools import thesis_numbers as tn
 from tools import thesis as tt
+from tools import thesis_numbers as tn
 
 THESIS_TXT = Path(__file__).resolve().parent / "data" / "thesis_tables.txt"  # the printed tables, verbatim
 
@@ -178,3 +178,38 @@ def test_quick_run_end_to_end(tmp_path):
         tmp_path / "results" / "flights.csv"
     ).exists()
     assert "## Findings" in (tmp_path / "results.md").read_text()
+
+
+def test_a_row_far_above_its_column_is_explained_from_its_flight(tmp_path):
+    rows = _fake_rows()
+    r50 = next(r for r in rows if (r["terrain"], r["planner"], r["tilt_deg"], r["thrust_limits"]) == (
+        "step", "cubic", 50.0, True))  # fmt: skip
+    r50 |= {"plan_rss": 17.6 * 20, "range_n": 1146, "range_lost_n": 600, "range_max_m": 70.0,
+            "range_lost_x": 54.9, "range_lost_alt": 45.06, "failsafe": "terrain_failsafe", "plan_hold_n": 498,
+            "plan_n": 1143, "distance_flown_m": 91.5}  # fmt: skip
+    oracle = {
+        (t, lim): {"rms_err": 0.3, "rss_err": 10.0, "min_clear": 37.5}
+        for t in ("step", "sine")
+        for lim in (0, 1)
+    }
+    res = tt.Results(rows, {(t, bool(lim)): o for (t, lim), o in oracle.items()})
+    (s,) = tt.standouts(res, 40.0)
+    assert s.startswith(
+        "step, with input constraints, 50°: plan_rss cubic 352.0 (×20.2 its column's median, "
+    )
+    assert "×20.5 the 45° row)" in s
+    assert "cubic 600/1146" in s and "x = cubic 54.9 m" in s
+    assert "70 × cos 50° = 45.0 m below the vehicle, only 5.0 m more than c* = 40 m" in s
+    assert "terrain_failsafe, the plan held for 498/1143 samples, flew 91.5 m" in s
+    md = tt.report(res, tt.Setup(), "python -m tools.thesis", 12.0, [], tmp_path / "results.md", 2)
+    assert "## Rows that stand out" in md and s in md
+
+
+def test_quick_runs_write_to_out_never_to_docs():
+    assert tt.outputs(True, None, None) == (Path("out/thesis/results"), Path("out/thesis/results.md"))
+    assert tt.outputs(False, None, None) == (Path("docs/results"), Path("docs/results.md"))
+    assert tt.outputs(False, None, "")[1] is None
+    with pytest.raises(tt.CommittedDocsError):
+        tt.outputs(True, None, tt.REPO / "docs" / "results.md")
+    with pytest.raises(tt.CommittedDocsError):
+        tt.outputs(True, "docs/results", "out/x.md")

@@ -33,7 +33,7 @@ from tools.thesis.experiments import (
     split_noise,
     unique_scenarios,
 )
-from tools.thesis.findings import findings, noise_findings
+from tools.thesis.findings import findings, noise_findings, standouts
 from tools.thesis.report import (
     console_tables,
     controller_table,
@@ -43,11 +43,22 @@ from tools.thesis.report import (
     planner_table,
     report,
 )
-from tools.thesis.run import at_rate, oracle_bounds, run, table_flight, violations
+from tools.thesis.run import (
+    REPO,
+    CommittedDocsError,
+    at_rate,
+    oracle_bounds,
+    outputs,
+    run,
+    table_flight,
+    violations,
+)
 from tools.thesis.statistics import Results, compare_orderings, controller_rows
 
 __all__ = [
     "ANGLES",
+    "REPO",
+    "CommittedDocsError",
     "LIMITS",
     "NOISE_ANGLE",
     "NOISE_M",
@@ -70,10 +81,12 @@ __all__ = [
     "noise_table",
     "oracle_bounds",
     "oracle_table",
+    "outputs",
     "planner_table",
     "report",
     "run",
     "split_noise",
+    "standouts",
     "table_flight",
     "unique_scenarios",
     "violations",

@@ -190,3 +190,76 @@ def noise_findings(clean: Results, noisy: Results) -> list[str]:
                 + "."
             )
     return out
+
+
+STANDOUT = 3.0  # a plan_rss this many times its column's median over the angles stands out
+
+
+def standouts(res: Results, clearance_m: float, factor: float = STANDOUT) -> list[str]:
+    """The planner-table rows far above the rest of their column, each with what the flight shows: the
+    rangefinder's answers without a return, the failsafe that took over, how far the flight got."""
+    out: list[str] = []
+    for ter in res.terrains():
+        angs = res.angles(ter)
+        for lim in LIMITS:
+            for ang in angs:
+                cells = []
+                for p in (*PLANNERS, "qp"):
+                    col = [res.val("plan_rss", ter, p, "pid", a, lim) for a in angs]
+                    col = [v for v in col if math.isfinite(v)]
+                    v = res.val("plan_rss", ter, p, "pid", ang, lim)
+                    if len(col) >= 3 and math.isfinite(v) and v > factor * float(np.median(col)):
+                        cells.append((p, v, float(np.median(col))))
+                if cells:
+                    out.append(_standout(res, ter, lim, ang, cells, clearance_m))
+    return out
+
+
+def _standout(res: Results, ter: str, lim: bool, ang: float, cells, clearance_m: float) -> str:
+    def near(p: str) -> float:  # the next smaller angle's value, the row it stands out against
+        smaller = [a for a in res.angles(ter) if a < ang]
+        return res.val("plan_rss", ter, p, "pid", max(smaller), lim) if smaller else math.nan
+
+    nxt = max([a for a in res.angles(ter) if a < ang], default=math.nan)
+    head = (
+        f"{ter}, {lim_word(lim)}, {ang:g}°: plan_rss "
+        + ", ".join(
+            f"{p} {fmt(v, 1)} (×{fmt(v / m, 1)} its column's median"
+            + (f", ×{fmt(v / near(p), 1)} the {nxt:g}° row" if math.isfinite(near(p)) else "")
+            + ")"
+            for p, v, m in cells
+        )
+        + "."
+    )
+    why = []
+    rows = [res.get(ter, p, "pid", ang, lim) for p, _, _ in cells]
+    lost = [r for r in rows if r and r.get("range_lost_n")]
+    if lost:
+        r0 = lost[0]
+        reach = (r0.get("range_max_m") or math.nan) * math.cos(math.radians(ang))
+        xs = ", ".join(f"{r['planner']} {fmt(r.get('range_lost_x'), 1)}" for r in lost)
+        why.append(
+            "The flights show why: the rangefinder answered without a return (out of range) for "
+            + ", ".join(f"{r['planner']} {r['range_lost_n']}/{r['range_n']}" for r in lost)
+            + f" of its answers, first at x = {xs} m with the vehicle {fmt(r0.get('range_lost_alt'), 1)} m "
+            f"high. A {fmt(r0.get('range_max_m'), 0)} m rangefinder tilted {ang:g}° reaches ground at most "
+            f"{fmt(r0.get('range_max_m'), 0)} × cos {ang:g}° = {fmt(reach, 1)} m below the vehicle, only "
+            f"{fmt(reach - clearance_m, 1)} m more than c* = {clearance_m:g} m: once the vehicle is that "
+            "much higher above the ground the beam points at (on top of a raised part while the beam looks "
+            "past its far edge, or overshooting a climb), the planner sees nothing ahead."
+        )
+    fs = [r for r in rows if r and r.get("failsafe")]
+    if fs:
+        why.append(
+            "The companion's safety then took over ("
+            + ", ".join(
+                f"{r['planner']}: {r['failsafe']}, the plan held for {r.get('plan_hold_n', '—')}/"
+                f"{r.get('plan_n', '—')} samples, flew {fmt(r.get('distance_flown_m'), 1)} m"
+                for r in fs
+            )
+            + "): the held plan's altitude stays at the hold while the terrain under the vehicle changes, "
+            "and plan_rss counts every held sample."
+        )
+    if not why:
+        why.append("No rangefinder dropout and no failsafe in these flights: the error is the planner's own.")
+    return head + " " + " ".join(why)

@@ -11,7 +11,7 @@ from tools import thesis_numbers as tn
 from tools.fly import BEST_METHOD, THESIS_METHOD
 from tools.metrics import failed as failure_of
 from tools.thesis.experiments import LIMITS, NOISE_ANGLE, NOISE_M, PLANNERS, TERRAIN_TITLES, Setup
-from tools.thesis.findings import findings, fmt, lim_word, noise_findings
+from tools.thesis.findings import STANDOUT, findings, fmt, lim_word, noise_findings, standouts
 from tools.thesis.statistics import Results, compare_orderings, controller_rows
 
 
@@ -182,6 +182,7 @@ def report(
         for r in (*res.rows, *noisy.rows)
         if not r.get("error") and (r.get("crash") or r.get("ground_contact"))
     ]
+    stand = standouts(res, setup.clearance_m)
     L = [
         "# Results: the thesis's tables reproduced, with the oracle",
         "",
@@ -242,6 +243,14 @@ def report(
         "",
         *[f"- {s}" for s in findings(res, orderings, ctl)],
         *[f"- {s}" for s in noise_findings(res, noisy)],
+        "",
+        "## Rows that stand out",
+        "",
+        "Planner-table rows whose plan_rss is more than "
+        f"{STANDOUT:g}× the median of its column (the same planner over the angles), with what those "
+        "flights' logs show (the companion's /range and /plan topics).",
+        "",
+        *([f"- {s}" for s in stand] or ["- None."]),
         "",
         "## Planner tables (thesis Tables 3.2, 3.3, 5.1-5.5)",
         "",
