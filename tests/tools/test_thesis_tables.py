@@ -193,7 +193,11 @@ def test_a_row_far_above_its_column_is_explained_from_its_flight(tmp_path):
         for lim in (0, 1)
     }
     res = tt.Results(rows, {(t, bool(lim)): o for (t, lim), o in oracle.items()})
-    (s,) = tt.standouts(res, 40.0)
+    wide, s = tt.standouts(res, 40.0)
+    assert wide.startswith(
+        "At 50° the thesis planners' plan_rss is ×20.5 to ×20.5 (median ×20.5) the 45° row"
+    )
+    assert "1/1 of the 50° flights lost the rangefinder's return" in wide and "1/1 ended in" in wide
     assert s.startswith(
         "step, with input constraints, 50°: plan_rss cubic 352.0 (×20.2 its column's median, "
     )

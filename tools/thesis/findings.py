@@ -198,7 +198,7 @@ STANDOUT = 3.0  # a plan_rss this many times its column's median over the angles
 def standouts(res: Results, clearance_m: float, factor: float = STANDOUT) -> list[str]:
     """The planner-table rows far above the rest of their column, each with what the flight shows: the
     rangefinder's answers without a return, the failsafe that took over, how far the flight got."""
-    out: list[str] = []
+    out = [s for s in [widest_angle(res)] if s]
     for ter in res.terrains():
         angs = res.angles(ter)
         for lim in LIMITS:
@@ -260,6 +260,50 @@ def _standout(res: Results, ter: str, lim: bool, ang: float, cells, clearance_m:
             + "): the held plan's altitude stays at the hold while the terrain under the vehicle changes, "
             "and plan_rss counts every held sample."
         )
-    if not why:
-        why.append("No rangefinder dropout and no failsafe in these flights: the error is the planner's own.")
+    if not why and all(r and "range_n" in r for r in rows):
+        why.append(
+            "No rangefinder dropout and no failsafe: the vehicle itself left the plan — "
+            + "; ".join(
+                f"{r['planner']}: min clearance {fmt(r.get('min_clear'), 1)} m (max error "
+                f"{fmt(r.get('max_err'), 1)} m), applied thrust {fmt(r.get('truth_u_min'), 0)}.."
+                f"{fmt(r.get('truth_u_max'), 0)} N, mean speed {fmt(r.get('mean_speed_mps'), 1)} m/s"
+                for r in rows
+            )
+            + (
+                "; without input constraints the plant applies whatever the controller asks, and the planner "
+                "re-plans from where the vehicle is."
+                if not lim
+                else "."
+            )
+        )
     return head + " " + " ".join(why)
+
+
+def widest_angle(res: Results) -> str | None:
+    """The widest beam angle against the next: how much larger the thesis planners' plan_rss is there,
+    and how many of its flights lost the rangefinder's return or ended in a failsafe."""
+    angs = sorted({a for t in res.terrains() for a in res.angles(t)}, reverse=True)
+    if len(angs) < 2:
+        return None
+    wide, nxt = angs[0], angs[1]
+    ratios, n, lost, fs, lost_nxt = [], 0, 0, 0, 0
+    for ter in res.terrains():
+        for lim in LIMITS:
+            for p in PLANNERS:
+                a, b = res.get(ter, p, "pid", wide, lim), res.get(ter, p, "pid", nxt, lim)
+                if a is None or b is None or "range_n" not in a:
+                    continue
+                n += 1
+                lost += bool(a.get("range_lost_n"))
+                fs += bool(a.get("failsafe"))
+                lost_nxt += bool(b.get("range_lost_n"))
+                if b.get("plan_rss"):
+                    ratios.append(a["plan_rss"] / b["plan_rss"])
+    if not n or not ratios:
+        return None
+    return (
+        f"At {wide:g}° the thesis planners' plan_rss is ×{min(ratios):.1f} to ×{max(ratios):.1f} (median "
+        f"×{float(np.median(ratios)):.1f}) the {nxt:g}° row over all terrains and both constraint settings; "
+        f"{lost}/{n} of the {wide:g}° flights lost the rangefinder's return (out of range) at some point "
+        f"(against {lost_nxt}/{n} at {nxt:g}°) and {fs}/{n} ended in the companion's terrain failsafe."
+    )
