@@ -1,7 +1,8 @@
 """A small MCAP writer: JSON topics with JSON schemas (Foxglove opens them) and raw MAVLink bytes.
 
-Chunks are small and flushed as they fill, so a killed process leaves a file
-readable up to its last complete chunk.
+The file on disk is a complete (summary-less) MCAP file after every chunk, so a process killed
+with SIGKILL leaves a file that ``mcap.reader.make_reader(f).iter_messages()`` and Foxglove read up
+to its last complete chunk; a clean close adds the summary.
 """
 
 from __future__ import annotations
@@ -12,12 +13,15 @@ import json
 import logging
 import math
 import os
+import shutil
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
+from mcap.data_stream import RecordBuilder
+from mcap.records import DataEnd, Footer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 log = logging.getLogger(__name__)
 
@@ -67,48 +71,144 @@ def jsonable(value: Any) -> Any:
 _ENCODER = json.JSONEncoder(separators=(",", ":"), allow_nan=False)
 
 
-class _WriteThrough:
-    """A file the MCAP writer cannot buffer: each record reaches the OS as it is written."""
+def encode_json(data) -> bytes:
+    """``data`` as compact JSON bytes; anything JSON has no type for is converted (``jsonable``)."""
+    try:  # plain dicts of finite floats, ints, strings (nearly every message): the C encoder alone
+        text = _ENCODER.encode(data)
+    except (TypeError, ValueError):  # numpy values, dataclasses, NaN/inf: convert, then encode
+        text = _ENCODER.encode(jsonable(data))
+    return text.encode()
 
-    def __init__(self, fh):
-        self._fh = fh
+
+def _end_records() -> bytes:
+    """DataEnd + a Footer without a summary (summary_start 0) + the closing magic: what makes the bytes
+    before them a complete MCAP file that ``mcap.reader.make_reader`` reads linearly."""
+    b = RecordBuilder()
+    DataEnd(0).write(b)
+    Footer(0, 0, 0).write(b)
+    return bytes(b.end()) + MCAP0_MAGIC
+
+
+_TAIL = _end_records()
+
+
+class _ValidFile:
+    """The MCAP writer's output stream: the file on disk is a complete MCAP file after every commit.
+
+    The writer's bytes wait in memory until ``commit()``; each commit writes them where the previous
+    provisional end (DataEnd + Footer + magic, ``_TAIL``) stood, followed by a new provisional end, in
+    three positioned writes ordered so that a process killed between (or inside) any two leaves a file
+    the standard reader opens:
+
+    1. the new end, past where the new bytes will end (the old end still closes the file before it;
+       the seeking reader finds a Footer at the end of the file, with no summary, and reads linearly);
+    2. the new bytes beyond the old end's extent;
+    3. the new bytes' first ``len(_TAIL)`` bytes, over the old end (a write of a few dozen bytes).
+
+    The final commit (``final=True``, after ``Writer.finish``) writes the summary and footer in place of
+    the provisional end and truncates the file there.
+    """
+
+    def __init__(self, fd: int):
+        self._fd = fd
+        self._committed = 0  # bytes before the provisional end: final
+        self._pending = bytearray()
+        self._tail_len = 0  # length of the provisional end on disk
+        self.commits = 0
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)
 
     def write(self, data) -> int:
-        view = memoryview(data)
-        while view:
-            view = view[self._fh.write(view) :]
+        self._pending += data
         return len(data)
+
+    def tell(self) -> int:
+        return self._committed + len(self._pending)
 
     def flush(self) -> None:
         pass
 
-    def tell(self) -> int:
-        return self._fh.tell()
+    def _pwrite(self, data, offset: int) -> None:
+        view = memoryview(data)
+        while view:
+            n = os.pwrite(self._fd, view, offset)
+            view, offset = view[n:], offset + n
+
+    def commit(self, final: bool = False) -> None:
+        body = bytes(self._pending)
+        self._pending.clear()
+        t, k = self._committed, self._tail_len
+        new = body if final else body + _TAIL
+        if final or len(body) < k:  # the closing summary (or a tiny body): one write, then cut the file
+            self._pwrite(new, t)
+            if final:
+                os.ftruncate(self._fd, t + len(new))
+        else:
+            end = len(new) - len(_TAIL)
+            self._pwrite(new[end:], t + end)  # 1. the new end
+            if end > k:
+                self._pwrite(new[k:end], t + k)  # 2. beyond the old end
+            self._pwrite(new[:k], t)  # 3. over the old end
+        self._committed = t + len(body)
+        self._tail_len = 0 if final else len(_TAIL)
+        self.commits += 1
 
 
 class McapLog:
     """Write JSON messages on named topics. ``t`` is simulated/autopilot time in seconds.
+
+    The file is a complete MCAP file after every chunk (see ``_ValidFile``): a chunk is closed when it
+    reaches ``chunk_size`` bytes or spans ``chunk_s`` seconds of log time, so a killed process loses at
+    most that. ``min_free_bytes``: refuse to start (``LogPathError``) on a disk with less free space.
 
     ``keep``: topics whose messages are also kept in memory, as ``kept(topic)`` returns them -- what
     ``companion.log.reader.read_json_topic`` would read back from the file, without reading it (the
     in-process flight runner's metrics).
     """
 
-    def __init__(self, path: str | os.PathLike, chunk_size: int = 256 * 1024, keep: Iterable[str] = ()):
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        chunk_size: int = 256 * 1024,
+        keep: Iterable[str] = (),
+        chunk_s: float = 1.0,
+        min_free_bytes: int = 0,
+    ):
         self.path = Path(path)
+        self._fd = None
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(self.path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+            if min_free_bytes > 0:
+                free = shutil.disk_usage(self.path.parent).free
+                if free < min_free_bytes:
+                    raise LogPathError(
+                        f"cannot write log {self.path}: {free / 1e6:.1f} MB free on its disk, "
+                        f"need at least {min_free_bytes / 1e6:.0f} MB"
+                    )
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            self._out = _ValidFile(self._fd)
+            self._writer = Writer(self._out, chunk_size=chunk_size, compression=CompressionType.NONE)
+            self._writer.start(profile="", library="terrain-lookahead")
+            self._out.commit()  # a valid empty file on disk now: a full disk shows before take-off
+        except LogPathError:
+            self._close_fd()
+            raise
         except OSError as e:
+            self._close_fd()
             raise LogPathError(f"cannot write log {self.path}: {e.strerror or e}") from e
-        self._writer = Writer(
-            _WriteThrough(self._fh), chunk_size=chunk_size, compression=CompressionType.NONE
-        )
-        self._writer.start(profile="", library="terrain-lookahead")
+        self._chunk_ns = int(chunk_s * 1e9)
+        self._chunk_t0: int | None = None  # log time of the first message of the open chunk
         self._channels: dict[str, int] = {}
         self._seq = 0
         self._kept: dict[str, list[tuple[int, bytes]]] = {topic: [] for topic in keep}
         self.closed = False
+
+    def _close_fd(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
     def channel(self, topic: str, schema: dict | None = None, encoding: str = "json") -> int:
         """Register ``topic`` (idempotent). ``schema`` is a JSON schema dict."""
@@ -122,11 +222,7 @@ class McapLog:
         return cid
 
     def write(self, topic: str, t: float, data: dict) -> None:
-        try:  # plain dicts of finite floats, ints, strings (nearly every message): the C encoder alone
-            text = _ENCODER.encode(data)
-        except (TypeError, ValueError):  # numpy values, dataclasses, NaN/inf: convert, then encode
-            text = _ENCODER.encode(jsonable(data))
-        self.write_bytes(topic, t, text.encode())
+        self.write_bytes(topic, t, encode_json(data))
 
     def write_bytes(self, topic: str, t: float, payload: bytes) -> None:
         if self.closed:
@@ -135,10 +231,21 @@ class McapLog:
         if cid is None:
             cid = self.channel(topic)
         ns = int(round(max(t, 0.0) * 1e9))
+        out = self._out
+        if self._chunk_t0 is not None and ns - self._chunk_t0 >= self._chunk_ns:
+            self._writer.flush()  # close the chunk: at most chunk_s of log time is ever unwritten
+            self._chunk_t0 = None
+            if out.pending:
+                out.commit()
         self._writer.add_message(
             channel_id=cid, log_time=ns, publish_time=ns, data=payload, sequence=self._seq
         )
         self._seq += 1
+        if out.pending:  # the writer closed a full chunk: put it on disk, the file complete again
+            out.commit()
+            self._chunk_t0 = None
+        elif self._chunk_t0 is None:
+            self._chunk_t0 = ns
         kept = self._kept.get(topic)
         if kept is not None:
             kept.append((ns, payload))
@@ -154,9 +261,13 @@ class McapLog:
             return
         self.closed = True
         try:
+            self._writer.flush()
+            if self._out.pending:
+                self._out.commit()  # the last chunk, complete on its own
             self._writer.finish()
+            self._out.commit(final=True)  # the summary: indexed readers seek instead of scanning
         finally:
-            self._fh.close()
+            self._close_fd()
 
     def __enter__(self) -> McapLog:
         return self

@@ -15,18 +15,25 @@ Topics (``t`` = autopilot time in seconds, also the MCAP log time):
 * ``/state`` -- app state transitions with their reason and the inbound message index ``n_in``.
 * ``/config`` -- the full config once.
 * ``/events`` -- every event/transition text (``t``, ``source``, ``text``).
+* ``/log`` -- the log writer's own counts (records written, dropped because its queue was full, errors):
+  when records were dropped, and once at close.
 """
 
 from __future__ import annotations
 
 import base64
 import dataclasses
+import logging
 import math
+import threading
+from collections import deque
 
 import numpy as np
 
 from companion.log.mcap_log import McapLog
 from companion.messages import Command
+
+log = logging.getLogger(__name__)
 
 _NUM = {"type": ["number", "null"]}
 _INT = {"type": "integer"}
@@ -116,6 +123,11 @@ SCHEMAS: dict[str, dict] = {
     ),
     "/config": _schema("companion.config", {"config": {"type": "object"}}),
     "/events": _schema("companion.events", {"source": _STR, "text": _STR}, ["text"]),
+    "/log": _schema(
+        "companion.log",
+        {"written": _INT, "dropped": _INT, "errors": _INT, "max_queued": _INT, "text": _STR},
+        ["text"],
+    ),
 }
 
 
@@ -135,21 +147,38 @@ class CompanionLog:
     """The companion's MCAP log. ``every_message=False`` skips the /mavlink topics; ``keep``: topics also
     kept in memory (``McapLog.kept``).
 
-    Writing is deferred: ``write``/``mavlink`` queue the record and ``flush()`` (the app calls it once it
-    has answered the autopilot, at the end of each ``spin_once``) converts and writes the queue in order.
-    Over a link the encoding then runs while the autopilot computes its next period instead of delaying
-    the setpoint. At most ``MAX_PENDING`` records wait; ``close()`` flushes.
+    Nothing slow runs in the control path: ``write``/``mavlink`` append the record to a batch, and
+    ``flush()`` (the app calls it once it has answered the autopilot, at the end of each ``spin_once``;
+    a batch of ``MAX_PENDING`` records flushes itself) hands the batch to a writer thread that converts
+    and writes the records in order. At most ``max_queued`` records wait for the writer; records that do
+    not fit are dropped and counted (``stats``), never waited for -- unless ``lossless`` (default: when
+    ``keep`` is given, i.e. the in-process runner's metrics come from the log), which waits instead.
+    A write error (a full disk) stops writing, is counted and kept in ``stats["error"]``; the flight goes
+    on. ``close()`` writes what is queued and a last ``/events`` record with the counts.
     """
 
     MAX_PENDING = 512
+    MAX_QUEUED = 20_000  # records (about 4 s of a 100 Hz flight with every message logged)
 
-    def __init__(self, path, every_message: bool = True, keep=()):
-        self.mcap = McapLog(path, keep=keep)
+    def __init__(self, path, every_message: bool = True, keep=(), *, max_queued: int | None = None,
+                 lossless: bool | None = None, min_free_bytes: int = 0):  # fmt: skip
+        self.mcap = McapLog(path, keep=keep, min_free_bytes=min_free_bytes)
         self.path = self.mcap.path
         self.every_message = every_message
         for topic, schema in SCHEMAS.items():
             self.mcap.channel(topic, schema)
+        self.max_queued = self.MAX_QUEUED if max_queued is None else max_queued
+        self.lossless = bool(keep) if lossless is None else lossless
         self._pending: list[tuple] = []
+        self._batches: deque[list[tuple]] = deque()
+        self._queued = 0  # records handed over and not yet written
+        self._cond = threading.Condition()
+        self._stopping = False
+        self.stats = {"queued": 0, "written": 0, "dropped": 0, "errors": 0, "max_queued": 0, "error": None}
+        self._noted_drops = 0
+        self._t_last = 0.0  # log time of the newest record written
+        self._thread = threading.Thread(target=self._run, name="companion-log-writer", daemon=True)
+        self._thread.start()
 
     def mavlink(self, direction: str, t: float, msg, n_in: int | None = None) -> None:
         if self.every_message:
@@ -164,13 +193,79 @@ class CompanionLog:
             self.flush()
 
     def flush(self) -> None:
-        pending, self._pending = self._pending, []
+        """Hand the batch to the writer thread (returns at once; what does not fit is dropped)."""
+        batch, self._pending = self._pending, []
+        if not batch:
+            return
+        stats = self.stats
+        with self._cond:
+            if self.lossless:
+                while (
+                    self._queued + len(batch) > self.max_queued and self._queued and self._thread.is_alive()
+                ):
+                    self._cond.wait()
+            room = self.max_queued - self._queued
+            if room < len(batch) and not self.lossless:
+                stats["dropped"] += len(batch) - max(room, 0)
+                batch = batch[: max(room, 0)]
+            if batch:
+                self._batches.append(batch)
+                self._queued += len(batch)
+                stats["queued"] += len(batch)
+                stats["max_queued"] = max(stats["max_queued"], self._queued)
+                self._cond.notify_all()
+
+    def sync(self) -> None:
+        """Wait until the writer thread has written everything handed over (tests, close)."""
+        self.flush()
+        with self._cond:
+            while self._queued and self._thread.is_alive():
+                self._cond.wait()
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while not self._batches and not self._stopping:
+                    self._cond.wait()
+                if not self._batches:
+                    return
+                batch = self._batches.popleft()
+            self._write_batch(batch)
+            with self._cond:
+                self._queued -= len(batch)
+                self._cond.notify_all()
+
+    def _write_batch(self, batch: list[tuple]) -> None:
+        stats = self.stats
+        if stats["error"] is not None:  # the disk failed: nothing more is written
+            stats["dropped"] += len(batch)
+            return
         write = self.mcap.write
-        for item in pending:
-            if item[0] is None:
-                self._write_mavlink(*item[1:])
-            else:
-                write(*item)  # McapLog makes it JSON in one pass
+        try:
+            for item in batch:
+                try:
+                    if item[0] is None:
+                        self._write_mavlink(*item[1:])
+                    else:
+                        write(*item)  # McapLog makes it JSON in one pass
+                    stats["written"] += 1
+                except (TypeError, ValueError, AttributeError) as e:  # one odd record: counted, skipped
+                    stats["errors"] += 1
+                    log.debug("log record skipped: %s", e)
+            last = batch[-1]
+            self._t_last = last[2] if last[0] is None else last[1]
+            if stats["dropped"] != self._noted_drops:  # say so in the log itself, once per batch
+                self._noted_drops = stats["dropped"]
+                self._note(f"{stats['dropped']} records dropped so far (queue of {self.max_queued} full)")
+        except OSError as e:  # a full disk, a removed card: report, stop writing, keep flying
+            stats["errors"] += 1
+            stats["error"] = f"writing {self.path} failed: {e.strerror or e}"
+            log.error("%s; the log stops here", stats["error"])
+
+    def _note(self, text: str) -> None:
+        t, s = self._t_last, self.stats
+        counts = {k: s[k] for k in ("written", "dropped", "errors", "max_queued")}
+        self.mcap.write("/log", t, {"t": t, **counts, "text": f"log writer: {text}"})
 
     def _write_mavlink(self, direction: str, t: float, msg, n_in: int | None) -> None:
         try:
@@ -225,8 +320,20 @@ class CompanionLog:
     def close(self) -> None:
         try:
             self.flush()
+            with self._cond:
+                self._stopping = True
+                self._cond.notify_all()
+            self._thread.join()
+            s = self.stats
+            if s["error"] is None:
+                self._note(
+                    f"closed: {s['written']} records written, {s['dropped']} dropped, {s['errors']} errors"
+                )
         finally:
-            self.mcap.close()
+            try:
+                self.mcap.close()
+            except OSError as e:
+                self.stats["error"] = self.stats["error"] or f"closing {self.path} failed: {e.strerror or e}"
 
 
 def finite_or_none(v) -> float | None:

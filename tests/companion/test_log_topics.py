@@ -1,8 +1,10 @@
-"""companion.log.topics.CompanionLog: deferred writing keeps every record, in order, and stays bounded."""
+"""companion.log.topics.CompanionLog: deferred writing keeps every record, in order, and stays bounded;
+the writer thread never makes the producer wait, it drops and counts instead."""
 
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
@@ -28,6 +30,8 @@ def test_records_wait_for_flush_and_keep_their_order(tmp_path):
     assert len(log._pending) == 3  # nothing encoded yet: the answer to the autopilot goes out first
     log.flush()
     assert log._pending == []
+    log.sync()
+    assert log.stats["written"] == 3 and log.stats["dropped"] == 0
     log.write("/events", 3.0, {"source": "test", "text": "third"})
     log.close()  # flushes what is left
     msgs = read_log(tmp_path / "c.mcap", ["/events", "/mavlink/in"]).messages
@@ -76,3 +80,71 @@ def test_log_survives_a_frame_of_an_unknown_message_id(tmp_path):
     assert row["data"] == [1, 2, 255]
     json.dumps(row)  # plain JSON now
     assert jsonable(object.__new__(type("Odd", (), {}))).startswith("<")
+
+
+class _SlowSink:
+    """Stands in for the disk: the first write blocks until ``release`` is set (a stalled SD card)."""
+
+    def __init__(self, write_bytes):
+        self._write_bytes = write_bytes
+        self.entered = threading.Event()
+        self.release = threading.Event()
+        self.calls = 0
+
+    def __call__(self, topic, t, payload):
+        self.calls += 1
+        self.entered.set()
+        assert self.release.wait(30.0), "the test never released the sink"
+        self._write_bytes(topic, t, payload)
+
+
+def test_a_stalled_disk_never_blocks_the_producer_it_drops_and_counts(tmp_path):
+    log = CompanionLog(tmp_path / "c.mcap", max_queued=100)
+    sink = _SlowSink(log.mcap.write_bytes)
+    log.mcap.write_bytes = sink
+    log.write("/events", 0.0, {"source": "test", "text": "first"})
+    log.flush()
+    assert sink.entered.wait(30.0)  # the writer thread is now stuck inside the first record's write
+    n = 1000
+    for i in range(1, n):  # 10 queues' worth while the disk is stalled: every call returns
+        log.write("/events", i * 0.01, {"source": "test", "text": str(i)})
+        if i % 10 == 0:
+            log.flush()
+    log.flush()
+    assert not sink.release.is_set() and sink.calls == 1  # all of it ran while the sink was blocked
+    # the queue holds 100 records, the one in the writer's hands included; the rest were dropped
+    assert log.stats["queued"] == 100 and log.stats["dropped"] == n - 100
+    sink.release.set()
+    log.close()
+    rows = read_json_topic(tmp_path / "c.mcap", "/events")
+    assert [r["text"] for r in rows] == [str(i) if i else "first" for i in range(100)]  # in order, no holes
+    notes = read_json_topic(tmp_path / "c.mcap", "/log")
+    assert notes[0]["dropped"] == n - 100 and "dropped" in notes[0]["text"]
+    assert notes[-1]["written"] == 100 and notes[-1]["text"].startswith("log writer: closed")
+
+
+def test_lossless_waits_for_the_writer_instead_of_dropping(tmp_path):
+    """The in-process runner's metrics come from kept topics: those logs never drop."""
+    log = CompanionLog(tmp_path / "c.mcap", keep=("/events",), max_queued=50)
+    assert log.lossless
+    for i in range(2000):
+        log.write("/events", i * 0.01, {"source": "test", "text": str(i)})
+        log.flush()
+    log.close()
+    assert log.stats["dropped"] == 0 and log.stats["written"] == 2000
+    assert [r["text"] for r in log.mcap.kept("/events")] == [str(i) for i in range(2000)]
+
+
+def test_a_write_error_is_counted_and_the_producer_goes_on(tmp_path):
+    log = CompanionLog(tmp_path / "c.mcap")
+
+    def full_disk(topic, t, payload):
+        raise OSError(28, "No space left on device")
+
+    log.mcap.write_bytes = full_disk
+    for i in range(10):
+        log.write("/events", i * 0.01, {"source": "test", "text": str(i)})
+        log.flush()
+    log.close()
+    assert log.stats["error"].endswith("No space left on device")
+    assert log.stats["written"] == 0 and log.stats["errors"] == 1 and log.stats["dropped"] == 9

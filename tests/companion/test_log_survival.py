@@ -1,0 +1,137 @@
+"""Logs that survive: SIGKILL either process mid-flight and both MCAP files still open with the ``mcap``
+package's standard reader; the companion's log replays; an unwritable path or a full disk is refused
+before take-off (exit 2)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from companion.cli import main as companion_main
+from companion.log.mcap_log import LogPathError, McapLog
+from companion.replay import replay_file
+from tools.fly import Scenario, companion_args, free_udp_port, sitl_args
+
+
+def standard_read(path: Path) -> dict[str, int]:
+    """Messages per topic as ``make_reader(f).iter_messages()`` gives them (raises on a broken file)."""
+    counts: dict[str, int] = {}
+    with open(path, "rb") as fh:
+        for _schema, channel, _message in make_reader(fh).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    return counts
+
+
+_WRITER = """
+import os, sys
+from companion.log.mcap_log import McapLog
+log = McapLog(sys.argv[1], chunk_size=2048)
+log.channel("/n")
+for i in range(int(sys.argv[2])):
+    log.write("/n", i * 0.01, {"i": i})
+print(flush=True)
+sys.stdin.readline()  # killed here, the chunk in progress never closed
+"""
+
+
+def test_an_unclosed_log_is_a_complete_mcap_file_after_every_chunk(tmp_path):
+    path = tmp_path / "k.mcap"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _WRITER, str(path), "5000"], stdin=subprocess.PIPE, stdout=subprocess.PIPE
+    )
+    try:
+        proc.stdout.readline()
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    with open(path, "rb") as fh:
+        got = [m.log_time for _s, _c, m in make_reader(fh).iter_messages()]
+    # every closed chunk is there, in order; only the open chunk (< 2 KB of ~20 B records) is lost
+    assert got == [round(i * 0.01 * 1e9) for i in range(len(got))]
+    assert 5000 - 110 < len(got) < 5000
+
+
+def test_a_chunk_closes_after_chunk_s_of_log_time(tmp_path):
+    """At a low message rate the size limit alone would keep minutes in memory: time closes chunks."""
+    log = McapLog(tmp_path / "slow.mcap", chunk_s=1.0)
+    log.channel("/n")
+    for i in range(50):  # 10 s at 5 Hz: well under 256 KB
+        log.write("/n", i * 0.2, {"i": i})
+    assert standard_read(tmp_path / "slow.mcap") == {"/n": 45}  # the chunks of s 0-9 are on disk
+    log.close()
+    assert standard_read(tmp_path / "slow.mcap") == {"/n": 50}
+
+
+@pytest.mark.loopback
+def test_sigkill_both_processes_mid_flight_leaves_logs_that_open_and_replay(tmp_path):
+    scn = Scenario(distance_m=2000.0, start="airborne", controller="mpc", mode="attitude")
+    port = free_udp_port()
+    truth, comp_log = tmp_path / "truth.mcap", tmp_path / "companion.mcap"
+    comp = subprocess.Popen(
+        [sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log)],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    comp.stderr.readline()  # bound: the SITL may speak now
+    sitl = subprocess.Popen(
+        [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth)],
+        stderr=subprocess.DEVNULL,
+    )
+    engaged = threading.Event()
+
+    def read_stderr():  # drain it (a full pipe would block the companion), note the engagement
+        for line in comp.stderr:
+            if "engaged" in line:
+                engaged.set()
+
+    threading.Thread(target=read_stderr, daemon=True).start()
+    try:
+        assert engaged.wait(120), "the companion never engaged"
+        for _ in range(2400):  # until both logs hold a good stretch of cruise (polled, not timed)
+            if comp_log.stat().st_size > 300_000 and truth.stat().st_size > 1_500_000:
+                break
+            time.sleep(0.05)
+    finally:
+        for p in (sitl, comp):  # mid-flight, no warning
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+        for p in (sitl, comp):
+            p.wait(timeout=30)
+    assert sitl.returncode == -signal.SIGKILL and comp.returncode == -signal.SIGKILL
+    t = standard_read(truth)
+    c = standard_read(comp_log)
+    assert t["/truth"] > 1000
+    assert c["/mavlink/in"] > 1000 and c["/command"] > 100 and c["/config"] == 1
+    res = replay_file(comp_log)
+    assert res.error is None  # a killed log is complete up to its last chunk, not damaged
+    n = min(len(res.setpoints), len(res.recorded_setpoints))
+    assert n > 100 and res.mismatches == 0
+
+
+def test_an_unwritable_log_path_is_refused_before_take_off(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(LogPathError, match="cannot write log"):
+        McapLog(blocker / "sub" / "c.mcap")
+    code = companion_main(["run", "--connect", "udpin:127.0.0.1:0", "--log", str(blocker / "c.mcap")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot write log" in err[0] and str(blocker) in err[0]
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (Linux)")
+def test_a_full_disk_is_refused_before_take_off(tmp_path):
+    """/dev/full: every write fails with ENOSPC, as a full SD card does."""
+    with pytest.raises(LogPathError, match="No space left on device"):
+        McapLog("/dev/full")
+    with pytest.raises(LogPathError, match="MB free on its disk"):
+        McapLog(tmp_path / "c.mcap", min_free_bytes=1 << 60)
