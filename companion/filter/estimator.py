@@ -7,7 +7,7 @@ Per sample (:meth:`TerrainEstimator.on_range`):
    the vehicle position first moved to the sample's time with its velocity (<= ``max_extrapolate_s``);
 3. gate: a hit more than ``gate_m`` from a *confident* map cell (>= ``gate_min_count`` samples)
    at the same ``s`` is rejected ("gated") -- a single-sample cell is never trusted to veto;
-4. health: a good reading; the stuck detector sees the raw range;
+4. health: a good reading; the stuck detector sees the raw range and the ground height it implies;
 5. glitch hold / re-base per along-track neighbourhood (:class:`~companion.filter.glitch.GlitchFilter`);
 6. smoothing (none / lowpass / median) of the terrain HEIGHT in the earth frame, not the raw
    range. The smoother runs along one continuous stretch of terrain: it is reset on every
@@ -26,7 +26,6 @@ smoother never mixes a spike or the ground behind a crest into the terrain it is
 from __future__ import annotations
 
 import logging
-import math
 from collections import Counter
 from dataclasses import dataclass
 
@@ -56,7 +55,7 @@ class FilterConfig:
     timeout_s: float = 1.0  # s without a good reading -> unhealthy
     stuck_s: float = 3.0  # s; <= 0 disables the stuck detector
     stuck_tol_m: float = 0.02  # m
-    stuck_min_speed_mps: float = 1.0  # m/s; the stuck check runs only while moving faster
+    stuck_motion_m: float = 1.0  # m; frozen range while the ground it implies moved this much = stuck
     fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
     min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
     max_extrapolate_s: float = 0.2  # s; the position is moved to the range sample's time up to this
@@ -74,7 +73,7 @@ class TerrainEstimator:
         self.terrain = terrain
         self.smoother = make_smoother(cfg.kind, cfg.cutoff_hz, cfg.window)
         self.monitor = HealthMonitor(cfg.healthy_after, cfg.timeout_s)
-        self.stuck = StuckDetector(cfg.stuck_s, cfg.stuck_tol_m, cfg.stuck_min_speed_mps)
+        self.stuck = StuckDetector(cfg.stuck_s, cfg.stuck_tol_m, cfg.stuck_motion_m)
         self.glitch = GlitchFilter(cfg.glitch_m, cfg.glitch_samples, cfg.glitch_radius_m)
         self.counters: Counter[str] = Counter()
         self.events: list[tuple[float, str]] = []
@@ -108,7 +107,7 @@ class TerrainEstimator:
             self._collect()
             return None
         self.monitor.good(t)
-        self._stuck(t, r, pos)
+        self._stuck(t, r, h)
         dropped0 = self.glitch.dropped
         out, status = self.glitch.update(hit, self.terrain)
         self.counters["glitch_dropped"] += self.glitch.dropped - dropped0
@@ -136,7 +135,9 @@ class TerrainEstimator:
         if key == self._health_key:  # asked every cycle, changes a few times per flight
             return self._health
         state = "stuck" if stuck and m.state == "healthy" else m.state
-        reason = "range frozen while moving" if state == "stuck" else m.reason
+        reason = (
+            m.reason if state != "stuck" else "range frozen while the vehicle moved vertically or pitched"
+        )
         self._health_key = key
         self._health = SensorHealth(
             healthy=m.healthy and not stuck,
@@ -176,11 +177,12 @@ class TerrainEstimator:
         known = self.terrain.height_at(hit.s)
         return known is not None and abs(hit.h - known) > self.cfg.gate_m
 
-    def _stuck(self, t: float, r: float, pos: Position) -> None:
-        stuck = self.stuck.update(t, r, math.hypot(pos.vx, pos.vy))
+    def _stuck(self, t: float, r: float, h: float) -> None:
+        stuck = self.stuck.update(t, r, h)
         if stuck != self._was_stuck:
             what = (
-                f"range within {self.cfg.stuck_tol_m} m for {self.cfg.stuck_s} s while moving"
+                f"range within {self.cfg.stuck_tol_m} m for {self.cfg.stuck_s} s while the vehicle's "
+                f"motion and attitude moved the ground it implies by more than {self.cfg.stuck_motion_m} m"
                 if stuck
                 else "range varies again"
             )

@@ -80,57 +80,74 @@ class HealthMonitor:
 
 
 class StuckDetector:
-    """Flags a range varying by less than ``tol_m`` over ``stuck_s`` while moving faster than ``min_speed``.
+    """Flags a range that stays frozen while the vehicle's vertical motion and attitude say it must change.
 
-    Over real terrain a moving vehicle always sees its range change by more than a few cm; a
-    frozen value means a frozen sensor or driver. Caveat: a noise-free synthetic sensor over
-    perfectly flat ground (or a perfectly tracked uniform slope) looks stuck too; set
-    ``stuck_s <= 0`` to disable. Any slower-than-``min_speed`` sample restarts the window.
+    Over flat ground at constant height a real rangefinder reads a constant range (ArduCopter's SITL
+    one: 10 Hz, 1 cm resolution), so "constant" alone is not "stuck". Each good sample gives the height
+    of the ground it hit, ``h = alt - r * d`` (``d``: the beam's world down component, from the
+    attitude). A working sensor keeps ``h`` where the ground is: climbing, the range grows; pitching, it
+    changes with ``1/d``. A frozen ``r`` makes ``h`` follow the vehicle instead. Stuck = over the last
+    ``stuck_s`` the range varied by at most ``tol_m`` while the ground heights it implies spread over more
+    than ``motion_m`` -- the vehicle's vertical motion and attitude moved what the beam should see and
+    the range did not move with it. Hovering or cruising level over flat ground is healthy however
+    constant the range; a frozen range is caught once the vehicle climbs, descends or pitches by
+    ``motion_m`` worth of beam. (Level flight over varying terrain with a frozen range looks like flat
+    ground: no single beam can tell.) ``stuck_s <= 0`` disables it.
     """
 
-    def __init__(self, stuck_s: float = 3.0, tol_m: float = 0.02, min_speed: float = 1.0):
+    def __init__(self, stuck_s: float = 3.0, tol_m: float = 0.02, motion_m: float = 1.0):
+        if tol_m < 0 or motion_m <= 0:
+            raise ValueError("StuckDetector: tol_m must be >= 0 and motion_m > 0")
         self.stuck_s = stuck_s
         self.tol_m = tol_m
-        self.min_speed = min_speed
-        self._buf: deque[tuple[float, float]] = deque()
-        # monotonic queues of (sample number, range) over the window: its max and min in O(1)
-        self._hi: deque[tuple[int, float]] = deque()
-        self._lo: deque[tuple[int, float]] = deque()
+        self.motion_m = motion_m
+        self._t: deque[float] = deque()
+        # monotonic queues of (sample number, value) over the window: max and min in O(1) per sample,
+        # for the range and for the implied ground height
+        self._r_hi: deque[tuple[int, float]] = deque()
+        self._r_lo: deque[tuple[int, float]] = deque()
+        self._h_hi: deque[tuple[int, float]] = deque()
+        self._h_lo: deque[tuple[int, float]] = deque()
         self._seq = 0  # number of the next sample
         self._first = 0  # number of the oldest sample in the window
         self.stuck = False
 
     def reset(self) -> None:
-        self._buf.clear()
-        self._hi.clear()
-        self._lo.clear()
+        self._t.clear()
+        for q in (self._r_hi, self._r_lo, self._h_hi, self._h_lo):
+            q.clear()
         self._first = self._seq
         self.stuck = False
 
-    def update(self, t: float, distance_m: float, speed_mps: float) -> bool:
+    @staticmethod
+    def _push(hi: deque, lo: deque, seq: int, v: float) -> None:
+        while hi and hi[-1][1] <= v:
+            hi.pop()
+        hi.append((seq, v))
+        while lo and lo[-1][1] >= v:
+            lo.pop()
+        lo.append((seq, v))
+
+    def update(self, t: float, distance_m: float, ground_h: float) -> bool:
+        """One good sample at ``t`` (s): its range (m) and the ground height it implies (m, earth frame)."""
         if self.stuck_s <= 0:
             return False
-        if speed_mps <= self.min_speed:
-            self.reset()
-            return False
-        buf, hi, lo = self._buf, self._hi, self._lo
         seq = self._seq
         self._seq = seq + 1
-        buf.append((t, distance_m))
-        while hi and hi[-1][1] <= distance_m:
-            hi.pop()
-        hi.append((seq, distance_m))
-        while lo and lo[-1][1] >= distance_m:
-            lo.pop()
-        lo.append((seq, distance_m))
-        while len(buf) > 1 and t - buf[1][0] >= self.stuck_s:
-            buf.popleft()
+        times = self._t
+        times.append(t)
+        self._push(self._r_hi, self._r_lo, seq, distance_m)
+        self._push(self._h_hi, self._h_lo, seq, ground_h)
+        while len(times) > 1 and t - times[1] >= self.stuck_s:
+            times.popleft()
             self._first += 1
         first = self._first
-        while hi[0][0] < first:
-            hi.popleft()
-        while lo[0][0] < first:
-            lo.popleft()
-        span_t = t - buf[0][0]
-        self.stuck = span_t >= self.stuck_s and hi[0][1] - lo[0][1] <= self.tol_m
+        for q in (self._r_hi, self._r_lo, self._h_hi, self._h_lo):
+            while q[0][0] < first:
+                q.popleft()
+        self.stuck = (
+            t - times[0] >= self.stuck_s
+            and self._r_hi[0][1] - self._r_lo[0][1] <= self.tol_m
+            and self._h_hi[0][1] - self._h_lo[0][1] > self.motion_m
+        )
         return self.stuck

@@ -17,6 +17,7 @@ from companion.filter import (
 )
 from companion.messages import Attitude, Position, RangeSample, TerrainHit
 from companion.terrain import TerrainMap
+from companion.terrain.geometry import beam_world
 
 DOWN = (0.0, 0.0, 1.0)
 LEVEL = Attitude(t=0.0, roll=0.0, pitch=0.0, yaw=0.0)
@@ -190,41 +191,104 @@ def test_health_times_out_with_no_reading_at_all():
     assert hm.state == "unhealthy" and "since start" in hm.reason
 
 
-def test_stuck_detector():
-    sd = StuckDetector(stuck_s=3.0, tol_m=0.02, min_speed=1.0)
-    flags = [sd.update(0.01 * i, 56.57 + 0.005 * (i % 3), 10.0) for i in range(400)]
-    assert not any(flags[:300]) and all(flags[301:])  # flagged once 3 s of frozen range have passed
-    assert not sd.update(4.01, 56.0, 10.0)  # it moves again: cleared
-    sd2 = StuckDetector()
-    assert not any(
-        sd2.update(0.01 * i, 56.57, 0.5) for i in range(1000)
-    )  # hovering: a constant range is fine
-    sd3 = StuckDetector()
-    assert not any(sd3.update(0.01 * i, 56.57 + 0.1 * math.sin(i), 10.0) for i in range(1000))
+def test_stuck_detector_needs_a_frozen_range_the_vehicle_motion_says_must_change():
+    sd = StuckDetector(stuck_s=3.0, tol_m=0.02, motion_m=1.0)
+    # hovering 40 m over flat ground: a constant range, a constant implied ground height -> healthy
+    assert not any(sd.update(0.1 * i, 40.0, 0.0) for i in range(300))
+    # the range freezes at 40 m while the vehicle climbs at 1 m/s: the implied ground climbs with it
+    flags = [sd.update(30.0 + 0.1 * i, 40.0, 0.1 * i) for i in range(1, 60)]
+    assert flags.index(True) == 10  # the ground it implies moved 1.1 m (> 1 m) within 3 s of frozen range
+    assert not sd.update(36.0, 46.0, 0.0)  # it reads again (the range moved): cleared at once
+    sd.reset()
+    assert not sd.stuck
+    # climbing with a working sensor: the range grows, the ground stays put -> never stuck
+    assert not any(sd.update(0.1 * i, 40.0 + 0.1 * i, 0.0) for i in range(300))
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_stuck_detector_matches_the_max_minus_min_over_its_window(seed):
-    """The O(1) running max/min gives what max(window) - min(window) over the last stuck_s gives."""
+def test_stuck_detector_matches_the_spreads_over_its_window(seed):
+    """The O(1) running max/min give what max - min over the last stuck_s give, for range and ground."""
     rng = np.random.default_rng(seed)
-    sd = StuckDetector(stuck_s=0.5, tol_m=0.05, min_speed=1.0)
+    sd = StuckDetector(stuck_s=0.5, tol_m=0.05, motion_m=0.3)
     buf, t = [], 0.0
     for _ in range(3000):
         t += rng.uniform(0.001, 0.03)
         r = 30.0 + (rng.uniform(-0.04, 0.04) if rng.random() < 0.9 else rng.uniform(-1.0, 1.0))
-        speed = 10.0 if rng.random() > 0.005 else 0.5  # now and then a slow sample restarts the window
-        got = sd.update(t, r, speed)
-        if speed <= 1.0:
-            buf = []
-            assert not got
-            continue
-        buf.append((t, r))
+        h = rng.uniform(-0.4, 0.4)
+        got = sd.update(t, r, h)
+        buf.append((t, r, h))
         while len(buf) > 1 and t - buf[1][0] >= 0.5:
             buf.pop(0)
-        vals = [d for _, d in buf]
-        assert got == (t - buf[0][0] >= 0.5 and max(vals) - min(vals) <= 0.05)
+        rs, hs = [x[1] for x in buf], [x[2] for x in buf]
+        assert got == (t - buf[0][0] >= 0.5 and max(rs) - min(rs) <= 0.05 and max(hs) - min(hs) > 0.3)
     sd.reset()
     assert not sd.update(t + 1.0, 30.0, 10.0) and not sd.stuck
+
+
+TILT = math.radians(45.0)
+BEAM45 = (math.sin(TILT), 0.0, math.cos(TILT))
+
+
+def _cm(r: float) -> float:
+    return round(r * 100.0) / 100.0  # ArduCopter's rangefinder: 1 cm resolution
+
+
+def _fly(est, seconds: float, alt, vx: float, pitch, frozen: float | None = None, t0: float = 0.0) -> list:
+    """10 Hz samples of a 45 deg beam over flat ground at height 0; ``alt(t)``, ``pitch(t)``; ``frozen``:
+    the sensor repeats this value instead. Returns the health after each sample."""
+    out = []
+    for i in range(int(seconds * 10)):
+        t = t0 + 0.1 * i
+        att = Attitude(t=t, roll=0.0, pitch=pitch(t), yaw=0.0)
+        _n, _e, d = beam_world(att, BEAM45)
+        pos = Position(t=t, x=vx * t, y=0.0, z=-alt(t), vx=vx, vy=0.0, vz=0.0)
+        r = frozen if frozen is not None else _cm(alt(t) / d)
+        est.on_range(RangeSample(t, r, 0.2, 70.0, BEAM45, variance=1e-4), att, pos)
+        out.append(est.health)
+    return out
+
+
+@pytest.mark.parametrize("vx", [0.0, 10.0])
+def test_a_constant_range_over_flat_ground_at_constant_height_is_healthy(vx):
+    """Hovering or cruising level at 40 m over flat ground, as ArduCopter's SITL rangefinder reports it
+    (10 Hz, 1 cm): 56.57 m, constant for 60 s. The old 'constant while moving = stuck' rule flagged it."""
+    est = TerrainEstimator(FilterConfig(kind="none"), TerrainMap())
+    hs = _fly(est, 60.0, lambda t: 40.0, vx, lambda t: 0.0)
+    assert all(h.healthy and not h.stuck for h in hs[3:])
+    assert est.counters["accepted"] == 600 and not any("stuck" in e for _, e in est.pop_events())
+
+
+def test_a_frozen_range_while_the_vehicle_climbs_is_stuck():
+    est = TerrainEstimator(FilterConfig(kind="none"), TerrainMap())
+    assert _fly(est, 10.0, lambda t: 40.0, 10.0, lambda t: 0.0)[-1].healthy
+    # climbing at 3 m/s from 40 m, the sensor frozen at its last reading (56.57 m, as in level flight)
+    climb = _fly(est, 10.0, lambda t: 40.0 + 3.0 * (t - 10.0), 10.0, lambda t: 0.0, frozen=56.57, t0=10.0)
+    first = next(i for i, h in enumerate(climb) if h.stuck)
+    # the range has not changed for > 3 s (stuck_s); stuck once the climb moved the implied ground by more
+    # than 1 m (stuck_motion_m): 0.9 m after 0.3 s, 1.2 m after 0.4 s
+    assert first == 4
+    h = climb[-1]
+    assert h.stuck and not h.healthy and h.state == "stuck" and "vertically" in h.reason
+    texts = [e for _, e in est.pop_events()]
+    assert texts[0].startswith("rangefinder init -> healthy") and texts[1].startswith("rangefinder stuck")
+    # the same climb with a working sensor: the range grows 2.83 m/s, never stuck
+    est2 = TerrainEstimator(FilterConfig(kind="none"), TerrainMap())
+    assert not any(h.stuck for h in _fly(est2, 20.0, lambda t: 40.0 + 2.0 * t, 10.0, lambda t: 0.0))
+
+
+def test_a_frozen_range_while_the_vehicle_pitches_is_stuck():
+    """Hovering at 40 m, pitching nose down at 0.1 rad/s: the 45 deg beam tilts further from vertical and
+    must read longer (40 / cos(45 deg + a)); frozen at 56.57 m, the ground it implies rises by
+    56.57 (cos 45 deg - cos(45 deg + a)) = 40 a: 0.8 m at a = 0.02 rad, 1.2 m at 0.03 rad (> 1 m)."""
+    est = TerrainEstimator(FilterConfig(kind="none"), TerrainMap())
+    assert _fly(est, 5.0, lambda t: 40.0, 0.0, lambda t: 0.0)[-1].healthy
+    pitch = lambda t: -0.1 * (t - 5.0)  # noqa: E731 - nose down 0.1 rad/s
+    hs = _fly(est, 4.0, lambda t: 40.0, 0.0, pitch, frozen=56.57, t0=5.0)
+    assert next(i for i, h in enumerate(hs) if h.stuck) == 3
+    # the same pitch-down with a working sensor: never stuck
+    est2 = TerrainEstimator(FilterConfig(kind="none"), TerrainMap())
+    _fly(est2, 5.0, lambda t: 40.0, 0.0, lambda t: 0.0)
+    assert not any(h.stuck for h in _fly(est2, 4.0, lambda t: 40.0, 0.0, pitch, t0=5.0))
 
 
 def test_estimator_health_snapshot_follows_every_change():
@@ -243,20 +307,6 @@ def test_estimator_health_snapshot_follows_every_change():
     assert est.health.glitching
     est.tick(1.5)
     assert not est.health.healthy and est.health.state == "unhealthy"
-
-
-def test_estimator_reports_stuck_as_unhealthy_with_events():
-    m = TerrainMap()
-    est = TerrainEstimator(FilterConfig(kind="none"), m)
-    for i in range(400):
-        t = 0.01 * i
-        pos = Position(t=t, x=0.1 * i, y=0.0, z=-40.0, vx=10.0, vy=0.0, vz=0.0)
-        est.on_range(RangeSample(t, 40.0, 0.2, 70.0, DOWN), LEVEL, pos)
-    h = est.health
-    assert h.stuck and not h.healthy and h.state == "stuck" and h.last_good_t == pytest.approx(3.99)
-    texts = [e for _, e in est.pop_events()]
-    assert texts[0].startswith("rangefinder init -> healthy") and texts[1].startswith("rangefinder stuck")
-    assert est.pop_events() == []
 
 
 def test_estimator_tick_times_out():
