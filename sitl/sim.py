@@ -180,6 +180,7 @@ class Simulator:
             "messages_out": 0,
             "bytes_out": 0,
         }
+        self.signer = None  # sitl.signing.FrameSigner when a signing key is set
         self.closed = False
 
     # -------------------------------------------------------------- properties
@@ -331,6 +332,8 @@ class Simulator:
             self._new_readings.clear()
         if not out:
             return
+        if self.signer is not None:  # sitl.signing.enable: MAVLink 2 signing of every frame sent
+            out = self.signer.sign_all(out)
         buf = b"".join(out)
         for link in self.links:
             try:

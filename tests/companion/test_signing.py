@@ -1,0 +1,176 @@
+"""MAVLink 2 signing in both programs (pymavlink's) and the source allow-list."""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
+
+from companion.link import signing  # noqa: E402
+from companion.link.signing import SigningConfig, SigningError  # noqa: E402
+from sitl.autopilot.codec import Frame  # noqa: E402
+from sitl.signing import FrameSigner  # noqa: E402
+
+KEY_HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
+KEY = bytes.fromhex(KEY_HEX)
+WRONG = hashlib.sha256(b"not the key").digest()
+
+
+# --- keys ---------------------------------------------------------------------------------------
+def test_keys_from_a_file_or_the_environment_never_shown(tmp_path):
+    f = tmp_path / "key"
+    f.write_text(KEY_HEX + "\n")
+    assert signing.load_key(f) == (KEY, str(f))
+    assert signing.load_key(env="K", environ={"K": "my passphrase"}) == (
+        hashlib.sha256(b"my passphrase").digest(),  # MAVProxy's "signing setup my passphrase"
+        "$K",
+    )
+    raw = tmp_path / "raw"
+    raw.write_bytes(b"\xff" * 32)
+    assert signing.load_key(raw)[0] == b"\xff" * 32
+    cfg = signing.config(f, require=True)
+    assert cfg.require and KEY_HEX not in repr(cfg) and str(KEY) not in repr(cfg)
+    assert cfg.to_dict() == {"source": str(f), "require": True}
+    assert signing.config() is None  # no flag: no signing
+
+
+@pytest.mark.parametrize(
+    ("setup", "match"),
+    [
+        (lambda p: None, "MAVLINK_SIGNING_KEY is not set"),
+        (lambda p: p.write_text("   \n"), "is empty"),
+        (lambda p: p.write_bytes(b"\xff\xfe" * 40), "neither text nor 32 raw bytes"),
+        (lambda p: p.write_bytes(b"a" * 5000), "larger than 4096 bytes"),
+    ],
+)
+def test_a_bad_key_is_one_clear_error(tmp_path, setup, match):
+    p = tmp_path / "key"
+    setup(p)
+    with pytest.raises(SigningError, match=match):
+        if p.exists():
+            signing.config(p, require=True)
+        else:
+            signing.config(require=True, environ={})
+
+
+def test_the_flags_parse_for_both_programs(tmp_path):
+    p = argparse.ArgumentParser()
+    signing.add_arguments(p)
+    args = p.parse_args(["--require-signing", "--signing-key-env", "K", "--allow-source", "1:1"])
+    cfg, allow = signing.from_args(args, environ={"K": KEY_HEX})
+    assert cfg.key == KEY and cfg.require and allow == ((1, 1),)
+    assert signing.from_args(p.parse_args([])) == (None, ())
+
+
+# --- the allow-list -----------------------------------------------------------------------------
+def test_allow_list():
+    allow = signing.parse_allow(["1:1", "2:*", "3"])
+    assert allow == ((1, 1), (2, None), (3, None))
+    assert signing.allowed((1, 1), allow) and not signing.allowed((1, 191), allow)
+    assert signing.allowed((2, 77), allow) and signing.allowed((3, 0), allow)
+    assert not signing.allowed((255, 190), allow)  # a GCS nobody listed
+    assert signing.allowed((255, 190), ())  # no list: everybody
+    for bad in ("1:", "x", "0:1", "1:300", "1:1:1"):
+        with pytest.raises(SigningError, match=repr(bad)):
+            signing.parse_allow([bad], "--allow-source")
+    mav = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
+    msg = mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3)
+    msg.pack(mav)
+    assert not signing.message_allowed(msg, allow) and signing.message_allowed(msg, ((42, 1),))
+
+
+# --- frames --------------------------------------------------------------------------------------
+def test_the_sitl_signs_its_hand_built_frames_as_pymavlink_signs_its_own():
+    ts = 123_456_789
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    mav.signing.secret_key, mav.signing.sign_outgoing, mav.signing.timestamp = KEY, True, ts
+    want = bytes(mavlink.MAVLink_heartbeat_message(2, 3, 81, 0, 4, 3).pack(mav))  # seq 0
+    signer = FrameSigner(KEY)
+    signer.timestamp = ts
+    # wire order: custom_mode, type, autopilot, base_mode, system_status, mavlink_version
+    unsigned = Frame(mavlink.MAVLink_heartbeat_message, 1, 1).pack(0, 0, 2, 3, 81, 4, 3)
+    assert signer.sign(unsigned) == want and signer.timestamp == ts + 1 == mav.signing.timestamp
+    parser = mavlink.MAVLink(None)
+    parser.signing.secret_key = KEY
+    assert parser.parse_char(want).get_type() == "HEARTBEAT" and parser.signing.goodsig_count == 1
+    assert signer.sign(want) == want  # already signed: left alone
+
+
+# --- both programs, flying ----------------------------------------------------------------------
+def _attack_frames(seq: int) -> tuple[list[bytes], list[bytes]]:
+    """An attacker on the link, posing as the companion (1:191): a setpoint into the ground and a
+    disarm, unsigned and signed with the wrong key."""
+    out = {}
+    for name, key in (("unsigned", None), ("wrong", WRONG)):
+        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+        mav.seq = seq & 0xFF
+        if key is not None:
+            mav.signing.secret_key, mav.signing.sign_outgoing = key, True
+            mav.signing.timestamp = 10**12 + seq
+        dive = mavlink.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0b0000_1111_1111_1000, 0.0, 0.0, 30.0, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+        disarm = mavlink.MAVLink_command_long_message(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)
+        out[name] = [bytes(dive.pack(mav)), bytes(disarm.pack(mav))]
+    return out["unsigned"], out["wrong"]
+
+
+@pytest.mark.loopback
+def test_unsigned_and_wrongly_signed_setpoints_and_commands_are_rejected_while_signed_ones_fly(tmp_path):
+    from companion.app import Companion
+    from companion.cli import config_from_args
+    from companion.link.memory import pipe_pair
+    from companion.log.reader import read_json_topic
+    from sitl import cli as sitl_cli
+    from sitl import signing as sitl_signing
+    from sitl.sim import Simulator
+    from tools.fly import Scenario, companion_args, sitl_args
+
+    scn = Scenario(start="airborne", mode="position", controller="position", distance_m=60.0, terrain="flat")
+    truth = tmp_path / "truth.mcap"
+    a, b = pipe_pair()
+    sim_args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", truth, lockstep=False))
+    sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(truth))
+    cfg = SigningConfig(KEY, require=True, source="test")
+    sitl_signing.enable(sim, cfg)
+    comp_cfg = config_from_args(companion_args(scn, "pipe", tmp_path / "c.mcap", lockstep=False))
+    comp = Companion(comp_cfg, b, log_path=None, clock=lambda: sim.t)
+    unsigned_before = comp.link.counters["out"]  # its first heartbeat and STATUSTEXT, sent before the key
+    signing.apply(comp.link.mav, cfg)
+    spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)  # fake telemetry: "you are at 500 m"
+    injected = 0
+    try:
+        while not comp.done and sim.t < 30.0 and comp.state not in ("holding", "failsafe"):
+            sim.step_period()
+            if sim.period % 5 == 0:
+                unsigned, wrong = _attack_frames(sim.period)
+                for frame in unsigned + wrong:
+                    b.write(frame)  # into the SITL's input, as if the companion had sent it
+                injected += 1
+                lpn = mavlink.MAVLink_local_position_ned_message(int(sim.t * 1000), 0, 0, -500.0, 0, 0, 0)
+                a.write(bytes(lpn.pack(spoof)))  # into the companion's input, unsigned
+            comp.spin_once()
+    finally:
+        comp.close()
+        sim.close()
+    rows = read_json_topic(truth, "/truth")
+    flown = [r for r in rows if r["t"] >= (comp.engaged_t or 0.0)]
+    assert comp.state == "holding", comp.status  # flew the whole 60 m, then asked for LOITER
+    assert max(r["x"] for r in flown) >= 60.0
+    assert min(r["clearance"] for r in flown) > 35.0 and not any(r["crashed"] for r in rows)
+    assert all(r["armed"] for r in flown)  # the disarms never got through
+    s = sitl_signing.counts(sim)
+    assert s["bad_signature"] == 2 * injected  # both wrongly signed frames, every time
+    # the unsigned and the wrongly signed ones, and what the companion sent before it had the key
+    assert s["rejected"] == 4 * injected + unsigned_before and unsigned_before == 2
+    assert s["signed_ok"] > 6.0 * 100  # the companion's own: 100 setpoints a second over the 6 s, and more
+    c = signing.counts(comp.link.mav)
+    assert (
+        c["rejected"] == injected and c["signed_ok"] > 3 * 600
+    )  # the fake positions, never used; the SITL's ATTITUDE, LOCAL_POSITION_NED, DISTANCE_SENSOR at 100 Hz
+    assert comp.link.counters["bad_data"] >= injected
