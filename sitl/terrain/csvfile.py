@@ -63,7 +63,7 @@ def load_csv(path: str | Path) -> Terrain:
     xs: list[float] = []
     hs: list[float] = []
     if len(rows) - 1 > MAX_POINTS:
-        raise TerrainFileError(f"{path}: {len(rows) - 1} points, more than the {MAX_POINTS} a transect may have")
+        raise TerrainFileError(f"{path}: {len(rows) - 1} points, more than the {MAX_POINTS} allowed")
     for n, line in rows[1:]:
         cells = [c.strip() for c in next(csv.reader([line]))]
         if len(cells) <= max(ix, ih):

@@ -1,12 +1,11 @@
-"""Hostile terrain CSV files: one clear error naming the file (and line and column), exit 2, nothing written."""
+"""Hostile terrain CSV files: one clear error naming the file (line, column), exit 2, nothing written."""
 
 from __future__ import annotations
 
 import pytest
 
 from sitl.cli import main
-from sitl.terrain import TerrainFileError, make_terrain
-from sitl.terrain import csvfile
+from sitl.terrain import TerrainFileError, csvfile, make_terrain
 
 
 @pytest.mark.parametrize(
@@ -45,7 +44,7 @@ def test_huge_files_are_refused_before_reading(tmp_path, monkeypatch):
     monkeypatch.setattr(csvfile, "MAX_POINTS", 3)
     q = tmp_path / "many.csv"
     q.write_text("distance_m,elevation_m\n" + "".join(f"{i},0\n" for i in range(4)))
-    with pytest.raises(TerrainFileError, match="4 points, more than the 3"):
+    with pytest.raises(TerrainFileError, match="4 points, more than the 3 allowed"):
         make_terrain(f"file:{q}")
 
 
