@@ -73,6 +73,7 @@ class SimConfig:
     ekf_delay_s: float = 1.0  # s simulated before the position estimate is good (arming allowed)
     period_s: float = 0.01  # s, control period (message handling and telemetry granularity)
     terrain_params: dict = field(default_factory=dict)  # overrides for the profile's parameters
+    rf_faults: tuple[str, ...] = ()  # rangefinder faults, KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
 
 
 class Simulator:
@@ -109,7 +110,7 @@ class Simulator:
             spike_prob=cfg.spike,
             orientation=cfg.orientation,
         )
-        self.rangefinder = Rangefinder(self.rf_cfg, seed=cfg.seed)
+        self.rangefinder = Rangefinder(self.rf_cfg, seed=cfg.seed, faults=cfg.rf_faults)
         ground = self.terrain.height(cfg.start_x)
         self.model = make_model(
             cfg.physics, self.preset, x=cfg.start_x, alt=ground, thrust_limits=cfg.thrust_limits
@@ -256,6 +257,11 @@ class Simulator:
                         self.crashed,
                     )
                 )
+        if rf.faults is not None and rf.faults.events:  # each fault's start and end, in the truth log
+            if tlog is not None:
+                for ev in rf.faults.events:
+                    tlog.fault(*ev)
+            rf.faults.events.clear()
         self.terrain_h = h
         self._truth_n = n
         self.truth = truth

@@ -69,6 +69,18 @@ TRUTH_SCHEMA = {
     ],
 }
 FIELDS = tuple(TRUTH_SCHEMA["properties"])
+FAULT_TOPIC = "/faults"  # injected faults: one row when each starts and one when it ends
+FAULT_SCHEMA = {
+    "title": "sitl.Fault",
+    "type": "object",
+    "properties": {
+        "t": {**_NUM, "description": "s, simulated time"},
+        "phase": {"type": "string", "enum": ["start", "end"]},
+        "kind": {"type": "string", "description": "sitl.rangefinder.faults kind"},
+        "spec": {"type": "string", "description": "KIND@START+DURATION[:VALUE]"},
+    },
+    "required": ["t", "phase", "kind", "spec"],
+}
 
 _ROW = (
     '{"t":%.4f,"x":%.4f,"alt":%.4f,"vx":%.4f,"vz_up":%.4f,"pitch":%.6f,"terrain":%.4f,"clearance":%.4f,'
@@ -88,6 +100,7 @@ class TruthLog:
     def __init__(self, path, flavor: str):
         self.log = McapLog(path)
         self.log.channel(TOPIC, TRUTH_SCHEMA)
+        self.log.channel(FAULT_TOPIC, FAULT_SCHEMA)
         self.flavor = flavor
         self._tails: dict[tuple[bool, str, bool], str] = {}
         self._write = self.log.write_bytes
@@ -153,6 +166,10 @@ class TruthLog:
         row = _ROW % (t, x, alt, vx, vz_up, pitch, terrain, alt - terrain, self._ranges, thrust)
         self._write(TOPIC, t, (row + tail).encode())
         self.rows += 1
+
+    def fault(self, t: float, phase: str, kind: str, spec: str) -> None:
+        """A scheduled fault (``sitl.rangefinder.faults``) started or ended: topic ``/faults``."""
+        self.log.write(FAULT_TOPIC, t, {"t": t, "phase": phase, "kind": kind, "spec": spec})
 
     def close(self) -> None:
         self.log.close()

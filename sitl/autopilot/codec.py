@@ -394,16 +394,21 @@ class Codec:
             cur, quality = self.max_cm + 1, 1
         else:
             cur, quality = max(0, min(65535, int(round(reading.distance_m * 100)))), 100
-        q = self.quat
+        q, lo, hi, orient = self.quat, self.min_cm, self.max_cm, self.orientation
+        if reading.fields is not None:  # a scheduled fault's fields (sitl.rangefinder.faults)
+            honest = (cur, lo, hi, orient, q, quality)
+            cur, lo, hi, orient, q, quality = (
+                h if f is None else f for h, f in zip(honest, reading.fields, strict=True)
+            )
         return self._f_ds.pack(
             self._seq(),
             int(reading.t * 1000.0),
-            self.min_cm,
-            self.max_cm,
+            lo,
+            hi,
             cur,
             mavlink.MAV_DISTANCE_SENSOR_LASER,
             0,
-            self.orientation,
+            orient,
             self.covariance,
             0.0,
             0.0,

@@ -65,6 +65,10 @@ class Reading:
     true_m: float | None  # m, exact distance to the terrain along the beam (None = nothing within max_m)
     dropout: bool  # the return was dropped on purpose
     spike: bool  # distance_m is an injected outlier
+    fault: str | None = None  # the scheduled fault acting on this sample (``sitl.rangefinder.faults``)
+    # DISTANCE_SENSOR field overrides of that fault: (current_cm, min_cm, max_cm, orientation, quaternion,
+    # quality), None = the honest value
+    fields: tuple | None = None
 
 
 def beam_direction_world(truth: VehicleTruth, tilt_rad: float) -> tuple[float, float, float]:
@@ -101,9 +105,15 @@ def true_range(truth: VehicleTruth, terrain: Terrain, tilt_rad: float, max_m: fl
 class Rangefinder:
     """Samples the beam at ``rate_hz`` on the simulated clock; the same seed gives the same readings."""
 
-    def __init__(self, config: RangefinderConfig | None = None, seed: int = 0):
+    def __init__(self, config: RangefinderConfig | None = None, seed: int = 0, faults=()):
+        """``faults``: ``sitl.rangefinder.faults.Fault``s (or their ``KIND@START+DUR[:VALUE]`` specs)."""
         self.config = config if config is not None else RangefinderConfig()
         self._rng = np.random.default_rng(seed)
+        self.faults = None
+        if faults:
+            from sitl.rangefinder.faults import FaultInjector, parse_fault
+
+            self.faults = FaultInjector([parse_fault(f) if isinstance(f, str) else f for f in faults], seed)
         self._next_t: float | None = None
         # Without gaussian noise each sample draws exactly 4 uniforms: drawn in blocks (the same sequence as
         # one random(4) per sample, as Python floats), since one numpy call costs more than the draws.
@@ -111,13 +121,30 @@ class Rangefinder:
         self._bi = 0
 
     def due(self, t: float) -> bool:
-        """True when a sample is due at simulated time ``t`` [s] (the first call always is)."""
-        return self._next_t is None or t >= self._next_t - _RATE_EPS_S
+        """True when a sample is due at simulated time ``t`` [s] (the first call always is). A ``dropout``
+        fault makes the sensor silent: no sample is due while it lasts."""
+        due = self._next_t is None or t >= self._next_t - _RATE_EPS_S
+        if due and self.faults is not None and self.faults.silent(t):
+            self._next_t = t + 1.0 / self.config.rate_hz
+            return False
+        return due
 
     def sample(self, t: float, truth: VehicleTruth, terrain: Terrain) -> Reading:
         """One reading at ``t`` [s]; also schedules the next one a period later."""
+        r = self._sample(t, truth, terrain)
+        if self.faults is None:
+            return r
+        d, kind, fields = self.faults.apply(t, r.distance_m)
+        if kind is None:
+            return r
+        return Reading(
+            t, d, r.true_m, r.dropout or kind == "no_return", r.spike or kind == "spike", kind, fields
+        )
+
+    def _sample(self, t: float, truth: VehicleTruth, terrain: Terrain) -> Reading:
         cfg = self.config
-        period = 1.0 / cfg.rate_hz
+        faults = self.faults
+        period = 1.0 / (cfg.rate_hz if faults is None else faults.rate_hz(t, cfg.rate_hz))
         nxt = period + (t if self._next_t is None else self._next_t)
         self._next_t = nxt if nxt > t else t + period  # fell behind: restart the schedule from now
         true_m = true_range(truth, terrain, cfg.tilt_rad, cfg.max_m)
