@@ -50,6 +50,8 @@ def _prob(s: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sitl.rangefinder import faults as _faults
+
     p = argparse.ArgumentParser(
         prog="sitl",
         description="Python SITL: an emulated ArduPilot/PX4 quadrotor over MAVLink 2 with a tilted "
@@ -167,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--dropout", type=_prob, default=0.0, metavar="P", help="probability of a dropped return")
     p.add_argument("--spike", type=_prob, default=0.0, metavar="P", help="probability of an outlier sample")
+    _faults.add_arguments(p)  # --rf-fault KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
     p.add_argument("--range-min", type=_nonneg, default=0.2, metavar="M", help="rangefinder minimum range, m")
     p.add_argument(
         "--range-max", type=_positive(float), default=70.0, metavar="M", help="rangefinder maximum range, m"
@@ -233,6 +236,7 @@ def config_from_args(args):
         orientation=args.orientation,
         sysid=args.sysid,
         ekf_delay_s=args.ekf_delay,
+        rf_faults=tuple(getattr(args, "rf_fault", ())),
     )
 
 

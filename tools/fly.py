@@ -62,6 +62,7 @@ class Scenario:
     start: str = "ground"
     log_messages: bool = True  # the companion logs every MAVLink message ([log] every_message)
     truth_rate_hz: float = 0.0  # Hz, SITL truth log rows; 0 = every physics step (400 Hz)
+    rf_faults: str = ""  # rangefinder faults, space-separated KIND@START+DUR[:VALUE] (sitl --rf-fault)
 
     def label(self) -> str:
         return f"{self.planner}+{self.controller if self.mode == 'attitude' else 'position'}"
@@ -129,6 +130,8 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
     ]  # fmt: skip
     if scn.truth_rate_hz:
         args += ["--truth-rate", str(scn.truth_rate_hz)]
+    for fault in scn.rf_faults.split():
+        args += ["--rf-fault", fault]
     if scn.start == "airborne":
         args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
     if not scn.thrust_limits and scn.physics == "planar":

@@ -97,6 +97,8 @@ def parse_fault(text: str) -> Fault:
     try:
         value = None if m.group("value") is None else float(m.group("value"))
         return Fault(m.group("kind"), float(m.group("start")), float(m.group("dur")), value)
+    except FaultSpecError:
+        raise
     except ValueError as e:
         raise FaultSpecError(f"rangefinder fault {text!r}: {e}") from None
 
@@ -173,20 +175,25 @@ class FaultInjector:
         return distance_m, kind, fields
 
 
+def _spec(text: str) -> str:
+    try:
+        return parse_fault(text).spec()
+    except FaultSpecError as e:
+        import argparse
+
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def add_arguments(parser) -> None:
-    """``sitl``'s fault flags."""
+    """``sitl``'s fault flag; a bad spec is a usage error (exit 2) naming it."""
     parser.add_argument(
         "--rf-fault",
         action="append",
         default=[],
+        type=_spec,
         metavar="KIND@START+DUR[:VALUE]",
         help=f"rangefinder fault, repeatable ({', '.join(FAULT_KINDS)}); e.g. dropout@20+2, rate@10+5:2",
     )
-
-
-def from_args(values) -> tuple[str, ...]:
-    """The validated ``--rf-fault`` specs (raises FaultSpecError naming the bad one)."""
-    return tuple(parse_fault(v).spec() for v in values)
 
 
 __all__ = [
@@ -195,7 +202,6 @@ __all__ = [
     "FaultInjector",
     "FaultSpecError",
     "add_arguments",
-    "from_args",
     "parse_fault",
     "random_faults",
 ]

@@ -12,13 +12,12 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from companion.link import signing  # noqa: E402
-from companion.link.signing import SigningConfig, SigningError  # noqa: E402
+from companion.link.signing import SigningError  # noqa: E402
 from sitl.autopilot.codec import Frame  # noqa: E402
 from sitl.signing import FrameSigner  # noqa: E402
 
 KEY_HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
 KEY = bytes.fromhex(KEY_HEX)
-WRONG = hashlib.sha256(b"not the key").digest()
 
 
 # --- keys ---------------------------------------------------------------------------------------
@@ -102,75 +101,22 @@ def test_the_sitl_signs_its_hand_built_frames_as_pymavlink_signs_its_own():
 
 
 # --- both programs, flying ----------------------------------------------------------------------
-def _attack_frames(seq: int) -> tuple[list[bytes], list[bytes]]:
-    """An attacker on the link, posing as the companion (1:191): a setpoint into the ground and a
-    disarm, unsigned and signed with the wrong key."""
-    out = {}
-    for name, key in (("unsigned", None), ("wrong", WRONG)):
-        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
-        mav.seq = seq & 0xFF
-        if key is not None:
-            mav.signing.secret_key, mav.signing.sign_outgoing = key, True
-            mav.signing.timestamp = 10**12 + seq
-        dive = mavlink.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, 1, 0b0000_1111_1111_1000, 0.0, 0.0, 30.0, 0, 0, 0, 0, 0, 0, 0, 0
-        )
-        disarm = mavlink.MAVLink_command_long_message(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)
-        out[name] = [bytes(dive.pack(mav)), bytes(disarm.pack(mav))]
-    return out["unsigned"], out["wrong"]
-
-
 @pytest.mark.loopback
 def test_unsigned_and_wrongly_signed_setpoints_and_commands_are_rejected_while_signed_ones_fly(tmp_path):
-    from companion.app import Companion
-    from companion.cli import config_from_args
-    from companion.link.memory import pipe_pair
-    from companion.log.reader import read_json_topic
-    from sitl import cli as sitl_cli
-    from sitl import signing as sitl_signing
-    from sitl.sim import Simulator
-    from tools.fly import Scenario, companion_args, sitl_args
+    """An attacker posing as the companion injects, every 50 ms, a setpoint 30 m below the origin and a
+    forced disarm, unsigned and wrongly signed, and fake "you are at 500 m" positions into the companion."""
+    from tools.reliability import signing_attack
 
-    scn = Scenario(start="airborne", mode="position", controller="position", distance_m=60.0, terrain="flat")
-    truth = tmp_path / "truth.mcap"
-    a, b = pipe_pair()
-    sim_args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", truth, lockstep=False))
-    sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(truth))
-    cfg = SigningConfig(KEY, require=True, source="test")
-    sitl_signing.enable(sim, cfg)
-    comp_cfg = config_from_args(companion_args(scn, "pipe", tmp_path / "c.mcap", lockstep=False))
-    comp = Companion(comp_cfg, b, log_path=None, clock=lambda: sim.t)
-    unsigned_before = comp.link.counters["out"]  # its first heartbeat and STATUSTEXT, sent before the key
-    signing.apply(comp.link.mav, cfg)
-    spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)  # fake telemetry: "you are at 500 m"
-    injected = 0
-    try:
-        while not comp.done and sim.t < 30.0 and comp.state not in ("holding", "failsafe"):
-            sim.step_period()
-            if sim.period % 5 == 0:
-                unsigned, wrong = _attack_frames(sim.period)
-                for frame in unsigned + wrong:
-                    b.write(frame)  # into the SITL's input, as if the companion had sent it
-                injected += 1
-                lpn = mavlink.MAVLink_local_position_ned_message(int(sim.t * 1000), 0, 0, -500.0, 0, 0, 0)
-                a.write(bytes(lpn.pack(spoof)))  # into the companion's input, unsigned
-            comp.spin_once()
-    finally:
-        comp.close()
-        sim.close()
-    rows = read_json_topic(truth, "/truth")
-    flown = [r for r in rows if r["t"] >= (comp.engaged_t or 0.0)]
-    assert comp.state == "holding", comp.status  # flew the whole 60 m, then asked for LOITER
-    assert max(r["x"] for r in flown) >= 60.0
-    assert min(r["clearance"] for r in flown) > 35.0 and not any(r["crashed"] for r in rows)
-    assert all(r["armed"] for r in flown)  # the disarms never got through
-    s = sitl_signing.counts(sim)
-    assert s["bad_signature"] == 2 * injected  # both wrongly signed frames, every time
+    r = signing_attack(tmp_path, KEY)
+    assert r["state"] == "holding", r["status"]  # flew the whole 60 m, then asked for LOITER
+    assert r["flown_m"] >= 60.0 and r["min_clear"] > 35.0 and not r["crashed"]
+    assert r["always_armed"]  # the disarms never got through
+    s, c, n = r["sitl"], r["companion"], r["rounds"]
+    assert n > 100
+    assert s["bad_signature"] == 2 * n  # both wrongly signed frames, every time
     # the unsigned and the wrongly signed ones, and what the companion sent before it had the key
-    assert s["rejected"] == 4 * injected + unsigned_before and unsigned_before == 2
+    assert s["rejected"] == 4 * n + r["unsigned_before_key"] and r["unsigned_before_key"] == 2
     assert s["signed_ok"] > 6.0 * 100  # the companion's own: 100 setpoints a second over the 6 s, and more
-    c = signing.counts(comp.link.mav)
-    assert (
-        c["rejected"] == injected and c["signed_ok"] > 3 * 600
-    )  # the fake positions, never used; the SITL's ATTITUDE, LOCAL_POSITION_NED, DISTANCE_SENSOR at 100 Hz
-    assert comp.link.counters["bad_data"] >= injected
+    # the fake positions, never used; the SITL's ATTITUDE, LOCAL_POSITION_NED, DISTANCE_SENSOR at 100 Hz
+    assert c["rejected"] == n and c["signed_ok"] > 3 * 600
+    assert r["companion_bad_data"] >= n

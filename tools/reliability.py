@@ -1,0 +1,355 @@
+"""The reliability report: ``python -m tools.reliability`` regenerates ``docs/reliability.md``.
+
+* The fault matrix, flown on the sweep runner (``tools.sweep.run_sweep``, in-process flights): every
+  rangefinder fault of ``FAULTS`` (``sitl --rf-fault``, deterministic per seed, recorded in the truth log's
+  ``/faults``) x output mode x flavor x terrain x airframe, starting airborne at the planned clearance,
+  with the fault ``FAULT_AT_S`` into a ``DISTANCE_M`` cruise. Per flight: the minimum clearance, the
+  largest altitude above the plan (clearance - c*), what the companion did (its safety states from the
+  fault's start, and its final state), and how long after the fault's end it was back to ``nominal``.
+  A flight fails when it touched the ground or climbed more than ``FLY_AWAY_M`` above the plan.
+* The fuzz counts: the recorded 10^6-frame run (``python -m tools.fuzz --out docs/reliability/fuzz.json``).
+* The signing test: ``signing_attack`` -- a signed flight while unsigned and wrongly signed setpoints and
+  disarms are injected (the same function ``tests/companion/test_signing.py`` asserts on).
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import hashlib
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+from tools.fly import Scenario
+
+FAULT_AT_S = 8.0  # s after the start: the vehicle is in cruise, over the step terrain's first edges
+DISTANCE_M = 250.0
+FLY_AWAY_M = 30.0  # m above the plan: a fly-away
+RECOVER_TOL_M = 3.0  # m: back within this of the planned clearance counts as recovered
+FAULTS = (  # (label, spec with {t} for the start)
+    ("none", ""),
+    ("dropout 0.1 s", "dropout@{t}+0.1"),
+    ("dropout 1 s", "dropout@{t}+1"),
+    ("dropout 10 s", "dropout@{t}+10"),
+    ("no return 5 s", "no_return@{t}+5"),
+    ("spikes +-20 m, 3 s", "spike@{t}+3:20"),
+    ("stuck 5 s", "stuck@{t}+5"),
+    ("NaN/inf/out-of-range fields 3 s", "bad_fields@{t}+3"),
+    ("wrong orientation 5 s", "wrong_orientation@{t}+5"),
+    ("rate 100 -> 5 Hz, 10 s", "rate@{t}+10:5"),
+)
+TOPICS = ("/safety", "/state")
+
+
+def scenarios(presets, terrains, modes, flavors, faults=FAULTS) -> list[tuple[str, Scenario]]:
+    out = []
+    for label, spec in faults:
+        for preset in presets:
+            for terrain in terrains:
+                for mode in modes:
+                    for flavor in flavors:
+                        scn = Scenario(
+                            terrain=terrain, preset=preset, flavor=flavor, mode=mode,
+                            controller="mpc" if mode == "attitude" else "position",
+                            start="airborne", distance_m=DISTANCE_M, log_messages=False, truth_rate_hz=50.0,
+                            rf_faults=spec.format(t=FAULT_AT_S),
+                        )  # fmt: skip
+                        out.append((label, scn))
+    return out
+
+
+def _fault_window(spec: str) -> tuple[float, float] | None:
+    if not spec:
+        return None
+    from sitl.rangefinder.faults import parse_fault
+
+    f = parse_fault(spec)
+    return f.start_s, f.end_s
+
+
+def analyse(scn: Scenario, rows: list[dict], topics: dict, status: str, engage_t) -> dict:
+    """The matrix's numbers for one flight (``rows``: /truth; ``topics``: the companion's /safety, /state)."""
+    t0 = engage_t or 0.0
+    flown = [r for r in rows if r["t"] >= t0]
+    c_star = scn.clearance_m
+    min_clear = min(r["clearance"] for r in flown)
+    above = max(r["clearance"] - c_star for r in flown)
+    crashed = any(r.get("crashed") for r in rows) or min_clear <= 0.0
+    win = _fault_window(scn.rf_faults)
+    safety = topics.get("/safety", [])
+    states = [r["state"] for r in topics.get("/state", [])]
+    did, recover = "nominal throughout", "-"
+    if win is not None:
+        recover = None
+        during = [r["state"] for r in safety if r["t"] >= win[0]]
+        seen = list(dict.fromkeys(during))  # in order, once each
+        did = " -> ".join(seen) if seen and seen != ["nominal"] else "nominal throughout"
+        if "failsafe" in states:
+            did += "; asked the autopilot to hold"
+        back = [r["t"] for r in safety if r["t"] >= win[1] and r["state"] == "nominal"]
+        last_bad = [r["t"] for r in safety if r["t"] >= win[0] and r["state"] != "nominal"]
+        if not last_bad:
+            recover = 0.0  # it never left nominal
+        elif back and back[-1] >= last_bad[-1]:
+            # back to nominal, then the clearance back within RECOVER_TOL_M of the plan
+            t_nom = min(t for t in back if t >= last_bad[-1])
+            ok = [r["t"] for r in flown if r["t"] >= t_nom and abs(r["clearance"] - c_star) <= RECOVER_TOL_M]
+            recover = (ok[0] - win[1]) if ok else None
+    x0 = flown[0]["x"] if flown else 0.0
+    return {
+        "min_clear": min_clear,
+        "max_above_plan": above,
+        "crashed": crashed,
+        "fly_away": above > FLY_AWAY_M,
+        "flown_m": (flown[-1]["x"] - x0) if flown else 0.0,
+        "did": did,
+        "recover_s": recover,
+        "final": status,
+    }
+
+
+def fly_case(scn: Scenario, out_dir: str = "out/reliability") -> dict:
+    """The sweep's flight function: one in-process flight -> ``analyse``'s numbers."""
+    from tools.fly import fly
+
+    res = fly(scn, out_dir=out_dir, transport="pipe", companion_topics=TOPICS)
+    return analyse(scn, res.truth_rows, res.extra.get("topics", {}), res.status, res.engage_t)
+
+
+# --- signing ----------------------------------------------------------------------------------------
+WRONG_KEY = hashlib.sha256(b"not the key").digest()
+
+
+def _attack_frames(seq: int) -> list[bytes]:
+    """An attacker on the link posing as the companion (1:191): a setpoint 30 m below the origin and a
+    forced disarm, each unsigned and signed with the wrong key."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    out = []
+    for key in (None, WRONG_KEY):
+        mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+        mav.seq = seq & 0xFF
+        if key is not None:
+            mav.signing.secret_key, mav.signing.sign_outgoing = key, True
+            mav.signing.timestamp = 10**12 + seq
+        dive = mavlink.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0b0000_1111_1111_1000, 0.0, 0.0, 30.0, 0, 0, 0, 0, 0, 0, 0, 0
+        )
+        disarm = mavlink.MAVLink_command_long_message(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)
+        out += [bytes(dive.pack(mav)), bytes(disarm.pack(mav))]
+    return out
+
+
+def signing_attack(out_dir, key: bytes, every: int = 5, distance_m: float = 60.0) -> dict:
+    """Both programs signed (``--require-signing``), flying ``distance_m`` in position mode over flat ground;
+    every ``every`` periods 2 unsigned + 2 wrongly signed attack frames go into the SITL and one unsigned
+    fake LOCAL_POSITION_NED ("you are at 500 m") into the companion. Returns the counts and the flight."""
+    from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from companion.app import Companion
+    from companion.cli import config_from_args
+    from companion.link import signing
+    from companion.link.memory import pipe_pair
+    from companion.log.reader import read_json_topic
+    from sitl import cli as sitl_cli
+    from sitl import signing as sitl_signing
+    from sitl.sim import Simulator
+    from tools.fly import companion_args, sitl_args
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    scn = Scenario(
+        start="airborne", mode="position", controller="position", distance_m=distance_m, terrain="flat"
+    )
+    truth = out_dir / "signing-truth.mcap"
+    a, b = pipe_pair()
+    sim_args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", truth, lockstep=False))
+    sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(truth))
+    cfg = signing.SigningConfig(key, require=True, source="reliability")
+    sitl_signing.enable(sim, cfg)
+    comp_cfg = config_from_args(
+        companion_args(scn, "pipe", out_dir / "signing-companion.mcap", lockstep=False)
+    )
+    comp = Companion(comp_cfg, b, log_path=None, clock=lambda: sim.t)
+    unsigned_before = comp.link.counters["out"]  # its first heartbeat and STATUSTEXT, sent before the key
+    signing.apply(comp.link.mav, cfg)
+    spoof = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    rounds = 0
+    try:
+        while not comp.done and sim.t < 30.0 and comp.state not in ("holding", "failsafe"):
+            sim.step_period()
+            if sim.period % every == 0:
+                for frame in _attack_frames(sim.period):
+                    b.write(frame)  # into the SITL's input, as if the companion had sent it
+                lpn = mavlink.MAVLink_local_position_ned_message(int(sim.t * 1000), 0, 0, -500.0, 0, 0, 0)
+                a.write(bytes(lpn.pack(spoof)))  # into the companion's input
+                rounds += 1
+            comp.spin_once()
+    finally:
+        comp.close()
+        sim.close()
+    rows = read_json_topic(truth, "/truth")
+    flown = [r for r in rows if r["t"] >= (comp.engaged_t or 0.0)]
+    return {
+        "rounds": rounds,
+        "attack_frames_to_sitl": 4 * rounds,
+        "fake_positions_to_companion": rounds,
+        "unsigned_before_key": unsigned_before,
+        "sitl": sitl_signing.counts(sim),
+        "companion": signing.counts(comp.link.mav),
+        "companion_bad_data": comp.link.counters["bad_data"],
+        "state": comp.state,
+        "status": comp.status,
+        "flown_m": max(r["x"] for r in flown) - flown[0]["x"] if flown else 0.0,
+        "min_clear": min(r["clearance"] for r in flown) if flown else None,
+        "always_armed": all(r["armed"] for r in flown),
+        "crashed": any(r["crashed"] for r in rows),
+    }
+
+
+# --- the report -----------------------------------------------------------------------------------------
+def _fmt(v, nd=1) -> str:
+    if v is None:
+        return "never"
+    if v == "-":
+        return v
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def _verdict(r: dict) -> str:
+    if r.get("error"):
+        return "ERROR"
+    return "FAIL" if r["crashed"] or r["fly_away"] else "ok"
+
+
+def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str, wall_s: float) -> str:
+    n = len(rows)
+    fails = [r for r in rows if _verdict(r) != "ok"]
+    worst = min((r["min_clear"] for r in rows if not r.get("error")), default=None)
+    above = max((r["max_above_plan"] for r in rows if not r.get("error")), default=None)
+    lines = [
+        "# Reliability",
+        "",
+        f"Regenerated by `{command}` ({wall_s:.0f} s wall on {platform.machine()}, {os.cpu_count()} cores).",
+        "",
+        "## Summary",
+        "",
+        f"- Fault matrix: {n} flights, {n - len(fails)} ok, {len(fails)} failed (ground contact, a climb "
+        f"of more than {FLY_AWAY_M:g} m above the plan, or an error). Lowest clearance {_fmt(worst)} m; "
+        "largest "
+        f"altitude above the plan {_fmt(above)} m.",
+    ]
+    if fuzz:
+        for res in fuzz["results"]:
+            lines.append(
+                f"- Fuzz ({res['target']}): {res['frames']:,} frames, {res['escaped']} exceptions escaped, "
+                f"bad input counted: {res['counted']}; resident memory {res['rss_mb_start']:.0f} -> "
+                f"{res['rss_mb_end']:.0f} MB after warm-up."
+            )
+    if sign:
+        s, c = sign["sitl"], sign["companion"]
+        lines.append(
+            f"- Signing: {sign['attack_frames_to_sitl']} unsigned/wrongly signed setpoints and disarms "
+            f"rejected by the SITL (rejected {s['rejected']} = 4 x {sign['rounds']} + "
+            f"{sign['unsigned_before_key']} sent before the key; bad signatures {s['bad_signature']}), "
+            f"{c['rejected']} fake positions rejected by the companion, while the signed flight flew "
+            f"{sign['flown_m']:.1f} m (min clearance "
+            f"{sign['min_clear']:.1f} m, armed throughout: {sign['always_armed']}, final: {sign['state']})."
+        )
+    lines += [
+        "",
+        "## Fault matrix",
+        "",
+        f"Each flight starts airborne at the planned clearance (40 m) and flies {DISTANCE_M:g} m at 10 m/s; "
+        f"the fault starts {FAULT_AT_S:g} s in (`sitl --rf-fault`, recorded on the truth log's `/faults`). "
+        "'did' lists the companion's safety states from the fault's start (and whether it asked the "
+        f"autopilot to hold); 'recovered' is the time from the fault's end until it was nominal again and "
+        f"within {RECOVER_TOL_M:g} m of the planned clearance ('never': it handed the vehicle to the "
+        "autopilot's hold, or the flight ended first).",
+        "",
+        "| fault | airframe | terrain | mode | flavor | min clear [m] | max above plan [m] | did "
+        "| recovered [s] | final | verdict |",
+        "|---|---|---|---|---|---:|---:|---|---:|---|---|",
+    ]
+    for r in rows:
+        if r.get("error"):
+            lines.append(
+                f"| {r['fault']} | {r['preset']} | {r['terrain']} | {r['mode']} | {r['flavor']} | | | "
+                f"{r['error'][:80]} | | | ERROR |"
+            )
+            continue
+        lines.append(
+            f"| {r['fault']} | {r['preset']} | {r['terrain']} | {r['mode']} | {r['flavor']} | "
+            f"{_fmt(r['min_clear'])} | {_fmt(r['max_above_plan'])} | {r['did']} | {_fmt(r['recover_s'])} | "
+            f"{r['final'].replace('|', '/')[:60]} | {_verdict(r)} |"
+        )
+    if fuzz:
+        lines += [
+            "",
+            "## Fuzz",
+            "",
+            f"`{fuzz['command']}` ({fuzz['wall_s']:.0f} s wall, peak resident memory "
+            f"{fuzz['max_rss_mb']:.0f} MB):",
+            "",
+            "```json",
+            json.dumps(fuzz["results"], indent=1),
+            "```",
+        ]
+    if sign:
+        lines += ["", "## Signing", "", "```json", json.dumps(sign, indent=1), "```"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tools.sweep import run_sweep
+
+    p = argparse.ArgumentParser(prog="python -m tools.reliability", description=__doc__.splitlines()[0])
+    p.add_argument("--presets", default="thesis,realistic")
+    p.add_argument("--terrains", default="step,random")
+    p.add_argument("--modes", default="attitude,position")
+    p.add_argument("--flavors", default="ardupilot,px4")
+    p.add_argument("--faults", default="", help="comma-separated fault labels (default: all of FAULTS)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: all cores)")
+    p.add_argument("--fuzz", default="docs/reliability/fuzz.json", help="the recorded fuzz run's JSON")
+    p.add_argument("--out", default="docs/reliability.md")
+    p.add_argument("--work-dir", default="out/reliability")
+    a = p.parse_args(argv)
+    split = lambda s: [v for v in s.split(",") if v]  # noqa: E731
+    faults = FAULTS
+    if a.faults:
+        known = dict(FAULTS)
+        bad = [f for f in split(a.faults) if f not in known]
+        if bad:
+            p.error(f"unknown fault {bad[0]!r}; choose from: {', '.join(known)}")
+        faults = tuple((f, known[f]) for f in split(a.faults))
+    cases = scenarios(split(a.presets), split(a.terrains), split(a.modes), split(a.flavors), faults)
+    t0 = time.perf_counter()
+    fly_fn = functools.partial(fly_case, out_dir=a.work_dir)
+    rows = run_sweep([s for _, s in cases], fly_fn=fly_fn, jobs=a.jobs, label="faulted flights")
+    for (label, _), row in zip(cases, rows, strict=True):
+        row["fault"] = label
+    sign = signing_attack(a.work_dir, hashlib.sha256(b"reliability report key").digest())
+    fuzz = json.loads(Path(a.fuzz).read_text()) if a.fuzz and Path(a.fuzz).exists() else None
+    command = "python -m tools.reliability " + " ".join(argv if argv is not None else sys.argv[1:])
+    text = render(rows, fuzz, sign, command.strip(), time.perf_counter() - t0)
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(text)
+    raw = Path(a.out).with_suffix("") / "matrix.json"
+    raw.parent.mkdir(parents=True, exist_ok=True)
+    raw.write_text(
+        json.dumps([{k: v for k, v in r.items() if k != "traceback"} for r in rows], indent=1) + "\n"
+    )
+    print(text.split("## Fault matrix")[0])
+    return 0
+
+
+__all__ = ["FAULTS", "analyse", "fly_case", "main", "render", "scenarios", "signing_attack"]
+
+if __name__ == "__main__":
+    sys.exit(main())
