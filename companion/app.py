@@ -30,7 +30,7 @@ from collections import Counter
 
 from companion.config import CompanionConfig, ConfigError
 from companion.cycletime import CycleTimes
-from companion.link import encode
+from companion.link import encode, signing
 from companion.link.connection import Link, Op
 from companion.link.encode import Flavor
 from companion.messages import Attitude, Plan, Position, RangeSample, VehicleState
@@ -71,6 +71,7 @@ class Companion:
         Raises ConfigError (bad stage params), StartCheckError, LogPathError (unwritable log) at once.
         """
         self.cfg = cfg
+        self.allow_sources: signing.Allow = ()  # (sysid, compid | None) acted on; () = all (link.signing)
         self.replay = replay
         self.record_setpoints = record_setpoints or replay
         self._forced = engage_at is not None  # replay engages only where the log did
@@ -279,6 +280,9 @@ class Companion:
             n += 1
             if msg.get_type() == "BAD_DATA":
                 self.link.counters["bad_data"] += 1
+                continue
+            if self.allow_sources and not signing.message_allowed(msg, self.allow_sources):
+                self.counters["foreign_source"] += 1  # not on the allow-list: ignored
                 continue
             self.feed(msg)
         self.tick()

@@ -16,6 +16,7 @@ import sys
 import time
 
 from companion.config import CompanionConfig, ConfigError, load_config
+from companion.link import signing
 
 EXIT_OK, EXIT_FAIL, EXIT_CONFIG = 0, 1, 2
 
@@ -103,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-wall", type=float, metavar="S", help="give up after this many seconds of wall time"
     )
     run.add_argument("--progress-s", type=float, default=5.0, metavar="S", help="progress line period, s (5)")
+    signing.add_arguments(run)  # --signing-key-file/--signing-key-env/--require-signing/--allow-source
     _add_stage_options(run)
     rep = sub.add_parser(
         "replay",
@@ -185,6 +187,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         _err(f"config error: {e}")
         return EXIT_CONFIG
     try:
+        sig, allow = signing.from_args(args)
+    except signing.SigningError as e:
+        _err(str(e))
+        return EXIT_CONFIG
+    try:
         comp = Companion(cfg, cfg.link.connect)
     except (ConfigError, StartCheckError, LogPathError) as e:
         _err(str(e))
@@ -192,6 +199,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     except LinkError as e:
         _err(str(e))
         return EXIT_FAIL
+    signing.apply(comp.link.mav, sig)
+    comp.allow_sources = allow
     _err(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
     last = {"status": comp.status, "t": time.monotonic(), "lost": False}
 

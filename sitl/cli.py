@@ -50,6 +50,7 @@ def _prob(s: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from companion.link import signing as _signing
     from sitl.rangefinder import faults as _faults
 
     p = argparse.ArgumentParser(
@@ -170,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dropout", type=_prob, default=0.0, metavar="P", help="probability of a dropped return")
     p.add_argument("--spike", type=_prob, default=0.0, metavar="P", help="probability of an outlier sample")
     _faults.add_arguments(p)  # --rf-fault KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
+    _signing.add_arguments(p)  # --signing-key-file/--signing-key-env/--require-signing/--allow-source
     p.add_argument("--range-min", type=_nonneg, default=0.2, metavar="M", help="rangefinder minimum range, m")
     p.add_argument(
         "--range-max", type=_positive(float), default=70.0, metavar="M", help="rangefinder maximum range, m"
@@ -279,16 +281,21 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--range-min ({args.range_min}) must be below --range-max ({args.range_max})")
     cfg = config_from_args(args)
 
+    from companion.link import signing
+    from sitl import signing as sitl_signing
     from sitl.dynamics import PresetError
     from sitl.links import LinkError
     from sitl.sim import open_simulator
     from sitl.terrain import TerrainFileError
 
     try:
+        sig, allow = signing.from_args(args)
         sim = open_simulator(cfg)
     except (TerrainFileError, PresetError, LinkError, ValueError, OSError) as e:
         print(f"sitl: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    sitl_signing.enable(sim, sig)
+    sim.allow_sources = allow
 
     stopping = []
 

@@ -14,6 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+from companion.link.signing import message_allowed as _allowed
 from sitl import links as links_mod
 from sitl.autopilot import FLAVORS, Autopilot, AutopilotConfig, Codec
 from sitl.autopilot import streams as S
@@ -180,8 +181,10 @@ class Simulator:
             "lockstep_timeouts": 0,
             "messages_out": 0,
             "bytes_out": 0,
+            "foreign_source": 0,
         }
         self.signer = None  # sitl.signing.FrameSigner when a signing key is set
+        self.allow_sources = ()  # (sysid, compid | None) whose messages are handled; () = all
         self.closed = False
 
     # -------------------------------------------------------------- properties
@@ -301,8 +304,12 @@ class Simulator:
         the latest LOCAL_POSITION_NED. Returns whether an answer arrived (only answers end a lockstep
         free-run: a client that heartbeats every period must not make every period wait for a timeout)."""
         got_setpoint = False
+        allow = self.allow_sources
         for link in self.links:
             for msg in links_mod.drain(link):
+                if allow and not _allowed(msg, allow):  # not on the allow-list: ignored, counted
+                    self._stats["foreign_source"] += 1
+                    continue
                 self.codec.handle(msg, t)
                 mid = msg.get_msgId()
                 if mid in _SETPOINT_IDS:

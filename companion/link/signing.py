@@ -151,10 +151,12 @@ def allowed(src: tuple[int, int], allow: Allow) -> bool:
 
 
 def message_allowed(msg, allow: Allow) -> bool:
-    """``allowed`` for a pymavlink message (BAD_DATA has no source: it is never acted on anyway)."""
+    """``allowed`` for a pymavlink message (BAD_DATA has no source: it passes, to be counted as bad)."""
     if not allow:
         return True
     try:
+        if msg.get_type() == "BAD_DATA":
+            return True
         return allowed((msg.get_srcSystem(), msg.get_srcComponent()), allow)
     except Exception:  # a message without a header: nobody we know sent it
         return False

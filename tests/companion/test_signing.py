@@ -120,3 +120,51 @@ def test_unsigned_and_wrongly_signed_setpoints_and_commands_are_rejected_while_s
     # the fake positions, never used; the SITL's ATTITUDE, LOCAL_POSITION_NED, DISTANCE_SENSOR at 100 Hz
     assert c["rejected"] == n and c["signed_ok"] > 3 * 600
     assert r["companion_bad_data"] >= n
+
+
+def test_both_programs_ignore_and_count_sources_off_the_allow_list():
+    from companion.app import Companion
+    from companion.config import load_config
+    from companion.link.memory import pipe_pair
+    from sitl.sim import SimConfig, Simulator
+
+    # the SITL: a disarm from a GCS (255:190) nobody listed is never handled; the companion's (1:191) is
+    a, b = pipe_pair()
+    with Simulator(SimConfig(start_airborne=True, terrain="flat"), [a]) as sim:
+        sim.allow_sources = signing.parse_allow(["1:191"])
+        gcs = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        comp = mavlink.MAVLink(None, srcSystem=1, srcComponent=191)
+        disarm = mavlink.MAVLink_command_long_message(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0)
+        b.write(bytes(disarm.pack(gcs)))
+        sim.step_period()
+        assert sim.armed and sim.stats["foreign_source"] == 1
+        b.write(bytes(disarm.pack(comp)))
+        sim.step_period()
+        assert not sim.armed and sim.stats["foreign_source"] == 1
+    # the companion: a second "autopilot" (sysid 7) heartbeating is ignored, counted, never adopted
+    a, b = pipe_pair()
+    c = Companion(load_config(None, {"link": {"sysid": 0}}), b)
+    c.allow_sources = signing.parse_allow(["1:1"])
+    other = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+    for _ in range(3):
+        a.write(bytes(mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(other)))
+    c.spin_once()
+    assert c.counters["foreign_source"] == 3 and c.link.counters["heartbeats"] == 0 and c.link.flavor is None
+    a.write(bytes(mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(mavlink.MAVLink(None, 1, 1))))
+    c.spin_once()
+    assert c.link.counters["heartbeats"] == 1 and c.link.target_system == 1
+    c.close()
+
+
+def test_a_missing_key_is_a_usage_error_in_both_programs(capsys, tmp_path):
+    from companion.cli import main as companion_main
+    from sitl.cli import main as sitl_main
+
+    os.environ.pop(signing.DEFAULT_KEY_ENV, None)
+    truth = tmp_path / "truth.mcap"
+    assert sitl_main(["--require-signing", "--duration", "1", "--truth-log", str(truth)]) == 2
+    assert "MAVLINK_SIGNING_KEY is not set" in capsys.readouterr().err and not truth.exists()
+    missing = tmp_path / "nokey"
+    assert companion_main(["run", "--signing-key-file", str(missing), "--connect", "udpin:127.0.0.1:0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(missing) in err[0] and "No such file" in err[0]
