@@ -159,10 +159,12 @@ class CompanionLog:
 
     MAX_PENDING = 512
     MAX_QUEUED = 20_000  # records (about 4 s of a 100 Hz flight with every message logged)
+    MIN_FREE_BYTES = 16 * 1024 * 1024  # a disk with less free space is full: refused before take-off
 
     def __init__(self, path, every_message: bool = True, keep=(), *, max_queued: int | None = None,
-                 lossless: bool | None = None, min_free_bytes: int = 0):  # fmt: skip
-        self.mcap = McapLog(path, keep=keep, min_free_bytes=min_free_bytes)
+                 lossless: bool | None = None, min_free_bytes: int | None = None):  # fmt: skip
+        free = self.MIN_FREE_BYTES if min_free_bytes is None else min_free_bytes
+        self.mcap = McapLog(path, keep=keep, min_free_bytes=free)
         self.path = self.mcap.path
         self.every_message = every_message
         for topic, schema in SCHEMAS.items():

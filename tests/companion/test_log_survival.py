@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 
 from companion.cli import main as companion_main
 from companion.log.mcap_log import LogPathError, McapLog
+from companion.log.topics import CompanionLog
 from companion.replay import replay_file
 from tools.fly import Scenario, companion_args, free_udp_port, sitl_args
 
@@ -129,9 +130,14 @@ def test_an_unwritable_log_path_is_refused_before_take_off(tmp_path, capsys):
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full (Linux)")
-def test_a_full_disk_is_refused_before_take_off(tmp_path):
+def test_a_full_disk_is_refused_before_take_off(tmp_path, monkeypatch, capsys):
     """/dev/full: every write fails with ENOSPC, as a full SD card does."""
     with pytest.raises(LogPathError, match="No space left on device"):
         McapLog("/dev/full")
     with pytest.raises(LogPathError, match="MB free on its disk"):
         McapLog(tmp_path / "c.mcap", min_free_bytes=1 << 60)
+    monkeypatch.setattr(CompanionLog, "MIN_FREE_BYTES", 1 << 60)  # the companion's own floor (16 MB)
+    code = companion_main(["run", "--connect", "udpin:127.0.0.1:0", "--log", str(tmp_path / "c.mcap")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "MB free on its disk" in err[0]
