@@ -223,14 +223,24 @@ def _fmt(v, nd=1) -> str:
 
 
 def _verdict(r: dict) -> str:
+    """ok: flew the whole distance; held: handed the vehicle to the autopilot's hold (a safe outcome of a
+    fault); FAIL: touched the ground, flew away, or neither finished nor handed back (short)."""
     if r.get("error"):
         return "ERROR"
-    return "FAIL" if r["crashed"] or r["fly_away"] else "ok"
+    if r["crashed"] or r["fly_away"]:
+        return "FAIL"
+    if r["final"].startswith("done: safety hold"):
+        return "held"
+    if r["final"].startswith("done: holding") and r["flown_m"] >= DISTANCE_M - 1.0:
+        return "ok"
+    return f"FAIL (short: {r['flown_m']:.0f} m)"
 
 
 def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str, wall_s: float) -> str:
     n = len(rows)
-    fails = [r for r in rows if _verdict(r) != "ok"]
+    verdicts = [_verdict(r) for r in rows]
+    fails = [v for v in verdicts if v not in ("ok", "held")]
+    held = verdicts.count("held")
     worst = min((r["min_clear"] for r in rows if not r.get("error")), default=None)
     above = max((r["max_above_plan"] for r in rows if not r.get("error")), default=None)
     lines = [
@@ -240,11 +250,30 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
         "",
         "## Summary",
         "",
-        f"- Fault matrix: {n} flights, {n - len(fails)} ok, {len(fails)} failed (ground contact, a climb "
-        f"of more than {FLY_AWAY_M:g} m above the plan, or an error). Lowest clearance {_fmt(worst)} m; "
-        "largest "
-        f"altitude above the plan {_fmt(above)} m.",
+        f"- Fault matrix: {n} flights: {n - len(fails) - held} flew the whole {DISTANCE_M:g} m, {held} "
+        f"handed the vehicle to the autopilot's hold, {len(fails)} failed (ground contact, a climb of more "
+        f"than {FLY_AWAY_M:g} m above the plan, an error, or short of the distance without a hold). Lowest "
+        f"clearance {_fmt(worst)} m; largest altitude above the plan {_fmt(above)} m; no ground contact in "
+        f"{sum(not r.get('error') and not r['crashed'] for r in rows)} of {n}.",
     ]
+    for preset in dict.fromkeys(r["preset"] for r in rows):
+        vs = [v for r, v in zip(rows, verdicts, strict=True) if r["preset"] == preset]
+        short = sum(v.startswith("FAIL (short") for v in vs)
+        lines.append(
+            f"  - {preset}: {vs.count('ok')} ok, {vs.count('held')} held, "
+            f"{len(vs) - vs.count('ok') - vs.count('held')} failed ({short} short of the distance)."
+        )
+    for preset in dict.fromkeys(r["preset"] for r in rows):
+        base = [
+            v for r, v in zip(rows, verdicts, strict=True) if r["preset"] == preset and r["fault"] == "none"
+        ]
+        short = [v for v in base if v.startswith("FAIL (short")]
+        if short:
+            lines.append(
+                f"  - {preset}: {len(short)} of {len(base)} flights *without a fault* are short of the distance "
+                "too: its failures are the airframe's baseline (it does not fly the distance within the runner's "
+                "time budget), not reactions to the faults."
+            )
     if fuzz:
         for res in fuzz["results"]:
             lines.append(
@@ -273,21 +302,22 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
         f"within {RECOVER_TOL_M:g} m of the planned clearance ('never': it handed the vehicle to the "
         "autopilot's hold, or the flight ended first).",
         "",
-        "| fault | airframe | terrain | mode | flavor | min clear [m] | max above plan [m] | did "
+        "| fault | airframe | terrain | mode | flavor | flown [m] | min clear [m] | max above plan [m] | did "
         "| recovered [s] | final | verdict |",
-        "|---|---|---|---|---|---:|---:|---|---:|---|---|",
+        "|---|---|---|---|---|---:|---:|---:|---|---:|---|---|",
     ]
-    for r in rows:
+    for r, v in zip(rows, verdicts, strict=True):
         if r.get("error"):
             lines.append(
-                f"| {r['fault']} | {r['preset']} | {r['terrain']} | {r['mode']} | {r['flavor']} | | | "
+                f"| {r['fault']} | {r['preset']} | {r['terrain']} | {r['mode']} | {r['flavor']} | | | | "
                 f"{r['error'][:80]} | | | ERROR |"
             )
             continue
         lines.append(
             f"| {r['fault']} | {r['preset']} | {r['terrain']} | {r['mode']} | {r['flavor']} | "
-            f"{_fmt(r['min_clear'])} | {_fmt(r['max_above_plan'])} | {r['did']} | {_fmt(r['recover_s'])} | "
-            f"{r['final'].replace('|', '/')[:60]} | {_verdict(r)} |"
+            f"{_fmt(r['flown_m'], 0)} | {_fmt(r['min_clear'])} | {_fmt(r['max_above_plan'])} | {r['did']} | "
+            f"{_fmt(r['recover_s'])} | "
+            f"{r['final'].replace('|', '/')[:60]} | {v} |"
         )
     if fuzz:
         lines += [
@@ -319,7 +349,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fuzz", default="docs/reliability/fuzz.json", help="the recorded fuzz run's JSON")
     p.add_argument("--out", default="docs/reliability.md")
     p.add_argument("--work-dir", default="out/reliability")
+    p.add_argument(
+        "--render-only", action="store_true", help="re-render the report from the recorded matrix JSON"
+    )
     a = p.parse_args(argv)
+    raw = Path(a.out).with_suffix("") / "matrix.json"
     split = lambda s: [v for v in s.split(",") if v]  # noqa: E731
     faults = FAULTS
     if a.faults:
@@ -328,23 +362,26 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             p.error(f"unknown fault {bad[0]!r}; choose from: {', '.join(known)}")
         faults = tuple((f, known[f]) for f in split(a.faults))
-    cases = scenarios(split(a.presets), split(a.terrains), split(a.modes), split(a.flavors), faults)
-    t0 = time.perf_counter()
-    fly_fn = functools.partial(fly_case, out_dir=a.work_dir)
-    rows = run_sweep([s for _, s in cases], fly_fn=fly_fn, jobs=a.jobs, label="faulted flights")
-    for (label, _), row in zip(cases, rows, strict=True):
-        row["fault"] = label
+    command = ("python -m tools.reliability " + " ".join(argv if argv is not None else sys.argv[1:])).strip()
+    if a.render_only:
+        rec = json.loads(raw.read_text())
+        rows, command, wall = rec["rows"], rec["command"], rec["wall_s"]
+    else:
+        cases = scenarios(split(a.presets), split(a.terrains), split(a.modes), split(a.flavors), faults)
+        t0 = time.perf_counter()
+        fly_fn = functools.partial(fly_case, out_dir=a.work_dir)
+        rows = run_sweep([s for _, s in cases], fly_fn=fly_fn, jobs=a.jobs, label="faulted flights")
+        for (label, _), row in zip(cases, rows, strict=True):
+            row["fault"] = label
+            row.pop("traceback", None)
+        wall = time.perf_counter() - t0
+        raw.parent.mkdir(parents=True, exist_ok=True)
+        raw.write_text(json.dumps({"command": command, "wall_s": wall, "rows": rows}, indent=1) + "\n")
     sign = signing_attack(a.work_dir, hashlib.sha256(b"reliability report key").digest())
     fuzz = json.loads(Path(a.fuzz).read_text()) if a.fuzz and Path(a.fuzz).exists() else None
-    command = "python -m tools.reliability " + " ".join(argv if argv is not None else sys.argv[1:])
-    text = render(rows, fuzz, sign, command.strip(), time.perf_counter() - t0)
+    text = render(rows, fuzz, sign, command, wall)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(text)
-    raw = Path(a.out).with_suffix("") / "matrix.json"
-    raw.parent.mkdir(parents=True, exist_ok=True)
-    raw.write_text(
-        json.dumps([{k: v for k, v in r.items() if k != "traceback"} for r in rows], indent=1) + "\n"
-    )
     print(text.split("## Fault matrix")[0])
     return 0
 
