@@ -270,9 +270,9 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
         short = [v for v in base if v.startswith("FAIL (short")]
         if short:
             lines.append(
-                f"  - {preset}: {len(short)} of {len(base)} flights *without a fault* are short of the distance "
-                "too: its failures are the airframe's baseline (it does not fly the distance within the runner's "
-                "time budget), not reactions to the faults."
+                f"  - {preset}: {len(short)} of {len(base)} flights *without a fault* are short of the "
+                "distance too: its failures are the airframe's baseline (it does not fly the distance within "
+                "the runner's time budget), not reactions to the faults."
             )
     if fuzz:
         for res in fuzz["results"]:
