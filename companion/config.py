@@ -252,7 +252,7 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "timeout_s": ("s", "without a good reading this long = unhealthy"),
         "stuck_s": ("s", "range frozen this long while it should have changed = stuck (<= 0 disables)"),
         "stuck_tol_m": ("m", "variation below this counts as none"),
-        "stuck_motion_m": ("m", "frozen while climbing/pitching moved the ground it implies this much = stuck"),
+        "stuck_motion_m": ("m", "frozen while climbing/pitching moved the implied ground this much = stuck"),
         "fill_gap_m": ("m", "consecutive hits closer than this along track are joined"),
         "min_beam_down": ("", "a beam whose world down component is below this cannot see terrain"),
         "max_extrapolate_s": ("s", "the vehicle position is moved to the range sample's time up to this"),
