@@ -17,6 +17,7 @@ from mcap.reader import make_reader
 
 from companion.cli import main as companion_main
 from companion.log.mcap_log import LogPathError, McapLog
+from companion.log.reader import read_json_topic
 from companion.log.topics import CompanionLog
 from companion.replay import replay_file
 from tools.fly import Scenario, companion_args, free_udp_port, sitl_args
@@ -141,3 +142,46 @@ def test_a_full_disk_is_refused_before_take_off(tmp_path, monkeypatch, capsys):
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "MB free on its disk" in err[0]
+
+
+def _flight(tmp_path, name, slow_sink):
+    """40 m of the step in position mode over a scripted ArduPilot (in GUIDED in the air); every setpoint
+    the autopilot received. ``slow_sink``: every record's disk write takes 2 ms (a stalled SD card)."""
+    from companion.app import Companion
+    from companion.config import load_config
+    from companion.link.memory import pipe_pair
+    from companion.link.scripted import ScriptedAutopilot
+
+    a, b = pipe_pair()
+    step = lambda x: 5.0 if 20 < x < 40 else 0.0  # noqa: E731
+    ap = ScriptedAutopilot(a, terrain=step, alt=40.0, mode="GUIDED", armed=True)
+    cfg = load_config(None, {"planner": {"name": "gaussian"}, "mission": {"distance_m": 40.0}})
+    comp = Companion(cfg, b, log_path=tmp_path / f"{name}.mcap")
+    comp.log.max_queued = 200
+    if slow_sink:
+        write = comp.log.mcap.write_bytes
+
+        def slow(topic, t, payload):
+            time.sleep(0.002)
+            write(topic, t, payload)
+
+        comp.log.mcap.write_bytes = slow
+    for _ in range(3000):
+        ap.step(0.01)
+        comp.spin_once()
+        if comp.done:
+            break
+    comp.close()
+    return [m.to_dict() for m in ap.setpoints], comp.log.stats, comp.status
+
+
+def test_a_slow_log_disk_changes_nothing_the_vehicle_sees(tmp_path):
+    fast, fast_stats, fast_status = _flight(tmp_path, "fast", slow_sink=False)
+    slow, slow_stats, slow_status = _flight(tmp_path, "slow", slow_sink=True)
+    assert fast_status == slow_status and fast_status.startswith("done")
+    assert len(fast) > 300 and slow == fast  # every setpoint, bit for bit
+    # the stalled disk: records dropped (counted, and said in the log), everything queued still written
+    assert slow_stats["dropped"] > 0 and slow_stats["written"] == slow_stats["queued"]
+    assert fast_stats["dropped"] == 0 and fast_stats["written"] == fast_stats["queued"]
+    notes = read_json_topic(tmp_path / "slow.mcap", "/log")
+    assert notes[-1]["dropped"] == slow_stats["dropped"] and "dropped" in notes[0]["text"]
