@@ -5,6 +5,7 @@
 * the companion (``companion.app.Companion``, logging every message), engaged over a scripted
   autopilot that keeps flying it (``companion.link.scripted.ScriptedAutopilot``): the fuzz frames are
   interleaved with the real telemetry, most of them posing as the autopilot (system 1, component 1);
+  ``companion_engaged``: the same without well-formed vehicle-state frames, so it stays engaged;
 * the SITL (``sitl.sim.Simulator``), flying: the frames pose as the companion (1:191).
 
 Frame kinds (``KINDS``), drawn evenly:
@@ -48,13 +49,24 @@ _IDS = sorted(mavlink.mavlink_map)
 _UNKNOWN_IDS = [i for i in (8, 380, 410, 411, 12900, 16777215) if i not in mavlink.mavlink_map]
 
 
-class FrameMaker:
-    """Seeded generator of hostile frames (``next()`` -> (kind, bytes))."""
+# what the vehicle's own state arrives in: posing as the autopilot with these, the frames are the flight
+# data (a forged reboot, mode or position is what signing is for); without them the engaged pipeline runs
+STATE_IDS = frozenset(
+    getattr(mavlink, f"MAVLINK_MSG_ID_{n}")
+    for n in ("HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR", "SYSTEM_TIME",
+              "GLOBAL_POSITION_INT", "EXTENDED_SYS_STATE", "TIMESYNC")
+)  # fmt: skip
 
-    def __init__(self, seed: int, sysid: int = 1, compid: int = 1):
+
+class FrameMaker:
+    """Seeded generator of hostile frames (``next()`` -> (kind, bytes)); ``exclude``: message ids never
+    made as well-formed frames."""
+
+    def __init__(self, seed: int, sysid: int = 1, compid: int = 1, exclude=frozenset()):
         self.rng = np.random.default_rng(seed)
         self.sysid, self.compid = sysid, compid
         self.seq = 0
+        self._ids = [i for i in _IDS if i not in exclude]
 
     def _frame(self, mid: int, payload: bytes, crc_extra: int, flags: int = 0, src=None) -> bytes:
         sysid, compid = src or (self.sysid, self.compid)
@@ -79,7 +91,7 @@ class FrameMaker:
         return bytes(raw[:cut])
 
     def valid(self) -> bytes:
-        cls = mavlink.mavlink_map[_IDS[int(self.rng.integers(0, len(_IDS)))]]
+        cls = mavlink.mavlink_map[self._ids[int(self.rng.integers(0, len(self._ids)))]]
         return self._frame(cls.id, self._payload(cls), cls.crc_extra)
 
     def next(self) -> tuple[str, bytes]:
@@ -157,8 +169,16 @@ def _finish(res: FuzzResult, trace: bool) -> None:
         tracemalloc.stop()
 
 
-def fuzz_companion(frames: int, seed: int = 0, trace: bool = False, per_step: int = 20) -> FuzzResult:
-    """The companion, engaged in position mode over a scripted ArduPilot, with fuzz frames in its input."""
+def fuzz_companion(
+    frames: int, seed: int = 0, trace: bool = False, per_step: int | None = None, engaged: bool = False
+) -> FuzzResult:
+    """The companion, engaged in position mode over a scripted ArduPilot, with fuzz frames in its input.
+    ``engaged``: no well-formed frames of the vehicle-state messages (``STATE_IDS``), so it stays engaged
+    and every control cycle runs under the fire (otherwise forged heartbeats and reboots keep handing
+    the vehicle back, which is right, and little of the flight runs). ``per_step``: datagrams per 10 ms
+    period (default 20; engaged 2: pymavlink's parser carries a frame across datagrams, so a garbage
+    datagram swallows the real telemetry after it, and 20 a period starve the flight of its data)."""
+    per_step = per_step if per_step is not None else (2 if engaged else 20)
     import tempfile
 
     from companion.app import Companion
@@ -166,18 +186,21 @@ def fuzz_companion(frames: int, seed: int = 0, trace: bool = False, per_step: in
     from companion.link.memory import pipe_pair
     from companion.link.scripted import ScriptedAutopilot
 
-    res = FuzzResult("companion")
+    res = FuzzResult("companion_engaged" if engaged else "companion")
     kinds: Counter = Counter()
-    maker = FrameMaker(seed, sysid=1, compid=1)
+    maker = FrameMaker(seed, sysid=1, compid=1, exclude=STATE_IDS if engaged else frozenset())
     with tempfile.TemporaryDirectory() as tmp:
         a, b = pipe_pair()
         ap = ScriptedAutopilot(a, alt=40.0, mode="GUIDED", armed=True)
         cfg = load_config(None, {"planner": {"name": "qp"}, "mission": {"distance_m": None}})
-        comp = Companion(cfg, b, log_path=os.path.join(tmp, "fuzz.mcap"))
+        # link loss on the simulated clock: a loaded machine must not make the run depend on its speed
+        comp = Companion(cfg, b, log_path=os.path.join(tmp, "fuzz.mcap"), clock=lambda: ap.t)
         warm = max(frames // 10, 1)
         t0 = time.perf_counter()
+        steps = 0
         try:
             while res.frames < frames:
+                steps += 1
                 with contextlib.suppress(Exception):  # the scripted autopilot is not under test
                     ap.step(0.01)
                 for _ in range(per_step):
@@ -199,6 +222,10 @@ def fuzz_companion(frames: int, seed: int = 0, trace: bool = False, per_step: in
             res.counted = {
                 "bad_data": comp.link.counters["bad_data"],
                 "caught_errors": comp.counters["errors"],
+                "control_cycles": comp.counters["cycles"],  # the control path ran under fire too
+                "autopilot_periods": steps,  # each sent ATTITUDE + LOCAL_POSITION_NED + DISTANCE_SENSOR
+                "telemetry_accepted": sum(comp.ingest.accepted.values()),
+                "reboots_seen": comp.link.reboots,
                 "read_errors": comp.counters["read_errors"],
                 "ingest_rejected": sum(comp.ingest.rejected.values()),
                 "log_dropped": comp.log.stats["dropped"],
@@ -255,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m tools.fuzz", description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=1_000_000, help="frames per program (default 10^6)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--target", choices=["both", "companion", "sitl"], default="both")
+    p.add_argument("--target", choices=["all", "companion", "companion_engaged", "sitl"], default="all")
     p.add_argument("--out", help="write the result as JSON here too")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)  # the programs log every odd message they ignore
@@ -263,9 +290,11 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--frames must be >= 1")
     results = []
     t0 = time.perf_counter()
-    if a.target in ("both", "companion"):
+    if a.target in ("all", "companion"):
         results.append(fuzz_companion(a.frames, a.seed))
-    if a.target in ("both", "sitl"):
+    if a.target in ("all", "companion_engaged"):
+        results.append(fuzz_companion(a.frames, a.seed, engaged=True))
+    if a.target in ("all", "sitl"):
         results.append(fuzz_sitl(a.frames, a.seed))
     out = {
         "command": "python -m tools.fuzz " + " ".join(argv if argv is not None else sys.argv[1:]),
