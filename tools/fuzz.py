@@ -203,6 +203,7 @@ def fuzz_companion(
                 steps += 1
                 with contextlib.suppress(Exception):  # the scripted autopilot is not under test
                     ap.step(0.01)
+                ap.setpoints.clear()  # it keeps every setpoint it got: not the companion's memory
                 for _ in range(per_step):
                     n, data = maker.datagram(kinds)
                     a.write(data)
