@@ -203,7 +203,8 @@ def fuzz_companion(
                 steps += 1
                 with contextlib.suppress(Exception):  # the scripted autopilot is not under test
                     ap.step(0.01)
-                ap.setpoints.clear()  # it keeps every setpoint it got: not the companion's memory
+                ap.setpoints.clear()  # it keeps every message it got: not the companion's memory
+                ap.received.clear()
                 for _ in range(per_step):
                     n, data = maker.datagram(kinds)
                     a.write(data)
