@@ -165,6 +165,7 @@ class Companion:
             max_climb_mps=s.max_climb_mps,
             max_descent_mps=s.max_descent_mps,
             min_clearance_m=s.min_clearance_m,
+            max_tilt_rad=cfg.vehicle.max_pitch_rad,
         )
         try:
             self.planner = PLANNERS.create(cfg.planner.name, ctx=ctx, **cfg.planner.params)

@@ -2,7 +2,11 @@
 
 Per sample (:meth:`TerrainEstimator.on_range`):
 
-1. no return -> counted ("no_return"), breaks the health streak, nothing written;
+1. no return -> information, not loss: the whole beam, out to the sensor's max range, crossed free
+   air, so every cell under it gets a free-space bound (``TerrainMap.add_free``) and the reading
+   counts as good for health ("no_return"). Unless the beam would have passed through ground the map
+   already knows (more than ``no_return_tol_m`` below a known cell): that is invalid data
+   ("no_return_through_ground"), it breaks the health streak and writes nothing;
 2. geometry: attitude-compensated hit ``(s, h)`` (:func:`companion.terrain.geometry.beam_hit`),
    the vehicle position first moved to the sample's time with its velocity (<= ``max_extrapolate_s``);
 3. gate: a hit more than ``gate_m`` from a *confident* map cell (>= ``gate_min_count`` samples)
@@ -17,7 +21,9 @@ Per sample (:meth:`TerrainEstimator.on_range`):
    ``filter([1 0.88],1,r)`` on a single sample, returns ``r``: it does nothing. Ours is a real
    one; see ``smoothing``.)
 7. map write: a hit within ``fill_gap_m`` along track of the previous written one is joined to
-   it with ``add_segment``; farther apart (occlusion) the gap is left unknown.
+   it with ``add_segment``; farther apart (occlusion) the gap is left unknown -- but bounded: the
+   beam of every accepted hit crossed free air up to ``free_margin_m`` short of its end, and the
+   beams that see the ground beyond a crest pass over the occluded cells.
 
 Order note: glitch classification runs on the raw height *before* smoothing so that the
 smoother never mixes a spike or the ground behind a crest into the terrain it is following.
@@ -29,6 +35,8 @@ import logging
 import math
 from collections import Counter
 from dataclasses import dataclass
+
+import numpy as np
 
 from companion.filter.glitch import GlitchFilter
 from companion.filter.health import HealthMonitor, SensorHealth, StuckDetector
@@ -60,6 +68,9 @@ class FilterConfig:
     fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
     min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
     max_extrapolate_s: float = 0.2  # s; the position is moved to the range sample's time up to this
+    free_space: bool = True  # record the free-space bound under every beam (hits and no-returns)
+    free_margin_m: float = 1.0  # m along the beam: the free space ends this short of its end (noise)
+    no_return_tol_m: float = 2.0  # m; a no-return whose beam passes this far below known ground is invalid
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -87,12 +98,6 @@ class TerrainEstimator:
     def on_range(self, sample: RangeSample, att: Attitude, pos: Position) -> TerrainHit | None:
         t = sample.t
         self.terrain.follow(pos.x)
-        if sample.distance_m is None:
-            self.counters["no_return"] += 1
-            self.monitor.bad(t, "no return")
-            self._collect()
-            return None
-        r = sample.distance_m
         n, _e, d = beam_world(att, sample.beam_body)
         if d < self.cfg.min_beam_down:
             self.counters["beam_not_down"] += 1
@@ -100,6 +105,11 @@ class TerrainEstimator:
             self._collect()
             return None
         x, z = self._propagate(pos, t)
+        if sample.distance_m is None:
+            self._no_return(t, sample, x, z, n, d)
+            self._collect()
+            return None
+        r = sample.distance_m
         s, h = x + r * n, -(z + r * d)
         hit = TerrainHit(t=t, s=s, h=h, variance=d * d * sample.variance)
         if self._gated(hit):
@@ -109,6 +119,7 @@ class TerrainEstimator:
             return None
         self.monitor.good(t)
         self._stuck(t, r, pos)
+        self._free(x, z, n, d, r)
         dropped0 = self.glitch.dropped
         out, status = self.glitch.update(hit, self.terrain)
         self.counters["glitch_dropped"] += self.glitch.dropped - dropped0
@@ -162,6 +173,31 @@ class TerrainEstimator:
         self._was_stuck = False
 
     # --- internals ----------------------------------------------------------------------------
+    def _free(self, x: float, z: float, n: float, d: float, r: float) -> None:
+        """Free air along the beam from the vehicle to ``free_margin_m`` short of range ``r``."""
+        reach = r - self.cfg.free_margin_m
+        if not self.cfg.free_space or reach <= 0:
+            return
+        s0, z0, s1, z1 = x, -z, x + reach * n, -(z + reach * d)
+        if s1 < s0:
+            s0, z0, s1, z1 = s1, z1, s0, z0
+        self.terrain.add_free(s0, z0, s1, z1)
+
+    def _no_return(self, t: float, sample: RangeSample, x: float, z: float, n: float, d: float) -> None:
+        reach = sample.max_m - self.cfg.free_margin_m
+        s1, z1 = x + reach * n, -(z + reach * d)
+        lo, hi = (x, s1) if s1 >= x else (s1, x)
+        win = self.terrain.window(lo, hi)
+        if win.known.any():
+            beam = -z + (win.s[win.known] - x) * (-d / n if abs(n) > 1e-9 else 0.0)
+            if np.any(beam < win.h[win.known] - self.cfg.no_return_tol_m):
+                self.counters["no_return_through_ground"] += 1
+                self.monitor.bad(t, "no return through known ground")
+                return
+        self.counters["no_return"] += 1
+        self.monitor.good(t)
+        self._free(x, z, n, d, sample.max_m)
+
     def _propagate(self, pos: Position, t: float) -> tuple[float, float]:
         """Vehicle (x, z) at the range sample's time: LOCAL_POSITION_NED and DISTANCE_SENSOR are
         separate streams, and 20 ms at 10 m/s is 0.2 m (two cells) along track."""

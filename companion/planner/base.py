@@ -23,6 +23,8 @@ class PlannerContext:
     max_descent_mps: float = 3.0
     max_vert_accel_mps2: float = 5.0
     min_clearance_m: float = 10.0  # hard floor for look-ahead planners
+    max_accel_mps2: float = 5.0  # m/s^2, horizontal acceleration/braking (the airframe's comfort limit)
+    max_tilt_rad: float = 0.2  # rad, the tilt limit the controller and autopilot respect
 
 
 class Planner(Protocol):

@@ -3,6 +3,11 @@
 Each cell keeps the count, mean and variance (Welford) of the terrain heights
 that fell in it, plus the highest one seen. Cells never hit stay *unknown*
 (occlusion behind a crest, dropouts): the planners must treat them as such.
+
+Free space: every beam -- a hit or a no-return -- crossed the air between the vehicle and its end,
+so the ground under it is lower than the beam there. :meth:`TerrainMap.add_free` records, per cell,
+the lowest beam height that crossed it (``free``, ``+inf`` where no beam crossed): an upper bound of
+the ground that holds for cells never hit too (behind a crest, under a no-return).
 The map holds the ``ahead_m + behind_m`` metres that follow the vehicle: cells that fall
 behind ``behind_m`` are forgotten.
 
@@ -31,6 +36,7 @@ class MapWindow:
     var: np.ndarray  # m^2, variance of the samples + sensor variance (inf where unknown)
     upper: np.ndarray  # m, highest sample seen (nan where unknown)
     known: np.ndarray  # bool
+    free: np.ndarray | None = None  # m, free-space upper bound of the ground (inf where no beam crossed)
 
 
 class TerrainMap:
@@ -48,6 +54,7 @@ class TerrainMap:
         self._svar = np.zeros(size)  # mean of the samples' own variances
         self._var = np.full(size, np.inf)  # sample variance + svar; inf = unknown
         self._upper = np.full(size, -np.inf)  # -inf = unknown
+        self._free = np.full(size, np.inf)  # inf = no beam crossed the cell
         self._base = 0  # absolute cell index held at array position 0
         self._origin = 0  # absolute index of the oldest cell allowed (vehicle - behind)
         self.hits = 0
@@ -81,6 +88,7 @@ class TerrainMap:
             (self._svar, 0.0),
             (self._var, np.inf),
             (self._upper, -np.inf),
+            (self._free, np.inf),
         ):
             if keep:
                 arr[:keep] = arr[shift:]
@@ -137,6 +145,26 @@ class TerrainMap:
             w = min(max(w, 0.0), 1.0)
             self.add_hit(s, h0 + w * (h1 - h0), variance)
 
+    def add_free(self, s0: float, z0: float, s1: float, z1: float) -> int:
+        """The straight beam from ``(s0, z0)`` to ``(s1, z1)`` (along track, height; ``s1 >= s0``) crossed
+        free air: each cell it crosses gets the bound ``free <= the beam's lowest height over the cell``.
+        Cells outside the window are skipped. Returns the number of cells bounded."""
+        if not s1 > s0:
+            return 0
+        cell = self.cell_m
+        i0, i1 = self.cell_of(s0), self.cell_of(s1)
+        lo, hi = max(i0, self._origin), min(i1, self._origin + self._n - 1)
+        if hi < lo:
+            return 0
+        idx = np.arange(lo, hi + 1)
+        slope = (z1 - z0) / (s1 - s0)
+        # the beam's lowest height over a cell is at the cell edge it reaches last (clipped to the beam)
+        edge = np.clip(idx * cell + (0.5 * cell if slope < 0 else -0.5 * cell), s0, s1)
+        z = z0 + slope * (edge - s0)
+        a, b = lo - self._base, hi + 1 - self._base
+        np.minimum(self._free[a:b], z, out=self._free[a:b])
+        return b - a
+
     # --- reading ------------------------------------------------------------------------------
     def _span(self, i0: int, i1: int) -> tuple[int, int]:
         """Array positions ``[a, b)`` of the cells of ``[i0, i1]`` that are inside the window."""
@@ -160,9 +188,10 @@ class TerrainMap:
             known = self._count[a:b] > 0
             upper = self._upper[a:b].copy()
             upper[~known] = np.nan
-            return MapWindow(s=s, h=h, var=var, upper=upper, known=known)
+            return MapWindow(s=s, h=h, var=var, upper=upper, known=known, free=self._free[a:b].copy())
         m = max(s.size, 0)
         h, var, upper = np.full(m, np.nan), np.full(m, np.inf), np.full(m, np.nan)
+        free = np.full(m, np.inf)
         known = np.zeros(m, dtype=bool)
         if b > a:
             j = a + self._base - i0  # output position of array position a
@@ -171,7 +200,8 @@ class TerrainMap:
             h[sl] = self._mean[a:b]
             var[sl] = self._var[a:b]
             upper[sl] = np.where(known[sl], self._upper[a:b], np.nan)
-        return MapWindow(s=s, h=h, var=var, upper=upper, known=known)
+            free[sl] = self._free[a:b]
+        return MapWindow(s=s, h=h, var=var, upper=upper, known=known, free=free)
 
     def raw_cells(self, i0: int, i1: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         """Views ``(mean, highest, count)`` of cells ``i0 .. i1`` -- mean nan and highest -inf where
@@ -184,6 +214,14 @@ class TerrainMap:
         if b - a != i1 - i0 + 1:
             return None
         return self._mean[a:b], self._upper[a:b], self._count[a:b]
+
+    def free_cells(self, i0: int, i1: int) -> np.ndarray | None:
+        """View of the free-space bounds of cells ``i0 .. i1`` (``inf`` where no beam crossed), or None
+        unless all of them are inside the window (as :meth:`raw_cells`; do not write to it)."""
+        a, b = self._span(i0, i1)
+        if b - a != i1 - i0 + 1:
+            return None
+        return self._free[a:b]
 
     def heights_cells(self, i0: int, i1: int) -> np.ndarray:
         """Mean heights of cells ``i0 .. i1`` (a copy; nan where unknown): ``window_cells(i0, i1).h``."""
@@ -226,5 +264,5 @@ class TerrainMap:
 
     @property
     def nbytes(self) -> int:
-        arrays = (self._count, self._mean, self._m2, self._svar, self._var, self._upper)
+        arrays = (self._count, self._mean, self._m2, self._svar, self._var, self._upper, self._free)
         return sum(a.nbytes for a in arrays)

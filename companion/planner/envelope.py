@@ -1,0 +1,369 @@
+"""``envelope``: altitude AND along-track speed over the seen horizon (ours; ``qp`` plans altitude only).
+
+Every ``replan_s`` it plans, from the terrain map:
+
+1. **The ground's ceiling per cell** ``G``: the highest sample where the cell was hit, else the
+   free-space bound (the lowest beam that crossed it: the ground there is lower; a no-return's
+   beam bounds every cell under it), else unknown. The first unknown cell ahead is **the wall**:
+   nothing is known beyond it, so it counts as a wall of any height at the beam's reach.
+   The floor is ``F = G + min_clearance`` (widened by ``pos_margin_m`` along track).
+2. **The speed** ``v_t`` (``<= ctx.speed_mps``): the highest for which, with the planner's horizontal
+   deceleration ``a = min(brake_frac g tan(max_tilt), max_accel)`` and a reaction time ``reaction_s`` (the vehicle
+   keeps its speed that long before it brakes),
+
+   * the vehicle can still stop ``stop_margin_m`` short of the wall: ``v t_r + v^2 / 2a <= d_wall -
+     stop_margin`` (a vehicle already too fast brakes at once: ``v_t = 0``);
+   * it reaches no cell ahead before it can have climbed to that cell's floor: the arrival time
+     (keep the speed ``t_r``, brake to ``v_t``, hold it) ``T_j >= tau_j``, the time the altitude
+     needs to reach ``F_j + alt_margin_m`` climbing as hard as allowed from the plan's state
+     (``ctx.max_climb_mps``, ``ctx.max_vert_accel_mps2``). Closed form per cell, the minimum over
+     the cells; ``v_t = 0`` (stop) when no speed satisfies it.
+
+   It speeds back up at ``accel_frac g tan(max_tilt)``.
+3. **The altitude**: the ``qp`` planner's QP (same variables, weights, rate/acceleration limits,
+   hard floor relaxed to the reachable climb) with the knots where the speed plan puts the vehicle
+   (``s_k``: from the current speed to ``v_t`` at the limits, then ``v_t``), so a stop stacks the
+   knots in place. The last knot's floor also covers the next ``lift_m`` ahead: stopped short of a
+   face, the plan climbs until the beam sees over it, and the wall moves on. Over cells bounded
+   only by free space there is no tracking term and the floor is the bound + min clearance (it may
+   keep flying, never below what the known ground and the bounds allow); it never descends into
+   unknown cells.
+
+**Guarantee (fly within the distance it can see).** At every replan the commanded speed lets the
+vehicle stop short of the first unknown cell, or it brakes at once; and it reaches a cell only after
+it can have climbed above the worst ground the map allows there (the known highest sample or the
+free-space bound) + min clearance. So, as long as the vehicle decelerates at ``a``, reacts within
+``reaction_s`` and tracks the altitude plan within ``alt_margin_m`` (``brake_frac``/``accel_frac``
+keep the planner well inside the tilt limit), it never flies into ground it has not seen, on any
+terrain whose slopes the airframe can climb at zero speed (vertical faces included: it stops and
+climbs). A beam that sees nothing ahead (tilt 0, or pitched back) keeps the vehicle stopped: safe,
+but the mission is not flown.
+
+Output: ``alt_ref``/``climb_ref`` the altitude plan ``lead_s`` ahead, ``speed_ref`` the speed plan
+(rate-limited up by the acceleration limit, a braking target at once). The profile ``s``/``alt``
+is the altitude plan at the knots' times with ``s = x + vx t_k`` (the current speed): a controller
+that maps the profile to time with the current speed (``mpc``) reads the planned altitude at the
+right time even while the speed changes; ``s`` collapses to ``x`` when the vehicle stands still.
+``last_positions`` holds the planned along-track positions of the knots, ``last_limit`` what set
+the speed ("cruise", "wall", "climb").
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+
+from companion.messages import Plan, VehicleState
+from companion.planner.base import PLANNERS, PlannerContext
+from companion.planner.qp import QpPlanner
+from companion.terrain import TerrainMap
+
+log = logging.getLogger(__name__)
+
+G = 9.8
+
+
+@PLANNERS.register(
+    "envelope", "altitude + speed over the seen horizon (OSQP): slows or stops where it cannot climb in time"
+)
+class EnvelopePlanner(QpPlanner):
+    """Altitude and along-track speed, within the airframe's limits and the distance the beam has seen."""
+
+    name = "envelope"
+
+    def __init__(
+        self,
+        ctx: PlannerContext | None = None,
+        knots: int = 40,
+        dt_knot: float = 0.15,
+        w_track: float = 1.0,
+        w_rate: float = 0.01,
+        w_acc: float = 0.05,
+        w_jerk: float = 0.02,
+        down_accel_frac: float = 0.8,
+        brake_frac: float = 0.8,
+        accel_frac: float = 0.5,
+        reaction_s: float = 0.3,
+        stop_margin_m: float = 1.5,
+        pos_margin_m: float = 1.0,
+        alt_margin_m: float = 0.5,
+        climb_lag_s: float = 0.2,
+        lift_m: float = 4.0,
+        slack_s: float = 0.5,
+        lead_s: float | None = None,
+        init: str = "plan",
+        eps: float = 1e-4,
+        behind_m: float = 2.0,
+        polish: bool = True,
+        replan_s: float = 0.05,
+    ):
+        super().__init__(
+            ctx, knots, dt_knot, w_track, w_rate, w_acc, w_jerk, down_accel_frac, lead_s, init, eps,
+            behind_m, polish, replan_s,
+        )  # fmt: skip
+        c = self.ctx
+        for name, v in (("brake_frac", brake_frac), ("accel_frac", accel_frac)):
+            if not 0.0 < v <= 1.0:
+                raise ValueError(f"envelope: {name} must be in (0, 1], got {v}")
+        for name, v in (
+            ("reaction_s", reaction_s), ("stop_margin_m", stop_margin_m), ("pos_margin_m", pos_margin_m),
+            ("alt_margin_m", alt_margin_m), ("climb_lag_s", climb_lag_s), ("lift_m", lift_m),
+        ):  # fmt: skip
+            if not v >= 0.0:
+                raise ValueError(f"envelope: {name} must be >= 0, got {v}")
+        tilt = getattr(c, "max_tilt_rad", 0.2)
+        if not 0.0 < tilt < math.pi / 2:
+            raise ValueError(f"envelope: the tilt limit must be in (0, 90) deg, got {math.degrees(tilt):.1f}")
+        a_max = getattr(c, "max_accel_mps2", math.inf)
+        self.a_brk = min(brake_frac * G * math.tan(tilt), a_max)
+        self.a_acc = min(accel_frac * G * math.tan(tilt), a_max)
+        self.t_r = reaction_s
+        self.stop_margin = stop_margin_m
+        self.pos_margin = pos_margin_m
+        self.alt_margin = alt_margin_m
+        self.climb_lag = climb_lag_s
+        self.lift_m = lift_m
+        self.slack_s = slack_s
+        self._tk_all = np.concatenate([[0.0], self._tk])
+
+    def reset(self) -> None:
+        super().reset()
+        self._speed_ref: float | None = None
+        self._t_ref = 0.0
+        self._knots_t = np.zeros(0)  # absolute time of knots 0..N of the last solve
+        self._knots_alt = np.zeros(0)
+        self.last_positions = np.zeros(0)
+        self.last_limit = ""
+        self.last_wall_m = math.inf
+        self._v_t = self.ctx.speed_mps
+        self._start: tuple[float, float, float] | None = None  # (s from, s to, highest ground) at engagement
+
+    # --- the map ahead ------------------------------------------------------------------------
+    def _cells(self, x: float, terrain: TerrainMap):
+        """(s, mean, known, ceiling G, floor F) from ``behind_m`` behind to the look-ahead length."""
+        c = self.ctx
+        v = c.speed_mps
+        length = (
+            v * self.n * self.dt + v * self.t_r + v * v / (2 * self.a_brk) + self.stop_margin
+            + self.lift_m + self.pos_margin + 2.0
+        )  # fmt: skip
+        length = min(length, terrain.ahead_m - 1.0)
+        cell = terrain.cell_m
+        i0 = terrain.cell_of(x)
+        behind = int(round(self.behind_m / cell))
+        win = terrain.window_cells(i0 - behind, i0 + int(math.ceil(length / cell)))
+        known = win.known
+        free = win.free if win.free is not None else np.full(known.size, np.inf)
+        ceil_g = np.where(known, win.upper, free)  # inf: unknown
+        if self._start is None:  # the ground under the start: no higher than the first hits ahead
+            first = np.flatnonzero(known[behind:])
+            if first.size:
+                j = behind + int(first[0])
+                top = float(win.upper[j : j + int(round(2.0 / cell)) + 1][known[j : j + int(round(2.0 / cell)) + 1]].max())
+                self._start = (x - self.behind_m - 1.0, float(win.s[j]), top)
+        if self._start is not None:
+            lo, hi, top = self._start
+            sel = (win.s >= lo) & (win.s < hi) & ~known
+            if sel.any():
+                ceil_g = np.where(sel, np.minimum(ceil_g, top), ceil_g)
+        return win.s, win.h, known, ceil_g, behind
+
+    # --- speed --------------------------------------------------------------------------------
+    def _tau(self, dz: np.ndarray, v0: float) -> np.ndarray:
+        """Shortest time to climb ``dz`` (m, relative to the plan's altitude) from rate ``v0``."""
+        vc, a = self.ctx.max_climb_mps, self.a_up
+        v0 = min(v0, vc)
+        t_star = (vc - v0) / a
+        y_star = v0 * t_star + 0.5 * a * t_star * t_star
+        dzp = np.maximum(dz, 0.0)
+        t_acc = (-v0 + np.sqrt(np.maximum(v0 * v0 + 2 * a * dzp, 0.0))) / a
+        t = np.where(dzp <= y_star, t_acc, t_star + (dzp - y_star) / vc)
+        return np.where(dz > 0, t + self.climb_lag, 0.0)
+
+    def speed_target(self, v0: float, d: np.ndarray, tau: np.ndarray, d_wall: float) -> tuple[float, str]:
+        """Highest speed ``v_t`` for the wall at ``d_wall`` and cells at ``d`` (> 0) needing ``tau`` (s)."""
+        a, tr, vmax = self.a_brk, self.t_r, self.ctx.speed_mps
+        room = d_wall - self.stop_margin
+        limit = "cruise"
+        if v0 * tr + v0 * v0 / (2 * a) > room:
+            v_wall = 0.0
+        else:
+            v_wall = -a * tr + math.sqrt(a * a * tr * tr + 2 * a * max(room, 0.0))
+        v_t = vmax
+        if v_wall < v_t:
+            v_t, limit = v_wall, "wall"
+        sel = tau > 0
+        if sel.any():
+            d, tau = d[sel], tau[sel]
+            v_avg = d / tau
+            d1 = v0 * tr
+            dp = d - d1
+            tp = tau - tr
+            b = v0 - a * tp
+            root = b + np.sqrt(np.maximum(b * b + 2 * a * dp - v0 * v0, 0.0))
+            root = np.clip(root, 0.0, v0)
+            can_stop = v0 * v0 < 2 * a * dp
+            t_b = tr + (v0 - np.sqrt(np.maximum(v0 * v0 - 2 * a * dp, 0.0))) / a
+            feasible = (dp > 0) & (can_stop | (t_b >= tau))
+            v_brk = np.where(feasible, root, 0.0)
+            v_j = np.where(v_avg >= v0, v_avg, v_brk)
+            # a cell the vehicle reaches before tau whatever it does now: braking does not help a
+            # shortfall of a fraction of a second (the altitude plan climbs at the limit for it)
+            v_j = np.where((v_avg < v0) & ~feasible & (tau <= self.slack_s), np.inf, v_j)
+            v_climb = float(v_j.min())
+            if v_climb < v_t:
+                v_t, limit = v_climb, "climb"
+        return max(v_t, 0.0), limit
+
+    def _positions(self, v0: float, v_t: float) -> np.ndarray:
+        """Along-track distance from now at the knots' times 0..N: ramp from v0 to v_t, then v_t."""
+        a = self.a_acc if v_t >= v0 else self.a_brk
+        t = self._tk_all
+        t_ramp = abs(v_t - v0) / a
+        acc = a if v_t >= v0 else -a
+        tt = np.minimum(t, t_ramp)
+        return v0 * tt + 0.5 * acc * tt * tt + v_t * (t - tt)
+
+    # --- one cycle ----------------------------------------------------------------------------
+    def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan:
+        c, n = self.ctx, self.n
+        p0, v0z, a_prev, anchored = self.anchor.start(t, state.alt, state.vz_up)
+        last = self._last
+        if last is not None and not anchored and self._start is not None and t - last[0] < self.replan_s - 1e-9:
+            return self._continue(t, state)
+        x, v0 = state.x, max(state.vx, 0.0)
+        s, mean, known, ceil_g, behind = self._cells(x, terrain)
+        cell = terrain.cell_m
+        # the wall: the first unknown cell from the vehicle on
+        ahead_unknown = np.flatnonzero(~np.isfinite(ceil_g[behind:]))
+        wall_i = behind + int(ahead_unknown[0]) if ahead_unknown.size else s.size
+        d_wall = (s[wall_i] - 0.5 * cell - x) if wall_i < s.size else (s[-1] - x)
+        self.last_wall_m = d_wall
+        floor = ceil_g + c.min_clearance_m
+        finite = np.isfinite(floor)
+        # unknown cells: at the highest floor known before them (the QP never plans into them)
+        if not finite.all():
+            fill = np.where(finite, floor, -np.inf)
+            fill = np.maximum.accumulate(fill)
+            first = floor[finite][0] if finite.any() else state.alt
+            floor = np.where(finite, floor, np.where(np.isfinite(fill), fill, first))
+        # along-track position uncertainty: a cell's floor holds pos_margin_m either side
+        w = int(round(self.pos_margin / cell))
+        if w > 0:
+            from scipy.ndimage import maximum_filter1d
+
+            floor = maximum_filter1d(floor, size=2 * w + 1, mode="nearest")
+        # speed: wall and time-to-climb over the cells between the vehicle and the wall
+        sel = slice(behind + 1, wall_i)
+        d = s[sel] - x
+        tau = self._tau(floor[sel] + self.alt_margin - p0, v0z)
+        v_t, limit = self.speed_target(v0, d, tau, d_wall)
+        self.last_limit = limit
+        pos = self._positions(v0, v_t)
+        sk = x + pos
+        self.last_positions = sk
+        # the knots' terrain
+        d_k, floor_k, known_k, unknown_k = self._knot_terrain(x, sk, s, mean, known, floor, ceil_g)
+        # lift: the last knot must also clear the next lift_m (seen part only)
+        hi = np.searchsorted(s, min(sk[-1] + self.lift_m, s[min(wall_i, s.size - 1)]), side="right")
+        lo = np.searchsorted(s, sk[-1], side="left")
+        if hi > lo:
+            lift = float(floor[lo:hi].max())
+            floor_k[-1] = max(floor_k[-1], lift)
+            stacked = sk[1:] >= sk[-1] - 1e-6
+            floor_k[stacked] = np.maximum(floor_k[stacked], lift)
+        y, acc = self._solve(p0, v0z, a_prev, d_k, floor_k, known_k, unknown_k)
+        self.anchor.commit(t, p0, v0z, acc, self.dt)
+        lead = self.lead_s
+        a0 = float(acc[0])
+        alt_ref = p0 + v0z * lead + 0.5 * a0 * lead * lead
+        climb_ref = v0z + a0 * lead
+        self._knots_t = t + self._tk_all
+        self._knots_alt = np.concatenate([[p0], p0 + y])
+        speed_ref = self._speed(t, v0, v_t)
+        plan = Plan(
+            t=t,
+            alt_ref=float(alt_ref),
+            climb_ref=float(climb_ref),
+            speed_ref=speed_ref,
+            s=self._profile_s(t, state),
+            alt=self._knots_alt,
+            planner=self.name,
+        )
+        self._last = (t, plan)
+        self._v_t = v_t
+        return plan
+
+    def _speed(self, t: float, v0: float, v_t: float) -> float:
+        """Braking targets at once; speeding up ramps at ``a_acc`` from the vehicle's speed."""
+        if v_t <= v0:
+            ref = v_t
+        else:
+            prev = self._speed_ref if self._speed_ref is not None else v0
+            ref = min(v_t, max(prev, v0) + self.a_acc * max(t - self._t_ref, self.ctx.dt_s))
+        self._speed_ref, self._t_ref = ref, t
+        return float(ref)
+
+    def _profile_s(self, t: float, state: VehicleState) -> np.ndarray:
+        vx = state.vx if state.vx > 0.05 else 0.0
+        return state.x + vx * (self._knots_t - t)
+
+    def _continue(self, t: float, state: VehicleState) -> Plan:
+        alt_ref, climb_ref, _ = self.anchor.at(t + self.lead_s)
+        v0 = max(state.vx, 0.0)
+        return Plan(
+            t=t,
+            alt_ref=alt_ref,
+            climb_ref=climb_ref,
+            speed_ref=self._speed(t, v0, self._v_t),
+            s=self._profile_s(t, state),
+            alt=self._knots_alt,
+            planner=self.name,
+        )
+
+    def _knot_terrain(self, x, sk, s, mean, known, floor, ceil_g):
+        """(D_k, floor_k, known_k, unknown_k) for knots 1..N at positions ``sk[1:]``."""
+        c = self.ctx
+        mid = 0.5 * (sk[:-1] + sk[1:])  # knot k (1..N) covers [mid_{k-1}, mid_k]
+        edges = mid.copy()
+        edges[0] = x  # knot 1 also covers the cells between the vehicle and its own span
+        starts = np.minimum(np.searchsorted(s, edges - 1e-9), s.size - 1)
+        floor_k = np.maximum.reduceat(floor, starts)
+        cnt_k = np.add.reduceat(known, starts, dtype=float)
+        h_k = np.add.reduceat(np.where(known, mean, 0.0), starts)
+        unknown_k = np.maximum.reduceat(~np.isfinite(ceil_g), starts)
+        # stacked knots (a stop) reduce a single cell: give them the cell the vehicle stops over
+        known_k = cnt_k > 0
+        d_k = np.where(known_k, h_k / np.maximum(cnt_k, 1.0), np.nan) + c.clearance_m
+        return d_k, floor_k, known_k, unknown_k
+
+    def _solve(self, p0, v0z, a_prev, d_k, floor_k, known_k, unknown_k):
+        c, n = self.ctx, self.n
+        mask = known_k.tobytes() + unknown_k.tobytes()
+        if mask != self._mask:
+            w = np.where(known_k, self.w_track, 1e-6 * self.w_track)
+            self._solver.update(Px=2.0 * w, Px_idx=self._p_y_idx)
+            self._mask = mask
+            self._wk = w
+            no_descent = unknown_k.copy()
+            no_descent[:-1] |= unknown_k[1:]
+            self._v_lo = np.where(no_descent, 0.0, -c.max_descent_mps)
+        q, lo, hi = self._q, self._l, self._u
+        q[:n] = -2.0 * self._wk * np.where(known_k, d_k - p0, 0.0)
+        q[self._ia] = -2.0 * (self._w_jerk / self.dt) * a_prev
+        lo[0] = hi[0] = v0z * self.dt
+        lo[n] = hi[n] = v0z
+        lo[2 * n : 3 * n] = np.minimum(self._v_lo, v0z + self.a_up * self._tk)
+        hi[2 * n : 3 * n] = np.maximum(c.max_climb_mps, v0z - self.a_dn * self._tk)
+        lo[4 * n : 5 * n] = np.minimum(floor_k - p0, self._reachable(v0z) - 1e-6)
+        self._fast.update(q=q, l=lo, u=hi)
+        res = self._fast.solve()
+        self.solves += 1
+        self.last_status, self.last_iter = res.status, res.iter
+        if res.x is None or not np.isfinite(res.x).all():
+            log.warning("envelope: OSQP failed (%s); climbing at the limit", res.status)
+            acc = np.full(n, self.a_up)
+            return self._rollout(v0z, acc), acc
+        return res.x[:n], res.x[2 * n : 3 * n]
