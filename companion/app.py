@@ -165,6 +165,8 @@ class Companion:
             max_climb_mps=s.max_climb_mps,
             max_descent_mps=s.max_descent_mps,
             min_clearance_m=s.min_clearance_m,
+            max_vert_accel_mps2=cfg.vehicle.max_vert_accel_mps2,  # the airframe's comfort limits
+            max_accel_mps2=cfg.vehicle.max_accel_mps2,
             max_tilt_rad=cfg.vehicle.max_pitch_rad,
         )
         try:

@@ -11,7 +11,21 @@ per step):
          thrust_min <= U_k <= thrust_max,  |U_k - U_{k-1}| <= du_max  (U_{-1} = m g)
          alt_0 = h(0) + c*, vz_0 = 0 (trimmed at the desired clearance over the start)
 
+With ``limits=True`` it also keeps the airframe's comfort limits the companion's planners keep
+(``-max_descent <= vz <= max_climb``, ``-a_down <= U/m - g <= max_vert_accel``, from the airframe file).
+
+With ``speed_free=True`` it chooses the along-track speed too -- never faster than asked, the speed
+changing at most at the airframe's ``max_accel_mps2`` -- and the objective gains a time weight,
+``+ w_time T`` (m^2 per second of flight: slowing down must buy that much squared error). Joint
+altitude-and-speed is not a QP (the terrain is met where the speed puts the vehicle); the speed is
+searched over the family ``v(s) = v* (1 - beta phi(s))``, ``phi = 1`` within ``slow_before_m`` ahead of
+and ``slow_after_m`` past any place where the terrain changes by more than ``feature_m`` (else 0),
+smoothed to the acceleration limit, ``beta`` in ``betas``; each member is the altitude QP above on
+its timing, and the best objective wins (``beta = 0`` is the constant-speed oracle, so it is never
+worse). A restricted search: the true joint optimum can only be lower.
+
     python -m tools.oracle --terrain step
+    python -m tools.oracle --terrain step --preset realistic --limits --speed-free
 """
 
 from __future__ import annotations
@@ -88,6 +102,15 @@ def _load_preset(preset):
     return load_preset(preset)
 
 
+def _limits(preset, g: float, mass: float):
+    """(max_climb, max_descent, a_up, a_down) of the airframe file named like the preset."""
+    from companion.airframe import load_airframe
+
+    af = load_airframe(preset if isinstance(preset, str) else preset.name)
+    a_dn = min(af.max_vert_accel_mps2, 0.8 * g)
+    return af.max_climb_mps, af.max_descent_mps, af.max_vert_accel_mps2, a_dn, af.max_accel_mps2
+
+
 def oracle(
     terrain="step",
     preset="thesis",
@@ -100,13 +123,22 @@ def oracle(
     thrust_limits: bool = True,
     w_effort: float = 1e-4,
     x0_m: float = 0.0,
+    limits: bool = False,
+    speed_free: bool = False,
+    w_time: float = 1.0,
+    betas=(0.0, 0.15, 0.3, 0.45, 0.6, 0.75),
+    feature_m: float = 0.5,
+    slow_before_m: float = 15.0,
+    slow_after_m: float = 5.0,
+    eps: float = 1e-8,
 ) -> OracleResult:
     """Solve the whole-flight QP. ``terrain``/``preset`` are names (sitl) or objects with
     ``.heights(xs)`` / ``.mass_kg, .g, .thrust_min_n, .thrust_max_n``.
 
     ``w_effort`` weighs (U - m g)^2 [1/N^2 relative to m^2]; it only regularises (default keeps its
     share of the objective negligible). ``thrust_limits=False`` drops the thrust bounds (the thesis's
-    "without constraints" case); ``du_max`` [N per step] adds the MPC's rate limit.
+    "without constraints" case); ``du_max`` [N per step] adds the MPC's rate limit. ``limits``: the
+    airframe's comfort limits; ``speed_free``: the speed search (module docstring), ``w_time`` [m^2/s].
     """
     ter = _load_terrain(terrain, seed)
     pre = _load_preset(preset)
@@ -114,9 +146,65 @@ def oracle(
         raise ValueError(
             f"oracle: speed_mps, distance_m and dt must be > 0 (got {speed_mps}, {distance_m}, {dt})"
         )
-    n = int(round(distance_m / speed_mps / dt))
-    t = np.arange(n + 1) * dt
-    x = x0_m + speed_mps * t
+    m, g = float(pre.mass_kg), float(pre.g)
+    lim = _limits(preset, g, m) if (limits or speed_free) else None
+    vert = lim[:4] if limits else None
+    if not speed_free:
+        n = int(round(distance_m / speed_mps / dt))
+        t = np.arange(n + 1) * dt
+        return _altitude_qp(ter, pre, t, x0_m + speed_mps * t, clearance_m, dt, du_max, thrust_limits,
+                            w_effort, x0_m, distance_m, vert, eps)  # fmt: skip
+    a_x = lim[4]
+    ds = 0.1
+    s = np.arange(0.0, distance_m + ds / 2, ds)
+    h = np.asarray(ter.heights(x0_m + s), dtype=float)
+    phi = _features(h, ds, feature_m, slow_before_m, slow_after_m)
+    best, best_j = None, np.inf
+    for beta in betas:
+        v = _accel_limited(speed_mps * (1.0 - beta * phi), ds, a_x, speed_mps)
+        ts = np.concatenate([[0.0], np.cumsum(ds / (0.5 * (v[1:] + v[:-1])))])
+        n = int(np.ceil(ts[-1] / dt))
+        t = np.arange(n + 1) * dt
+        x = x0_m + np.interp(t, ts, s)
+        r = _altitude_qp(ter, pre, t, x, clearance_m, dt, du_max, thrust_limits, w_effort, x0_m, distance_m,
+                         vert, eps)  # fmt: skip
+        e = r.alt - r.terrain - clearance_m
+        j = float(np.sum(e[:-1] ** 2) * dt + w_time * t[-1])
+        log.debug("oracle speed beta %.2f: T %.2f s rms %.4f J %.4f", beta, t[-1], r.rms_err, j)
+        if j < best_j:
+            best, best_j = r, j
+    return best
+
+
+def _features(h: np.ndarray, ds: float, feature_m: float, before_m: float, after_m: float) -> np.ndarray:
+    """1 within ``before_m`` ahead of / ``after_m`` past a cell where h changes by > ``feature_m`` in 1 m."""
+    from scipy.ndimage import maximum_filter1d, minimum_filter1d
+
+    w = max(int(round(1.0 / ds)), 1)
+    span = maximum_filter1d(h, 2 * w + 1, mode="nearest") - minimum_filter1d(h, 2 * w + 1, mode="nearest")
+    hot = (span > feature_m).astype(float)
+    nb, na = int(round(before_m / ds)), int(round(after_m / ds))
+    # phi(s) = 1 if a hot cell lies in [s - after, s + before]
+    return maximum_filter1d(hot, nb + na + 1, origin=(na - nb) // 2, mode="constant")
+
+
+def _accel_limited(v: np.ndarray, ds: float, a: float, v_max: float) -> np.ndarray:
+    """The highest profile <= v whose v^2 changes by at most 2 a ds per cell (forward, backward pass)."""
+    v2 = np.minimum(v, v_max) ** 2
+    v2[0] = min(v2[0], v_max**2)
+    step = 2 * a * ds
+    for i in range(1, v2.size):
+        v2[i] = min(v2[i], v2[i - 1] + step)
+    for i in range(v2.size - 2, -1, -1):
+        v2[i] = min(v2[i], v2[i + 1] + step)
+    return np.sqrt(np.maximum(v2, 0.01))
+
+
+def _altitude_qp(
+    ter, pre, t, x, clearance_m, dt, du_max, thrust_limits, w_effort, x0_m, distance_m, vert, eps
+):
+    """The altitude QP on the timing ``x(t)`` (module docstring)."""
+    n = t.size - 1
     h = np.asarray(ter.heights(x), dtype=float)
     m, g = float(pre.mass_kg), float(pre.g)
     hover = m * g
@@ -154,10 +242,21 @@ def oracle(
     lo = [np.zeros(n_eq)]
     hi = [np.zeros(n_eq)]
     r0 = n_eq
+    u_lo, u_hi = -np.inf, np.inf
     if thrust_limits:
+        u_lo, u_hi = pre.thrust_min_n - hover, pre.thrust_max_n - hover
+    if vert is not None:  # the airframe's comfort limits: rate and vertical acceleration
+        v_up, v_dn, a_up, a_dn = vert
+        kk = np.arange(nd)
+        add(r0 + kk, iW + kk, 1.0)
+        lo.append(np.full(nd, -v_dn))
+        hi.append(np.full(nd, v_up))
+        r0 += nd
+        u_lo, u_hi = max(u_lo, -a_dn * m), min(u_hi, a_up * m)
+    if np.isfinite(u_lo) or np.isfinite(u_hi):
         add(r0 + k, iU + k, 1.0)
-        lo.append(np.full(n, pre.thrust_min_n - hover))
-        hi.append(np.full(n, pre.thrust_max_n - hover))
+        lo.append(np.full(n, u_lo))
+        hi.append(np.full(n, u_hi))
         r0 += n
     if du_max is not None:
         # u_0 - u_{-1} with u_{-1} = 0 (trimmed), then u_k - u_{k-1}
@@ -173,7 +272,7 @@ def oracle(
 
     solver = osqp.OSQP()
     solver.setup(
-        P, q, A, lo_v, hi_v, verbose=False, eps_abs=1e-8, eps_rel=1e-8, max_iter=200000, polishing=True,
+        P, q, A, lo_v, hi_v, verbose=False, eps_abs=eps, eps_rel=eps, max_iter=200000, polishing=True,
         polish_refine_iter=10,
     )  # fmt: skip
     t0 = time.perf_counter()
@@ -186,8 +285,8 @@ def oracle(
         log.warning("oracle QP: OSQP status %r (n=%d)", status, n)
     z = res.x
     d, w, u = z[iD : iD + nd], z[iW : iW + nd], z[iU : iU + nu]
-    if thrust_limits:  # solver tolerance can leave |u| a hair outside; the bound is physical
-        u = np.clip(u, pre.thrust_min_n - hover, pre.thrust_max_n - hover)
+    if np.isfinite(u_lo) or np.isfinite(u_hi):  # solver tolerance can leave |u| a hair outside
+        u = np.clip(u, u_lo, u_hi)
     alt = alt_start + d
     thrust = np.r_[u, u[-1]] + hover
     met = flight_metrics(
@@ -226,11 +325,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--du-max", type=float, default=None, help="|dU| per step [N] (MPC's 3)")
     p.add_argument("--no-thrust-limits", action="store_true")
+    p.add_argument("--limits", action="store_true", help="the airframe's comfort climb/descent/accel limits")
+    p.add_argument("--speed-free", action="store_true", help="choose the speed too (with --w-time)")
+    p.add_argument("--w-time", type=float, default=1.0, help="time weight [m^2 per s of flight]")
     a = p.parse_args(argv)
-    r = oracle(a.terrain, a.preset, a.clearance, a.speed, a.distance, a.dt, a.seed, a.du_max,
-               not a.no_thrust_limits)  # fmt: skip
+    try:
+        r = oracle(
+            a.terrain, a.preset, a.clearance, a.speed, a.distance, a.dt, a.seed, a.du_max,
+            not a.no_thrust_limits, limits=a.limits, speed_free=a.speed_free, w_time=a.w_time,
+        )  # fmt: skip
+    except (ValueError, OSError, OracleError) as e:
+        print(f"tools.oracle: error: {e}", file=sys.stderr)
+        return 2
     for key in ("rms_err", "rss_err", "min_clear", "max_err", "energy", "sat_frac", "solve_s"):
         print(f"{key:>10}: {getattr(r, key):.6g}")
+    print(f"{'duration':>10}: {r.t[-1]:.6g}\n{'mean_v':>10}: {(r.x[-1] - r.x[0]) / r.t[-1]:.6g}")
     return 0
 
 

@@ -185,7 +185,7 @@ class TerrainEstimator:
 
     def _no_return(self, t: float, sample: RangeSample, x: float, z: float, n: float, d: float) -> None:
         reach = sample.max_m - self.cfg.free_margin_m
-        s1, z1 = x + reach * n, -(z + reach * d)
+        s1 = x + reach * n
         lo, hi = (x, s1) if s1 >= x else (s1, x)
         win = self.terrain.window(lo, hi)
         if win.known.any():

@@ -8,8 +8,8 @@ Every ``replan_s`` it plans, from the terrain map:
    nothing is known beyond it, so it counts as a wall of any height at the beam's reach.
    The floor is ``F = G + min_clearance`` (widened by ``pos_margin_m`` along track).
 2. **The speed** ``v_t`` (``<= ctx.speed_mps``): the highest for which, with the planner's horizontal
-   deceleration ``a = min(brake_frac g tan(max_tilt), max_accel)`` and a reaction time ``reaction_s`` (the vehicle
-   keeps its speed that long before it brakes),
+   deceleration ``a = min(brake_frac g tan(max_tilt), max_accel)`` and a reaction time ``reaction_s``
+   (the vehicle keeps its speed -- and its acceleration, read from its pitch -- that long before it brakes),
 
    * the vehicle can still stop ``stop_margin_m`` short of the wall: ``v t_r + v^2 / 2a <= d_wall -
      stop_margin`` (a vehicle already too fast brakes at once: ``v_t = 0``);
@@ -23,8 +23,10 @@ Every ``replan_s`` it plans, from the terrain map:
 3. **The altitude**: the ``qp`` planner's QP (same variables, weights, rate/acceleration limits,
    hard floor relaxed to the reachable climb) with the knots where the speed plan puts the vehicle
    (``s_k``: from the current speed to ``v_t`` at the limits, then ``v_t``), so a stop stacks the
-   knots in place. The last knot's floor also covers the next ``lift_m`` ahead: stopped short of a
-   face, the plan climbs until the beam sees over it, and the wall moves on. Over cells bounded
+   knots in place. The last knot's floor (and its target: the clearance over the highest ground) also
+   covers the next ``lift_m`` ahead, and stopped at the
+   wall (``blocked``) the plan climbs at the limit until the beam sees over what stands there and the
+   wall moves on. Over cells bounded
    only by free space there is no tracking term and the floor is the bound + min clearance (it may
    keep flying, never below what the known ground and the bounds allow); it never descends into
    unknown cells.
@@ -36,7 +38,9 @@ free-space bound) + min clearance. So, as long as the vehicle decelerates at ``a
 ``reaction_s`` and tracks the altitude plan within ``alt_margin_m`` (``brake_frac``/``accel_frac``
 keep the planner well inside the tilt limit), it never flies into ground it has not seen, on any
 terrain whose slopes the airframe can climb at zero speed (vertical faces included: it stops and
-climbs). A beam that sees nothing ahead (tilt 0, or pitched back) keeps the vehicle stopped: safe,
+climbs). It starts with the first beam: before it the speed is kept, and the stretch between the
+vehicle and its first hits is taken as no higher than those hits (nothing else can be known about it
+at engagement). A beam that sees nothing ahead (tilt 0, or pitched back) keeps the vehicle stopped: safe,
 but the mission is not flown.
 
 Output: ``alt_ref``/``climb_ref`` the altitude plan ``lead_s`` ahead, ``speed_ref`` the speed plan
@@ -79,19 +83,20 @@ class EnvelopePlanner(QpPlanner):
         knots: int = 40,
         dt_knot: float = 0.15,
         w_track: float = 1.0,
-        w_rate: float = 0.01,
-        w_acc: float = 0.05,
-        w_jerk: float = 0.02,
+        w_rate: float = 0.001,
+        w_acc: float = 0.01,
+        w_jerk: float = 0.005,
         down_accel_frac: float = 0.8,
         brake_frac: float = 0.8,
         accel_frac: float = 0.5,
-        reaction_s: float = 0.3,
-        stop_margin_m: float = 1.5,
+        reaction_s: float = 0.5,
+        stop_margin_m: float = 2.0,
         pos_margin_m: float = 1.0,
         alt_margin_m: float = 0.5,
         climb_lag_s: float = 0.2,
         lift_m: float = 4.0,
         slack_s: float = 0.5,
+        ramp_lead_s: float = 0.3,
         lead_s: float | None = None,
         init: str = "plan",
         eps: float = 1e-4,
@@ -126,7 +131,11 @@ class EnvelopePlanner(QpPlanner):
         self.climb_lag = climb_lag_s
         self.lift_m = lift_m
         self.slack_s = slack_s
+        self.ramp_lead_s = ramp_lead_s
         self._tk_all = np.concatenate([[0.0], self._tk])
+        from scipy.ndimage import maximum_filter1d  # here, not at import (as osqp in qp)
+
+        self._max_filter = maximum_filter1d
 
     def reset(self) -> None:
         super().reset()
@@ -137,7 +146,9 @@ class EnvelopePlanner(QpPlanner):
         self.last_positions = np.zeros(0)
         self.last_limit = ""
         self.last_wall_m = math.inf
+        self.blocked = False
         self._v_t = self.ctx.speed_mps
+        self._umask: bytes | None = None
         self._start: tuple[float, float, float] | None = None  # (s from, s to, highest ground) at engagement
 
     # --- the map ahead ------------------------------------------------------------------------
@@ -161,7 +172,11 @@ class EnvelopePlanner(QpPlanner):
             first = np.flatnonzero(known[behind:])
             if first.size:
                 j = behind + int(first[0])
-                top = float(win.upper[j : j + int(round(2.0 / cell)) + 1][known[j : j + int(round(2.0 / cell)) + 1]].max())
+                top = float(
+                    win.upper[j : j + int(round(2.0 / cell)) + 1][
+                        known[j : j + int(round(2.0 / cell)) + 1]
+                    ].max()
+                )
                 self._start = (x - self.behind_m - 1.0, float(win.s[j]), top)
         if self._start is not None:
             lo, hi, top = self._start
@@ -182,12 +197,18 @@ class EnvelopePlanner(QpPlanner):
         t = np.where(dzp <= y_star, t_acc, t_star + (dzp - y_star) / vc)
         return np.where(dz > 0, t + self.climb_lag, 0.0)
 
-    def speed_target(self, v0: float, d: np.ndarray, tau: np.ndarray, d_wall: float) -> tuple[float, str]:
-        """Highest speed ``v_t`` for the wall at ``d_wall`` and cells at ``d`` (> 0) needing ``tau`` (s)."""
+    def speed_target(
+        self, v0: float, d: np.ndarray, tau: np.ndarray, d_wall: float, a_now: float = 0.0
+    ) -> tuple[float, str]:
+        """Highest speed ``v_t`` for the wall at ``d_wall`` and cells at ``d`` (> 0) needing ``tau`` (s),
+        from speed ``v0``; a vehicle speeding up at ``a_now`` keeps doing so for the reaction time."""
         a, tr, vmax = self.a_brk, self.t_r, self.ctx.speed_mps
         room = d_wall - self.stop_margin
         limit = "cruise"
-        if v0 * tr + v0 * v0 / (2 * a) > room:
+        a_r = max(a_now, 0.0)
+        d1 = v0 * tr + 0.5 * a_r * tr * tr  # covered before the brakes bite ...
+        v_r = v0 + a_r * tr  # ... and the speed they start from
+        if d1 + v_r * v_r / (2 * a) > room:
             v_wall = 0.0
         else:
             v_wall = -a * tr + math.sqrt(a * a * tr * tr + 2 * a * max(room, 0.0))
@@ -198,14 +219,13 @@ class EnvelopePlanner(QpPlanner):
         if sel.any():
             d, tau = d[sel], tau[sel]
             v_avg = d / tau
-            d1 = v0 * tr
             dp = d - d1
             tp = tau - tr
-            b = v0 - a * tp
-            root = b + np.sqrt(np.maximum(b * b + 2 * a * dp - v0 * v0, 0.0))
+            b = v_r - a * tp
+            root = b + np.sqrt(np.maximum(b * b + 2 * a * dp - v_r * v_r, 0.0))
             root = np.clip(root, 0.0, v0)
-            can_stop = v0 * v0 < 2 * a * dp
-            t_b = tr + (v0 - np.sqrt(np.maximum(v0 * v0 - 2 * a * dp, 0.0))) / a
+            can_stop = v_r * v_r < 2 * a * dp
+            t_b = tr + (v_r - np.sqrt(np.maximum(v_r * v_r - 2 * a * dp, 0.0))) / a
             feasible = (dp > 0) & (can_stop | (t_b >= tau))
             v_brk = np.where(feasible, root, 0.0)
             v_j = np.where(v_avg >= v0, v_avg, v_brk)
@@ -228,10 +248,15 @@ class EnvelopePlanner(QpPlanner):
 
     # --- one cycle ----------------------------------------------------------------------------
     def plan(self, t: float, state: VehicleState, terrain: TerrainMap) -> Plan:
-        c, n = self.ctx, self.n
+        c = self.ctx
         p0, v0z, a_prev, anchored = self.anchor.start(t, state.alt, state.vz_up)
         last = self._last
-        if last is not None and not anchored and self._start is not None and t - last[0] < self.replan_s - 1e-9:
+        if (
+            last is not None
+            and not anchored
+            and self._start is not None
+            and t - last[0] < self.replan_s - 1e-9
+        ):
             return self._continue(t, state)
         x, v0 = state.x, max(state.vx, 0.0)
         s, mean, known, ceil_g, behind = self._cells(x, terrain)
@@ -252,14 +277,14 @@ class EnvelopePlanner(QpPlanner):
         # along-track position uncertainty: a cell's floor holds pos_margin_m either side
         w = int(round(self.pos_margin / cell))
         if w > 0:
-            from scipy.ndimage import maximum_filter1d
-
-            floor = maximum_filter1d(floor, size=2 * w + 1, mode="nearest")
+            floor = self._max_filter(floor, size=2 * w + 1, mode="nearest")
         # speed: wall and time-to-climb over the cells between the vehicle and the wall
         sel = slice(behind + 1, wall_i)
         d = s[sel] - x
         tau = self._tau(floor[sel] + self.alt_margin - p0, v0z)
-        v_t, limit = self.speed_target(v0, d, tau, d_wall)
+        v_t, limit = self.speed_target(v0, d, tau, d_wall, -G * math.tan(state.pitch))
+        if self._start is None:  # no beam yet (the first cycles after engaging): keep the speed
+            v_t, limit = min(v0, c.speed_mps), "no beam yet"
         self.last_limit = limit
         pos = self._positions(v0, v_t)
         sk = x + pos
@@ -269,10 +294,20 @@ class EnvelopePlanner(QpPlanner):
         # lift: the last knot must also clear the next lift_m (seen part only)
         hi = np.searchsorted(s, min(sk[-1] + self.lift_m, s[min(wall_i, s.size - 1)]), side="right")
         lo = np.searchsorted(s, sk[-1], side="left")
-        if hi > lo:
-            lift = float(floor[lo:hi].max())
-            floor_k[-1] = max(floor_k[-1], lift)
-            stacked = sk[1:] >= sk[-1] - 1e-6
+        lift = float(floor[lo:hi].max()) if hi > lo else -math.inf
+        stacked = sk[1:] >= sk[-1] - 1e-6  # the last knot, and every knot of a stop
+        if hi > lo:  # ... aim at the clearance over what lies within lift_m past it, too
+            top = ceil_g[lo:hi][np.isfinite(ceil_g[lo:hi])]
+            if top.size:
+                aim = float(top.max()) + c.clearance_m
+                d_k[stacked] = np.where(known_k[stacked], np.maximum(d_k[stacked], aim), aim)
+                known_k[stacked] = True
+        # blocked: stopped at the wall (nothing known past it, within reach of the stop): climb at the
+        # limit until the beam sees over whatever stands there and the wall moves on
+        self.blocked = v_t == 0.0 and limit == "wall" and d_wall <= self.stop_margin + self.lift_m
+        if self.blocked:
+            lift = max(lift, p0 + 2.0 * c.max_climb_mps)  # 2 s of climb ahead, every replan
+        if math.isfinite(lift):
             floor_k[stacked] = np.maximum(floor_k[stacked], lift)
         y, acc = self._solve(p0, v0z, a_prev, d_k, floor_k, known_k, unknown_k)
         self.anchor.commit(t, p0, v0z, acc, self.dt)
@@ -297,12 +332,14 @@ class EnvelopePlanner(QpPlanner):
         return plan
 
     def _speed(self, t: float, v0: float, v_t: float) -> float:
-        """Braking targets at once; speeding up ramps at ``a_acc`` from the vehicle's speed."""
+        """Braking targets at once; speeding up ramps at ``a_acc`` from the reference (never more than
+        ``ramp_lead_s`` of that ramp ahead of the vehicle's own speed)."""
         if v_t <= v0:
             ref = v_t
         else:
             prev = self._speed_ref if self._speed_ref is not None else v0
-            ref = min(v_t, max(prev, v0) + self.a_acc * max(t - self._t_ref, self.ctx.dt_s))
+            prev = min(max(prev, v0), v0 + self.a_acc * self.ramp_lead_s)
+            ref = min(v_t, prev + self.a_acc * max(t - self._t_ref, self.ctx.dt_s))
         self._speed_ref, self._t_ref = ref, t
         return float(ref)
 
@@ -341,12 +378,15 @@ class EnvelopePlanner(QpPlanner):
 
     def _solve(self, p0, v0z, a_prev, d_k, floor_k, known_k, unknown_k):
         c, n = self.ctx, self.n
-        mask = known_k.tobytes() + unknown_k.tobytes()
-        if mask != self._mask:
+        mask = known_k.tobytes()
+        if mask != self._mask:  # a new Hessian: OSQP refactors, so only when the tracked knots change
             w = np.where(known_k, self.w_track, 1e-6 * self.w_track)
             self._solver.update(Px=2.0 * w, Px_idx=self._p_y_idx)
             self._mask = mask
             self._wk = w
+        umask = unknown_k.tobytes()
+        if umask != self._umask:
+            self._umask = umask
             no_descent = unknown_k.copy()
             no_descent[:-1] |= unknown_k[1:]
             self._v_lo = np.where(no_descent, 0.0, -c.max_descent_mps)
@@ -357,13 +397,17 @@ class EnvelopePlanner(QpPlanner):
         lo[n] = hi[n] = v0z
         lo[2 * n : 3 * n] = np.minimum(self._v_lo, v0z + self.a_up * self._tk)
         hi[2 * n : 3 * n] = np.maximum(c.max_climb_mps, v0z - self.a_dn * self._tk)
-        lo[4 * n : 5 * n] = np.minimum(floor_k - p0, self._reachable(v0z) - 1e-6)
+        # a floor out of reach is lowered to a little under the climb at the limit (not onto it: a
+        # single feasible point is one OSQP cannot find within its tolerance)
+        lo[4 * n : 5 * n] = np.minimum(floor_k - p0, self._reachable(v0z) - 0.05 - 0.02 * self._tk)
         self._fast.update(q=q, l=lo, u=hi)
         res = self._fast.solve()
         self.solves += 1
         self.last_status, self.last_iter = res.status, res.iter
-        if res.x is None or not np.isfinite(res.x).all():
-            log.warning("envelope: OSQP failed (%s); climbing at the limit", res.status)
-            acc = np.full(n, self.a_up)
+        if res.x is None or not np.isfinite(res.x).all() or "solved" not in str(res.status).lower():
+            log.warning("envelope: OSQP %s; climbing at the limit", res.status)
+            acc = np.where(self._tk <= (c.max_climb_mps - v0z) / self.a_up + self.dt, self.a_up, 0.0)
             return self._rollout(v0z, acc), acc
-        return res.x[:n], res.x[2 * n : 3 * n]
+        # an approximate solution (iteration limit) must not command beyond the limits
+        acc = np.clip(res.x[2 * n : 3 * n], -self.a_dn, self.a_up)
+        return res.x[:n], acc

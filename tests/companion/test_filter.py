@@ -285,3 +285,56 @@ def test_position_is_moved_to_the_range_sample_time():
         RangeSample(2.0, 56.569, 0.2, 70.0, beam), LEVEL, pos
     )  # 1 s: too old to trust a model
     assert late.s == pytest.approx(40.0, abs=1e-3)
+
+
+TILTED = (math.sin(math.radians(45.0)), 0.0, math.cos(math.radians(45.0)))
+
+
+def test_no_return_is_free_space_and_a_good_reading():
+    """The whole 70 m beam crossed air: every cell under it is bounded by the beam's height there."""
+    m = TerrainMap()
+    est = TerrainEstimator(FilterConfig(), m)
+    for k in range(3):
+        t = 1.0 + 0.01 * k
+        pos = Position(t=t, x=0.0, y=0.0, z=-40.0, vx=0.0, vy=0.0, vz=0.0)
+        assert est.on_range(RangeSample(t, None, 0.2, 70.0, TILTED), LEVEL, pos) is None
+    assert est.counters["no_return"] == 3 and m.hits == 0
+    assert est.health.healthy  # information, not loss
+    w = m.window(0.0, 60.0)
+    reach = (70.0 - FilterConfig().free_margin_m) * math.sin(math.radians(45.0))  # 48.79 m
+    bounded = np.isfinite(w.free)
+    assert abs(w.s[bounded].max() - reach) <= 0.1
+    # the bound is the beam's height (40 - s at 45 deg), taken at the cell's far edge
+    inner = bounded & (w.s < reach - 0.1)
+    np.testing.assert_allclose(w.free[inner], 40.0 - (w.s[inner] + 0.05), atol=1e-9)
+    assert not w.known.any()
+
+
+def test_a_hit_bounds_the_cells_its_beam_crossed():
+    m = TerrainMap()
+    est = TerrainEstimator(FilterConfig(kind="none"), m)
+    for k in range(3):  # the glitch filter writes the first hits once three agree
+        t = 1.0 + 0.01 * k
+        pos = Position(t=t, x=0.0, y=0.0, z=-40.0, vx=0.0, vy=0.0, vz=0.0)
+        est.on_range(
+            RangeSample(t, 40.0 * math.sqrt(2.0), 0.2, 70.0, TILTED), LEVEL, pos
+        )  # ground 0, 40 m on
+    w = m.window(0.0, 45.0)
+    assert m.height_at(40.0) == pytest.approx(0.0, abs=1e-9)
+    # free air up to 1 m of beam short of the hit (0.71 m along track), never below the ground
+    bounded = np.isfinite(w.free)
+    assert w.s[bounded].max() == pytest.approx(39.3, abs=0.11)
+    assert w.free[bounded].min() > 0.6
+
+
+def test_no_return_through_known_ground_is_invalid():
+    """A no-return whose beam would pass 10 m under ground the map knows is a broken sensor, not air."""
+    m = TerrainMap()
+    for s in np.arange(20.0, 30.0, 0.1):
+        for _ in range(3):
+            m.add_hit(float(s), 25.0)  # a ridge 25 m high, 20-30 m ahead: the beam is at 10-20 m there
+    est = TerrainEstimator(FilterConfig(), m)
+    pos = Position(t=1.0, x=0.0, y=0.0, z=-40.0, vx=0.0, vy=0.0, vz=0.0)
+    est.on_range(RangeSample(1.0, None, 0.2, 70.0, TILTED), LEVEL, pos)
+    assert est.counters["no_return_through_ground"] == 1 and est.counters["no_return"] == 0
+    assert not np.isfinite(m.window(0.0, 60.0).free).any()

@@ -271,3 +271,20 @@ def test_window_by_position_equals_window_by_cells():
     assert m.raw_cells(-5, 10) is None  # reaches outside the map's window
     np.testing.assert_array_equal(m.heights_cells(50, 93), b.h)
     np.testing.assert_array_equal(m.heights_cells(-5, 10), m.window_cells(-5, 10).h)
+
+
+def test_free_space_bound_is_the_lowest_beam_and_survives_a_slide():
+    m = TerrainMap(cell_m=0.1, ahead_m=20.0, behind_m=5.0)
+    assert m.add_free(0.0, 10.0, 10.0, 0.0) == 101  # cells 0..100
+    m.add_free(0.0, 4.0, 10.0, 4.0)  # a lower, level beam: bounds at 4 m where it is below the first
+    w = m.window(0.0, 10.0)
+    first = 10.0 - np.clip(w.s + 0.05, 0.0, 10.0)  # the sloped beam at each cell's far edge
+    np.testing.assert_allclose(w.free, np.minimum(first, 4.0), atol=1e-12)
+    assert not w.known.any() and np.isinf(m.window(10.2, 12.0).free).all()
+    m2 = TerrainMap(cell_m=0.1, ahead_m=20.0, behind_m=5.0)
+    m2.follow(20.0)  # window 15..40 m
+    assert m2.add_free(15.0, 20.0, 40.0, 0.0) == 251
+    before = m2.window(26.0, 40.0).free.copy()
+    m2.follow(30.3)  # origin 25.3 m: past the end of the storage, the live cells move to its front
+    np.testing.assert_allclose(m2.window(26.0, 40.0).free, before, atol=1e-12)
+    assert np.isinf(m2.window(40.1, 50.0).free).all()

@@ -5,14 +5,17 @@ A flight at 10 m/s and 40 m clearance over repeated 5 m steps (30 m long, every 
 consecutive hits, as the terrain stage does) and flies a vertical double integrator. Per-call
 wall time (median, p99, max) of every planner's ``plan`` (flown with the ``mpc`` controller), of
 every controller's ``update`` (fed the ``qp`` plan), and of the whole ``qp`` + ``mpc`` cycle.
-Written as JSON (default ``docs/bench/companion_algos.json``). Targets: mpc p99 <= 1 ms,
-qp + mpc cycle p99 <= 2 ms.
+The map also gets each beam's free-space bound (as the filter stage writes it), which the
+``envelope`` planner reads. Written as JSON (default ``docs/bench/companion_algos.json``) with the
+machine's ``calibration`` (fixed numpy and pure-Python workloads, ms: compare machines by them).
+Targets: mpc p99 <= 1 ms, qp + mpc cycle p99 <= 2 ms, envelope (altitude + speed) plan p99 <= 1.5 ms.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import sys
 import time
@@ -79,6 +82,9 @@ def fly(planner_name: str, controller_name: str, cycles: int) -> tuple[list[floa
         else:
             terrain.add_hit(*hit)
         last = hit
+        reach = math.hypot(hit[0] - x, alt - hit[1]) - 1.0  # free air up to 1 m short of the hit
+        if reach > 0:
+            terrain.add_free(x, alt, x + reach * math.sin(TILT), alt - reach * math.cos(TILT))
         terrain.follow(x)
         state = VehicleState(t=t, x=x, alt=alt, vx=SPEED, vz_up=vz)
         t0 = time.perf_counter()
@@ -98,6 +104,25 @@ def fly(planner_name: str, controller_name: str, cycles: int) -> tuple[list[floa
     return t_plan, t_ctrl
 
 
+def calibration() -> dict:
+    """Best of 5 of two fixed workloads (ms): 200 x 200 matrix products (numpy) and a Python loop."""
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal((200, 200))
+    np_ms, py_ms = [], []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(20):
+            a = a @ a
+            a /= np.abs(a).max()
+        np_ms.append((time.perf_counter() - t0) * 1e3)
+        t0 = time.perf_counter()
+        acc = 0.0
+        for i in range(200_000):
+            acc += i * 0.5
+        py_ms.append((time.perf_counter() - t0) * 1e3)
+    return {"numpy_matmul_20x200_ms": round(min(np_ms), 3), "python_loop_200k_ms": round(min(py_ms), 3)}
+
+
 def run(cycles: int) -> dict:
     terrain = f"{STEP_H_M} m steps, {STEP_LEN_M} m long every {PERIOD_M} m; 45 deg beam"
     out: dict = {
@@ -106,6 +131,8 @@ def run(cycles: int) -> dict:
         "terrain": terrain,
         "python": sys.version.split()[0],
         "machine": platform.machine(),
+        "cpus": os.cpu_count(),
+        "calibration": calibration(),
         "planners": {},
         "controllers": {},
     }
@@ -121,6 +148,7 @@ def run(cycles: int) -> dict:
     out["targets"] = {
         "mpc_p99_le_1ms": out["controllers"]["mpc"]["p99_ms"] <= 1.0,
         "qp_plus_mpc_p99_le_2ms": cycle["p99_ms"] <= 2.0,
+        "envelope_plan_p99_le_1_5ms": out["planners"]["envelope"]["p99_ms"] <= 1.5,
     }
     return out
 

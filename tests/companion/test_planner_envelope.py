@@ -1,0 +1,223 @@
+"""The envelope planner: speed within the seen distance and the climb, altitude over known and free space;
+closed loop: no ground contact for any preset, clearance, speed and beam tilt the config accepts."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.messages import VehicleState
+from companion.planner import PLANNERS, PlannerContext
+from companion.terrain import TerrainMap
+
+CTX = PlannerContext(
+    clearance_m=10.0, speed_mps=10.0, max_climb_mps=5.0, max_descent_mps=3.0, max_vert_accel_mps2=5.0,
+    min_clearance_m=2.5, max_tilt_rad=math.radians(35.0), max_accel_mps2=5.0,
+)  # fmt: skip
+
+
+def _state(x=10.0, alt=10.0, vx=10.0, vz=0.0, t=0.0):
+    return VehicleState(t=t, x=x, alt=alt, vx=vx, vz_up=vz)
+
+
+def _map(h, s1: float, s0: float = 0.0) -> TerrainMap:
+    m = TerrainMap()
+    for s in np.arange(s0, s1 + 1e-9, 0.1):
+        m.add_hit(float(s), h(float(s)))
+    return m
+
+
+def _arrival(p, v0, v_t, d):
+    """Earliest arrival at d: speeding up, at v_t at once; slowing, v0 for t_r, brake to v_t, hold it."""
+    a, tr = p.a_brk, p.t_r
+    if v_t >= v0:
+        return d / v_t
+    if d <= v0 * tr:
+        return d / v0
+    d2 = (v0**2 - v_t**2) / (2 * a)
+    if d - v0 * tr <= d2:
+        return tr + (v0 - math.sqrt(v0**2 - 2 * a * (d - v0 * tr))) / a
+    return math.inf if v_t == 0 else tr + (v0 - v_t) / a + (d - v0 * tr - d2) / v_t
+
+
+def test_speed_stops_short_of_the_wall_it_cannot_see_past():
+    p = PLANNERS.create("envelope", ctx=CTX)
+    a, tr, m = p.a_brk, p.t_r, p.stop_margin
+    assert a == pytest.approx(min(0.8 * 9.8 * math.tan(math.radians(35.0)), 5.0))  # 5.0: the comfort limit
+    for d_wall in (3.0, 8.0, 20.0, 40.0):
+        v, why = p.speed_target(5.0, np.zeros(0), np.zeros(0), d_wall)
+        room = d_wall - m
+        if 5.0 * tr + 25.0 / (2 * a) > room:
+            assert v == 0.0 and why == "wall"  # already too fast for what it sees: brake at once
+        else:
+            assert v * tr + v * v / (2 * a) == pytest.approx(min(room, 10.0 * tr + 50.0 / a), abs=1e-9)
+    assert p.speed_target(10.0, np.zeros(0), np.zeros(0), 200.0) == (10.0, "cruise")
+
+
+@pytest.mark.parametrize("v0", [2.0, 6.0, 10.0])
+@pytest.mark.parametrize("d,tau", [(30.0, 2.0), (30.0, 6.0), (15.0, 5.0), (60.0, 9.0)])
+def test_speed_reaches_no_cell_before_it_can_climb_over_it(v0, d, tau):
+    p = PLANNERS.create("envelope", ctx=CTX)
+    v, why = p.speed_target(v0, np.array([d]), np.array([tau]), 200.0)
+    if v0 * p.t_r + v0 * v0 / (2 * p.a_brk) < d or _arrival(p, v0, 0.0, d) >= tau:
+        assert _arrival(p, v0, v, d) >= tau - 1e-6  # arrives only once the climb is done
+        # ... and no faster speed would: the bound is tight (or the cruise speed)
+        assert v == pytest.approx(10.0) or _arrival(p, v0, v + 0.05, d) < tau
+    assert why in ("cruise", "climb")
+
+
+def test_slows_down_for_a_face_it_cannot_climb_at_speed_and_climbs_at_the_limit():
+    face = lambda s: 20.0 if s >= 40.0 else 0.0  # noqa: E731 - 20 m face, 30 m ahead, top seen
+    p = PLANNERS.create("envelope", ctx=CTX)
+    plan = p.plan(0.0, _state(), _map(face, 100.0))
+    assert p.last_limit == "climb" and plan.speed_ref < 10.0
+    # climbing 12.5 m (floor 22.5 m from 10 m) takes 0.5 + 2.5 - ... s at 5 m/s, 5 m/s^2: it arrives later
+    need = 22.5 + p.alt_margin - 10.0
+    t_climb = 0.5 + (need - 0.625) / 5.0 + p.climb_lag
+    assert _arrival(p, 10.0, plan.speed_ref, 30.0 - p.pos_margin - 0.05) >= t_climb - 0.05
+    assert plan.climb_ref > 0.0
+    over = p.last_positions >= 40.0 - p.pos_margin  # knots at the face (with the position margin) or past it
+    assert over.any() and np.all(plan.alt[over] >= 22.5 - 1e-3)  # the floor reached before the face
+
+
+def test_stops_short_of_unknown_terrain_and_climbs_in_place():
+    """Known only up to 3 m ahead (a face hit at 9 m height, nothing beyond): brake, stop, climb."""
+    m = _map(lambda s: 0.0, 15.0)
+    for s in np.arange(15.0, 16.05, 0.1):
+        m.add_hit(float(s), 9.0)
+    p = PLANNERS.create("envelope", ctx=CTX)
+    plan = p.plan(0.0, _state(x=13.0, vx=3.0), m)
+    assert p.last_limit == "wall" and plan.speed_ref == 0.0  # 3 m/s needs 1.8 m, 1.55 m are left
+    assert p.last_wall_m == pytest.approx(16.05 - 13.0, abs=0.06)
+    assert p.last_positions[-1] == pytest.approx(13.0 + 9.0 / (2 * p.a_brk))  # stopped at the limit
+    # the lift: what lies within lift_m of the stop (the 9 m face) must be cleared, so it climbs
+    assert plan.alt[-1] >= 9.0 + CTX.min_clearance_m - 1e-3 and plan.climb_ref > 0.0
+
+
+def test_flies_on_over_free_space_never_below_its_bound():
+    """Hits up to 15 m, then only free-space bounds (a no-return's beam): it keeps the speed and altitude."""
+    m = _map(lambda s: 0.0, 15.0)
+    m.add_free(10.0, 10.0, 70.0, -50.0)  # a beam from the vehicle that never returned
+    p = PLANNERS.create("envelope", ctx=CTX)
+    plan = p.plan(0.0, _state(), m)
+    assert plan.speed_ref == pytest.approx(10.0) and p.last_limit == "cruise"
+    w = m.window(10.0, 80.0)
+    bound = np.where(w.known, w.upper, w.free)
+    floor = np.interp(p.last_positions, w.s, bound) + CTX.min_clearance_m
+    assert np.all(plan.alt >= floor - 1e-3)
+    assert np.all(plan.alt >= 10.0 - 0.3)  # no tracking target over free space: it holds its altitude
+
+
+def test_plan_profile_reads_as_time_with_the_current_speed():
+    p = PLANNERS.create("envelope", ctx=CTX)
+    plan = p.plan(0.0, _state(vx=8.0), _map(lambda s: 0.0, 120.0))
+    np.testing.assert_allclose(plan.s, 10.0 + 8.0 * p.dt * np.arange(p.n + 1))
+    plan = p.plan(0.01, _state(vx=0.0, t=0.01), _map(lambda s: 0.0, 120.0))
+    assert np.all(plan.s == 10.0)  # standing still: the profile collapses (controllers use alt/climb_ref)
+
+
+def test_bad_parameters_are_refused():
+    for kw in ({"brake_frac": 0.0}, {"accel_frac": 1.5}, {"reaction_s": -1.0}):
+        with pytest.raises(ValueError, match="envelope"):
+            PLANNERS.create("envelope", ctx=CTX, **kw)
+
+
+# ------------------------------------------------------------------ closed loop
+
+BUILDING = ((0.0, 0.0), (50.0, 0.0), (50.0, 12.0), (80.0, 12.0), (80.0, 0.0), (400.0, 0.0))
+
+
+def _csv(tmp: Path, name: str, pts) -> str:
+    path = tmp / f"{name}.csv"
+    path.write_text("distance_m,elevation_m\n" + "".join(f"{x:g},{h:g}\n" for x, h in pts))
+    return f"file:{path}"
+
+
+def _fly(tmp, **kw):
+    from tools.fly import Scenario, fly
+
+    kw = {"start": "airborne", "log_messages": False, "truth_rate_hz": 50.0, **kw}
+    scn = Scenario(planner="envelope", controller="mpc", **kw)
+    return fly(scn, out_dir=tmp / "flights", until="holding")
+
+
+def _accepted(**kw) -> bool:
+    from companion.cli import config_from_args
+    from companion.safety import Safety
+    from tools.fly import Scenario, companion_args
+
+    scn = Scenario(**kw)
+    try:
+        cfg = config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
+    except Exception:  # noqa: BLE001 - a refused config
+        return False
+    m = cfg.mission
+    return not Safety(cfg.safety, m.clearance_m, m.tilt_rad, m.max_range_m).start_check()
+
+
+def _presets():
+    from sitl.dynamics.preset import list_presets
+
+    return list_presets()
+
+
+@pytest.mark.loopback
+@pytest.mark.parametrize("preset", _presets())
+def test_stops_and_climbs_over_a_building_at_3m_for_every_preset(tmp_path, preset):
+    """12 m vertical faces at 3 m clearance: no airframe can climb it at speed; each one slows, climbs
+    where it must and flies the mission without touching the ground."""
+    if not _accepted(preset=preset, clearance_m=3.0, speed_mps=10.0):
+        pytest.skip(f"{preset}: 3 m clearance not accepted by the config")
+    r = _fly(tmp_path, preset=preset, terrain=_csv(tmp_path, "building", BUILDING), clearance_m=3.0,
+             speed_mps=10.0, distance_m=100.0)  # fmt: skip
+    m = r.metrics
+    assert not m["crash"] and m["min_clear"] > 0.5, m
+    assert "holding" in r.status and m["distance_m"] >= 99.0, r.status
+
+
+@pytest.mark.loopback
+def test_no_return_beyond_a_crest_is_flown_through(tmp_path):
+    """The issue's case: thesis airframe at 40 m over a hill whose ground drops beyond its crest further
+    than the 70 m beam reaches. It used to end in "safety hold: terrain_failsafe" about 95 m short; a
+    no-return is free space now, and the mission goes on."""
+    pts = [(0.0, 0.0), (40.0, 0.0)] + [
+        (40.0 + i, 12.0 * math.sin(math.pi * i / 80.0) ** 2) for i in range(41)
+    ]
+    pts += [(100.0, 12.0), (100.0, 0.0), (400.0, 0.0)]
+    r = _fly(
+        tmp_path, terrain=_csv(tmp_path, "crest", pts), clearance_m=40.0, speed_mps=10.0, distance_m=200.0
+    )
+    assert "holding" in r.status and "failsafe" not in r.status, r.status
+    assert r.metrics["distance_m"] >= 199.0 and not r.metrics["crash"]
+    assert r.metrics["min_clear"] > 30.0
+
+
+hypothesis = pytest.importorskip("hypothesis")
+st = hypothesis.strategies
+
+
+@pytest.mark.loopback
+@hypothesis.settings(
+    max_examples=5,
+    deadline=None,
+    derandomize=True,
+    phases=(hypothesis.Phase.explicit, hypothesis.Phase.generate),
+)
+@hypothesis.given(
+    preset=st.sampled_from(_presets()),
+    clearance=st.sampled_from([3.0, 5.0, 10.0, 20.0, 40.0]),
+    speed=st.sampled_from([5.0, 10.0, 15.0]),
+    tilt=st.sampled_from([15.0, 30.0, 45.0, 60.0, 75.0]),
+    terrain=st.sampled_from(["building", "step", "double_step"]),
+)
+def test_guarantee_no_ground_contact(tmp_path_factory, preset, clearance, speed, tilt, terrain):
+    """Any preset, clearance, speed and beam tilt the config accepts, over vertical faces: never the ground.
+    From a take-off (the guarantee holds from a start inside it: an airborne start at 15 m/s 10 m over the
+    ground with a 15 deg beam is already too fast to stop within what it sees)."""
+    hypothesis.assume(_accepted(preset=preset, clearance_m=clearance, speed_mps=speed, tilt_deg=tilt))
+    tmp = tmp_path_factory.mktemp("g")
+    ter = _csv(tmp, "building", BUILDING) if terrain == "building" else terrain
+    r = _fly(tmp, preset=preset, terrain=ter, clearance_m=clearance, speed_mps=speed, tilt_deg=tilt,
+             distance_m=70.0, start="ground")  # fmt: skip
+    assert not r.metrics["crash"] and r.metrics["min_clear"] > 0.0, (r.status, r.metrics)

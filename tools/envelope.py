@@ -1,0 +1,447 @@
+"""The envelope report: every airframe preset x clearance x speed x terrain, best method vs thesis method.
+
+    python -m tools.envelope                 # the full grid -> docs/envelope.md + docs/envelope/*.png
+    python -m tools.envelope --quick         # a small grid -> out/envelope/ (never the committed docs)
+    python -m tools.envelope --dask tcp://scheduler:8786
+
+Grid: every preset (``sitl --list-presets``) x clearance 3, 5, 10, 20, 40 m x speed 5, 10, 15 m/s x
+terrain (every built-in profile but ``random``, a building with vertical faces, ``random`` seeds
+0-4), each flown by the best method (``envelope`` + ``mpc``) and the thesis method (``gaussian`` +
+``pid``), 45 deg beam, 110 m, airborne start (the take-off is not the subject), no message log, through
+``tools.sweep.run_sweep`` (local cores or Dask). Per flight: completed (flew the distance without
+ground contact), mean along-track speed, rms clearance error, min clearance, the ratio of rms_err to
+the oracle's (``tools.oracle`` with the airframe's limits and the speed free, ``w_time``), ground contact.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import logging
+import math
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from tools.fly import Scenario
+
+log = logging.getLogger(__name__)
+
+CLEARANCES = (3.0, 5.0, 10.0, 20.0, 40.0)
+SPEEDS = (5.0, 10.0, 15.0)
+RANDOM_SEEDS = (0, 1, 2, 3, 4)
+BEST = ("envelope", "mpc")
+THESIS = ("gaussian", "pid")
+DISTANCE_M = 110.0
+TILT_DEG = 45.0
+W_TIME = 1.0  # m^2 per s, the oracle's time weight
+ORACLE_DT = 0.05
+BUILDING = "building"
+# a 12 m building, 30 m deep, with vertical faces, after 50 m of flat ground
+BUILDING_PROFILE = ((0.0, 0.0), (50.0, 0.0), (50.0, 12.0), (80.0, 12.0), (80.0, 0.0), (400.0, 0.0))
+
+
+def presets() -> list[str]:
+    from sitl.dynamics.preset import list_presets
+
+    return list_presets()
+
+
+def builtin_terrains() -> list[str]:
+    from sitl.terrain import PROFILES
+
+    return [n for n in PROFILES if n != "random"]
+
+
+def write_building(folder: Path) -> str:
+    """The building as a ``file:`` terrain CSV in ``folder``; returns the terrain spec."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{BUILDING}.csv"
+    path.write_text("distance_m,elevation_m\n" + "".join(f"{x:g},{h:g}\n" for x, h in BUILDING_PROFILE))
+    return f"file:{path.resolve()}"
+
+
+def terrain_label(scn: Scenario) -> str:
+    if scn.terrain.startswith("file:"):
+        return Path(scn.terrain[5:]).stem
+    return f"random{scn.seed}" if scn.terrain == "random" else scn.terrain
+
+
+def grid(
+    building: str,
+    preset_names: Sequence[str],
+    clearances: Sequence[float] = CLEARANCES,
+    speeds: Sequence[float] = SPEEDS,
+    terrains: Sequence[str] | None = None,
+    seeds: Sequence[int] = RANDOM_SEEDS,
+    methods=(BEST, THESIS),
+) -> list[Scenario]:
+    ters = [(t, 0) for t in (builtin_terrains() if terrains is None else terrains)]
+    ters += [(building, 0)] + [("random", s) for s in seeds]
+    base = Scenario(
+        start="airborne", log_messages=False, truth_rate_hz=50.0, distance_m=DISTANCE_M, tilt_deg=TILT_DEG
+    )
+    return [
+        dataclasses.replace(
+            base, preset=p, clearance_m=c, speed_mps=v, terrain=t, seed=seed, planner=pl, controller=ct
+        )
+        for p in preset_names
+        for c in clearances
+        for v in speeds
+        for t, seed in ters
+        for pl, ct in methods
+    ]
+
+
+def fly_row(scn: Scenario, out_dir: str) -> dict:
+    """One flight -> the report's numbers (picklable for the sweep's workers)."""
+    from tools.fly import fly
+
+    res = fly(scn, out_dir=out_dir, until="holding")
+    m = res.metrics
+    flown = float(m["distance_m"])
+    dur = float(m["duration_s"])
+    contact = bool(m["crash"])
+    completed = flown >= 0.99 * scn.distance_m and not contact and "holding" in res.status
+    for p in (res.truth_log, res.companion_log):  # the numbers are all the report keeps
+        Path(p).unlink(missing_ok=True)
+    return {
+        "completed": completed,
+        "mean_speed": flown / dur if dur > 0 else 0.0,
+        "rms_err": m["rms_err"],
+        "min_clear": m["min_clear"],
+        "max_err": m["max_err"],
+        "contact": contact,
+        "flown_m": flown,
+        "status": res.status,
+        "sim_s": res.sim_s,
+    }
+
+
+def oracle_row(key: tuple) -> dict:
+    """The oracle of one (preset, clearance, speed, terrain spec, seed)."""
+    from tools.oracle import oracle
+
+    preset, clearance, speed, terrain, seed = key
+    t0 = time.perf_counter()
+    try:
+        r = oracle(
+            terrain, preset, clearance, speed, DISTANCE_M, dt=ORACLE_DT, seed=seed, limits=True,
+            speed_free=True, w_time=W_TIME, betas=(0.0, 0.3, 0.6), eps=1e-5,
+        )  # fmt: skip
+        return {
+            "oracle_rms": r.rms_err,
+            "oracle_v": (r.x[-1] - r.x[0]) / r.t[-1],
+            "oracle_s": time.perf_counter() - t0,
+        }
+    except Exception as e:  # noqa: BLE001 - one unsolvable oracle must not lose the report
+        log.warning("oracle %s: %s", key, e)
+        return {"oracle_rms": math.nan, "oracle_v": math.nan, "oracle_s": time.perf_counter() - t0}
+
+
+def _oracle_key(scn: Scenario) -> tuple:
+    return (scn.preset, scn.clearance_m, scn.speed_mps, scn.terrain, scn.seed)
+
+
+def oracles(keys: Sequence[tuple], jobs: int | None, dask) -> dict[tuple, dict]:
+    from concurrent.futures import ProcessPoolExecutor
+
+    keys = list(dict.fromkeys(keys))
+    if dask is not None:
+        from tools.sweep import _dask_client
+
+        client, owned = _dask_client(dask)
+        try:
+            return dict(zip(keys, client.gather(client.map(oracle_row, keys, pure=False)), strict=True))
+        finally:
+            if owned:
+                client.close()
+    if jobs == 1:
+        return {k: oracle_row(k) for k in keys}
+    with ProcessPoolExecutor(max_workers=jobs) as ex:
+        return dict(zip(keys, ex.map(oracle_row, keys, chunksize=4), strict=True))
+
+
+def start_ok(scn: Scenario) -> bool:
+    """Where the guarantee applies: the companion's config and start check accept the scenario, and the
+    airborne start (at the asked speed, level, over flat ground) is inside the envelope -- the planner could
+    stop within what the beam sees there (a faster start is outside what any planner can promise)."""
+    from companion.cli import config_from_args
+    from companion.planner import PLANNERS, PlannerContext
+    from companion.safety import Safety
+    from tools.fly import companion_args
+
+    try:
+        cfg = config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
+    except Exception:  # noqa: BLE001 - a refused config is the answer
+        return False
+    m, s, v = cfg.mission, cfg.safety, cfg.vehicle
+    if Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m).start_check():
+        return False
+    ctx = PlannerContext(
+        clearance_m=m.clearance_m, speed_mps=m.speed_mps, tilt_rad=m.tilt_rad, max_climb_mps=s.max_climb_mps,
+        max_descent_mps=s.max_descent_mps, min_clearance_m=s.min_clearance_m, max_tilt_rad=v.max_pitch_rad,
+        max_accel_mps2=getattr(v, "max_accel_mps2", 5.0),
+    )  # fmt: skip
+    planner = PLANNERS.create(BEST[0], ctx=ctx)
+    reach = m.clearance_m * math.tan(m.tilt_rad)
+    return planner.speed_target(m.speed_mps, np.zeros(0), np.zeros(0), reach)[0] >= m.speed_mps - 1e-6
+
+
+# ------------------------------------------------------------------ report
+
+
+def _fmt(v, nd=2) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "**no**"
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{nd}f}"
+
+
+def summarize(rows: Sequence[dict]) -> list[dict]:
+    """Per preset x method: flights, completed, ground contacts (where the guarantee applies), mean ratio."""
+    out = []
+    keys = sorted({(r["preset"], r["method"]) for r in rows})
+    for preset, method in keys:
+        rs = [r for r in rows if r["preset"] == preset and r["method"] == method]
+        ok = [r for r in rs if not r.get("error")]
+        ratios = np.array([r["ratio"] for r in ok if math.isfinite(r.get("ratio", math.nan))])
+        out.append(
+            {
+                "preset": preset,
+                "method": method,
+                "flights": len(rs),
+                "errors": len(rs) - len(ok),
+                "applies": sum(1 for r in ok if r["guarantee"]),
+                "completed": sum(1 for r in ok if r["completed"]),
+                "at_speed": sum(1 for r in ok if r["completed"] and r["mean_speed"] >= 0.95 * r["speed_mps"]),
+                "contacts": sum(1 for r in ok if r["contact"]),
+                "contacts_applies": sum(1 for r in ok if r["contact"] and r["guarantee"]),
+                "min_clear": min((r["min_clear"] for r in ok), default=math.nan),
+                "ratio_median": float(np.median(ratios)) if ratios.size else math.nan,
+            }
+        )
+    return out
+
+
+def thesis_scenario(rows: Sequence[dict], preset: str) -> list[dict]:
+    """The thesis scenario (40 m, 10 m/s) on the built-in terrains for one preset and the best method."""
+    return [
+        r
+        for r in rows
+        if r["preset"] == preset and r["clearance_m"] == 40.0 and r["speed_mps"] == 10.0
+        and r["method"] == "+".join(BEST) and r["terrain_label"] in builtin_terrains()
+    ]  # fmt: skip
+
+
+def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str, str]) -> str:
+    best, thesis = "+".join(BEST), "+".join(THESIS)
+    lines = [
+        "# The envelope: every airframe, clearance, speed and terrain",
+        "",
+        f"Regenerated by `{command}` in {wall_s / 60:.1f} min wall ({len(rows)} flights + their oracles). "
+        f"Best method `{best}` (altitude and speed planned together, `companion/planner/envelope.py`), "
+        "thesis "
+        f"method `{thesis}`. Every flight: {TILT_DEG:g}° beam, {DISTANCE_M:g} m asked, airborne start, "
+        "thesis noise (±0.5 m uniform), seed 0 (the `random` terrain's seed is its own).",
+        "",
+        "Columns: *completed* = flew the asked distance without touching the ground; *v* = mean along-track "
+        "speed (m/s; the envelope planner slows where it cannot see far enough or climb in time, so a row "
+        "below the asked speed is the guarantee at work, not a fault hidden); *rms* = rms clearance error "
+        "(m); *min* = minimum clearance (m); *×or* = rms / the oracle's (`tools/oracle.py`: whole flight "
+        f"known, same airframe limits, speed free, time weight {W_TIME:g} m²/s); *contact* = ground contact. "
+        "*applies* = the speed-planning guarantee applies: the companion's start check accepts the scenario "
+        "and the airborne start (at the asked speed) is inside the envelope -- the planner could stop within "
+        "what the beam sees at the start; elsewhere the flight starts already too fast for what it can see.",
+        "",
+        "## Summary",
+        "",
+        "| preset | method | flights | guarantee applies | completed | at ≥95 % speed | ground contacts "
+        "(where it applies) | min clearance [m] | median ×oracle |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for s in summarize(rows):
+        lines.append(
+            f"| {s['preset']} | {s['method']} | {s['flights']} | {s['applies']} | {s['completed']} | "
+            f"{s['at_speed']} | {s['contacts']} ({s['contacts_applies']}) | {_fmt(s['min_clear'])} | "
+            f"{_fmt(s['ratio_median'])} |"
+        )
+    errors = [r for r in rows if r.get("error")]
+    if errors:
+        lines += ["", f"{len(errors)} flights raised: " + "; ".join(sorted({r["error"] for r in errors})[:5])]
+    lines += ["", "## The thesis scenario (40 m, 10 m/s): best method / oracle", ""]
+    ps = sorted({r["preset"] for r in rows})
+    ters = builtin_terrains()
+    lines += ["| terrain | " + " | ".join(ps) + " |", "|---|" + "---:|" * len(ps)]
+    for ter in ters:
+        cells = []
+        for p in ps:
+            r = next((r for r in thesis_scenario(rows, p) if r["terrain_label"] == ter), None)
+            cells.append(
+                "-" if r is None else f"{_fmt(r['ratio'])} ({_fmt(r['rms_err'])} / {_fmt(r['oracle_rms'])})"
+            )
+        lines.append(f"| {ter} | " + " | ".join(cells) + " |")
+    lines += ["", "Cells: ratio (flown rms / oracle rms, m).", ""]
+    for p in ps:
+        lines += [f"## {p}", ""]
+        if p in plots:
+            lines += [f"![{p}]({plots[p]})", ""]
+        lines += [
+            "| clearance [m] | speed [m/s] | terrain | applies | "
+            + " | ".join(
+                f"{m} {c}" for m in (best, thesis) for c in ("completed", "v", "rms", "min", "×or", "contact")
+            )
+            + " |",
+            "|---:|---:|---|---|" + "---|---:|---:|---:|---:|---|" * 2,
+        ]
+        keyed: dict[tuple, dict[str, dict]] = {}
+        for r in rows:
+            if r["preset"] == p:
+                keyed.setdefault((r["clearance_m"], r["speed_mps"], r["terrain_label"]), {})[r["method"]] = r
+        for (c, v, ter), by in sorted(keyed.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2])):
+            any_r = next(iter(by.values()))
+            cells = [f"{c:g}", f"{v:g}", ter, "yes" if any_r["guarantee"] else "no"]
+            for m in (best, thesis):
+                r = by.get(m)
+                if r is None or r.get("error"):
+                    cells += ["error"] + ["-"] * 5
+                    continue
+                cells += [
+                    _fmt(r["completed"]), _fmt(r["mean_speed"], 1), _fmt(r["rms_err"]), _fmt(r["min_clear"]),
+                    _fmt(r["ratio"], 1), "**CONTACT**" if r["contact"] else "0",
+                ]  # fmt: skip
+            lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def plot_preset(rows: Sequence[dict], preset: str, path: Path) -> None:
+    """Clearance vs speed per method, coloured by the minimum clearance over every terrain (thesis-style)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    cmap = plt.get_cmap("RdYlGn")
+    for ax, method in zip(axes, ("+".join(BEST), "+".join(THESIS)), strict=True):
+        rs = [r for r in rows if r["preset"] == preset and r["method"] == method and not r.get("error")]
+        cells: dict[tuple, list] = {}
+        for r in rs:
+            cells.setdefault((r["speed_mps"], r["clearance_m"]), []).append(r)
+        for (v, c), group in cells.items():
+            mc = min(r["min_clear"] for r in group)
+            contacts = sum(1 for r in group if r["contact"])
+            done = sum(1 for r in group if r["completed"])
+            ax.scatter([v], [c], s=900, c=[cmap(min(max(mc / c, 0.0), 1.0))], edgecolors="k", marker="s")
+            ax.annotate(f"{mc:.1f}\n{done}/{len(group)}" + (f"\n{contacts}x!" if contacts else ""), (v, c),
+                        ha="center", va="center", fontsize=7)  # fmt: skip
+        ax.set_title(f"{preset}: {method}")
+        ax.set_xlabel("speed [m/s]")
+        ax.set_yscale("log")
+        ax.set_yticks(CLEARANCES, [f"{c:g}" for c in CLEARANCES])
+        ax.set_xticks(SPEEDS)
+        ax.set_xlim(2.5, 17.5)
+        ax.set_ylim(2.2, 55)
+    axes[0].set_ylabel("clearance [m]")
+    fig.suptitle("min clearance [m] / completed (colour: min clearance / clearance)", fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def run(
+    scenarios: Sequence[Scenario], out_dir: Path, jobs: int | None, dask, progress: bool = True
+) -> list[dict]:
+    from tools.sweep import run_sweep
+
+    flights = out_dir / "flights"
+    rows = run_sweep(
+        scenarios, functools.partial(fly_row, out_dir=str(flights)), jobs=jobs, dask=dask, progress=progress
+    )
+    orc = oracles([_oracle_key(s) for s in scenarios], jobs, dask)
+    applies = {}
+    for scn, r in zip(scenarios, rows, strict=True):
+        r["method"] = f"{scn.planner}+{scn.controller}"
+        r["terrain_label"] = terrain_label(scn)
+        o = orc[_oracle_key(scn)]
+        r.update(o)
+        r["ratio"] = (
+            r["rms_err"] / o["oracle_rms"] if not r.get("error") and o["oracle_rms"] > 0 else math.nan
+        )
+        k = (scn.preset, scn.clearance_m, scn.speed_mps)
+        if k not in applies:
+            applies[k] = start_ok(scn)
+        r["guarantee"] = applies[k]
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tools.envelope", description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "--quick", action="store_true", help="a small grid, written to --out (default out/envelope)"
+    )
+    p.add_argument(
+        "--out", default=None, help="folder of the report (default docs/, or out/envelope with --quick)"
+    )
+    p.add_argument("--jobs", type=int, default=None, help="local worker processes (default all cores)")
+    p.add_argument("--dask", default=None, metavar="SCHEDULER_ADDRESS", help="run on a Dask cluster")
+    p.add_argument("--presets", nargs="*", default=None, help="presets (default: all)")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        names = a.presets or presets()
+        unknown = sorted(set(names) - set(presets()))
+        if unknown:
+            raise ValueError(f"unknown preset {unknown[0]!r}; choose from {', '.join(presets())}")
+    except ValueError as e:
+        print(f"tools.envelope: error: {e}", file=sys.stderr)
+        return 2
+    out = Path(a.out) if a.out else (Path("out/envelope") if a.quick else Path("docs"))
+    if a.quick and out.resolve().is_relative_to(Path("docs").resolve()):
+        print("tools.envelope: error: --quick never writes into docs/ (use --out out/...)", file=sys.stderr)
+        return 2
+    work = Path("out/envelope") if not a.quick else out
+    building = write_building(work / "terrains")
+    if a.quick:
+        scns = grid(building, names[:2] if not a.presets else names, (5.0, 40.0), (10.0,), ("step",), (1,))
+    else:
+        scns = grid(building, names)
+    t0 = time.perf_counter()
+    rows = run(scns, work, a.jobs, a.dask, progress=not a.no_progress)
+    wall = time.perf_counter() - t0
+    plots = {}
+    name = "envelope"
+    for pr in sorted({s.preset for s in scns}):
+        rel = f"{name}/{pr}.png"
+        try:
+            plot_preset(rows, pr, out / rel)
+            plots[pr] = rel
+        except ImportError:
+            log.warning("no matplotlib: no plots")
+    cmd = "python -m tools.envelope" + (" --quick" if a.quick else "")
+    md = markdown(rows, wall, cmd, plots)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{name}.md").write_text(md)
+    from tools.sweep import write_rows
+
+    write_rows(rows, json_path=work / "envelope.json")
+    for s in summarize(rows):
+        print(
+            f"{s['preset']:>14} {s['method']:>16}: {s['completed']}/{s['flights']} completed, "
+            f"{s['at_speed']} at speed, contacts {s['contacts']} ({s['contacts_applies']} where it "
+            f"applies), min clearance {s['min_clear']:.2f} m, median x oracle {s['ratio_median']:.2f}"
+        )
+    print(f"{len(rows)} flights in {wall:.0f} s -> {out / (name + '.md')}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
