@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from tools.metrics import flight_metrics
+from tools.metrics import failed, flight_metrics
 
 LOCKSTEP_TIMEOUT_S = 1.0  # s wall, sitl --lockstep-timeout for two-process flights
 THESIS_METHOD = ("gaussian", "pid")  # the thesis's own method (Ch. 3 / 5: Gaussian planner + PID)
@@ -69,7 +69,7 @@ class Scenario:
     def slug(self) -> str:
         """A file-name-safe name, unique per scenario: a short hash of every field that differs from the
         defaults is appended, so parallel flights never share a log."""
-        base = f"{self.terrain}-{self.label().replace('+', '_')}-{self.tilt_deg:g}deg-s{self.seed}"
+        base = f"{safe_name(self.terrain)}-{self.label().replace('+', '_')}-{self.tilt_deg:g}deg-s{self.seed}"
         diff = [(f.name, getattr(self, f.name)) for f in dataclasses.fields(self)]
         diff = [(k, v) for k, v in diff if v != _DEFAULTS[k]]
         if not diff:
@@ -79,6 +79,43 @@ class Scenario:
 
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
 STARTS = ("ground", "airborne")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be flown (bad terrain, preset or companion config): one line naming it."""
+
+
+def safe_name(text: str) -> str:
+    """``text`` as one file-name component: a ``file:PATH`` terrain becomes ``file-STEM``; anything but
+    letters, digits, ``.``, ``_`` and ``-`` becomes ``_`` (no folders, no drive letters, no ``..``)."""
+    if text.startswith("file:"):
+        text = "file-" + Path(text[5:]).stem
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip(".") or "_"
+
+
+def validate(scn: Scenario) -> None:
+    """Raise :class:`ScenarioError` (one line) for what would stop the flight before it starts: the start,
+    the terrain, the preset (SITL and companion read the same file) and the companion's config."""
+    from companion.config import ConfigError
+    from sitl.dynamics import PresetError, load_preset
+    from sitl.terrain import make_terrain
+
+    if scn.start not in STARTS:
+        raise ScenarioError(f"start must be one of {', '.join(STARTS)}, not {scn.start!r}")
+    from companion.safety import Safety
+
+    try:
+        load_preset(scn.preset)
+        make_terrain(scn.terrain, seed=scn.seed)
+        cfg = companion_config(scn, Path("x.mcap"))
+    except ConfigError as e:
+        raise ScenarioError(f"companion config: {e}") from None
+    except (PresetError, ValueError, OSError) as e:
+        raise ScenarioError(str(e)) from None
+    m = cfg.mission
+    problems = Safety(cfg.safety, m.clearance_m, m.tilt_rad, m.max_range_m).start_check()
+    if problems:  # what the companion's start check would refuse before take-off
+        raise ScenarioError(f"companion start check: {'; '.join(problems)}")
 
 
 @dataclass
@@ -94,6 +131,11 @@ class FlightResult:
     extra: dict = field(default_factory=dict)
     # the /truth rows the metrics came from (kept so callers need not decode the log again)
     truth_rows: list | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def failure(self) -> str | None:
+        """Why the mission failed (not completed, ground contact, never engaged), or None."""
+        return failed(self.metrics)
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(dataclasses.replace(self, truth_rows=None))
@@ -154,6 +196,47 @@ def companion_args(
     )  # fmt: skip
 
 
+def sim_config(scn: Scenario, out: str, truth_log: Path):
+    """The in-process SITL's config, built directly (``sitl_args`` renders the same for a ``sitl`` process
+    without ``--lockstep``; a test checks the two agree)."""
+    from sitl.cli import DEFAULT_SPEEDUP, FREE_RUN_SPEEDUP
+    from sitl.sim import SimConfig
+
+    _check(scn)
+    air = scn.start == "airborne"
+    d = SimConfig()
+    return SimConfig(
+        out=(out,), flavor=scn.flavor, preset=scn.preset, physics=scn.physics, terrain=scn.terrain,
+        tilt_deg=float(scn.tilt_deg), seed=scn.seed, noise=scn.noise, noise_m=float(scn.noise_m),
+        dropout=float(scn.dropout), spike=float(scn.spike), duration_s=sim_timeout_s(scn),
+        truth_log=str(truth_log), truth_rate_hz=float(scn.truth_rate_hz), start_airborne=air,
+        start_alt_m=float(scn.clearance_m) if air else d.start_alt_m,
+        start_vx_mps=float(scn.speed_mps) if air else d.start_vx_mps,
+        thrust_limits=scn.thrust_limits or scn.physics != "planar",
+        speedup=DEFAULT_SPEEDUP, free_run_speedup=FREE_RUN_SPEEDUP,
+    )  # fmt: skip
+
+
+def companion_config(scn: Scenario, log: Path, connect: str = "pipe"):
+    """The in-process companion's config, built directly (``companion_args`` + ``log_config`` render the
+    same for a ``companion`` process without ``--lockstep``; a test checks the two agree)."""
+    from companion.config import load_config
+
+    overrides = {
+        "link": {"connect": connect},
+        "mission": {"clearance_m": float(scn.clearance_m), "speed_mps": float(scn.speed_mps),
+                    "tilt_deg": float(scn.tilt_deg), "distance_m": float(scn.distance_m),
+                    "auto_takeoff": True},
+        "planner": {"name": scn.planner},
+        "controller": {"name": scn.controller, "mode": scn.mode,
+                       "thrust_limits": None if scn.thrust_limits else False},
+        "filter": {"kind": scn.filter},
+        "vehicle": {"airframe": scn.preset},
+        "log": {"path": str(log), "every_message": None if scn.log_messages else False},
+    }  # fmt: skip
+    return load_config(None, overrides)
+
+
 def log_config(scn: Scenario) -> str | None:
     """TOML for the companion settings without a CLI flag (None: the defaults do)."""
     return None if scn.log_messages else "[log]\nevery_message = false\n"
@@ -174,6 +257,8 @@ def evaluate(scn: Scenario, truth_log: Path, engage_t: float | None, rows: list 
         t_from=engage_t,
         x_from=0.0,
         x_to=scn.distance_m,
+        distance_m=scn.distance_m,
+        speed_mps=scn.speed_mps,
     )
 
 
@@ -183,8 +268,9 @@ def engage_time(companion_log: Path) -> float | None:
 
 
 def _engage_from_events(events: list[dict]) -> float | None:
+    """The time of the companion's "engaged: ..." state event (its state machine's transition text)."""
     for ev in events:
-        if "engaged" in json.dumps(ev):
+        if ev.get("source") == "companion" and str(ev.get("text", "")).startswith("engaged"):
             return ev.get("t", ev.get("_t"))
     return None
 
@@ -228,6 +314,8 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
         eng = _engage_from_events(topics.pop("/events"))
     rows = read_json_topic(truth_log, "/truth")
     metrics = evaluate(scn, truth_log, eng, rows)
+    if eng is None:
+        metrics["completed"], metrics["failure"] = False, f"the companion never engaged ({status})"
     extra = {"topics": topics} if companion_topics else {}
     if transport == "udp":
         extra["pace"] = pace  # the companion's own: from its first message to done (no process start-up)
@@ -238,19 +326,14 @@ def _fly_pipe(
     scn: Scenario, truth_log: Path, comp_log: Path, progress, until: str = "done", topics=()
 ) -> tuple[str, float, float | None, dict[str, list[dict]]]:
     from companion.app import Companion
-    from companion.cli import config_from_args
     from companion.link.memory import pipe_pair
-    from sitl import cli as sitl_cli
     from sitl.sim import Simulator
 
     a, b = pipe_pair()
-    sim_args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", truth_log, lockstep=False))
-    sim = Simulator(sitl_cli.config_from_args(sim_args), [a], truth_log_path=str(truth_log))
+    sim = Simulator(sim_config(scn, "pipe", truth_log), [a], truth_log_path=str(truth_log))
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
-    cfg = config_from_args(companion_args(scn, "pipe", comp_log, lockstep=False))
-    if not scn.log_messages:
-        cfg = dataclasses.replace(cfg, log=dataclasses.replace(cfg.log, every_message=False))
+    cfg = companion_config(scn, comp_log)
     comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
     limit = sim_timeout_s(scn)
     next_report = 0.0
@@ -326,6 +409,15 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
     return status, pace.get("sim_s", float("nan")), pace
 
 
+def _bool(text: str) -> bool:
+    t = text.lower()
+    if t in ("1", "true", "yes", "on"):
+        return True
+    if t in ("0", "false", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m tools.fly", description="Fly one scenario and print its metrics."
@@ -334,7 +426,7 @@ def main(argv: list[str] | None = None) -> int:
     for f in dataclasses.fields(Scenario):
         flag = "--" + f.name.replace("_", "-")
         if f.type in ("bool", bool):
-            p.add_argument(flag, type=lambda s: s.lower() in ("1", "true", "yes"), default=f.default)
+            p.add_argument(flag, type=_bool, default=f.default, help=f"true|false (default {f.default})")
         else:
             kind = {"float": float, "int": int}.get(str(f.type), str)
             p.add_argument(flag, type=kind, default=getattr(defaults, f.name), help=f"(default {f.default})")
@@ -343,13 +435,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     a = vars(p.parse_args(argv))
     transport, out_dir, as_json = a.pop("transport"), a.pop("out_dir"), a.pop("json")
-    res = fly(Scenario(**a), out_dir=out_dir, transport=transport)
+    scn = Scenario(**a)
+    try:
+        validate(scn)
+    except ScenarioError as e:
+        print(f"tools.fly: error: {e}", file=sys.stderr)
+        return 2
+    res = fly(scn, out_dir=out_dir, transport=transport)
     if as_json:
-        print(json.dumps(res.as_dict(), indent=2, default=str))
+        print(json.dumps(res.as_dict() | {"failure": res.failure}, indent=2, default=str))
     else:
         for k, v in res.metrics.items():
-            print(f"{k:>12}: {v}")
-        print(f"{'truth log':>12}: {res.truth_log}\n{'companion':>12}: {res.companion_log}")
+            print(f"{k:>18}: {v}")
+        print(f"{'truth log':>18}: {res.truth_log}\n{'companion':>18}: {res.companion_log}")
+    if res.failure:
+        print(f"tools.fly: FAILED: {res.failure}", file=sys.stderr)
+        return 1
     return 0
 
 
