@@ -79,9 +79,10 @@ def grid(
     terrains: Sequence[str] | None = None,
     seeds: Sequence[int] = RANDOM_SEEDS,
     methods=(BEST, THESIS),
+    with_building: bool = True,
 ) -> list[Scenario]:
     ters = [(t, 0) for t in (builtin_terrains() if terrains is None else terrains)]
-    ters += [(building, 0)] + [("random", s) for s in seeds]
+    ters += ([(building, 0)] if with_building else []) + [("random", s) for s in seeds]
     base = Scenario(
         start="airborne", log_messages=False, truth_rate_hz=50.0, distance_m=DISTANCE_M, tilt_deg=TILT_DEG
     )
@@ -102,21 +103,19 @@ def fly_row(scn: Scenario, out_dir: str) -> dict:
     from tools.fly import fly
 
     res = fly(scn, out_dir=out_dir, until="holding")
-    m = res.metrics
-    flown = float(m["distance_m"])
-    dur = float(m["duration_s"])
-    contact = bool(m["crash"])
-    completed = flown >= 0.99 * scn.distance_m and not contact and "holding" in res.status
+    m = res.metrics  # with the mission metrics (tools.metrics.mission_metrics)
+    contact = bool(m["ground_contact"] or m["crash"])
     for p in (res.truth_log, res.companion_log):  # the numbers are all the report keeps
         Path(p).unlink(missing_ok=True)
     return {
-        "completed": completed,
-        "mean_speed": flown / dur if dur > 0 else 0.0,
+        "completed": bool(m["completed"]) and not contact,
+        "mean_speed": m["mean_speed_mps"],
+        "failure": m["failure"] or "",
         "rms_err": m["rms_err"],
         "min_clear": m["min_clear"],
         "max_err": m["max_err"],
         "contact": contact,
-        "flown_m": flown,
+        "flown_m": m["distance_flown_m"],
         "status": res.status,
         "sim_s": res.sim_s,
     }
@@ -282,9 +281,10 @@ def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str,
         cells = []
         for p in ps:
             r = next((r for r in thesis_scenario(rows, p) if r["terrain_label"] == ter), None)
-            cells.append(
-                "-" if r is None else f"{_fmt(r['ratio'])} ({_fmt(r['rms_err'])} / {_fmt(r['oracle_rms'])})"
-            )
+            if r is None or r.get("error"):
+                cells.append("-" if r is None else "error")
+            else:
+                cells.append(f"{_fmt(r['ratio'])} ({_fmt(r['rms_err'])} / {_fmt(r['oracle_rms'])})")
         lines.append(f"| {ter} | " + " | ".join(cells) + " |")
     lines += ["", "Cells: ratio (flown rms / oracle rms, m).", ""]
     for p in ps:
@@ -393,6 +393,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--jobs", type=int, default=None, help="local worker processes (default all cores)")
     p.add_argument("--dask", default=None, metavar="SCHEDULER_ADDRESS", help="run on a Dask cluster")
     p.add_argument("--presets", nargs="*", default=None, help="presets (default: all)")
+    p.add_argument("--terrains", nargs="*", default=None, help="built-in terrains (default: all but random)")
+    p.add_argument("--seeds", nargs="*", type=int, default=None, help="random terrain seeds (default 0-4)")
+    p.add_argument("--no-building", action="store_true", help="leave out the building")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -413,10 +416,16 @@ def main(argv: list[str] | None = None) -> int:
     if a.quick:
         scns = grid(building, names[:2] if not a.presets else names, (5.0, 40.0), (10.0,), ("step",), (1,))
     else:
-        scns = grid(building, names)
+        seeds = RANDOM_SEEDS if a.seeds is None else tuple(a.seeds)
+        scns = grid(building, names, terrains=a.terrains, seeds=seeds, with_building=not a.no_building)
+    # the thesis scenario (40 m, 10 m/s) over every built-in terrain, best method: the oracle-ratio table
+    scns += [s for s in grid(building, names, (40.0,), (10.0,), None, (), (BEST,), False) if s not in scns]
     t0 = time.perf_counter()
     rows = run(scns, work, a.jobs, a.dask, progress=not a.no_progress)
     wall = time.perf_counter() - t0
+    from tools.sweep import write_rows
+
+    write_rows(rows, json_path=work / "envelope.json")
     plots = {}
     name = "envelope"
     for pr in sorted({s.preset for s in scns}):
@@ -426,13 +435,10 @@ def main(argv: list[str] | None = None) -> int:
             plots[pr] = rel
         except ImportError:
             log.warning("no matplotlib: no plots")
-    cmd = "python -m tools.envelope" + (" --quick" if a.quick else "")
+    cmd = "python -m tools.envelope " + " ".join(argv if argv is not None else sys.argv[1:])
     md = markdown(rows, wall, cmd, plots)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.md").write_text(md)
-    from tools.sweep import write_rows
-
-    write_rows(rows, json_path=work / "envelope.json")
     for s in summarize(rows):
         print(
             f"{s['preset']:>14} {s['method']:>16}: {s['completed']}/{s['flights']} completed, "

@@ -5,7 +5,7 @@ Per sample (:meth:`TerrainEstimator.on_range`):
 1. no return -> information, not loss: the whole beam, out to the sensor's max range, crossed free
    air, so every cell under it gets a free-space bound (``TerrainMap.add_free``) and the reading
    counts as good for health ("no_return"). Unless the beam would have passed through ground the map
-   already knows (more than ``no_return_tol_m`` below a known cell): that is invalid data
+   already knows (more than ``NO_RETURN_TOL_M`` below a known cell): that is invalid data
    ("no_return_through_ground"), it breaks the health streak and writes nothing;
 2. geometry: attitude-compensated hit ``(s, h)`` (:func:`companion.terrain.geometry.beam_hit`),
    the vehicle position first moved to the sample's time with its velocity (<= ``max_extrapolate_s``);
@@ -22,7 +22,7 @@ Per sample (:meth:`TerrainEstimator.on_range`):
    one; see ``smoothing``.)
 7. map write: a hit within ``fill_gap_m`` along track of the previous written one is joined to
    it with ``add_segment``; farther apart (occlusion) the gap is left unknown -- but bounded: the
-   beam of every accepted hit crossed free air up to ``free_margin_m`` short of its end, and the
+   beam of every accepted hit crossed free air up to ``FREE_MARGIN_M`` short of its end, and the
    beams that see the ground beyond a crest pass over the occluded cells.
 
 Order note: glitch classification runs on the raw height *before* smoothing so that the
@@ -48,6 +48,8 @@ from companion.terrain.map import TerrainMap
 log = logging.getLogger(__name__)
 
 KINDS = ("none", "lowpass", "median")
+FREE_MARGIN_M = 1.0  # m along the beam: its free space ends this short of its end (range noise)
+NO_RETURN_TOL_M = 2.0  # m; a no-return whose beam passes this far below known ground is invalid
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,9 +70,6 @@ class FilterConfig:
     fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
     min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
     max_extrapolate_s: float = 0.2  # s; the position is moved to the range sample's time up to this
-    free_space: bool = True  # record the free-space bound under every beam (hits and no-returns)
-    free_margin_m: float = 1.0  # m along the beam: the free space ends this short of its end (noise)
-    no_return_tol_m: float = 2.0  # m; a no-return whose beam passes this far below known ground is invalid
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -174,9 +173,9 @@ class TerrainEstimator:
 
     # --- internals ----------------------------------------------------------------------------
     def _free(self, x: float, z: float, n: float, d: float, r: float) -> None:
-        """Free air along the beam from the vehicle to ``free_margin_m`` short of range ``r``."""
-        reach = r - self.cfg.free_margin_m
-        if not self.cfg.free_space or reach <= 0:
+        """Free air along the beam from the vehicle to ``FREE_MARGIN_M`` short of range ``r``."""
+        reach = r - FREE_MARGIN_M
+        if reach <= 0:
             return
         s0, z0, s1, z1 = x, -z, x + reach * n, -(z + reach * d)
         if s1 < s0:
@@ -184,13 +183,13 @@ class TerrainEstimator:
         self.terrain.add_free(s0, z0, s1, z1)
 
     def _no_return(self, t: float, sample: RangeSample, x: float, z: float, n: float, d: float) -> None:
-        reach = sample.max_m - self.cfg.free_margin_m
+        reach = sample.max_m - FREE_MARGIN_M
         s1 = x + reach * n
         lo, hi = (x, s1) if s1 >= x else (s1, x)
         win = self.terrain.window(lo, hi)
         if win.known.any():
             beam = -z + (win.s[win.known] - x) * (-d / n if abs(n) > 1e-9 else 0.0)
-            if np.any(beam < win.h[win.known] - self.cfg.no_return_tol_m):
+            if np.any(beam < win.h[win.known] - NO_RETURN_TOL_M):
                 self.counters["no_return_through_ground"] += 1
                 self.monitor.bad(t, "no return through known ground")
                 return

@@ -8,7 +8,8 @@ Every ``replan_s`` it plans, from the terrain map:
    nothing is known beyond it, so it counts as a wall of any height at the beam's reach.
    The floor is ``F = G + min_clearance`` (widened by ``pos_margin_m`` along track).
 2. **The speed** ``v_t`` (``<= ctx.speed_mps``): the highest for which, with the planner's horizontal
-   deceleration ``a = min(brake_frac g tan(max_tilt), max_accel)`` and a reaction time ``reaction_s``
+   deceleration ``a = brake_frac g tan(max_tilt)`` (the tilt, not the comfort limit: this is the braking that
+   keeps the guarantee) and a reaction time ``reaction_s``
    (the vehicle keeps its speed -- and its acceleration, read from its pitch -- that long before it brakes),
 
    * the vehicle can still stop ``stop_margin_m`` short of the wall: ``v t_r + v^2 / 2a <= d_wall -
@@ -121,9 +122,10 @@ class EnvelopePlanner(QpPlanner):
         tilt = getattr(c, "max_tilt_rad", 0.2)
         if not 0.0 < tilt < math.pi / 2:
             raise ValueError(f"envelope: the tilt limit must be in (0, 90) deg, got {math.degrees(tilt):.1f}")
-        a_max = getattr(c, "max_accel_mps2", math.inf)
-        self.a_brk = min(brake_frac * G * math.tan(tilt), a_max)
-        self.a_acc = min(accel_frac * G * math.tan(tilt), a_max)
+        # braking to keep the guarantee may use the tilt (with the brake_frac margin); speeding up keeps
+        # to the airframe's comfort limit too
+        self.a_brk = brake_frac * G * math.tan(tilt)
+        self.a_acc = min(accel_frac * G * math.tan(tilt), getattr(c, "max_accel_mps2", math.inf))
         self.t_r = reaction_s
         self.stop_margin = stop_margin_m
         self.pos_margin = pos_margin_m
@@ -297,7 +299,7 @@ class EnvelopePlanner(QpPlanner):
         lift = float(floor[lo:hi].max()) if hi > lo else -math.inf
         stacked = sk[1:] >= sk[-1] - 1e-6  # the last knot, and every knot of a stop
         if hi > lo:  # ... aim at the clearance over what lies within lift_m past it, too
-            top = ceil_g[lo:hi][np.isfinite(ceil_g[lo:hi])]
+            top = ceil_g[lo:hi][known[lo:hi]]  # known ground only: a free-space bound is no target
             if top.size:
                 aim = float(top.max()) + c.clearance_m
                 d_k[stacked] = np.where(known_k[stacked], np.maximum(d_k[stacked], aim), aim)

@@ -15,6 +15,7 @@ from companion.filter import (
     TerrainEstimator,
     make_smoother,
 )
+from companion.filter.estimator import FREE_MARGIN_M
 from companion.messages import Attitude, Position, RangeSample, TerrainHit
 from companion.terrain import TerrainMap
 
@@ -301,7 +302,7 @@ def test_no_return_is_free_space_and_a_good_reading():
     assert est.counters["no_return"] == 3 and m.hits == 0
     assert est.health.healthy  # information, not loss
     w = m.window(0.0, 60.0)
-    reach = (70.0 - FilterConfig().free_margin_m) * math.sin(math.radians(45.0))  # 48.79 m
+    reach = (70.0 - FREE_MARGIN_M) * math.sin(math.radians(45.0))  # 48.79 m
     bounded = np.isfinite(w.free)
     assert abs(w.s[bounded].max() - reach) <= 0.1
     # the bound is the beam's height (40 - s at 45 deg), taken at the cell's far edge

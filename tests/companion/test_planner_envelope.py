@@ -44,7 +44,8 @@ def _arrival(p, v0, v_t, d):
 def test_speed_stops_short_of_the_wall_it_cannot_see_past():
     p = PLANNERS.create("envelope", ctx=CTX)
     a, tr, m = p.a_brk, p.t_r, p.stop_margin
-    assert a == pytest.approx(min(0.8 * 9.8 * math.tan(math.radians(35.0)), 5.0))  # 5.0: the comfort limit
+    assert a == pytest.approx(0.8 * 9.8 * math.tan(math.radians(35.0)))  # the tilt, not the comfort limit
+    assert p.a_acc == pytest.approx(min(0.5 * 9.8 * math.tan(math.radians(35.0)), 5.0))
     for d_wall in (3.0, 8.0, 20.0, 40.0):
         v, why = p.speed_target(5.0, np.zeros(0), np.zeros(0), d_wall)
         room = d_wall - m
@@ -76,7 +77,7 @@ def test_slows_down_for_a_face_it_cannot_climb_at_speed_and_climbs_at_the_limit(
     need = 22.5 + p.alt_margin - 10.0
     t_climb = 0.5 + (need - 0.625) / 5.0 + p.climb_lag
     assert _arrival(p, 10.0, plan.speed_ref, 30.0 - p.pos_margin - 0.05) >= t_climb - 0.05
-    assert plan.climb_ref > 0.0
+    assert plan.alt.max() > 22.5
     over = p.last_positions >= 40.0 - p.pos_margin  # knots at the face (with the position margin) or past it
     assert over.any() and np.all(plan.alt[over] >= 22.5 - 1e-3)  # the floor reached before the face
 
