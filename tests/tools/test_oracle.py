@@ -114,3 +114,28 @@ def test_real_terrain_and_preset_by_name():
     r = oracle("step", "thesis")
     assert 0.1 < r.rms_err < 1.5
     assert oracle("trapezoid", "thesis").rms_err < r.rms_err  # ramps are easier than a vertical face
+
+
+def test_airframe_limits_hold_and_cost_tracking():
+    free = oracle(STEP, THESIS, dt=0.02)
+    lim = oracle(STEP, THESIS, dt=0.02, limits=True)  # thesis airframe file: climb 5, descent 3, 5 m/s^2
+    assert lim.vz.max() <= 5.0 + 1e-3 and lim.vz.min() >= -3.0 - 1e-3
+    acc = lim.thrust[:-1] / THESIS.mass_kg - THESIS.g
+    assert acc.max() <= 5.0 + 1e-3 and acc.min() >= -5.0 - 1e-3
+    assert lim.rms_err > free.rms_err + 0.05  # a 5 m face at 5 m/s costs more than at 10 g of thrust
+    assert dynamics_residual(lim, THESIS.mass_kg, THESIS.g, 0.02) < 1e-4
+
+
+RAMPS = _Profile("ramps", lambda x: np.interp(x, [0, 50, 55, 75, 80, 200], [0, 0, 5, 5, 0, 0]))
+
+
+def test_speed_free_pays_time_only_where_tracking_gains_more():
+    """5 m ramps over 5 m need 10 m/s of climb at 10 m/s: slower, the 5 m/s limit can follow them."""
+    const = oracle(RAMPS, THESIS, dt=0.05, limits=True)
+    free = oracle(RAMPS, THESIS, dt=0.05, limits=True, speed_free=True, w_time=0.0, betas=(0.0, 0.6))
+    assert free.t[-1] > const.t[-1] + 1.0  # free time: it slows down near the face ...
+    assert free.rms_err < const.rms_err  # ... and tracks better (rms over a longer flight)
+    v = np.diff(free.x) / np.diff(free.t)
+    assert v.max() <= 10.0 + 1e-6 and free.x[-1] >= 110.0 - 1e-6  # never faster than asked, all the way
+    costly = oracle(RAMPS, THESIS, dt=0.05, limits=True, speed_free=True, w_time=100.0, betas=(0.0, 0.6))
+    assert costly.t[-1] == pytest.approx(const.t[-1]) and costly.rms_err == pytest.approx(const.rms_err)

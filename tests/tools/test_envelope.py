@@ -1,0 +1,64 @@
+"""The envelope report: its grid, its numbers per row and its refusal to write quick runs into docs/."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tools import envelope as env
+
+
+def test_grid_covers_every_dimension_with_fast_flights(tmp_path):
+    b = env.write_building(tmp_path)
+    scns = env.grid(b, ["thesis", "realistic"])
+    n_ter = len(env.builtin_terrains()) + 1 + len(env.RANDOM_SEEDS)
+    assert len(scns) == 2 * len(env.CLEARANCES) * len(env.SPEEDS) * n_ter * 2
+    assert {s.start for s in scns} == {"airborne"} and not any(s.log_messages for s in scns)
+    assert {(s.planner, s.controller) for s in scns} == {env.BEST, env.THESIS}
+    assert {s.seed for s in scns if s.terrain == "random"} == set(env.RANDOM_SEEDS)
+    assert {env.terrain_label(s) for s in scns} >= {"building", "step", "random4"}
+
+
+def test_building_has_vertical_faces(tmp_path):
+    from sitl.terrain import make_terrain
+
+    ter = make_terrain(env.write_building(tmp_path))
+    np.testing.assert_allclose(ter.heights(np.array([49.99, 50.0, 65.0, 79.99, 80.01])), [0, 12, 12, 12, 0])
+
+
+def _row(preset, method, contact=False, ratio=1.2, guarantee=True, **kw):
+    return {
+        "preset": preset, "method": method, "completed": not contact, "mean_speed": 9.8, "speed_mps": 10.0,
+        "rms_err": 1.0, "min_clear": 0.0 if contact else 3.0, "contact": contact, "ratio": ratio,
+        "guarantee": guarantee, "clearance_m": 40.0, "terrain_label": "step", "oracle_rms": 1.0 / ratio, **kw,
+    }  # fmt: skip
+
+
+def test_summary_counts_contacts_where_the_guarantee_applies():
+    rows = [
+        _row("thesis", "envelope+mpc", ratio=1.1),
+        _row("thesis", "envelope+mpc", ratio=1.3),
+        _row("thesis", "gaussian+pid", contact=True, ratio=5.0),
+        _row("thesis", "gaussian+pid", contact=True, guarantee=False, ratio=math.nan),
+    ]
+    s = {x["method"]: x for x in env.summarize(rows)}
+    assert s["envelope+mpc"]["contacts"] == 0 and s["envelope+mpc"]["ratio_median"] == pytest.approx(1.2)
+    assert s["gaussian+pid"]["contacts"] == 2 and s["gaussian+pid"]["contacts_applies"] == 1
+    assert s["gaussian+pid"]["completed"] == 0 and s["envelope+mpc"]["at_speed"] == 2
+    md = env.markdown(rows, 60.0, "python -m tools.envelope", {})
+    assert "| thesis | gaussian+pid | 2 | 1 | 0 | 0 | 2 (1) | 0.00 | 5.00 |" in md
+
+
+def test_quick_never_writes_into_docs(capsys):
+    assert env.main(["--quick", "--out", "docs"]) == 2
+    assert "never writes into docs" in capsys.readouterr().err
+    assert env.main(["--presets", "no_such_airframe"]) == 2
+
+
+def test_start_inside_the_envelope():
+    """At 40 m and 10 m/s a 45 deg beam sees 40 m: the thesis airframe can stop in it; at 3 m it cannot."""
+    from tools.fly import Scenario
+
+    assert env.start_ok(Scenario(preset="thesis", clearance_m=40.0, speed_mps=10.0))
+    assert not env.start_ok(Scenario(preset="thesis", clearance_m=3.0, speed_mps=10.0))
+    assert not env.start_ok(Scenario(preset="thesis", clearance_m=60.0, speed_mps=10.0))  # beyond the range
