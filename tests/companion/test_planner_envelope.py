@@ -167,11 +167,12 @@ def _presets():
 @pytest.mark.parametrize("preset", _presets())
 def test_stops_and_climbs_over_a_building_at_3m_for_every_preset(tmp_path, preset):
     """12 m vertical faces at 3 m clearance: no airframe can climb it at speed; each one slows, climbs
-    where it must and flies the mission without touching the ground."""
+    where it must and flies the mission without touching the ground. From a take-off: an airborne start at
+    10 m/s 3 m over the ground is outside the guarantee (no airframe stops within the 3 m it sees)."""
     if not _accepted(preset=preset, clearance_m=3.0, speed_mps=10.0):
         pytest.skip(f"{preset}: 3 m clearance not accepted by the config")
     r = _fly(tmp_path, preset=preset, terrain=_csv(tmp_path, "building", BUILDING), clearance_m=3.0,
-             speed_mps=10.0, distance_m=100.0)  # fmt: skip
+             speed_mps=10.0, distance_m=100.0, start="ground")  # fmt: skip
     m = r.metrics
     assert not m["crash"] and m["min_clear"] > 0.5, m
     assert "holding" in r.status and m["distance_m"] >= 99.0, r.status
