@@ -2,7 +2,10 @@
 
 Input: our MCAP logs (``/mavlink/in`` raw bytes, ``/config``, ``/state``) or pymavlink ``.tlog``
 files. Every recorded inbound message is fed, in order, to a :class:`~companion.app.Companion`
-whose link is a sink (nothing is sent anywhere): the same ``feed`` code path as a live flight.
+whose link is a sink (nothing is sent anywhere): the same ``feed`` code path as a live flight. A live
+companion answers the newest position report once per wake (after draining what had arrived), so the
+replay answers where the recording did: after the inbound message each recorded answer (setpoint or
+lockstep tick) followed; a log without them is answered after every position report.
 The companion engages where the log did (``/state`` "engaged" transitions, by inbound message
 index); a .tlog has no such record, so there it engages when the recorded vehicle is in
 GUIDED/OFFBOARD, armed and in the air.
@@ -32,7 +35,7 @@ from companion.link.memory import PipeEnd  # noqa: E402
 log = logging.getLogger(__name__)
 mavlink = mavutil.mavlink
 SETPOINT_TYPES = ("SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET")
-_FLYING = ("engaged", "holding", "failsafe")
+_FLYING = ("engaged", "stale", "holding", "failsafe")
 
 
 class ReplayError(ValueError):
@@ -47,6 +50,8 @@ class Recording:
     recorded_setpoints: list = field(default_factory=list)  # decoded SET_* messages the companion sent
     config: dict | None = None  # the recorded CompanionConfig.to_dict()
     engage_at: list[int] | None = None  # inbound message indices (1-based) where the companion engaged
+    answers_at: set[int] | None = None  # inbound message counts after which the companion answered
+    calibrations: list[dict] = field(default_factory=list)  # the recorded /calibration rows
     error: str | None = None  # where reading stopped, if the log is damaged
     bad: int = 0  # unparseable records skipped
 
@@ -67,6 +72,11 @@ def _parser():
     return p
 
 
+def is_lockstep_tick(msg) -> bool:
+    """The companion's lockstep answer when no setpoint is due: TIMESYNC tc1 = 0, whole milliseconds."""
+    return msg.get_type() == "TIMESYNC" and msg.tc1 == 0 and msg.ts1 % 1_000_000 == 0
+
+
 def decode_packet(raw: bytes, parser=None):
     """One MAVLink packet -> pymavlink message (None if it does not parse)."""
     parser = parser or _parser()
@@ -82,7 +92,7 @@ def read_mcap(path: str | Path) -> Recording:
     from companion.log.reader import LogFormatError, read_log
 
     try:
-        res = read_log(path, ["/mavlink/in", "/mavlink/out", "/config", "/state"])
+        res = read_log(path, ["/mavlink/in", "/mavlink/out", "/config", "/state", "/calibration"])
     except LogFormatError as e:
         raise ReplayError(str(e)) from e
     rec = Recording(error=res.error)
@@ -90,6 +100,7 @@ def read_mcap(path: str | Path) -> Recording:
     engage: list[int] = []
     windows: list[list[float]] = []  # [n_in start, n_in end) while the companion was streaming its plan
     out_sp: list[tuple[int, object]] = []
+    answers: set[int] = set()
     for i, (topic, t, payload) in enumerate(res.messages):
         try:
             d = json.loads(payload)
@@ -99,6 +110,8 @@ def read_mcap(path: str | Path) -> Recording:
             continue
         if topic == "/config":
             rec.config = d.get("config")
+        elif topic == "/calibration":
+            rec.calibrations.append(d)
         elif topic == "/state":
             n = int(d.get("n_in") or 0)
             if d.get("state") == "engaged":
@@ -120,9 +133,14 @@ def read_mcap(path: str | Path) -> Recording:
                 rec.inbound.append((t, msg))
             elif msg.get_type() in SETPOINT_TYPES:
                 out_sp.append((int(d.get("n_in") or 0), msg))
+                answers.add(int(d.get("n_in") or 0))
+            elif is_lockstep_tick(msg):
+                answers.add(int(d.get("n_in") or 0))
     rec.engage_at = engage
-    # Only what the companion sent while flying its plan (PX4's pre-OFFBOARD stream is not replayed).
-    rec.recorded_setpoints = [m for n, m in out_sp if any(a <= n < b for a, b in windows)]
+    rec.answers_at = answers or None
+    # Only what the companion sent while flying its plan (PX4's pre-OFFBOARD stream is not replayed);
+    # an answer follows the messages it drained, so the one after the last message of a window is in it.
+    rec.recorded_setpoints = [m for n, m in out_sp if any(a <= n <= b for a, b in windows)]
     if rec.bad:
         log.warning("%s: %d unreadable records skipped", path, rec.bad)
     return rec
@@ -135,7 +153,11 @@ def read_tlog(path: str | Path) -> Recording:
     except Exception as e:
         raise ReplayError(f"{path}: cannot open tlog: {e}") from e
     rec = Recording()
+    answers: set[int] = set()
     n = 0
+    engage: list[int] = []
+    pending = False
+    flying: bool | None = None  # None: the tlog has no state STATUSTEXT of the companion's
     try:
         while True:
             try:
@@ -154,13 +176,51 @@ def read_tlog(path: str | Path) -> Recording:
                     )
                 continue
             if msg.get_srcComponent() == COMPANION_COMPONENT:
-                if msg.get_type() in SETPOINT_TYPES:
+                state = _state_of_statustext(msg)
+                if state is not None:  # `companion run --tlog`: its state changes, as MCAP's /state
+                    if state == "engaged":
+                        engage.append(len(rec.inbound))
+                        pending = True
+                    flying = state in _FLYING
+                if msg.get_type() in SETPOINT_TYPES and flying is not False:
                     rec.recorded_setpoints.append(msg)
+                    if pending:  # a recorder may log the state text after later inbound messages
+                        pending = False  # (MAVProxy): never later than the report the setpoint answered
+                        engage[-1] = min(engage[-1], _answered(rec.inbound, msg.time_boot_ms, engage[-1]))
+                if msg.get_type() in SETPOINT_TYPES or is_lockstep_tick(msg):
+                    answers.add(len(rec.inbound))
                 continue
             rec.inbound.append((getattr(msg, "_timestamp", 0.0), msg))
     finally:
         mlog.close()
+    if flying is not None:
+        rec.engage_at = engage
+    rec.answers_at = answers or None
     return rec
+
+
+_STATES = ("waiting_autopilot", "takeoff", "waiting_for_pilot", "engaged", "holding", "failsafe", "done",
+           "error", "link_lost")  # fmt: skip
+
+
+def _answered(inbound: list, time_boot_ms: int, default: int, back: int = 1000) -> int:
+    """The 1-based index of the LOCAL_POSITION_NED stamped ``time_boot_ms`` (the report a setpoint
+    answered) among the last ``back`` inbound messages; ``default`` if none. A recorder that interleaves
+    the two directions in its own order (MAVProxy's tlog) then engages replay where the companion did."""
+    for j in range(len(inbound) - 1, max(-1, len(inbound) - 1 - back), -1):
+        m = inbound[j][1]
+        if m.get_type() == "LOCAL_POSITION_NED" and m.time_boot_ms == time_boot_ms:
+            return j + 1
+    return default
+
+
+def _state_of_statustext(msg) -> str | None:
+    """The companion's state from the first chunk of its STATUSTEXT ``"state: reason"``, else None."""
+    if msg.get_type() != "STATUSTEXT" or getattr(msg, "chunk_seq", 0):
+        return None
+    text = msg.text if isinstance(msg.text, str) else msg.text.decode("ascii", "replace")
+    head = text.split(":", 1)[0].strip()
+    return head if head in _STATES and ":" in text else None
 
 
 def read_recording(path: str | Path) -> Recording:
@@ -214,16 +274,19 @@ def replay(
 ) -> ReplayResult:
     """Feed ``rec`` through a Companion built from ``cfg``; compare its setpoints with the recorded ones."""
     from companion.app import Companion
+    from companion.policy import ReplayPolicy
 
     now = [rec.inbound[0][0] if rec.inbound else 0.0]
     sink = PipeEnd("replay-sink", 1, COMPANION_COMPONENT)  # no peer: every write goes nowhere
-    engage_at = rec.engage_at if rec.engage_at is not None else None
-    comp = Companion(cfg, sink, log_path=out_log, clock=lambda: now[0], replay=True, engage_at=engage_at)
+    policy = ReplayPolicy(rec.engage_at, rec.calibrations)
+    comp = Companion(cfg, sink, log_path=out_log, clock=lambda: now[0], policy=policy)
     wall0 = time.perf_counter()
     try:
         for i, (t, msg) in enumerate(rec.inbound):
             now[0] = t
             comp.feed(msg)
+            if rec.answers_at is None or i + 1 in rec.answers_at:
+                comp.answer()
             if i % tick_every == 0:
                 comp.tick()
         wall = time.perf_counter() - wall0

@@ -156,17 +156,20 @@ def test_distance_sensor_custom_quaternion_and_no_return():
 
 
 def test_arming_refused_before_position_estimate_then_accepted():
+    # ArduCopter 4.7: any mode change is accepted while disarmed; the position check bites at arming
     r = Rig()
-    r.cmd(176, 1, 4)  # GUIDED refused too before the EKF is ready
-    assert r.sim.mode_name == "STABILIZE"
+    assert r.cmd(176, 1, 4)[0].result == 0 and r.sim.mode_name == "GUIDED"
+    assert "Mode GUIDED" in r.texts()
     ack = r.cmd(400, 1)
     assert ack[0].result == 4  # FAILED
     assert "PreArm: Need Position Estimate" in r.texts()
+    st = [m for m in r.seen if m.get_type() == "STATUSTEXT" and m.text.startswith("PreArm")]
+    assert st[-1].severity == 2  # CRITICAL
     r.run(1.0)
     assert r.cmd(176, 1, 4)[0].result == 0
     assert r.cmd(400, 1)[0].result == 0 and r.sim.armed
     hb = [m for m in r.run(1.0) if m.get_type() == "HEARTBEAT"][-1]
-    assert hb.base_mode == 217 and hb.custom_mode == 4  # MAVLINK.md §8
+    assert hb.base_mode == 217 and hb.custom_mode == 4  # docs/mavlink.md §4
     # GCS_MAVLINK_Copter::vehicle_system_status(): STANDBY while land_complete, armed or not; ACTIVE flying
     assert hb.system_status == 3
     assert r.cmd(22, 0, 0, 0, 0, 0, 0, 5.0)[0].result == 0
@@ -353,3 +356,104 @@ def test_body_ned_position_is_an_offset_on_ardupilot_and_bad_frame_stops():
         int(r.sim.t * 1000), 1, 1, 21, 0x0DC0, r.tr.x + 0.1, 0, -10.0, 5.0, 0, 0, 0, 0, 0, 0, 0
     ))  # fmt: skip
     assert abs(r.tr.vx) < 0.5  # MAV_FRAME_LOCAL_FRD (21) is not supported: the vehicle stops
+
+
+def test_mode_requires_position_only_when_armed():
+    r = Rig(ekf_delay_s=30.0)
+    assert r.cmd(400, 1, 21196)[0].result == 0 and r.sim.armed  # forced: armed in STABILIZE, no estimate
+    ack = r.cmd(176, 1, 4)
+    assert ack[0].result == 4 and r.sim.mode_name == "STABILIZE"
+    st = [m for m in r.seen if m.get_type() == "STATUSTEXT"][-1]
+    assert (st.text, st.severity) == ("Mode change to GUIDED failed: requires position", 4)  # WARNING
+    assert r.cmd(176, 1, 2)[0].result == 0 and r.sim.mode_name == "ALT_HOLD"  # needs no position
+    assert r.cmd(176, 1, 99)[0].result == 4 and r.texts()[-1] == "No such mode 99"
+
+
+def test_takeoff_disarmed_fails_without_a_text():
+    r = Rig()
+    r.run(1.1)
+    assert r.cmd(176, 1, 4)[0].result == 0
+    n = len(r.texts())
+    assert r.cmd(22, 0, 0, 0, 0, 0, 0, 10.0)[0].result == 4  # FAILED, as do_user_takeoff returns false
+    assert len(r.texts()) == n
+
+
+def test_ground_station_script_for_the_real_arducopter():
+    # A script written against ArduCopter 4.7 SITL: set GUIDED right after boot, then arm in a retry loop
+    # (refused with "PreArm: Need Position Estimate" until the EKF has a position), then take off.
+    r = Rig(ekf_delay_s=5.0)
+    r.run(0.2)
+    assert [a.result for a in r.cmd(176, 1, 4)] == [0]  # MAV_RESULT_ACCEPTED at once
+    results = []
+    for _ in range(20):  # arm, retry every second
+        results.append(r.cmd(400, 1)[0].result)
+        if results[-1] == 0:
+            break
+        r.run(0.98)
+    assert results[0] == 4 and results[-1] == 0 and r.sim.armed
+    assert len(results) == 6  # refused at 0.2, 1.2, 2.2, 3.2 and 4.2 s; accepted at 5.2 s
+    assert r.texts().count("PreArm: Need Position Estimate") == 5
+    assert r.cmd(22, 0, 0, 0, 0, 0, 0, 10.0)[0].result == 0
+    r.run(10.0 / 2.5 + 3)
+    assert r.tr.alt == pytest.approx(10.0, abs=0.3) and r.sim.mode_name == "GUIDED"
+
+
+@pytest.mark.parametrize(
+    "name, number, beam",
+    [
+        ("pitch315", 39, (0.7071068, 0.0, 0.7071068)),
+        ("PITCH_315", 39, (0.7071068, 0.0, 0.7071068)),
+        ("MAV_SENSOR_ROTATION_PITCH_270", 25, (0.0, 0.0, 1.0)),
+        ("none", 0, (1.0, 0.0, 0.0)),
+    ],
+)
+def test_orientation_names_reach_the_companion_as_their_rotation(name, number, beam):
+    from companion.ingest import Ingest
+    from sitl.cli import build_parser, config_from_args
+
+    cfg = config_from_args(build_parser().parse_args(["--terrain", "flat", "--orientation", name]))
+    a, b = pipe_pair()
+    sim = Simulator(cfg, [a])
+    assert sim.autopilot.params["RNGFND1_ORIENT"] == number  # what ArduPilot is configured with
+    ing, got = Ingest(), []
+    for _ in range(5):
+        sim.step_period()
+        while (m := b.recv_msg()) is not None:
+            if m.get_type() == "DISTANCE_SENSOR":
+                got.append((m.orientation, ing.decode(m)))
+    assert got and all(o == number for o, _ in got)
+    assert got[-1][1].beam_body == pytest.approx(beam, abs=1e-6)
+
+
+def test_orientation_unknown_name_is_a_usage_error(capsys):
+    from sitl.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--orientation", "yaw90"])
+    assert e.value.code == 2 and "--orientation" in capsys.readouterr().err
+
+
+def test_each_flavor_implements_every_rule():
+    # The state machine asks the rules and never branches on the flavor: every rule must exist per flavor.
+    import inspect
+
+    from sitl.autopilot.rules import Rules
+
+    rules = [
+        n for n, f in vars(Rules).items() if callable(getattr(f, "__func__", f)) and not n.startswith("_")
+    ]
+    attrs = [n for n in Rules.__annotations__ if not n.startswith("_")]
+    assert len(rules) > 15 and "track" in rules and "guided_kind" in attrs
+    for flavor in (ARDUPILOT, PX4):
+        cls = flavor.rules
+        optional = {"note_setpoint"}  # a no-op by default
+        if not any(m.kind == "takeoff" for m in flavor.modes):
+            optional.add("auto_takeoff_alt")  # asked only in a take-off mode
+        if flavor is PX4:
+            optional.add("thrust_climb_rate")  # PX4's thrust is always normalised
+        for n in rules:
+            impl = inspect.getattr_static(cls, n)
+            overridden = impl is not inspect.getattr_static(Rules, n)
+            assert overridden or n in optional, (flavor.name, n)
+        for n in attrs:
+            assert hasattr(cls, n), (flavor.name, n)
