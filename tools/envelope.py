@@ -345,6 +345,7 @@ def plot_preset(rows: Sequence[dict], preset: str, path: Path) -> None:
         ax.set_xlabel("speed [m/s]")
         ax.set_yscale("log")
         ax.set_yticks(CLEARANCES, [f"{c:g}" for c in CLEARANCES])
+        ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.set_xticks(SPEEDS)
         ax.set_xlim(2.5, 17.5)
         ax.set_ylim(2.2, 55)
