@@ -1,4 +1,4 @@
-"""The offline optimum (SPEC §6): the lower bound no causal terrain follower can beat.
+"""The offline optimum (docs/design.md §6): the lower bound no causal terrain follower can beat.
 
 One sparse QP (OSQP) over the whole flight, with the exact terrain known in advance, the
 altitude dynamics linearised as the thesis does (double integrator ``alt'' = U/m - g``,

@@ -11,7 +11,7 @@ sigma: B.1 sets ``segma = segma_up (25)``, then ``if alt - EleDes > 3.5: 5 elsei
 25`` with ``Xp(6,i)`` the *absolute* altitude and ``EleDes`` the desired clearance (40): so 5 when
 ``alt - c* > 3.5`` and 25 otherwise (the ``< 2`` branch sets the default again, so the band
 2..3.5 m keeps 25). Replicated, including the absolute altitude (the thesis flew over h = 0
-before its obstacles, where this equals "clearance above desired"). The SPEC's "25 climbing,
+before its obstacles, where this equals "clearance above desired"). The usual summary "25 climbing,
 5 descending" is this rule read generously.
 
 Deviations: B.1 pre-fills unseen cells with ``EleDes`` (i.e. assumes flat ground at h = 0). We

@@ -1,4 +1,4 @@
-"""``qp``: look-ahead trajectory optimisation over the seen horizon (ours, SPEC 4.5), on OSQP.
+"""``qp``: look-ahead trajectory optimisation over the seen horizon (ours, docs/design.md §4), on OSQP.
 
 Knots ``k = 0..N`` every ``dt_knot`` s, placed along track at the current speed
 (``s_k = x + vx k dt_knot``). Decision variables: altitude ``p_1..p_N`` (relative to ``p_0`` for
