@@ -1,4 +1,4 @@
-"""``sitl`` command line (SPEC §9): fly the emulated autopilot over MAVLink links."""
+"""``sitl`` command line: fly the emulated autopilot over MAVLink links."""
 
 from __future__ import annotations
 
@@ -17,6 +17,9 @@ class _Stopped(Exception):
 
 DEFAULT_SPEEDUP = 1.0  # x wall clock without --lockstep
 FREE_RUN_SPEEDUP = 4.0  # x wall clock, --lockstep free-run pace without --speedup (sitl.sim.FREE_RUN_SPEEDUP)
+
+
+DEFAULT_OUT = "udpout:127.0.0.1:14550"  # where a SITL without --out sends (a ground station's port)
 
 
 def _positive(kind):
@@ -42,6 +45,14 @@ def _nonneg(s: str) -> float:
     return v
 
 
+ORIENTATIONS = ("custom", "pitch270", "pitch315", "none")  # sitl.autopilot.protocol.SENSOR_ORIENTATIONS
+
+
+def _orientation(s: str) -> str:
+    """``PITCH_315``, ``MAV_SENSOR_ROTATION_PITCH_315`` and ``pitch315`` are one name."""
+    return s.lower().removeprefix("mav_sensor_rotation_").replace("_", "")
+
+
 def _prob(s: str) -> float:
     v = _nonneg(s)
     if v > 1:
@@ -65,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="CONN",
         help="MAVLink connection (repeatable; messages go to all, commands accepted from all): "
         "udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT, /dev/ttyUSB0:57600 "
-        "[default: udpout:127.0.0.1:14550]",
+        f"[default: {DEFAULT_OUT}]",
     )
     p.add_argument("--flavor", choices=["ardupilot", "px4"], default="ardupilot", help="autopilot to emulate")
     p.add_argument(
@@ -185,9 +196,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--orientation",
-        choices=["custom", "pitch270"],
+        type=_orientation,
+        choices=ORIENTATIONS,
         default="custom",
-        help="DISTANCE_SENSOR orientation: custom (100, body quaternion) or pitch270 (25, enum only)",
+        help="DISTANCE_SENSOR orientation reported: custom (100, the beam's quaternion) or a "
+        "MAV_SENSOR_ORIENTATION name (pitch270 = 25 down, pitch315 = 39 45 deg forward-down, none = 0 "
+        "forward; PITCH_315 or MAV_SENSOR_ROTATION_PITCH_315 spell the same); an enum is what the "
+        "autopilot is told, whatever --tilt-deg the beam has",
+    )
+    p.add_argument(
+        "--rangefinder",
+        choices=["beam", "px4-sih"],
+        default="beam",
+        help="beam: the tilted beam of --tilt-deg and the options above; px4-sih: what PX4 1.17's SIH "
+        "simulator publishes (replaces --tilt-deg, --orientation, --range-min/max, --rate-hz): straight "
+        "down at the true height, orientation 25, 0-100 m, 10 Hz, 65535 cm when nothing is in range",
     )
     p.add_argument(
         "--sysid", type=int, default=1, metavar="ID", help="MAVLink system id of the vehicle (1-255)"
@@ -205,11 +228,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+# --rangefinder px4-sih: PX4 SIH's distance sensor (SIH_DISTSNSR_MIN/MAX 0/100 m), observed on PX4 1.17
+PX4_SIH_RANGEFINDER = {
+    "tilt_deg": 0.0,
+    "orientation": "pitch270",
+    "range_min_m": 0.0,
+    "range_max_m": 100.0,
+    "rate_hz": 10.0,
+    "no_return_cm": 65535,
+}
+
+
 def config_from_args(args):
     from sitl.sim import SimConfig
 
-    return SimConfig(
-        out=tuple(args.out or ["udpout:127.0.0.1:14550"]),
+    sih = PX4_SIH_RANGEFINDER if args.rangefinder == "px4-sih" else {}
+    kw = dict(
+        out=tuple(args.out or [DEFAULT_OUT]),
         flavor=args.flavor,
         preset=args.preset,
         terrain=args.terrain,
@@ -240,6 +275,7 @@ def config_from_args(args):
         ekf_delay_s=args.ekf_delay,
         rf_faults=tuple(getattr(args, "rf_fault", ())),
     )
+    return SimConfig(**{**kw, **sih})
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,7 +3,7 @@
 ``python -m tools.fuzz --frames 1000000 --seed 0`` sends the frames, as datagrams of 1-3 frames, into
 
 * the companion (``companion.app.Companion``, logging every message), engaged over a scripted
-  autopilot that keeps flying it (``companion.link.scripted.ScriptedAutopilot``): the fuzz frames are
+  autopilot that keeps flying it (``tests.companion.scripted.ScriptedAutopilot``): the fuzz frames are
   interleaved with the real telemetry, most of them posing as the autopilot (system 1, component 1);
   ``companion_engaged``: the same without well-formed vehicle-state frames, so it stays engaged;
 * the SITL (``sitl.sim.Simulator``), flying: the frames pose as the companion (1:191).
@@ -184,7 +184,7 @@ def fuzz_companion(
     from companion.app import Companion
     from companion.config import load_config
     from companion.link.memory import pipe_pair
-    from companion.link.scripted import ScriptedAutopilot
+    from tests.companion.scripted import ScriptedAutopilot
 
     res = FuzzResult("companion_engaged" if engaged else "companion")
     kinds: Counter = Counter()

@@ -150,7 +150,7 @@ def _flight(tmp_path, name, slow_sink):
     from companion.app import Companion
     from companion.config import load_config
     from companion.link.memory import pipe_pair
-    from companion.link.scripted import ScriptedAutopilot
+    from tests.companion.scripted import ScriptedAutopilot
 
     a, b = pipe_pair()
     step = lambda x: 5.0 if 20 < x < 40 else 0.0  # noqa: E731

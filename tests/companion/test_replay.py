@@ -10,9 +10,9 @@ from companion.app import Companion
 from companion.cli import main
 from companion.config import load_config
 from companion.link.memory import pipe_pair
-from companion.link.scripted import ScriptedAutopilot
 from companion.log.reader import read_log
 from companion.replay import ReplayError, read_recording, replay, replay_config, replay_file
+from tests.companion.scripted import ScriptedAutopilot
 
 
 def flight(path, seconds, sections, ap_kw):
@@ -87,9 +87,16 @@ def test_replay_with_another_planner_engages_at_the_same_point(pilot_log):
     assert res.mismatches > 0  # a different planner flies differently
 
 
-def _write_tlog(mcap_path, tlog_path):
-    """A .tlog of the same flight: every packet in and out, in order, 8-byte timestamps."""
+def _write_tlog(mcap_path, tlog_path, keep_statustext=True):
+    """A .tlog of the same flight: every packet in and out, in order, 8-byte timestamps (without the
+    companion's STATUSTEXT unless ``keep_statustext``)."""
     res = read_log(mcap_path, ["/mavlink/in", "/mavlink/out"])
+    if not keep_statustext:
+        res.messages = [
+            m
+            for m in res.messages
+            if not (m[0] == "/mavlink/out" and json.loads(m[2])["type"] == "STATUSTEXT")
+        ]
     with open(tlog_path, "wb") as fh:
         for _topic, t, payload in res.messages:
             raw = base64.b64decode(json.loads(payload)["raw"])
@@ -98,9 +105,21 @@ def _write_tlog(mcap_path, tlog_path):
 
 def test_tlog_replay_engages_from_the_heartbeat_and_reproduces(pilot_log, tmp_path):
     tlog = tmp_path / "flight.tlog"
-    _write_tlog(pilot_log, tlog)
+    _write_tlog(pilot_log, tlog, keep_statustext=False)  # e.g. a ground station's tlog
     rec = read_recording(tlog)
     assert rec.engage_at is None and rec.recorded_setpoints
+    cfg = replay_config(rec, overrides={"planner": {"name": "cubic"}, "mission": {"distance_m": 30.0}})
+    res = replay(rec, cfg)
+    assert res.compared > 100 and res.mismatches == 0
+
+
+def test_tlog_replay_engages_where_the_companion_said_so(pilot_log, tmp_path):
+    """With the companion's own STATUSTEXT state texts in the tlog (``run --tlog``), replay engages at the
+    same inbound message as the MCAP's /state records."""
+    tlog = tmp_path / "flight.tlog"
+    _write_tlog(pilot_log, tlog)
+    rec = read_recording(tlog)
+    assert rec.engage_at == read_recording(pilot_log).engage_at and rec.engage_at
     cfg = replay_config(rec, overrides={"planner": {"name": "cubic"}, "mission": {"distance_m": 30.0}})
     res = replay(rec, cfg)
     assert res.compared > 100 and res.mismatches == 0
@@ -138,3 +157,26 @@ def test_cli_replay_writes_metrics(pilot_log, tmp_path, capsys):
     m = json.loads(out.read_text())
     assert m["replay"]["mismatches"] == 0 and m["cycle_ms"]["n"] > 100
     assert m["cycle_ms"]["median"] > 0
+
+
+def test_replay_reproduces_a_stale_episode_and_the_re_engagement(tmp_path):
+    # the live companion stalls 0.3 s (the autopilot goes on), goes stale, holds, re-engages; the
+    # replay answers where the log did, so it sees the same gap and sends the same setpoints
+    path = tmp_path / "stall.mcap"
+    a, b = pipe_pair()
+    ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
+    comp = Companion(load_config(None, {"planner": {"name": "gaussian"}}), b, log_path=path)
+    for i in range(600):
+        ap.step(0.01)
+        if not 200 <= i < 230:
+            comp.spin_once()
+    comp.close()
+    res = replay_file(path)
+    assert _states(path)[-3:] == ["stale", "engaged", "closed"], _states(path)
+    assert res.compared > 300 and res.mismatches == 0
+
+
+def _states(path):
+    from companion.log.reader import read_json_topic
+
+    return [r["state"] for r in read_json_topic(path, "/state")]
