@@ -30,7 +30,7 @@ from collections import Counter
 from companion.config import AUTHORITY_MARGIN, CompanionConfig
 from companion.control.calibration import Calibration, HoverEstimator, calibrate
 from companion.cycletime import CycleTimes
-from companion.link import encode, signing
+from companion.link import encode
 from companion.link.facade import Link
 from companion.messages import Attitude, CommandMode, Plan, Position, RangeSample
 from companion.mission import (
@@ -79,7 +79,6 @@ class Companion:
         """
         self.cfg = cfg
         self.policy = policy or LivePolicy()
-        self.allow_sources: signing.Allow = ()  # (sysid, compid | None) acted on; () = all (link.signing)
         self.record_setpoints = record_setpoints or self.policy.record_setpoints
         path = log_path if log_path is not None else cfg.log.path
         self.telemetry = Telemetry(path, cfg.log.every_message, keep=keep_topics)
@@ -257,9 +256,6 @@ class Companion:
         if not self.done:
             for msg in self.link.receive(max_messages):
                 n += 1
-                if self.allow_sources and not signing.message_allowed(msg, self.allow_sources):
-                    self.counters["foreign_source"] += 1  # not on the allow-list: ignored
-                    continue
                 self._safely(msg)
                 if self.done:
                     break

@@ -418,7 +418,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         _err(str(e))
         return EXIT_FAIL
     signing.apply(comp.link.mav, sig)
-    comp.allow_sources = allow
+    comp.link.allow_sources = allow
     _say(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
     last = {"status": comp.status, "t": time.monotonic(), "lost": False}
     from companion.linkbudget import RateWatch

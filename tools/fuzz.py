@@ -226,10 +226,10 @@ def fuzz_companion(
                 "caught_errors": comp.counters["errors"],
                 "control_cycles": comp.counters["cycles"],  # the control path ran under fire too
                 "autopilot_periods": steps,  # each sent ATTITUDE + LOCAL_POSITION_NED + DISTANCE_SENSOR
-                "telemetry_accepted": sum(comp.ingest.accepted.values()),
+                "telemetry_accepted": sum(comp.pipeline.ingest.accepted.values()),
                 "reboots_seen": comp.link.reboots,
                 "read_errors": comp.counters["read_errors"],
-                "ingest_rejected": sum(comp.ingest.rejected.values()),
+                "ingest_rejected": sum(comp.pipeline.ingest.rejected.values()),
                 "log_dropped": comp.log.stats["dropped"],
                 "log_errors": comp.log.stats["errors"],
             }

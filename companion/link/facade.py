@@ -24,6 +24,7 @@ from companion.link.connection import Connection, LinkState
 from companion.link.encode import mavlink, statustext_chunks
 from companion.link.operations import Operations
 from companion.link.setpoints import Setpoints
+from companion.link.signing import Allow, message_allowed
 from companion.link.state import AutopilotState
 
 log = logging.getLogger(__name__)
@@ -53,6 +54,7 @@ class Link:
         self.generation = 0  # +1 on every (re)initialisation: first heartbeat, reboot
         self.autopilot = AutopilotState(sysid, event=self.event)
         self.clock = AutopilotClock(clock)
+        self.allow_sources: Allow = ()  # (sysid, compid | None) acted on; () = all (--allow-source)
         self.conn = Connection(
             conn,
             baud=baud,
@@ -117,8 +119,13 @@ class Link:
             self.send(mavlink.MAVLink_statustext_message(severity, chunk, msg_id, i))
 
     def receive(self, max_messages: int = 100000) -> Iterator:
-        """The one read path: every pending message (non-blocking), each handled by the link first."""
+        """The one read path: every pending message (non-blocking), each handled by the link first; a
+        message from a source off ``allow_sources`` (``companion.link.signing``) is ignored and counted."""
+        allow = self.allow_sources
         for msg in self.conn.receive(max_messages):
+            if allow and not message_allowed(msg, allow):
+                self.conn.counters["foreign_source"] = self.conn.counters.get("foreign_source", 0) + 1
+                continue
             self._handle(msg)
             yield msg
 

@@ -144,12 +144,13 @@ def test_both_programs_ignore_and_count_sources_off_the_allow_list():
     # the companion: a second "autopilot" (sysid 7) heartbeating is ignored, counted, never adopted
     a, b = pipe_pair()
     c = Companion(load_config(None, {"link": {"sysid": 0}}), b)
-    c.allow_sources = signing.parse_allow(["1:1"])
+    c.link.allow_sources = signing.parse_allow(["1:1"])
     other = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
     for _ in range(3):
         a.write(bytes(mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(other)))
     c.spin_once()
-    assert c.counters["foreign_source"] == 3 and c.link.counters["heartbeats"] == 0 and c.link.flavor is None
+    assert c.link.counters["foreign_source"] == 3 and c.link.counters["heartbeats"] == 0
+    assert c.link.flavor is None
     a.write(bytes(mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(mavlink.MAVLink(None, 1, 1))))
     c.spin_once()
     assert c.link.counters["heartbeats"] == 1 and c.link.target_system == 1
