@@ -53,7 +53,7 @@ def test_list_planners_and_controllers(capsys):
     assert main(["--list-planners"]) == 0
     out = capsys.readouterr().out
     names = [line.split()[0] for line in out.splitlines() if line.strip()]
-    assert sorted(names) == sorted(["gaussian", "cubic", "linear", "mpc_path", "none", "qp"])
+    assert sorted(names) == sorted(["gaussian", "cubic", "linear", "mpc_path", "none", "qp", "envelope"])
     assert all(len(line.split()) > 1 for line in out.splitlines())  # each with a one-line doc
     assert main(["--list-controllers"]) == 0
     names = [line.split()[0] for line in capsys.readouterr().out.splitlines() if line.strip()]
