@@ -544,6 +544,9 @@ def config_data(cfg_dict: dict) -> dict:
     return data
 
 
+MAX_CONFIG_BYTES = 1 << 20
+
+
 def load_config(
     path: str | Path | None = None,
     overrides: dict[str, dict] | None = None,
@@ -559,9 +562,13 @@ def load_config(
     if data is None and path is not None:
         src = str(path)
         try:
+            if Path(path).stat().st_size > MAX_CONFIG_BYTES:  # a config is a page of TOML, never megabytes
+                raise ConfigError(f"{src}: not a config file: larger than {MAX_CONFIG_BYTES // 1024} KiB")
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
             raise ConfigError(f"{src}: cannot read config: {e.strerror or e}") from e
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"{src}: not a config file: byte {e.start} is not UTF-8 text") from e
     if data is None:
         try:
             data = tomllib.loads(text)

@@ -193,3 +193,14 @@ def test_the_bounded_authority_band_defaults_from_the_airframe_and_explicit_conf
     # a log's config loads back to the same band, derived again from the same airframe
     again = C.load_config(None, data=C.config_data(set_here.to_dict()))
     assert again == set_here
+
+
+def test_a_binary_or_huge_config_file_is_one_clear_error(tmp_path):
+    binary = tmp_path / "garbage.toml"
+    binary.write_bytes(b"[mission]\nclearance_m = 10\n\xff\xfe\x00garbage")
+    with pytest.raises(ConfigError, match=r"garbage\.toml: not a config file: byte 27 is not UTF-8"):
+        load_config(binary)
+    huge = tmp_path / "huge.toml"
+    huge.write_text("# comment\n" * 200_000)  # 2 MB of comments
+    with pytest.raises(ConfigError, match=r"huge\.toml: not a config file: larger than 1024 KiB"):
+        load_config(huge)
