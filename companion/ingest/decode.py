@@ -131,6 +131,10 @@ def beam_from_quaternion(q) -> tuple[float, float, float] | None:
     return (v[0] / m, v[1] / m, v[2] / m)
 
 
+MAX_LOCAL_M = 1.0e6  # m: a LOCAL_NED origin is never 1000 km away (float32 x = 1e38 breaks the map)
+MAX_SPEED_MPS = 1.0e3  # m/s: no multicopter flies at Mach 3
+
+
 def _floats(msg, names: tuple[str, ...]) -> tuple[float, ...] | None:
     """The message fields ``names`` as floats; None if one is missing, not a number, nan or inf."""
     try:
@@ -225,6 +229,8 @@ class Ingest:
         vals = _floats(msg, _POSITION_FIELDS)
         if vals is None:
             return self._reject("position_nan")
+        if any(abs(v) > MAX_LOCAL_M for v in vals[:3]) or any(abs(v) > MAX_SPEED_MPS for v in vals[3:]):
+            return self._reject("position_absurd")  # a corrupt or hostile frame, not a vehicle state
         self.position = Position(t, *vals)
         return self.position
 

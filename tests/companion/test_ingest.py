@@ -173,3 +173,16 @@ def test_unused_message_types_are_ignored_not_rejected():
     ing = Ingest()
     assert ing.decode(wire(mav.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3))) is None
     assert ing.ignored["HEARTBEAT"] == 1 and not ing.rejected
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [(1e38, 0.0, -40.0, 10.0, 0.0, 0.0), (0.0, 0.0, -2.0e6, 0.0, 0.0, 0.0), (0.0, 0.0, -40.0, 0.0, 0.0, 3e3)],
+)
+def test_an_absurd_position_is_rejected_not_flown(fields):
+    """float32 carries 1e38 m; a hostile or corrupt frame must not reach the map (it raised there)."""
+    ing = Ingest()
+    assert ing.decode(wire(mav.MAVLink_local_position_ned_message(2010, *fields))) is None
+    assert ing.rejected["position_absurd"] == 1 and ing.position is None
+    ok = ing.decode(wire(mav.MAVLink_local_position_ned_message(2020, 5.0e5, 0.0, -40.0, 99.0, 0.0, 0.0)))
+    assert isinstance(ok, Position) and ok.x == pytest.approx(5.0e5)  # 500 km from the origin is real
