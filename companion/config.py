@@ -266,9 +266,9 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "glitch_radius_m": ("m", "along-track neighbourhood a new hit is compared with"),
         "healthy_after": ("samples", "good readings in a row to be healthy"),
         "timeout_s": ("s", "without a good reading this long = unhealthy"),
-        "stuck_s": ("s", "no variation this long while moving = stuck (<= 0 disables)"),
+        "stuck_s": ("s", "range frozen this long while it should have changed = stuck (<= 0 disables)"),
         "stuck_tol_m": ("m", "variation below this counts as none"),
-        "stuck_min_speed_mps": ("m/s", "the stuck check runs only while moving faster"),
+        "stuck_motion_m": ("m", "frozen while climbing/pitching moved the implied ground this much = stuck"),
         "fill_gap_m": ("m", "consecutive hits closer than this along track are joined"),
         "min_beam_down": ("", "a beam whose world down component is below this cannot see terrain"),
         "max_extrapolate_s": ("s", "the vehicle position is moved to the range sample's time up to this"),
@@ -544,6 +544,9 @@ def config_data(cfg_dict: dict) -> dict:
     return data
 
 
+MAX_CONFIG_BYTES = 1 << 20
+
+
 def load_config(
     path: str | Path | None = None,
     overrides: dict[str, dict] | None = None,
@@ -559,9 +562,13 @@ def load_config(
     if data is None and path is not None:
         src = str(path)
         try:
+            if Path(path).stat().st_size > MAX_CONFIG_BYTES:  # a config is a page of TOML, never megabytes
+                raise ConfigError(f"{src}: not a config file: larger than {MAX_CONFIG_BYTES // 1024} KiB")
             text = Path(path).read_text(encoding="utf-8")
         except OSError as e:
             raise ConfigError(f"{src}: cannot read config: {e.strerror or e}") from e
+        except UnicodeDecodeError as e:
+            raise ConfigError(f"{src}: not a config file: byte {e.start} is not UTF-8 text") from e
     if data is None:
         try:
             data = tomllib.loads(text)

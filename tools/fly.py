@@ -68,6 +68,7 @@ class Scenario:
     # the airframe the companion is told ("" = the SITL's preset): another one flies a model the companion
     # must calibrate from the autopilot's parameters
     airframe: str = ""
+    rf_faults: str = ""  # rangefinder faults, space-separated KIND@START+DUR[:VALUE] (sitl --rf-fault)
 
     @property
     def companion_airframe(self) -> str:
@@ -181,6 +182,8 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
     ]  # fmt: skip
     if scn.truth_rate_hz:
         args += ["--truth-rate", str(scn.truth_rate_hz)]
+    for fault in scn.rf_faults.split():
+        args += ["--rf-fault", fault]
     if scn.start == "airborne":
         args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
     if not scn.thrust_limits and scn.physics == "planar":
