@@ -305,5 +305,12 @@ def widest_angle(res: Results) -> str | None:
         f"At {wide:g}° the thesis planners' plan_rss is ×{min(ratios):.1f} to ×{max(ratios):.1f} (median "
         f"×{float(np.median(ratios)):.1f}) the {nxt:g}° row over all terrains and both constraint settings; "
         f"{lost}/{n} of the {wide:g}° flights lost the rangefinder's return (out of range) at some point "
-        f"(against {lost_nxt}/{n} at {nxt:g}°) and {fs}/{n} ended in the companion's terrain failsafe."
+        f"(against {lost_nxt}/{n} at {nxt:g}°) and {fs}/{n} ended in the companion's terrain failsafe"
+        + (
+            ": an answer without a return tells the terrain estimator that the whole beam crossed free air "
+            "(a free-space bound under it, a good reading for the sensor's health), not that the sensor "
+            "failed, so the planner flies on what it has seen."
+            if lost and not fs
+            else "."
+        )
     )
