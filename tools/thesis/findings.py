@@ -270,8 +270,8 @@ def _standout(res: Results, ter: str, lim: bool, ang: float, cells, clearance_m:
                 for r in rows
             )
             + (
-                "; without input constraints the plant applies whatever the controller asks, and the planner "
-                "re-plans from where the vehicle is."
+                "; without input constraints the research plant applies whatever thrust the controller asks "
+                "(negative included), so the PID's response to the terrain throws the vehicle off its plan."
                 if not lim
                 else "."
             )
