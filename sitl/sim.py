@@ -71,6 +71,7 @@ class SimConfig:
     ekf_delay_s: float = 1.0  # s simulated before the position estimate is good (arming allowed)
     period_s: float = 0.01  # s, control period (message handling and telemetry granularity)
     terrain_params: dict = field(default_factory=dict)  # overrides for the profile's parameters
+    streams_until_asked: bool = False  # ArduPilot flavor: only HEARTBEAT until a client asks (ArduCopter)
 
 
 class Simulator:
@@ -140,6 +141,7 @@ class Simulator:
                 rangefinder_rate_hz=cfg.rate_hz,
                 period_s=self.period_dt,
                 attitude_thrust_clamp=cfg.thrust_limits,
+                streams_until_asked=cfg.streams_until_asked,
             ),
         )
         if cfg.lockstep:

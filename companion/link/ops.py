@@ -164,7 +164,9 @@ class ModeOp(CommandOp):
             encode.mode_params(flavor, mode),
             name=f"set mode {mode}",
             max_tries=max_tries,
-            # ArduPilot answers FAILED ("GUIDED requires position") until its EKF has a position: retry.
+            # ArduPilot accepts any mode while disarmed (its checks refuse the arming instead) but refuses a
+            # position mode while armed without a position estimate (FAILED, "Mode change to GUIDED failed:
+            # requires position"); PX4 answers TEMPORARILY_REJECTED until it can: both retry.
             retry_results=(mavlink.MAV_RESULT_TEMPORARILY_REJECTED, mavlink.MAV_RESULT_FAILED),
         )
         self.mode = mode

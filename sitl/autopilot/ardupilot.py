@@ -34,6 +34,8 @@ class ArduPilotRules(Rules):
     relative_frames = (P.FRAME_LOCAL_OFFSET_NED, P.FRAME_BODY_NED, P.FRAME_BODY_OFFSET_NED)
     disarm_refused = ("Disarm: not landed", P.FAILED)
     mode_refusal_severity = P.SEV_WARNING  # Copter::mode_change_failed, notify_no_such_mode
+    data_streams = True  # GCS_MAVLINK::handle_request_data_stream
+    quiet_until_asked = True  # ArduCopter 4.7: every SRn_ stream rate defaults to 0
     armed_text = "Arming motors"
     land_complete_text = "Land complete"
 
@@ -210,6 +212,7 @@ ARDUPILOT = Flavor(
         "ANGLE_MAX": Param(4500, P.INT32),  # cdeg, replaced by the preset's tilt limit
         "MOT_THST_HOVER": Param(0.35, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "SYSID_THISMAV": Param(1, P.INT32),
+        "FENCE_ENABLE": Param(0, P.INT8),  # ArduCopter's default: no fence
     },
     flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | 0,
     takeoff_speed_mps=2.5,

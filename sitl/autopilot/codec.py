@@ -175,6 +175,7 @@ class Codec:
             "PARAM_REQUEST_LIST": self._param_list,
             "TIMESYNC": self._timesync,
             "MISSION_REQUEST_LIST": self._mission_list,
+            "REQUEST_DATA_STREAM": self._data_stream,
         }
         self._pending_out: list[bytes] = []
         self._text_id = 0
@@ -280,6 +281,9 @@ class Codec:
 
     def _timesync(self, msg, t: float) -> None:
         self.ap.handle_timesync(t, msg.tc1, msg.ts1)
+
+    def _data_stream(self, msg, t: float) -> None:
+        self.ap.handle_data_stream(msg.req_stream_id, msg.req_message_rate, msg.start_stop)
 
     def _mission_list(self, msg, t: float) -> None:
         src = self._src(msg)
@@ -389,11 +393,18 @@ class Codec:
             health = SENSORS if ap.ekf_ready else SENSORS & ~NEEDS_EKF
             if reading is None or (t - reading.t) > RANGEFINDER_STALE_S:
                 health &= ~mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
+            # The geofence (ArduPilot GCS_MAVLINK::update_sensor_status_flags): present and enabled only with
+            # FENCE_ENABLE set; healthy unless breached (no fence is emulated, so never breached) -- a clear
+            # health bit is what MAVProxy announces as "fence breach".
+            present = SENSORS
+            if ap.params.get("FENCE_ENABLE", 0.0) > 0:
+                present |= mavlink.MAV_SYS_STATUS_GEOFENCE
+            health |= mavlink.MAV_SYS_STATUS_GEOFENCE
             # wire order: ..., current_battery, drop_rate_comm, errors x5, battery_remaining, extended x3
             return self._f_sys.pack(
                 self._seq(),
-                SENSORS,
-                SENSORS,
+                present,
+                present,
                 health,
                 LOAD_PERMILLE,
                 BATTERY_MV,

@@ -85,6 +85,9 @@ class AutopilotConfig:
     # Research option (thesis "without input constraints"): SET_ATTITUDE_TARGET thrust is not clamped to
     # 0..1 before scaling by the maximum thrust (MAVLink's float carries any value). Real autopilots clamp.
     attitude_thrust_clamp: bool = True
+    # Stream only HEARTBEAT until a client asks (SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM), as ArduCopter
+    # does; applies to flavors whose rules say so (ArduPilot). Off by default: the emulator's own defaults.
+    streams_until_asked: bool = False
 
 
 def sqrt_controller(error: float, p: float, accel: float) -> float:
@@ -103,7 +106,12 @@ class Autopilot:
         self.rules = flavor.rules(self)
         self.params: dict[str, float] = {k: float(p.value) for k, p in flavor.params.items()}
         self.rules.init_params(self.params, cfg, preset)
-        self.streams = StreamSchedule(cfg.period_s, cfg.rangefinder_rate_hz, self.rules.default_streams)
+        self.streams = StreamSchedule(
+            cfg.period_s,
+            cfg.rangefinder_rate_hz,
+            self.rules.default_streams,
+            unasked=cfg.streams_until_asked and self.rules.quiet_until_asked,
+        )
         self.outbox: list = []
         self.mode = flavor.mode(flavor.boot_mode)
         self.armed = False
@@ -453,6 +461,13 @@ class Autopilot:
         self.guided_timed_out = False
         self.stats["setpoints"] += 1
         return True
+
+    def handle_data_stream(self, stream_id: int, rate_hz: int, start_stop: int) -> None:
+        """REQUEST_DATA_STREAM: start (1) a stream group at ``rate_hz`` or stop it (0); no answer is sent."""
+        if not self.rules.data_streams or start_stop not in (0, 1):
+            return
+        if not self.streams.set_data_stream(stream_id, float(rate_hz) if start_stop == 1 else 0.0):
+            log.info("unknown data stream %d", stream_id)
 
     def handle_param_set(self, name: str, value: float) -> None:
         if name not in self.params:

@@ -95,6 +95,11 @@ class Rules:
     default_streams: ClassVar[
         dict[int, float]
     ] = {}  # message id -> Hz streamed unasked besides the common ones
+    # REQUEST_DATA_STREAM sets whole stream groups (ArduPilot); False: the message is ignored (PX4's receiver
+    # has no handler for it)
+    data_streams: ClassVar[bool] = False
+    # with ``AutopilotConfig.streams_until_asked``: nothing but HEARTBEAT (and default_streams) until asked
+    quiet_until_asked: ClassVar[bool] = False
     sends_events: ClassVar[bool] = (
         False  # every STATUSTEXT also goes out as an EVENT (PX4's events interface)
     )

@@ -39,6 +39,27 @@ REQUESTABLE = frozenset(
     )
 )
 
+# REQUEST_DATA_STREAM (ArduPilot's legacy stream groups, GCS_MAVLink's all_stream_entries): MAV_DATA_STREAM id
+# -> the messages of that group this emulator sends. EXTENDED_STATUS also carries POWER_STATUS, MEMINFO, GPS_RAW
+# ...; EXTRA1 ATTITUDE (+ AHRS2, SIMSTATE); EXTRA3 DISTANCE_SENSOR and SYSTEM_TIME (+ AHRS, VIBRATION, ...);
+# RAW_SENSORS, RC_CHANNELS, RAW_CONTROLLER and EXTRA2 (VFR_HUD) hold nothing emulated here. MAV_DATA_STREAM_ALL
+# (0) sets every group (not the internal PARAMS/ADSB ones). ALTITUDE and EXTENDED_SYS_STATE are in no group.
+DATA_STREAM_ALL = 0
+DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
+    1: (),  # RAW_SENSORS
+    2: (SYS_STATUS,),  # EXTENDED_STATUS
+    3: (),  # RC_CHANNELS
+    4: (),  # RAW_CONTROLLER
+    6: (GLOBAL_POSITION_INT, LOCAL_POSITION_NED),  # POSITION
+    10: (ATTITUDE,),  # EXTRA1
+    11: (),  # EXTRA2
+    12: (DISTANCE_SENSOR, SYSTEM_TIME),  # EXTRA3
+}
+
+# ArduCopter 4.7 (GCS_MAVLink_Parameters: every SRn_/MAVn_ stream rate of a Copter build defaults to 0, on
+# SERIAL0 and the telemetry ports alike): nothing but HEARTBEAT until a client asks.
+UNASKED_RATES_HZ = {HEARTBEAT: 1.0}
+
 DEFAULT_RATES_HZ = {
     HEARTBEAT: 1.0,
     ATTITUDE: 50.0,
@@ -54,19 +75,27 @@ class StreamSchedule:
     """Per-message interval in periods; ``due(k)`` lists the ids to send in period ``k``."""
 
     def __init__(
-        self, period_s: float, rangefinder_rate_hz: float, more_defaults: dict[int, float] | None = None
+        self,
+        period_s: float,
+        rangefinder_rate_hz: float,
+        more_defaults: dict[int, float] | None = None,
+        unasked: bool = False,
     ):
-        """``more_defaults``: the flavor's own default streams (message id -> Hz)."""
+        """``more_defaults``: the flavor's own default streams (message id -> Hz). ``unasked``: stream only
+        HEARTBEAT until a client asks (ArduCopter's SRn_ defaults, all 0); its ``more_defaults`` still apply."""
         self.period_s = period_s
-        self.defaults = {**DEFAULT_RATES_HZ, **(more_defaults or {})}
-        self.defaults[DISTANCE_SENSOR] = rangefinder_rate_hz
+        base = UNASKED_RATES_HZ if unasked else DEFAULT_RATES_HZ
+        self.defaults = {**base, **(more_defaults or {})}
+        self._rangefinder_hz = rangefinder_rate_hz
+        if not unasked:
+            self.defaults[DISTANCE_SENSOR] = rangefinder_rate_hz
         self._every: dict[int, int] = {}
         self._table: list[tuple[int, ...]] | None = None
         for mid, hz in self.defaults.items():
             if mid != DISTANCE_SENSOR:
                 self._set_hz(mid, hz)
         # DISTANCE_SENSOR at its default rate goes out with every new reading rather than on a schedule.
-        self.distance_per_reading = True
+        self.distance_per_reading = DISTANCE_SENSOR in self.defaults
 
     def _set_hz(self, mid: int, hz: float) -> None:
         if hz <= 0:
@@ -85,7 +114,7 @@ class StreamSchedule:
         if interval_us == 0:
             self._set_hz(mid, self.defaults.get(mid, 0.0))
             if mid == DISTANCE_SENSOR:
-                self.distance_per_reading = True
+                self.distance_per_reading = mid in self.defaults
         elif interval_us < 0:
             self._set_hz(mid, 0.0)
             if mid == DISTANCE_SENSOR:
@@ -95,9 +124,22 @@ class StreamSchedule:
             if mid == DISTANCE_SENSOR:
                 self.distance_per_reading = False
 
+    def set_data_stream(self, stream_id: int, hz: float) -> bool:
+        """REQUEST_DATA_STREAM (ArduPilot GCS_MAVLINK::handle_request_data_stream): every message of the group
+        (of every group for MAV_DATA_STREAM_ALL) at ``hz``; 0 stops them. False: an unknown stream id."""
+        if stream_id == DATA_STREAM_ALL:
+            mids = tuple(m for g in DATA_STREAM_GROUPS.values() for m in g)
+        elif stream_id in DATA_STREAM_GROUPS:
+            mids = DATA_STREAM_GROUPS[stream_id]
+        else:
+            return False
+        for mid in mids:
+            self.set_interval(mid, 1e6 / hz if hz > 0 else -1)
+        return True
+
     def interval_us(self, mid: int) -> int:
         if mid == DISTANCE_SENSOR and self.distance_per_reading:
-            return int(round(1e6 / self.defaults[DISTANCE_SENSOR]))
+            return int(round(1e6 / self._rangefinder_hz))
         n = self._every.get(mid)
         return -1 if n is None else int(round(n * self.period_s * 1e6))
 

@@ -1,0 +1,103 @@
+"""Stream requests: REQUEST_DATA_STREAM's groups (ArduPilot; PX4 ignores it) and ArduCopter's quiet start."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from sitl.autopilot import streams as S
+from sitl.sim import SimConfig, Simulator
+
+OURS = (
+    S.SYS_STATUS, S.GLOBAL_POSITION_INT, S.LOCAL_POSITION_NED, S.ATTITUDE, S.DISTANCE_SENSOR, S.SYSTEM_TIME,
+)  # fmt: skip
+
+
+def _sim(flavor: str = "ardupilot", **kw) -> Simulator:
+    return Simulator(SimConfig(flavor=flavor, terrain="flat", **kw), [])
+
+
+def _request(sim: Simulator, stream_id: int, hz: int, start_stop: int = 1) -> None:
+    mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    msg = mav.request_data_stream_encode(1, 1, stream_id, hz, start_stop)
+    assert sim.codec.handle(msg, 1.0)
+
+
+def _rates(sim: Simulator) -> dict[int, float]:
+    """Hz of each message, counted over one simulated second of the schedule (100 periods)."""
+    sched = sim.autopilot.streams
+    n = round(1.0 / sched.period_s)
+    return {mid: sum(mid in sched.due(k) for k in range(n)) for mid in OURS}
+
+
+def test_data_stream_all_sets_every_group_at_mavproxys_4hz():
+    sim = _sim()
+    _request(sim, mavlink.MAV_DATA_STREAM_ALL, 4)  # what MAVProxy's --streamrate 4 sends
+    rates = _rates(sim)
+    for mid in OURS:
+        assert sim.autopilot.streams.interval_us(mid) == 250_000, mid
+        assert rates[mid] == 4, mid
+    # ALTITUDE and EXTENDED_SYS_STATE belong to no group: left at their own rates
+    assert sim.autopilot.streams.interval_us(S.ALTITUDE) == 100_000
+
+
+def test_data_stream_groups_are_ardupilots():
+    sim = _sim()
+    _request(sim, mavlink.MAV_DATA_STREAM_POSITION, 5)
+    s = sim.autopilot.streams
+    assert s.interval_us(S.GLOBAL_POSITION_INT) == s.interval_us(S.LOCAL_POSITION_NED) == 200_000
+    assert s.interval_us(S.ATTITUDE) == 20_000  # untouched (EXTRA1)
+    _request(sim, mavlink.MAV_DATA_STREAM_EXTRA1, 25)
+    assert s.interval_us(S.ATTITUDE) == 40_000
+    _request(sim, mavlink.MAV_DATA_STREAM_EXTENDED_STATUS, 1)
+    assert s.interval_us(S.SYS_STATUS) == 1_000_000
+    _request(sim, mavlink.MAV_DATA_STREAM_EXTRA3, 2)
+    assert s.interval_us(S.DISTANCE_SENSOR) == s.interval_us(S.SYSTEM_TIME) == 500_000
+    assert not s.distance_per_reading
+
+
+def test_data_stream_stop_and_rate_zero_turn_the_group_off():
+    sim = _sim()
+    s = sim.autopilot.streams
+    _request(sim, mavlink.MAV_DATA_STREAM_POSITION, 10, start_stop=0)
+    assert not s.streaming(S.LOCAL_POSITION_NED) and not s.streaming(S.GLOBAL_POSITION_INT)
+    _request(sim, mavlink.MAV_DATA_STREAM_EXTRA1, 0)
+    assert not s.streaming(S.ATTITUDE)
+    assert _rates(sim)[S.ATTITUDE] == 0
+    _request(sim, mavlink.MAV_DATA_STREAM_EXTRA1, 10, start_stop=2)  # neither start nor stop: ignored
+    assert not s.streaming(S.ATTITUDE)
+
+
+def test_px4_ignores_request_data_stream():
+    sim = _sim("px4")
+    s = sim.autopilot.streams
+    before = {mid: s.interval_us(mid) for mid in OURS}
+    _request(sim, mavlink.MAV_DATA_STREAM_ALL, 1)
+    _request(sim, mavlink.MAV_DATA_STREAM_POSITION, 0, start_stop=0)
+    assert {mid: s.interval_us(mid) for mid in OURS} == before
+    assert s.streaming(S.LOCAL_POSITION_NED)
+
+
+def test_quiet_start_streams_only_heartbeat_until_asked():
+    sim = _sim(streams_until_asked=True)
+    s = sim.autopilot.streams
+    sent = {m for k in range(200) for m in s.due(k)}
+    assert sent == {S.HEARTBEAT}
+    assert not s.streaming(S.DISTANCE_SENSOR)
+    # a companion's SET_MESSAGE_INTERVAL starts one message; interval 0 restores the default: off
+    s.set_interval(S.ATTITUDE, 10_000)
+    assert _rates(sim)[S.ATTITUDE] == 100
+    s.set_interval(S.ATTITUDE, 0)
+    assert not s.streaming(S.ATTITUDE)
+    s.set_interval(S.DISTANCE_SENSOR, 0)
+    assert not s.streaming(S.DISTANCE_SENSOR)
+    _request(sim, mavlink.MAV_DATA_STREAM_ALL, 4)
+    assert _rates(sim)[S.SYS_STATUS] == 4 and _rates(sim)[S.LOCAL_POSITION_NED] == 4
+
+
+def test_quiet_start_is_ardupilots_only():
+    px4 = _sim("px4", streams_until_asked=True).autopilot.streams
+    assert px4.streaming(S.ATTITUDE) and px4.streaming(S.DISTANCE_SENSOR)  # PX4 streams on its own
