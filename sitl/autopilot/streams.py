@@ -39,11 +39,12 @@ REQUESTABLE = frozenset(
     )
 )
 
-# REQUEST_DATA_STREAM (ArduPilot's legacy stream groups, GCS_MAVLink's all_stream_entries): MAV_DATA_STREAM id
-# -> the messages of that group this emulator sends. EXTENDED_STATUS also carries POWER_STATUS, MEMINFO, GPS_RAW
-# ...; EXTRA1 ATTITUDE (+ AHRS2, SIMSTATE); EXTRA3 DISTANCE_SENSOR and SYSTEM_TIME (+ AHRS, VIBRATION, ...);
-# RAW_SENSORS, RC_CHANNELS, RAW_CONTROLLER and EXTRA2 (VFR_HUD) hold nothing emulated here. MAV_DATA_STREAM_ALL
-# (0) sets every group (not the internal PARAMS/ADSB ones). ALTITUDE and EXTENDED_SYS_STATE are in no group.
+# REQUEST_DATA_STREAM (ArduPilot's legacy stream groups, GCS_MAVLink's all_stream_entries): MAV_DATA_STREAM
+# id -> the messages of that group this emulator sends. EXTENDED_STATUS also carries POWER_STATUS, MEMINFO,
+# GPS_RAW ...; EXTRA1 ATTITUDE (+ AHRS2, SIMSTATE); EXTRA3 DISTANCE_SENSOR and SYSTEM_TIME (+ AHRS, ...);
+# RAW_SENSORS, RC_CHANNELS, RAW_CONTROLLER and EXTRA2 (VFR_HUD) hold nothing emulated here.
+# MAV_DATA_STREAM_ALL (0) sets every group (not the internal PARAMS/ADSB ones). ALTITUDE and
+# EXTENDED_SYS_STATE are in no group.
 DATA_STREAM_ALL = 0
 DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     1: (),  # RAW_SENSORS
@@ -82,7 +83,7 @@ class StreamSchedule:
         unasked: bool = False,
     ):
         """``more_defaults``: the flavor's own default streams (message id -> Hz). ``unasked``: stream only
-        HEARTBEAT until a client asks (ArduCopter's SRn_ defaults, all 0); its ``more_defaults`` still apply."""
+        HEARTBEAT until a client asks (ArduCopter's SRn_ defaults, all 0); ``more_defaults`` still apply."""
         self.period_s = period_s
         base = UNASKED_RATES_HZ if unasked else DEFAULT_RATES_HZ
         self.defaults = {**base, **(more_defaults or {})}
