@@ -136,6 +136,13 @@ class MissionConfig:
     takeoff_alt_m: float | None = key(
         None, unit="m", doc="auto take-off altitude; omit = clearance_m", check=POSITIVE, example=40.0
     )
+    takeoff_check_s: float = key(
+        10.0,
+        unit="s",
+        doc="auto take-off: armed in the offboard mode with under 0.5 m of climb after this long = the "
+        "autopilot is not flying the take-off: ask it to land and stop (exit 1)",
+        check=POSITIVE,
+    )
 
     @property
     def takeoff_alt(self) -> float:

@@ -42,6 +42,7 @@ MAV_LANDED_STATE_IN_AIR = 2
 IN_AIR_ALT_M = 1.0  # without EXTENDED_SYS_STATE: "in the air" = this far above the origin
 TAKEOFF_VZ_TOL_MPS = 0.5  # m/s, the take-off is done only once the climb has stopped
 TAKEOFF_TOL_M = 1.0  # take-off done within this of the take-off altitude
+TAKEOFF_CLIMB_M = 0.5  # m, the climb a take-off must show within [mission] takeoff_check_s
 PX4_PRESTREAM_S = 0.5  # stream setpoints this long (autopilot time) before asking for OFFBOARD
 PX4_MIN_STREAM_HZ = 2.0
 STALE_MEMORY_S = 30.0  # s of autopilot time: stale episodes this recent make re-engaging wait longer
@@ -205,6 +206,8 @@ class Mission:
         self.engaged_t: float | None = None  # autopilot time of the first engagement (s)
         self._ops: dict[str, object] = {}
         self._takeoff_sent = False
+        self._climb_from: tuple[float, float] | None = None  # (t, alt) the take-off climb is timed from
+        self._takeoff_failed = ""  # why the take-off was given up (waiting for the land request's verdict)
         self._stream_since: float | None = None
         self._stream_count = 0
         self._failsafe_reason = ""
@@ -363,7 +366,8 @@ class Mission:
         if self.state == State.STALE:  # position mode: a hold target; PX4: the stream OFFBOARD needs
             return not self._attitude or (snap.px4 and self.policy.talks_to_autopilot)
         return (
-            snap.px4
+            not self._takeoff_failed
+            and snap.px4
             and self.policy.talks_to_autopilot
             and self.state in (State.TAKEOFF, State.WAITING_FOR_PILOT)
         )
@@ -396,6 +400,7 @@ class Mission:
                 self._engage(snap, f"already flying in {snap.mode}")
             else:
                 self._takeoff_sent = False
+                self._climb_from, self._takeoff_failed = None, ""
                 self._go(State.TAKEOFF, f"auto take-off to {self.cfg.mission.takeoff_alt:g} m")
                 self._takeoff_step(snap)
         else:
@@ -474,6 +479,13 @@ class Mission:
 
     def _takeoff_step(self, snap: Snapshot) -> None:
         alt = self.cfg.mission.takeoff_alt
+        if self._takeoff_failed:
+            land = self._ops.get(HOLD)
+            if land is not None and land.pending:
+                return
+            verdict = "" if land is None or land.ok else f" ({land.name} refused: {land.error})"
+            self._go(State.ERROR, f"{self._takeoff_failed}{verdict}", ERROR)
+            return
         op = self._ops.get(STEP)
         if op is not None:
             if op.pending:
@@ -498,6 +510,32 @@ class Mission:
             and abs(pos.vz_up) <= TAKEOFF_VZ_TOL_MPS  # not still climbing through the target
         ):
             self._engage(snap, f"take-off done at {pos.alt:.1f} m")
+        else:
+            self._takeoff_progress(snap)
+
+    def _takeoff_progress(self, snap: Snapshot) -> None:
+        """Armed in the offboard mode with the take-off under way (PX4: its setpoint streamed; ArduPilot:
+        NAV_TAKEOFF accepted): no climb within ``takeoff_check_s`` means the autopilot is not flying it (a
+        setpoint it refuses, a motor problem): ask it to land, stop streaming, and end with an error."""
+        pos = snap.pos
+        if pos is None or snap.t is None:
+            return
+        if self._climb_from is None:
+            self._climb_from = (snap.t, pos.alt)
+            return
+        t0, alt0 = self._climb_from
+        waited, climbed = snap.t - t0, pos.alt - alt0
+        if climbed >= TAKEOFF_CLIMB_M or waited < self.cfg.mission.takeoff_check_s:
+            return
+        land = snap.intent_mode("land")
+        self._takeoff_failed = (
+            f"take-off not flown: armed in {snap.mode} for {waited:.1f} s, climbed {climbed:.2f} m of "
+            f"{self.cfg.mission.takeoff_alt:g} m (does the autopilot refuse the setpoints?); "
+            f"handed back to the autopilot ({land})"
+        )
+        self._stream_since = None
+        self._out.append(SetMode(land, HOLD))
+        self._go(State.TAKEOFF, f"take-off not flown after {waited:.1f} s: asking for {land}", CRITICAL)
 
     def _prestreamed(self, snap: Snapshot) -> bool:
         if self._stream_since is None or snap.t is None:

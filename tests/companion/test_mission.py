@@ -336,3 +336,65 @@ def test_nothing_is_taken_off_before_the_calibration_reads_are_answered_or_timed
     assert cal.band == (6.0, 6.0) and cal.band_note == ""  # position mode: never narrowed
     assert State.TAKEOFF in states(out)
     assert not any(isinstance(a, Calibrate) for a in m.transition(snap()))  # calibrated once
+
+
+def _px4_armed_in_offboard(m, alt_m=20.0):
+    """A PX4 auto take-off brought to "armed in OFFBOARD, streaming the take-off setpoint" at t = 2 s."""
+    m.connected("pipe")
+    px4 = dict(flavor=Flavor.PX4, mode="POSCTL")
+    m.transition(snap(**px4))
+    for i in range(60):
+        s = snap(**px4, t=1.0 + 0.01 * i, pos=pos(t=1.0 + 0.01 * i))
+        m.on_position(s)
+        acts = m.transition(s)
+        if acts:
+            break
+    started(m, acts)[0].finish()
+    acts = m.transition(snap(flavor=Flavor.PX4, mode="OFFBOARD", offboard=True, t=1.7))
+    assert acts == [Arm("step")]
+    started(m, acts)[0].finish()
+    return dict(flavor=Flavor.PX4, mode="OFFBOARD", offboard=True, armed=True)
+
+
+def test_a_takeoff_that_does_not_climb_is_handed_back_with_an_error():
+    m = mission(mission={"auto_takeoff": True, "takeoff_alt_m": 20.0, "takeoff_check_s": 8.0})
+    armed = _px4_armed_in_offboard(m)
+    assert m.transition(snap(**armed, t=2.0, pos=pos(t=2.0, alt=0.0))) == []  # the clock starts
+    # 0.3 m of climb (a hop, a bounce) in 7.9 s: still waiting
+    assert m.transition(snap(**armed, t=9.9, pos=pos(t=9.9, alt=0.3))) == []
+    assert m.on_position(snap(**armed, t=9.9, pos=pos(t=9.9)))[0].output is Output.HOLD_HERE
+    acts = m.transition(snap(**armed, t=10.0, pos=pos(t=10.0, alt=0.3)))
+    assert SetMode("AUTO.LAND", "hold") in acts and states(acts) == [State.TAKEOFF]
+    (land,) = started(m, acts)
+    assert m.on_position(snap(**armed, t=10.01, pos=pos(t=10.01)))[0].output is Output.IDLE  # stopped
+    assert m.transition(snap(**armed, t=10.1)) == []  # waiting for the land request's verdict
+    land.finish()
+    acts = m.transition(snap(flavor=Flavor.PX4, mode="AUTO.LAND", armed=True, t=10.5))
+    assert states(acts) == [State.ERROR] and m.done
+    assert "take-off not flown: armed in OFFBOARD for 8.0 s, climbed 0.30 m of 20 m" in m.status
+    assert "handed back to the autopilot (AUTO.LAND)" in m.status
+
+
+def test_a_takeoff_that_climbs_is_not_cut_short():
+    m = mission(mission={"auto_takeoff": True, "takeoff_alt_m": 20.0, "takeoff_check_s": 8.0})
+    armed = _px4_armed_in_offboard(m)
+    m.transition(snap(**armed, t=2.0, pos=pos(t=2.0, alt=0.0)))
+    assert m.transition(snap(**armed, t=2.5, pos=pos(t=2.5, alt=0.6, vz_up=2.0))) == []
+    for t in (12.0, 30.0):  # slow, but it climbed: no verdict, however long the take-off takes
+        assert m.transition(snap(**armed, t=t, pos=pos(t=t, alt=5.0, vz_up=0.5))) == []
+    acts = m.transition(snap(**armed, t=31.0, pos=pos(t=31.0, alt=20.0)))
+    assert states(acts) == [State.ENGAGED]
+
+
+def test_takeoff_check_on_ardupilot_starts_once_nav_takeoff_is_accepted():
+    m = mission(mission={"auto_takeoff": True, "takeoff_alt_m": 40.0, "takeoff_check_s": 5.0})
+    m.connected("pipe")
+    started(m, m.transition(snap()))[0].finish()
+    started(m, m.transition(snap(mode="GUIDED", offboard=True)))[0].finish()
+    guided = dict(mode="GUIDED", offboard=True, armed=True)
+    (takeoff,) = started(m, m.transition(snap(**guided, t=2.0)))
+    assert m.transition(snap(**guided, t=20.0)) == []  # NAV_TAKEOFF unanswered: not timed yet
+    takeoff.finish()
+    assert m.transition(snap(**guided, t=20.0)) == []
+    acts = m.transition(snap(**guided, t=25.0))
+    assert SetMode("LAND", "hold") in acts
