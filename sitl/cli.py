@@ -143,6 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--start-x", type=float, default=0.0, metavar="M", help="start position along track, m")
     p.add_argument(
+        "--streams-until-asked",
+        action="store_true",
+        help="ArduPilot flavor: stream only HEARTBEAT until a client asks (SET_MESSAGE_INTERVAL or "
+        "REQUEST_DATA_STREAM), as ArduCopter does (its SRn_ rates default to 0)",
+    )
+    p.add_argument(
         "--start-airborne",
         action="store_true",
         help="start armed and in the air (the thesis's initial state): ArduPilot in GUIDED, PX4 in OFFBOARD "
@@ -255,6 +261,7 @@ def config_from_args(args):
         physics=args.physics,
         start_x=args.start_x,
         start_airborne=args.start_airborne,
+        streams_until_asked=args.streams_until_asked,
         start_alt_m=args.start_alt,
         start_vx_mps=args.start_vx,
         thrust_limits=not args.no_thrust_limits,

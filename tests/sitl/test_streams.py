@@ -101,3 +101,32 @@ def test_quiet_start_streams_only_heartbeat_until_asked():
 def test_quiet_start_is_ardupilots_only():
     px4 = _sim("px4", streams_until_asked=True).autopilot.streams
     assert px4.streaming(S.ATTITUDE) and px4.streaming(S.DISTANCE_SENSOR)  # PX4 streams on its own
+
+
+def _bytes_per_s(sim: Simulator) -> int:
+    """Bytes the ArduPilot flavor sends unasked in one simulated second (a reading every period)."""
+    from sitl.dynamics.truth import VehicleTruth
+    from sitl.rangefinder import Reading
+
+    tr = VehicleTruth(x=1, y=0, alt=40, vx=10, vy=0, vz_up=0, roll=0, pitch=0.1, yaw=0, roll_rate=0,
+                      pitch_rate=0, yaw_rate=0, thrust_n=20)  # fmt: skip
+    s, total = sim.autopilot.streams, 0
+    for k in range(round(1.0 / s.period_s)):
+        t = k * s.period_s
+        rd = Reading(t=t, distance_m=40.0, true_m=40.0, dropout=False, spike=False)
+        mids = [*s.due(k), *((S.DISTANCE_SENSOR,) if s.distance_per_reading else ())]
+        total += sum(len(sim.codec.encode(mid, t, tr, rd)) for mid in mids)
+    return total
+
+
+def test_the_quiet_start_fits_a_57600_baud_link_the_emulators_defaults_do_not():
+    capacity = 57600 // 10  # B/s: 8N1 framing, 10 bits a byte
+    assert _bytes_per_s(_sim()) > 1.5 * capacity  # 8815 B/s before any request arrives
+    assert _bytes_per_s(_sim(streams_until_asked=True)) < 0.01 * capacity  # one HEARTBEAT a second
+
+
+def test_the_cli_option_reaches_the_simulator():
+    from sitl.cli import build_parser, config_from_args
+
+    assert config_from_args(build_parser().parse_args(["--streams-until-asked"])).streams_until_asked
+    assert not config_from_args(build_parser().parse_args([])).streams_until_asked
