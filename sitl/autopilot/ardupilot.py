@@ -64,6 +64,18 @@ class ArduPilotRules(Rules):
             bm |= P.GUIDED_ENABLED
         return bm
 
+    def control_sensors(self) -> tuple[int, int]:
+        # GCS_Copter::update_vehicle_sensor_status_flags: rate, attitude and yaw control always; altitude
+        # control in the modes that hold altitude, x/y position control in the position modes.
+        always = P.SYS_RATE_CONTROL | P.SYS_ATTITUDE_STABILIZATION | P.SYS_YAW_POSITION
+        present = always | P.SYS_Z_ALTITUDE_CONTROL | P.SYS_XY_POSITION_CONTROL
+        kind = self.ap.mode.kind
+        if kind in ("guided", "hold", "rtl", "land"):
+            return present, present
+        if kind == "althold":
+            return present, always | P.SYS_Z_ALTITUDE_CONTROL
+        return present, always
+
     def custom_mode(self, p: tuple) -> int:
         return int(p[1])
 

@@ -396,15 +396,17 @@ class Codec:
             # The geofence (ArduPilot GCS_MAVLINK::update_sensor_status_flags): present and enabled only with
             # FENCE_ENABLE set; healthy unless breached (no fence is emulated, so never breached) -- a clear
             # health bit is what MAVProxy announces as "fence breach".
-            present = SENSORS
+            ctl_present, ctl_on = ap.rules.control_sensors()
+            present, enabled = SENSORS | ctl_present, SENSORS | ctl_on
             if ap.params.get("FENCE_ENABLE", 0.0) > 0:
                 present |= mavlink.MAV_SYS_STATUS_GEOFENCE
-            health |= mavlink.MAV_SYS_STATUS_GEOFENCE
+                enabled |= mavlink.MAV_SYS_STATUS_GEOFENCE
+            health |= mavlink.MAV_SYS_STATUS_GEOFENCE | ctl_on
             # wire order: ..., current_battery, drop_rate_comm, errors x5, battery_remaining, extended x3
             return self._f_sys.pack(
                 self._seq(),
                 present,
-                present,
+                enabled,
                 health,
                 LOAD_PERMILLE,
                 BATTERY_MV,

@@ -109,6 +109,11 @@ class Px4Rules(Rules):
             bm |= P.AUTO_ENABLED | P.STABILIZE_ENABLED | P.GUIDED_ENABLED
         return bm
 
+    def control_sensors(self) -> tuple[int, int]:
+        # not emulated: PX4's SYS_STATUS is filled from its health report (the sensors); the controller
+        # bits are left out here rather than guessed
+        return 0, 0
+
     def custom_mode(self, p: tuple) -> int:
         return px4_mode(int(p[1]), int(p[2]))
 

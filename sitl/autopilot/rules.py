@@ -129,6 +129,11 @@ class Rules:
     def base_mode(self, mode: Mode, armed: bool) -> int:
         raise NotImplementedError
 
+    def control_sensors(self) -> tuple[int, int]:
+        """SYS_STATUS bits of the flight controllers (MAV_SYS_STATUS_SENSOR_*_CONTROL ...): (present,
+        enabled and healthy) in the current mode; (0, 0) for a flavor that reports none."""
+        return 0, 0
+
     # ---- commands
     def custom_mode(self, p: tuple) -> int:
         """DO_SET_MODE params -> HEARTBEAT.custom_mode."""

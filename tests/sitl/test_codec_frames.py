@@ -56,8 +56,11 @@ def _reference(codec, mid: int, t: float, tr, reading) -> bytes:
         health = SENSORS if ap.ekf_ready else SENSORS & ~NEEDS_EKF
         if reading is None or (t - reading.t) > 0.5:
             health &= ~mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
-        health |= mavlink.MAV_SYS_STATUS_GEOFENCE  # no fence enabled: healthy, not present
-        m = mav.sys_status_encode(SENSORS, SENSORS, health, 200, 12600, -1, 100, 0, 0, 0, 0, 0, 0)
+        ctl_present, ctl_on = ap.rules.control_sensors()
+        health |= mavlink.MAV_SYS_STATUS_GEOFENCE | ctl_on  # no fence enabled: healthy, not present
+        m = mav.sys_status_encode(
+            SENSORS | ctl_present, SENSORS | ctl_on, health, 200, 12600, -1, 100, 0, 0, 0, 0, 0, 0
+        )
     elif mid == S.EXTENDED_SYS_STATE:
         m = mav.extended_sys_state_encode(0, ap.landed_state)
     elif mid == S.DISTANCE_SENSOR:

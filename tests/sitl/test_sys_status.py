@@ -66,3 +66,25 @@ def test_mavproxy_fence_module_says_nothing_on_our_sys_status():
         sim.autopilot.t = 6.0 if ekf else 1.0
         fence.FenceModule.handle_sys_status(mod, _sys_status(sim, 1.0))
     assert said == []
+
+
+def test_arducopter_control_bits_follow_the_mode():
+    rate = mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    att = mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    yaw = mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    z = mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+    xy = mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    sim = Simulator(SimConfig(terrain="flat"), [])
+    ap = sim.autopilot
+    base = rate | att | yaw
+    want = {"STABILIZE": base, "ALT_HOLD": base | z, "GUIDED": base | z | xy, "LOITER": base | z | xy,
+            "LAND": base | z | xy}  # fmt: skip
+    for mode, on in want.items():
+        ap.mode = ap.flavor.mode(mode)
+        m = _sys_status(sim, 1.0)
+        ctl = rate | att | yaw | z | xy
+        assert m.onboard_control_sensors_present & ctl == ctl, mode
+        assert m.onboard_control_sensors_enabled & ctl == on, mode
+        assert m.onboard_control_sensors_health & ctl == on, mode
+    px4 = Simulator(SimConfig(flavor="px4", terrain="flat"), [])
+    assert _sys_status(px4, 1.0).onboard_control_sensors_present & (z | xy) == 0  # not emulated for PX4
