@@ -6,6 +6,7 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl.autopilot import streams as S
@@ -130,3 +131,27 @@ def test_the_cli_option_reaches_the_simulator():
 
     assert config_from_args(build_parser().parse_args(["--streams-until-asked"])).streams_until_asked
     assert not config_from_args(build_parser().parse_args([])).streams_until_asked
+
+
+@pytest.mark.loopback
+def test_the_companion_flies_a_quiet_ardupilot_by_requesting_its_own_streams(tmp_path):
+    """Against an ArduCopter-like start (nothing but HEARTBEAT until asked) the companion's own
+    SET_MESSAGE_INTERVAL requests are what it flies on."""
+    from companion.log.reader import read_json_topic
+    from sitl.autopilot.streams import StreamSchedule
+    from tools.fly import Scenario, fly
+
+    def quiet(sim):
+        ap = sim.autopilot
+        ap.streams = StreamSchedule(ap.cfg.period_s, ap.cfg.rangefinder_rate_hz, unasked=True)
+
+    scn = Scenario(mode="position", distance_m=30.0, log_messages=True)
+    res = fly(scn, out_dir=tmp_path, sim_setup=quiet)
+    assert res.status.startswith("done: holding"), res.status
+    assert res.metrics["distance_m"] >= 0.95 * scn.distance_m and not res.metrics["crash"], res.metrics
+    seen = [r["type"] for r in read_json_topic(res.companion_log, "/mavlink/in")]
+    first = min(seen.index(t) for t in ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR"))
+    assert set(seen[:first]) <= {"HEARTBEAT", "COMMAND_ACK", "STATUSTEXT", "PARAM_VALUE", "TIMESYNC"}, set(
+        seen[:first]
+    )
+    assert "SYS_STATUS" not in seen and "GLOBAL_POSITION_INT" not in seen  # never asked for
