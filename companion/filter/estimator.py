@@ -2,12 +2,16 @@
 
 Per sample (:meth:`TerrainEstimator.on_range`):
 
-1. no return -> counted ("no_return"), breaks the health streak, nothing written;
+1. no return -> information, not loss: the whole beam, out to the sensor's max range, crossed free
+   air, so every cell under it gets a free-space bound (``TerrainMap.add_free``) and the reading
+   counts as good for health ("no_return"). Unless the beam would have passed through ground the map
+   already knows (more than ``NO_RETURN_TOL_M`` below a known cell): that is invalid data
+   ("no_return_through_ground"), it breaks the health streak and writes nothing;
 2. geometry: attitude-compensated hit ``(s, h)`` (:func:`companion.terrain.geometry.beam_hit`),
    the vehicle position first moved to the sample's time with its velocity (<= ``max_extrapolate_s``);
 3. gate: a hit more than ``gate_m`` from a *confident* map cell (>= ``gate_min_count`` samples)
    at the same ``s`` is rejected ("gated") -- a single-sample cell is never trusted to veto;
-4. health: a good reading; the stuck detector sees the raw range;
+4. health: a good reading; the stuck detector sees the raw range and the ground height it implies;
 5. glitch hold / re-base per along-track neighbourhood (:class:`~companion.filter.glitch.GlitchFilter`);
 6. smoothing (none / lowpass / median) of the terrain HEIGHT in the earth frame, not the raw
    range. The smoother runs along one continuous stretch of terrain: it is reset on every
@@ -17,7 +21,9 @@ Per sample (:meth:`TerrainEstimator.on_range`):
    ``filter([1 0.88],1,r)`` on a single sample, returns ``r``: it does nothing. Ours is a real
    one; see ``smoothing``.)
 7. map write: a hit within ``fill_gap_m`` along track of the previous written one is joined to
-   it with ``add_segment``; farther apart (occlusion) the gap is left unknown.
+   it with ``add_segment``; farther apart (occlusion) the gap is left unknown -- but bounded: the
+   beam of every accepted hit crossed free air up to ``FREE_MARGIN_M`` short of its end, and the
+   beams that see the ground beyond a crest pass over the occluded cells.
 
 Order note: glitch classification runs on the raw height *before* smoothing so that the
 smoother never mixes a spike or the ground behind a crest into the terrain it is following.
@@ -26,9 +32,10 @@ smoother never mixes a spike or the ground behind a crest into the terrain it is
 from __future__ import annotations
 
 import logging
-import math
 from collections import Counter
 from dataclasses import dataclass
+
+import numpy as np
 
 from companion.filter.glitch import GlitchFilter
 from companion.filter.health import HealthMonitor, SensorHealth, StuckDetector
@@ -40,6 +47,8 @@ from companion.terrain.map import TerrainMap
 log = logging.getLogger(__name__)
 
 KINDS = ("none", "lowpass", "median")
+FREE_MARGIN_M = 1.0  # m along the beam: its free space ends this short of its end (range noise)
+NO_RETURN_TOL_M = 2.0  # m; a no-return whose beam passes this far below known ground is invalid
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,7 +65,7 @@ class FilterConfig:
     timeout_s: float = 1.0  # s without a good reading -> unhealthy
     stuck_s: float = 3.0  # s; <= 0 disables the stuck detector
     stuck_tol_m: float = 0.02  # m
-    stuck_min_speed_mps: float = 1.0  # m/s; the stuck check runs only while moving faster
+    stuck_motion_m: float = 1.0  # m; frozen range while the ground it implies moved this much = stuck
     fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
     min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
     max_extrapolate_s: float = 0.2  # s; the position is moved to the range sample's time up to this
@@ -74,7 +83,7 @@ class TerrainEstimator:
         self.terrain = terrain
         self.smoother = make_smoother(cfg.kind, cfg.cutoff_hz, cfg.window)
         self.monitor = HealthMonitor(cfg.healthy_after, cfg.timeout_s)
-        self.stuck = StuckDetector(cfg.stuck_s, cfg.stuck_tol_m, cfg.stuck_min_speed_mps)
+        self.stuck = StuckDetector(cfg.stuck_s, cfg.stuck_tol_m, cfg.stuck_motion_m)
         self.glitch = GlitchFilter(cfg.glitch_m, cfg.glitch_samples, cfg.glitch_radius_m)
         self.counters: Counter[str] = Counter()
         self.events: list[tuple[float, str]] = []
@@ -87,12 +96,6 @@ class TerrainEstimator:
     def on_range(self, sample: RangeSample, att: Attitude, pos: Position) -> TerrainHit | None:
         t = sample.t
         self.terrain.follow(pos.x)
-        if sample.distance_m is None:
-            self.counters["no_return"] += 1
-            self.monitor.bad(t, "no return")
-            self._collect()
-            return None
-        r = sample.distance_m
         n, _e, d = beam_world(att, sample.beam_body)
         if d < self.cfg.min_beam_down:
             self.counters["beam_not_down"] += 1
@@ -100,6 +103,11 @@ class TerrainEstimator:
             self._collect()
             return None
         x, z = self._propagate(pos, t)
+        if sample.distance_m is None:
+            self._no_return(t, sample, x, z, n, d)
+            self._collect()
+            return None
+        r = sample.distance_m
         s, h = x + r * n, -(z + r * d)
         hit = TerrainHit(t=t, s=s, h=h, variance=d * d * sample.variance)
         if self._gated(hit):
@@ -108,7 +116,8 @@ class TerrainEstimator:
             self._collect()
             return None
         self.monitor.good(t)
-        self._stuck(t, r, pos)
+        self._stuck(t, r, h)
+        self._free(x, z, n, d, r)
         dropped0 = self.glitch.dropped
         out, status = self.glitch.update(hit, self.terrain)
         self.counters["glitch_dropped"] += self.glitch.dropped - dropped0
@@ -136,7 +145,9 @@ class TerrainEstimator:
         if key == self._health_key:  # asked every cycle, changes a few times per flight
             return self._health
         state = "stuck" if stuck and m.state == "healthy" else m.state
-        reason = "range frozen while moving" if state == "stuck" else m.reason
+        reason = (
+            m.reason if state != "stuck" else "range frozen while the vehicle moved vertically or pitched"
+        )
         self._health_key = key
         self._health = SensorHealth(
             healthy=m.healthy and not stuck,
@@ -162,6 +173,31 @@ class TerrainEstimator:
         self._was_stuck = False
 
     # --- internals ----------------------------------------------------------------------------
+    def _free(self, x: float, z: float, n: float, d: float, r: float) -> None:
+        """Free air along the beam from the vehicle to ``FREE_MARGIN_M`` short of range ``r``."""
+        reach = r - FREE_MARGIN_M
+        if reach <= 0:
+            return
+        s0, z0, s1, z1 = x, -z, x + reach * n, -(z + reach * d)
+        if s1 < s0:
+            s0, z0, s1, z1 = s1, z1, s0, z0
+        self.terrain.add_free(s0, z0, s1, z1)
+
+    def _no_return(self, t: float, sample: RangeSample, x: float, z: float, n: float, d: float) -> None:
+        reach = sample.max_m - FREE_MARGIN_M
+        s1 = x + reach * n
+        lo, hi = (x, s1) if s1 >= x else (s1, x)
+        win = self.terrain.window(lo, hi)
+        if win.known.any():
+            beam = -z + (win.s[win.known] - x) * (-d / n if abs(n) > 1e-9 else 0.0)
+            if np.any(beam < win.h[win.known] - NO_RETURN_TOL_M):
+                self.counters["no_return_through_ground"] += 1
+                self.monitor.bad(t, "no return through known ground")
+                return
+        self.counters["no_return"] += 1
+        self.monitor.good(t)
+        self._free(x, z, n, d, sample.max_m)
+
     def _propagate(self, pos: Position, t: float) -> tuple[float, float]:
         """Vehicle (x, z) at the range sample's time: LOCAL_POSITION_NED and DISTANCE_SENSOR are
         separate streams, and 20 ms at 10 m/s is 0.2 m (two cells) along track."""
@@ -176,11 +212,12 @@ class TerrainEstimator:
         known = self.terrain.height_at(hit.s)
         return known is not None and abs(hit.h - known) > self.cfg.gate_m
 
-    def _stuck(self, t: float, r: float, pos: Position) -> None:
-        stuck = self.stuck.update(t, r, math.hypot(pos.vx, pos.vy))
+    def _stuck(self, t: float, r: float, h: float) -> None:
+        stuck = self.stuck.update(t, r, h)
         if stuck != self._was_stuck:
             what = (
-                f"range within {self.cfg.stuck_tol_m} m for {self.cfg.stuck_s} s while moving"
+                f"range within {self.cfg.stuck_tol_m} m for {self.cfg.stuck_s} s while the vehicle's "
+                f"motion and attitude moved the ground it implies by more than {self.cfg.stuck_motion_m} m"
                 if stuck
                 else "range varies again"
             )
