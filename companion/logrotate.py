@@ -3,7 +3,8 @@
 ``companion run --log logs/companion.mcap`` with ``[log] rotate_mb = 64`` writes
 ``logs/companion-00001.mcap``, ``-00002.mcap``, ...: when a file has reached ``rotate_mb`` on disk
 (MCAP writes 256 KiB chunks, so a file ends up to one chunk larger) the next record goes to a new
-file, in the same thread, between two records -- nothing is lost or written twice. Every file is a
+file, between two records (the log's writer thread switches files where the control loop queued the
+switch) -- nothing is lost or written twice. Every file is a
 complete MCAP (schemas, channels, summary) that opens with ``/config`` and the companion's current
 ``/state``, with its ``n_in`` indices counted from the file's own first inbound message, so each one
 opens in Foxglove and replays on its own. Numbering continues from the files already in the
@@ -55,8 +56,12 @@ class RotatingCompanionLog(CompanionLog):
         self._n_base = 0  # the current file's n_in are counted from here
         self._state: dict | None = None  # the newest /state record: restated at the top of each file
         self._heartbeat = None  # the newest autopilot HEARTBEAT received: restated too (mode, armed)
+        self._rotating = False  # a switch to the next file is queued and not yet done
         super().__init__(self._path(self.index), every_message)
-        self._opened()
+        self.files.append(self.mcap.path)
+        if self._cfg is not None:
+            self.config(self._last_t, self._cfg)
+        self._prune()
 
     def _path(self, index: int) -> Path:
         return self.base.with_name(f"{self.base.stem}-{index:05d}{self.base.suffix or '.mcap'}")
@@ -64,12 +69,6 @@ class RotatingCompanionLog(CompanionLog):
     @staticmethod
     def _index_of(p: Path) -> int:
         return int(p.stem.rsplit("-", 1)[1])
-
-    def _opened(self) -> None:
-        self.files.append(self.mcap.path)
-        if self._cfg is not None:
-            self.config(self._last_t, self._cfg)  # each file replays on its own
-        self._prune()
 
     def write(self, topic: str, t: float, data: dict) -> None:
         self._last_t = t
@@ -89,35 +88,46 @@ class RotatingCompanionLog(CompanionLog):
         super().mavlink(direction, t, msg, n_in)
 
     def flush(self) -> None:
-        super().flush()
-        if not self.mcap.closed and self.mcap._fh.tell() >= self.rotate_bytes:
+        if not self._rotating and not self.mcap.closed and self.mcap.size_bytes >= self.rotate_bytes:
             self._rotate()
+        super().flush()
 
     def _rotate(self) -> None:
-        old = self.mcap
-        self.index += 1
-        new = McapLog(self._path(self.index))  # LogPathError if the disk is gone: the caller's problem
-        for topic, schema in SCHEMAS.items():
-            new.channel(topic, schema)
-        self.mcap, self.path = new, new.path
-        old.close()
-        log.info("log rotated: %s -> %s", old.path, new.path)
+        """Queue the switch to the next file between two records, then what opens it. The writer thread
+        swaps the files when it reaches the switch (``_next_file``), so the control loop never waits;
+        records queued from here on count their ``n_in`` from this file's start."""
+        self._rotating = True
         self._n_base = self._n_in
-        self._opened()
-        CompanionLog.flush(self)  # /config first
+        self._pending.append((self._next_file,))
+        if self._cfg is not None:
+            self.config(self._last_t, self._cfg)  # /config first: each file replays on its own
         if self._heartbeat is not None:  # the vehicle's mode and armed state, marked "restated"
-            t, msg = self._heartbeat
-            new.write(
+            _t, msg = self._heartbeat
+            CompanionLog.write(
+                self,
                 "/mavlink/in",
                 self._last_t,
-                {"t": self._last_t, "msgid": msg.get_msgId(), "type": msg.get_type(),
-                 "sysid": msg.get_srcSystem(), "compid": msg.get_srcComponent(),
+                {"msgid": msg.get_msgId(), "type": msg.get_type(), "sysid": msg.get_srcSystem(),
+                 "compid": msg.get_srcComponent(),
                  "raw": base64.b64encode(bytes(msg.get_msgbuf())).decode("ascii"), "fields": msg.to_dict(),
                  "n_in": None, "restated": True},
             )  # fmt: skip
         if self._state is not None:  # where the companion is now: replay engages from the file's start
             CompanionLog.write(self, "/state", self._last_t, {**self._state, "n_in": 0})
-            CompanionLog.flush(self)
+
+    def _next_file(self) -> None:
+        """In the writer thread: close this file (complete, with its summary) and open the next."""
+        old = self.mcap
+        self.index += 1
+        new = McapLog(self._path(self.index))  # LogPathError (an OSError): the writer counts and stops
+        for topic, schema in SCHEMAS.items():
+            new.channel(topic, schema)
+        self.mcap, self.path = new, new.path
+        old.close()
+        log.info("log rotated: %s -> %s", old.path, new.path)
+        self.files.append(new.path)
+        self._prune()
+        self._rotating = False
 
     def _prune(self) -> None:
         if self.keep_files <= 0:

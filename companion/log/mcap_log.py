@@ -205,6 +205,11 @@ class McapLog:
         self._kept: dict[str, list[tuple[int, bytes]]] = {topic: [] for topic in keep}
         self.closed = False
 
+    @property
+    def size_bytes(self) -> int:
+        """The file's length so far: written chunks plus the open chunk's buffered bytes (rotation)."""
+        return self._out.tell()
+
     def _close_fd(self) -> None:
         if self._fd is not None:
             os.close(self._fd)

@@ -261,6 +261,10 @@ class CompanionLog:
         write = self.mcap.write
         try:
             for item in batch:
+                if callable(item[0]):  # a step of the writer's own between two records (rotation)
+                    item[0]()
+                    write = self.mcap.write
+                    continue
                 try:
                     if item[0] is None:
                         self._write_mavlink(*item[1:])
@@ -270,8 +274,7 @@ class CompanionLog:
                 except (TypeError, ValueError, AttributeError) as e:  # one odd record: counted, skipped
                     stats["errors"] += 1
                     log.debug("log record skipped: %s", e)
-            last = batch[-1]
-            self._t_last = last[2] if last[0] is None else last[1]
+                self._t_last = item[2] if item[0] is None else item[1]
             if stats["dropped"] != self._noted_drops:  # say so in the log itself, once per batch
                 self._noted_drops = stats["dropped"]
                 self._note(f"{stats['dropped']} records dropped so far (queue of {self.max_queued} full)")

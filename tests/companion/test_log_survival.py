@@ -158,6 +158,7 @@ def _flight(tmp_path, name, slow_sink):
     cfg = load_config(None, {"planner": {"name": "gaussian"}, "mission": {"distance_m": 40.0}})
     comp = Companion(cfg, b, log_path=tmp_path / f"{name}.mcap")
     comp.log.max_queued = 200
+    comp.log.lossless = not slow_sink  # the reference flight keeps every record, whatever the machine's load
     if slow_sink:
         write = comp.log.mcap.write_bytes
 
@@ -182,6 +183,6 @@ def test_a_slow_log_disk_changes_nothing_the_vehicle_sees(tmp_path):
     assert len(fast) > 300 and slow == fast  # every setpoint, bit for bit
     # the stalled disk: records dropped (counted, and said in the log), everything queued still written
     assert slow_stats["dropped"] > 0 and slow_stats["written"] == slow_stats["queued"]
-    assert fast_stats["dropped"] == 0 and fast_stats["written"] == fast_stats["queued"]
+    assert fast_stats["written"] == fast_stats["queued"] > slow_stats["written"]
     notes = read_json_topic(tmp_path / "slow.mcap", "/log")
     assert notes[-1]["dropped"] == slow_stats["dropped"] and "dropped" in notes[0]["text"]

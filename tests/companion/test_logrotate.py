@@ -19,6 +19,8 @@ def _fill(log, n, start=0):
     for i in range(start, start + n):
         log.write("/events", i * 0.01, {"source": "test", "text": f"record {i} " + "x" * 200})
         log.flush()
+        if i % 20 == 0:
+            log.sync()  # a flight's pace: the writer thread keeps up (rotation follows the written size)
 
 
 def test_records_continue_across_files_and_each_file_opens_with_config(tmp_path):
