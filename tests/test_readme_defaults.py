@@ -35,7 +35,7 @@ def table_after(heading: str) -> list[tuple[list[str], list[str]]]:
 
 
 def matches(stated: str, value) -> bool:
-    if value is None or (isinstance(value, (list, tuple)) and not value):  # unset, or a repeatable one not given
+    if value is None or (isinstance(value, (list, tuple)) and not value):  # unset, or an empty repeatable
         return stated in NONE_WORDS
     if isinstance(value, bool):
         return stated == ("on" if value else "off")
