@@ -34,6 +34,8 @@ class ArduPilotRules(Rules):
     relative_frames = (P.FRAME_LOCAL_OFFSET_NED, P.FRAME_BODY_NED, P.FRAME_BODY_OFFSET_NED)
     disarm_refused = ("Disarm: not landed", P.FAILED)
     mode_refusal_severity = P.SEV_WARNING  # Copter::mode_change_failed, notify_no_such_mode
+    data_streams = True  # GCS_MAVLINK::handle_request_data_stream
+    quiet_until_asked = True  # ArduCopter 4.7: every SRn_ stream rate defaults to 0
     armed_text = "Arming motors"
     land_complete_text = "Land complete"
 
@@ -61,6 +63,18 @@ class ArduPilotRules(Rules):
         if mode.name in _NAV_MODES:
             bm |= P.GUIDED_ENABLED
         return bm
+
+    def control_sensors(self) -> tuple[int, int]:
+        # GCS_Copter::update_vehicle_sensor_status_flags: rate, attitude and yaw control always; altitude
+        # control in the modes that hold altitude, x/y position control in the position modes.
+        always = P.SYS_RATE_CONTROL | P.SYS_ATTITUDE_STABILIZATION | P.SYS_YAW_POSITION
+        present = always | P.SYS_Z_ALTITUDE_CONTROL | P.SYS_XY_POSITION_CONTROL
+        kind = self.ap.mode.kind
+        if kind in ("guided", "hold", "rtl", "land"):
+            return present, present
+        if kind == "althold":
+            return present, always | P.SYS_Z_ALTITUDE_CONTROL
+        return present, always
 
     def custom_mode(self, p: tuple) -> int:
         return int(p[1])
@@ -210,6 +224,7 @@ ARDUPILOT = Flavor(
         "ANGLE_MAX": Param(4500, P.INT32),  # cdeg, replaced by the preset's tilt limit
         "MOT_THST_HOVER": Param(0.35, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "SYSID_THISMAV": Param(1, P.INT32),
+        "FENCE_ENABLE": Param(0, P.INT8),  # ArduCopter's default: no fence
     },
     flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | 0,
     takeoff_speed_mps=2.5,
