@@ -1,7 +1,13 @@
 """Benchmarks: each module has ``main(argv) -> int`` and writes JSON (default under docs/bench/)."""
 
 import json
+import os
+import platform
+import sys
+import time
 from pathlib import Path
+
+import numpy as np
 
 
 def write_result(path, result: dict) -> int:
@@ -12,3 +18,35 @@ def write_result(path, result: dict) -> int:
     out.write_text(text + "\n")
     print(text)
     return 0
+
+
+def calibration_s(repeat: int = 5) -> dict:
+    """The machine's calibration figure: the fastest of ``repeat`` runs of a fixed workload (a pure-Python
+    loop of 10^6 float operations and 200 64x64 float matrix products), in seconds. Numbers of benchmarks
+    run on different machines compare through it."""
+    rng = np.random.default_rng(0)
+    m = rng.standard_normal((64, 64))
+    py, npy = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        acc = 0.0
+        for i in range(1_000_000):
+            acc += i * 0.5
+        py.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        x = m
+        for _ in range(200):
+            x = (m @ x) * 0.01
+        npy.append(time.perf_counter() - t0)
+    return {"python_loop_s": min(py), "numpy_matmul_s": min(npy)}
+
+
+def machine_info() -> dict:
+    """Python, CPU count, platform, the 1-minute load (other work skews every number) and calibration."""
+    return {
+        "python": sys.version.split()[0],
+        "cpus": os.cpu_count(),
+        "platform": platform.platform(),
+        "loadavg_1min": round(os.getloadavg()[0], 2),
+        "calibration": calibration_s(),
+    }

@@ -9,6 +9,7 @@ BENCHES = {
     "sitl": "tools.bench.sitl_bench",
     "companion": "tools.bench.companion_algos",
     "flight": "tools.bench.flight_bench",
+    "headroom": "tools.bench.headroom",
 }
 
 

@@ -1,0 +1,52 @@
+"""The headroom benchmark's parts (the real-time flight itself is `make bench`, not a test)."""
+
+from __future__ import annotations
+
+import cProfile
+import os
+
+from tools.bench import __main__ as bench_main
+from tools.bench import calibration_s, machine_info
+from tools.bench.headroom import cpu_s, main, scenario, top_functions
+
+
+def test_cpu_seconds_of_this_process_grow_with_work():
+    before = cpu_s(os.getpid())
+    x = 0
+    for i in range(3_000_000):
+        x += i
+    after = cpu_s(os.getpid())
+    assert before is not None and after is not None and after > before
+
+
+def test_cpu_seconds_of_a_process_that_is_gone_are_none():
+    assert cpu_s(2**22 + 12345) is None
+
+
+def test_the_calibration_figure_is_a_positive_time_of_both_workloads():
+    c = calibration_s(repeat=1)
+    assert set(c) == {"python_loop_s", "numpy_matmul_s"} and all(v > 0 for v in c.values())
+    assert machine_info()["cpus"] == os.cpu_count()
+
+
+def test_the_headroom_flight_is_the_asked_cruise_at_real_time_with_the_full_log():
+    scn = scenario(20.0)
+    assert scn.distance_m == 200.0 and scn.log_messages and scn.start == "airborne"
+    assert (scn.planner, scn.controller, scn.mode) == ("qp", "mpc", "attitude")
+
+
+def test_headroom_is_a_bench_and_refuses_a_bad_cruise(capsys):
+    assert "headroom" in bench_main.BENCHES
+    assert main(["--cruise-s", "0"]) == 2
+    assert "--cruise-s" in capsys.readouterr().err
+
+
+def test_top_functions_lists_the_profiled_function(tmp_path):
+    def busy():
+        return sum(range(100_000))
+
+    prof = cProfile.Profile()
+    prof.runcall(busy)
+    path = tmp_path / "p.prof"
+    prof.dump_stats(str(path))
+    assert any("busy" in line for line in top_functions(path, key="tottime"))
