@@ -68,6 +68,9 @@ class Scenario:
     # the airframe the companion is told ("" = the SITL's preset): another one flies a model the companion
     # must calibrate from the autopilot's parameters
     airframe: str = ""
+    # link faults on both directions of the in-process link (sitl.linkfaults spec, e.g.
+    # "loss=0.05,latency=0.03,outage=3+2"; "" = none), seeded by ``seed``; pipe transport only
+    link_faults: str = ""
 
     @property
     def companion_airframe(self) -> str:
@@ -113,6 +116,12 @@ def validate(scn: Scenario) -> None:
     if scn.start not in STARTS:
         raise ScenarioError(f"start must be one of {', '.join(STARTS)}, not {scn.start!r}")
     from companion.safety import Safety
+    from sitl.linkfaults import LinkFaultError, LinkFaults
+
+    try:
+        LinkFaults.parse(scn.link_faults, scn.seed)
+    except LinkFaultError as e:
+        raise ScenarioError(str(e)) from None
 
     try:
         load_preset(scn.preset)
@@ -322,6 +331,8 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     elif transport == "udp":
         if sim_setup is not None:
             raise ValueError("sim_setup needs transport='pipe' (the SITL is another process over UDP)")
+        if scn.link_faults:
+            raise ValueError("link_faults needs transport='pipe' (the faults are injected in-process)")
         status, sim_s, pace = _fly_udp(scn, truth_log, comp_log, progress)
         eng = None
     else:
@@ -337,6 +348,8 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     if eng is None:
         metrics["completed"], metrics["failure"] = False, f"the companion never engaged ({status})"
     extra = {"topics": topics} if companion_topics else {}
+    if transport == "pipe" and scn.link_faults:
+        extra["link_faults"] = topics.pop("_link_faults")
     if transport == "udp":
         extra["pace"] = pace  # the companion's own: from its first message to done (no process start-up)
     return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng, extra, truth_rows=rows)
@@ -355,6 +368,7 @@ def _fly_pipe(
         sim_setup(sim)
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
+    ends = _inject_link_faults(scn, sim, a, b, clock) if scn.link_faults else ()
     cfg = companion_config(scn, comp_log)
     comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
     limit = sim_timeout_s(scn)
@@ -370,7 +384,24 @@ def _fly_pipe(
     finally:
         comp.close()
         sim.close()
-    return comp.status, sim.t, comp.engaged_t, {t: comp.log.mcap.kept(t) for t in topics}
+    kept = {t: comp.log.mcap.kept(t) for t in topics}
+    if ends:
+        kept["_link_faults"] = {e.direction: dict(e.counts) for e in ends}
+    return comp.status, sim.t, comp.engaged_t, kept
+
+
+def _inject_link_faults(scn: Scenario, sim, a, b, clock) -> tuple:
+    """The scenario's link faults on both ends of the pipe (``a``: uplink, ``b``: downlink), every one
+    recorded in the truth log's ``/link_faults`` topic."""
+    from sitl.linkfaults import SCHEMA, TOPIC, LinkFaults, inject
+
+    faults = LinkFaults.parse(scn.link_faults, scn.seed)
+    record = None
+    if sim.truth_log is not None:
+        mcap = sim.truth_log.log
+        mcap.channel(TOPIC, SCHEMA)
+        record = lambda t, row: mcap.write(TOPIC, t, row)  # noqa: E731
+    return inject(a, faults, clock, "uplink", record), inject(b, faults, clock, "downlink", record)
 
 
 _PACE = re.compile(r"pace: ([0-9.]+) s autopilot time in ([0-9.]+) s wall")

@@ -1,0 +1,213 @@
+"""Link faults: a fault-injecting layer on a MAVLink link (the in-memory pipe or a UDP socket).
+
+``inject(link, faults, clock, direction)`` wraps one end's ``recv`` (and the pipe's ``pending``): every
+datagram that arrives at that end first passes through the faults, in arrival order, with one random
+stream per (seed, direction), so a flight in lockstep is the same for a seed:
+
+* ``loss``: the probability a datagram is dropped;
+* ``latency_s`` + ``jitter_s``: each datagram is delivered ``latency_s + U(0, jitter_s)`` later (a jitter
+  larger than the datagram spacing reorders them);
+* ``reorder``: the probability a datagram is held back and delivered right after the next one;
+* ``duplicate``: the probability a datagram is delivered twice;
+* ``garbage``: the probability a burst of 1..``garbage_bytes`` random bytes arrives before a datagram
+  (some bursts start with the MAVLink 2 start byte);
+* ``outages``: windows ``(start_s, duration_s)`` of the clock in which nothing arrives (both directions
+  when both ends are wrapped with the same faults).
+
+Every fault injected is counted and, with ``record(t, row)``, recorded (the runner writes them to the
+truth log's ``/link_faults`` topic). A spec string (``LinkFaults.parse``) names them for the CLI and
+the flight runner: ``loss=0.05,latency=0.03,jitter=0.02,reorder=0.02,dup=0.02,garbage=0.01,outage=3+2``
+(``outage=START+DUR``, repeatable with ``;`` between windows: ``outage=3+2;10+0.5``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import random
+from collections import Counter
+from dataclasses import dataclass, fields
+
+TOPIC = "/link_faults"
+SCHEMA = {
+    "title": "sitl.LinkFault",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number", "description": "s, simulated time the fault was injected"},
+        "dir": {"type": "string", "description": "uplink (to the autopilot) | downlink (to the companion)"},
+        "kind": {"type": "string", "description": "loss | delay | reorder | duplicate | garbage | outage"},
+        "bytes": {"type": "integer", "description": "the datagram's (or burst's) length"},
+        "delay_s": {"type": "number", "description": "s, the delivery delay (delay only)"},
+    },
+    "required": ["t", "dir", "kind"],
+}
+_KEYS = {  # spec key -> field
+    "loss": "loss",
+    "latency": "latency_s",
+    "jitter": "jitter_s",
+    "reorder": "reorder",
+    "dup": "duplicate",
+    "duplicate": "duplicate",
+    "garbage": "garbage",
+    "garbage_bytes": "garbage_bytes",
+    "outage": "outages",
+    "seed": "seed",
+}
+
+
+class LinkFaultError(ValueError):
+    """A link-fault spec that cannot be used: one line naming the key and the value."""
+
+
+@dataclass(frozen=True)
+class LinkFaults:
+    loss: float = 0.0
+    latency_s: float = 0.0
+    jitter_s: float = 0.0
+    reorder: float = 0.0
+    duplicate: float = 0.0
+    garbage: float = 0.0
+    garbage_bytes: int = 64
+    outages: tuple[tuple[float, float], ...] = ()
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("loss", "reorder", "duplicate", "garbage"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise LinkFaultError(f"link fault {name} must be a probability in [0, 1], not {v}")
+        for name in ("latency_s", "jitter_s"):
+            if not 0.0 <= getattr(self, name) < 60.0:
+                raise LinkFaultError(f"link fault {name} must be in [0, 60) s, not {getattr(self, name)}")
+        if self.garbage_bytes < 1:
+            raise LinkFaultError(f"link fault garbage_bytes must be >= 1, not {self.garbage_bytes}")
+        for start, dur in self.outages:
+            if start < 0.0 or dur <= 0.0:
+                raise LinkFaultError(f"link outage {start}+{dur}: start must be >= 0 s and duration > 0 s")
+
+    @classmethod
+    def parse(cls, spec: str, seed: int = 0) -> LinkFaults:
+        """``key=value`` pairs separated by commas (see the module docstring); ``""`` = no faults."""
+        kw: dict = {"seed": seed}
+        types = {f.name: f.type for f in fields(cls)}
+        for item in filter(None, (s.strip() for s in spec.split(","))):
+            key, sep, value = item.partition("=")
+            name = _KEYS.get(key.strip())
+            if not sep or name is None:
+                raise LinkFaultError(
+                    f"link fault {item!r}: expected KEY=VALUE with KEY one of {', '.join(_KEYS)}"
+                )
+            try:
+                if name == "outages":
+                    kw[name] = tuple(
+                        (float(a), float(b)) for a, _, b in (w.partition("+") for w in value.split(";"))
+                    )
+                else:
+                    kw[name] = (int if types[name] in (int, "int") else float)(value)
+            except ValueError:
+                raise LinkFaultError(f"link fault {key}: not a number: {value!r}") from None
+        return cls(**kw)
+
+    @property
+    def any(self) -> bool:
+        return any(
+            (
+                self.loss,
+                self.latency_s,
+                self.jitter_s,
+                self.reorder,
+                self.duplicate,
+                self.garbage,
+                self.outages,
+            )
+        )
+
+    def in_outage(self, t: float) -> bool:
+        return any(start <= t < start + dur for start, dur in self.outages)
+
+
+class FaultyEnd:
+    """The fault layer on one link end's input; ``counts`` holds what it did."""
+
+    def __init__(self, link, faults: LinkFaults, clock, direction: str, record=None):
+        self.link, self.faults, self.clock, self.direction = link, faults, clock, direction
+        self._record = record
+        self._recv = link.recv
+        self._pending = getattr(link, "pending", None)
+        self._rng = random.Random(f"{faults.seed}:{direction}")
+        self._held: list[tuple[float, int, bytes]] = []  # (release time, sequence, datagram)
+        self._back: bytes | None = None  # a datagram held back behind the next one (reorder)
+        self._seq = 0
+        self._empty = b""
+        self.counts: Counter = Counter()
+        link.recv = self.recv
+        if self._pending is not None:
+            link.pending = self.pending
+
+    def _note(self, t: float, kind: str, n: int, **extra) -> None:
+        self.counts[kind] += 1
+        if self._record is not None:
+            self._record(t, {"t": t, "dir": self.direction, "kind": kind, "bytes": n, **extra})
+
+    def _push(self, release: float, data: bytes) -> None:
+        heapq.heappush(self._held, (release, self._seq, data))
+        self._seq += 1
+
+    def _admit(self, now: float, data: bytes) -> None:
+        f, rng = self.faults, self._rng
+        self.counts["datagrams"] += 1
+        if f.in_outage(now):
+            self._note(now, "outage", len(data))
+            return
+        if f.loss and rng.random() < f.loss:
+            self._note(now, "loss", len(data))
+            return
+        if f.garbage and rng.random() < f.garbage:
+            n = rng.randint(1, f.garbage_bytes)
+            burst = bytes(rng.getrandbits(8) for _ in range(n))
+            if rng.random() < 0.5:
+                burst = b"\xfd" + burst[1:]
+            self._note(now, "garbage", n)
+            self._push(now, burst)
+        delay = f.latency_s + (rng.uniform(0.0, f.jitter_s) if f.jitter_s else 0.0)
+        if delay > 0.0:
+            self._note(now, "delay", len(data), delay_s=delay)
+        copies = 1
+        if f.duplicate and rng.random() < f.duplicate:
+            self._note(now, "duplicate", len(data))
+            copies = 2
+        if f.reorder and self._back is None and rng.random() < f.reorder:
+            self._note(now, "reorder", len(data))
+            self._back = data
+            return
+        for _ in range(copies):
+            self._push(now + delay, data)
+        if self._back is not None:  # the held-back datagram now follows this one
+            self._push(now + delay, self._back)
+            self._back = None
+
+    def _pull(self, now: float) -> None:
+        while True:
+            data = self._recv(65535)
+            if not data:
+                self._empty = data
+                return
+            if not isinstance(data, (bytes, bytearray)):
+                data = bytes(data, "latin-1")
+            self._admit(now, bytes(data))
+
+    def recv(self, n=None):
+        now = self.clock()
+        self._pull(now)
+        if self._held and self._held[0][0] <= now:
+            return heapq.heappop(self._held)[2]
+        return self._empty
+
+    def pending(self) -> int:
+        now = self.clock()
+        due = sum(1 for r, _, _ in self._held if r <= now)
+        return due + (self._pending() if self._pending is not None else 0)
+
+
+def inject(link, faults: LinkFaults, clock, direction: str, record=None) -> FaultyEnd:
+    """Put ``faults`` on what arrives at ``link`` (``direction`` names it in the counts and records)."""
+    return FaultyEnd(link, faults, clock, direction, record)
