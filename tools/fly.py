@@ -368,7 +368,7 @@ def _fly_pipe(
         sim_setup(sim)
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
-    ends = _inject_link_faults(scn, sim, a, b, clock) if scn.link_faults else ()
+    ends = inject_link_faults(scn, sim, a, b, clock) if scn.link_faults else ()
     cfg = companion_config(scn, comp_log)
     comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
     limit = sim_timeout_s(scn)
@@ -390,7 +390,7 @@ def _fly_pipe(
     return comp.status, sim.t, comp.engaged_t, kept
 
 
-def _inject_link_faults(scn: Scenario, sim, a, b, clock) -> tuple:
+def inject_link_faults(scn: Scenario, sim, a, b, clock) -> tuple:
     """The scenario's link faults on both ends of the pipe (``a``: uplink, ``b``: downlink), every one
     recorded in the truth log's ``/link_faults`` topic."""
     from sitl.linkfaults import SCHEMA, TOPIC, LinkFaults, inject

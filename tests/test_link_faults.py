@@ -1,0 +1,225 @@
+"""Link faults between the autopilot and the companion (``sitl.linkfaults``), in-process in lockstep.
+
+Both directions of the link pass through the same faults (one seeded random stream per direction):
+loss, latency and jitter, reordering, duplication, garbage bursts and full outages (0.5-30 s). Every
+flight is an airborne start over the step terrain, 70 m at 10 m/s, the message log off. Required of
+each: no ground contact, never above the companion's ceiling, no exception caught in the companion's
+loop (its ``errors`` counter), the companion either finishes the mission or hands the vehicle to the
+autopilot's own hold/return, and every fault injected is in the truth log's ``/link_faults`` topic and
+the companion's reaction in its ``/events``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from companion.app import Companion
+from companion.link.memory import pipe_pair
+from companion.log.reader import read_json_topic
+from sitl.linkfaults import TOPIC, LinkFaultError, LinkFaults, inject
+from sitl.sim import Simulator
+from tools.fly import (
+    Scenario,
+    ScenarioError,
+    companion_config,
+    inject_link_faults,
+    sim_config,
+    sim_timeout_s,
+    validate,
+)
+
+pytestmark = pytest.mark.loopback
+
+STEP_M = 5.0  # the step terrain's face
+MODES = ["attitude", "position"]
+FLAVORS = ["ardupilot", "px4"]
+LOSSY = "loss=0.1,latency=0.03,jitter=0.02,reorder=0.05,dup=0.05,garbage=0.02"
+HANDED_BACK = ("waiting_for_pilot", "holding", "failsafe")  # the autopilot flies its own hold/return
+
+
+def faulty_flight(tmp_path, spec: str, mode="attitude", flavor="ardupilot", seed=0, px4_hold=True, udp=None):
+    """Fly ``spec``'s faults; ``udp=(sitl_link, companion_link)`` flies over real UDP sockets instead of
+    the pipe (both ends in this process, stepped in lockstep)."""
+    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=70.0,
+                   link_faults=spec, seed=seed)  # fmt: skip
+    truth = tmp_path / f"truth-{seed}.mcap"
+    a, b = udp if udp is not None else pipe_pair()
+    sim = Simulator(sim_config(scn, "pipe", truth), [a], truth_log_path=str(truth))
+    if flavor == "px4" and px4_hold:
+        sim.autopilot.params["COM_OBL_RC_ACT"] = 5  # offboard loss -> hold (what the companion advises)
+    clock = lambda: sim.t  # noqa: E731
+    ends = inject_link_faults(scn, sim, a, b, clock)
+    cfg = companion_config(scn, tmp_path / f"c-{seed}.mcap")
+    comp = Companion(cfg, b, log_path=tmp_path / f"c-{seed}.mcap", clock=clock)
+    out = {"max_alt": -math.inf, "min_clear": math.inf, "states": set(), "ceiling": cfg.safety.ceiling_m}
+    origin = sim.terrain.height(0.0)
+    try:
+        while not comp.done and sim.t < sim_timeout_s(scn):
+            sim.step_period()
+            comp.spin_once()
+            tr = sim.truth
+            out["max_alt"] = max(out["max_alt"], tr.alt - origin)
+            out["min_clear"] = min(out["min_clear"], tr.alt - sim.terrain_h)
+            out["states"].add(str(comp.state))
+        out.update(status=comp.status, crashed=sim.crashed, flown=sim.truth.x - comp.mission.x0)
+        out.update(errors=comp.counters["errors"], mode_end=sim.mode_name, engaged_t=comp.engaged_t)
+        out["counts"] = {e.direction: dict(e.counts) for e in ends}
+    finally:
+        comp.close()
+        sim.close()
+    out["fault_rows"] = read_json_topic(truth, TOPIC)
+    out["events"] = " | ".join(
+        str(e.get("text")) for e in read_json_topic(tmp_path / f"c-{seed}.mcap", "/events")
+    )
+    return out
+
+
+def check_safe(r: dict) -> None:
+    assert not r["crashed"] and r["min_clear"] > 40.0 - STEP_M - 3.0, r["events"]
+    assert r["max_alt"] < r["ceiling"], r["max_alt"]
+    assert r["errors"] == 0, r["events"]
+    injected = sum(n for c in r["counts"].values() for k, n in c.items() if k != "datagrams")
+    assert injected > 0 and len(r["fault_rows"]) == injected  # every fault is in the truth log
+
+
+def finished_or_handed_back(r: dict) -> bool:
+    done = r["status"].startswith("done: holding") or r["status"].startswith("holding") and r["flown"] >= 70.0
+    return done or r["status"].split(":")[0] in HANDED_BACK
+
+
+@pytest.mark.parametrize("flavor", FLAVORS)
+@pytest.mark.parametrize("mode", MODES)
+def test_a_lossy_jittery_link_with_garbage_still_flies_the_mission(tmp_path, mode, flavor):
+    r = faulty_flight(tmp_path, LOSSY, mode, flavor)
+    print(f"{mode} {flavor} lossy: {r['counts']}; min clearance {r['min_clear']:.2f} m; {r['status']}")
+    check_safe(r)
+    for d in ("uplink", "downlink"):  # each fault hit both directions
+        assert {"loss", "delay", "reorder", "duplicate", "garbage"} <= set(r["counts"][d]), r["counts"]
+    assert r["counts"]["downlink"]["loss"] / r["counts"]["downlink"]["datagrams"] == pytest.approx(
+        0.1, abs=0.04
+    )
+    assert r["status"].startswith("done: holding") and r["flown"] >= 70.0, r["status"]
+
+
+@pytest.mark.parametrize("outage_s", [0.5, 2.0, 30.0])
+@pytest.mark.parametrize("flavor", FLAVORS)
+@pytest.mark.parametrize("mode", MODES)
+def test_an_outage_is_noticed_and_the_companion_recovers_or_hands_back(tmp_path, mode, flavor, outage_s):
+    r = faulty_flight(tmp_path, f"outage=3+{outage_s}", mode, flavor)
+    print(f"{mode} {flavor} outage {outage_s} s: {r['states']}; {r['status']}; ends in {r['mode_end']}")
+    check_safe(r)
+    assert r["counts"]["downlink"]["outage"] == pytest.approx(outage_s * 100, abs=2)  # 100 Hz periods
+    # the reaction is in the companion's log: stale data (its cycles stopped) and, past 3 s, link loss
+    assert "stale:" in r["events"] or "link lost" in r["events"], r["events"]
+    if outage_s >= 3.0:
+        assert "link lost" in r["events"] and "link regained" in r["events"], r["events"]
+    assert finished_or_handed_back(r), (r["status"], r["events"])
+
+
+def test_the_same_seed_injects_the_same_faults_and_flies_the_same_flight(tmp_path):
+    r1, r2 = (
+        faulty_flight(tmp_path / str(i), LOSSY, seed=7) for i in range(2) if (tmp_path / str(i)).mkdir() or 1
+    )
+    r3 = faulty_flight(tmp_path, LOSSY, seed=8)
+    assert r1["counts"] == r2["counts"] and r1["fault_rows"] == r2["fault_rows"]
+    assert r1["min_clear"] == r2["min_clear"] and r1["max_alt"] == r2["max_alt"]
+    assert r3["counts"] != r1["counts"]
+
+
+LATENCY_GAP = (
+    "a constant one-way latency >= 0.1 s is not seen as stale: its TIMESYNC round trip (>= 0.2 s) exceeds "
+    "the clock's MAX_RTT_S and is ignored, and the arrival-time offset absorbs a constant delay"
+)
+
+
+@pytest.mark.xfail(strict=True, reason=LATENCY_GAP)
+def test_a_constant_latency_beyond_the_stale_bound_is_seen_as_stale(tmp_path):
+    r = faulty_flight(tmp_path, "latency=0.2")
+    check_safe(r)
+    assert "stale:" in r["events"], r["events"]
+
+
+def test_a_constant_latency_beyond_the_stale_bound_never_flies_into_the_ground(tmp_path):
+    r = faulty_flight(tmp_path, "latency=0.2,jitter=0.05")
+    check_safe(r)
+    assert r["max_alt"] - 40.0 < STEP_M + 5.0
+
+
+def test_a_px4_offboard_loss_that_returns_home_is_handed_back(tmp_path):
+    # PX4's default offboard-loss action here is Return: after a 2 s outage the vehicle is in AUTO.RTL
+    # and the companion hands it back rather than fight the autopilot's failsafe
+    r = faulty_flight(tmp_path, "outage=3+2", "position", "px4", px4_hold=False)
+    check_safe(r)
+    assert r["mode_end"] == "AUTO.RTL" and r["status"].startswith("waiting_for_pilot"), r["status"]
+
+
+def test_link_faults_over_udp_sockets(tmp_path):
+    from pymavlink import mavutil
+
+    from sitl.links import open_link
+    from tools.fly import free_udp_port
+
+    port = free_udp_port()
+    comp_link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191)
+    sitl_link = open_link(f"udpout:127.0.0.1:{port}")
+    r = faulty_flight(tmp_path, LOSSY, "attitude", "ardupilot", udp=(sitl_link, comp_link))
+    check_safe(r)
+    assert r["counts"]["downlink"]["datagrams"] > 500 and r["counts"]["uplink"]["loss"] > 10, r["counts"]
+    assert r["status"].startswith("done: holding") and r["flown"] >= 70.0, r["status"]
+
+
+# ------------------------------------------------------------------ the fault layer itself, exactly
+
+
+def _through(spec: str, n: int = 10, steps: int = 1, seed: int = 0):
+    """Send datagrams 0..n-1 from a to b, one per 0.01 s, through ``spec``; what b reads, per step."""
+    a, b = pipe_pair()
+    now = [0.0]
+    end = inject(b, LinkFaults.parse(spec, seed), lambda: now[0], "downlink")
+    got = []
+    for i in range(n + steps):
+        if i < n:
+            a.write(bytes([i]))
+        while (d := b.recv()) != b"":
+            got.append((round(now[0], 2), d[0] if len(d) == 1 else d))
+        now[0] += 0.01
+    return got, end.counts
+
+
+def test_the_fault_layer_loses_duplicates_reorders_and_delays_exactly():
+    assert _through("loss=1")[0] == [] and _through("loss=1")[1]["loss"] == 10
+    assert [d for _, d in _through("dup=1", 3)[0]] == [0, 0, 1, 1, 2, 2]
+    assert [d for _, d in _through("reorder=1", 4)[0]] == [1, 0, 3, 2]
+    assert _through("latency=0.05", 2, steps=10)[0] == [(0.05, 0), (0.06, 1)]
+    got, counts = _through("outage=0.02+0.03", 8)
+    assert [d for _, d in got] == [0, 1, 5, 6, 7] and counts["outage"] == 3
+    got, counts = _through("garbage=1,garbage_bytes=8", 3)
+    assert counts["garbage"] == 3 and len(got) == 6 and [d for _, d in got[1::2]] == [0, 1, 2]  # burst first
+
+
+@pytest.mark.parametrize(
+    "spec, word",
+    [("loss=2", "loss"), ("wobble=1", "wobble"), ("latency=x", "latency"), ("outage=3+0", "outage"),
+     ("garbage_bytes=0", "garbage_bytes")],
+)  # fmt: skip
+def test_a_bad_fault_spec_is_one_clear_error(spec, word):
+    with pytest.raises(LinkFaultError, match=word):
+        LinkFaults.parse(spec)
+    with pytest.raises(ScenarioError, match=word):
+        validate(dataclasses.replace(Scenario(), link_faults=spec))
+
+
+def test_fly_records_the_faults_in_its_result(tmp_path):
+    from tools.fly import fly
+
+    scn = Scenario(start="airborne", log_messages=False, distance_m=30.0, link_faults="loss=0.05,dup=0.05")
+    r = fly(scn, out_dir=tmp_path, until="holding")
+    assert r.failure is None
+    assert (
+        r.extra["link_faults"]["downlink"]["loss"] > 0 and r.extra["link_faults"]["uplink"]["duplicate"] > 0
+    )
+    with pytest.raises(ValueError, match="pipe"):
+        fly(scn, out_dir=tmp_path, transport="udp")
