@@ -99,6 +99,9 @@ class FullModel:
     ):
         self.preset = preset
         self._wind = Wind(wind) if wind is not None and wind.enabled else None
+        # each rotor's thrust (and drag torque) as a fraction of what its speed should give: < 1 is a weak
+        # motor or a damaged prop (the mixer does not know; the attitude loop must cope)
+        self.rotor_scale: tuple[float, float, float, float] = (1.0, 1.0, 1.0, 1.0)
         self._s = (
             float(x),
             0.0,
@@ -153,6 +156,8 @@ class FullModel:
         tmax = p.torque_max_nm
         uc = min(max(thrust_n, p.thrust_min_n), p.thrust_max_n)
         w_cmd = clamp_rotors(mix(uc, *(min(max(t, -tmax), tmax) for t in cmd[1:]), p), p)
+        if self.rotor_scale != (1.0, 1.0, 1.0, 1.0):
+            w_cmd = tuple(w * k for w, k in zip(w_cmd, self.rotor_scale, strict=True))
         s = self._s
         if p.motor_tau_s <= 0.0:
             s = s[:12] + w_cmd

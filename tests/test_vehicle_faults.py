@@ -1,0 +1,71 @@
+"""Vehicle faults flown by the companion: gusts and a weak motor on the full (6-DOF, rotor-mixer) model.
+
+The realistic airframe (linear drag: wind acts on it) on the full model, an airborne start over the step,
+70 m at 10 m/s, in-process and in lockstep, seeded. Gusts: a 3 m/s headwind with Gauss-Markov gusts
+(``sitl.dynamics.wind``). A weak motor: the front rotor gives a fraction of its thrust
+(``FullModel.rotor_scale``); the autopilot's mixer does not know.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from sitl.dynamics.wind import Wind, WindConfig
+from tools.fly import Scenario, fly
+
+pytestmark = pytest.mark.loopback
+
+STEP_M = 5.0
+
+
+def vehicle_fault_flight(tmp_path, mode: str, gust_sigma: float = 0.0, front_rotor: float = 1.0, seed=0):
+    scn = Scenario(preset="realistic", physics="full", mode=mode, start="airborne", log_messages=False,
+                   distance_m=70.0, seed=seed)  # fmt: skip
+
+    def setup(sim) -> None:
+        if gust_sigma:
+            cfg = WindConfig(mean_x_mps=-5.0, gust_sigma_mps=gust_sigma, gust_tau_s=1.0, seed=seed)
+            sim.model._wind = Wind(cfg)  # the SITL has no wind option: set on its model
+        sim.model.rotor_scale = (front_rotor, 1.0, 1.0, 1.0)
+
+    return fly(scn, out_dir=tmp_path, until="holding", sim_setup=setup)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_gusts_are_flown_through(tmp_path, mode, seed):
+    r = vehicle_fault_flight(tmp_path, mode, gust_sigma=5.0, seed=seed)
+    m = r.metrics
+    print(f"{mode} gusts seed {seed}: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
+    assert r.failure is None, r.failure
+    assert m["min_clear"] > 40.0 - STEP_M - 3.0 and m["distance_flown_m"] >= 69.0, m
+
+
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_a_motor_at_95_percent_is_flown_with_no_ground_contact(tmp_path, mode):
+    r = vehicle_fault_flight(tmp_path, mode, front_rotor=0.95)
+    m = r.metrics
+    print(f"{mode} front rotor 95 %: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
+    assert r.failure is None, r.failure
+    assert m["min_clear"] > 25.0 and m["distance_flown_m"] >= 69.0, m
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="a front rotor at 80 % ends on the ground within 3.3 s: the SITL autopilot's pitch loop has no "
+    "integral action (a steady torque imbalance is a steady pitch error) and the companion cannot see it",
+)
+def test_a_motor_at_80_percent_is_flown_with_no_ground_contact(tmp_path):
+    r = vehicle_fault_flight(tmp_path, "attitude", front_rotor=0.8)
+    assert r.failure is None, r.failure
+
+
+def test_the_gusts_reach_the_vehicle(tmp_path):
+    # the wind acts through the realistic airframe's drag: the along-track speed varies more in gusts
+    import statistics
+
+    calm, gusty = (
+        vehicle_fault_flight(tmp_path / n, "attitude", s) for n, s in (("calm", 0.0), ("gust", 5.0))
+    )
+    sd = [statistics.pstdev(r["vx"] for r in f.truth_rows if r["t"] > 1.0) for f in (calm, gusty)]
+    assert sd[1] > 1.3 * sd[0], sd
