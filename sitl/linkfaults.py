@@ -11,13 +11,16 @@ stream per (seed, direction), so a flight in lockstep is the same for a seed:
 * ``duplicate``: the probability a datagram is delivered twice;
 * ``garbage``: the probability a burst of 1..``garbage_bytes`` random bytes arrives before a datagram
   (some bursts start with the MAVLink 2 start byte);
+* ``start_s``: the faults above act from this time of the clock on (a fault mid-flight, after the
+  set-up);
 * ``outages``: windows ``(start_s, duration_s)`` of the clock in which nothing arrives (both directions
   when both ends are wrapped with the same faults).
 
 Every fault injected is counted and, with ``record(t, row)``, recorded (the runner writes them to the
 truth log's ``/link_faults`` topic). A spec string (``LinkFaults.parse``) names them for the CLI and
 the flight runner: ``loss=0.05,latency=0.03,jitter=0.02,reorder=0.02,dup=0.02,garbage=0.01,outage=3+2``
-(``outage=START+DUR``, repeatable with ``;`` between windows: ``outage=3+2;10+0.5``).
+(``from=S`` sets ``start_s``; ``outage=START+DUR``, repeatable with ``;`` between windows:
+``outage=3+2;10+0.5``).
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ _KEYS = {  # spec key -> field
     "garbage_bytes": "garbage_bytes",
     "outage": "outages",
     "seed": "seed",
+    "from": "start_s",
 }
 
 
@@ -69,6 +73,7 @@ class LinkFaults:
     garbage_bytes: int = 64
     outages: tuple[tuple[float, float], ...] = ()
     seed: int = 0
+    start_s: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("loss", "reorder", "duplicate", "garbage"):
@@ -78,6 +83,8 @@ class LinkFaults:
         for name in ("latency_s", "jitter_s"):
             if not 0.0 <= getattr(self, name) < 60.0:
                 raise LinkFaultError(f"link fault {name} must be in [0, 60) s, not {getattr(self, name)}")
+        if self.start_s < 0.0:
+            raise LinkFaultError(f"link fault from must be >= 0 s, not {self.start_s}")
         if self.garbage_bytes < 1:
             raise LinkFaultError(f"link fault garbage_bytes must be >= 1, not {self.garbage_bytes}")
         for start, dur in self.outages:
@@ -157,6 +164,9 @@ class FaultyEnd:
         self.counts["datagrams"] += 1
         if f.in_outage(now):
             self._note(now, "outage", len(data))
+            return
+        if now < f.start_s:
+            self._push(now, data)
             return
         if f.loss and rng.random() < f.loss:
             self._note(now, "loss", len(data))

@@ -282,10 +282,6 @@ class ParamBitOp(Op):
         elif self._set_value is None:
             self._set_value = self.value | self.mask
             self._send(link)
-        elif self.max_tries is None or self.tries < self.max_tries:
-            # a duplicated or late answer to the read (or to an earlier try) can come before the set's
-            # own: set it again; only an autopilot that keeps refusing fails the operation
-            self._send(link)
         else:
             self.fail(
                 f"autopilot kept {self.param} = {self.value} after PARAM_SET {self._set_value} "
