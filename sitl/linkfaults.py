@@ -25,6 +25,7 @@ the flight runner: ``loss=0.05,latency=0.03,jitter=0.02,reorder=0.02,dup=0.02,ga
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import random
 from collections import Counter
@@ -221,3 +222,80 @@ class FaultyEnd:
 def inject(link, faults: LinkFaults, clock, direction: str, record=None) -> FaultyEnd:
     """Put ``faults`` on what arrives at ``link`` (``direction`` names it in the counts and records)."""
     return FaultyEnd(link, faults, clock, direction, record)
+
+
+class _SocketEnd:
+    """A non-blocking UDP socket read as a link end (``recv`` returns ``b""`` when nothing is there)."""
+
+    def __init__(self, sock):
+        self.sock = sock
+        self.peer = None
+
+    def recv(self, n=None) -> bytes:
+        try:
+            data, addr = self.sock.recvfrom(65535)
+        except (BlockingIOError, InterruptedError):
+            return b""
+        except OSError:  # ICMP port unreachable from a peer that is not up yet
+            return b""
+        self.peer = addr
+        return data
+
+
+class Relay:
+    """A fault-injecting UDP relay between two processes: the autopilot sends to ``listen_port``; what
+    it sends goes, through the faults, to ``forward_port`` (the companion's ``udpin``), and the answers
+    come back through the faults the same way. The clock is the wall clock (``time.monotonic`` from
+    the relay's start); run it with ``start()`` (a daemon thread) and ``stop()``."""
+
+    def __init__(self, listen_port: int, forward_port: int, faults: LinkFaults, host: str = "127.0.0.1"):
+        import socket
+        import threading
+        import time
+
+        self._time = time.monotonic
+        self._t0 = self._time()
+        clock = lambda: self._time() - self._t0  # noqa: E731
+        self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the autopilot's side
+        self.a.bind((host, listen_port))
+        self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the companion's side
+        self.b.bind((host, 0))
+        for s in (self.a, self.b):
+            s.setblocking(False)
+        self.to_companion = (host, forward_port)
+        self._a, self._b = _SocketEnd(self.a), _SocketEnd(self.b)
+        self.downlink = FaultyEnd(self._a, faults, clock, "downlink")
+        self.uplink = FaultyEnd(self._b, faults, clock, "uplink")
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="linkfaults-relay")
+
+    @property
+    def counts(self) -> dict:
+        return {"uplink": dict(self.uplink.counts), "downlink": dict(self.downlink.counts)}
+
+    def start(self) -> Relay:
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        import select
+
+        while not self._stop.is_set():
+            select.select([self.a, self.b], [], [], 0.002)
+            while (d := self.downlink.recv()) != b"":
+                self._send(self.b, d, self.to_companion)
+            while (d := self.uplink.recv()) != b"":
+                if self._a.peer is not None:
+                    self._send(self.a, d, self._a.peer)
+
+    @staticmethod
+    def _send(sock, data: bytes, addr) -> None:
+        with contextlib.suppress(OSError):  # the peer is gone or not up yet: lost, as on a real link
+            sock.sendto(data, addr)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(2.0)
+        self.a.close()
+        self.b.close()

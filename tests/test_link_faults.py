@@ -236,5 +236,21 @@ def test_fly_records_the_faults_in_its_result(tmp_path):
     assert (
         r.extra["link_faults"]["downlink"]["loss"] > 0 and r.extra["link_faults"]["uplink"]["duplicate"] > 0
     )
-    with pytest.raises(ValueError, match="pipe"):
-        fly(scn, out_dir=tmp_path, transport="udp")
+
+
+def test_link_faults_between_two_processes_through_the_relay(tmp_path):
+    # the user's setup: sitl and companion as processes on UDP, the faults in a relay between them
+    # (sitl.linkfaults.Relay; the SITL free-runs at 1x, the faults timed by the wall clock); the faults
+    # it injected are in the flight's result
+    from tools.fly import fly
+
+    spec = LOSSY + ",outage=4+1"
+    scn = Scenario(start="airborne", log_messages=False, distance_m=70.0, link_faults=spec)
+    r = fly(scn, out_dir=tmp_path, transport="udp")
+    c = r.extra["link_faults"]
+    print(f"two processes, relay: {c}; min clearance {r.metrics['min_clear']:.2f} m; {r.status}")
+    assert r.failure is None, r.failure
+    assert r.metrics["min_clear"] > 15.0 and max(row["alt"] for row in r.truth_rows) < 150.0
+    for d in ("uplink", "downlink"):
+        assert {"loss", "delay", "duplicate", "garbage", "outage"} <= set(c[d]), c
+    assert "stale:" in " | ".join(e["text"] for e in read_json_topic(r.companion_log, "/events"))

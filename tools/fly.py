@@ -69,7 +69,8 @@ class Scenario:
     # must calibrate from the autopilot's parameters
     airframe: str = ""
     # link faults on both directions of the in-process link (sitl.linkfaults spec, e.g.
-    # "loss=0.05,latency=0.03,outage=3+2"; "" = none), seeded by ``seed``; pipe transport only
+    # "loss=0.05,latency=0.03,outage=3+2"; "" = none), seeded by ``seed``; over UDP through a relay
+    # (sitl.linkfaults.Relay) with the SITL free-running, the faults timed by the wall clock
     link_faults: str = ""
 
     @property
@@ -331,8 +332,6 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     elif transport == "udp":
         if sim_setup is not None:
             raise ValueError("sim_setup needs transport='pipe' (the SITL is another process over UDP)")
-        if scn.link_faults:
-            raise ValueError("link_faults needs transport='pipe' (the faults are injected in-process)")
         status, sim_s, pace = _fly_udp(scn, truth_log, comp_log, progress)
         eng = None
     else:
@@ -350,6 +349,8 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     extra = {"topics": topics} if companion_topics else {}
     if transport == "pipe" and scn.link_faults:
         extra["link_faults"] = topics.pop("_link_faults")
+    elif scn.link_faults:
+        extra["link_faults"] = pace.pop("link_faults")
     if transport == "udp":
         extra["pace"] = pace  # the companion's own: from its first message to done (no process start-up)
     return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng, extra, truth_rows=rows)
@@ -409,7 +410,17 @@ _PACE = re.compile(r"pace: ([0-9.]+) s autopilot time in ([0-9.]+) s wall")
 
 def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float, dict]:
     port = free_udp_port()
-    sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
+    relay = None
+    if scn.link_faults:  # a fault-injecting relay between the two; the SITL free-runs (a lost answer
+        # would stall a lockstep SITL for its timeout), faults timed by the wall clock from its start
+        from sitl.linkfaults import LinkFaults, Relay
+
+        relay_port = free_udp_port()
+        relay = Relay(relay_port, port, LinkFaults.parse(scn.link_faults, scn.seed))
+        s_args = sitl_args(scn, f"udpout:127.0.0.1:{relay_port}", truth_log, lockstep=False)
+        sitl_cmd = [sys.executable, "-m", "sitl", *s_args]
+    else:
+        sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
     toml = log_config(scn)
     conf = None
     if toml is not None:
@@ -421,9 +432,13 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
         sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log, conf),
         "--exit-on-link-loss", "--max-wall", str(sim_timeout_s(scn)),
     ]  # fmt: skip
+    if relay is not None:
+        comp_cmd.remove("--lockstep")
     comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
     # its first line comes once its udpin port is bound (or it failed to start): the SITL may speak now
     first = comp.stderr.readline()
+    if relay is not None:
+        relay.start()
     sitl_err = open(truth_log.with_suffix(".sitl.log"), "w")  # noqa: SIM115 - closed below
     sitl = subprocess.Popen(sitl_cmd, stderr=sitl_err, text=True)  # a file: a pipe nobody reads can fill
 
@@ -454,6 +469,9 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
         except subprocess.TimeoutExpired:
             sitl.kill()
         sitl_err.close()
+        if relay is not None:
+            relay.stop()
+            pace["link_faults"] = relay.counts
     if comp.returncode != 0:
         raise RuntimeError(
             f"companion exited {comp.returncode}: {status} "
