@@ -26,6 +26,7 @@ import time
 import tomllib
 
 from companion.config import CompanionConfig, ConfigError, load_config, section_keys, section_types
+from companion.link import signing
 
 EXIT_OK, EXIT_FAIL, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
 MAV_SEVERITY_WARNING = 4
@@ -167,6 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-wall", type=float, metavar="S", help="give up after this many seconds of wall time"
     )
     run.add_argument("--progress-s", type=float, default=5.0, metavar="S", help="progress line period, s (5)")
+    signing.add_arguments(run)  # --signing-key-file/--signing-key-env/--require-signing/--allow-source
     _add_stage_options(run)
     chk = sub.add_parser(
         "check",
@@ -389,6 +391,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         if not report.ok:
             _err("refusing to start: the pre-flight check found a problem (see FAIL above)")
             return EXIT_CONFIG
+    try:
+        sig, allow = signing.from_args(args)
+    except signing.SigningError as e:
+        _err(str(e))
+        return EXIT_CONFIG
     rot = tlog = None
     try:
         run_cfg, rot = _open_log(cfg)
@@ -410,6 +417,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             rot.close()
         _err(str(e))
         return EXIT_FAIL
+    signing.apply(comp.link.mav, sig)
+    comp.link.allow_sources = allow
     _say(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
     last = {"status": comp.status, "t": time.monotonic(), "lost": False}
     from companion.linkbudget import RateWatch

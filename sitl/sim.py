@@ -14,6 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+from companion.link.signing import message_allowed as _allowed
 from sitl import links as links_mod
 from sitl.autopilot import FLAVORS, Autopilot, AutopilotConfig, Codec
 from sitl.autopilot import streams as S
@@ -71,6 +72,7 @@ class SimConfig:
     ekf_delay_s: float = 1.0  # s simulated before the position estimate is good (arming allowed)
     period_s: float = 0.01  # s, control period (message handling and telemetry granularity)
     terrain_params: dict = field(default_factory=dict)  # overrides for the profile's parameters
+    rf_faults: tuple[str, ...] = ()  # rangefinder faults, KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
 
 
 class Simulator:
@@ -107,7 +109,7 @@ class Simulator:
             spike_prob=cfg.spike,
             orientation=cfg.orientation,
         )
-        self.rangefinder = Rangefinder(self.rf_cfg, seed=cfg.seed)
+        self.rangefinder = Rangefinder(self.rf_cfg, seed=cfg.seed, faults=cfg.rf_faults)
         ground = self.terrain.height(cfg.start_x)
         self.model = make_model(
             cfg.physics, self.preset, x=cfg.start_x, alt=ground, thrust_limits=cfg.thrust_limits
@@ -178,7 +180,10 @@ class Simulator:
             "crashes": 0,
             "messages_out": 0,
             "bytes_out": 0,
+            "foreign_source": 0,
         }
+        self.signer = None  # sitl.signing.FrameSigner when a signing key is set
+        self.allow_sources = ()  # (sysid, compid | None) whose messages are handled; () = all
         self.closed = False
 
     # -------------------------------------------------------------- properties
@@ -260,6 +265,11 @@ class Simulator:
                         self.crashed,
                     )
                 )
+        if rf.faults is not None and rf.faults.events:  # each fault's start and end, in the truth log
+            if tlog is not None:
+                for ev in rf.faults.events:
+                    tlog.fault(*ev)
+            rf.faults.events.clear()
         self.terrain_h = h
         self._truth_n = n
         self.truth = truth
@@ -297,8 +307,12 @@ class Simulator:
         every period wait for a timeout)."""
         answered = False
         note = self.lockstep.note
+        allow = self.allow_sources
         for link in self.links:
             for msg in links_mod.drain(link):
+                if allow and not _allowed(msg, allow):  # not on the allow-list: ignored, counted
+                    self._stats["foreign_source"] += 1
+                    continue
                 self.codec.handle(msg, t)
                 if note(msg):
                     answered = True
@@ -320,6 +334,8 @@ class Simulator:
             self._new_readings.clear()
         if not out:
             return
+        if self.signer is not None:  # sitl.signing.enable: MAVLink 2 signing of every frame sent
+            out = self.signer.sign_all(out)
         buf = b"".join(out)
         for link in self.links:
             try:

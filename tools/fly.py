@@ -68,6 +68,7 @@ class Scenario:
     # the airframe the companion is told ("" = the SITL's preset): another one flies a model the companion
     # must calibrate from the autopilot's parameters
     airframe: str = ""
+    rf_faults: str = ""  # rangefinder faults, space-separated KIND@START+DUR[:VALUE] (sitl --rf-fault)
     # link faults on both directions of the in-process link (sitl.linkfaults spec, e.g.
     # "loss=0.05,latency=0.03,outage=3+2"; "" = none), seeded by ``seed``; over UDP through a relay
     # (sitl.linkfaults.Relay) with the SITL free-running, the faults timed by the wall clock
@@ -191,6 +192,8 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
     ]  # fmt: skip
     if scn.truth_rate_hz:
         args += ["--truth-rate", str(scn.truth_rate_hz)]
+    for fault in scn.rf_faults.split():
+        args += ["--rf-fault", fault]
     if scn.start == "airborne":
         args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
     if not scn.thrust_limits and scn.physics == "planar":
