@@ -165,6 +165,9 @@ class FaultyEnd:
         self.counts["datagrams"] += 1
         if f.in_outage(now):
             self._note(now, "outage", len(data))
+            if self._back is not None:  # what was held back is lost with the link
+                self._note(now, "outage", len(self._back))
+                self._back = None
             return
         if now < f.start_s:
             self._push(now, data)
@@ -245,8 +248,8 @@ class _SocketEnd:
 class Relay:
     """A fault-injecting UDP relay between two processes: the autopilot sends to ``listen_port``; what
     it sends goes, through the faults, to ``forward_port`` (the companion's ``udpin``), and the answers
-    come back through the faults the same way. The clock is the wall clock (``time.monotonic`` from
-    the relay's start); run it with ``start()`` (a daemon thread) and ``stop()``."""
+    come back through the faults the same way. The clock is the wall clock (``time.monotonic``) from
+    the autopilot's first datagram; run it with ``start()`` (a daemon thread) and ``stop()``."""
 
     def __init__(self, listen_port: int, forward_port: int, faults: LinkFaults, host: str = "127.0.0.1"):
         import socket
@@ -254,8 +257,8 @@ class Relay:
         import time
 
         self._time = time.monotonic
-        self._t0 = self._time()
-        clock = lambda: self._time() - self._t0  # noqa: E731
+        self._t0: float | None = None  # the autopilot's first datagram: the faults' time 0
+        clock = lambda: 0.0 if self._t0 is None else self._time() - self._t0  # noqa: E731
         self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the autopilot's side
         self.a.bind((host, listen_port))
         self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # the companion's side
@@ -282,6 +285,8 @@ class Relay:
 
         while not self._stop.is_set():
             select.select([self.a, self.b], [], [], 0.002)
+            if self._t0 is None and self._a.peer is not None:
+                self._t0 = self._time()
             while (d := self.downlink.recv()) != b"":
                 self._send(self.b, d, self.to_companion)
             while (d := self.uplink.recv()) != b"":

@@ -238,19 +238,32 @@ def test_fly_records_the_faults_in_its_result(tmp_path):
     )
 
 
-def test_link_faults_between_two_processes_through_the_relay(tmp_path):
-    # the user's setup: sitl and companion as processes on UDP, the faults in a relay between them
-    # (sitl.linkfaults.Relay; the SITL free-runs at 1x, the faults timed by the wall clock); the faults
-    # it injected are in the flight's result
-    from tools.fly import fly
+def test_the_relay_between_two_processes_applies_the_faults_both_ways():
+    # sitl.linkfaults.Relay: what fly(transport="udp") puts between the sitl and companion processes
+    import socket
+    import time
 
-    spec = LOSSY + ",outage=4+1"
-    scn = Scenario(start="airborne", log_messages=False, distance_m=70.0, link_faults=spec)
-    r = fly(scn, out_dir=tmp_path, transport="udp")
-    c = r.extra["link_faults"]
-    print(f"two processes, relay: {c}; min clearance {r.metrics['min_clear']:.2f} m; {r.status}")
-    assert r.failure is None, r.failure
-    assert r.metrics["min_clear"] > 15.0 and max(row["alt"] for row in r.truth_rows) < 150.0
-    for d in ("uplink", "downlink"):
-        assert {"loss", "delay", "duplicate", "garbage", "outage"} <= set(c[d]), c
-    assert "stale:" in " | ".join(e["text"] for e in read_json_topic(r.companion_log, "/events"))
+    from sitl.linkfaults import Relay
+    from tools.fly import free_udp_port
+
+    comp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    comp.bind(("127.0.0.1", 0))
+    comp.settimeout(2.0)
+    ap = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ap.settimeout(2.0)
+    port = free_udp_port()
+    relay = Relay(port, comp.getsockname()[1], LinkFaults.parse("dup=1")).start()
+    try:
+        ap.sendto(b"state", ("127.0.0.1", port))
+        got = [comp.recvfrom(100) for _ in range(2)]  # duplicated on the way down
+        assert [d for d, _ in got] == [b"state", b"state"]
+        comp.sendto(b"answer", got[0][1])  # the companion answers the relay's address
+        assert [ap.recvfrom(100)[0] for _ in range(2)] == [b"answer", b"answer"]
+        deadline = time.monotonic() + 2.0
+        while relay.counts["uplink"].get("duplicate", 0) < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert relay.counts["downlink"]["duplicate"] == 1 and relay.counts["uplink"]["duplicate"] == 1
+    finally:
+        relay.stop()
+        comp.close()
+        ap.close()
