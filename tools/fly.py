@@ -69,6 +69,10 @@ class Scenario:
     # must calibrate from the autopilot's parameters
     airframe: str = ""
     rf_faults: str = ""  # rangefinder faults, space-separated KIND@START+DUR[:VALUE] (sitl --rf-fault)
+    # link faults on both directions of the in-process link (sitl.linkfaults spec, e.g.
+    # "loss=0.05,latency=0.03,outage=3+2"; "" = none), seeded by ``seed``; over UDP through a relay
+    # (sitl.linkfaults.Relay) with the SITL free-running, the faults timed by the wall clock
+    link_faults: str = ""
 
     @property
     def companion_airframe(self) -> str:
@@ -114,6 +118,12 @@ def validate(scn: Scenario) -> None:
     if scn.start not in STARTS:
         raise ScenarioError(f"start must be one of {', '.join(STARTS)}, not {scn.start!r}")
     from companion.safety import Safety
+    from sitl.linkfaults import LinkFaultError, LinkFaults
+
+    try:
+        LinkFaults.parse(scn.link_faults, scn.seed)
+    except LinkFaultError as e:
+        raise ScenarioError(str(e)) from None
 
     try:
         load_preset(scn.preset)
@@ -340,6 +350,10 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     if eng is None:
         metrics["completed"], metrics["failure"] = False, f"the companion never engaged ({status})"
     extra = {"topics": topics} if companion_topics else {}
+    if transport == "pipe" and scn.link_faults:
+        extra["link_faults"] = topics.pop("_link_faults")
+    elif scn.link_faults:
+        extra["link_faults"] = pace.pop("link_faults")
     if transport == "udp":
         extra["pace"] = pace  # the companion's own: from its first message to done (no process start-up)
     return FlightResult(scn, metrics, truth_log, comp_log, status, sim_s, wall, eng, extra, truth_rows=rows)
@@ -358,6 +372,7 @@ def _fly_pipe(
         sim_setup(sim)
     # The companion's link-loss clock is the simulated one: in-process flights run far faster than real time.
     clock = lambda: sim.t  # noqa: E731
+    ends = inject_link_faults(scn, sim, a, b, clock) if scn.link_faults else ()
     cfg = companion_config(scn, comp_log)
     comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
     limit = sim_timeout_s(scn)
@@ -373,7 +388,24 @@ def _fly_pipe(
     finally:
         comp.close()
         sim.close()
-    return comp.status, sim.t, comp.engaged_t, {t: comp.log.mcap.kept(t) for t in topics}
+    kept = {t: comp.log.mcap.kept(t) for t in topics}
+    if ends:
+        kept["_link_faults"] = {e.direction: dict(e.counts) for e in ends}
+    return comp.status, sim.t, comp.engaged_t, kept
+
+
+def inject_link_faults(scn: Scenario, sim, a, b, clock) -> tuple:
+    """The scenario's link faults on both ends of the pipe (``a``: uplink, ``b``: downlink), every one
+    recorded in the truth log's ``/link_faults`` topic."""
+    from sitl.linkfaults import SCHEMA, TOPIC, LinkFaults, inject
+
+    faults = LinkFaults.parse(scn.link_faults, scn.seed)
+    record = None
+    if sim.truth_log is not None:
+        mcap = sim.truth_log.log
+        mcap.channel(TOPIC, SCHEMA)
+        record = lambda t, row: mcap.write(TOPIC, t, row)  # noqa: E731
+    return inject(a, faults, clock, "uplink", record), inject(b, faults, clock, "downlink", record)
 
 
 _PACE = re.compile(r"pace: ([0-9.]+) s autopilot time in ([0-9.]+) s wall")
@@ -381,7 +413,17 @@ _PACE = re.compile(r"pace: ([0-9.]+) s autopilot time in ([0-9.]+) s wall")
 
 def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[str, float, dict]:
     port = free_udp_port()
-    sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
+    relay = None
+    if scn.link_faults:  # a fault-injecting relay between the two; the SITL free-runs (a lost answer
+        # would stall a lockstep SITL for its timeout), faults timed by the wall clock from its start
+        from sitl.linkfaults import LinkFaults, Relay
+
+        relay_port = free_udp_port()
+        relay = Relay(relay_port, port, LinkFaults.parse(scn.link_faults, scn.seed))
+        s_args = sitl_args(scn, f"udpout:127.0.0.1:{relay_port}", truth_log, lockstep=False)
+        sitl_cmd = [sys.executable, "-m", "sitl", *s_args]
+    else:
+        sitl_cmd = [sys.executable, "-m", "sitl", *sitl_args(scn, f"udpout:127.0.0.1:{port}", truth_log)]
     toml = log_config(scn)
     conf = None
     if toml is not None:
@@ -393,9 +435,13 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
         sys.executable, "-m", "companion", *companion_args(scn, f"udpin:127.0.0.1:{port}", comp_log, conf),
         "--exit-on-link-loss", "--max-wall", str(sim_timeout_s(scn)),
     ]  # fmt: skip
+    if relay is not None:
+        comp_cmd.remove("--lockstep")
     comp = subprocess.Popen(comp_cmd, stderr=subprocess.PIPE, text=True)
     # its first line comes once its udpin port is bound (or it failed to start): the SITL may speak now
     first = comp.stderr.readline()
+    if relay is not None:
+        relay.start()
     sitl_err = open(truth_log.with_suffix(".sitl.log"), "w")  # noqa: SIM115 - closed below
     sitl = subprocess.Popen(sitl_cmd, stderr=sitl_err, text=True)  # a file: a pipe nobody reads can fill
 
@@ -426,6 +472,9 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
         except subprocess.TimeoutExpired:
             sitl.kill()
         sitl_err.close()
+        if relay is not None:
+            relay.stop()
+            pace["link_faults"] = relay.counts
     if comp.returncode != 0:
         raise RuntimeError(
             f"companion exited {comp.returncode}: {status} "
