@@ -90,7 +90,10 @@ def test_studio_flies_every_combination(tmp_path, terrain, planner, controller):
     assert m["distance_m"] >= 0.95 * SHORT["distance_m"]
     assert not m["crash"] and m["min_clear"] > 0.0
     assert m["completed"] and m["failure"] is None and m["distance_flown_m"] >= SHORT["distance_m"] - 0.5
-    assert res["summary"]["mean_speed"] == m["mean_speed_mps"] > 0.9 * 10.0  # the asked 10 m/s, airborne
+    # the asked 10 m/s, airborne; the envelope planner slows where it cannot see or climb in time (its
+    # guarantee: in position mode the autopilot's 2.5 m/s climb limit makes it slow for the 5 m steps)
+    slowest = 0.5 if planner == "envelope" else 0.9  # measured: step_sine 5.9 m/s in position mode
+    assert res["summary"]["mean_speed"] == m["mean_speed_mps"] > slowest * 10.0
 
 
 @pytest.mark.loopback

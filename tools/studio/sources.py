@@ -67,6 +67,14 @@ class McapTail:
                 if len(head) < _HEAD.size:
                     break
                 opcode, length = _HEAD.unpack(head)
+                if opcode == Opcode.DATA_END:
+                    # the writer's end of data: provisional while the log grows (a Footer without a
+                    # summary follows, and the next chunk is written over both), final when the summary
+                    # follows. Stop here either way and read on from here at the next poll.
+                    body, nxt = fh.read(length), fh.read(_HEAD.size)
+                    if len(body) == length and len(nxt) == _HEAD.size:
+                        self.ended = _HEAD.unpack(nxt)[0] != Opcode.FOOTER
+                    break
                 body = fh.read(length)
                 if len(body) < length:
                     break  # the rest of this record is not written yet
