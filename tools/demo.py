@@ -32,7 +32,7 @@ def table(rows: list[tuple[str, dict]]) -> str:
     cols = [
         ("distance_flown_m", "flown [m]", "{:.1f}"),
         ("mean_speed_mps", "mean speed [m/s]", "{:.2f}"),
-        ("min_speed_mps", "min speed [m/s]", "{:.2f}"),
+        ("min_speed_mps", "min cruise speed [m/s]", "{:.2f}"),
         ("time_to_complete_s", "time [s]", "{:.1f}"),
         ("rms_err", "rms_err [m]", "{:.2f}"),
         ("min_clear", "min_clear [m]", "{:.2f}"),
