@@ -268,12 +268,7 @@ class ParamBitOp(Op):
         return f"no PARAM_VALUE for {self.param} after {self.tries} tries of {what}"
 
     def on_message(self, link: Link, msg) -> None:
-        if msg.get_type() != "PARAM_VALUE":
-            return
-        pid = msg.param_id
-        if isinstance(pid, bytes):
-            pid = pid.decode("ascii", "replace")
-        if pid.rstrip("\x00") != self.param:
+        if not _is_param(msg, self.param):
             return
         if not math.isfinite(msg.param_value):
             self.fail(f"autopilot reported {self.param} = {msg.param_value}")
@@ -289,6 +284,16 @@ class ParamBitOp(Op):
                 f"autopilot kept {self.param} = {self.value} after PARAM_SET {self._set_value} "
                 f"(bits {self.mask} not set)"
             )
+
+
+def _is_param(msg, param: str) -> bool:
+    """Whether ``msg`` is the PARAM_VALUE of ``param`` (its id is NUL-padded; bytes in some versions)."""
+    if msg.get_type() != "PARAM_VALUE":
+        return False
+    pid = msg.param_id
+    if isinstance(pid, bytes):
+        pid = pid.decode("ascii", "replace")
+    return pid.rstrip("\x00") == param
 
 
 class ParamReadOp(Op):
@@ -313,12 +318,7 @@ class ParamReadOp(Op):
         return f"no PARAM_VALUE for {self.param} after {self.tries} tries"
 
     def on_message(self, link: Link, msg) -> None:
-        if msg.get_type() != "PARAM_VALUE":
-            return
-        pid = msg.param_id
-        if isinstance(pid, bytes):
-            pid = pid.decode("ascii", "replace")
-        if pid.rstrip("\x00") != self.param:
+        if not _is_param(msg, self.param):
             return
         if not math.isfinite(msg.param_value):
             self.fail(f"autopilot reported {self.param} = {msg.param_value}")
