@@ -236,7 +236,7 @@ def sim_config(scn: Scenario, out: str, truth_log: Path):
         start_alt_m=float(scn.clearance_m) if air else d.start_alt_m,
         start_vx_mps=float(scn.speed_mps) if air else d.start_vx_mps,
         thrust_limits=scn.thrust_limits or scn.physics != "planar",
-        speedup=DEFAULT_SPEEDUP, free_run_speedup=FREE_RUN_SPEEDUP,
+        speedup=DEFAULT_SPEEDUP, free_run_speedup=FREE_RUN_SPEEDUP, rf_faults=tuple(scn.rf_faults.split()),
     )  # fmt: skip
 
 
