@@ -189,7 +189,7 @@ class Ingest:
         if msg.get_srcSystem() != self.cfg.autopilot_sysid:
             return self._reject("wrong_sysid")
         t = msg.time_boot_ms / 1000.0
-        if not self._clock(t):
+        if not self._clock(t, may_reboot=kind != "DISTANCE_SENSOR"):
             return None
         out = handler(self, msg, t)
         if out is not None:
@@ -201,12 +201,14 @@ class Ingest:
         self.rejected[reason] += 1
         return None
 
-    def _clock(self, t: float) -> bool:
-        """Update ``t_latest``; False (and counted) if the message is stale."""
+    def _clock(self, t: float, may_reboot: bool = True) -> bool:
+        """Update ``t_latest``; False (and counted) if the message is stale. Only the vehicle-state
+        streams can say the autopilot rebooted: an old rangefinder sample (an autopilot re-sending its
+        last reading while the sensor is silent) is stale, not a reboot."""
         if self.t_latest is None or t >= self.t_latest:
             self.t_latest = t
             return True
-        if t < self.t_latest - self.cfg.reboot_back_s:
+        if may_reboot and t < self.t_latest - self.cfg.reboot_back_s:
             log.warning("autopilot time went back from %.3f s to %.3f s: reboot", self.t_latest, t)
             self.reboots += 1
             self._rebooted = True

@@ -161,12 +161,14 @@ def test_reboot_detected_and_state_reset():
     ing.decode(wire(mav.MAVLink_attitude_message(100_000, 0, 0, 0, 0, 0, 0)))
     ing.decode(wire(mav.MAVLink_local_position_ned_message(100_000, 0, 0, -40, 10, 0, 0)))
     assert ing.position is not None and not ing.pop_reboot()
-    r = ing.decode(wire(dist(ms=1500)))  # clock restarted
-    assert r is not None and r.t == pytest.approx(1.5)
-    assert ing.reboots == 1 and ing.t_latest == pytest.approx(1.5)
-    assert ing.position is None and ing.attitude is None
+    assert ing.decode(wire(dist(ms=1500))) is None  # clock restarted: a range sample alone is stale...
+    assert ing.reboots == 0 and ing.rejected["stale"] == 1
+    ing.decode(wire(mav.MAVLink_attitude_message(1_505, 0, 0, 0, 0, 0, 0)))  # ...the vehicle state says so
+    assert ing.reboots == 1 and ing.t_latest == pytest.approx(1.505)
+    assert ing.position is None and ing.attitude is not None and ing.attitude.t == pytest.approx(1.505)
     assert ing.pop_reboot() and not ing.pop_reboot()
-    assert ing.rejected["stale"] == 0
+    r = ing.decode(wire(dist(ms=1510)))
+    assert r is not None and r.t == pytest.approx(1.51)
 
 
 def test_unused_message_types_are_ignored_not_rejected():
@@ -186,3 +188,14 @@ def test_an_absurd_position_is_rejected_not_flown(fields):
     assert ing.rejected["position_absurd"] == 1 and ing.position is None
     ok = ing.decode(wire(mav.MAVLink_local_position_ned_message(2020, 5.0e5, 0.0, -40.0, 99.0, 0.0, 0.0)))
     assert isinstance(ok, Position) and ok.x == pytest.approx(5.0e5)  # 500 km from the origin is real
+
+
+def test_an_old_rangefinder_sample_is_stale_not_a_reboot():
+    """A silent sensor whose last reading is re-sent with its old time (seen in a dropout) must not reset
+    the pipeline as a reboot would; a vehicle-state message that far back still is one."""
+    ing = Ingest()
+    assert ing.decode(wire(mav.MAVLink_local_position_ned_message(10_000, 0.0, 0.0, -40.0, 10.0, 0, 0)))
+    assert ing.decode(wire(dist(ms=7_992))) is None
+    assert ing.rejected["stale"] == 1 and ing.reboots == 0 and not ing.pop_reboot()
+    assert ing.decode(wire(mav.MAVLink_attitude_message(5_000, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+    assert ing.reboots == 1 and ing.pop_reboot()
