@@ -207,7 +207,7 @@ class Companion:
             )
             cal = dataclasses.replace(cal, vehicle=v)
         self.calibration, self._cal_read = cal, read
-        self.pipeline.set_vehicle(v, band=read.band, controller_only=measured)
+        self.pipeline.set_vehicle(v, band=read.band, controller_only=measured, hold_s=read.hold_s)
         self.telemetry.calibration(
             self._t(),
             {
@@ -220,6 +220,7 @@ class Companion:
                 "unread": dict(read.unread),
                 "measured_hover": measured_hover,
                 "band_mps2": list(read.band),
+                "hold_s": read.hold_s,
                 "notes": list(cal.notes) + ([read.band_note] if read.band_note else []),
             },
         )
@@ -240,7 +241,9 @@ class Companion:
 
         vehicle = VehicleParams(**row["vehicle"])
         band = tuple(row["band_mps2"]) if row.get("band_mps2") else None
-        self.pipeline.set_vehicle(vehicle, band=band, controller_only=row.get("kind") == "measured")
+        self.pipeline.set_vehicle(
+            vehicle, band=band, controller_only=row.get("kind") == "measured", hold_s=row.get("hold_s")
+        )
         self.telemetry.calibration(self._t(), dict(row))
 
     # --- the loop --------------------------------------------------------------------------------

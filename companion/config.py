@@ -276,6 +276,15 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "stuck_s": ("s", "range frozen this long while it should have changed = stuck (<= 0 disables)"),
         "stuck_tol_m": ("m", "variation below this counts as none"),
         "stuck_motion_m": ("m", "frozen while climbing/pitching moved the implied ground this much = stuck"),
+        "orientation_window_s": (
+            "s",
+            "climbing/descending in place, the beam's vertical component must follow the altitude 1:1 over "
+            "this window, else: wrong orientation (<= 0 disables)",
+        ),
+        "orientation_tol": (
+            "",
+            "ratio of the beam's vertical change to the altitude's beyond 1 +- this = wrong",
+        ),
         "fill_gap_m": ("m", "consecutive hits closer than this along track are joined"),
         "min_beam_down": ("", "a beam whose world down component is below this cannot see terrain"),
         "max_extrapolate_s": ("s", "the vehicle position is moved to the range sample's time up to this"),
@@ -320,6 +329,10 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "safe_hold_vz_mps": (
             "m/s",
             "vertical speed a target held for GUID_TIMEOUT / COM_OF_LOSS_T may build",
+        ),
+        "hold_decel_mps2": (
+            "m/s^2",
+            "vertical deceleration the autopilot stops a timed-out target with (WPNAV_ACCEL_Z)",
         ),
         "ceiling_m": ("m", "above the take-off point (the local origin), never exceeded"),
     },

@@ -175,6 +175,7 @@ class Calibrate:
     unread: dict[str, str]
     band: tuple[float, float]  # m/s^2 (up, down): the bounded-authority band flown
     band_note: str = ""  # why the band is not the config's (narrowed to the autopilot's hold time)
+    hold_s: float | None = None  # s the autopilot flies a held target (GUID_TIMEOUT / COM_OF_LOSS_T read)
 
 
 @dataclass(frozen=True, slots=True)
@@ -425,8 +426,16 @@ class Mission:
             params = {n: op.value for n, op in ops.items() if op.ok}
             unread = {n: op.error or "not answered" for n, op in ops.items() if not op.ok}
             note = self._narrow_band()
-            self._out.append(Calibrate(snap.flavor.value, params, unread, self.band, note))
+            self._out.append(Calibrate(snap.flavor.value, params, unread, self.band, note, self._hold_s()))
         return True
+
+    def _hold_s(self) -> float | None:
+        """The autopilot's hold time read (GUID_TIMEOUT / COM_OF_LOSS_T), None when not read."""
+        for name in ("GUID_TIMEOUT", "COM_OF_LOSS_T"):
+            op = self._ops.get("param:" + name)
+            if op is not None and op.ok and op.value > 0:
+                return float(op.value)
+        return None
 
     def _narrow_band(self) -> str:
         """A band the config did not set (it came from the airframe) is narrowed to what the autopilot's

@@ -24,7 +24,7 @@ from companion.messages import (
     VehicleState,
 )
 from companion.safety import SafetyDecision, speed_to_fly
-from companion.safety.authority import bound_thrust, thrust_bounds
+from companion.safety.authority import DEFAULT_HOLD_S, HANDOVER_S, bound_thrust, held_band, thrust_bounds
 
 
 class StartCheckError(ValueError):
@@ -71,23 +71,32 @@ class Pipeline:
         self.dt = 1.0 / cfg.link.stream_hz
         s = cfg.safety
         self.band = (s.max_accel_up_mps2, s.max_accel_down_mps2)  # bounded authority, m/s^2 up, down
+        self.hold_s = DEFAULT_HOLD_S  # s the autopilot flies a held target (its GUID_TIMEOUT / COM_OF_LOSS_T)
+        self._engaged_t: float | None = None  # the first cycle since the last reset (the hand-over ramp)
         self.set_vehicle(cfg.vehicle)
         self._fresh(sysid if sysid is not None else (cfg.link.sysid or 1))
 
     def set_vehicle(
-        self, vehicle: VehicleParams, band: tuple[float, float] | None = None, controller_only: bool = False
+        self,
+        vehicle: VehicleParams,
+        band: tuple[float, float] | None = None,
+        controller_only: bool = False,
+        hold_s: float | None = None,
     ) -> None:
         """(Re)build the stages that depend on the vehicle model: the planner's and the safety's climb and
         descent limits are the config's, capped where a calibration made the model's tighter than the file,
         the controller flies the model within the bounded-authority ``band`` (up, down m/s^2; None = as
-        before). ``controller_only``: a new thrust model in flight (hover measured): the planner and the
-        safety keep their state. Raises ConfigError, StartCheckError."""  # fmt: skip
+        before); ``hold_s``: the autopilot's hold time read (None = as before). ``controller_only``: a new
+        thrust model in flight (hover measured): the planner and the safety keep their state. Raises
+        ConfigError, StartCheckError."""  # fmt: skip
         from companion.safety import Safety
 
         cfg = self.cfg
         self.vehicle = vehicle
         if band is not None:
             self.band = band
+        if hold_s is not None and hold_s > 0:
+            self.hold_s = hold_s
         m, s = cfg.mission, cfg.safety
         tighter = {  # what a calibration tightened below the airframe file caps the config's limit too
             k: min(getattr(s, k), getattr(vehicle, k))
@@ -138,9 +147,14 @@ class Pipeline:
             and cfg.safety.bounded_authority
         )
         if self.bounded:
-            # bounded authority: the controller plans within hover +- the vertical-acceleration limits
-            v = vehicle
-            lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, *self.band)
+            # bounded authority: the controller plans within hover +- the vertical-acceleration limits, as
+            # far as a target held in level flight at the clearance allows (``held_band`` each cycle)
+            v, s, m = vehicle, cfg.safety, cfg.mission
+            level = held_band(
+                0.0, m.clearance_m - s.min_clearance_m, s.ceiling_m - m.clearance_m, self.hold_s,
+                s.hold_decel_mps2, *self.band,
+            )  # fmt: skip
+            lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, *level)
             lo, hi = max(v.thrust_min_n, lo), min(v.thrust_max_n, hi)
             vehicle = dataclasses.replace(v, thrust_min_n=lo, thrust_max_n=hi)
         try:
@@ -179,6 +193,7 @@ class Pipeline:
         self.planner.reset()
         self.controller.reset()
         self.safety.reset()
+        self._engaged_t = None
 
     def decode(self, msg):
         return self.ingest.decode(msg)
@@ -199,11 +214,31 @@ class Pipeline:
         cmd = self.controller.update(t, vs, fly)
         if self.bounded and cmd.mode == CommandMode.ATTITUDE:
             v = self.vehicle
-            cmd = bound_thrust(cmd, v.mass_kg, v.g, *self.band)
+            cmd = bound_thrust(cmd, v.mass_kg, v.g, *self.held_band(t, vs, float(cmd.pitch or 0.0)))
         events = tuple(("safety", text) for text in decision.events) + tuple(
             ("filter", text) for _t, text in self.estimator.pop_events()
         )
         return CycleResult(fly, decision, cmd, scale, health, events)
+
+    def held_band(self, t: float, vs: VehicleState, pitch: float) -> tuple[float, float]:
+        """(up, down) m/s^2 this cycle's attitude target may command: the band, ramped from hover over
+        ``HANDOVER_S`` after an engagement, and narrowed so that the target held for the autopilot's
+        ``hold_s`` (pitch held: the vehicle moves on) and then stopped at ``hold_decel_mps2`` neither comes
+        below the floor over the highest known ground it can reach nor above the ceiling."""
+        s, h = self.safety.cfg, self.hold_s
+        if self._engaged_t is None:
+            self._engaged_t = t
+        ramp = min(1.0, (t - self._engaged_t) / HANDOVER_S)
+        reach = max(0.0, vs.vx * h - 0.5 * self.vehicle.g * pitch * h * h)  # x'' = -g theta
+        ground = self.terrain.highest(vs.x - s.below_m, vs.x + reach + s.below_m)
+        if ground is None:  # nothing known: the clearance the mission flies
+            below = self.cfg.mission.clearance_m - s.min_clearance_m
+            ceiling = s.ceiling_m
+        else:
+            below = vs.alt - ground - s.min_clearance_m
+            ceiling = min(s.ceiling_m, ground + s.ceiling_agl_m)
+        up, down = self.band
+        return held_band(vs.vz_up, below, ceiling - vs.alt, h, s.hold_decel_mps2, up, down, ramp)
 
 
 __all__ = ["CycleInputs", "CycleResult", "Pipeline", "StartCheckError", "vehicle_state"]

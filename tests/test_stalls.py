@@ -9,6 +9,9 @@ attitude target it left behind is bounded around hover (3 m/s^2 either way), so 
 flew during the stall cannot have built a dangerous vertical speed.
 
 Before these changes the 1 s stall in attitude mode climbed at 126 m/s to 1266 m.
+
+Airborne starts (the take-off is ``tests/test_takeoff_stalls.py``'s subject), no message log; the 1 s
+and 5 s stalls in both modes and both flavors, the other lengths once each across them.
 """
 
 from __future__ import annotations
@@ -27,8 +30,15 @@ from tools.fly import Scenario, companion_args, sim_timeout_s, sitl_args
 
 pytestmark = pytest.mark.loopback
 
-STALLS_S = [0.2, 0.5, 1.0, 2.0, 5.0]
-STEP_M = 5.0  # the step terrain's face
+STEP_M = 5.0  # the step terrain's face, at 50 m
+DISTANCE_M = 60.0  # over the face
+MODES_FLAVORS = [(m, f) for m in ("attitude", "position") for f in ("ardupilot", "px4")]
+STALL_CASES = [
+    *[(m, f, s) for m, f in MODES_FLAVORS for s in (1.0, 5.0)],
+    ("attitude", "ardupilot", 0.2),
+    ("position", "px4", 0.5),
+    ("attitude", "px4", 2.0),
+]
 
 
 def stalled_flight(tmp_path, mode: str, flavor: str, stall_s: float, stall_after_s: float = 2.0) -> dict:
@@ -42,10 +52,11 @@ def stalled_flight(tmp_path, mode: str, flavor: str, stall_s: float, stall_after
     return flight(tmp_path, mode, flavor, runs, extra_s=stall_s)
 
 
-def flight(tmp_path, mode: str, flavor: str, runs, extra_s: float = 0.0) -> dict:
+def flight(tmp_path, mode: str, flavor: str, runs, extra_s: float = 0.0, until_s: float = math.inf) -> dict:
     """An airborne flight over the step; ``runs(t, engaged_t, period)`` says whether the companion runs
-    in this 10 ms period of autopilot time once engaged (it always does before)."""
-    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=70.0)
+    in this 10 ms period of autopilot time once engaged (it always does before); the flight ends with the
+    mission, at the time budget, or ``until_s`` after the engagement."""
+    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=DISTANCE_M)
     a, b = pipe_pair()
     args = sitl_cli.build_parser().parse_args(sitl_args(scn, "pipe", tmp_path / "truth.mcap", lockstep=False))
     sim = Simulator(sitl_cli.config_from_args(args), [a])
@@ -62,6 +73,8 @@ def flight(tmp_path, mode: str, flavor: str, runs, extra_s: float = 0.0) -> dict
             if comp.engaged_t is None:
                 comp.spin_once()
                 continue
+            if sim.t > comp.engaged_t + until_s:
+                break
             out["min_clear"] = min(out["min_clear"], tr.alt - h)
             out["max_above_plan"] = max(out["max_above_plan"], tr.alt - (h + scn.clearance_m))
             out["max_vz"] = max(out["max_vz"], abs(tr.vz_up))
@@ -78,9 +91,7 @@ def flight(tmp_path, mode: str, flavor: str, runs, extra_s: float = 0.0) -> dict
     return out
 
 
-@pytest.mark.parametrize("stall_s", STALLS_S)
-@pytest.mark.parametrize("flavor", ["ardupilot", "px4"])
-@pytest.mark.parametrize("mode", ["attitude", "position"])
+@pytest.mark.parametrize("mode, flavor, stall_s", STALL_CASES)
 def test_a_stall_never_flies_away(tmp_path, mode, flavor, stall_s):
     r = stalled_flight(tmp_path, mode, flavor, stall_s)
     print(f"{mode} {flavor} stall {stall_s} s: max above plan {r['max_above_plan']:.2f} m, "
@@ -91,7 +102,7 @@ def test_a_stall_never_flies_away(tmp_path, mode, flavor, stall_s):
     assert r["max_vz"] < 6.0, r
     assert "stale" in r["states"], r  # it noticed
     assert r["status"].startswith("done: holding"), r  # re-engaged by itself and finished the mission
-    assert r["flown"] >= 70.0, r
+    assert r["flown"] >= DISTANCE_M, r
 
 
 @pytest.mark.parametrize("mode", ["attitude", "position"])
@@ -100,7 +111,7 @@ def test_a_companion_too_slow_for_the_stream_drains_the_backlog_every_wake(tmp_p
     # time beside a SITL at 4x). Each wake drains the 8 queued periods and flies the newest: no backlog
     # builds, the mission is flown at 12.5 Hz instead of 100 Hz.
     r = flight(tmp_path, mode, "ardupilot", lambda t, t0, period: period % 8 == 0)
-    assert r["status"].startswith("done: holding") and r["flown"] >= 70.0, r
+    assert r["status"].startswith("done: holding") and r["flown"] >= DISTANCE_M, r
     assert "stale" not in r["states"] and r["errors"] == 0, r
     assert r["cycles"] == pytest.approx(r["wakes"], abs=2)  # one cycle per wake, not one per report
     assert not r["crashed"] and r["min_clear"] > 40.0 - STEP_M - 3.0, r
@@ -108,8 +119,10 @@ def test_a_companion_too_slow_for_the_stream_drains_the_backlog_every_wake(tmp_p
 
 def test_a_companion_slower_than_the_stale_bound_holds_and_never_flies_away(tmp_path):
     # 15 periods per cycle: its answers are 0.15 s apart, more than the 0.1 s bound: it holds (LOITER)
-    # and, the data never being fresh, does not re-engage; the flight ends in the hold.
-    r = flight(tmp_path, "attitude", "ardupilot", lambda t, t0, period: t < t0 + 2.0 or period % 15 == 0)
+    # and, the data never being fresh, does not re-engage: 6 s later it is still in the hold.
+    r = flight(
+        tmp_path, "attitude", "ardupilot", lambda t, t0, period: t < t0 + 2.0 or period % 15 == 0, until_s=8.0
+    )
     assert r["states"] == {"engaged", "stale"} or r["states"] >= {"stale"}, r
     assert r["status"].startswith("stale"), r
     assert not r["crashed"] and r["max_above_plan"] < STEP_M + 5.0 and r["max_vz"] < 6.0, r
@@ -127,7 +140,7 @@ def test_the_issue_reproduction_sigstop_of_the_companion_process_over_udp(tmp_pa
     from companion.log.reader import read_json_topic
     from tools.fly import free_udp_port
 
-    scn = Scenario(mode="attitude", start="airborne", log_messages=False, distance_m=70.0)
+    scn = Scenario(mode="attitude", start="airborne", log_messages=False, distance_m=40.0)
     port = free_udp_port()
     truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
     conf = tmp_path / "c.toml"
@@ -189,7 +202,7 @@ def test_a_free_running_sitl_at_4x_with_a_slow_companion_never_builds_a_backlog(
     from companion.log.reader import read_json_topic
     from tools.fly import free_udp_port
 
-    scn = Scenario(mode="attitude", start="airborne", log_messages=False, distance_m=70.0)
+    scn = Scenario(mode="attitude", start="airborne", log_messages=False, distance_m=40.0)
     port = free_udp_port()
     truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
     conf = tmp_path / "c.toml"

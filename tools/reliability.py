@@ -1,9 +1,12 @@
 """The reliability report: ``python -m tools.reliability`` regenerates ``docs/reliability.md``.
 
 * The fault matrix, flown on the sweep runner (``tools.sweep.run_sweep``, in-process flights): every
-  rangefinder fault of ``FAULTS`` (``sitl --rf-fault``, deterministic per seed, recorded in the truth log's
-  ``/faults``) x output mode x flavor x terrain x airframe, starting airborne at the planned clearance,
-  with the fault ``FAULT_AT_S`` into a ``DISTANCE_M`` cruise. Per flight: the minimum clearance, the
+  fault of ``FAULTS`` x output mode x flavor x terrain x airframe, starting airborne at the planned
+  clearance, with the fault ``FAULT_AT_S`` into a ``DISTANCE_M`` cruise. The faults: the rangefinder's
+  (``sitl --rf-fault``, deterministic per seed, recorded in the truth log's ``/faults``), the link's
+  (``sitl.linkfaults`` on both directions of the in-process link, seeded, recorded in ``/link_faults``)
+  and stalls of the companion (it is not run for the stall while the SITL flies on and the reports queue,
+  as in ``tests/test_stalls.py``). Per flight: the minimum clearance, the
   largest altitude above the plan (clearance - c*), what the companion did (its safety states from the
   fault's start, and its final state), and how long after the fault's end it was back to ``nominal``.
   A flight fails when it touched the ground or climbed more than ``FLY_AWAY_M`` above the plan.
@@ -15,13 +18,16 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import hashlib
 import json
+import math
 import os
 import platform
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from tools.fly import Scenario
@@ -41,8 +47,31 @@ FAULTS = (  # (label, spec with {t} for the start)
     ("NaN/inf/out-of-range fields 3 s", "bad_fields@{t}+3"),
     ("wrong orientation 5 s", "wrong_orientation@{t}+5"),
     ("rate 100 -> 5 Hz, 10 s", "rate@{t}+10:5"),
+    # the link (both directions, from the fault's start to the end of the flight, or the outage's window)
+    ("link: loss 5 %", "link:loss=0.05,from={t}"),
+    ("link: latency 30 ms", "link:latency=0.03,from={t}"),
+    ("link: jitter 0-50 ms", "link:jitter=0.05,from={t}"),
+    ("link: reorder 5 %", "link:reorder=0.05,from={t}"),
+    ("link: duplication 5 %", "link:dup=0.05,from={t}"),
+    ("link: garbage bursts 2 %", "link:garbage=0.02,from={t}"),
+    ("link: outage 2 s", "link:outage={t}+2"),
+    # the companion process stalls (a GC pause, a blocked write, CPU starvation)
+    *((f"companion stall {s:g} s", f"stall:{s:g}") for s in (0.2, 1.0, 5.0)),  # 0.5 and 2 s: tests
 )
 TOPICS = ("/safety", "/state")
+ENDED = (
+    "holding",
+    "done",
+    "failsafe",
+    "closed",
+)  # the end of the mission (a failsafe is said as "asked ... to hold")
+
+
+@dataclass(frozen=True)
+class StallScenario(Scenario):
+    """A flight whose companion is not run for ``stall_s`` from ``FAULT_AT_S`` (the SITL flies on)."""
+
+    stall_s: float = 0.0
 
 
 def scenarios(presets, terrains, modes, flavors, faults=FAULTS) -> list[tuple[str, Scenario]]:
@@ -52,22 +81,38 @@ def scenarios(presets, terrains, modes, flavors, faults=FAULTS) -> list[tuple[st
             for terrain in terrains:
                 for mode in modes:
                     for flavor in flavors:
-                        scn = Scenario(
+                        spec_t = spec.format(t=FAULT_AT_S)
+                        kw = dict(
                             terrain=terrain, preset=preset, flavor=flavor, mode=mode,
                             controller="mpc" if mode == "attitude" else "position",
                             start="airborne", distance_m=DISTANCE_M, log_messages=False, truth_rate_hz=50.0,
-                            rf_faults=spec.format(t=FAULT_AT_S),
                         )  # fmt: skip
+                        if spec_t.startswith("stall:"):
+                            scn = StallScenario(**kw, stall_s=float(spec_t[len("stall:") :]))
+                        elif spec_t.startswith("link:"):
+                            scn = Scenario(**kw, link_faults=spec_t[len("link:") :])
+                        else:
+                            scn = Scenario(**kw, rf_faults=spec_t)
                         out.append((label, scn))
     return out
 
 
-def _fault_window(spec: str) -> tuple[float, float] | None:
-    if not spec:
+def _fault_window(scn: Scenario) -> tuple[float, float] | None:
+    """(start, end) s of the scenario's fault; end = inf for a link fault that lasts to the flight's end."""
+    if isinstance(scn, StallScenario):
+        return FAULT_AT_S, FAULT_AT_S + scn.stall_s
+    if scn.link_faults:
+        from sitl.linkfaults import LinkFaults
+
+        lf = LinkFaults.parse(scn.link_faults)
+        if lf.outages:
+            return min(a for a, _ in lf.outages), max(a + d for a, d in lf.outages)
+        return lf.start_s, math.inf
+    if not scn.rf_faults:
         return None
     from sitl.rangefinder.faults import parse_fault
 
-    f = parse_fault(spec)
+    f = parse_fault(scn.rf_faults)
     return f.start_s, f.end_s
 
 
@@ -79,26 +124,45 @@ def analyse(scn: Scenario, rows: list[dict], topics: dict, status: str, engage_t
     min_clear = min(r["clearance"] for r in flown)
     above = max(r["clearance"] - c_star for r in flown)
     crashed = any(r.get("crashed") for r in rows) or min_clear <= 0.0
-    win = _fault_window(scn.rf_faults)
+    win = _fault_window(scn)
     safety = topics.get("/safety", [])
-    states = [r["state"] for r in topics.get("/state", [])]
+    mission = topics.get("/state", [])
+    states = [r["state"] for r in mission]
     did, recover = "nominal throughout", "-"
     if win is not None:
         recover = None
         during = [r["state"] for r in safety if r["t"] >= win[0]]
         seen = list(dict.fromkeys(during))  # in order, once each
         did = " -> ".join(seen) if seen and seen != ["nominal"] else "nominal throughout"
+        # what the companion as a whole did: stale holds, link loss (not the end of the mission)
+        went = [r["state"] for r in mission if r["t"] >= win[0] and r["state"] not in ("engaged", *ENDED)]
+        if went:
+            went = list(dict.fromkeys(went))
+            did = ("" if did == "nominal throughout" else did + "; ") + "companion " + " -> ".join(went)
         if "failsafe" in states:
             did += "; asked the autopilot to hold"
-        back = [r["t"] for r in safety if r["t"] >= win[1] and r["state"] == "nominal"]
         last_bad = [r["t"] for r in safety if r["t"] >= win[0] and r["state"] != "nominal"]
-        if not last_bad:
+        last_bad += [r["t"] for r in mission if r["t"] >= win[0] and r["state"] not in ("engaged", *ENDED)]
+        ended_ok = not mission or mission[-1]["state"] in ("engaged", *ENDED)
+        if win[1] == math.inf:
+            recover = "-"  # it lasts to the end of the flight
+        elif not last_bad:
             recover = 0.0  # it never left nominal
-        elif back and back[-1] >= last_bad[-1]:
-            # back to nominal, then the clearance back within RECOVER_TOL_M of the plan
-            t_nom = min(t for t in back if t >= last_bad[-1])
-            ok = [r["t"] for r in flown if r["t"] >= t_nom and abs(r["clearance"] - c_star) <= RECOVER_TOL_M]
-            recover = (ok[0] - win[1]) if ok else None
+        elif ended_ok:
+            # after the last departure: engaged and nominal again, the clearance within RECOVER_TOL_M
+            t_bad = max(win[1], *last_bad)
+            engaged = [r["t"] for r in mission if r["t"] >= t_bad and r["state"] == "engaged"]
+            t_eng = engaged[0] if engaged else t_bad
+            before = [r["state"] for r in safety if r["t"] <= t_eng]
+            nominal = [t_eng] if before and before[-1] == "nominal" else []
+            nominal += [r["t"] for r in safety if r["t"] >= t_eng and r["state"] == "nominal"]
+            if nominal:
+                ok = [
+                    r["t"]
+                    for r in flown
+                    if r["t"] >= nominal[0] and abs(r["clearance"] - c_star) <= RECOVER_TOL_M
+                ]
+                recover = (ok[0] - win[1]) if ok else None
     x0 = flown[0]["x"] if flown else 0.0
     return {
         "min_clear": min_clear,
@@ -112,12 +176,52 @@ def analyse(scn: Scenario, rows: list[dict], topics: dict, status: str, engage_t
     }
 
 
+def px4_hold(sim) -> None:
+    """PX4 with COM_OBL_RC_ACT = 5: an offboard loss holds (what the companion advises in attitude mode;
+    PX4's default returns home, and position mode does not check it)."""
+    if sim.autopilot.flavor.name == "px4":
+        sim.autopilot.params["COM_OBL_RC_ACT"] = 5
+
+
 def fly_case(scn: Scenario, out_dir: str = "out/reliability") -> dict:
     """The sweep's flight function: one in-process flight -> ``analyse``'s numbers."""
     from tools.fly import fly
 
-    res = fly(scn, out_dir=out_dir, transport="pipe", companion_topics=TOPICS)
+    if isinstance(scn, StallScenario):
+        return fly_stall(scn, out_dir)
+    res = fly(scn, out_dir=out_dir, transport="pipe", companion_topics=TOPICS, sim_setup=px4_hold)
     return analyse(scn, res.truth_rows, res.extra.get("topics", {}), res.status, res.engage_t)
+
+
+def fly_stall(scn: StallScenario, out_dir: str = "out/reliability") -> dict:
+    """An in-process flight whose companion is not run for ``scn.stall_s`` from ``FAULT_AT_S``: the SITL
+    flies the last setpoint on and the reports queue in the link."""
+    from companion.app import Companion
+    from companion.link.memory import pipe_pair
+    from companion.log.reader import read_json_topic
+    from sitl.sim import Simulator
+    from tools.fly import companion_config, sim_config, sim_timeout_s
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    base = Scenario(**{f.name: getattr(scn, f.name) for f in dataclasses.fields(Scenario)})
+    name = f"{base.slug()}-stall{scn.stall_s:g}"
+    truth, clog = out / f"{name}-truth.mcap", out / f"{name}-companion.mcap"
+    a, b = pipe_pair()
+    sim = Simulator(sim_config(scn, "pipe", truth), [a], truth_log_path=str(truth))
+    px4_hold(sim)
+    comp = Companion(companion_config(scn, clog), b, log_path=clog, clock=lambda: sim.t, keep_topics=TOPICS)
+    t0, t1 = FAULT_AT_S, FAULT_AT_S + scn.stall_s
+    try:
+        while not comp.done and sim.t < sim_timeout_s(scn) + scn.stall_s:
+            sim.step_period()
+            if not t0 <= sim.t < t1:
+                comp.spin_once()
+    finally:
+        comp.close()
+        sim.close()
+    topics = {t: comp.log.mcap.kept(t) for t in TOPICS}
+    return analyse(scn, read_json_topic(truth, "/truth"), topics, comp.status, comp.engaged_t)
 
 
 # --- signing ----------------------------------------------------------------------------------------
@@ -386,7 +490,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["FAULTS", "analyse", "fly_case", "main", "render", "scenarios", "signing_attack"]
+__all__ = [
+    "FAULTS",
+    "StallScenario",
+    "analyse",
+    "fly_case",
+    "fly_stall",
+    "main",
+    "render",
+    "scenarios",
+    "signing_attack",
+]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -11,7 +11,9 @@ Per sample (:meth:`TerrainEstimator.on_range`):
    the vehicle position first moved to the sample's time with its velocity (<= ``max_extrapolate_s``);
 3. gate: a hit more than ``gate_m`` from a *confident* map cell (>= ``gate_min_count`` samples)
    at the same ``s`` is rejected ("gated") -- a single-sample cell is never trusted to veto;
-4. health: a good reading; the stuck detector sees the raw range and the ground height it implies;
+4. health: a good reading; the stuck detector sees the raw range and the ground height it implies; the
+   orientation detector (before the gate: it needs no map) the beam's vertical component against the
+   altitude -- a misoriented sensor's heights are all wrong, none is written;
 5. glitch hold / re-base per along-track neighbourhood (:class:`~companion.filter.glitch.GlitchFilter`);
 6. smoothing (none / lowpass / median) of the terrain HEIGHT in the earth frame, not the raw
    range. The smoother runs along one continuous stretch of terrain: it is reset on every
@@ -38,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.filter.glitch import GlitchFilter
-from companion.filter.health import HealthMonitor, SensorHealth, StuckDetector
+from companion.filter.health import HealthMonitor, OrientationDetector, SensorHealth, StuckDetector
 from companion.filter.smoothing import make_smoother
 from companion.messages import Attitude, Position, RangeSample, TerrainHit
 from companion.terrain.geometry import beam_world
@@ -66,6 +68,8 @@ class FilterConfig:
     stuck_s: float = 3.0  # s; <= 0 disables the stuck detector
     stuck_tol_m: float = 0.02  # m
     stuck_motion_m: float = 1.0  # m; frozen range while the ground it implies moved this much = stuck
+    orientation_window_s: float = 4.0  # s; <= 0 disables the wrong-orientation detector
+    orientation_tol: float = 0.2  # |beam vertical change / altitude change - 1| beyond this = wrong
     fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
     min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
     max_extrapolate_s: float = 0.2  # s; the position is moved to the range sample's time up to this
@@ -84,11 +88,13 @@ class TerrainEstimator:
         self.smoother = make_smoother(cfg.kind, cfg.cutoff_hz, cfg.window)
         self.monitor = HealthMonitor(cfg.healthy_after, cfg.timeout_s)
         self.stuck = StuckDetector(cfg.stuck_s, cfg.stuck_tol_m, cfg.stuck_motion_m)
+        self.orientation = OrientationDetector(cfg.orientation_window_s, tol=cfg.orientation_tol)
         self.glitch = GlitchFilter(cfg.glitch_m, cfg.glitch_samples, cfg.glitch_radius_m)
         self.counters: Counter[str] = Counter()
         self.events: list[tuple[float, str]] = []
         self._last: TerrainHit | None = None  # last hit written to the map (smoothed)
         self._was_stuck = False
+        self._was_wrong = False
         self._health_key: tuple | None = None
         self._health: SensorHealth | None = None
 
@@ -109,6 +115,11 @@ class TerrainEstimator:
             return None
         r = sample.distance_m
         s, h = x + r * n, -(z + r * d)
+        if self._misoriented(t, x, -z, r * d, sample.beam_body):
+            self.counters["misoriented"] += 1  # its heights are wrong: none goes into the map
+            self.monitor.good(t)  # the stream is alive; the health says misoriented
+            self._collect()
+            return None
         hit = TerrainHit(t=t, s=s, h=h, variance=d * d * sample.variance)
         if self._gated(hit):
             self.counters["gated"] += 1
@@ -140,17 +151,18 @@ class TerrainEstimator:
     @property
     def health(self) -> SensorHealth:
         m = self.monitor
-        stuck = self.stuck.stuck
-        key = (m.state, m.reason, m.last_good_t, stuck, bool(self.glitch.held))
+        stuck, wrong = self.stuck.stuck, self.orientation.wrong
+        key = (m.state, m.reason, m.last_good_t, stuck, wrong, bool(self.glitch.held))
         if key == self._health_key:  # asked every cycle, changes a few times per flight
             return self._health
-        state = "stuck" if stuck and m.state == "healthy" else m.state
-        reason = (
-            m.reason if state != "stuck" else "range frozen while the vehicle moved vertically or pitched"
-        )
+        state, reason = m.state, m.reason
+        if wrong and m.state == "healthy":
+            state, reason = "misoriented", self._wrong_why()
+        elif stuck and m.state == "healthy":
+            state, reason = "stuck", "range frozen while the vehicle moved vertically or pitched"
         self._health_key = key
         self._health = SensorHealth(
-            healthy=m.healthy and not stuck,
+            healthy=m.healthy and not stuck and not wrong,
             stuck=stuck,
             glitching=self.glitch.holding,
             last_good_t=m.last_good_t,
@@ -168,9 +180,11 @@ class TerrainEstimator:
         self.smoother.reset()
         self.monitor.reset()
         self.stuck.reset()
+        self.orientation.reset()
         self.glitch.reset()
         self._last = None
         self._was_stuck = False
+        self._was_wrong = False
 
     # --- internals ----------------------------------------------------------------------------
     def _free(self, x: float, z: float, n: float, d: float, r: float) -> None:
@@ -223,6 +237,27 @@ class TerrainEstimator:
             )
             self.events.append((t, f"rangefinder {'stuck' if stuck else 'unstuck'}: {what}"))
             self._was_stuck = stuck
+
+    def _wrong_why(self) -> str:
+        return (
+            f"wrong orientation: the beam's vertical component changed {self.orientation.ratio:.2f} x the "
+            "altitude in a climb or descent in place (1.00 for the orientation reported)"
+        )
+
+    def _misoriented(self, t: float, x: float, alt: float, vertical_m: float, beam: tuple) -> bool:
+        wrong = self.orientation.update(t, x, alt, vertical_m, beam)
+        if wrong != self._was_wrong:
+            ratio = self.orientation.ratio
+            what = (
+                self._wrong_why()
+                if wrong
+                else "the reported orientation changed: judged again"
+                if ratio is None
+                else f"consistent again (ratio {ratio:.2f})"
+            )
+            self.events.append((t, f"rangefinder {'misoriented' if wrong else 'orientation ok'}: {what}"))
+            self._was_wrong = wrong
+        return wrong
 
     def _write(self, hit: TerrainHit) -> TerrainHit:
         last = self._last

@@ -1,9 +1,12 @@
-"""Rangefinder health as the autopilots judge it, and a stuck-sensor detector."""
+"""Rangefinder health as the autopilots judge it, a stuck-sensor and a wrong-orientation detector."""
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
+
+import numpy as np
 
 
 @dataclass(frozen=True, slots=True)
@@ -14,7 +17,7 @@ class SensorHealth:
     stuck: bool = False
     glitching: bool = False  # a glitch is being held right now
     last_good_t: float | None = None  # s, autopilot time of the newest good reading
-    state: str = "init"  # "init" | "healthy" | "unhealthy" | "stuck"
+    state: str = "init"  # "init" | "healthy" | "unhealthy" | "stuck" | "misoriented"
     reason: str = "no reading yet"
 
 
@@ -151,3 +154,78 @@ class StuckDetector:
             and self._h_hi[0][1] - self._h_lo[0][1] > self.motion_m
         )
         return self.stuck
+
+
+class OrientationDetector:
+    """Flags a rangefinder whose reported orientation is not the one it is mounted at.
+
+    The ground heights depend on the beam's direction: a sensor that reports itself straight down
+    (PITCH_270) while it looks 45 deg forward, or the reverse, gives every height wrong. The vehicle's own
+    vertical motion tells: over the same ground, the beam's vertical component ``v = r * d`` (``d``: the
+    reported beam's world down component, from the attitude) changes 1:1 with the altitude. A beam assumed
+    at the wrong angle changes ``k = d_assumed / d_true`` times as much (PITCH_270 reported for a 45 deg
+    beam: 1/cos 45 = 1.41; 60 deg reported for it: cos 60 / cos 45 = 0.71).
+
+    Over the last ``window_s`` of good samples, once the altitude spans at least ``motion_m`` while the
+    vehicle moved less along track than it did vertically (a climb or descent in place: the take-off, a
+    hold re-targeting its altitude -- "the same ground"), ``k`` is the least-squares slope of ``v`` against
+    the altitude. A line that fits (rms residual <= ``fit_m``) with ``|k - 1| > tol`` is a wrong orientation,
+    with the ratio measured; a later fit with ``|k - 1| <= tol`` clears it, and so does a change of the
+    reported orientation (new evidence needed). Level flight gives no verdict (no single beam can tell
+    there), nor does terrain that moves under the beam during the motion (the line does not fit).
+    ``window_s <= 0`` disables it.
+    """
+
+    def __init__(
+        self, window_s: float = 4.0, motion_m: float = 5.0, tol: float = 0.2, fit_m: float = 1.0, every_s=0.25
+    ):
+        if motion_m <= 0 or tol <= 0 or fit_m <= 0:
+            raise ValueError("OrientationDetector: motion_m, tol and fit_m must be > 0")
+        self.window_s, self.motion_m, self.tol, self.fit_m, self.every_s = (
+            window_s,
+            motion_m,
+            tol,
+            fit_m,
+            every_s,
+        )
+        self._rows: deque[tuple[float, float, float, float]] = deque()  # (t, x, alt, v)
+        self._beam: tuple | None = None
+        self._next_t = -math.inf
+        self.wrong = False
+        self.ratio: float | None = None  # the slope of the last fit that gave a verdict
+
+    def reset(self) -> None:
+        self._rows.clear()
+        self._next_t = -math.inf
+        self.wrong = False
+        self.ratio = None
+
+    def update(self, t: float, x: float, alt: float, vertical_m: float, beam: tuple) -> bool:
+        """One good sample at ``t`` (s): the vehicle's along-track position and altitude (m), the beam's
+        vertical component ``r * d`` (m) and the reported body beam (a change resets the detector)."""
+        if self.window_s <= 0:
+            return False
+        if beam != self._beam:
+            self.reset()
+            self._beam = beam
+        rows = self._rows
+        rows.append((t, x, alt, vertical_m))
+        while t - rows[0][0] > self.window_s:
+            rows.popleft()
+        if t < self._next_t or len(rows) < 10:
+            return self.wrong
+        self._next_t = t + self.every_s
+        a = np.fromiter((r[2] for r in rows), float, len(rows))
+        span = float(a.max() - a.min())
+        xs = [r[1] for r in rows]
+        if span < self.motion_m or max(xs) - min(xs) > span:
+            return self.wrong
+        v = np.fromiter((r[3] for r in rows), float, len(rows))
+        a0 = a - a.mean()
+        k = float(a0 @ (v - v.mean()) / (a0 @ a0))
+        resid = v - v.mean() - k * a0
+        if float(np.sqrt(resid @ resid / len(rows))) > self.fit_m:
+            return self.wrong  # the ground under the beam moved too: no verdict
+        self.ratio = k
+        self.wrong = abs(k - 1.0) > self.tol
+        return self.wrong

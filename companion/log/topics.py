@@ -140,6 +140,7 @@ SCHEMAS: dict[str, dict] = {
             "unread": {"type": "object", "description": "parameter name -> why it was not read"},
             "measured_hover": {"type": ["number", "null"], "description": "hover throttle measured, 0..1"},
             "band_mps2": {"type": "array", "items": _NUM, "description": "thrust band: up, down, m/s^2"},
+            "hold_s": {"type": ["number", "null"], "description": "s the autopilot holds a target (read)"},
             "notes": {"type": "array", "items": _STR},
         },
         ["n_from", "kind", "vehicle"],

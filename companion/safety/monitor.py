@@ -68,6 +68,9 @@ class SafetyConfig:
     max_accel_down_mps2: float = 6.0  # m/s^2 (1 kg: at least 3.8 N)
     # a target the autopilot holds (its GUID_TIMEOUT / COM_OF_LOSS_T) may build at most this vertical speed
     safe_hold_vz_mps: float = 20.0  # m/s (6 m/s^2: a target may be held 3.3 s; ArduPilot's default is 3 s)
+    # the vertical deceleration the autopilot stops a held target's motion with once it times out (ArduPilot
+    # WPNAV_ACCEL_Z, 1 m/s^2 by default; PX4's hold is quicker): what a held target may lose counts it
+    hold_decel_mps2: float = 1.0  # m/s^2
     ceiling_m: float = 150.0  # m above the take-off point (the local origin); never exceeded
 
     def __post_init__(self):
@@ -147,6 +150,8 @@ class Safety:
             p.append("stale_s must be > 0 and reengage_s >= 0")
         if c.max_accel_up_mps2 <= 0 or not 0 < c.max_accel_down_mps2 < 9.8 or c.safe_hold_vz_mps <= 0:
             p.append("max_accel_up_mps2 > 0, max_accel_down_mps2 in (0, g) and safe_hold_vz_mps > 0 needed")
+        if c.hold_decel_mps2 <= 0:
+            p.append("hold_decel_mps2 must be > 0")
         if c.max_climb_mps <= 0 or c.max_descent_mps <= 0:
             p.append("max_climb_mps and max_descent_mps must be > 0")
         if c.ter_margin_m <= 0 or not 0.0 < c.min_speed_scale <= 1.0:

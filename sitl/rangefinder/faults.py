@@ -12,8 +12,9 @@ kind                what the sensor does while it lasts                         
 ``bad_fields``      fields a sane driver never sends, one kind per sample (seeded): NaN/inf  --
                     quaternion, current > max (65535 cm), min > max, orientation 255,
                     signal quality 255
-``wrong_orientation`` reports itself as pointing straight down (PITCH_270, no quaternion)    --
-                    while the beam stays tilted
+``wrong_orientation`` reports an orientation that is not the mounted one: straight down       deg (none)
+                    (PITCH_270, no quaternion), or with VALUE a custom quaternion tilted
+                    VALUE deg toward the nose, while the beam stays where it is mounted
 ``rate``            samples at VALUE Hz instead of the configured rate                       Hz (10)
 ==================  ========================================================================  =============
 
@@ -48,7 +49,17 @@ BAD_FIELDS = (
     (None, None, None, None, None, 255),
 )
 PITCH_270 = 25
+CUSTOM = 100  # MAV_SENSOR_ROTATION_CUSTOM: the quaternion says
 WRONG_ORIENTATION = (None, None, None, PITCH_270, (0.0, 0.0, 0.0, 0.0), None)
+
+
+def wrong_orientation(tilt_deg: float | None) -> tuple:
+    """``bad_fields``-style overrides reporting the beam straight down (None) or tilted ``tilt_deg``."""
+    if tilt_deg is None:
+        return WRONG_ORIENTATION
+    from sitl.rangefinder import sensor_quaternion
+
+    return (None, None, None, CUSTOM, sensor_quaternion(math.radians(tilt_deg)), None)
 
 
 class FaultSpecError(ValueError):
@@ -73,6 +84,11 @@ class Fault:
             )
         if self.value is not None and not (math.isfinite(self.value) and self.value > 0):
             raise FaultSpecError(f"rangefinder fault {self.kind}: value must be > 0, got {self.value}")
+        if self.kind == "wrong_orientation" and self.value is not None and not self.value < 80.0:
+            raise FaultSpecError(
+                f"rangefinder fault wrong_orientation: the reported tilt must be below 80 deg, "
+                f"got {self.value}"
+            )
 
     @property
     def end_s(self) -> float:
@@ -169,7 +185,7 @@ class FaultInjector:
             elif f.kind == "bad_fields":
                 fields, kind = BAD_FIELDS[int(self._rng.integers(0, len(BAD_FIELDS)))], f.kind
             elif f.kind == "wrong_orientation":
-                fields, kind = WRONG_ORIENTATION, f.kind
+                fields, kind = wrong_orientation(f.value), f.kind
             elif f.kind == "rate":
                 kind = kind or f.kind
         return distance_m, kind, fields

@@ -250,3 +250,22 @@ def test_the_simulator_sends_the_faults_and_records_them_in_its_truth_log(tmp_pa
         ("start", "dropout", 0.5), ("end", "dropout", 0.8), ("start", "bad_fields", 1.0),
         ("end", "bad_fields", 1.2), ("start", "wrong_orientation", 1.5), ("end", "wrong_orientation", 1.7),
     ]  # fmt: skip
+
+
+def test_a_wrong_orientation_with_a_value_reports_a_custom_tilt_the_beam_does_not_have():
+    import math
+
+    from companion.ingest.decode import beam_from_quaternion
+    from sitl.rangefinder import sensor_quaternion
+    from sitl.rangefinder.faults import FaultSpecError, parse_fault
+
+    rf, rs = _fly_level(["wrong_orientation@1+0.5:60"])
+    wrong = [r for r in rs if r.fault == "wrong_orientation"]
+    assert len(wrong) == 50 and {r.fields for r in wrong} == {
+        (None, None, None, 100, sensor_quaternion(math.radians(60)), None)
+    }
+    bx, _, bz = beam_from_quaternion(wrong[0].fields[4])
+    assert math.degrees(math.atan2(bx, bz)) == pytest.approx(60.0)  # what the companion will believe
+    assert all(r.distance_m == pytest.approx(rs[0].distance_m, abs=1.5) for r in wrong)  # the beam is 45 deg
+    with pytest.raises(FaultSpecError, match="below 80 deg"):
+        parse_fault("wrong_orientation@1+1:85")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tools.fly import Scenario
-from tools.reliability import FAULTS, _verdict, analyse, scenarios
+from tools.reliability import FAULTS, StallScenario, _verdict, analyse, scenarios
 
 
 def _rows(clearance):
@@ -54,5 +54,25 @@ def test_the_matrix_covers_every_fault_mode_flavor_terrain_and_airframe():
         ["thesis", "realistic"], ["step", "random"], ["attitude", "position"], ["ardupilot", "px4"]
     )
     assert len(cases) == len(FAULTS) * 16
-    assert {s.rf_faults.split("@")[0] for _, s in cases} == {spec.split("@")[0] for _, spec in FAULTS}
+    rf = {s.rf_faults.split("@")[0] for _, s in cases if s.rf_faults}
+    assert rf == {spec.split("@")[0] for _, spec in FAULTS if spec and ":" not in spec.split("@")[0]}
+    links = {s.link_faults.split("=")[0] for _, s in cases if s.link_faults}
+    assert links == {"loss", "latency", "jitter", "reorder", "dup", "garbage", "outage"}
+    stalls = sorted({s.stall_s for _, s in cases if isinstance(s, StallScenario)})
+    assert stalls == [0.2, 1.0, 5.0]
     assert all(s.controller == ("mpc" if s.mode == "attitude" else "position") for _, s in cases)
+
+
+def test_a_stall_is_timed_from_its_end_to_engaged_and_nominal_again():
+    scn = StallScenario(start="airborne", distance_m=250.0, stall_s=1.0)  # 8 s to 9 s
+    rows = _rows(lambda t: 42.0 if 9.0 <= t < 10.2 else 40.0)
+    safety = [{"t": 0.0, "state": "nominal"}, {"t": 9.0, "state": "nominal"}]
+    state = [{"t": 9.0, "state": "stale"}, {"t": 9.6, "state": "engaged"}, {"t": 19.0, "state": "holding"}]
+    r = analyse(scn, rows, {"/safety": safety, "/state": state}, "done: holding in LOITER", 0.0)
+    assert r["did"] == "companion stale"
+    assert r["recover_s"] == pytest.approx(0.6)  # engaged and nominal at 9.6 s, on the plan: fault end 9 s
+    link = Scenario(start="airborne", distance_m=250.0, link_faults="loss=0.05,from=8")
+    r = analyse(
+        link, _rows(lambda t: 40.0), {"/safety": safety, "/state": []}, "done: holding in LOITER", 0.0
+    )
+    assert r["did"] == "nominal throughout" and r["recover_s"] == "-"  # lasts to the end of the flight

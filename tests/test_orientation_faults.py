@@ -1,0 +1,50 @@
+"""A rangefinder that reports the wrong orientation, in loopback flights (both modes, both flavors).
+
+The SITL's beam is mounted 45 deg forward; it reports PITCH_270 (straight down: every range looks 1.41 x
+too steep) or a 60 deg tilt (0.71 x) for the whole flight (``sitl --rf-fault wrong_orientation@0+999[:60]``).
+The companion's take-off climbs in place over the same ground, where the beam's vertical component must
+follow the altitude 1:1: it measures the ratio, says so, treats the sensor as lost (hold, then the
+terrain failsafe hands the vehicle to the autopilot's LOITER) -- never following the wrong heights.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from companion.log.reader import read_json_topic
+from tools.fly import Scenario, fly
+
+pytestmark = pytest.mark.loopback
+
+CLEARANCE_M = 20.0
+CASES = [  # every mode and flavor; each wrong orientation in both modes and both flavors
+    ("attitude", "ardupilot", "", 1.41),
+    ("position", "px4", "", 1.41),
+    ("attitude", "px4", ":60", 0.71),
+    ("position", "ardupilot", ":60", 0.71),
+]
+
+
+@pytest.mark.parametrize("mode, flavor, value, ratio", CASES)
+def test_a_wrong_orientation_is_detected_in_the_take_off_climb_and_handled_as_sensor_loss(
+    tmp_path, mode, flavor, value, ratio
+):
+    scn = Scenario(
+        mode=mode, flavor=flavor, clearance_m=CLEARANCE_M, distance_m=40.0, log_messages=False,
+        rf_faults=f"wrong_orientation@0+999{value}",
+    )  # fmt: skip
+    r = fly(scn, tmp_path)
+    events = [e["text"] for e in read_json_topic(r.companion_log, "/events")]
+    said = next((e for e in events if e.startswith("rangefinder misoriented:")), None)
+    assert said is not None, events
+    measured = float(said.split("changed ")[1].split(" x")[0])
+    assert measured == pytest.approx(ratio, abs=0.05), said
+    lost = next(e for e in events if "-> sensor_lost" in e)
+    assert "rangefinder misoriented" in lost, lost
+    assert r.status == "done: safety hold: terrain_failsafe", (r.status, events[-5:])
+    rows = read_json_topic(r.truth_log, "/truth")
+    up = [row for row in rows if r.engage_t is not None and row["t"] >= r.engage_t]
+    assert up and min(row["alt"] - row["terrain"] for row in up) > CLEARANCE_M - 2.0  # never followed them
+    # the loss climbs to the safe 40 m over the highest known terrain (some of it the first wrong heights)
+    assert max(row["alt"] - row["terrain"] for row in up) < 40.0 + 10.0
+    assert not any(row.get("crashed") for row in rows)
