@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from companion.config import CompanionConfig, ConfigError
+from companion.config import AUTHORITY_MARGIN, CompanionConfig, ConfigError
 from companion.control.base import VehicleParams
 from companion.filter.health import SensorHealth
 from companion.messages import (
@@ -118,6 +118,9 @@ class Pipeline:
         from companion.registry import UnknownNameError
 
         cfg, m = self.cfg, self.cfg.mission
+        accel = vehicle.max_vert_accel_mps2
+        if self.bounded:  # plan what a held target may do, the controller's margin kept
+            accel = min(accel, min(self.level_band()) / AUTHORITY_MARGIN)
         ctx = PlannerContext(
             clearance_m=m.clearance_m,
             speed_mps=m.speed_mps,
@@ -127,7 +130,7 @@ class Pipeline:
             max_climb_mps=s.max_climb_mps,
             max_descent_mps=s.max_descent_mps,
             min_clearance_m=s.min_clearance_m,
-            max_vert_accel_mps2=vehicle.max_vert_accel_mps2,  # the airframe's comfort limits
+            max_vert_accel_mps2=accel,  # the airframe's comfort limits
             max_accel_mps2=vehicle.max_accel_mps2,
             max_tilt_rad=vehicle.max_pitch_rad,
         )
@@ -149,12 +152,8 @@ class Pipeline:
         if self.bounded:
             # bounded authority: the controller plans within hover +- the vertical-acceleration limits, as
             # far as a target held in level flight at the clearance allows (``held_band`` each cycle)
-            v, s, m = vehicle, cfg.safety, cfg.mission
-            level = held_band(
-                0.0, m.clearance_m - s.min_clearance_m, s.ceiling_m - m.clearance_m, self.hold_s,
-                s.hold_decel_mps2, *self.band,
-            )  # fmt: skip
-            lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, *level)
+            v = vehicle
+            lo, hi = thrust_bounds(v.mass_kg, v.g, 0.0, *self.level_band())
             lo, hi = max(v.thrust_min_n, lo), min(v.thrust_max_n, hi)
             vehicle = dataclasses.replace(v, thrust_min_n=lo, thrust_max_n=hi)
         try:
@@ -219,6 +218,13 @@ class Pipeline:
             ("filter", text) for _t, text in self.estimator.pop_events()
         )
         return CycleResult(fly, decision, cmd, scale, health, events)
+
+    def level_band(self) -> tuple[float, float]:
+        """(up, down) m/s^2: the band as far as a target held in level flight at the clearance allows
+        (what the controller and the planner plan within; :meth:`held_band` bounds each cycle)."""
+        s, m = self.cfg.safety, self.cfg.mission
+        below, above = m.clearance_m - s.min_clearance_m, s.ceiling_m - m.clearance_m
+        return held_band(0.0, below, above, self.hold_s, s.hold_decel_mps2, *self.band)
 
     def held_band(self, t: float, vs: VehicleState, pitch: float) -> tuple[float, float]:
         """(up, down) m/s^2 this cycle's attitude target may command: the band, ramped from hover over

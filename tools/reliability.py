@@ -340,6 +340,14 @@ def _verdict(r: dict) -> str:
     return f"FAIL (short: {r['flown_m']:.0f} m)"
 
 
+def _family(label: str) -> str:
+    if label.startswith("link:"):
+        return "link"
+    if label.startswith("companion stall"):
+        return "companion stall"
+    return "rangefinder" if label != "none" else "none"
+
+
 def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str, wall_s: float) -> str:
     n = len(rows)
     verdicts = [_verdict(r) for r in rows]
@@ -366,6 +374,18 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
         lines.append(
             f"  - {preset}: {vs.count('ok')} ok, {vs.count('held')} held, "
             f"{len(vs) - vs.count('ok') - vs.count('held')} failed ({short} short of the distance)."
+        )
+    for fam in ("rangefinder", "link", "companion stall"):
+        ix = [i for i, r in enumerate(rows) if _family(r["fault"]) == fam]
+        if not ix:
+            continue
+        vs = [verdicts[i] for i in ix]
+        ok = [rows[i] for i in ix if not rows[i].get("error")]
+        lines.append(
+            f"  - {fam} faults: {len(ix)} flights, {vs.count('ok')} ok, {vs.count('held')} held, "
+            f"{len(vs) - vs.count('ok') - vs.count('held')} failed; lowest clearance "
+            f"{_fmt(min((r['min_clear'] for r in ok), default=None))} m, largest altitude above the plan "
+            f"{_fmt(max((r['max_above_plan'] for r in ok), default=None))} m."
         )
     for preset in dict.fromkeys(r["preset"] for r in rows):
         base = [
@@ -400,11 +420,17 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
         "## Fault matrix",
         "",
         f"Each flight starts airborne at the planned clearance (40 m) and flies {DISTANCE_M:g} m at 10 m/s; "
-        f"the fault starts {FAULT_AT_S:g} s in (`sitl --rf-fault`, recorded on the truth log's `/faults`). "
-        "'did' lists the companion's safety states from the fault's start (and whether it asked the "
-        f"autopilot to hold); 'recovered' is the time from the fault's end until it was nominal again and "
-        f"within {RECOVER_TOL_M:g} m of the planned clearance ('never': it handed the vehicle to the "
-        "autopilot's hold, or the flight ended first).",
+        f"the fault starts {FAULT_AT_S:g} s in. Rangefinder faults: `sitl --rf-fault`, recorded on the "
+        "truth log's `/faults`. Link faults (`link: ...`): `sitl.linkfaults` on both directions of the "
+        "link, seeded, recorded on `/link_faults`; all but the outage last to the end of the flight. "
+        "Companion stalls: the companion is not run for the stall while the SITL flies the last setpoint "
+        "on and the reports queue (a GC pause, a blocked write, CPU starvation); PX4 flies with "
+        "COM_OBL_RC_ACT = 5 (an offboard loss holds, as the companion advises). "
+        "'did' lists the companion's safety states from the fault's start, then its own states other than "
+        "engaged (`stale`: it stopped commanding and asked the autopilot to hold), and whether a failsafe "
+        f"asked the autopilot to hold; 'recovered' is the time from the fault's end until it was engaged and "
+        f"nominal again and within {RECOVER_TOL_M:g} m of the planned clearance ('never': it handed the "
+        "vehicle to the autopilot's hold, or the flight ended first; '-': the fault lasts to the end).",
         "",
         "| fault | airframe | terrain | mode | flavor | flown [m] | min clear [m] | max above plan [m] | did "
         "| recovered [s] | final | verdict |",

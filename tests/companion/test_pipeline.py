@@ -78,4 +78,11 @@ def test_the_thrust_band_follows_the_calibrated_model():
     p.set_vehicle(dataclasses.replace(cfg.vehicle, thrust_max_n=19.6), band=(4.0, 5.0))
     assert p.band == (4.0, 5.0) and p.vehicle.thrust_max_n == 19.6
     v = p.controller.vehicle
-    assert (v.thrust_min_n, v.thrust_max_n) == pytest.approx((9.8 - 5.0, 9.8 + 4.0))  # m = 1 kg, within 19.6
+    # within it as far as a target held 3 s (GUID_TIMEOUT) in level flight at 40 m allows: 30 m to the floor
+    # leave 2.13 of the 5 m/s^2 down, 110 m to the ceiling all 4 up; the planner keeps the 1.2 margin
+    from companion.safety.authority import held_accel_floor
+
+    down = -held_accel_floor(0.0, 30.0, 3.0, 1.0)
+    assert down == pytest.approx(2.13, abs=0.01)
+    assert (v.thrust_min_n, v.thrust_max_n) == pytest.approx((9.8 - down, 9.8 + 4.0))  # m = 1 kg, within 19.6
+    assert p.planner.ctx.max_vert_accel_mps2 == pytest.approx(down / 1.2)
