@@ -7,7 +7,8 @@ States::
     engaged --(stale data)--> stale --(fresh data for reengage_s)--> engaged
     engaged --(safety hold/land)--> failsafe -> done
     any --(no heartbeat 3 s)--> link_lost --(heartbeat)--> waiting_autopilot
-    any --(reboot: time_boot_ms back)--> waiting_autopilot
+    any --(reboot: time_boot_ms back)--> waiting_autopilot (decides on the new boot's first heartbeat)
+    waiting_autopilot --(took off or engaged before; now not in GUIDED/OFFBOARD)--> waiting_for_pilot
     error (a refused take-off step, GUID_OPTIONS not settable): done, ``status`` says why
 
 Live, ``waiting_autopilot`` first reads the autopilot's calibration parameters (hover throttle, tilt
@@ -206,6 +207,7 @@ class Mission:
         self.engaged_t: float | None = None  # autopilot time of the first engagement (s)
         self._ops: dict[str, object] = {}
         self._takeoff_sent = False
+        self._took_off = False  # an auto take-off was started (once per run: never a second one)
         self._climb_from: tuple[float, float] | None = None  # (t, alt) the take-off climb is timed from
         self._takeoff_failed = ""  # why the take-off was given up (waiting for the land request's verdict)
         self._stream_since: float | None = None
@@ -373,8 +375,8 @@ class Mission:
         )
 
     def _wait_autopilot(self, snap: Snapshot) -> None:
-        if snap.flavor is None or not snap.have_attitude or snap.pos is None:
-            return
+        if snap.flavor is None or not snap.have_attitude or snap.pos is None or snap.mode == "UNKNOWN":
+            return  # UNKNOWN: no heartbeat of this boot yet (after a reboot the old mode is forgotten)
         guid = self._ops.get(GUID)
         if guid is not None:
             if guid.pending:
@@ -398,7 +400,18 @@ class Mission:
         if self.policy.may_take_off(bool(self.cfg.mission.auto_takeoff)):
             if self._pilot_ready(snap):
                 self._engage(snap, f"already flying in {snap.mode}")
+            elif self._took_off or self.engaged_t is not None:
+                # the link came back (or the autopilot rebooted) and the vehicle is no longer in the offboard
+                # mode: the autopilot's own failsafe or hold, or a pilot, has it -- never taken back by itself
+                what = "armed" if snap.armed else "disarmed"
+                self._go(
+                    State.WAITING_FOR_PILOT,
+                    f"the vehicle is in {snap.mode}, {what}: left to the autopilot (never re-taken); waiting "
+                    f"for the pilot to switch to {snap.intent_mode('offboard')}",
+                    WARNING,
+                )
             else:
+                self._took_off = True
                 self._takeoff_sent = False
                 self._climb_from, self._takeoff_failed = None, ""
                 self._go(State.TAKEOFF, f"auto take-off to {self.cfg.mission.takeoff_alt:g} m")

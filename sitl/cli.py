@@ -8,6 +8,8 @@ import math
 import signal
 import sys
 
+from sitl.autopilot.reboot import WATCHDOG_GAP_S, RebootSpecError, parse_reboot
+
 EXIT_USAGE = 2
 
 
@@ -33,6 +35,14 @@ def _positive(kind):
         return v
 
     return conv
+
+
+def _reboot(s: str) -> str:
+    try:
+        parse_reboot(s)
+    except RebootSpecError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return s.strip()
 
 
 def _nonneg(s: str) -> float:
@@ -189,6 +199,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spike", type=_prob, default=0.0, metavar="P", help="probability of an outlier sample")
     _faults.add_arguments(p)  # --rf-fault KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
     _signing.add_arguments(p)  # --signing-key-file/--signing-key-env/--require-signing/--allow-source
+    p.add_argument(
+        "--reboot-at",
+        type=_reboot,
+        default="",
+        metavar="T[+D]",
+        help="reset the autopilot at T simulated seconds, silent for D s (default a watchdog reset's "
+        f"{WATCHDOG_GAP_S:g} s): it comes back with time_boot_ms from the reset, its boot streams and "
+        "(ArduPilot) armed in its mode, (PX4) disarmed; on the truth log's /faults",
+    )
     p.add_argument("--range-min", type=_nonneg, default=0.2, metavar="M", help="rangefinder minimum range, m")
     p.add_argument(
         "--range-max", type=_positive(float), default=70.0, metavar="M", help="rangefinder maximum range, m"
@@ -281,6 +300,7 @@ def config_from_args(args):
         sysid=args.sysid,
         ekf_delay_s=args.ekf_delay,
         rf_faults=tuple(getattr(args, "rf_fault", ())),
+        reboot=getattr(args, "reboot_at", ""),
     )
     return SimConfig(**{**kw, **sih})
 

@@ -19,6 +19,7 @@ from sitl import links as links_mod
 from sitl.autopilot import FLAVORS, Autopilot, AutopilotConfig, Codec
 from sitl.autopilot import streams as S
 from sitl.autopilot.codec import orientation_number
+from sitl.autopilot.reboot import parse_reboot
 from sitl.clock import Pacer, VirtualClock
 from sitl.dynamics import load_preset, make_model
 from sitl.lockstep import FREE_RUN_SPEEDUP, Lockstep
@@ -34,6 +35,10 @@ CONTACT_EPS_M = 1e-6  # m, at or below the terrain by this much is contact
 CLIENT_POLL_S = 0.2  # s wall, how often a wait for a tcpin: client checks for a stop request
 _LPN_ID = S.LOCAL_POSITION_NED
 __all__ = ["FREE_RUN_SPEEDUP", "SimConfig", "Simulator", "open_simulator"]
+
+
+def _no_torque(dt: float, truth) -> tuple[float, float, float]:
+    return 0.0, 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -74,6 +79,7 @@ class SimConfig:
     terrain_params: dict = field(default_factory=dict)  # overrides for the profile's parameters
     streams_until_asked: bool = False  # ArduPilot flavor: only HEARTBEAT until a client asks (ArduCopter)
     rf_faults: tuple[str, ...] = ()  # rangefinder faults, KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
+    reboot: str = ""  # autopilot reboot mid-flight, T[+D] s (sitl.autopilot.reboot); "" = none
 
 
 class Simulator:
@@ -129,29 +135,23 @@ class Simulator:
         self._truth_rows: list[TruthRow] = []  # this period's truth rows, written after its messages
         self.period_dt = self.substeps * self.dt  # s, the control period actually run
         self.clock = VirtualClock(self.dt)
-        self.autopilot = Autopilot(
-            FLAVORS[cfg.flavor],
-            self.preset,
-            AutopilotConfig(
-                sysid=cfg.sysid,
-                ekf_delay_s=cfg.ekf_delay_s,
-                home_alt_m=ground,
-                home_x_m=cfg.start_x,
-                rangefinder_min_m=cfg.range_min_m,
-                rangefinder_max_m=cfg.range_max_m,
-                rangefinder_orient=orientation_number(cfg.orientation),
-                rangefinder_rate_hz=cfg.rate_hz,
-                period_s=self.period_dt,
-                attitude_thrust_clamp=cfg.thrust_limits,
-                streams_until_asked=cfg.streams_until_asked,
-            ),
+        self.reboot = parse_reboot(cfg.reboot) if cfg.reboot else None
+        self.boot_t = 0.0  # s simulated time of the autopilot's boot (its time_boot_ms counts from here)
+        self._back_at: float | None = None  # s simulated time the rebooting autopilot is back
+        self._ap_cfg = AutopilotConfig(
+            sysid=cfg.sysid,
+            ekf_delay_s=cfg.ekf_delay_s,
+            home_alt_m=ground,
+            home_x_m=cfg.start_x,
+            rangefinder_min_m=cfg.range_min_m,
+            rangefinder_max_m=cfg.range_max_m,
+            rangefinder_orient=orientation_number(cfg.orientation),
+            rangefinder_rate_hz=cfg.rate_hz,
+            period_s=self.period_dt,
+            attitude_thrust_clamp=cfg.thrust_limits,
+            streams_until_asked=cfg.streams_until_asked,
         )
-        if cfg.lockstep:
-            # every period sends the report a lockstep peer answers, from the first one on: whatever the
-            # peer sends because of period k then arrives before its answer, so no message lands in a
-            # period that nobody waited for (before a 100 Hz request, a 50 Hz default left every other
-            # period unsynchronised, and a two-process airborne start was not reproducible)
-            self.autopilot.streams.set_default(S.LOCAL_POSITION_NED, 1.0 / self.period_dt)
+        self.autopilot = self._boot()
         self.codec = Codec(
             self.autopilot,
             cfg.sysid,
@@ -183,10 +183,61 @@ class Simulator:
             "messages_out": 0,
             "bytes_out": 0,
             "foreign_source": 0,
+            "reboots": 0,
+            "dropped_while_rebooting": 0,
         }
         self.signer = None  # sitl.signing.FrameSigner when a signing key is set
         self.allow_sources = ()  # (sysid, compid | None) whose messages are handled; () = all
         self.closed = False
+
+    def _boot(self) -> Autopilot:
+        """A booted autopilot: the flavor's boot state, streams and parameters."""
+        ap = Autopilot(FLAVORS[self.cfg.flavor], self.preset, self._ap_cfg)
+        if self.cfg.lockstep:
+            # every period sends the report a lockstep peer answers, from the first one on: whatever the
+            # peer sends because of period k then arrives before its answer, so no message lands in a
+            # period that nobody waited for (before a 100 Hz request, a 50 Hz default left every other
+            # period unsynchronised, and a two-process airborne start was not reproducible)
+            ap.streams.set_default(S.LOCAL_POSITION_NED, 1.0 / self.period_dt)
+        return ap
+
+    def _rebooting(self, t: float) -> bool:
+        """Whether the autopilot is down at ``t`` (``sitl.autopilot.reboot``): starts and ends the reset."""
+        rb = self.reboot
+        if rb is None:
+            return False
+        if self._back_at is None:
+            if t < rb.at_s - 1e-9:
+                return False
+            self._back_at = t + rb.gap_s
+            self._stats["reboots"] += 1
+            log.warning("autopilot reset at t=%.2f s: silent for %.2f s", t, rb.gap_s)
+            self._fault(t, "start")
+            self._was = (self.autopilot.armed, self.autopilot.mode.name)
+            self.boot_t = t  # the new boot's clock counts from the reset
+        if t < self._back_at - 1e-9:
+            return True
+        if self.reboot is not None:  # back: a new boot
+            old = self.autopilot
+            ap = self._boot()
+            ap.params.update(old.params)  # stored parameters survive (both autopilots save a PARAM_SET)
+            ap.home_x, ap.home_alt = old.home_x, old.home_alt
+            ap.boot_after_reset(t - self.boot_t, self.truth, *self._was, landed=self.landed)
+            self.autopilot = self.codec.ap = ap
+            self.codec.boot_t = self.boot_t
+            self.codec.mav.seq = 0
+            self.lockstep.await_ms = self.lockstep.answered_ms = -1  # the new boot's stamps start again
+            self._new_readings.clear()
+            self._fault(t, "end")
+            log.warning(
+                "autopilot back at t=%.2f s (%s, %s)", t, ap.mode.name, "armed" if ap.armed else "disarmed"
+            )
+            self.reboot = None
+        return False
+
+    def _fault(self, t: float, phase: str) -> None:
+        if self.truth_log is not None:
+            self.truth_log.fault(t, phase, "reboot", self.cfg.reboot)
 
     # -------------------------------------------------------------- properties
     @property
@@ -217,17 +268,25 @@ class Simulator:
     # -------------------------------------------------------------- one period
     def step_period(self) -> None:
         """Advance one control period (see the module docstring)."""
-        ap = self.autopilot
         t = self.clock.t
-        self.lockstep.got_answer = self._handle_input(t)
-
+        down = self._rebooting(t)
+        ap = self.autopilot
+        ta = t - self.boot_t  # the autopilot's time since boot
         model, terrain, rf = self.model, self.terrain, self.rangefinder
         dt = self.dt
         tlog = self.truth_log
         every, n = self._truth_every, self._truth_n
         truth = self.truth
-        u, _ = ap.update(t, self.period_dt, truth, self.landed)
-        attitude, step, height, due = ap.attitude, model.step, terrain.height, rf.due
+        if down:  # a flight controller in reset: reads nothing, drives no motor
+            self._stats["dropped_while_rebooting"] += sum(
+                1 for link in self.links for _ in links_mod.drain(link)
+            )
+            u, attitude = 0.0, _no_torque
+        else:
+            self.lockstep.got_answer = self._handle_input(ta)
+            u, _ = ap.update(ta, self.period_dt, truth, self.landed)
+            attitude = ap.attitude
+        step, height, due = model.step, terrain.height, rf.due
         row = None if tlog is None else tlog.write
         rows = self._truth_rows
         clock = self.clock
@@ -276,7 +335,10 @@ class Simulator:
         self._truth_n = n
         self.truth = truth
         self._stats["physics_steps"] += self.substeps
-        self._emit(t)
+        if down:
+            self._new_readings.clear()
+        else:
+            self._emit(t - self.boot_t)
         # the truth rows are written after the period's messages went out: over a link the companion
         # computes its answer meanwhile
         for r in rows:
@@ -298,7 +360,7 @@ class Simulator:
                     depth,
                 )
                 self._stats["crashes"] += 1
-                self.autopilot.on_crash(t)
+                self.autopilot.on_crash(t - self.boot_t)
             self.crashed = True
         self.model.set_ground(h)
         self.landed = True
@@ -350,7 +412,16 @@ class Simulator:
     # -------------------------------------------------------------- loop
     def wait_for_peer(self) -> None:
         """Lockstep: block until the last LOCAL_POSITION_NED is answered (``sitl.lockstep``)."""
-        self.lockstep.wait(self.clock.t, self.links, self._handle_input)
+        self.lockstep.wait(self.clock.t, self.links, self._handle_input_now)
+
+    def _handle_input_now(self, t: float) -> bool:
+        """``_handle_input`` at simulated time ``t``, in the autopilot's time (nothing while it reboots)."""
+        if self._back_at is not None and self.reboot is not None:
+            self._stats["dropped_while_rebooting"] += sum(
+                1 for link in self.links for _ in links_mod.drain(link)
+            )
+            return False
+        return self._handle_input(t - self.boot_t)
 
     def wait_for_clients(self, stop=None, poll_s: float = CLIENT_POLL_S) -> bool:
         """Before the clock starts: block until a client is connected to every ``tcpin:`` link, as

@@ -73,6 +73,7 @@ class Scenario:
     # "loss=0.05,latency=0.03,outage=3+2"; "" = none), seeded by ``seed``; over UDP through a relay
     # (sitl.linkfaults.Relay) with the SITL free-running, the faults timed by the wall clock
     link_faults: str = ""
+    reboot: str = ""  # autopilot reboot mid-flight, T[+D] s (sitl --reboot-at, sitl.autopilot.reboot)
 
     @property
     def companion_airframe(self) -> str:
@@ -124,6 +125,13 @@ def validate(scn: Scenario) -> None:
         LinkFaults.parse(scn.link_faults, scn.seed)
     except LinkFaultError as e:
         raise ScenarioError(str(e)) from None
+    if scn.reboot:
+        from sitl.autopilot.reboot import RebootSpecError, parse_reboot
+
+        try:
+            parse_reboot(scn.reboot)
+        except RebootSpecError as e:
+            raise ScenarioError(str(e)) from None
 
     try:
         load_preset(scn.preset)
@@ -194,6 +202,8 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
         args += ["--truth-rate", str(scn.truth_rate_hz)]
     for fault in scn.rf_faults.split():
         args += ["--rf-fault", fault]
+    if scn.reboot:
+        args += ["--reboot-at", scn.reboot]
     if scn.start == "airborne":
         args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
     if not scn.thrust_limits and scn.physics == "planar":
@@ -237,6 +247,7 @@ def sim_config(scn: Scenario, out: str, truth_log: Path):
         start_vx_mps=float(scn.speed_mps) if air else d.start_vx_mps,
         thrust_limits=scn.thrust_limits or scn.physics != "planar",
         speedup=DEFAULT_SPEEDUP, free_run_speedup=FREE_RUN_SPEEDUP, rf_faults=tuple(scn.rf_faults.split()),
+        reboot=scn.reboot,
     )  # fmt: skip
 
 

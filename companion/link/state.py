@@ -172,6 +172,8 @@ class AutopilotState:
             self._last_type_t.clear()
             self.t = t
             self.landed_state = None
+            # the old boot's mode and armed state are not this boot's: unknown until its first heartbeat
+            self.custom_mode, self.base_mode, self.system_status = None, 0, 0
         self._last_type_t[mtype] = t
         if self.t is None or t > self.t:
             self.t = t

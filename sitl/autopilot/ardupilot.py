@@ -36,6 +36,7 @@ class ArduPilotRules(Rules):
     mode_refusal_severity = P.SEV_WARNING  # Copter::mode_change_failed, notify_no_such_mode
     data_streams = True  # GCS_MAVLINK::handle_request_data_stream
     quiet_until_asked = True  # ArduCopter 4.7: every SRn_ stream rate defaults to 0
+    restores_armed_after_reset = True  # hal.util->was_watchdog_armed(): armed state from persistent data
     armed_text = "Arming motors"
     land_complete_text = "Land complete"
 

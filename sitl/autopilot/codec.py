@@ -190,6 +190,9 @@ class Codec:
         self._f_ds = Frame(mavlink.MAVLink_distance_sensor_message, sysid, comp)
         self._f_raw = {mid: Frame.raw(mid, sysid, comp) for mid in RAW_MESSAGES}
         self._event_seq = 0  # sequence of the last EVENT sent (PX4's events interface)
+        # s of simulated time at this autopilot's boot: the rangefinder's readings are stamped in simulated
+        # time, every message in time since boot (``sitl.autopilot.reboot``)
+        self.boot_t = 0.0
 
     def _seq(self) -> int:
         """The next sequence number: one counter for every message this vehicle sends (MAVLink 2 seq)."""
@@ -391,7 +394,7 @@ class Codec:
             )
         if mid == S.SYS_STATUS:
             health = SENSORS if ap.ekf_ready else SENSORS & ~NEEDS_EKF
-            if reading is None or (t - reading.t) > RANGEFINDER_STALE_S:
+            if reading is None or (t + self.boot_t - reading.t) > RANGEFINDER_STALE_S:
                 health &= ~mavlink.MAV_SYS_STATUS_SENSOR_LASER_POSITION
             # The geofence (ArduPilot GCS_MAVLINK::update_sensor_status_flags): present and enabled only with
             # FENCE_ENABLE set; healthy unless breached (no fence is emulated, so never breached) -- a clear
@@ -486,7 +489,7 @@ class Codec:
             )
         return self._f_ds.pack(
             self._seq(),
-            int(reading.t * 1000.0),
+            int((reading.t - self.boot_t) * 1000.0),
             lo,
             hi,
             cur,

@@ -268,6 +268,22 @@ class Autopilot:
             P.SEV_INFO, f"Started in the air in {self.mode.name}: {truth.alt:.1f} m, {truth.vx:.1f} m/s"
         )
 
+    def boot_after_reset(self, t: float, truth, was_armed: bool, mode_name: str, landed: bool) -> None:
+        """This boot follows a reset in flight (``sitl.autopilot.reboot``). A flavor that restores the armed
+        state (ArduPilot's watchdog boot) comes back armed in ``mode_name``, holding where it can stop (no
+        target: GUIDED without a setpoint holds); otherwise the boot is a normal one (disarmed)."""
+        self.t = t
+        self._truth = truth
+        self.landed = landed
+        if not (was_armed and self.rules.restores_armed_after_reset):
+            self.text(P.SEV_WARNING, "Rebooted in flight: disarmed" if not landed else "Rebooted")
+            return
+        self.armed, self.crashed = True, False
+        self.mode = self.flavor.mode(mode_name)
+        self._landed_since = None if not landed else t
+        self.hold_here()
+        self.text(P.SEV_WARNING, f"Watchdog reset: armed, {mode_name} restored")
+
     # ---------------------------------------------------------------- incoming (SI)
     def handle_command(self, t: float, command: int, p: tuple, src: tuple[int, int]) -> None:
         self.t = t

@@ -100,6 +100,8 @@ class Rules:
     data_streams: ClassVar[bool] = False
     # with ``AutopilotConfig.streams_until_asked``: nothing but HEARTBEAT (and default_streams) until asked
     quiet_until_asked: ClassVar[bool] = False
+    # a reset in flight (watchdog) comes back armed in the mode it was in (ArduPilot's persistent data)
+    restores_armed_after_reset: ClassVar[bool] = False
     sends_events: ClassVar[bool] = (
         False  # every STATUSTEXT also goes out as an EVENT (PX4's events interface)
     )
