@@ -202,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--reboot-at",
         type=_reboot,
-        default="",
+        default=None,
         metavar="T[+D]",
         help="reset the autopilot at T simulated seconds, silent for D s (default a watchdog reset's "
         f"{WATCHDOG_GAP_S:g} s): it comes back with time_boot_ms from the reset, its boot streams and "
@@ -300,7 +300,7 @@ def config_from_args(args):
         sysid=args.sysid,
         ekf_delay_s=args.ekf_delay,
         rf_faults=tuple(getattr(args, "rf_fault", ())),
-        reboot=getattr(args, "reboot_at", ""),
+        reboot=getattr(args, "reboot_at", None) or "",
     )
     return SimConfig(**{**kw, **sih})
 

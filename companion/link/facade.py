@@ -30,6 +30,10 @@ from companion.link.state import AutopilotState
 log = logging.getLogger(__name__)
 
 Hook = Callable[[float, object, int], None]  # (autopilot time s, message, inbound messages so far)
+# heartbeats in a row with no time-stamped message between them: the streams stopped while the autopilot
+# lives -- it rebooted (ArduCopter streams nothing until asked, so its clock going back is never seen) or
+# dropped the requests: ask again (the new boot's stamps then show the reboot)
+STREAMS_SILENT_HEARTBEATS = 2
 
 
 class Link:
@@ -52,6 +56,8 @@ class Link:
         self.events: list[tuple[float, str]] = []
         self.on_recv = on_recv
         self.generation = 0  # +1 on every (re)initialisation: first heartbeat, reboot
+        self._heartbeats_without_data = 0
+        self._had_data = False  # a stamped message arrived since the streams were (re)requested
         self.autopilot = AutopilotState(sysid, event=self.event)
         self.clock = AutopilotClock(clock)
         self.allow_sources: Allow = ()  # (sysid, compid | None) acted on; () = all (--allow-source)
@@ -166,11 +172,21 @@ class Link:
                 if regained:
                     self.event("link regained")
                 self.autopilot.report_changes()
+                self._heartbeats_without_data += 1
+                silent = self._heartbeats_without_data >= STREAMS_SILENT_HEARTBEATS
+                if silent and self._had_data and self.ops.request_streams:
+                    self._had_data = False
+                    self.event(
+                        f"no stream data for {STREAMS_SILENT_HEARTBEATS} autopilot heartbeats: requesting "
+                        "the streams again (did the autopilot restart?)"
+                    )
+                    self.ops.reinit()
         elif fed.reboot:
             self.conn.rebooted()
             self.clock.reset()
             self._reinit()
         if fed.stamp is not None:
+            self._heartbeats_without_data, self._had_data = 0, True
             self.clock.on_time(fed.stamp)
         elif msg.get_type() == "TIMESYNC" and msg.tc1 != 0 and msg.ts1 in self._timesync_ts1:
             self._timesync_ts1.clear()

@@ -1,0 +1,88 @@
+"""An autopilot reboot mid-flight (``sitl --reboot-at``), flown by the companion in-process in lockstep.
+
+Airborne start over the step, 70 m at 10 m/s, message log off, the autopilot reset 3 s in for a watchdog
+reset's 0.3 s. The SITL streams only what it is asked for (ArduCopter's ``--streams-until-asked``), on the
+new boot too: a companion that did not redo its set-up would get no data. ArduPilot comes back armed in
+GUIDED and the companion re-engages on the new boot's data; PX4 comes back disarmed and the companion leaves
+it to the autopilot (never arms or takes off again by itself).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from companion.app import Companion
+from companion.link.memory import pipe_pair
+from companion.log.reader import read_json_topic
+from sitl.sim import Simulator
+from tools.fly import Scenario, companion_config, sim_config, sim_timeout_s
+
+pytestmark = pytest.mark.loopback
+
+STEP_M = 5.0
+REBOOT_AT = 3.0
+
+
+def reboot_flight(tmp_path, mode: str, flavor: str) -> dict:
+    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=70.0,
+                   reboot=f"{REBOOT_AT:g}")  # fmt: skip
+    truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
+    a, b = pipe_pair()
+    conf = dataclasses.replace(sim_config(scn, "pipe", truth), streams_until_asked=True)
+    sim = Simulator(conf, [a], truth_log_path=str(truth))
+    cfg = companion_config(scn, clog)
+    comp = Companion(cfg, b, log_path=clog, clock=lambda: sim.t)
+    out = {"max_alt": -math.inf, "min_clear": math.inf, "ceiling": cfg.safety.ceiling_m, "rearmed": False}
+    origin = sim.terrain.height(0.0)
+    try:
+        while not comp.done and sim.t < sim_timeout_s(scn) and not sim.crashed:
+            sim.step_period()
+            comp.spin_once()
+            tr = sim.truth
+            out["max_alt"] = max(out["max_alt"], tr.alt - origin)
+            out["min_clear"] = min(out["min_clear"], tr.alt - sim.terrain_h)
+            if sim.t > REBOOT_AT + 0.5 and sim.autopilot.armed:
+                out["armed_after"] = True
+        out.update(status=comp.status, crashed=sim.crashed, errors=comp.counters["errors"])
+        out.update(reboots=sim.stats["reboots"], flown=sim.truth.x, mode_end=sim.mode_name)
+    finally:
+        comp.close()
+        sim.close()
+    out["faults"] = read_json_topic(truth, "/faults")
+    out["events"] = " | ".join(str(e.get("text")) for e in read_json_topic(clog, "/events"))
+    return out
+
+
+def check_logged(r: dict) -> None:
+    assert r["reboots"] == 1 and [f["phase"] for f in r["faults"]] == ["start", "end"], r["faults"]
+    assert "autopilot reboot: " in r["events"] and "autopilot rebooted: re-initialising" in r["events"]
+    assert r["errors"] == 0, r["events"]
+
+
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_ardupilot_reboots_armed_in_guided_and_the_companion_re_engages_on_the_new_boot(tmp_path, mode):
+    r = reboot_flight(tmp_path, mode, "ardupilot")
+    print(f"{mode} ardupilot reboot: min clearance {r['min_clear']:.2f} m; {r['status']}")
+    check_logged(r)
+    assert not r["crashed"] and r["min_clear"] > 40.0 - STEP_M - 3.0, r["events"]
+    assert r["max_alt"] < r["ceiling"]
+    # re-engaged only after the new boot's heartbeat, on its streams (asked for again), and finished
+    rebooted = r["events"].index("autopilot rebooted")
+    assert "engaged: already flying in GUIDED" in r["events"][rebooted:], r["events"]
+    assert r["status"].startswith("done: holding") and r["flown"] > 70.0, r["status"]
+
+
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_px4_reboots_disarmed_and_the_companion_leaves_it_to_the_autopilot(tmp_path, mode):
+    r = reboot_flight(tmp_path, mode, "px4")
+    print(f"{mode} px4 reboot: {r['status']}; crashed {r['crashed']}")
+    check_logged(r)
+    assert r["status"].startswith("waiting_for_pilot") and "never re-taken" in r["status"], r["status"]
+    assert "armed_after" not in r  # the companion never armed the new boot
+    assert r["max_alt"] < r["ceiling"]
+    # PX4 restores no armed state after a reset: nobody drives the motors and the vehicle falls (no
+    # companion action could catch it without a forced in-air arm; see docs/mavlink.md)
+    assert r["crashed"] and r["mode_end"] == "POSCTL"
