@@ -398,3 +398,51 @@ def test_takeoff_check_on_ardupilot_starts_once_nav_takeoff_is_accepted():
     assert m.transition(snap(**guided, t=20.0)) == []
     acts = m.transition(snap(**guided, t=25.0))
     assert SetMode("LAND", "hold") in acts
+
+
+def _engaged_after_auto_takeoff(**kw):
+    """Auto take-off mission engaged in GUIDED at 40 m (the take-off steps answered)."""
+    m = mission(mission={"auto_takeoff": True, "takeoff_alt_m": 40.0}, **kw)
+    m.connected("pipe")
+    flying = dict(mode="GUIDED", offboard=True, armed=True)
+    for s in (snap(), snap(mode="GUIDED", offboard=True), snap(**flying)):
+        for op in started(m, m.transition(s)):
+            op.finish()
+    assert states(m.transition(snap(**flying, pos=pos(alt=40.0)))) == [State.ENGAGED]
+    return m, flying
+
+
+@pytest.mark.parametrize("hold", [("LOITER", True), ("BRAKE", True), ("LAND", True), ("STABILIZE", False)])
+def test_after_a_link_loss_the_autopilots_hold_or_a_pilot_keeps_the_vehicle(hold):
+    m, flying = _engaged_after_auto_takeoff()
+    mode, armed = hold
+    assert states(m.on_link(snap(**flying, link=LinkState.LINK_LOST))) == [State.LINK_LOST]
+    back = snap(mode=mode, armed=armed, pos=pos(t=9.0, alt=38.0), t=9.0)
+    assert states(m.on_link(back)) == [State.WAITING_AUTOPILOT]
+    acts = m.transition(back)
+    # no mode request, no arming, no take-off: the autopilot's failsafe (or the pilot) has the vehicle
+    assert states(acts) == [State.WAITING_FOR_PILOT] and "never re-taken" in m.status
+    assert not [a for a in acts if isinstance(a, (SetMode, Arm, TakeOff))]
+    assert m.on_position(back)[0].output is Output.IDLE and m.transition(back) == []
+    # the pilot gives it back: engaged again
+    assert states(m.transition(snap(**flying, pos=pos(t=12.0, alt=38.0), t=12.0))) == [State.ENGAGED]
+
+
+def test_a_link_loss_still_in_guided_re_engages():
+    m, flying = _engaged_after_auto_takeoff()
+    m.on_link(snap(**flying, link=LinkState.LINK_LOST))
+    back = snap(**flying, pos=pos(t=9.0, alt=40.0), t=9.0)
+    m.on_link(back)
+    acts = m.transition(back)
+    assert states(acts) == [State.ENGAGED] and "already flying in GUIDED" in m.status
+
+
+def test_after_a_reboot_nothing_is_decided_before_the_new_boots_heartbeat():
+    m, flying = _engaged_after_auto_takeoff()
+    unknown = snap(mode="UNKNOWN", armed=False, pos=pos(t=0.3, alt=39.0), t=0.3)  # mode/armed forgotten
+    assert states(m.reinit(unknown)) == [State.WAITING_AUTOPILOT]
+    assert m.transition(unknown) == [] and m.state == State.WAITING_AUTOPILOT
+    assert m.on_position(unknown)[0].output is Output.IDLE
+    # back disarmed in its boot mode (what PX4 does): left to the autopilot, never armed by the companion
+    acts = m.transition(snap(mode="STABILIZE", pos=pos(t=1.0, alt=37.0)))
+    assert states(acts) == [State.WAITING_FOR_PILOT] and not [a for a in acts if isinstance(a, Arm)]
