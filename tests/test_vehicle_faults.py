@@ -31,10 +31,24 @@ def vehicle_fault_flight(tmp_path, mode: str, gust_sigma: float = 0.0, front_rot
     return fly(scn, out_dir=tmp_path, until="holding", sim_setup=setup)
 
 
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    """Each flight once per module (the gust flights serve two tests)."""
+    done = {}
+
+    def get(mode: str, gust_sigma: float = 0.0, front_rotor: float = 1.0, seed: int = 0):
+        key = (mode, gust_sigma, front_rotor, seed)
+        if key not in done:
+            done[key] = vehicle_fault_flight(tmp_path_factory.mktemp("flight"), *key)
+        return done[key]
+
+    return get
+
+
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("mode", ["attitude", "position"])
-def test_gusts_are_flown_through(tmp_path, mode, seed):
-    r = vehicle_fault_flight(tmp_path, mode, gust_sigma=5.0, seed=seed)
+def test_gusts_are_flown_through(flights, mode, seed):
+    r = flights(mode, gust_sigma=5.0, seed=seed)
     m = r.metrics
     print(f"{mode} gusts seed {seed}: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
     assert r.failure is None, r.failure
@@ -42,30 +56,28 @@ def test_gusts_are_flown_through(tmp_path, mode, seed):
 
 
 @pytest.mark.parametrize("mode", ["attitude", "position"])
-def test_a_motor_at_95_percent_is_flown_with_no_ground_contact(tmp_path, mode):
-    r = vehicle_fault_flight(tmp_path, mode, front_rotor=0.95)
+def test_a_motor_at_95_percent_is_flown_with_no_ground_contact(flights, mode):
+    r = flights(mode, front_rotor=0.95)
     m = r.metrics
     print(f"{mode} front rotor 95 %: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
     assert r.failure is None, r.failure
     assert m["min_clear"] > 25.0 and m["distance_flown_m"] >= 69.0, m
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a front rotor at 80 % ends on the ground within 3.3 s: the SITL autopilot's pitch loop has no "
-    "integral action (a steady torque imbalance is a steady pitch error) and the companion cannot see it",
-)
-def test_a_motor_at_80_percent_is_flown_with_no_ground_contact(tmp_path):
-    r = vehicle_fault_flight(tmp_path, "attitude", front_rotor=0.8)
+def test_a_motor_at_80_percent_is_flown_with_no_ground_contact(flights):
+    # 0.17 N m nose-down the loop does not command: the autopilot's pitch integrator takes it up
+    # (sitl.autopilot.control); without it the vehicle pitched away and was on the ground within 3.3 s
+    r = flights("attitude", front_rotor=0.8)
+    m = r.metrics
+    print(f"attitude front rotor 80 %: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
     assert r.failure is None, r.failure
+    assert m["min_clear"] > 25.0 and m["distance_flown_m"] >= 69.0, m
 
 
-def test_the_gusts_reach_the_vehicle(tmp_path):
+def test_the_gusts_reach_the_vehicle(flights):
     # the wind acts through the realistic airframe's drag: the along-track speed varies more in gusts
     import statistics
 
-    calm, gusty = (
-        vehicle_fault_flight(tmp_path / n, "attitude", s) for n, s in (("calm", 0.0), ("gust", 5.0))
-    )
+    calm, gusty = flights("attitude"), flights("attitude", gust_sigma=5.0)
     sd = [statistics.pstdev(r["vx"] for r in f.truth_rows if r["t"] > 1.0) for f in (calm, gusty)]
     assert sd[1] > 1.3 * sd[0], sd

@@ -13,10 +13,23 @@ Pure and I/O-free. Units SI, pitch positive nose up, our sign convention ``xddot
 * Pitch attitude (B.4): ``tau = Kd_att * d(theta_c - theta)/dt`` with Kd_att = 0.01 N m s for the thesis
   airframe (Iyy = 0.002); for another airframe Kd_att scales with Iyy so the loop keeps its 5 rad/s
   bandwidth. Clamped to the preset's torque limit.
+* Pitch integrator (what ArduCopter's ATC_RAT_PIT_I and PX4's MC_PITCHRATE_I give their rate loops): a
+  steady torque the loop does not command (a weak motor, an offset centre of mass) is integrated out. The
+  thesis loop above is derivative-only -- no angle stiffness -- so the real autopilots' integrator of the
+  rate error would act here as an angle spring of I/P = 1 1/s (ATC_RAT_PIT_P = ATC_RAT_PIT_I = 0.135),
+  far too weak to hold the 0.17 N m of a front rotor at 80 % on the realistic quad within its 35 deg tilt.
+  So the integrator integrates the rate error the loop's own torque does not explain: each physics step,
+  ``Iyy * (change of the measured pitch rate) / dt - (torque commanded)`` is the unexplained torque, and
+  the integral state follows it at ``1 / INTEGRATOR_TAU_S`` and is subtracted from the output (a
+  disturbance observer: in a flight without disturbance it stays 0 and the thesis loop is unchanged).
+  As the autopilots do it: bounded (ArduPilot's ATC_RAT_PIT_IMAX 0.5 of the full output, here of the
+  torque limit), frozen while the output saturates (anti-windup: ArduPilot's AC_PID ``limit`` flag, PX4's
+  saturation flags) and reset on the ground (ArduPilot resets the rate I terms while landed).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 THESIS_IYY = 0.002  # kg m^2, the airframe the Table 4.1 gains were tuned on (B.2)
@@ -33,6 +46,9 @@ ALTITUDE_GAINS = PidGains(13.8, 8.27, 6.07)  # Table 4.1 "Altitude" (1/s^2, 1/s^
 VELOCITY_GAINS = PidGains(9.0, 0.0, 0.5)  # Table 4.1 "Horizontal velocity" (rad s/m, -, rad s^2/m)
 ATTITUDE_GAINS = PidGains(0.0, 0.0, 0.01)  # Table 4.1 "Attitude" (N m s, for Iyy = 0.002)
 INTEGRAL_LIMIT = 5.0  # m s, bound on the altitude integral so a long saturation cannot wind it up
+INTEGRATOR_TAU_S = 0.1  # s, how fast the pitch integrator takes up an unexplained torque
+INTEGRATOR_IMAX = 0.5  # of the torque limit: ATC_RAT_PIT_IMAX (ArduCopter's default 0.5 of full output)
+UNEXPLAINED_EPS_NM = 1e-9  # N m: below this the rounding of the physics step, not a torque
 
 
 def clamp(v: float, lo: float, hi: float) -> float:
@@ -100,26 +116,58 @@ class VelocityController:
 class AttitudeController:
     """Angle command [rad] -> body torque [N m] (B.4: derivative of the angle error only), clamped."""
 
-    def __init__(self, inertia: float, torque_max_nm: float, gains: PidGains = ATTITUDE_GAINS):
+    def __init__(
+        self, inertia: float, torque_max_nm: float, gains: PidGains = ATTITUDE_GAINS, motor_tau_s: float = 0.0
+    ):
+        """``motor_tau_s``: the motors' first-order lag (the commanded torque reaches the airframe so)."""
         scale = inertia / THESIS_IYY
         self.kp, self.kd = gains.kp * scale, gains.kd * scale
+        self.inertia = inertia
+        self.motor_tau = motor_tau_s
         self.tau_max = torque_max_nm
+        self.i_max = INTEGRATOR_IMAX * torque_max_nm
         self.reset()
 
     def reset(self) -> None:
         self._e_old = None
         self._owed = 0.0  # N m s, angular impulse the torque limit held back
+        self.reset_integrator()
 
-    def update(self, dt: float, angle_cmd: float, angle: float) -> float:
+    def reset_integrator(self) -> None:
+        self.integrator = 0.0  # N m, the unexplained torque taken up (subtracted from the output)
+        self._rate_old: float | None = None
+        self._out_old = 0.0
+        self._lagged = 0.0  # N m, the torque the motors deliver (the command through their lag)
+        self._saturated = False
+
+    def update(self, dt: float, angle_cmd: float, angle: float, rate: float | None = None) -> float:
+        """``rate``: the measured pitch rate [rad/s] (the integrator's input; None: no integrator)."""
         e = angle_cmd - angle
         e_old = e if self._e_old is None else self._e_old
         self._e_old = e
-        tau = self.kp * e + self.kd * (e - e_old) / dt + self._owed / dt
+        if rate is not None:
+            u, lagged, lag = self._out_old, self._lagged, self.motor_tau
+            if lag > 0.0:  # the motors' torque over the step (exact for a first-order lag)
+                a = math.exp(-dt / lag)
+                delivered = u + (lagged - u) * lag / dt * (1.0 - a)
+                self._lagged = u + (lagged - u) * a
+            else:
+                delivered = self._lagged = u
+            if self._rate_old is not None and not self._saturated:
+                seen = self.inertia * (rate - self._rate_old) / dt - delivered  # N m, not commanded
+                if abs(seen) < UNEXPLAINED_EPS_NM:
+                    seen = 0.0
+                i = self.integrator + (-seen - self.integrator) * min(1.0, dt / INTEGRATOR_TAU_S)
+                self.integrator = clamp(i, -self.i_max, self.i_max)
+            self._rate_old = rate
+        tau = self.kp * e + self.kd * (e - e_old) / dt + self._owed / dt + self.integrator
         out = clamp(tau, -self.tau_max, self.tau_max)
+        self._saturated = out != tau
         # A derivative-only law answers a change of the error once: what the torque limit cut off is
         # never asked again, so a step larger than tau_max dt / kd would leave the angle short of the
         # command for good. The cut-off impulse is delivered in the next steps instead (0 unsaturated).
         self._owed = (tau - out) * dt
+        self._out_old = out
         return out
 
 

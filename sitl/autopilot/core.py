@@ -126,7 +126,7 @@ class Autopilot:
         self._accel_max = BRAKE_ACCEL_FRACTION * p.g * math.tan(p.tilt_max_rad)
         self.alt_ctl = AltitudeController(p.mass_kg, p.g, p.thrust_min_n, p.thrust_max_n)
         self.vel_ctl = VelocityController(p.tilt_max_rad)
-        self.att_ctl = AttitudeController(p.iyy, p.torque_max_nm)
+        self.att_ctl = AttitudeController(p.iyy, p.torque_max_nm, motor_tau_s=p.motor_tau_s)
         self.roll_hold = RateDamper(p.ixx, p.torque_max_nm)
         self.yaw_hold = RateDamper(p.izz, p.torque_max_nm)
         # guidance state (the rules read hold_x/hold_alt/target/target_t; only this class writes them)
@@ -584,6 +584,7 @@ class Autopilot:
             # Ground idle: nothing asks to climb, so do not push against the ground or wind up.
             self.alt_ctl.reset()
             self.vel_ctl.reset()
+            self.att_ctl.reset_integrator()
             thrust_direct, pitch_cmd = p.thrust_min_n, 0.0
         if pitch_cmd is None:
             vx_cmd = (
@@ -604,7 +605,7 @@ class Autopilot:
         """Attitude loop at the physics rate on the latest pitch command: (tau_roll, tau_pitch, tau_yaw)."""
         if not self.armed:
             return 0.0, 0.0, 0.0
-        tau_p = self.att_ctl.update(dt, self.pitch_cmd, truth.pitch)
+        tau_p = self.att_ctl.update(dt, self.pitch_cmd, truth.pitch, truth.pitch_rate)
         if truth.roll == 0.0 and truth.roll_rate == 0.0 and truth.yaw == 0.0 and truth.yaw_rate == 0.0:
             return 0.0, tau_p, 0.0  # planar model: nothing to level
         return (

@@ -457,3 +457,48 @@ def test_each_flavor_implements_every_rule():
             assert overridden or n in optional, (flavor.name, n)
         for n in attrs:
             assert hasattr(cls, n), (flavor.name, n)
+
+
+def _pitch_hold(d_nm: float, lag_s: float = 0.0, seconds: float = 3.0, rate=True):
+    """The pitch loop holding 0 rad on a rigid body (the realistic quad: Iyy 0.025, 1 N m) with a torque
+    ``d_nm`` it does not command and motors of lag ``lag_s``; returns (controller, pitch history)."""
+    import math as _m
+
+    from sitl.autopilot.control import AttitudeController
+
+    iyy, dt = 0.025, 0.0025
+    ctl = AttitudeController(iyy, 1.0, motor_tau_s=lag_s)
+    th = q = u_act = 0.0
+    hist = []
+    for _ in range(int(seconds / dt)):
+        u = ctl.update(dt, 0.0, th, q if rate else None)
+        a = _m.exp(-dt / lag_s) if lag_s else 0.0
+        # exact step of the lagged torque; rate and angle by its average (fine at this step)
+        avg = u + (u_act - u) * (lag_s / dt * (1.0 - a) if lag_s else 0.0)
+        u_act = u + (u_act - u) * a
+        q_new = q + (avg + d_nm) / iyy * dt
+        th += 0.5 * (q + q_new) * dt
+        q = q_new
+        hist.append(th)
+    return ctl, hist
+
+
+def test_the_pitch_integrator_takes_up_a_torque_the_loop_does_not_command():
+    # a front rotor at 80 % on the realistic quad: about 0.17 N m nose down
+    ctl, hist = _pitch_hold(-0.17, lag_s=0.05)
+    assert ctl.integrator == pytest.approx(0.17, rel=0.01)
+    # the angle stops where the take-up left it (0.2 rad: the thesis loop has no angle spring; the
+    # companion's outer loop commands it back) and stays there
+    assert max(abs(h) for h in hist) < 0.25 and abs(hist[-1] - hist[-100]) < 1e-6
+    # without it (no rate measured: the thesis's derivative-only loop) the angle runs away
+    _, drift = _pitch_hold(-0.17, lag_s=0.05, rate=False)
+    assert drift[-1] < -3.0
+
+
+def test_the_pitch_integrator_is_zero_without_a_disturbance_and_bounded_with_a_large_one():
+    ctl, hist = _pitch_hold(0.0, lag_s=0.05)
+    assert abs(ctl.integrator) < 1e-9 and max(abs(h) for h in hist) < 1e-9
+    ctl, _ = _pitch_hold(0.9, lag_s=0.05, seconds=1.0)  # beyond ATC_RAT_PIT_IMAX (0.5 of 1 N m)
+    assert ctl.integrator == pytest.approx(-0.5)
+    ctl.reset_integrator()
+    assert ctl.integrator == 0.0
