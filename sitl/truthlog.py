@@ -78,8 +78,11 @@ FAULT_SCHEMA = {
     "properties": {
         "t": {**_NUM, "description": "s, simulated time"},
         "phase": {"type": "string", "enum": ["start", "end"]},
-        "kind": {"type": "string", "description": "sitl.rangefinder.faults kind"},
-        "spec": {"type": "string", "description": "KIND@START+DURATION[:VALUE]"},
+        "kind": {
+            "type": "string",
+            "description": "sitl.rangefinder.faults kind, or reboot (sitl --reboot-at)",
+        },
+        "spec": {"type": "string", "description": "KIND@START+DURATION[:VALUE]; reboot: T[+D]"},
     },
     "required": ["t", "phase", "kind", "spec"],
 }
@@ -183,7 +186,7 @@ class TruthLog:
         self.rows += 1
 
     def fault(self, t: float, phase: str, kind: str, spec: str) -> None:
-        """A scheduled fault (``sitl.rangefinder.faults``) started or ended: topic ``/faults``."""
+        """A scheduled fault (``sitl.rangefinder.faults``, a reboot) started or ended: topic ``/faults``."""
         self.log.write(FAULT_TOPIC, t, {"t": t, "phase": phase, "kind": kind, "spec": spec})
 
     def close(self) -> None:

@@ -1,6 +1,6 @@
 """An autopilot reboot mid-flight (``sitl --reboot-at``), flown by the companion in-process in lockstep.
 
-Airborne start over the step, 70 m at 10 m/s, message log off, the autopilot reset 3 s in for a watchdog
+Airborne start over the step, 40 m at 10 m/s, message log off, the autopilot reset 2 s in for a watchdog
 reset's 0.3 s. The SITL streams only what it is asked for (ArduCopter's ``--streams-until-asked``), on the
 new boot too: a companion that did not redo its set-up would get no data. ArduPilot comes back armed in
 GUIDED and the companion re-engages on the new boot's data; PX4 comes back disarmed and the companion leaves
@@ -23,11 +23,12 @@ from tools.fly import Scenario, companion_config, sim_config, sim_timeout_s
 pytestmark = pytest.mark.loopback
 
 STEP_M = 5.0
-REBOOT_AT = 3.0
+REBOOT_AT = 2.0
+DISTANCE_M = 40.0
 
 
 def reboot_flight(tmp_path, mode: str, flavor: str) -> dict:
-    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=70.0,
+    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=DISTANCE_M,
                    reboot=f"{REBOOT_AT:g}")  # fmt: skip
     truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
     a, b = pipe_pair()
@@ -58,7 +59,9 @@ def reboot_flight(tmp_path, mode: str, flavor: str) -> dict:
 
 def check_logged(r: dict) -> None:
     assert r["reboots"] == 1 and [f["phase"] for f in r["faults"]] == ["start", "end"], r["faults"]
-    assert "autopilot reboot: " in r["events"] and "autopilot rebooted: re-initialising" in r["events"]
+    # seen by the clock going back, or (streams asked for again too late for that) by the streams stopping
+    seen = "autopilot reboot: " in r["events"] or "autopilot restart: " in r["events"]
+    assert seen and "autopilot rebooted: re-initialising" in r["events"], r["events"]
     assert r["errors"] == 0, r["events"]
 
 
@@ -72,7 +75,7 @@ def test_ardupilot_reboots_armed_in_guided_and_the_companion_re_engages_on_the_n
     # re-engaged only after the new boot's heartbeat, on its streams (asked for again), and finished
     rebooted = r["events"].index("autopilot rebooted")
     assert "engaged: already flying in GUIDED" in r["events"][rebooted:], r["events"]
-    assert r["status"].startswith("done: holding") and r["flown"] > 70.0, r["status"]
+    assert r["status"].startswith("done: holding") and r["flown"] > DISTANCE_M, r["status"]
 
 
 @pytest.mark.parametrize("mode", ["attitude", "position"])

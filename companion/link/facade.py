@@ -31,8 +31,9 @@ log = logging.getLogger(__name__)
 
 Hook = Callable[[float, object, int], None]  # (autopilot time s, message, inbound messages so far)
 # heartbeats in a row with no time-stamped message between them: the streams stopped while the autopilot
-# lives -- it rebooted (ArduCopter streams nothing until asked, so its clock going back is never seen) or
-# dropped the requests: ask again (the new boot's stamps then show the reboot)
+# lives -- it rebooted (ArduCopter streams nothing until asked, so its clock going back is never seen; and
+# by the time the streams are asked for again its new clock may have passed the old one) or it dropped the
+# requests: either way a restart (set-up redone, stages reset, the streams asked for again)
 STREAMS_SILENT_HEARTBEATS = 2
 
 
@@ -175,16 +176,15 @@ class Link:
                 self._heartbeats_without_data += 1
                 silent = self._heartbeats_without_data >= STREAMS_SILENT_HEARTBEATS
                 if silent and self._had_data and self.ops.request_streams:
-                    self._had_data = False
                     self.event(
-                        f"no stream data for {STREAMS_SILENT_HEARTBEATS} autopilot heartbeats: requesting "
-                        "the streams again (did the autopilot restart?)"
+                        f"autopilot restart: no stream data for {STREAMS_SILENT_HEARTBEATS} heartbeats; "
+                        "re-initialising",
+                        logging.WARNING,
                     )
-                    self.ops.reinit()
+                    self.autopilot.restarted()
+                    self._restart()
         elif fed.reboot:
-            self.conn.rebooted()
-            self.clock.reset()
-            self._reinit()
+            self._restart()
         if fed.stamp is not None:
             self._heartbeats_without_data, self._had_data = 0, True
             self.clock.on_time(fed.stamp)
@@ -196,6 +196,13 @@ class Link:
         if self.on_recv is not None:
             self.on_recv(self.t or 0.0, msg, self.conn.counters["in"])
         self.ops.on_message(msg)
+
+    def _restart(self) -> None:
+        """The autopilot restarted: its clock, our heartbeat schedule and every set-up start again."""
+        self._had_data = False
+        self.conn.rebooted()
+        self.clock.reset()
+        self._reinit()
 
     def _reinit(self) -> None:
         self.generation += 1

@@ -140,6 +140,12 @@ class AutopilotState:
             )
         return Fed(heartbeat=True, first=first)
 
+    def restarted(self) -> None:
+        """The autopilot restarted unseen (its streams stopped): no stamp is compared with the old boot's."""
+        self._last_type_t.clear()
+        self.landed_state = None
+        self.t = None  # the new boot's time comes with its first stamp
+
     def report_changes(self) -> None:
         """Events for the mode/armed change of the last heartbeat (after the link's own events)."""
         old_mode, old_armed = self._old
