@@ -85,6 +85,8 @@ def test_px4_reboots_disarmed_and_the_companion_leaves_it_to_the_autopilot(tmp_p
     check_logged(r)
     assert r["status"].startswith("waiting_for_pilot") and "never re-taken" in r["status"], r["status"]
     assert "armed_after" not in r  # the companion never armed the new boot
+    # nor engaged on what it knew of the old boot (armed in OFFBOARD) before the new boot's heartbeat
+    assert "engaged:" not in r["events"][r["events"].index("autopilot rebooted") :], r["events"]
     assert r["max_alt"] < r["ceiling"]
     # PX4 restores no armed state after a reset: nobody drives the motors and the vehicle falls (no
     # companion action could catch it without a forced in-air arm; see docs/mavlink.md)
