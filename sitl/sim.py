@@ -138,6 +138,7 @@ class Simulator:
         self.reboot = parse_reboot(cfg.reboot) if cfg.reboot else None
         self.boot_t = 0.0  # s simulated time of the autopilot's boot (its time_boot_ms counts from here)
         self._back_at: float | None = None  # s simulated time the rebooting autopilot is back
+        self._was = (False, "")  # (armed, mode) at the reset: what ArduPilot's persistent data keeps
         self._ap_cfg = AutopilotConfig(
             sysid=cfg.sysid,
             ekf_delay_s=cfg.ekf_delay_s,
@@ -217,22 +218,22 @@ class Simulator:
             self.boot_t = t  # the new boot's clock counts from the reset
         if t < self._back_at - 1e-9:
             return True
-        if self.reboot is not None:  # back: a new boot
-            old = self.autopilot
-            ap = self._boot()
-            ap.params.update(old.params)  # stored parameters survive (both autopilots save a PARAM_SET)
-            ap.home_x, ap.home_alt = old.home_x, old.home_alt
-            ap.boot_after_reset(t - self.boot_t, self.truth, *self._was, landed=self.landed)
-            self.autopilot = self.codec.ap = ap
-            self.codec.boot_t = self.boot_t
-            self.codec.mav.seq = 0
-            self.lockstep.await_ms = self.lockstep.answered_ms = -1  # the new boot's stamps start again
-            self._new_readings.clear()
-            self._fault(t, "end")
-            log.warning(
-                "autopilot back at t=%.2f s (%s, %s)", t, ap.mode.name, "armed" if ap.armed else "disarmed"
-            )
-            self.reboot = None
+        # back: a new boot
+        old = self.autopilot
+        ap = self._boot()
+        ap.params.update(old.params)  # stored parameters survive (both autopilots save a PARAM_SET)
+        ap.home_x, ap.home_alt = old.home_x, old.home_alt  # ArduPilot keeps home in its backup registers
+        ap.boot_after_reset(t - self.boot_t, self.truth, *self._was, landed=self.landed)
+        self.autopilot = self.codec.ap = ap
+        self.codec.boot_t = self.boot_t
+        self.codec.mav.seq = 0
+        self.lockstep.await_ms = self.lockstep.answered_ms = -1  # the new boot's stamps start again
+        self._new_readings.clear()
+        self._fault(t, "end")
+        log.warning(
+            "autopilot back at t=%.2f s (%s, %s)", t, ap.mode.name, "armed" if ap.armed else "disarmed"
+        )
+        self.reboot = None
         return False
 
     def _fault(self, t: float, phase: str) -> None:
