@@ -124,6 +124,7 @@ class AttitudeController:
         self.kp, self.kd = gains.kp * scale, gains.kd * scale
         self.inertia = inertia
         self.motor_tau = motor_tau_s
+        self._lag_dt, self._lag_a = 0.0, 0.0  # the step the lag factor exp(-dt / motor_tau_s) is for
         self.tau_max = torque_max_nm
         self.i_max = INTEGRATOR_IMAX * torque_max_nm
         self.reset()
@@ -148,7 +149,9 @@ class AttitudeController:
         if rate is not None:
             u, lagged, lag = self._out_old, self._lagged, self.motor_tau
             if lag > 0.0:  # the motors' torque over the step (exact for a first-order lag)
-                a = math.exp(-dt / lag)
+                if dt != self._lag_dt:
+                    self._lag_dt, self._lag_a = dt, math.exp(-dt / lag)
+                a = self._lag_a
                 delivered = u + (lagged - u) * lag / dt * (1.0 - a)
                 self._lagged = u + (lagged - u) * a
             else:
