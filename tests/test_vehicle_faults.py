@@ -64,12 +64,13 @@ def test_a_motor_at_95_percent_is_flown_with_no_ground_contact(flights, mode):
     assert m["min_clear"] > 25.0 and m["distance_flown_m"] >= 69.0, m
 
 
-def test_a_motor_at_80_percent_is_flown_with_no_ground_contact(flights):
+@pytest.mark.parametrize("mode", ["attitude", "position"])
+def test_a_motor_at_80_percent_is_flown_with_no_ground_contact(flights, mode):
     # 0.17 N m nose-down the loop does not command: the autopilot's pitch integrator takes it up
-    # (sitl.autopilot.control); without it the vehicle pitched away and was on the ground within 3.3 s
-    r = flights("attitude", front_rotor=0.8)
+    # (sitl.autopilot.control); without it the vehicle pitched away and was on the ground within 4 s
+    r = flights(mode, front_rotor=0.8)
     m = r.metrics
-    print(f"attitude front rotor 80 %: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
+    print(f"{mode} front rotor 80 %: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
     assert r.failure is None, r.failure
     assert m["min_clear"] > 25.0 and m["distance_flown_m"] >= 69.0, m
 
