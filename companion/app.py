@@ -4,7 +4,8 @@
 * ``self.pipeline`` (:mod:`companion.pipeline`) -- the stages, one pure control cycle per ``step``;
 * ``self.mission`` (:mod:`companion.mission`) -- the state machine (take off, engage, hand back, hold);
 * ``self.policy`` (:mod:`companion.policy`) -- live or replay;
-* ``self.telemetry`` (:mod:`companion.telemetry`) -- every log write.
+* ``self.telemetry`` (:mod:`companion.telemetry`) -- every log write;
+* ``self.calibrator`` (:mod:`companion.calibrator`) -- the vehicle model from the autopilot and in flight.
 
 ``spin_once()`` handles every pending message (the link's one read path) and returns how many;
 ``run()`` loops until ``done``. Each message: the link updates what it knows, ingest decodes it (a
@@ -12,23 +13,19 @@ range sample goes into the map), the mission steps, and a LOCAL_POSITION_NED (th
 autopilot time) is answered: with a control cycle when the plan is streamed. Replay feeds recorded
 messages through the same ``feed``.
 
-Calibration (live): the mission's :class:`~companion.mission.Calibrate` rebuilds the stages with the model
-calibrated from the autopilot's parameters (``self.calibration``); without a hover parameter, attitude mode
-measures the hover throttle in the first seconds of steady flight and rebuilds the controller with it.
-Each is a /calibration record (every number and its source, ``n_from``: from which inbound message it
-applies) and STATUSTEXT lines; replay applies the recorded ones where they were applied.
+Calibration: the mission's :class:`~companion.mission.Calibrate` goes to ``self.calibrator``
+(:mod:`companion.calibrator`), which rebuilds the stages with the calibrated model.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import time
 from collections import Counter
 
-from companion.config import AUTHORITY_MARGIN, CompanionConfig
-from companion.control.calibration import Calibration, HoverEstimator, calibrate
+from companion.calibrator import Calibrator
+from companion.config import CompanionConfig
 from companion.cycletime import CycleTimes
 from companion.link import encode
 from companion.link.facade import Link
@@ -96,9 +93,6 @@ class Companion:
             self._unanswered: Position | None = None  # the newest position report, not answered yet
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
-            self.calibration: Calibration | None = None  # the newest calibration (None: the file's model)
-            self._cal_read: Calibrate | None = None  # what the autopilot reported, for a measured hover
-            self._hover: HoverEstimator | None = None  # measuring hover (no hover parameter read)
             self.telemetry.config(cfg)
             lc = cfg.link
             self.link = Link(
@@ -112,6 +106,14 @@ class Companion:
                 on_send=lambda t, msg, n_in: self.telemetry.mavlink("out", t, msg, n_in),
                 on_recv=lambda t, msg, n_in: self.telemetry.mavlink("in", t, msg, n_in),
                 request_streams=self.policy.talks_to_autopilot,
+            )
+            self.calibrator = Calibrator(
+                cfg,
+                self.pipeline,
+                self.telemetry,
+                say=lambda text: self._event(text, "calibration"),
+                now=self._t,
+                n_in=lambda: self.link.counters["in"],
             )
         except BaseException:
             self.telemetry.close()
@@ -177,7 +179,7 @@ class Companion:
             elif isinstance(a, ReadParam):
                 self.mission.started(a, ops.read_param(a.param, a.tries))
             elif isinstance(a, Calibrate):
-                self._calibrate(a)
+                self.calibrator.apply(a)
             else:
                 raise TypeError(f"unknown mission action {a!r}")
 
@@ -188,60 +190,6 @@ class Companion:
 
     def _t(self) -> float:
         return self.link.t or 0.0
-
-    # --- calibration -----------------------------------------------------------------------------
-    def _calibrate(self, read: Calibrate, measured_hover: float | None = None) -> None:
-        """The vehicle model from the autopilot's parameters (and a hover measured in flight): the stages
-        rebuilt with it, every number and its source in /calibration, what came from where said in
-        STATUSTEXT. Without a hover parameter (attitude mode) the hover is measured in steady flight."""
-        attitude = self.cfg.controller.mode == CommandMode.ATTITUDE
-        cal = calibrate(self.cfg.vehicle, read.params, read.flavor, measured_hover, climb_limits=not attitude)
-        measured = measured_hover is not None
-        if not measured:
-            self._hover = None  # a new autopilot (reboot): measured again only if it has no hover either
-        n_from = self.link.counters["in"] + (1 if measured else 0)  # measured: after this cycle
-        v = cal.vehicle
-        if read.band_note:  # a band narrowed to the hold time: the plan keeps the feedback its margin
-            v = dataclasses.replace(
-                v, max_vert_accel_mps2=min(v.max_vert_accel_mps2, min(read.band) / AUTHORITY_MARGIN)
-            )
-            cal = dataclasses.replace(cal, vehicle=v)
-        self.calibration, self._cal_read = cal, read
-        self.pipeline.set_vehicle(v, band=read.band, controller_only=measured)
-        self.telemetry.calibration(
-            self._t(),
-            {
-                "n_from": n_from,
-                "kind": "measured" if measured else "parameters",
-                "flavor": read.flavor,
-                "vehicle": dataclasses.asdict(v),
-                "sources": dict(cal.sources),
-                "params": dict(read.params),
-                "unread": dict(read.unread),
-                "measured_hover": measured_hover,
-                "band_mps2": list(read.band),
-                "notes": list(cal.notes) + ([read.band_note] if read.band_note else []),
-            },
-        )
-        for name, why in () if measured else read.unread.items():
-            self._event(f"calibration: {name} not read ({why}): from the airframe file", "calibration")
-        for note in cal.notes if measured else (*cal.notes, read.band_note):
-            if note:
-                self._event(f"calibration: {note}", "calibration")
-        hover_from_file = dict(cal.sources).get("thrust_max_n", "").startswith("airframe")
-        if attitude and not measured and hover_from_file:
-            self._hover = HoverEstimator()
-            text = "calibration: no hover parameter: measuring hover in the first seconds of steady flight"
-            self._event(text, "calibration")
-
-    def _apply_recorded(self, row: dict) -> None:
-        """Replay: the recorded calibration, where the recording applied it."""
-        from companion.control.base import VehicleParams
-
-        vehicle = VehicleParams(**row["vehicle"])
-        band = tuple(row["band_mps2"]) if row.get("band_mps2") else None
-        self.pipeline.set_vehicle(vehicle, band=band, controller_only=row.get("kind") == "measured")
-        self.telemetry.calibration(self._t(), dict(row))
 
     # --- the loop --------------------------------------------------------------------------------
     def spin_once(self, max_messages: int = 100_000) -> int:
@@ -327,7 +275,7 @@ class Companion:
         if self._first is None and link.t is not None:
             self._first = (link.t, time.perf_counter())
         for row in self.policy.recorded_calibrations(link.counters["in"]):
-            self._apply_recorded(row)
+            self.calibrator.apply_recorded(row)
         self._drain_link_events()
         if link.generation != self._gen:
             self._gen = link.generation
@@ -385,12 +333,8 @@ class Companion:
             sev = SEV.MAV_SEVERITY_WARNING if source == "safety" else SEV.MAV_SEVERITY_NOTICE
             self._event(text, source=source, severity=sev)
         self._run(self.mission.after_cycle(snap, res.decision.action, res.decision.state))
-        if self._hover is not None and res.command.mode == CommandMode.ATTITUDE and self.state in FLYING:
-            throttle = float(res.command.thrust_n) / self.pipeline.vehicle.thrust_max_n
-            hover = self._hover.update(t, throttle, vs.pitch, vs.vz_up)
-            if hover is not None:  # from the next cycle on, with the measured thrust model
-                self._hover = None
-                self._calibrate(self._cal_read, measured_hover=hover)
+        if self.state in FLYING:
+            self.calibrator.after_cycle(t, res.command, vs)
 
     def _send_command(self, t: float, cmd, pos: Position) -> None:
         if cmd.mode == CommandMode.ATTITUDE:
@@ -456,7 +400,7 @@ class Companion:
             "ingest_accepted": dict(self.pipeline.ingest.accepted),
             "ingest_rejected": dict(self.pipeline.ingest.rejected),
             "filter": dict(self.pipeline.estimator.counters),
-            "calibration": None if self.calibration is None else list(self.calibration.notes),
+            "calibration": None if (c := self.calibrator.calibration) is None else list(c.notes),
         }
 
     def close(self) -> None:
