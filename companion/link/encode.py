@@ -16,6 +16,7 @@ Flavor rules (what the autopilots do, observed on ArduCopter 4.7 and PX4 1.17 SI
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from enum import StrEnum
@@ -81,6 +82,7 @@ INTENT_MODES = {
 }
 
 
+@functools.lru_cache(maxsize=256)  # a pure lookup, asked several times per message (6 % of a flight)
 def mode_name(flavor: Flavor, custom_mode: int) -> str:
     """Human name of a heartbeat's custom_mode (``"MODE(1234)"`` when unknown)."""
     if flavor is Flavor.ARDUPILOT:
