@@ -25,6 +25,9 @@ from tools.fly import Scenario, fly
 
 pytestmark = pytest.mark.loopback
 
+# take-off is not the subject here (tests/test_takeoff_*.py, the UDP and PX4 flights below fly it): start
+# as the thesis did, airborne at the clearance and the asked speed, and log no messages
+AIR = {"start": "airborne", "log_messages": False}
 STEP_M = 5.0
 NOISE_M = 0.5
 REPLICAS = ["gaussian", "cubic", "linear", "mpc_path", "none"]
@@ -54,7 +57,7 @@ def check_common(res, margin_m: float = NOISE_M) -> None:
 @pytest.mark.parametrize("controller", ["lqi", "mpc"])
 @pytest.mark.parametrize("planner", REPLICAS)
 def test_thesis_replicas_follow_the_step(tmp_path, planner, controller):
-    scn = Scenario(planner=planner, controller=controller, noise="none", bounded_authority=False)
+    scn = Scenario(planner=planner, controller=controller, noise="none", bounded_authority=False, **AIR)
     res = fly(scn, out_dir=tmp_path)
     check_common(res)
     assert res.metrics["rms_err"] < hold_rms(res), (res.metrics, hold_rms(res))
@@ -70,7 +73,8 @@ def test_thesis_replicas_with_pid(tmp_path, planner):
     # highest known terrain + safe clearance (not the overshooting vehicle's altitude): 1 m more of dip
     # (gaussian: 34.2 m).
     res = fly(
-        Scenario(planner=planner, controller="pid", noise="none", bounded_authority=False), out_dir=tmp_path
+        Scenario(planner=planner, controller="pid", noise="none", bounded_authority=False, **AIR),
+        out_dir=tmp_path,
     )
     check_common(res, margin_m=1.0)
     assert res.metrics["max_err"] < 2 * STEP_M, res.metrics
@@ -79,7 +83,7 @@ def test_thesis_replicas_with_pid(tmp_path, planner):
 
 @pytest.mark.parametrize("controller", ["pid", "mpc"])
 def test_qp_looks_ahead(tmp_path, controller):
-    res = fly(Scenario(planner="qp", controller=controller), out_dir=tmp_path)
+    res = fly(Scenario(planner="qp", controller=controller, **AIR), out_dir=tmp_path)
     check_common(res)
     m = res.metrics
     assert m["min_clear"] >= res.scenario.clearance_m - 3.0, m
@@ -88,13 +92,13 @@ def test_qp_looks_ahead(tmp_path, controller):
 
 def test_qp_with_lqi(tmp_path):
     # The thesis (Sec. 4.4) finds LQI slow to track; it still must beat holding altitude.
-    res = fly(Scenario(planner="qp", controller="lqi"), out_dir=tmp_path)
+    res = fly(Scenario(planner="qp", controller="lqi", **AIR), out_dir=tmp_path)
     check_common(res)
     assert res.metrics["rms_err"] < hold_rms(res), (res.metrics, hold_rms(res))
 
 
 def test_same_seed_same_metrics(tmp_path):
-    scn = Scenario(planner="qp", controller="mpc", seed=7)
+    scn = Scenario(planner="qp", controller="mpc", seed=7, **AIR)
     a = fly(scn, out_dir=tmp_path / "a").metrics
     b = fly(scn, out_dir=tmp_path / "b").metrics
     assert a == b
@@ -122,7 +126,7 @@ def test_position_mode_every_planner(tmp_path, planner):
     # The autopilot's own controller tracks the altitude target (climb rate shaped by the
     # flavor's WPNAV_SPEED_UP/DN), so a reactive reference is not better than holding altitude;
     # only the look-ahead plan starts the climb early enough to beat it.
-    res = fly(Scenario(planner=planner, mode="position"), out_dir=tmp_path)
+    res = fly(Scenario(planner=planner, mode="position", **AIR), out_dir=tmp_path)
     check_common(res)
     if planner == "qp":
         assert res.metrics["min_clear"] >= res.scenario.clearance_m - 3.0, res.metrics
@@ -131,7 +135,7 @@ def test_position_mode_every_planner(tmp_path, planner):
 
 @pytest.mark.parametrize("mode", ["attitude", "position"])
 def test_px4_flavor_flies_the_step(tmp_path, mode):
-    res = fly(Scenario(flavor="px4", mode=mode), out_dir=tmp_path)
+    res = fly(Scenario(flavor="px4", mode=mode, **AIR), out_dir=tmp_path)
     check_common(res)
     assert res.metrics["min_clear"] >= res.scenario.clearance_m - 3.0, res.metrics
     assert res.metrics["rms_err"] < 0.7 * hold_rms(res), (res.metrics, hold_rms(res))
@@ -140,7 +144,7 @@ def test_px4_flavor_flies_the_step(tmp_path, mode):
 @pytest.mark.parametrize("controller", ["pid", "lqi"])
 def test_thesis_controllers_within_bounded_authority_never_touch_the_ground(tmp_path, controller):
     # the price of bounded authority for controllers without anti-windup: measured, not hidden
-    res = fly(Scenario(planner="gaussian", controller=controller, noise="none"), out_dir=tmp_path)
+    res = fly(Scenario(planner="gaussian", controller=controller, noise="none", **AIR), out_dir=tmp_path)
     m = res.metrics
     assert res.status.startswith("done: holding") and not m["crash"], res.status
     assert m["distance_m"] > 0.95 * res.scenario.distance_m

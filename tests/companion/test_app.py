@@ -15,13 +15,17 @@ def make(flavor="ardupilot", log_path=None, ap_kw=None, **ov):
         sections.setdefault(section, {})[k] = value
     a, b = pipe_pair()
     ap = ScriptedAutopilot(a, flavor=flavor, terrain=lambda x: 5.0 if x > 30 else 0.0, **(ap_kw or {}))
-    comp = Companion(load_config(None, sections), b, log_path=log_path)
+    # the companion's own clock advances with the script (fly()), not with the wall: a loaded machine
+    # would otherwise make a scripted 10 ms look like a stall (its stale-data rule)
+    ap.wall = [0.0]
+    comp = Companion(load_config(None, sections), b, log_path=log_path, clock=lambda: ap.wall[0])
     return ap, comp
 
 
 def fly(ap, comp, seconds, until=None):
     for _ in range(int(round(seconds / 0.01))):
         ap.step(0.01)
+        ap.wall[0] += 0.01
         comp.spin_once()
         if comp.done or (until is not None and until()):
             break
