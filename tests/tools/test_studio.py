@@ -1,5 +1,6 @@
-"""The studio's server side: options from the registries, every terrain x planner x controller flown through
-the studio, its metrics equal tools.fly's, Save/downloads, replay, field mode, and bad input from the page."""
+"""The studio's server side: options from the registries, every pair of terrain, planner and controller
+flown through the studio, its metrics equal tools.fly's, Save/downloads, replay, field mode, and bad input
+from the page."""
 
 from __future__ import annotations
 
@@ -75,11 +76,32 @@ def test_a_new_preset_or_planner_appears_in_the_page_by_itself(tmp_path, monkeyp
     assert (scn.preset, scn.planner) == ("heavy_lifter", "hover")
 
 
+def pairwise(terrains: list[str], planners: list[str], controllers: list[str]) -> list[tuple[str, str, str]]:
+    """Every terrain x planner, the controller rotated so that every planner x controller and every
+    terrain x controller pair is flown too (8 x 7 = 56 flights for the 224 triples: the studio's wiring
+    takes each choice on its own, and a pair that flies is flown; the triples are the thesis tables' and
+    the loopback tests' subject)."""
+    return [
+        (t, p, controllers[(i + j) % len(controllers)])
+        for i, t in enumerate(terrains)
+        for j, p in enumerate(planners)
+    ]
+
+
+COMBINATIONS = pairwise(list(PROFILES), PLANNERS.names(), CONTROLLERS.names())
+
+
+def test_the_combinations_cover_every_pair_of_choices():
+    terrains, planners, controllers = list(PROFILES), PLANNERS.names(), CONTROLLERS.names()
+    assert len(terrains) >= len(controllers) and len(planners) >= len(controllers)  # what the rotation needs
+    for a, b, names in ((0, 1, (terrains, planners)), (0, 2, (terrains, controllers)),
+                        (1, 2, (planners, controllers))):  # fmt: skip
+        assert {(c[a], c[b]) for c in COMBINATIONS} == {(x, y) for x in names[0] for y in names[1]}
+
+
 @pytest.mark.loopback
-@pytest.mark.parametrize("controller", CONTROLLERS.names())
-@pytest.mark.parametrize("planner", PLANNERS.names())
-@pytest.mark.parametrize("terrain", list(PROFILES))
-def test_studio_flies_every_combination(tmp_path, terrain, planner, controller):
+@pytest.mark.parametrize("terrain, planner, controller", COMBINATIONS)
+def test_studio_flies_every_pair_of_choices(tmp_path, terrain, planner, controller):
     end = fly_in_studio(
         Bench(tmp_path), {**SHORT, "terrain": terrain, "planner": planner, "controller": controller}
     )
