@@ -16,8 +16,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/python -m tools.demo $(ARGS)
 
+# on every core (pytest-xdist); the few tests that measure wall-clock rates run after, alone
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto -m "not realtime"
+	$(BIN)/python -m pytest -q -m realtime
 
 # The studio's browser test drives Debian's Chromium through its own chromedriver (selenium downloads
 # nothing). Installed when missing and we are root with apt-get (CI); otherwise that test says why it skips.
@@ -29,7 +31,7 @@ browser:
 	else echo "browser: no /usr/bin/chromium + chromedriver and cannot apt-get them (not root): the studio browser test will skip"; fi
 
 test-quick: $(STAMP)
-	$(BIN)/python -m pytest -q -m "not loopback"
+	$(BIN)/python -m pytest -q -n auto -m "not loopback and not realtime"
 
 lint: $(STAMP)
 	$(BIN)/ruff check companion sitl tools tests

@@ -27,7 +27,8 @@ from tests.integration._procs import (
 )
 from tests.integration.ptylink import PtyLink
 
-pytestmark = pytest.mark.integration
+# paced by the wall clock at the emulated baud rate and measuring it: `make test` runs these alone (realtime)
+pytestmark = [pytest.mark.integration, pytest.mark.realtime]
 CONTROL = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR")
 
 
