@@ -42,6 +42,8 @@ def _independent_first_move(z, v, ref, u_last):
         du = np.diff(np.concatenate([[u_last], u]))
         return np.concatenate([3.0 - du, 3.0 + du])
 
+    diff = np.eye(N) - np.eye(N, k=-1)  # du = diff @ u - [u_last, 0, ...]: the slew rows are linear
+
     u0 = np.full(N, u_last)
     res = minimize(
         cost,
@@ -49,7 +51,7 @@ def _independent_first_move(z, v, ref, u_last):
         jac=grad,
         method="SLSQP",
         bounds=[(0.0, 100.0)] * N,
-        constraints=[{"type": "ineq", "fun": slew}],
+        constraints=[{"type": "ineq", "fun": slew, "jac": lambda u: np.vstack([-diff, diff])}],
         options={"ftol": 1e-15, "maxiter": 1000},
     )
     assert res.success, res.message
