@@ -144,9 +144,9 @@ def test_a_full_disk_is_refused_before_take_off(tmp_path, monkeypatch, capsys):
     assert len(err) == 1 and "MB free on its disk" in err[0]
 
 
-def _flight(tmp_path, name, slow_sink):
-    """40 m of the step in position mode over a scripted ArduPilot (in GUIDED in the air); every setpoint
-    the autopilot received. ``slow_sink``: every record's disk write takes 2 ms (a stalled SD card)."""
+def _flight(tmp_path, name, slow_sink, flavor="ardupilot", mode="position"):
+    """40 m of the step over a scripted autopilot (in its offboard mode in the air); every setpoint the
+    autopilot received. ``slow_sink``: every record's disk write takes 2 ms (a stalled SD card)."""
     from companion.app import Companion
     from companion.config import load_config
     from companion.link.memory import pipe_pair
@@ -154,9 +154,15 @@ def _flight(tmp_path, name, slow_sink):
 
     a, b = pipe_pair()
     step = lambda x: 5.0 if 20 < x < 40 else 0.0  # noqa: E731
-    ap = ScriptedAutopilot(a, terrain=step, alt=40.0, mode="GUIDED", armed=True)
-    cfg = load_config(None, {"planner": {"name": "gaussian"}, "mission": {"distance_m": 40.0}})
-    comp = Companion(cfg, b, log_path=tmp_path / f"{name}.mcap")
+    offboard = "GUIDED" if flavor == "ardupilot" else "OFFBOARD"
+    ap = ScriptedAutopilot(a, flavor=flavor, terrain=step, alt=40.0, mode=offboard, armed=True)
+    sections = {"planner": {"name": "gaussian"}, "mission": {"distance_m": 40.0}}
+    if mode == "attitude":
+        sections["controller"] = {"name": "pid", "mode": "attitude"}
+    wall = [0.0]  # the companion's clock runs with the script: the machine's load cannot make data stale
+    comp = Companion(
+        load_config(None, sections), b, log_path=tmp_path / f"{name}.mcap", clock=lambda: wall[0]
+    )
     comp.log.max_queued = 200
     comp.log.lossless = not slow_sink  # the reference flight keeps every record, whatever the machine's load
     if slow_sink:
@@ -169,6 +175,7 @@ def _flight(tmp_path, name, slow_sink):
         comp.log.mcap.write_bytes = slow
     for _ in range(3000):
         ap.step(0.01)
+        wall[0] += 0.01
         comp.spin_once()
         if comp.done:
             break
@@ -176,10 +183,16 @@ def _flight(tmp_path, name, slow_sink):
     return [m.to_dict() for m in ap.setpoints], comp.log.stats, comp.status
 
 
-def test_a_slow_log_disk_changes_nothing_the_vehicle_sees(tmp_path):
-    fast, fast_stats, fast_status = _flight(tmp_path, "fast", slow_sink=False)
-    slow, slow_stats, slow_status = _flight(tmp_path, "slow", slow_sink=True)
-    assert fast_status == slow_status and fast_status.startswith("done")
+@pytest.mark.parametrize("mode", ["position", "attitude"])
+@pytest.mark.parametrize("flavor", ["ardupilot", "px4"])
+def test_a_slow_log_disk_changes_nothing_the_vehicle_sees(tmp_path, flavor, mode):
+    fast, fast_stats, fast_status = _flight(tmp_path, "fast", False, flavor, mode)
+    slow, slow_stats, slow_status = _flight(tmp_path, "slow", True, flavor, mode)
+    # position mode flies the 40 m in the 30 s; the scripted autopilot's attitude model is slower (engaged)
+    assert fast_status == slow_status and fast_status.startswith(("done", "engaged")), (
+        fast_status,
+        slow_status,
+    )
     assert len(fast) > 300 and slow == fast  # every setpoint, bit for bit
     # the stalled disk: records dropped (counted, and said in the log), everything queued still written
     assert slow_stats["dropped"] > 0 and slow_stats["written"] == slow_stats["queued"]
