@@ -66,8 +66,11 @@ def test_ardupilot_goes_silent_with_the_motors_off_and_comes_back_armed_in_guide
     assert abs(vz[-1][1]) < 1.0 and sim.truth.alt > 40.0 - 2.0  # held, not fallen
     # the new boot: time_boot_ms from the reset, armed in GUIDED (ArduPilot's watchdog restore)
     after = [(t, m) for t, m in got if t > 1.3 - 1e-6]
-    stamped = [m for _, m in after if hasattr(m, "time_boot_ms")]
-    assert stamped[0].time_boot_ms == pytest.approx(300, abs=15)
+    stamped = [(t, m) for t, m in after if hasattr(m, "time_boot_ms")]
+    assert stamped[0][1].time_boot_ms == pytest.approx(300, abs=15)
+    # every stream, the rangefinder's too, counts from the reset (1 s of simulated time)
+    assert {m.get_type() for _, m in stamped} >= {"ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR"}
+    assert all(abs(m.time_boot_ms - (t - 1.0) * 1000.0) <= 20 for t, m in stamped)
     hb = next(m for _, m in after if m.get_type() == "HEARTBEAT")
     assert hb.custom_mode == 4 and hb.base_mode & P.SAFETY_ARMED  # GUIDED, armed
     texts = [m.text for _, m in after if m.get_type() == "STATUSTEXT"]
