@@ -141,6 +141,7 @@ def test_low_clearance_scenarios_are_valid_and_file_terrains_make_flat_names(tmp
         Scenario(physics="full", thrust_limits=False, flavor="px4", mode="position", controller="position",
                  clearance_m=5.0, noise="none", filter="lowpass", planner="gaussian"),
         Scenario(rf_faults="dropout@8+10 spike@20+1:30"),  # faults reach the in-process SITL too
+        Scenario(reboot="12+0.5"),  # and the autopilot reboot
     ],
 )  # fmt: skip
 def test_direct_in_process_configs_are_what_the_two_processes_parse(tmp_path, scn):
