@@ -55,6 +55,8 @@ FAULTS = (  # (label, spec with {t} for the start)
     ("link: duplication 5 %", "link:dup=0.05,from={t}"),
     ("link: garbage bursts 2 %", "link:garbage=0.02,from={t}"),
     ("link: outage 2 s", "link:outage={t}+2"),
+    # the autopilot reboots mid-flight (a watchdog reset: silent for the gap, then a new boot)
+    ("autopilot reboot 0.3 s", "reboot:{t}+0.3"),  # longer unpowered gaps fall out of the sky whatever
     # the companion process stalls (a GC pause, a blocked write, CPU starvation)
     *((f"companion stall {s:g} s", f"stall:{s:g}") for s in (0.2, 1.0, 5.0)),  # 0.5 and 2 s: tests
 )
@@ -89,6 +91,8 @@ def scenarios(presets, terrains, modes, flavors, faults=FAULTS) -> list[tuple[st
                         )  # fmt: skip
                         if spec_t.startswith("stall:"):
                             scn = StallScenario(**kw, stall_s=float(spec_t[len("stall:") :]))
+                        elif spec_t.startswith("reboot:"):
+                            scn = Scenario(**kw, reboot=spec_t[len("reboot:") :])
                         elif spec_t.startswith("link:"):
                             scn = Scenario(**kw, link_faults=spec_t[len("link:") :])
                         else:
@@ -101,6 +105,11 @@ def _fault_window(scn: Scenario) -> tuple[float, float] | None:
     """(start, end) s of the scenario's fault; end = inf for a link fault that lasts to the flight's end."""
     if isinstance(scn, StallScenario):
         return FAULT_AT_S, FAULT_AT_S + scn.stall_s
+    if scn.reboot:
+        from sitl.autopilot.reboot import parse_reboot
+
+        rb = parse_reboot(scn.reboot)
+        return rb.at_s, rb.at_s + rb.gap_s
     if scn.link_faults:
         from sitl.linkfaults import LinkFaults
 
@@ -345,6 +354,8 @@ def _family(label: str) -> str:
         return "link"
     if label.startswith("companion stall"):
         return "companion stall"
+    if label.startswith("autopilot reboot"):
+        return "autopilot reboot"
     return "rangefinder" if label != "none" else "none"
 
 
@@ -375,7 +386,7 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
             f"  - {preset}: {vs.count('ok')} ok, {vs.count('held')} held, "
             f"{len(vs) - vs.count('ok') - vs.count('held')} failed ({short} short of the distance)."
         )
-    for fam in ("rangefinder", "link", "companion stall"):
+    for fam in ("rangefinder", "link", "autopilot reboot", "companion stall"):
         ix = [i for i, r in enumerate(rows) if _family(r["fault"]) == fam]
         if not ix:
             continue
@@ -423,6 +434,7 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
         f"the fault starts {FAULT_AT_S:g} s in. Rangefinder faults: `sitl --rf-fault`, recorded on the "
         "truth log's `/faults`. Link faults (`link: ...`): `sitl.linkfaults` on both directions of the "
         "link, seeded, recorded on `/link_faults`; all but the outage last to the end of the flight. "
+        "Autopilot reboots: `sitl --reboot-at T+D` (silent for D s, then a new boot). "
         "Companion stalls: the companion is not run for the stall while the SITL flies the last setpoint "
         "on and the reports queue (a GC pause, a blocked write, CPU starvation); PX4 flies with "
         "COM_OBL_RC_ACT = 5 (an offboard loss holds, as the companion advises). "
