@@ -60,6 +60,7 @@ def test_the_matrix_covers_every_fault_mode_flavor_terrain_and_airframe():
     assert links == {"loss", "latency", "jitter", "reorder", "dup", "garbage", "outage"}
     stalls = sorted({s.stall_s for _, s in cases if isinstance(s, StallScenario)})
     assert stalls == [0.2, 1.0, 5.0]
+    assert {s.reboot for _, s in cases if s.reboot} == {"8.0+0.3"}  # the autopilot's watchdog reset
     assert all(s.controller == ("mpc" if s.mode == "attitude" else "position") for _, s in cases)
 
 
