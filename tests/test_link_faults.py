@@ -142,12 +142,6 @@ def test_a_constant_latency_beyond_the_stale_bound_is_seen_as_stale(tmp_path):
     assert "stale:" in r["events"], r["events"]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="a duplicated PARAM_VALUE answering the read arrives after the PARAM_SET and is taken as its "
-    "verification: 'autopilot kept GUID_OPTIONS = 0 after PARAM_SET 8', attitude mode refused "
-    "(companion/link/ops.py ParamBitOp fails on the first stale answer instead of setting again)",
-)
 def test_a_lossy_link_from_the_start_does_not_abort_the_set_up(tmp_path):
     r = faulty_flight(tmp_path, LOSSY.replace(",from=1", ""))
     check_safe(r)

@@ -234,7 +234,13 @@ class ArmOp(CommandOp):
 
 
 class ParamBitOp(Op):
-    """Make sure bits ``mask`` of int parameter ``param`` are set: read, set if needed, verify."""
+    """Make sure bits ``mask`` of int parameter ``param`` are set: read, set if needed, verify.
+
+    A PARAM_VALUE is not tied to the request it answers: on a link that duplicates or reorders, the
+    answer to the read can arrive after the PARAM_SET. So an answer without the bits is not the verdict
+    on a set: the set is sent again (as pymavlink's ``mavset`` and ground stations resend a PARAM_SET
+    until its PARAM_VALUE comes), and only ``max_tries`` PARAM_SETs all answered without the bits fail.
+    """
 
     def __init__(self, param: str, mask: int, max_tries: int | None = 5):
         super().__init__(f"set {param} |= {mask}", max_tries=max_tries)
@@ -242,6 +248,7 @@ class ParamBitOp(Op):
         self.mask = mask
         self.value: int | None = None
         self._set_value: int | None = None
+        self._answered_without = False  # a PARAM_VALUE without the bits came after a PARAM_SET
 
     def key(self):
         return ("param", self.param)
@@ -264,8 +271,17 @@ class ParamBitOp(Op):
             )
 
     def timeout_message(self) -> str:
-        what = "PARAM_SET" if self._set_value is not None else "PARAM_REQUEST_READ"
-        return f"no PARAM_VALUE for {self.param} after {self.tries} tries of {what}"
+        if self._set_value is None:
+            return f"no PARAM_VALUE for {self.param} after {self.tries} tries of PARAM_REQUEST_READ"
+        if self._answered_without:
+            return self._kept_message()
+        return f"no PARAM_VALUE for {self.param} after {self.tries} tries of PARAM_SET"
+
+    def _kept_message(self) -> str:
+        return (
+            f"autopilot kept {self.param} = {self.value} after {self.tries} PARAM_SETs of {self._set_value} "
+            f"(bits {self.mask} not set)"
+        )
 
     def on_message(self, link: Link, msg) -> None:
         if not _is_param(msg, self.param):
@@ -278,12 +294,15 @@ class ParamBitOp(Op):
             self.done()
         elif self._set_value is None:
             self._set_value = self.value | self.mask
+            self.tries = 0  # the sets have tries of their own
             self._send(link)
-        else:
-            self.fail(
-                f"autopilot kept {self.param} = {self.value} after PARAM_SET {self._set_value} "
-                f"(bits {self.mask} not set)"
-            )
+        elif self.max_tries is not None and self.tries >= self.max_tries:
+            self._answered_without = True
+            self.fail(self._kept_message())
+        else:  # an old answer (to the read, or to an earlier set) or a refusal: set again
+            self._answered_without = True
+            log.info("%s: PARAM_VALUE %d without the bits, set again", self.name, self.value)
+            self._send(link)
 
 
 def _is_param(msg, param: str) -> bool:

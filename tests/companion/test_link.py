@@ -139,8 +139,9 @@ def test_statustext_chunks_of_50():
 class GuidOptionsAutopilot:
     """Just enough ArduPilot to answer the parameter protocol."""
 
-    def __init__(self, end, value=0, settable=True):
+    def __init__(self, end, value=0, settable=True, copies=1):
         self.end, self.value, self.settable, self.sets = end, value, settable, []
+        self.copies = copies  # each answer sent this many times (a link that duplicates)
 
     def step(self):
         for m in drain(self.end):
@@ -149,14 +150,15 @@ class GuidOptionsAutopilot:
                 if self.settable:
                     self.value = int(m.param_value)
             if m.get_type() in ("PARAM_SET", "PARAM_REQUEST_READ") and m.param_id == "GUID_OPTIONS":
-                self.end.mav.param_value_send(
-                    b"GUID_OPTIONS", float(self.value), M.MAV_PARAM_TYPE_INT32, 1, 0
-                )
+                for _ in range(self.copies):
+                    self.end.mav.param_value_send(
+                        b"GUID_OPTIONS", float(self.value), M.MAV_PARAM_TYPE_INT32, 1, 0
+                    )
 
 
 @pytest.mark.parametrize(
     "start,settable,ok,sets",
-    [(0, True, True, [8.0]), (1, True, True, [9.0]), (8, True, True, []), (0, False, False, [8.0])],
+    [(0, True, True, [8.0]), (1, True, True, [9.0]), (8, True, True, []), (0, False, False, [8.0] * 5)],
 )
 def test_guid_options_bit3_set_and_verified(start, settable, ok, sets):
     a, b = pipe_pair()
@@ -165,13 +167,47 @@ def test_guid_options_bit3_set_and_verified(start, settable, ok, sets):
     link.poll()
     ap = GuidOptionsAutopilot(a, start, settable)
     op = link.ensure_param_bits("GUID_OPTIONS", encode.GUID_OPTIONS_THRUST_BIT)
-    for _ in range(5):
+    for _ in range(8):
         ap.step()
         link.poll()
     assert op.ok is ok and not op.pending
-    assert ap.sets == sets  # read first; set only when needed, keeping the other bits
+    # read first; set only when needed, keeping the other bits; a refusal only after 5 sets
+    assert ap.sets == sets
     if not ok:
-        assert "GUID_OPTIONS" in op.error and "bits 8 not set" in op.error
+        assert op.error == "autopilot kept GUID_OPTIONS = 0 after 5 PARAM_SETs of 8 (bits 8 not set)"
+
+
+def test_a_duplicated_answer_to_the_read_is_not_the_verdict_on_the_set():
+    # the read's answer, duplicated, arrives after the PARAM_SET: the set is sent again, not failed
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a)
+    link.poll()
+    ap = GuidOptionsAutopilot(a, 1, copies=2)
+    op = link.ensure_param_bits("GUID_OPTIONS", encode.GUID_OPTIONS_THRUST_BIT)
+    for _ in range(3):
+        ap.step()
+        link.poll()
+    assert op.ok and op.value == 9 and ap.value == 9
+    assert ap.sets == [9.0, 9.0]  # one set per answer without the bit, both keeping bit 0
+
+
+def test_an_unanswered_param_set_is_resent_and_times_out_by_name():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a)
+    link.poll()
+    op = link.ensure_param_bits("GUID_OPTIONS", 8)
+    drain(a)
+    a.mav.param_value_send(b"GUID_OPTIONS", 0.0, M.MAV_PARAM_TYPE_INT32, 1, 0)  # the read's answer
+    link.poll()
+    sets = []
+    for _ in range(12):  # no answer to any PARAM_SET: one again every two heartbeats, 5 in all
+        hb(a)
+        link.poll()
+        sets += [m.param_value for m in drain(a) if m.get_type() == "PARAM_SET"]
+    assert sets == [8.0] * 5 and op.state == "failed"
+    assert op.error == "no PARAM_VALUE for GUID_OPTIONS after 5 tries of PARAM_SET"
 
 
 def test_param_timeout_is_a_clear_error():
