@@ -9,8 +9,8 @@ stream per (seed, direction), so a flight in lockstep is the same for a seed:
   larger than the datagram spacing reorders them);
 * ``reorder``: the probability a datagram is held back and delivered right after the next one;
 * ``duplicate``: the probability a datagram is delivered twice;
-* ``garbage``: the probability a burst of 1..``garbage_bytes`` random bytes arrives before a datagram
-  (some bursts start with the MAVLink 2 start byte);
+* ``garbage``: the probability a burst of ``garbage_n`` garbage datagrams, each 1..``garbage_bytes``
+  random bytes, arrives before a datagram (some start with the MAVLink 2 start byte);
 * ``start_s``: the faults above act from this time of the clock on (a fault mid-flight, after the
   set-up);
 * ``outages``: windows ``(start_s, duration_s)`` of the clock in which nothing arrives (both directions
@@ -53,6 +53,7 @@ _KEYS = {  # spec key -> field
     "duplicate": "duplicate",
     "garbage": "garbage",
     "garbage_bytes": "garbage_bytes",
+    "garbage_n": "garbage_n",
     "outage": "outages",
     "seed": "seed",
     "from": "start_s",
@@ -72,6 +73,7 @@ class LinkFaults:
     duplicate: float = 0.0
     garbage: float = 0.0
     garbage_bytes: int = 64
+    garbage_n: int = 1
     outages: tuple[tuple[float, float], ...] = ()
     seed: int = 0
     start_s: float = 0.0
@@ -86,8 +88,9 @@ class LinkFaults:
                 raise LinkFaultError(f"link fault {name} must be in [0, 60) s, not {getattr(self, name)}")
         if self.start_s < 0.0:
             raise LinkFaultError(f"link fault from must be >= 0 s, not {self.start_s}")
-        if self.garbage_bytes < 1:
-            raise LinkFaultError(f"link fault garbage_bytes must be >= 1, not {self.garbage_bytes}")
+        for name in ("garbage_bytes", "garbage_n"):
+            if getattr(self, name) < 1:
+                raise LinkFaultError(f"link fault {name} must be >= 1, not {getattr(self, name)}")
         for start, dur in self.outages:
             if start < 0.0 or dur <= 0.0:
                 raise LinkFaultError(f"link outage {start}+{dur}: start must be >= 0 s and duration > 0 s")
@@ -151,6 +154,14 @@ class FaultyEnd:
         if self._pending is not None:
             link.pending = self.pending
 
+    def detach(self) -> None:
+        """Take the faults off: the link's input as it was (what is held back is dropped)."""
+        self.link.recv = self._recv
+        if self._pending is not None:
+            self.link.pending = self._pending
+        self._held.clear()
+        self._back = None
+
     def _note(self, t: float, kind: str, n: int, **extra) -> None:
         self.counts[kind] += 1
         if self._record is not None:
@@ -176,12 +187,13 @@ class FaultyEnd:
             self._note(now, "loss", len(data))
             return
         if f.garbage and rng.random() < f.garbage:
-            n = rng.randint(1, f.garbage_bytes)
-            burst = bytes(rng.getrandbits(8) for _ in range(n))
-            if rng.random() < 0.5:
-                burst = b"\xfd" + burst[1:]
-            self._note(now, "garbage", n)
-            self._push(now, burst)
+            for _ in range(f.garbage_n):
+                n = rng.randint(1, f.garbage_bytes)
+                burst = rng.randbytes(n)
+                if rng.random() < 0.5:
+                    burst = b"\xfd" + burst[1:]
+                self._note(now, "garbage", n)
+                self._push(now, burst)
         delay = f.latency_s + (rng.uniform(0.0, f.jitter_s) if f.jitter_s else 0.0)
         if delay > 0.0:
             self._note(now, "delay", len(data), delay_s=delay)

@@ -10,6 +10,7 @@ import enum
 import logging
 import os
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -58,6 +59,37 @@ def open_connection(
         raise LinkError(f"cannot open MAVLink connection {conn!r}: {e}") from e
 
 
+def is_datagram_link(mav) -> bool:
+    """Whether ``mav`` delivers whole datagrams (UDP, the in-memory pipe): a MAVLink frame never spans two,
+    so each one is parsed on its own. Serial and TCP are byte streams: a frame may arrive in pieces."""
+    return isinstance(mav, mavutil.mavudp) or getattr(mav, "datagrams", False)
+
+
+def parse_datagram(mav, data: bytes) -> list:
+    """Every message (BAD_DATA included) in one datagram, parsed by pymavlink's parser from a fresh state:
+    an unfinished frame left over from garbage before it cannot swallow the frames of the next datagram.
+    What is left unparsed at the end (a frame cut short, a garbage header) comes back as one BAD_DATA."""
+    parser = mav.mav
+    _reset_parser(parser)
+    out = parser.parse_buffer(data) or []
+    left = parser.buf_len()
+    if left:
+        out.append(
+            mavlink.MAVLink_bad_data(parser.buf[parser.buf_index :], "frame cut short at datagram end")
+        )
+        parser.total_receive_errors += 1
+    _reset_parser(parser)
+    return out
+
+
+def _reset_parser(parser) -> None:
+    """pymavlink's parse state as a new ``MAVLink`` object has it (its buffer and the length it expects)."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+
+
 class Connection:
     """Bytes in and out, counted; the own heartbeat; link loss. Knows nothing about the autopilot's state."""
 
@@ -84,6 +116,8 @@ class Connection:
         self._event = event or (lambda text, level=logging.INFO: None)
         self.state = LinkState.CONNECTING
         self.counters = {"in": 0, "out": 0, "bad_data": 0, "heartbeats": 0, "link_lost": 0}
+        self.datagrams = is_datagram_link(self.mav)
+        self._parsed: deque = deque()  # messages of the datagram being read, not yet handed over
         self._autopilot_time = autopilot_time
         self._last_hb_clock: float | None = None
         self._last_own_hb_t: float | None = None
@@ -125,13 +159,30 @@ class Connection:
         self._last_own_hb_clock = self.clock()
 
     # --- in ----------------------------------------------------------------------------------------
+    def _next(self):
+        """The next message read (or None): a byte stream through pymavlink's ``recv_msg``; a datagram link
+        one datagram at a time, each parsed on its own (:func:`parse_datagram`)."""
+        if not self.datagrams:
+            return self.mav.recv_msg()
+        while not self._parsed:
+            self.mav.pre_message()
+            data = self.mav.recv()
+            if not data:
+                return None
+            if self.mav.first_byte:
+                self.mav.auto_mavlink_version(data)
+            for msg in parse_datagram(self.mav, data):
+                self.mav.post_message(msg)
+                self._parsed.append(msg)
+        return self._parsed.popleft()
+
     def receive(self, max_messages: int) -> Iterator:
         """Every pending message (non-blocking, at most ``max_messages``), counted; BAD_DATA and read
         errors counted and skipped."""
         n = 0
         while n < max_messages and not self.closed:
             try:
-                msg = self.mav.recv_msg()
+                msg = self._next()
             except Exception as e:  # a broken socket / serial read: counted, the loop goes on
                 self.counters["bad_data"] += 1
                 log.warning("link read failed: %s", e)
@@ -186,4 +237,12 @@ class Connection:
             log.debug("close: %s", e)
 
 
-__all__ = ["COMPANION_COMPONENT", "Connection", "LinkError", "LinkState", "open_connection"]
+__all__ = [
+    "COMPANION_COMPONENT",
+    "Connection",
+    "LinkError",
+    "LinkState",
+    "is_datagram_link",
+    "open_connection",
+    "parse_datagram",
+]

@@ -14,7 +14,10 @@ from pymavlink import mavutil  # noqa: E402
 
 
 class PipeEnd(mavutil.mavfile):
-    """One end of a pipe. ``write`` appends to the peer's inbox; ``recv`` drains ours."""
+    """One end of a pipe. ``write`` appends to the peer's inbox; ``recv`` drains ours, one datagram (one
+    ``write``) at a time, as a UDP socket does."""
+
+    datagrams = True  # a frame never spans two reads (companion.link.connection.is_datagram_link)
 
     def __init__(self, name: str, source_system: int = 255, source_component: int = 0):
         self._inbox: deque[bytes] = deque()
