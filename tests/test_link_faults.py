@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import pytest
 
@@ -40,10 +41,15 @@ LOSSY = "loss=0.1,latency=0.03,jitter=0.02,reorder=0.05,dup=0.05,garbage=0.02,fr
 HANDED_BACK = ("waiting_for_pilot", "holding", "failsafe")  # the autopilot flies its own hold/return
 
 
-def faulty_flight(tmp_path, spec: str, mode="attitude", flavor="ardupilot", seed=0, px4_hold=True, udp=None):
+def faulty_flight(
+    tmp_path, spec: str, mode="attitude", flavor="ardupilot", seed=0, px4_hold=True, udp=None,
+    distance_m=70.0, stop_s=None, uplink=True,
+):  # fmt: skip
     """Fly ``spec``'s faults; ``udp=(sitl_link, companion_link)`` flies over real UDP sockets instead of
-    the pipe (both ends in this process, stepped in lockstep)."""
-    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=70.0,
+    the pipe (both ends in this process, stepped in lockstep). ``stop_s``: end the flight at this
+    simulated time even if the companion is not done (a hold that holds has shown what it shows).
+    ``uplink=False``: the faults on the companion's input only."""
+    scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=distance_m,
                    link_faults=spec, seed=seed)  # fmt: skip
     truth = tmp_path / f"truth-{seed}.mcap"
     a, b = udp if udp is not None else pipe_pair()
@@ -52,12 +58,16 @@ def faulty_flight(tmp_path, spec: str, mode="attitude", flavor="ardupilot", seed
         sim.autopilot.params["COM_OBL_RC_ACT"] = 5  # offboard loss -> hold (what the companion advises)
     clock = lambda: sim.t  # noqa: E731
     ends = inject_link_faults(scn, sim, a, b, clock)
+    if not uplink:
+        ends[0].detach()
+        ends = ends[1:]
     cfg = companion_config(scn, tmp_path / f"c-{seed}.mcap")
     comp = Companion(cfg, b, log_path=tmp_path / f"c-{seed}.mcap", clock=clock)
     out = {"max_alt": -math.inf, "min_clear": math.inf, "states": set(), "ceiling": cfg.safety.ceiling_m}
     origin = sim.terrain.height(0.0)
     try:
-        while not comp.done and sim.t < sim_timeout_s(scn):
+        end_s = sim_timeout_s(scn) if stop_s is None else min(stop_s, sim_timeout_s(scn))
+        while not comp.done and sim.t < end_s:
             sim.step_period()
             comp.spin_once()
             tr = sim.truth
@@ -65,8 +75,11 @@ def faulty_flight(tmp_path, spec: str, mode="attitude", flavor="ardupilot", seed
             out["min_clear"] = min(out["min_clear"], tr.alt - sim.terrain_h)
             out["states"].add(str(comp.state))
         out.update(status=comp.status, crashed=sim.crashed, flown=sim.truth.x - comp.mission.x0)
-        out.update(errors=comp.counters["errors"], mode_end=sim.mode_name, engaged_t=comp.engaged_t)
+        out.update(
+            errors=comp.counters["errors"], mode_end=sim.mode_name, engaged_t=comp.engaged_t, t_end=sim.t
+        )
         out["counts"] = {e.direction: dict(e.counts) for e in ends}
+        out["accepted"] = dict(comp.pipeline.ingest.accepted)  # telemetry the companion decoded and used
     finally:
         comp.close()
         sim.close()
@@ -102,6 +115,7 @@ def test_a_lossy_jittery_link_with_garbage_still_flies_the_mission(tmp_path, mod
         0.1, abs=0.04
     )
     assert r["status"].startswith("done: holding") and r["flown"] >= 70.0, r["status"]
+    assert "stale:" not in r["events"]  # 30-50 ms of latency and jitter: the data is fresh
 
 
 @pytest.mark.parametrize("outage_s", [0.5, 2.0, 30.0])
@@ -121,43 +135,38 @@ def test_an_outage_is_noticed_and_the_companion_recovers_or_hands_back(tmp_path,
 
 def test_the_same_seed_injects_the_same_faults_and_flies_the_same_flight(tmp_path):
     r1, r2 = (
-        faulty_flight(tmp_path / str(i), LOSSY, seed=7) for i in range(2) if (tmp_path / str(i)).mkdir() or 1
+        faulty_flight(tmp_path / str(i), LOSSY, seed=7, distance_m=30.0)
+        for i in range(2)
+        if (tmp_path / str(i)).mkdir() or 1
     )
-    r3 = faulty_flight(tmp_path, LOSSY, seed=8)
+    r3 = faulty_flight(tmp_path, LOSSY, seed=8, distance_m=30.0)
     assert r1["counts"] == r2["counts"] and r1["fault_rows"] == r2["fault_rows"]
     assert r1["min_clear"] == r2["min_clear"] and r1["max_alt"] == r2["max_alt"]
     assert r3["counts"] != r1["counts"]
 
 
-LATENCY_GAP = (
-    "a constant one-way latency >= 0.1 s is not seen as stale: its TIMESYNC round trip (>= 0.2 s) exceeds "
-    "the clock's MAX_RTT_S and is ignored, and the arrival-time offset absorbs a constant delay"
-)
-
-
-@pytest.mark.xfail(strict=True, reason=LATENCY_GAP)
-def test_a_constant_latency_beyond_the_stale_bound_is_seen_as_stale(tmp_path):
-    r = faulty_flight(tmp_path, "latency=0.2")
+def test_a_constant_latency_beyond_the_stale_bound_is_seen_as_stale_and_held(tmp_path):
+    # 0.2 s each way (+ up to 50 ms of jitter): every state is that old when it arrives, though the states
+    # arrive as regularly as on a fast link. The TIMESYNC round trip (0.4-0.5 s) measures it: stale, the
+    # autopilot's hold, and no re-engaging on data that never gets fresh
+    r = faulty_flight(tmp_path, "latency=0.2,jitter=0.05", stop_s=8.0)
     check_safe(r)
-    assert "stale:" in r["events"], r["events"]
+    ages = [float(a) for a in re.findall(r"stale: newest state ([0-9.]+) s old", r["events"])]
+    assert len(ages) == 1 and 0.2 <= ages[0] <= 0.26, r["events"]
+    assert r["mode_end"] == "LOITER" and r["status"].startswith("stale:") and "re-engaged" not in r["events"]
+    assert r["max_alt"] - 40.0 < STEP_M + 5.0
 
 
 def test_a_lossy_link_from_the_start_does_not_abort_the_set_up(tmp_path):
-    r = faulty_flight(tmp_path, LOSSY.replace(",from=1", ""))
+    r = faulty_flight(tmp_path, LOSSY.replace(",from=1", ""), distance_m=30.0)
     check_safe(r)
     assert r["engaged_t"] is not None and r["status"].startswith("done: holding"), r["status"]
-
-
-def test_a_constant_latency_beyond_the_stale_bound_never_flies_into_the_ground(tmp_path):
-    r = faulty_flight(tmp_path, "latency=0.2,jitter=0.05")
-    check_safe(r)
-    assert r["max_alt"] - 40.0 < STEP_M + 5.0
 
 
 def test_a_px4_offboard_loss_that_returns_home_is_handed_back(tmp_path):
     # PX4's default offboard-loss action here is Return: after a 2 s outage the vehicle is in AUTO.RTL
     # and the companion hands it back rather than fight the autopilot's failsafe
-    r = faulty_flight(tmp_path, "outage=3+2", "position", "px4", px4_hold=False)
+    r = faulty_flight(tmp_path, "outage=3+2", "position", "px4", px4_hold=False, stop_s=10.0)
     check_safe(r)
     assert r["mode_end"] == "AUTO.RTL" and r["status"].startswith("waiting_for_pilot"), r["status"]
 
@@ -175,6 +184,22 @@ def test_link_faults_over_udp_sockets(tmp_path):
     check_safe(r)
     assert r["counts"]["downlink"]["datagrams"] > 500 and r["counts"]["uplink"]["loss"] > 10, r["counts"]
     assert r["status"].startswith("done: holding") and r["flown"] >= 70.0, r["status"]
+    assert "stale:" not in r["events"]  # a UDP loopback with 30-50 ms of latency: fresh
+
+
+def test_garbage_bursts_do_not_starve_the_companion_of_its_telemetry(tmp_path):
+    # 20 garbage datagrams before every datagram to the companion (the SITL sends one per 10 ms period,
+    # its ATTITUDE, LOCAL_POSITION_NED and DISTANCE_SENSOR). Parsed as a stream (pymavlink's parser
+    # carrying a frame across datagrams) 35 % of the ATTITUDE and 50 % of the LOCAL_POSITION_NED got
+    # through; each datagram parsed on its own, all but the set-up's first few do, over the step
+    r = faulty_flight(tmp_path, "garbage=1,garbage_n=20,from=1", distance_m=60.0, uplink=False)
+    check_safe(r)
+    down = r["counts"]["downlink"]
+    assert down["garbage"] % 20 == 0 and down["garbage"] >= 20 * (down["datagrams"] - 150)  # from 1 s on
+    streams = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR")
+    assert min(r["accepted"].get(k, 0) for k in streams) >= 0.95 * down["datagrams"], r["accepted"]
+    assert r["status"].startswith("done: holding") and r["flown"] >= 60.0, r["status"]
+    assert "stale:" not in r["events"] and "sensor" not in r["events"], r["events"]
 
 
 # ------------------------------------------------------------------ the fault layer itself, exactly
@@ -210,7 +235,7 @@ def test_the_fault_layer_loses_duplicates_reorders_and_delays_exactly():
 @pytest.mark.parametrize(
     "spec, word",
     [("loss=2", "loss"), ("wobble=1", "wobble"), ("latency=x", "latency"), ("outage=3+0", "outage"),
-     ("garbage_bytes=0", "garbage_bytes")],
+     ("garbage_bytes=0", "garbage_bytes"), ("garbage_n=0", "garbage_n")],
 )  # fmt: skip
 def test_a_bad_fault_spec_is_one_clear_error(spec, word):
     with pytest.raises(LinkFaultError, match=word):

@@ -8,8 +8,13 @@ message read late because it was queued or delayed is old even though it was rea
 
 TIMESYNC measures the offset better (the transport latency included): the link sends a request
 stamped with the local clock every ``TIMESYNC_PERIOD_S``; the autopilot answers with its own time, and
-``offset = tc1 - (ts1 + now) / 2``. The latest answer with a round trip under ``MAX_RTT_S`` is used
-while one is known; the arrivals otherwise.
+``offset = tc1 - (ts1 + now) / 2``: exact when the latency is the same both ways, and whatever the split,
+the age of a message that just arrived is then half the round trip. A long round trip is used too:
+when the link itself is slow, the data IS old, and a constant delay (which the arrivals cannot see:
+every message is late by the same amount) must show in the age. The arrivals bound it from below (a
+message cannot arrive before it was stamped), so the larger of the two offsets is used: an answer read
+late because the companion itself was stalled cannot make the ages look younger than the arrivals
+prove them to be.
 
 This holds only while the autopilot's clock runs at the local clock's rate (a real autopilot). A
 simulator that runs faster than real time, or waits in lockstep, does not: the rate of autopilot
@@ -26,7 +31,6 @@ DRIFT_S_PER_S = 0.01  # s/s: how fast the offset estimate may fall back
 RATE_WINDOW_S = 1.0  # s of local time per rate measurement
 REAL_TIME_TOL = 0.05  # |rate - 1| within this = autopilot time runs in real time
 TIMESYNC_PERIOD_S = 1.0  # s of local time between TIMESYNC requests
-MAX_RTT_S = 0.2  # s, a TIMESYNC round trip longer than this is not used
 
 
 class AutopilotClock:
@@ -68,7 +72,7 @@ class AutopilotClock:
         """The autopilot's answer (its time ``tc1``) to our request stamped ``ts1``."""
         now = self.clock()
         rtt = now - ts1_ns * 1e-9
-        if 0.0 <= rtt <= MAX_RTT_S:
+        if rtt >= 0.0:
             self.sync_offset = tc1_ns * 1e-9 - (ts1_ns * 1e-9 + now) / 2.0
             self.sync_rtt = rtt
 
@@ -77,9 +81,9 @@ class AutopilotClock:
         return self.rate is not None and abs(self.rate - 1.0) <= REAL_TIME_TOL
 
     def now(self) -> float | None:
-        """Autopilot time now (s), or None before the first stamped message."""
-        offset = self.sync_offset if self.sync_offset is not None else self.offset
-        return None if offset is None else self.clock() + offset
+        """Autopilot time now (s), or None before the first stamped message or TIMESYNC answer."""
+        known = [o for o in (self.sync_offset, self.offset) if o is not None]
+        return self.clock() + max(known) if known else None
 
     def age(self, t_autopilot: float) -> float:
         """How old a state stamped ``t_autopilot`` is now (s); 0 when it cannot be measured (no estimate

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 
 from companion.link.clock import TIMESYNC_PERIOD_S, AutopilotClock
@@ -28,6 +29,8 @@ from companion.link.signing import Allow, message_allowed
 from companion.link.state import AutopilotState
 
 log = logging.getLogger(__name__)
+
+TIMESYNC_OUTSTANDING = 10  # requests whose answer is still taken (a slow link answers after the next one)
 
 Hook = Callable[[float, object, int], None]  # (autopilot time s, message, inbound messages so far)
 
@@ -68,7 +71,7 @@ class Link:
         )
         self.ops = Operations(self, streams, request_streams)
         self._timesync_at: float | None = None  # local time of the last TIMESYNC request
-        self._timesync_ts1: set[int] = set()
+        self._timesync_ts1: deque[int] = deque(maxlen=TIMESYNC_OUTSTANDING)  # unanswered requests
         self.setpoints = Setpoints(self)
         self.conn.send_heartbeat()
         self.conn.state = LinkState.WAITING_AUTOPILOT
@@ -151,7 +154,7 @@ class Link:
         ):
             self._timesync_at = now
             ts1 = self.clock.request_stamp()
-            self._timesync_ts1 = {ts1}
+            self._timesync_ts1.append(ts1)
             self.send(mavlink.MAVLink_timesync_message(0, ts1))
 
     def _handle(self, msg) -> None:
@@ -173,7 +176,8 @@ class Link:
         if fed.stamp is not None:
             self.clock.on_time(fed.stamp)
         elif msg.get_type() == "TIMESYNC" and msg.tc1 != 0 and msg.ts1 in self._timesync_ts1:
-            self._timesync_ts1.clear()
+            while self._timesync_ts1.popleft() != msg.ts1:  # this answer and the older requests are done
+                pass
             self.clock.on_timesync(msg.tc1, msg.ts1)
         if fed.heartbeat:
             self.ops.on_heartbeat()

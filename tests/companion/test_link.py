@@ -355,8 +355,52 @@ def test_timesync_offset_from_the_autopilots_answer():
     clock.on_timesync(int((100.02 - 90.0) * 1e9), ts1)
     assert clock.sync_rtt == pytest.approx(0.04) and clock.sync_offset == pytest.approx(-90.0)
     assert clock.now() == pytest.approx(local.t - 90.0)
-    clock.on_timesync(int(10.0 * 1e9), ts1 - 10**9)  # a 1 s round trip: not used
-    assert clock.sync_offset == pytest.approx(-90.0)
+
+
+def reports(clock, local, transit_s: float, n: int = 150) -> None:
+    """``n`` reports 10 ms apart, each read ``transit_s`` after it was stamped (autopilot = local - 90 s)."""
+    for k in range(n):
+        local.t = 100.0 + 0.01 * k
+        clock.on_time(local.t - 90.0 - transit_s)
+
+
+def test_a_constant_latency_shows_in_the_age_as_half_the_round_trip():
+    from companion.link.clock import AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    reports(clock, local, 0.2)  # 0.2 s on the way, every one: the arrivals cannot see it
+    assert clock.age(local.t - 90.2) == pytest.approx(0.0)
+    ts1 = clock.request_stamp()
+    tc1 = local.t + 0.2 - 90.0  # the autopilot answers 0.2 s later; the answer takes 0.2 s back
+    local.t += 0.4
+    clock.on_timesync(int(tc1 * 1e9), ts1)
+    assert clock.sync_rtt == pytest.approx(0.4) and clock.sync_offset == pytest.approx(-90.0)
+    assert clock.age(local.t - 90.2) == pytest.approx(0.2)  # the report read now is 0.2 s old
+    # all of the delay on the way down (0.4 s, none up): the same round trip; its half is the age
+    late = AutopilotClock(local)
+    reports(late, local, 0.4)
+    ts1 = late.request_stamp()
+    tc1 = local.t - 90.0
+    local.t += 0.4
+    late.on_timesync(int(tc1 * 1e9), ts1)
+    assert late.age(local.t - 90.4) == pytest.approx(0.2)
+
+
+def test_an_answer_read_late_cannot_make_the_ages_younger_than_the_arrivals_show():
+    from companion.link.clock import AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    reports(clock, local, 0.01)  # a fast link: 10 ms
+    last = local.t - 90.01  # the stamp of the last report before the stall
+    ts1 = clock.request_stamp()
+    tc1 = local.t + 0.005 - 90.0
+    local.t += 1.0  # the companion stalled 1 s with the answer unread: its midpoint is 0.5 s low
+    clock.on_timesync(int(tc1 * 1e9), ts1)
+    assert clock.sync_rtt == pytest.approx(1.0) and clock.sync_offset == pytest.approx(-90.495)
+    assert clock.now() == pytest.approx(local.t - 90.01)  # the arrivals' bound
+    assert clock.age(last) == pytest.approx(1.0)  # the report from before the stall is 1 s old
 
 
 def test_the_link_requests_timesync_every_second_and_uses_the_answer():
@@ -376,4 +420,18 @@ def test_the_link_requests_timesync_every_second_and_uses_the_answer():
     assert not [m for m in drain(a) if m.get_type() == "TIMESYNC"]  # not before a second has passed
     clock.t += 0.5
     link.poll()
-    assert len([m for m in drain(a) if m.get_type() == "TIMESYNC"]) == 1
+    again = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
+    assert len(again) == 1
+    # a slow link: the answer comes after the next request went out; it is still the answer
+    clock.t += 1.0
+    link.poll()
+    later = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
+    assert len(later) == 1
+    a.mav.timesync_send(int(6.0 * 1e9), again[0].ts1)
+    link.poll()
+    assert link.clock.sync_rtt == pytest.approx(1.0)
+    assert link.clock.sync_offset == pytest.approx(6.0 - (again[0].ts1 * 1e-9 + clock.t) / 2)
+    a.mav.timesync_send(int(6.0 * 1e9), again[0].ts1)  # the same answer again (duplicated): not used
+    clock.t += 0.2
+    link.poll()
+    assert link.clock.sync_rtt == pytest.approx(1.0)
