@@ -49,8 +49,9 @@ def faulty_flight(
     the pipe (both ends in this process, stepped in lockstep). ``stop_s``: end the flight at this
     simulated time even if the companion is not done (a hold that holds has shown what it shows).
     ``uplink=False``: the faults on the companion's input only."""
+    # the truth log at 10 Hz: only its /link_faults rows are read (clearance comes from sim.truth each period)
     scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=distance_m,
-                   link_faults=spec, seed=seed)  # fmt: skip
+                   link_faults=spec, seed=seed, truth_rate_hz=10.0)  # fmt: skip
     truth = tmp_path / f"truth-{seed}.mcap"
     a, b = udp if udp is not None else pipe_pair()
     sim = Simulator(sim_config(scn, "pipe", truth), [a], truth_log_path=str(truth))
