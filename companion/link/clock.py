@@ -11,10 +11,11 @@ stamped with the local clock every ``TIMESYNC_PERIOD_S``; the autopilot answers 
 ``offset = tc1 - (ts1 + now) / 2``: exact when the latency is the same both ways, and whatever the split,
 the age of a message that just arrived is then half the round trip. A long round trip is used too:
 when the link itself is slow, the data IS old, and a constant delay (which the arrivals cannot see:
-every message is late by the same amount) must show in the age. The arrivals bound it from below (a
-message cannot arrive before it was stamped), so the larger of the two offsets is used: an answer read
-late because the companion itself was stalled cannot make the ages look younger than the arrivals
-prove them to be.
+every message is late by the same amount) must show in the age. Of the last ``TIMESYNC_WINDOW``
+answers the one with the shortest round trip is used (as NTP's clock filter does): one answer delayed
+on its way (a peer that answered late, an answer read late because the companion itself was stalled)
+does not move the estimate, while a latency that lasts is in every answer. The arrivals bound the
+offset from below (a message cannot arrive before it was stamped), so the larger of the two is used.
 
 This holds only while the autopilot's clock runs at the local clock's rate (a real autopilot). A
 simulator that runs faster than real time, or waits in lockstep, does not: the rate of autopilot
@@ -25,12 +26,14 @@ time and need no local clock).
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 
 DRIFT_S_PER_S = 0.01  # s/s: how fast the offset estimate may fall back
 RATE_WINDOW_S = 1.0  # s of local time per rate measurement
 REAL_TIME_TOL = 0.05  # |rate - 1| within this = autopilot time runs in real time
 TIMESYNC_PERIOD_S = 1.0  # s of local time between TIMESYNC requests
+TIMESYNC_WINDOW = 5  # answers; the one with the shortest round trip gives the offset
 
 
 class AutopilotClock:
@@ -43,10 +46,10 @@ class AutopilotClock:
         self.offset: float | None = None  # autopilot - local (s), from arrivals
         self.sync_offset: float | None = None  # autopilot - local (s), from TIMESYNC
         self.sync_rtt: float | None = None  # s, its round trip
+        self._syncs: deque[tuple[float, float]] = deque(maxlen=TIMESYNC_WINDOW)  # (rtt, offset)
         self.rate: float | None = None  # autopilot s per local s, over the last window
         self._at = 0.0
         self._ref: tuple[float, float] | None = None  # (local, autopilot) at the window's start
-        self.sync_offset = self.sync_rtt = None
 
     def on_time(self, t_autopilot: float) -> None:
         """A message stamped ``t_autopilot`` (s) arrived now."""
@@ -73,8 +76,8 @@ class AutopilotClock:
         now = self.clock()
         rtt = now - ts1_ns * 1e-9
         if rtt >= 0.0:
-            self.sync_offset = tc1_ns * 1e-9 - (ts1_ns * 1e-9 + now) / 2.0
-            self.sync_rtt = rtt
+            self._syncs.append((rtt, tc1_ns * 1e-9 - (ts1_ns * 1e-9 + now) / 2.0))
+            self.sync_rtt, self.sync_offset = min(self._syncs)
 
     @property
     def real_time(self) -> bool:

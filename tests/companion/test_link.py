@@ -420,18 +420,43 @@ def test_the_link_requests_timesync_every_second_and_uses_the_answer():
     assert not [m for m in drain(a) if m.get_type() == "TIMESYNC"]  # not before a second has passed
     clock.t += 0.5
     link.poll()
-    again = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
-    assert len(again) == 1
-    # a slow link: the answer comes after the next request went out; it is still the answer
+    assert len([m for m in drain(a) if m.get_type() == "TIMESYNC"]) == 1
+
+
+def test_on_a_slow_link_the_answer_after_the_next_request_is_still_the_answer():
+    a, b = pipe_pair()
+    clock = FakeClock()
+    link = Link(b, clock=clock, request_streams=True)
+    hb(a)
+    link.poll()
+    first = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
     clock.t += 1.0
     link.poll()
-    later = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
-    assert len(later) == 1
-    a.mav.timesync_send(int(6.0 * 1e9), again[0].ts1)
-    link.poll()
-    assert link.clock.sync_rtt == pytest.approx(1.0)
-    assert link.clock.sync_offset == pytest.approx(6.0 - (again[0].ts1 * 1e-9 + clock.t) / 2)
-    a.mav.timesync_send(int(6.0 * 1e9), again[0].ts1)  # the same answer again (duplicated): not used
+    assert len([m for m in drain(a) if m.get_type() == "TIMESYNC"]) == 1  # the next request went out
     clock.t += 0.2
+    a.mav.timesync_send(int(6.0 * 1e9), first[0].ts1)  # 1.2 s after the first request
     link.poll()
-    assert link.clock.sync_rtt == pytest.approx(1.0)
+    assert link.clock.sync_rtt == pytest.approx(1.2)
+    assert link.clock.sync_offset == pytest.approx(6.0 - (first[0].ts1 * 1e-9 + clock.t) / 2)
+
+
+def test_the_shortest_round_trip_of_the_last_answers_gives_the_offset():
+    from companion.link.clock import TIMESYNC_WINDOW, AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+
+    def answer(up_s: float, down_s: float) -> None:  # autopilot = local - 90 s
+        ts1 = clock.request_stamp()
+        tc1 = local.t + up_s - 90.0
+        local.t += up_s + down_s
+        clock.on_timesync(int(tc1 * 1e9), ts1)
+        local.t += 1.0
+
+    answer(0.01, 0.01)
+    assert clock.sync_offset == pytest.approx(-90.0)
+    answer(0.3, 0.01)  # one answer late on its way up (the peer answered late): the estimate stays
+    assert clock.sync_rtt == pytest.approx(0.02) and clock.sync_offset == pytest.approx(-90.0)
+    for _ in range(TIMESYNC_WINDOW):  # a latency that lasts (0.4 s up, none down) is in every answer
+        answer(0.4, 0.0)
+    assert clock.sync_rtt == pytest.approx(0.4) and clock.sync_offset == pytest.approx(-89.8)
