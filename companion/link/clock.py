@@ -21,7 +21,9 @@ This holds only while the autopilot's clock runs at the local clock's rate (a re
 simulator that runs faster than real time, or waits in lockstep, does not: the rate of autopilot
 time over local time is measured every ``RATE_WINDOW_S`` and, when it is not within
 ``REAL_TIME_TOL`` of 1, :meth:`age` reports 0 (the companion's own gaps are measured in autopilot
-time and need no local clock).
+time and need no local clock). The rate is measured between the least-delayed message of each window
+(the one with the largest offset) and that of a window at least half a window earlier, so a burst of
+messages read late (a loaded companion) does not make a real autopilot look slow.
 """
 
 from __future__ import annotations
@@ -49,7 +51,9 @@ class AutopilotClock:
         self._syncs: deque[tuple[float, float]] = deque(maxlen=TIMESYNC_WINDOW)  # (rtt, offset)
         self.rate: float | None = None  # autopilot s per local s, over the last window
         self._at = 0.0
-        self._ref: tuple[float, float] | None = None  # (local, autopilot) at the window's start
+        self._window_at: float | None = None  # local time the current rate window started
+        self._best: tuple[float, float, float] | None = None  # (offset, local, autopilot): the window's
+        self._bests: deque[tuple[float, float, float]] = deque(maxlen=3)  # least-delayed, past windows
 
     def on_time(self, t_autopilot: float) -> None:
         """A message stamped ``t_autopilot`` (s) arrived now."""
@@ -60,11 +64,18 @@ class AutopilotClock:
         else:
             self.offset = max(sample, self.offset - DRIFT_S_PER_S * max(now - self._at, 0.0))
         self._at = now
-        if self._ref is None:
-            self._ref = (now, t_autopilot)
-        elif now - self._ref[0] >= RATE_WINDOW_S:
-            self.rate = (t_autopilot - self._ref[1]) / (now - self._ref[0])
-            self._ref = (now, t_autopilot)
+        if self._best is None or sample > self._best[0]:
+            self._best = (sample, now, t_autopilot)
+        if self._window_at is None:
+            self._window_at = now
+        elif now - self._window_at >= RATE_WINDOW_S:
+            _, local, ap = self._best
+            for _, local0, ap0 in self._bests:  # the longest baseline of at least half a window
+                if local - local0 >= 0.5 * RATE_WINDOW_S:
+                    self.rate = (ap - ap0) / (local - local0)
+                    break
+            self._bests.append(self._best)
+            self._best, self._window_at = None, now
 
     def request_stamp(self) -> int:
         """ts1 (ns) of a TIMESYNC request: the local clock, never a whole millisecond (a lockstep tick is)."""

@@ -329,7 +329,7 @@ def test_autopilot_clock_measures_the_age_of_a_state_in_real_time_only():
     local = FakeClock()
     clock = AutopilotClock(local)
     assert clock.age(5.0) == 0.0  # nothing known yet
-    for k in range(150):  # 1.5 s of reports, each 20 ms in transit, autopilot time = local - 90 s
+    for k in range(250):  # 2.5 s of reports, each 20 ms in transit, autopilot time = local - 90 s
         local.t = 100.0 + 0.01 * k
         clock.on_time(local.t - 90.0 - 0.02)
     assert clock.real_time and clock.rate == pytest.approx(1.0)
@@ -338,10 +338,40 @@ def test_autopilot_clock_measures_the_age_of_a_state_in_real_time_only():
     assert clock.age(local.t - 90.02 - 0.5) == pytest.approx(0.5)
     # a simulator at 4x real time: autopilot time is not the local clock's, the age is not measured
     fast = AutopilotClock(local)
-    for k in range(150):
+    for k in range(250):
         local.t = 200.0 + 0.01 * k
         fast.on_time(4.0 * (local.t - 200.0))
     assert fast.rate == pytest.approx(4.0) and not fast.real_time and fast.age(0.0) == 0.0
+
+
+def test_reports_read_late_in_bursts_are_old_not_a_slow_autopilot():
+    # a loaded companion: twice a second it reads nothing for 50-200 ms, then every report queued meanwhile.
+    # Measured between single reports, the rate looked off by more than 5 % for 13 % of the reports (their
+    # age then unmeasured); between the least-delayed reports of each window it is 1
+    import random
+
+    from companion.link.clock import AutopilotClock
+
+    rng = random.Random(0)
+    pauses = [(0.5 * i + rng.uniform(0.0, 0.3), rng.uniform(0.05, 0.2)) for i in range(121)]
+
+    def read_at(arrived: float) -> float:
+        p, d = pauses[int(arrived / 0.5)]
+        return p + d if p <= arrived < p + d else arrived
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    verdicts, ages = [], []
+    for k in range(6000):  # 60 s of reports 10 ms apart, each 10 ms in transit, autopilot = local - 90 s
+        stamp = 0.01 * k
+        local.t = 90.0 + read_at(stamp + 0.01)
+        clock.on_time(stamp)
+        if stamp >= 3.0:
+            verdicts.append(clock.real_time)
+            ages.append(clock.age(stamp))
+    assert all(verdicts) and clock.rate == pytest.approx(1.0, abs=0.01)
+    longest = max(d for p, d in pauses if p >= 3.0)
+    assert longest - 0.01 <= max(ages) <= longest  # a report queued through a pause is that old
 
 
 def test_timesync_offset_from_the_autopilots_answer():
@@ -357,7 +387,7 @@ def test_timesync_offset_from_the_autopilots_answer():
     assert clock.now() == pytest.approx(local.t - 90.0)
 
 
-def reports(clock, local, transit_s: float, n: int = 150) -> None:
+def reports(clock, local, transit_s: float, n: int = 250) -> None:
     """``n`` reports 10 ms apart, each read ``transit_s`` after it was stamped (autopilot = local - 90 s)."""
     for k in range(n):
         local.t = 100.0 + 0.01 * k
