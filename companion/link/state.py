@@ -140,6 +140,12 @@ class AutopilotState:
             )
         return Fed(heartbeat=True, first=first)
 
+    def restarted(self) -> None:
+        """The autopilot restarted unseen (its streams stopped): no stamp is compared with the old boot's."""
+        self._last_type_t.clear()
+        self.landed_state = None
+        self.t = None  # the new boot's time comes with its first stamp
+
     def report_changes(self) -> None:
         """Events for the mode/armed change of the last heartbeat (after the link's own events)."""
         old_mode, old_armed = self._old
@@ -172,6 +178,8 @@ class AutopilotState:
             self._last_type_t.clear()
             self.t = t
             self.landed_state = None
+            # the old boot's mode and armed state are not this boot's: unknown until its first heartbeat
+            self.custom_mode, self.base_mode, self.system_status = None, 0, 0
         self._last_type_t[mtype] = t
         if self.t is None or t > self.t:
             self.t = t
