@@ -1,8 +1,10 @@
 """Link faults between the autopilot and the companion (``sitl.linkfaults``), in-process in lockstep.
 
-Both directions of the link pass through the same faults (one seeded random stream per direction):
-loss, latency and jitter, reordering, duplication, garbage bursts and full outages (0.5-30 s). Every
-flight is an airborne start over the step terrain, 70 m at 10 m/s, the message log off. Required of
+Both directions of the link pass through the same faults (one seeded random stream per direction;
+the garbage-burst flight: the companion's input only): loss, latency and jitter, reordering,
+duplication, garbage bursts and full outages (0.5-30 s). Every flight is an airborne start over the
+step terrain (its face at 50 m), 70 m at 10 m/s (30 m where the set-up or the seed is the subject), the
+message log off. Required of
 each: no ground contact, never above the companion's ceiling, no exception caught in the companion's
 loop (its ``errors`` counter), the companion either finishes the mission or hands the vehicle to the
 autopilot's own hold/return, and every fault injected is in the truth log's ``/link_faults`` topic and
