@@ -19,6 +19,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.generator import mavcrc  # noqa: E402
 
+from companion.link.connection import is_datagram_link, parse_datagram  # noqa: E402
+
 _MCRF4XX = getattr(mavcrc, "mcrf4xx", None)  # C CRC-16/MCRF4XX when fastcrc is installed
 
 log = logging.getLogger(__name__)
@@ -159,8 +161,10 @@ def _crc(buf: bytes) -> int:
 
 
 def drain(link) -> list:
-    """Every message (and BAD_DATA chunk) that has arrived on ``link`` so far."""
+    """Every message (and BAD_DATA chunk) that has arrived on ``link`` so far. A datagram link (UDP, the
+    in-memory pipe) is parsed a datagram at a time, as the companion does (``parse_datagram``)."""
     mav = link.mav
+    datagrams = is_datagram_link(link)
     out: list = []
     while True:
         try:
@@ -179,6 +183,9 @@ def drain(link) -> list:
             if m is not None:
                 out.append(m)
                 continue
+        if datagrams:  # each datagram on its own: garbage before it cannot swallow the next one's frames
+            out.extend(parse_datagram(link, data))
+            continue
         got = mav.parse_buffer(data)
         if got:
             out.extend(got)

@@ -175,10 +175,9 @@ def fuzz_companion(
     """The companion, engaged in position mode over a scripted ArduPilot, with fuzz frames in its input.
     ``engaged``: no well-formed frames of the vehicle-state messages (``STATE_IDS``), so it stays engaged
     and every control cycle runs under the fire (otherwise forged heartbeats and reboots keep handing
-    the vehicle back, which is right, and little of the flight runs). ``per_step``: datagrams per 10 ms
-    period (default 20; engaged 2: pymavlink's parser carries a frame across datagrams, so a garbage
-    datagram swallows the real telemetry after it, and 20 a period starve the flight of its data)."""
-    per_step = per_step if per_step is not None else (2 if engaged else 20)
+    the vehicle back, which is right, and little of the flight runs). ``per_step``: fuzz datagrams per
+    10 ms period (default 20; each datagram is parsed on its own, so none swallows the real telemetry)."""
+    per_step = per_step if per_step is not None else 20
     import tempfile
 
     from companion.app import Companion
