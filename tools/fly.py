@@ -58,9 +58,13 @@ class Scenario:
     thrust_limits: bool = True
     filter: str = "median"
     # "ground": a real take-off first; "airborne": the thesis's start (B.1 Xp) -- armed, in GUIDED/OFFBOARD
-    # at clearance_m above the terrain at x = 0, trimmed, at speed_mps (sitl --start-airborne)
+    # at clearance_m above the terrain at x = 0, trimmed, at speed_mps (sitl --start-airborne); "hover": the
+    # same at rest (sitl --start-airborne --start-vx 0), the companion accelerates to speed_mps itself
     start: str = "ground"
     log_messages: bool = True  # the companion logs every MAVLink message ([log] every_message)
+    # False (in-process only): the companion writes no log at all -- for sweeps that keep only the numbers
+    # (the metrics come from the truth log; the log writer's thread only costs GIL hand-overs every cycle)
+    companion_log: bool = True
     # False: the thesis's authority (the vehicle's whole thrust range, no hold-time check) instead of the
     # companion's bounded authority around hover ([safety] bounded_authority)
     bounded_authority: bool = True
@@ -93,7 +97,8 @@ class Scenario:
 
 
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(Scenario)}
-STARTS = ("ground", "airborne")
+STARTS = ("ground", "airborne", "hover")
+AIRBORNE = ("airborne", "hover")  # the starts in the air
 
 
 class ScenarioError(ValueError):
@@ -172,14 +177,22 @@ def free_udp_port() -> int:
 
 
 def sim_timeout_s(scn: Scenario) -> float:
-    """Simulated time budget: take-off (unless airborne), the distance at speed, and a generous margin."""
-    takeoff = 0.0 if scn.start == "airborne" else 30.0
-    return takeoff + 2.0 * scn.distance_m / max(scn.speed_mps, 0.5) + 30.0
+    """Simulated time budget: take-off (unless airborne), the distance at speed, and a generous margin; from a
+    hover, the distance at 1 m/s more (a planner that speeds up only as far as it sees, low over the ground,
+    may fly that slowly; the budget only costs a flight that never finishes)."""
+    takeoff = 0.0 if scn.start in AIRBORNE else 30.0
+    slow = scn.distance_m / 1.0 if scn.start == "hover" else 0.0
+    return takeoff + 2.0 * scn.distance_m / max(scn.speed_mps, 0.5) + 30.0 + slow
 
 
 def _check(scn: Scenario) -> None:
     if scn.start not in STARTS:
         raise ValueError(f"Scenario.start must be one of {STARTS}, not {scn.start!r}")
+
+
+def start_vx(scn: Scenario) -> float:
+    """Along-track speed at an airborne start: the asked speed, or 0 for a hover start."""
+    return float(scn.speed_mps) if scn.start == "airborne" else 0.0
 
 
 def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -> list[str]:
@@ -194,8 +207,8 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
         args += ["--truth-rate", str(scn.truth_rate_hz)]
     for fault in scn.rf_faults.split():
         args += ["--rf-fault", fault]
-    if scn.start == "airborne":
-        args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(scn.speed_mps)]
+    if scn.start in AIRBORNE:
+        args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(start_vx(scn))]
     if not scn.thrust_limits and scn.physics == "planar":
         args.append("--no-thrust-limits")  # the full model's rotors cannot reverse: its plant keeps them
     # the companion answers every period (companion --lockstep): a timeout means it stalled (a loaded
@@ -226,7 +239,7 @@ def sim_config(scn: Scenario, out: str, truth_log: Path):
     from sitl.sim import SimConfig
 
     _check(scn)
-    air = scn.start == "airborne"
+    air = scn.start in AIRBORNE
     d = SimConfig()
     return SimConfig(
         out=(out,), flavor=scn.flavor, preset=scn.preset, physics=scn.physics, terrain=scn.terrain,
@@ -234,7 +247,7 @@ def sim_config(scn: Scenario, out: str, truth_log: Path):
         dropout=float(scn.dropout), spike=float(scn.spike), duration_s=sim_timeout_s(scn),
         truth_log=str(truth_log), truth_rate_hz=float(scn.truth_rate_hz), start_airborne=air,
         start_alt_m=float(scn.clearance_m) if air else d.start_alt_m,
-        start_vx_mps=float(scn.speed_mps) if air else d.start_vx_mps,
+        start_vx_mps=start_vx(scn) if air else d.start_vx_mps,
         thrust_limits=scn.thrust_limits or scn.physics != "planar",
         speedup=DEFAULT_SPEEDUP, free_run_speedup=FREE_RUN_SPEEDUP, rf_faults=tuple(scn.rf_faults.split()),
     )  # fmt: skip
@@ -320,7 +333,7 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     autopilot does not have).
     ``until="holding"`` (pipe only) ends the flight when the companion has flown the distance and asked
     for the hold, instead of when the autopilot's next heartbeat confirms it (up to 1 s later; nothing
-    of it is in the metrics' window)."""
+    of it is in the metrics' window), or at a crash."""
     if until not in ("done", "holding"):
         raise ValueError(f"until must be 'done' or 'holding', not {until!r}")
     out_dir = Path(out_dir)
@@ -328,11 +341,17 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     name = name or scn.slug()
     truth_log, comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
     t0 = time.perf_counter()
+    if companion_topics and not scn.companion_log:
+        raise ValueError("companion_topics need the companion's log (companion_log=True)")
     if transport == "pipe":  # the companion kept the topics (and its engage time) in memory
         status, sim_s, eng, topics = _fly_pipe(
             scn, truth_log, comp_log, progress, until, companion_topics, sim_setup
         )
     elif transport == "udp":
+        if not scn.companion_log:
+            raise ValueError(
+                "companion_log=False needs transport='pipe' (over UDP the events come from the log)"
+            )
         if sim_setup is not None:
             raise ValueError("sim_setup needs transport='pipe' (the SITL is another process over UDP)")
         status, sim_s, pace = _fly_udp(scn, truth_log, comp_log, progress)
@@ -374,12 +393,20 @@ def _fly_pipe(
     clock = lambda: sim.t  # noqa: E731
     ends = inject_link_faults(scn, sim, a, b, clock) if scn.link_faults else ()
     cfg = companion_config(scn, comp_log)
-    comp = Companion(cfg, b, log_path=comp_log, clock=clock, keep_topics=tuple(topics))
+    comp = Companion(
+        cfg, b, log_path=comp_log if scn.companion_log else "", clock=clock, keep_topics=tuple(topics)
+    )
     limit = sim_timeout_s(scn)
     next_report = 0.0
     try:
         stop_states = ("holding", "failsafe") if until == "holding" else ()
-        while not comp.done and sim.t < limit and comp.state not in stop_states:
+        # until="holding" also ends at a crash: the flight has failed, the rest would only fly out the budget
+        while (
+            not comp.done
+            and sim.t < limit
+            and comp.state not in stop_states
+            and not (stop_states and sim.crashed)
+        ):
             sim.step_period()
             comp.spin_once()
             if progress is not None and sim.t >= next_report:

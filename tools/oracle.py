@@ -22,7 +22,9 @@ searched over the family ``v(s) = v* (1 - beta phi(s))``, ``phi = 1`` within ``s
 and ``slow_after_m`` past any place where the terrain changes by more than ``feature_m`` (else 0),
 smoothed to the acceleration limit, ``beta`` in ``betas``; each member is the altitude QP above on
 its timing, and the best objective wins (``beta = 0`` is the constant-speed oracle, so it is never
-worse). A restricted search: the true joint optimum can only be lower.
+worse). A restricted search: the true joint optimum can only be lower. ``v0_mps`` starts the flight at
+that speed (0: from rest, as a hover start; the profile then speeds up at ``max_accel_mps2``; default: at
+the asked speed).
 
     python -m tools.oracle --terrain step
     python -m tools.oracle --terrain step --preset realistic --limits --speed-free
@@ -131,6 +133,7 @@ def oracle(
     slow_before_m: float = 15.0,
     slow_after_m: float = 5.0,
     eps: float = 1e-8,
+    v0_mps: float | None = None,
 ) -> OracleResult:
     """Solve the whole-flight QP. ``terrain``/``preset`` are names (sitl) or objects with
     ``.heights(xs)`` / ``.mass_kg, .g, .thrust_min_n, .thrust_max_n``.
@@ -161,7 +164,7 @@ def oracle(
     phi = _features(h, ds, feature_m, slow_before_m, slow_after_m)
     best, best_j = None, np.inf
     for beta in betas:
-        v = _accel_limited(speed_mps * (1.0 - beta * phi), ds, a_x, speed_mps)
+        v = _accel_limited(speed_mps * (1.0 - beta * phi), ds, a_x, speed_mps, v0_mps)
         ts = np.concatenate([[0.0], np.cumsum(ds / (0.5 * (v[1:] + v[:-1])))])
         n = int(np.ceil(ts[-1] / dt))
         t = np.arange(n + 1) * dt
@@ -188,10 +191,11 @@ def _features(h: np.ndarray, ds: float, feature_m: float, before_m: float, after
     return maximum_filter1d(hot, nb + na + 1, origin=(na - nb) // 2, mode="constant")
 
 
-def _accel_limited(v: np.ndarray, ds: float, a: float, v_max: float) -> np.ndarray:
-    """The highest profile <= v whose v^2 changes by at most 2 a ds per cell (forward, backward pass)."""
+def _accel_limited(v: np.ndarray, ds: float, a: float, v_max: float, v0: float | None = None) -> np.ndarray:
+    """The highest profile <= v whose v^2 changes by at most 2 a ds per cell (forward, backward pass),
+    starting at ``v0`` (default ``v_max``)."""
     v2 = np.minimum(v, v_max) ** 2
-    v2[0] = min(v2[0], v_max**2)
+    v2[0] = min(v2[0], (v_max if v0 is None else v0) ** 2)
     step = 2 * a * ds
     for i in range(1, v2.size):
         v2[i] = min(v2[i], v2[i - 1] + step)

@@ -20,17 +20,18 @@ Every ``replan_s`` it plans, from the terrain map:
      (``ctx.max_climb_mps``, ``ctx.max_vert_accel_mps2``). Closed form per cell, the minimum over
      the cells; ``v_t = 0`` (stop) when no speed satisfies it.
 
-   It speeds back up at ``accel_frac g tan(max_tilt)``.
-3. **The altitude**: the ``qp`` planner's QP (same variables, weights, rate/acceleration limits,
-   hard floor relaxed to the reachable climb) with the knots where the speed plan puts the vehicle
-   (``s_k``: from the current speed to ``v_t`` at the limits, then ``v_t``), so a stop stacks the
-   knots in place. The last knot's floor (and its target: the clearance over the highest ground) also
-   covers the next ``lift_m`` ahead, and stopped at the
-   wall (``blocked``) the plan climbs at the limit until the beam sees over what stands there and the
-   wall moves on. Over cells bounded
-   only by free space there is no tracking term and the floor is the bound + min clearance (it may
-   keep flying, never below what the known ground and the bounds allow); it never descends into
-   unknown cells.
+   It speeds back up at ``accel_frac g tan(max_tilt)``, at most the airframe's ``max_accel_mps2`` (the
+   comfort limit: every preset's is below ``0.8 g tan(max_tilt)``, so that is what it uses).
+3. **The altitude**: the ``qp`` planner's QP (same variables and rate/acceleration limits; light
+   acceleration and jerk weights, ``w_acc`` 0.001 and ``w_jerk`` 0.0005 -- ``qp`` has 0.05 / 0.02 --:
+   heavier ones cut the crest of a constant slope, the thesis ramp at 40 m / 10 m/s flew 1.7x the oracle's
+   rms at 0.01 / 0.005 and 1.2x with these; hard floor relaxed to the reachable climb) with the knots where
+   the speed plan puts the vehicle (``s_k``: from the current speed to ``v_t`` at the limits, then ``v_t``),
+   so a stop stacks the knots in place. The last knot's floor (and its target: the clearance over the
+   highest ground) also covers the next ``lift_m`` ahead, and stopped at the wall (``blocked``) the plan
+   climbs at the limit until the beam sees over what stands there and the wall moves on. Over cells bounded
+   only by free space there is no tracking term and the floor is the bound + min clearance (it may keep
+   flying, never below what the known ground and the bounds allow); it never descends into unknown cells.
 
 **Guarantee (fly within the distance it can see).** At every replan the commanded speed lets the
 vehicle stop short of the first unknown cell, or it brakes at once; and it reaches a cell only after
@@ -85,11 +86,11 @@ class EnvelopePlanner(QpPlanner):
         dt_knot: float = 0.15,
         w_track: float = 1.0,
         w_rate: float = 0.001,
-        w_acc: float = 0.01,
-        w_jerk: float = 0.005,
+        w_acc: float = 0.001,
+        w_jerk: float = 0.0005,
         down_accel_frac: float = 0.8,
         brake_frac: float = 0.8,
-        accel_frac: float = 0.5,
+        accel_frac: float = 0.8,
         reaction_s: float = 0.5,
         stop_margin_m: float = 2.0,
         pos_margin_m: float = 1.0,

@@ -45,7 +45,7 @@ def test_speed_stops_short_of_the_wall_it_cannot_see_past():
     p = PLANNERS.create("envelope", ctx=CTX)
     a, tr, m = p.a_brk, p.t_r, p.stop_margin
     assert a == pytest.approx(0.8 * 9.8 * math.tan(math.radians(35.0)))  # the tilt, not the comfort limit
-    assert p.a_acc == pytest.approx(min(0.5 * 9.8 * math.tan(math.radians(35.0)), 5.0))
+    assert p.a_acc == pytest.approx(min(0.8 * 9.8 * math.tan(math.radians(35.0)), 5.0))  # the comfort limit
     for d_wall in (3.0, 8.0, 20.0, 40.0):
         v, why = p.speed_target(5.0, np.zeros(0), np.zeros(0), d_wall)
         room = d_wall - m
@@ -138,7 +138,7 @@ def _csv(tmp: Path, name: str, pts) -> str:
 def _fly(tmp, **kw):
     from tools.fly import Scenario, fly
 
-    kw = {"start": "airborne", "log_messages": False, "truth_rate_hz": 50.0, **kw}
+    kw = {"start": "hover", "log_messages": False, "truth_rate_hz": 50.0, **kw}
     scn = Scenario(planner="envelope", controller="mpc", **kw)
     return fly(scn, out_dir=tmp / "flights", until="holding")
 
@@ -164,21 +164,6 @@ def _presets():
 
 
 @pytest.mark.loopback
-@pytest.mark.parametrize("preset", _presets())
-def test_stops_and_climbs_over_a_building_at_3m_for_every_preset(tmp_path, preset):
-    """12 m vertical faces at 3 m clearance: no airframe can climb it at speed; each one slows, climbs
-    where it must and flies the mission without touching the ground. From a take-off: an airborne start at
-    10 m/s 3 m over the ground is outside the guarantee (no airframe stops within the 3 m it sees)."""
-    if not _accepted(preset=preset, clearance_m=3.0, speed_mps=10.0):
-        pytest.skip(f"{preset}: 3 m clearance not accepted by the config")
-    r = _fly(tmp_path, preset=preset, terrain=_csv(tmp_path, "building", BUILDING), clearance_m=3.0,
-             speed_mps=10.0, distance_m=100.0, start="ground")  # fmt: skip
-    m = r.metrics
-    assert not m["crash"] and m["min_clear"] > 0.5, m
-    assert "holding" in r.status and m["distance_m"] >= 99.0, r.status
-
-
-@pytest.mark.loopback
 def test_no_return_beyond_a_crest_is_flown_through(tmp_path):
     """The issue's case: thesis airframe at 40 m over a hill whose ground drops beyond its crest further
     than the 70 m beam reaches. It used to end in "safety hold: terrain_failsafe" about 95 m short; a
@@ -188,38 +173,52 @@ def test_no_return_beyond_a_crest_is_flown_through(tmp_path):
     ]
     pts += [(100.0, 12.0), (100.0, 0.0), (400.0, 0.0)]
     r = _fly(
-        tmp_path, terrain=_csv(tmp_path, "crest", pts), clearance_m=40.0, speed_mps=10.0, distance_m=200.0
+        tmp_path,
+        terrain=_csv(tmp_path, "crest", pts),
+        clearance_m=40.0,
+        speed_mps=10.0,
+        distance_m=200.0,
+        start="airborne",
     )
     assert "holding" in r.status and "failsafe" not in r.status, r.status
     assert r.metrics["distance_m"] >= 199.0 and not r.metrics["crash"]
     assert r.metrics["min_clear"] > 30.0
 
 
-hypothesis = pytest.importorskip("hypothesis")
-st = hypothesis.strategies
+TILTS = (15.0, 30.0, 45.0, 60.0, 75.0)  # deg: the beam tilts the config accepts (40 m: up to 45, the range)
+# (clearance m, speed m/s, tilt index offset): each preset flies each clearance at another tilt, so the
+# presets together cover every tilt at 3 and 10 m (40 m: every tilt whose beam reaches the ground)
+CASES = ((3.0, 15.0, 0), (10.0, 15.0, 2), (40.0, 10.0, 0))
+# vertical faces 12 m high: no airframe climbs them at speed, from 3 m over the ground nor from 10 m
+FACES = ((0.0, 0.0), (20.0, 0.0), (20.0, 12.0), (45.0, 12.0), (45.0, 0.0), (400.0, 0.0))
+
+
+def _guarantee_cases():
+    out = []
+    for k, preset in enumerate(_presets()):
+        for clearance, speed, off in CASES:
+            tilts = TILTS if clearance < 40.0 else TILTS[:3]
+            out.append(pytest.param(preset, clearance, speed, tilts[(k + off) % len(tilts)],
+                                    id=f"{preset}-{clearance:g}m"))  # fmt: skip
+    return out
+
+
+def test_the_cases_cover_every_preset_clearance_and_tilt():
+    cases = [p.values for p in _guarantee_cases()]
+    assert {c[0] for c in cases} == set(_presets()) and {c[1] for c in cases} == {3.0, 10.0, 40.0}
+    assert {c[3] for c in cases if c[1] < 40.0} == set(TILTS)
+    assert all(_accepted(preset=p, clearance_m=c, speed_mps=v, tilt_deg=t) for p, c, v, t in cases)
 
 
 @pytest.mark.loopback
-@hypothesis.settings(
-    max_examples=5,
-    deadline=None,
-    derandomize=True,
-    phases=(hypothesis.Phase.explicit, hypothesis.Phase.generate),
-)
-@hypothesis.given(
-    preset=st.sampled_from(_presets()),
-    clearance=st.sampled_from([3.0, 5.0, 10.0, 20.0, 40.0]),
-    speed=st.sampled_from([5.0, 10.0, 15.0]),
-    tilt=st.sampled_from([15.0, 30.0, 45.0, 60.0, 75.0]),
-    terrain=st.sampled_from(["building", "step", "double_step"]),
-)
-def test_guarantee_no_ground_contact(tmp_path_factory, preset, clearance, speed, tilt, terrain):
-    """Any preset, clearance, speed and beam tilt the config accepts, over vertical faces: never the ground.
-    From a take-off (the guarantee holds from a start inside it: an airborne start at 15 m/s 10 m over the
-    ground with a 15 deg beam is already too fast to stop within what it sees)."""
-    hypothesis.assume(_accepted(preset=preset, clearance_m=clearance, speed_mps=speed, tilt_deg=tilt))
-    tmp = tmp_path_factory.mktemp("g")
-    ter = _csv(tmp, "building", BUILDING) if terrain == "building" else terrain
-    r = _fly(tmp, preset=preset, terrain=ter, clearance_m=clearance, speed_mps=speed, tilt_deg=tilt,
-             distance_m=70.0, start="ground")  # fmt: skip
-    assert not r.metrics["crash"] and r.metrics["min_clear"] > 0.0, (r.status, r.metrics)
+@pytest.mark.parametrize("preset,clearance,speed,tilt", _guarantee_cases())
+def test_guarantee_no_ground_contact_over_vertical_faces(tmp_path, preset, clearance, speed, tilt):
+    """The planner's guarantee, closed loop: every preset at 3, 10 and 40 m with the beam at every supported
+    tilt, over 12 m vertical faces, from rest (``hover``: inside the envelope; the planner speeds up only as
+    far as what it sees allows): it slows, climbs where it must, flies the mission, never touches the
+    ground."""
+    r = _fly(tmp_path, preset=preset, terrain=_csv(tmp_path, "faces", FACES), clearance_m=clearance,
+             speed_mps=speed, tilt_deg=tilt, distance_m=60.0)  # fmt: skip
+    m = r.metrics
+    assert not m["ground_contact"] and not m["crash"] and m["min_clear"] > 0.3 * clearance, (r.status, m)
+    assert m["completed"] and "holding" in r.status, (r.status, m)

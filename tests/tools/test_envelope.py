@@ -13,7 +13,7 @@ def test_grid_covers_every_dimension_with_fast_flights(tmp_path):
     scns = env.grid(b, ["thesis", "realistic"])
     n_ter = len(env.builtin_terrains()) + 1 + len(env.RANDOM_SEEDS)
     assert len(scns) == 2 * len(env.CLEARANCES) * len(env.SPEEDS) * n_ter * 2
-    assert {s.start for s in scns} == {"airborne"} and not any(s.log_messages for s in scns)
+    assert {s.start for s in scns} == {"hover"} and not any(s.log_messages for s in scns)
     assert {(s.planner, s.controller) for s in scns} == {env.BEST, env.THESIS}
     assert {s.seed for s in scns if s.terrain == "random"} == set(env.RANDOM_SEEDS)
     assert {env.terrain_label(s) for s in scns} >= {"building", "step", "random4"}
@@ -55,10 +55,11 @@ def test_quick_never_writes_into_docs(capsys):
     assert env.main(["--presets", "no_such_airframe"]) == 2
 
 
-def test_start_inside_the_envelope():
-    """At 40 m and 10 m/s a 45 deg beam sees 40 m: the thesis airframe can stop in it; at 3 m it cannot."""
+def test_the_guarantee_applies_wherever_the_companion_accepts_the_start():
+    """From rest the vehicle is inside the envelope at any clearance and speed: the guarantee applies to
+    every scenario the config and the start check accept -- 3 m at 15 m/s too; not beyond the beam's range."""
     from tools.fly import Scenario
 
     assert env.start_ok(Scenario(preset="thesis", clearance_m=40.0, speed_mps=10.0))
-    assert not env.start_ok(Scenario(preset="thesis", clearance_m=3.0, speed_mps=10.0))
+    assert env.start_ok(Scenario(preset="hexa_spray", clearance_m=3.0, speed_mps=15.0))
     assert not env.start_ok(Scenario(preset="thesis", clearance_m=60.0, speed_mps=10.0))  # beyond the range

@@ -139,3 +139,20 @@ def test_speed_free_pays_time_only_where_tracking_gains_more():
     assert v.max() <= 10.0 + 1e-6 and free.x[-1] >= 110.0 - 1e-6  # never faster than asked, all the way
     costly = oracle(RAMPS, THESIS, dt=0.05, limits=True, speed_free=True, w_time=100.0, betas=(0.0, 0.6))
     assert costly.t[-1] == pytest.approx(const.t[-1]) and costly.rms_err == pytest.approx(const.rms_err)
+
+
+def test_from_rest_the_speed_ramps_up_at_the_airframe_limit():
+    """A hover start: the oracle starts at rest, speeds up at ``max_accel_mps2`` -- the flight's problem."""
+    from companion.airframe import load_airframe
+
+    a_x = load_airframe("thesis").max_accel_mps2
+    moving = oracle(RAMPS, THESIS, dt=0.05, limits=True, speed_free=True, betas=(0.0,))
+    rest = oracle(RAMPS, THESIS, dt=0.05, limits=True, speed_free=True, betas=(0.0,), v0_mps=0.0)
+    v = np.diff(rest.x) / np.diff(rest.t)
+    assert v[0] < 0.5 and v.max() == pytest.approx(10.0, abs=0.05)
+    at_speed = int(np.argmax(v >= 10.0 - 1e-6))  # never faster up than the airframe's acceleration:
+    assert rest.t[at_speed] == pytest.approx(10.0 / a_x, abs=0.3)  # 10 / a s ...
+    assert rest.x[at_speed] == pytest.approx(100.0 / (2 * a_x), abs=1.0)  # ... over v^2 / 2a m
+    # the ramp-up costs 10 m/s / (2 a) of flight time: v^2 / (2 a) of distance at half the speed
+    assert rest.t[-1] - moving.t[-1] == pytest.approx(10.0 / (2 * a_x), abs=0.15)
+    assert rest.x[-1] >= 110.0 - 1e-6 and rest.min_clear > 0.0
