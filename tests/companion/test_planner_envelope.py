@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companion.config import MIN_CLEARANCE_FRACTION
 from companion.messages import VehicleState
 from companion.planner import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
@@ -190,7 +191,7 @@ TILTS = (15.0, 30.0, 45.0, 60.0, 75.0)  # deg: the beam tilts the config accepts
 # presets together cover every tilt at 3 and 10 m (40 m: every tilt whose beam reaches the ground)
 CASES = ((3.0, 15.0, 0), (10.0, 15.0, 2), (40.0, 10.0, 0))
 # vertical faces 12 m high: no airframe climbs them at speed, from 3 m over the ground nor from 10 m
-FACES = ((0.0, 0.0), (20.0, 0.0), (20.0, 12.0), (45.0, 12.0), (45.0, 0.0), (400.0, 0.0))
+FACES = ((0.0, 0.0), (15.0, 0.0), (15.0, 12.0), (30.0, 12.0), (30.0, 0.0), (400.0, 0.0))
 
 
 def _guarantee_cases():
@@ -218,7 +219,11 @@ def test_guarantee_no_ground_contact_over_vertical_faces(tmp_path, preset, clear
     far as what it sees allows): it slows, climbs where it must, flies the mission, never touches the
     ground."""
     r = _fly(tmp_path, preset=preset, terrain=_csv(tmp_path, "faces", FACES), clearance_m=clearance,
-             speed_mps=speed, tilt_deg=tilt, distance_m=60.0)  # fmt: skip
+             speed_mps=speed, tilt_deg=tilt, distance_m=45.0)  # fmt: skip
     m = r.metrics
-    assert not m["ground_contact"] and not m["crash"] and m["min_clear"] > 0.3 * clearance, (r.status, m)
+    assert not m["ground_contact"] and not m["crash"], (r.status, m)
+    # never below the floor (the config's default fraction of the clearance) by more than the altitude
+    # tracking margin the guarantee assumes
+    floor = MIN_CLEARANCE_FRACTION * clearance
+    assert m["min_clear"] > floor - PLANNERS.create("envelope", ctx=CTX).alt_margin, (r.status, m)
     assert m["completed"] and "holding" in r.status, (r.status, m)
