@@ -12,6 +12,12 @@ accelerates to the asked speed itself), no companion log (the numbers come from 
 ``tools.sweep.run_sweep`` (local cores or Dask). Per flight: completed (flew the distance without ground
 contact), mean along-track speed, rms clearance error, min clearance, the ratio of rms_err to the oracle's
 (``tools.oracle`` with the airframe's limits, from rest, the speed free, ``w_time``), ground contact.
+
+Cost (a seeded sample of 30 flights + 12 oracles of the full default grid, CPU time): about 5.8 s per
+``envelope`` flight (the low clearances fly slowly and long), 0.7 s per ``gaussian`` flight, 0.36 s per
+oracle: the full grid (5 presets, 1950 flights, 975 oracles) is about 110 CPU-min, under an hour on 2
+idle cores; ``--presets thesis realistic hexa_spray quad_fast`` (``thesis_table31`` is ``thesis`` at
+1.2 kg) a quarter less.
 """
 
 from __future__ import annotations
