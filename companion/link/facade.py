@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 
 from companion.link.clock import TIMESYNC_PERIOD_S, AutopilotClock
@@ -29,7 +30,14 @@ from companion.link.state import AutopilotState
 
 log = logging.getLogger(__name__)
 
+TIMESYNC_OUTSTANDING = 10  # requests whose answer is still taken (a slow link answers after the next one)
+
 Hook = Callable[[float, object, int], None]  # (autopilot time s, message, inbound messages so far)
+# heartbeats in a row with no time-stamped message between them: the streams stopped while the autopilot
+# lives -- it rebooted (ArduCopter streams nothing until asked, so its clock going back is never seen; and
+# by the time the streams are asked for again its new clock may have passed the old one) or it dropped the
+# requests: either way a restart (set-up redone, stages reset, the streams asked for again)
+STREAMS_SILENT_HEARTBEATS = 2
 
 
 class Link:
@@ -52,6 +60,8 @@ class Link:
         self.events: list[tuple[float, str]] = []
         self.on_recv = on_recv
         self.generation = 0  # +1 on every (re)initialisation: first heartbeat, reboot
+        self._heartbeats_without_data = 0
+        self._had_data = False  # a stamped message arrived since the streams were (re)requested
         self.autopilot = AutopilotState(sysid, event=self.event)
         self.clock = AutopilotClock(clock)
         self.allow_sources: Allow = ()  # (sysid, compid | None) acted on; () = all (--allow-source)
@@ -68,7 +78,7 @@ class Link:
         )
         self.ops = Operations(self, streams, request_streams)
         self._timesync_at: float | None = None  # local time of the last TIMESYNC request
-        self._timesync_ts1: set[int] = set()
+        self._timesync_ts1: deque[int] = deque(maxlen=TIMESYNC_OUTSTANDING)  # unanswered requests
         self.setpoints = Setpoints(self)
         self.conn.send_heartbeat()
         self.conn.state = LinkState.WAITING_AUTOPILOT
@@ -151,7 +161,7 @@ class Link:
         ):
             self._timesync_at = now
             ts1 = self.clock.request_stamp()
-            self._timesync_ts1 = {ts1}
+            self._timesync_ts1.append(ts1)
             self.send(mavlink.MAVLink_timesync_message(0, ts1))
 
     def _handle(self, msg) -> None:
@@ -166,20 +176,37 @@ class Link:
                 if regained:
                     self.event("link regained")
                 self.autopilot.report_changes()
+                self._heartbeats_without_data += 1
+                silent = self._heartbeats_without_data >= STREAMS_SILENT_HEARTBEATS
+                if silent and self._had_data and self.ops.request_streams:
+                    self.event(
+                        f"autopilot restart: no stream data for {STREAMS_SILENT_HEARTBEATS} heartbeats; "
+                        "re-initialising",
+                        logging.WARNING,
+                    )
+                    self.autopilot.restarted()
+                    self._restart()
         elif fed.reboot:
-            self.conn.rebooted()
-            self.clock.reset()
-            self._reinit()
+            self._restart()
         if fed.stamp is not None:
+            self._heartbeats_without_data, self._had_data = 0, True
             self.clock.on_time(fed.stamp)
         elif msg.get_type() == "TIMESYNC" and msg.tc1 != 0 and msg.ts1 in self._timesync_ts1:
-            self._timesync_ts1.clear()
+            while self._timesync_ts1.popleft() != msg.ts1:  # this answer and the older requests are done
+                pass
             self.clock.on_timesync(msg.tc1, msg.ts1)
         if fed.heartbeat:
             self.ops.on_heartbeat()
         if self.on_recv is not None:
             self.on_recv(self.t or 0.0, msg, self.conn.counters["in"])
         self.ops.on_message(msg)
+
+    def _restart(self) -> None:
+        """The autopilot restarted: its clock, our heartbeat schedule and every set-up start again."""
+        self._had_data = False
+        self.conn.rebooted()
+        self.clock.reset()
+        self._reinit()
 
     def _reinit(self) -> None:
         self.generation += 1

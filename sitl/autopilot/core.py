@@ -126,7 +126,7 @@ class Autopilot:
         self._accel_max = BRAKE_ACCEL_FRACTION * p.g * math.tan(p.tilt_max_rad)
         self.alt_ctl = AltitudeController(p.mass_kg, p.g, p.thrust_min_n, p.thrust_max_n)
         self.vel_ctl = VelocityController(p.tilt_max_rad)
-        self.att_ctl = AttitudeController(p.iyy, p.torque_max_nm)
+        self.att_ctl = AttitudeController(p.iyy, p.torque_max_nm, motor_tau_s=p.motor_tau_s)
         self.roll_hold = RateDamper(p.ixx, p.torque_max_nm)
         self.yaw_hold = RateDamper(p.izz, p.torque_max_nm)
         # guidance state (the rules read hold_x/hold_alt/target/target_t; only this class writes them)
@@ -267,6 +267,22 @@ class Autopilot:
         self.text(
             P.SEV_INFO, f"Started in the air in {self.mode.name}: {truth.alt:.1f} m, {truth.vx:.1f} m/s"
         )
+
+    def boot_after_reset(self, t: float, truth, was_armed: bool, mode_name: str, landed: bool) -> None:
+        """This boot follows a reset in flight (``sitl.autopilot.reboot``). A flavor that restores the armed
+        state (ArduPilot's watchdog boot) comes back armed in ``mode_name``, holding where it can stop (no
+        target: GUIDED without a setpoint holds); otherwise the boot is a normal one (disarmed)."""
+        self.t = t
+        self._truth = truth
+        self.landed = landed
+        if not (was_armed and self.rules.restores_armed_after_reset):
+            self.text(P.SEV_WARNING, "Rebooted in flight: disarmed" if not landed else "Rebooted")
+            return
+        self.armed, self.crashed = True, False
+        self.mode = self.flavor.mode(mode_name)
+        self._landed_since = None if not landed else t
+        self.hold_here()
+        self.text(P.SEV_WARNING, f"Watchdog reset: armed, {mode_name} restored")
 
     # ---------------------------------------------------------------- incoming (SI)
     def handle_command(self, t: float, command: int, p: tuple, src: tuple[int, int]) -> None:
@@ -568,6 +584,7 @@ class Autopilot:
             # Ground idle: nothing asks to climb, so do not push against the ground or wind up.
             self.alt_ctl.reset()
             self.vel_ctl.reset()
+            self.att_ctl.reset_integrator()
             thrust_direct, pitch_cmd = p.thrust_min_n, 0.0
         if pitch_cmd is None:
             vx_cmd = (
@@ -588,7 +605,7 @@ class Autopilot:
         """Attitude loop at the physics rate on the latest pitch command: (tau_roll, tau_pitch, tau_yaw)."""
         if not self.armed:
             return 0.0, 0.0, 0.0
-        tau_p = self.att_ctl.update(dt, self.pitch_cmd, truth.pitch)
+        tau_p = self.att_ctl.update(dt, self.pitch_cmd, truth.pitch, truth.pitch_rate)
         if truth.roll == 0.0 and truth.roll_rate == 0.0 and truth.yaw == 0.0 and truth.yaw_rate == 0.0:
             return 0.0, tau_p, 0.0  # planar model: nothing to level
         return (

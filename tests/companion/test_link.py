@@ -139,8 +139,9 @@ def test_statustext_chunks_of_50():
 class GuidOptionsAutopilot:
     """Just enough ArduPilot to answer the parameter protocol."""
 
-    def __init__(self, end, value=0, settable=True):
+    def __init__(self, end, value=0, settable=True, copies=1):
         self.end, self.value, self.settable, self.sets = end, value, settable, []
+        self.copies = copies  # each answer sent this many times (a link that duplicates)
 
     def step(self):
         for m in drain(self.end):
@@ -149,14 +150,15 @@ class GuidOptionsAutopilot:
                 if self.settable:
                     self.value = int(m.param_value)
             if m.get_type() in ("PARAM_SET", "PARAM_REQUEST_READ") and m.param_id == "GUID_OPTIONS":
-                self.end.mav.param_value_send(
-                    b"GUID_OPTIONS", float(self.value), M.MAV_PARAM_TYPE_INT32, 1, 0
-                )
+                for _ in range(self.copies):
+                    self.end.mav.param_value_send(
+                        b"GUID_OPTIONS", float(self.value), M.MAV_PARAM_TYPE_INT32, 1, 0
+                    )
 
 
 @pytest.mark.parametrize(
     "start,settable,ok,sets",
-    [(0, True, True, [8.0]), (1, True, True, [9.0]), (8, True, True, []), (0, False, False, [8.0])],
+    [(0, True, True, [8.0]), (1, True, True, [9.0]), (8, True, True, []), (0, False, False, [8.0] * 5)],
 )
 def test_guid_options_bit3_set_and_verified(start, settable, ok, sets):
     a, b = pipe_pair()
@@ -165,13 +167,47 @@ def test_guid_options_bit3_set_and_verified(start, settable, ok, sets):
     link.poll()
     ap = GuidOptionsAutopilot(a, start, settable)
     op = link.ensure_param_bits("GUID_OPTIONS", encode.GUID_OPTIONS_THRUST_BIT)
-    for _ in range(5):
+    for _ in range(8):
         ap.step()
         link.poll()
     assert op.ok is ok and not op.pending
-    assert ap.sets == sets  # read first; set only when needed, keeping the other bits
+    # read first; set only when needed, keeping the other bits; a refusal only after 5 sets
+    assert ap.sets == sets
     if not ok:
-        assert "GUID_OPTIONS" in op.error and "bits 8 not set" in op.error
+        assert op.error == "autopilot kept GUID_OPTIONS = 0 after 5 PARAM_SETs of 8 (bits 8 not set)"
+
+
+def test_a_duplicated_answer_to_the_read_is_not_the_verdict_on_the_set():
+    # the read's answer, duplicated, arrives after the PARAM_SET: the set is sent again, not failed
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a)
+    link.poll()
+    ap = GuidOptionsAutopilot(a, 1, copies=2)
+    op = link.ensure_param_bits("GUID_OPTIONS", encode.GUID_OPTIONS_THRUST_BIT)
+    for _ in range(3):
+        ap.step()
+        link.poll()
+    assert op.ok and op.value == 9 and ap.value == 9
+    assert ap.sets == [9.0, 9.0]  # one set per answer without the bit, both keeping bit 0
+
+
+def test_an_unanswered_param_set_is_resent_and_times_out_by_name():
+    a, b = pipe_pair()
+    link = Link(b, clock=FakeClock(), request_streams=False)
+    hb(a)
+    link.poll()
+    op = link.ensure_param_bits("GUID_OPTIONS", 8)
+    drain(a)
+    a.mav.param_value_send(b"GUID_OPTIONS", 0.0, M.MAV_PARAM_TYPE_INT32, 1, 0)  # the read's answer
+    link.poll()
+    sets = []
+    for _ in range(12):  # no answer to any PARAM_SET: one again every two heartbeats, 5 in all
+        hb(a)
+        link.poll()
+        sets += [m.param_value for m in drain(a) if m.get_type() == "PARAM_SET"]
+    assert sets == [8.0] * 5 and op.state == "failed"
+    assert op.error == "no PARAM_VALUE for GUID_OPTIONS after 5 tries of PARAM_SET"
 
 
 def test_param_timeout_is_a_clear_error():
@@ -293,7 +329,7 @@ def test_autopilot_clock_measures_the_age_of_a_state_in_real_time_only():
     local = FakeClock()
     clock = AutopilotClock(local)
     assert clock.age(5.0) == 0.0  # nothing known yet
-    for k in range(150):  # 1.5 s of reports, each 20 ms in transit, autopilot time = local - 90 s
+    for k in range(250):  # 2.5 s of reports, each 20 ms in transit, autopilot time = local - 90 s
         local.t = 100.0 + 0.01 * k
         clock.on_time(local.t - 90.0 - 0.02)
     assert clock.real_time and clock.rate == pytest.approx(1.0)
@@ -302,10 +338,40 @@ def test_autopilot_clock_measures_the_age_of_a_state_in_real_time_only():
     assert clock.age(local.t - 90.02 - 0.5) == pytest.approx(0.5)
     # a simulator at 4x real time: autopilot time is not the local clock's, the age is not measured
     fast = AutopilotClock(local)
-    for k in range(150):
+    for k in range(250):
         local.t = 200.0 + 0.01 * k
         fast.on_time(4.0 * (local.t - 200.0))
     assert fast.rate == pytest.approx(4.0) and not fast.real_time and fast.age(0.0) == 0.0
+
+
+def test_reports_read_late_in_bursts_are_old_not_a_slow_autopilot():
+    # a loaded companion: twice a second it reads nothing for 50-200 ms, then every report queued meanwhile.
+    # Measured between single reports, the rate looked off by more than 5 % for 13 % of the reports (their
+    # age then unmeasured); between the least-delayed reports of each window it is 1
+    import random
+
+    from companion.link.clock import AutopilotClock
+
+    rng = random.Random(0)
+    pauses = [(0.5 * i + rng.uniform(0.0, 0.3), rng.uniform(0.05, 0.2)) for i in range(121)]
+
+    def read_at(arrived: float) -> float:
+        p, d = pauses[int(arrived / 0.5)]
+        return p + d if p <= arrived < p + d else arrived
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    verdicts, ages = [], []
+    for k in range(6000):  # 60 s of reports 10 ms apart, each 10 ms in transit, autopilot = local - 90 s
+        stamp = 0.01 * k
+        local.t = 90.0 + read_at(stamp + 0.01)
+        clock.on_time(stamp)
+        if stamp >= 3.0:
+            verdicts.append(clock.real_time)
+            ages.append(clock.age(stamp))
+    assert all(verdicts) and clock.rate == pytest.approx(1.0, abs=0.01)
+    longest = max(d for p, d in pauses if p >= 3.0)
+    assert longest - 0.01 <= max(ages) <= longest  # a report queued through a pause is that old
 
 
 def test_timesync_offset_from_the_autopilots_answer():
@@ -319,8 +385,52 @@ def test_timesync_offset_from_the_autopilots_answer():
     clock.on_timesync(int((100.02 - 90.0) * 1e9), ts1)
     assert clock.sync_rtt == pytest.approx(0.04) and clock.sync_offset == pytest.approx(-90.0)
     assert clock.now() == pytest.approx(local.t - 90.0)
-    clock.on_timesync(int(10.0 * 1e9), ts1 - 10**9)  # a 1 s round trip: not used
-    assert clock.sync_offset == pytest.approx(-90.0)
+
+
+def reports(clock, local, transit_s: float, n: int = 250) -> None:
+    """``n`` reports 10 ms apart, each read ``transit_s`` after it was stamped (autopilot = local - 90 s)."""
+    for k in range(n):
+        local.t = 100.0 + 0.01 * k
+        clock.on_time(local.t - 90.0 - transit_s)
+
+
+def test_a_constant_latency_shows_in_the_age_as_half_the_round_trip():
+    from companion.link.clock import AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    reports(clock, local, 0.2)  # 0.2 s on the way, every one: the arrivals cannot see it
+    assert clock.age(local.t - 90.2) == pytest.approx(0.0)
+    ts1 = clock.request_stamp()
+    tc1 = local.t + 0.2 - 90.0  # the autopilot answers 0.2 s later; the answer takes 0.2 s back
+    local.t += 0.4
+    clock.on_timesync(int(tc1 * 1e9), ts1)
+    assert clock.sync_rtt == pytest.approx(0.4) and clock.sync_offset == pytest.approx(-90.0)
+    assert clock.age(local.t - 90.2) == pytest.approx(0.2)  # the report read now is 0.2 s old
+    # all of the delay on the way down (0.4 s, none up): the same round trip; its half is the age
+    late = AutopilotClock(local)
+    reports(late, local, 0.4)
+    ts1 = late.request_stamp()
+    tc1 = local.t - 90.0
+    local.t += 0.4
+    late.on_timesync(int(tc1 * 1e9), ts1)
+    assert late.age(local.t - 90.4) == pytest.approx(0.2)
+
+
+def test_an_answer_read_late_cannot_make_the_ages_younger_than_the_arrivals_show():
+    from companion.link.clock import AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+    reports(clock, local, 0.01)  # a fast link: 10 ms
+    last = local.t - 90.01  # the stamp of the last report before the stall
+    ts1 = clock.request_stamp()
+    tc1 = local.t + 0.005 - 90.0
+    local.t += 1.0  # the companion stalled 1 s with the answer unread: its midpoint is 0.5 s low
+    clock.on_timesync(int(tc1 * 1e9), ts1)
+    assert clock.sync_rtt == pytest.approx(1.0) and clock.sync_offset == pytest.approx(-90.495)
+    assert clock.now() == pytest.approx(local.t - 90.01)  # the arrivals' bound
+    assert clock.age(last) == pytest.approx(1.0)  # the report from before the stall is 1 s old
 
 
 def test_the_link_requests_timesync_every_second_and_uses_the_answer():
@@ -341,3 +451,42 @@ def test_the_link_requests_timesync_every_second_and_uses_the_answer():
     clock.t += 0.5
     link.poll()
     assert len([m for m in drain(a) if m.get_type() == "TIMESYNC"]) == 1
+
+
+def test_on_a_slow_link_the_answer_after_the_next_request_is_still_the_answer():
+    a, b = pipe_pair()
+    clock = FakeClock()
+    link = Link(b, clock=clock, request_streams=True)
+    hb(a)
+    link.poll()
+    first = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
+    clock.t += 1.0
+    link.poll()
+    assert len([m for m in drain(a) if m.get_type() == "TIMESYNC"]) == 1  # the next request went out
+    clock.t += 0.2
+    a.mav.timesync_send(int(6.0 * 1e9), first[0].ts1)  # 1.2 s after the first request
+    link.poll()
+    assert link.clock.sync_rtt == pytest.approx(1.2)
+    assert link.clock.sync_offset == pytest.approx(6.0 - (first[0].ts1 * 1e-9 + clock.t) / 2)
+
+
+def test_the_shortest_round_trip_of_the_last_answers_gives_the_offset():
+    from companion.link.clock import TIMESYNC_WINDOW, AutopilotClock
+
+    local = FakeClock()
+    clock = AutopilotClock(local)
+
+    def answer(up_s: float, down_s: float) -> None:  # autopilot = local - 90 s
+        ts1 = clock.request_stamp()
+        tc1 = local.t + up_s - 90.0
+        local.t += up_s + down_s
+        clock.on_timesync(int(tc1 * 1e9), ts1)
+        local.t += 1.0
+
+    answer(0.01, 0.01)
+    assert clock.sync_offset == pytest.approx(-90.0)
+    answer(0.3, 0.01)  # one answer late on its way up (the peer answered late): the estimate stays
+    assert clock.sync_rtt == pytest.approx(0.02) and clock.sync_offset == pytest.approx(-90.0)
+    for _ in range(TIMESYNC_WINDOW):  # a latency that lasts (0.4 s up, none down) is in every answer
+        answer(0.4, 0.0)
+    assert clock.sync_rtt == pytest.approx(0.4) and clock.sync_offset == pytest.approx(-89.8)
