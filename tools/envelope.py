@@ -4,13 +4,20 @@
     python -m tools.envelope --quick         # a small grid -> out/envelope/ (never the committed docs)
     python -m tools.envelope --dask tcp://scheduler:8786
 
-Grid: every preset (``sitl --list-presets``) x clearance 3, 5, 10, 20, 40 m x speed 5, 10, 15 m/s x
-terrain (every built-in profile but ``random``, a building with vertical faces, ``random`` seeds
-0-4), each flown by the best method (``envelope`` + ``mpc``) and the thesis method (``gaussian`` +
-``pid``), 45 deg beam, 110 m, airborne start (the take-off is not the subject), no message log, through
-``tools.sweep.run_sweep`` (local cores or Dask). Per flight: completed (flew the distance without
-ground contact), mean along-track speed, rms clearance error, min clearance, the ratio of rms_err to
-the oracle's (``tools.oracle`` with the airframe's limits and the speed free, ``w_time``), ground contact.
+Grid: every preset (``sitl --list-presets``) x clearance 3, 5, 10, 20, 40 m x speed 5, 10, 15 m/s x terrain
+(every built-in profile but ``random``, a building with vertical faces, ``random`` seeds 0-4), each flown by
+the best method (``envelope`` + ``mpc``) and the thesis method (``gaussian`` + ``pid``), 45 deg beam, 110 m,
+hover start (airborne at the clearance, at rest: the take-off is not the subject, and the planner
+accelerates to the asked speed itself), no companion log (the numbers come from the truth), through
+``tools.sweep.run_sweep`` (local cores or Dask). Per flight: completed (flew the distance without ground
+contact), mean along-track speed, rms clearance error, min clearance, the ratio of rms_err to the oracle's
+(``tools.oracle`` with the airframe's limits, from rest, the speed free, ``w_time``), ground contact.
+
+Cost (a seeded sample of 30 flights + 12 oracles of the full default grid, CPU time): about 5.8 s per
+``envelope`` flight (the low clearances fly slowly and long), 0.7 s per ``gaussian`` flight, 0.36 s per
+oracle: the full grid (5 presets, 1950 flights, 975 oracles) is about 110 CPU-min, under an hour on 2
+idle cores; ``--presets thesis realistic hexa_spray quad_fast`` (``thesis_table31`` is ``thesis`` at
+1.2 kg) a quarter less.
 """
 
 from __future__ import annotations
@@ -84,7 +91,12 @@ def grid(
     ters = [(t, 0) for t in (builtin_terrains() if terrains is None else terrains)]
     ters += ([(building, 0)] if with_building else []) + [("random", s) for s in seeds]
     base = Scenario(
-        start="airborne", log_messages=False, truth_rate_hz=50.0, distance_m=DISTANCE_M, tilt_deg=TILT_DEG
+        start="hover",
+        log_messages=False,
+        companion_log=False,
+        truth_rate_hz=50.0,
+        distance_m=DISTANCE_M,
+        tilt_deg=TILT_DEG,
     )
     return [
         dataclasses.replace(
@@ -130,7 +142,7 @@ def oracle_row(key: tuple) -> dict:
     try:
         r = oracle(
             terrain, preset, clearance, speed, DISTANCE_M, dt=ORACLE_DT, seed=seed, limits=True,
-            speed_free=True, w_time=W_TIME, betas=(0.0, 0.3, 0.6), eps=1e-5,
+            speed_free=True, w_time=W_TIME, betas=(0.0, 0.3, 0.6), eps=1e-5, v0_mps=0.0,
         )  # fmt: skip
         return {
             "oracle_rms": r.rms_err,
@@ -166,11 +178,10 @@ def oracles(keys: Sequence[tuple], jobs: int | None, dask) -> dict[tuple, dict]:
 
 
 def start_ok(scn: Scenario) -> bool:
-    """Where the guarantee applies: the companion's config and start check accept the scenario, and the
-    airborne start (at the asked speed, level, over flat ground) is inside the envelope -- the planner could
-    stop within what the beam sees there (a faster start is outside what any planner can promise)."""
+    """Where the guarantee applies: the companion's config and start check accept the scenario. The flight
+    starts at rest (``hover``), inside the envelope whatever the clearance and speed: at rest it can stop
+    within any distance it sees, and the planner speeds up only as far as what it sees allows."""
     from companion.cli import config_from_args
-    from companion.planner import PLANNERS, PlannerContext
     from companion.safety import Safety
     from tools.fly import companion_args
 
@@ -178,17 +189,8 @@ def start_ok(scn: Scenario) -> bool:
         cfg = config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
     except Exception:  # noqa: BLE001 - a refused config is the answer
         return False
-    m, s, v = cfg.mission, cfg.safety, cfg.vehicle
-    if Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m).start_check():
-        return False
-    ctx = PlannerContext(
-        clearance_m=m.clearance_m, speed_mps=m.speed_mps, tilt_rad=m.tilt_rad, max_climb_mps=s.max_climb_mps,
-        max_descent_mps=s.max_descent_mps, min_clearance_m=s.min_clearance_m, max_tilt_rad=v.max_pitch_rad,
-        max_accel_mps2=getattr(v, "max_accel_mps2", 5.0),
-    )  # fmt: skip
-    planner = PLANNERS.create(BEST[0], ctx=ctx)
-    reach = m.clearance_m * math.tan(m.tilt_rad)
-    return planner.speed_target(m.speed_mps, np.zeros(0), np.zeros(0), reach)[0] >= m.speed_mps - 1e-6
+    m = cfg.mission
+    return not Safety(cfg.safety, m.clearance_m, m.tilt_rad, m.max_range_m).start_check()
 
 
 # ------------------------------------------------------------------ report
@@ -246,17 +248,18 @@ def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str,
         f"Regenerated by `{command}` in {wall_s / 60:.1f} min wall ({len(rows)} flights + their oracles). "
         f"Best method `{best}` (altitude and speed planned together, `companion/planner/envelope.py`), "
         "thesis "
-        f"method `{thesis}`. Every flight: {TILT_DEG:g}° beam, {DISTANCE_M:g} m asked, airborne start, "
+        f"method `{thesis}`. Every flight: {TILT_DEG:g}° beam, {DISTANCE_M:g} m asked, hover start "
+        "(airborne at the clearance, at rest; the companion accelerates), "
         "thesis noise (±0.5 m uniform), seed 0 (the `random` terrain's seed is its own).",
         "",
         "Columns: *completed* = flew the asked distance without touching the ground; *v* = mean along-track "
         "speed (m/s; the envelope planner slows where it cannot see far enough or climb in time, so a row "
         "below the asked speed is the guarantee at work, not a fault hidden); *rms* = rms clearance error "
         "(m); *min* = minimum clearance (m); *×or* = rms / the oracle's (`tools/oracle.py`: whole flight "
-        f"known, same airframe limits, speed free, time weight {W_TIME:g} m²/s); *contact* = ground contact. "
-        "*applies* = the speed-planning guarantee applies: the companion's start check accepts the scenario "
-        "and the airborne start (at the asked speed) is inside the envelope -- the planner could stop within "
-        "what the beam sees at the start; elsewhere the flight starts already too fast for what it can see.",
+        f"known, same airframe limits, from rest, speed free, time weight {W_TIME:g} m²/s); *contact* = "
+        "ground contact. *applies* = the speed-planning guarantee applies: every scenario the companion's "
+        "config and start check accept (from rest the vehicle is inside the envelope whatever the clearance "
+        "and speed).",
         "",
         "## Summary",
         "",
