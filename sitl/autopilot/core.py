@@ -275,6 +275,8 @@ class Autopilot:
         self.t = t
         self._truth = truth
         self.landed = landed
+        for ctl in (self.alt_ctl, self.vel_ctl, self.att_ctl):  # a new boot's loops start from nothing
+            ctl.reset()
         if not (was_armed and self.rules.restores_armed_after_reset):
             self.text(P.SEV_WARNING, "Rebooted in flight: disarmed" if not landed else "Rebooted")
             return
