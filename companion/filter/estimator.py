@@ -47,6 +47,7 @@ from companion.terrain.geometry import beam_world
 from companion.terrain.map import TerrainMap
 
 log = logging.getLogger(__name__)
+ORIENTATION_RADIUS_M = 2.0  # m along track from the first sample where the orientation is judged
 
 KINDS = ("none", "lowpass", "median")
 FREE_MARGIN_M = 1.0  # m along the beam: its free space ends this short of its end (range noise)
@@ -95,6 +96,7 @@ class TerrainEstimator:
         self._last: TerrainHit | None = None  # last hit written to the map (smoothed)
         self._was_stuck = False
         self._was_wrong = False
+        self._x_first: float | None = None  # along-track position of the first sample (the take-off point)
         self._health_key: tuple | None = None
         self._health: SensorHealth | None = None
 
@@ -245,6 +247,13 @@ class TerrainEstimator:
         )
 
     def _misoriented(self, t: float, x: float, alt: float, vertical_m: float, beam: tuple) -> bool:
+        # judged over the ground the vehicle started from only: a climb in place elsewhere may be in front of
+        # a wall (the envelope planner stops and climbs there), whose face changes the beam's vertical
+        # component at any ratio -- the same signature as a wrong orientation
+        if self._x_first is None:
+            self._x_first = x
+        if abs(x - self._x_first) > ORIENTATION_RADIUS_M:
+            return self._was_wrong
         wrong = self.orientation.update(t, x, alt, vertical_m, beam)
         if wrong != self._was_wrong:
             ratio = self.orientation.ratio
