@@ -93,7 +93,7 @@ def grid(
     base = Scenario(
         start="hover",
         log_messages=False,
-        companion_log=False,
+        write_companion_log=False,
         truth_rate_hz=50.0,
         distance_m=DISTANCE_M,
         tilt_deg=TILT_DEG,

@@ -64,7 +64,7 @@ class Scenario:
     log_messages: bool = True  # the companion logs every MAVLink message ([log] every_message)
     # False (in-process only): the companion writes no log at all -- for sweeps that keep only the numbers
     # (the metrics come from the truth log; the log writer's thread only costs GIL hand-overs every cycle)
-    companion_log: bool = True
+    write_companion_log: bool = True
     # False: the thesis's authority (the vehicle's whole thrust range, no hold-time check) instead of the
     # companion's bounded authority around hover ([safety] bounded_authority)
     bounded_authority: bool = True
@@ -352,16 +352,16 @@ def fly(scn: Scenario, out_dir: str | Path = "out/flights", transport: str = "pi
     name = name or scn.slug()
     truth_log, comp_log = out_dir / f"{name}-truth.mcap", out_dir / f"{name}-companion.mcap"
     t0 = time.perf_counter()
-    if companion_topics and not scn.companion_log:
-        raise ValueError("companion_topics need the companion's log (companion_log=True)")
+    if companion_topics and not scn.write_companion_log:
+        raise ValueError("companion_topics need the companion's log (write_companion_log=True)")
     if transport == "pipe":  # the companion kept the topics (and its engage time) in memory
         status, sim_s, eng, topics = _fly_pipe(
             scn, truth_log, comp_log, progress, until, companion_topics, sim_setup
         )
     elif transport == "udp":
-        if not scn.companion_log:
+        if not scn.write_companion_log:
             raise ValueError(
-                "companion_log=False needs transport='pipe' (over UDP the events come from the log)"
+                "write_companion_log=False needs transport='pipe' (over UDP the events come from the log)"
             )
         if sim_setup is not None:
             raise ValueError("sim_setup needs transport='pipe' (the SITL is another process over UDP)")
@@ -405,7 +405,7 @@ def _fly_pipe(
     ends = inject_link_faults(scn, sim, a, b, clock) if scn.link_faults else ()
     cfg = companion_config(scn, comp_log)
     comp = Companion(
-        cfg, b, log_path=comp_log if scn.companion_log else "", clock=clock, keep_topics=tuple(topics)
+        cfg, b, log_path=comp_log if scn.write_companion_log else "", clock=clock, keep_topics=tuple(topics)
     )
     limit = sim_timeout_s(scn)
     next_report = 0.0

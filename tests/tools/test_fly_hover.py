@@ -27,7 +27,7 @@ def test_hover_start_is_airborne_at_rest_in_both_runners(tmp_path):
 def test_hover_flight_speeds_up_from_rest_and_writes_no_companion_log(tmp_path):
     scn = Scenario(
         terrain="flat", planner="envelope", controller="mpc", noise="none", start="hover", distance_m=40.0,
-        log_messages=False, companion_log=False, truth_rate_hz=50.0,
+        log_messages=False, write_companion_log=False, truth_rate_hz=50.0,
     )  # fmt: skip
     res = fly(scn, out_dir=tmp_path, until="holding")
     first = res.truth_rows[0]

@@ -217,3 +217,13 @@ def test_quick_runs_write_to_out_never_to_docs():
         tt.outputs(True, None, tt.REPO / "docs" / "results.md")
     with pytest.raises(tt.CommittedDocsError):
         tt.outputs(True, "docs/results", "out/x.md")
+
+
+def test_no_scenario_field_shadows_a_flight_rows_log_paths():
+    # a row carries its scenario's fields and its flight's log paths under one key each: a Scenario bool
+    # named companion_log once replaced the path with True, and open(True) read (and closed) stdout
+    import dataclasses
+
+    from tools.fly import Scenario
+
+    assert not {f.name for f in dataclasses.fields(Scenario)} & {"truth_log", "companion_log", "status"}
