@@ -55,22 +55,16 @@ def test_gusts_are_flown_through(flights, mode, seed):
     assert m["min_clear"] > 40.0 - STEP_M - 3.0 and m["distance_flown_m"] >= 69.0, m
 
 
+# 80 %: 0.17 N m nose-down the loop does not command: the autopilot's pitch integrator takes it up
+# (sitl.autopilot.control); without it the vehicle pitched away and was on the ground within 4 s
+@pytest.mark.parametrize("front_rotor", [0.95, 0.8])
 @pytest.mark.parametrize("mode", ["attitude", "position"])
-def test_a_motor_at_95_percent_is_flown_with_no_ground_contact(flights, mode):
-    r = flights(mode, front_rotor=0.95)
+def test_a_weak_front_motor_is_flown_with_no_ground_contact(flights, mode, front_rotor):
+    r = flights(mode, front_rotor=front_rotor)
     m = r.metrics
-    print(f"{mode} front rotor 95 %: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
-    assert r.failure is None, r.failure
-    assert m["min_clear"] > 25.0 and m["distance_flown_m"] >= 69.0, m
-
-
-@pytest.mark.parametrize("mode", ["attitude", "position"])
-def test_a_motor_at_80_percent_is_flown_with_no_ground_contact(flights, mode):
-    # 0.17 N m nose-down the loop does not command: the autopilot's pitch integrator takes it up
-    # (sitl.autopilot.control); without it the vehicle pitched away and was on the ground within 4 s
-    r = flights(mode, front_rotor=0.8)
-    m = r.metrics
-    print(f"{mode} front rotor 80 %: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f} m")
+    print(
+        f"{mode} front rotor {front_rotor:.0%}: min clearance {m['min_clear']:.2f} m, rms {m['rms_err']:.2f}"
+    )
     assert r.failure is None, r.failure
     assert m["min_clear"] > 25.0 and m["distance_flown_m"] >= 69.0, m
 

@@ -7,7 +7,7 @@ wall time (median, p99, max) of every planner's ``plan`` (flown with the ``mpc``
 every controller's ``update`` (fed the ``qp`` plan), and of the whole ``qp`` + ``mpc`` cycle.
 The map also gets each beam's free-space bound (as the filter stage writes it), which the
 ``envelope`` planner reads. Written as JSON (default ``docs/bench/companion_algos.json``) with the
-machine's ``calibration`` (fixed numpy and pure-Python workloads, ms: compare machines by them).
+machine's calibration figure (``machine``: ``tools.bench.machine_info``; compare machines by it).
 Targets: mpc p99 <= 1 ms, qp + mpc cycle p99 <= 2 ms, envelope (altitude + speed) plan p99 <= 1.5 ms.
 """
 
@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform
 import sys
 import time
 
@@ -26,7 +24,7 @@ from companion.control import CONTROLLERS, VehicleParams
 from companion.messages import VehicleState
 from companion.planner import PLANNERS, PlannerContext
 from companion.terrain import TerrainMap
-from tools.bench import write_result
+from tools.bench import machine_info, write_result
 
 DEFAULT_OUT = "docs/bench/companion_algos.json"
 DT, SPEED, CLEARANCE, TILT = 0.01, 10.0, 40.0, math.radians(45.0)
@@ -104,35 +102,13 @@ def fly(planner_name: str, controller_name: str, cycles: int) -> tuple[list[floa
     return t_plan, t_ctrl
 
 
-def calibration() -> dict:
-    """Best of 5 of two fixed workloads (ms): 200 x 200 matrix products (numpy) and a Python loop."""
-    rng = np.random.default_rng(0)
-    a = rng.standard_normal((200, 200))
-    np_ms, py_ms = [], []
-    for _ in range(5):
-        t0 = time.perf_counter()
-        for _ in range(20):
-            a = a @ a
-            a /= np.abs(a).max()
-        np_ms.append((time.perf_counter() - t0) * 1e3)
-        t0 = time.perf_counter()
-        acc = 0.0
-        for i in range(200_000):
-            acc += i * 0.5
-        py_ms.append((time.perf_counter() - t0) * 1e3)
-    return {"numpy_matmul_20x200_ms": round(min(np_ms), 3), "python_loop_200k_ms": round(min(py_ms), 3)}
-
-
 def run(cycles: int) -> dict:
     terrain = f"{STEP_H_M} m steps, {STEP_LEN_M} m long every {PERIOD_M} m; 45 deg beam"
     out: dict = {
         "cycles": cycles,
         "dt_s": DT,
         "terrain": terrain,
-        "python": sys.version.split()[0],
-        "machine": platform.machine(),
-        "cpus": os.cpu_count(),
-        "calibration": calibration(),
+        "machine": machine_info(),
         "planners": {},
         "controllers": {},
     }

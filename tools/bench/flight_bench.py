@@ -19,13 +19,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import platform
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-from tools.bench import write_result
+from tools.bench import machine_info, write_result
 from tools.fly import BEST_METHOD, THESIS_METHOD, Scenario, companion_args, fly, free_udp_port, sitl_args
 
 
@@ -145,7 +144,7 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     result = {
         "command": "python -m tools.bench flight",
-        "machine": {"python": platform.python_version(), "cpus": __import__("os").cpu_count()},
+        "machine": machine_info(),
         "scenario": dataclasses.asdict(Scenario()),
         "flights": bench_flights(work),
         "cycle_ms": bench_cycles(work),

@@ -15,13 +15,12 @@ from __future__ import annotations
 import argparse
 import multiprocessing as mp
 import os
-import platform
 import socket
 import struct
 import sys
 import time
 
-from tools.bench import write_result
+from tools.bench import machine_info, write_result
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -229,12 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--profile", metavar="PATH", help="write a cProfile of the SITL side of the UDP run")
     args = ap.parse_args(argv)
     result = {
-        "machine": {
-            "python": sys.version.split()[0],
-            "cpus": os.cpu_count(),
-            "platform": platform.platform(),
-            "loadavg_1min": round(os.getloadavg()[0], 2),  # other work on the machine skews every number
-        },
+        "machine": machine_info(),
         "udp_lockstep": bench_udp_lockstep(args.seconds, args.profile),
         "pipe": bench_pipe(args.seconds),
         "physics": bench_physics(40000),

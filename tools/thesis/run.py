@@ -117,6 +117,12 @@ def _window(rows, x_to: float, t_from: float | None, t_key: str = "t"):
     ]
 
 
+def _limit_violations(prefix: str, times, thrusts, pre) -> dict:
+    """``violations`` of the preset's thrust range, its keys prefixed (``truth_`` flown, ``cmd_`` asked)."""
+    v = violations(np.array(times, float), np.array(thrusts, float), pre.thrust_min_n, pre.thrust_max_n)
+    return {f"{prefix}_{k}": val for k, val in v.items()}
+
+
 def table_flight(scn: Scenario, out_dir: str | Path = FLIGHTS_DIR) -> dict:
     """Fly one scenario -> flight metrics + plan metrics + constraint violations (one table row)."""
     from sitl.dynamics import load_preset
@@ -143,22 +149,10 @@ def table_flight(scn: Scenario, out_dir: str | Path = FLIGHTS_DIR) -> dict:
     out.update(pm, plan_n=len(plans))
     win = _window(res.truth_rows, scn.distance_m, res.engage_t)
     if len(win) >= 2:
-        v = violations(
-            np.array([r["t"] for r in win], float),
-            np.array([r["thrust"] for r in win], float),
-            pre.thrust_min_n,
-            pre.thrust_max_n,
-        )
-        out.update({f"truth_{k}": val for k, val in v.items()})
+        out.update(_limit_violations("truth", [r["t"] for r in win], [r["thrust"] for r in win], pre))
     cmds = [c for c in _window_cmd(topics["/command"], res.engage_t) if c.get("thrust_n") is not None]
     if cmds:
-        v = violations(
-            np.array([c["t"] for c in cmds], float),
-            np.array([c["thrust_n"] for c in cmds], float),
-            pre.thrust_min_n,
-            pre.thrust_max_n,
-        )
-        out.update({f"cmd_{k}": val for k, val in v.items()})
+        out.update(_limit_violations("cmd", [c["t"] for c in cmds], [c["thrust_n"] for c in cmds], pre))
     out.update(range_losses(topics["/range"], win, res.engage_t))
     out.update(
         plan_hold_n=sum(1 for p in plans if p.get("speed_ref") == 0.0), failsafe=failsafe_of(res.status)
