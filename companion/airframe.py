@@ -41,6 +41,11 @@ class Airframe:
     max_descent_mps: float  # m/s, comfort descent rate (below the vortex-ring onset)
     max_vert_accel_mps2: float  # m/s^2, comfort vertical acceleration
     max_accel_mps2: float  # m/s^2, comfort horizontal acceleration / braking
+    # the companion's forward-speed loop in attitude mode (``companion.control._velocity``): optional keys
+    # (all three or none), else the thesis's B.5 gains
+    speed_kp: float = 9.0  # rad per m/s
+    speed_ki: float = 0.0  # rad per m
+    speed_kd: float = 0.5  # rad s per m
 
     @property
     def hover_thrust_n(self) -> float:
@@ -59,7 +64,10 @@ class Airframe:
 
 # Keys only the companion uses (the SITL ignores them); required in every file.
 LIMIT_KEYS = ("max_climb_mps", "max_descent_mps", "max_vert_accel_mps2", "max_accel_mps2")
-_KEYS = [f.name for f in fields(Airframe) if f.name != "name"]
+# Optional keys only the companion uses: the speed loop's gains (all three or none)
+SPEED_KEYS = ("speed_kp", "speed_ki", "speed_kd")
+COMPANION_KEYS = LIMIT_KEYS + SPEED_KEYS
+_KEYS = [f.name for f in fields(Airframe) if f.name != "name" and f.name not in SPEED_KEYS]
 
 
 def list_airframes() -> list[str]:
@@ -114,6 +122,13 @@ def airframe_from_dict(data: dict, source: str = "<dict>", default_name: str = "
     """Validate the companion's keys of an airframe mapping (other keys are the SITL's business)."""
     zero_ok = {"thrust_min_n", "linear_drag_n_per_mps", "motor_tau_s"}
     values = {k: number(data, k, source, positive=k not in zero_ok) for k in _KEYS}
+    given = [k for k in SPEED_KEYS if k in data]
+    if given and len(given) != len(SPEED_KEYS):
+        missing = next(k for k in SPEED_KEYS if k not in data)
+        raise AirframeError(
+            f"{source}: key {missing!r} missing (speed_kp, speed_ki and speed_kd go together)"
+        )
+    values.update({k: number(data, k, source) for k in given})
     if values["thrust_min_n"] >= values["thrust_max_n"]:
         raise AirframeError(f"{source}: key 'thrust_min_n' must be below 'thrust_max_n'")
     if values["thrust_max_n"] <= values["mass_kg"] * values["g"]:
@@ -137,7 +152,9 @@ def load_airframe(name_or_path: str) -> Airframe:
 
 __all__ = [
     "AIRFRAME_DIR",
+    "COMPANION_KEYS",
     "LIMIT_KEYS",
+    "SPEED_KEYS",
     "Airframe",
     "AirframeError",
     "airframe_from_dict",

@@ -215,6 +215,15 @@ class VehicleConfig:
     max_descent_mps: float | None = _from_airframe("m/s", "comfort descent rate")
     max_vert_accel_mps2: float | None = _from_airframe("m/s^2", "comfort vertical acceleration")
     max_accel_mps2: float | None = _from_airframe("m/s^2", "comfort horizontal acceleration")
+    speed_kp: float | None = _from_airframe(
+        "rad per m/s", "attitude mode: forward-speed loop, proportional", NONNEG
+    )
+    speed_ki: float | None = _from_airframe(
+        "rad per m", "attitude mode: forward-speed loop, integral", NONNEG
+    )
+    speed_kd: float | None = _from_airframe(
+        "rad s per m", "attitude mode: forward-speed loop, derivative", NONNEG
+    )
 
     def resolve(self) -> VehicleParams:
         """The airframe's model with the numbers set here instead. Raises AirframeError."""

@@ -38,6 +38,7 @@ from companion.link.connection import LinkState
 from companion.link.encode import GUID_OPTIONS_THRUST_BIT, INTENT_MODES, Flavor, mavlink
 from companion.messages import CommandMode, Position
 from companion.policy import Engagement, LivePolicy
+from companion.safety.authority import narrowed_band
 
 MAV_LANDED_STATE_IN_AIR = 2
 IN_AIR_ALT_M = 1.0  # without EXTENDED_SYS_STATE: "in the air" = this far above the origin
@@ -461,9 +462,8 @@ class Mission:
             op = self._ops.get("param:" + name)
             if op is None or not op.ok or not op.value > 0:
                 continue
-            a = sc.safe_hold_vz_mps / op.value * (1.0 - 1e-9)  # hold_check's limit, just inside it
-            if max(self.band) > a:
-                was, self.band = self.band, (min(self.band[0], a), min(self.band[1], a))
+            was, self.band = self.band, narrowed_band(self.band, sc.safe_hold_vz_mps, op.value)
+            if self.band != was:
                 return (
                     f"bounded authority +{self.band[0]:.2f}/-{self.band[1]:.2f} m/s^2, not the airframe's "
                     f"+{was[0]:g}/-{was[1]:g}: a target held {name} {op.value:g} s builds at most "

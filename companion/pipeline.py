@@ -24,7 +24,14 @@ from companion.messages import (
     VehicleState,
 )
 from companion.safety import SafetyDecision, speed_to_fly
-from companion.safety.authority import DEFAULT_HOLD_S, HANDOVER_S, bound_thrust, held_band, thrust_bounds
+from companion.safety.authority import (
+    DEFAULT_HOLD_S,
+    HANDOVER_S,
+    bound_thrust,
+    held_band,
+    level_band,
+    thrust_bounds,
+)
 
 
 class StartCheckError(ValueError):
@@ -222,9 +229,7 @@ class Pipeline:
     def level_band(self) -> tuple[float, float]:
         """(up, down) m/s^2: the band as far as a target held in level flight at the clearance allows
         (what the controller and the planner plan within; :meth:`held_band` bounds each cycle)."""
-        s, m = self.cfg.safety, self.cfg.mission
-        below, above = m.clearance_m - s.min_clearance_m, s.ceiling_m - m.clearance_m
-        return held_band(0.0, below, above, self.hold_s, s.hold_decel_mps2, *self.band)
+        return level_band(self.cfg.safety, self.cfg.mission.clearance_m, self.hold_s, self.band)
 
     def held_band(self, t: float, vs: VehicleState, pitch: float) -> tuple[float, float]:
         """(up, down) m/s^2 this cycle's attitude target may command: the band, ramped from hover over

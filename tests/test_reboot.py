@@ -27,9 +27,9 @@ REBOOT_AT = 2.0
 DISTANCE_M = 40.0
 
 
-def reboot_flight(tmp_path, mode: str, flavor: str) -> dict:
+def reboot_flight(tmp_path, mode: str, flavor: str, preset: str = "thesis", at: float = REBOOT_AT) -> dict:
     scn = Scenario(mode=mode, flavor=flavor, start="airborne", log_messages=False, distance_m=DISTANCE_M,
-                   reboot=f"{REBOOT_AT:g}")  # fmt: skip
+                   reboot=f"{at:g}", preset=preset)  # fmt: skip
     truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
     a, b = pipe_pair()
     conf = dataclasses.replace(sim_config(scn, "pipe", truth), streams_until_asked=True)
@@ -45,7 +45,7 @@ def reboot_flight(tmp_path, mode: str, flavor: str) -> dict:
             tr = sim.truth
             out["max_alt"] = max(out["max_alt"], tr.alt - origin)
             out["min_clear"] = min(out["min_clear"], tr.alt - sim.terrain_h)
-            if sim.t > REBOOT_AT + 0.5 and sim.autopilot.armed:
+            if sim.t > at + 0.5 and sim.autopilot.armed:
                 out["armed_after"] = True
         out.update(status=comp.status, crashed=sim.crashed, errors=comp.counters["errors"])
         out.update(reboots=sim.stats["reboots"], flown=sim.truth.x, mode_end=sim.mode_name)
@@ -65,10 +65,17 @@ def check_logged(r: dict) -> None:
     assert r["errors"] == 0, r["events"]
 
 
-@pytest.mark.parametrize("mode", ["attitude", "position"])
-def test_ardupilot_reboots_armed_in_guided_and_the_companion_re_engages_on_the_new_boot(tmp_path, mode):
-    r = reboot_flight(tmp_path, mode, "ardupilot")
-    print(f"{mode} ardupilot reboot: min clearance {r['min_clear']:.2f} m; {r['status']}")
+@pytest.mark.parametrize(
+    "mode,preset", [("attitude", "thesis"), ("position", "thesis"), ("attitude", "realistic")]
+)
+def test_ardupilot_reboots_armed_in_guided_and_the_companion_re_engages_on_the_new_boot(
+    tmp_path, mode, preset
+):
+    # realistic: the unpowered 0.3 s leaves the quad pitched over (-1.2 rad, tumbling at 4 rad/s); the
+    # autopilot's angle stiffness (angle_p_per_s) levels it -- without it the attitude law kept the offset
+    # and the vehicle flew on upside down into the ground
+    r = reboot_flight(tmp_path, mode, "ardupilot", preset)
+    print(f"{mode} {preset} ardupilot reboot: min clearance {r['min_clear']:.2f} m; {r['status']}")
     check_logged(r)
     assert not r["crashed"] and r["min_clear"] > 40.0 - STEP_M - 3.0, r["events"]
     assert r["max_alt"] < r["ceiling"]

@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import json
 import logging
 import math
 import sys
@@ -122,6 +123,7 @@ def fly_row(scn: Scenario, out_dir: str) -> dict:
     return {
         "completed": bool(m["completed"]) and not contact,
         "mean_speed": m["mean_speed_mps"],
+        "cruise_speed": m["cruise_speed_mps"],
         "failure": m["failure"] or "",
         "rms_err": m["rms_err"],
         "min_clear": m["min_clear"],
@@ -134,15 +136,16 @@ def fly_row(scn: Scenario, out_dir: str) -> dict:
 
 
 def oracle_row(key: tuple) -> dict:
-    """The oracle of one (preset, clearance, speed, terrain spec, seed)."""
+    """The oracle of one (preset, clearance, speed, terrain spec, seed, band): ``band`` (up, down m/s^2)
+    the bounded-authority band the companion plans within, or None (the airframe's limits only)."""
     from tools.oracle import oracle
 
-    preset, clearance, speed, terrain, seed = key
+    preset, clearance, speed, terrain, seed, band = key
     t0 = time.perf_counter()
     try:
         r = oracle(
             terrain, preset, clearance, speed, DISTANCE_M, dt=ORACLE_DT, seed=seed, limits=True,
-            speed_free=True, w_time=W_TIME, betas=(0.0, 0.3, 0.6), eps=1e-5, v0_mps=0.0,
+            speed_free=True, w_time=W_TIME, betas=(0.0, 0.3, 0.6), eps=1e-5, v0_mps=0.0, band=band,
         )  # fmt: skip
         return {
             "oracle_rms": r.rms_err,
@@ -154,8 +157,36 @@ def oracle_row(key: tuple) -> dict:
         return {"oracle_rms": math.nan, "oracle_v": math.nan, "oracle_s": time.perf_counter() - t0}
 
 
-def _oracle_key(scn: Scenario) -> tuple:
-    return (scn.preset, scn.clearance_m, scn.speed_mps, scn.terrain, scn.seed)
+def scenario_band(scn: Scenario) -> tuple[float, float] | None:
+    """The band (up, down m/s^2) the companion plans the scenario within: its ``[safety]`` band,
+    narrowed to the SITL autopilot's hold time as the companion narrows it, then to what a target held in
+    level flight at the clearance allows (``companion.safety.authority.level_band``); None when the
+    authority is not bounded (position mode, ``bounded_authority`` off) or the config is refused."""
+    from companion.cli import config_from_args
+    from companion.messages import CommandMode
+    from companion.safety.authority import level_band, narrowed_band
+    from sitl.autopilot import FLAVORS
+    from tools.fly import companion_args
+
+    if not scn.bounded_authority:  # a config file's key, not a flag of companion_args
+        return None
+    try:
+        cfg = config_from_args(companion_args(scn, "pipe", Path("x.mcap"), lockstep=False))
+    except Exception:  # noqa: BLE001 - a refused config flies nothing
+        return None
+    s = cfg.safety
+    if cfg.controller.mode != CommandMode.ATTITUDE or not s.bounded_authority:
+        return None
+    params = FLAVORS[scn.flavor].params  # the SITL's defaults, which the companion reads
+    hold_s = float(params["GUID_TIMEOUT" if scn.flavor == "ardupilot" else "COM_OF_LOSS_T"].value)
+    band = (s.max_accel_up_mps2, s.max_accel_down_mps2)
+    if all(cfg.is_derived("safety", k) for k in ("max_accel_up_mps2", "max_accel_down_mps2")):
+        band = narrowed_band(band, s.safe_hold_vz_mps, hold_s)
+    return tuple(round(b, 6) for b in level_band(s, cfg.mission.clearance_m, hold_s, band))
+
+
+def _oracle_key(scn: Scenario, band: tuple[float, float] | None) -> tuple:
+    return (scn.preset, scn.clearance_m, scn.speed_mps, scn.terrain, scn.seed, band)
 
 
 def oracles(keys: Sequence[tuple], jobs: int | None, dask) -> dict[tuple, dict]:
@@ -220,7 +251,7 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
                 "errors": len(rs) - len(ok),
                 "applies": sum(1 for r in ok if r["guarantee"]),
                 "completed": sum(1 for r in ok if r["completed"]),
-                "at_speed": sum(1 for r in ok if r["completed"] and r["mean_speed"] >= 0.95 * r["speed_mps"]),
+                "at_speed": sum(1 for r in ok if at_speed(r)),
                 "contacts": sum(1 for r in ok if r["contact"]),
                 "contacts_applies": sum(1 for r in ok if r["contact"] and r["guarantee"]),
                 "min_clear": min((r["min_clear"] for r in ok), default=math.nan),
@@ -228,6 +259,11 @@ def summarize(rows: Sequence[dict]) -> list[dict]:
             }
         )
     return out
+
+
+def at_speed(r: dict) -> bool:
+    """Completed, and at >= 95 % of the asked speed once the start from rest reached it (cruise speed)."""
+    return bool(r["completed"]) and r.get("cruise_speed", 0.0) >= 0.95 * r["speed_mps"]
 
 
 def thesis_scenario(rows: Sequence[dict], preset: str) -> list[dict]:
@@ -253,13 +289,19 @@ def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str,
         "thesis noise (±0.5 m uniform), seed 0 (the `random` terrain's seed is its own).",
         "",
         "Columns: *completed* = flew the asked distance without touching the ground; *v* = mean along-track "
-        "speed (m/s; the envelope planner slows where it cannot see far enough or climb in time, so a row "
-        "below the asked speed is the guarantee at work, not a fault hidden); *rms* = rms clearance error "
-        "(m); *min* = minimum clearance (m); *×or* = rms / the oracle's (`tools/oracle.py`: whole flight "
-        f"known, same airframe limits, from rest, speed free, time weight {W_TIME:g} m²/s); *contact* = "
-        "ground contact. *applies* = the speed-planning guarantee applies: every scenario the companion's "
-        "config and start check accept (from rest the vehicle is inside the envelope whatever the clearance "
-        "and speed).",
+        "speed over the whole flight from rest / cruise speed (m/s, from first reaching 95 % of the asked "
+        "speed to the end; 0: never reached it) -- the envelope planner slows where it cannot see far "
+        "enough or climb in time, so a row below the asked speed is the guarantee at work, not a fault "
+        "hidden; *at ≥95 % speed* counts completed flights whose cruise speed is at least 95 % of the asked; "
+        "*rms* = rms clearance error (m); *min* = minimum clearance (m); *×or* = rms / the oracle's "
+        "(`tools/oracle.py`: whole flight known, same airframe limits, from rest, speed free, time weight "
+        f"{W_TIME:g} m²/s, and the vertical acceleration within the companion's bounded-authority band -- "
+        "the band in which no target held for the autopilot's timeout, GUID_TIMEOUT 3 s here, brings the "
+        "vehicle below the floor, which the companion plans within; the oracle may trade speed for rms "
+        "through its time weight); *×free* (thesis-scenario table) = rms / the oracle without that band, "
+        "the thesis's problem; *contact* = ground contact. *applies* = the speed-planning guarantee "
+        "applies: every scenario the companion's config and start check accept (from rest the vehicle is "
+        "inside the envelope whatever the clearance and speed).",
         "",
         "## Summary",
         "",
@@ -287,9 +329,17 @@ def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str,
             if r is None or r.get("error"):
                 cells.append("-" if r is None else "error")
             else:
-                cells.append(f"{_fmt(r['ratio'])} ({_fmt(r['rms_err'])} / {_fmt(r['oracle_rms'])})")
+                cells.append(
+                    f"{_fmt(r['ratio'])} ({_fmt(r['rms_err'])} / {_fmt(r['oracle_rms'])}); "
+                    f"×free {_fmt(r.get('ratio_free'))}"
+                )
         lines.append(f"| {ter} | " + " | ".join(cells) + " |")
-    lines += ["", "Cells: ratio (flown rms / oracle rms, m).", ""]
+    lines += [
+        "",
+        "Cells: ×or (flown rms / the oracle's within the bounded-authority band, m); ×free (/ the oracle "
+        "without it). The target is ×or <= 1.25.",
+        "",
+    ]
     for p in ps:
         lines += [f"## {p}", ""]
         if p in plots:
@@ -315,7 +365,8 @@ def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str,
                     cells += ["error"] + ["-"] * 5
                     continue
                 cells += [
-                    _fmt(r["completed"]), _fmt(r["mean_speed"], 1), _fmt(r["rms_err"]), _fmt(r["min_clear"]),
+                    _fmt(r["completed"]), f"{_fmt(r['mean_speed'], 1)}/{_fmt(r.get('cruise_speed'), 1)}",
+                    _fmt(r["rms_err"]), _fmt(r["min_clear"]),
                     _fmt(r["ratio"], 1), "**CONTACT**" if r["contact"] else "0",
                 ]  # fmt: skip
             lines.append("| " + " | ".join(cells) + " |")
@@ -369,16 +420,25 @@ def run(
     rows = run_sweep(
         scenarios, functools.partial(fly_row, out_dir=str(flights)), jobs=jobs, dask=dask, progress=progress
     )
-    orc = oracles([_oracle_key(s) for s in scenarios], jobs, dask)
+    bands = {}
+    for scn in scenarios:
+        k = (scn.preset, scn.clearance_m, scn.flavor, scn.mode, scn.bounded_authority)
+        if k not in bands:
+            bands[k] = scenario_band(scn)
+    band_of = [bands[(s.preset, s.clearance_m, s.flavor, s.mode, s.bounded_authority)] for s in scenarios]
+    keys = [_oracle_key(s, b) for s, b in zip(scenarios, band_of, strict=True)]
+    keys += [_oracle_key(s, None) for s in scenarios]
+    orc = oracles(keys, jobs, dask)
     applies = {}
-    for scn, r in zip(scenarios, rows, strict=True):
+    for scn, band, r in zip(scenarios, band_of, rows, strict=True):
         r["method"] = f"{scn.planner}+{scn.controller}"
         r["terrain_label"] = terrain_label(scn)
-        o = orc[_oracle_key(scn)]
-        r.update(o)
-        r["ratio"] = (
-            r["rms_err"] / o["oracle_rms"] if not r.get("error") and o["oracle_rms"] > 0 else math.nan
-        )
+        r["band"] = band
+        r.update(orc[_oracle_key(scn, band)])
+        r["oracle_free_rms"] = orc[_oracle_key(scn, None)]["oracle_rms"]
+        ok = not r.get("error")
+        r["ratio"] = r["rms_err"] / r["oracle_rms"] if ok and r["oracle_rms"] > 0 else math.nan
+        r["ratio_free"] = r["rms_err"] / r["oracle_free_rms"] if ok and r["oracle_free_rms"] > 0 else math.nan
         k = (scn.preset, scn.clearance_m, scn.speed_mps)
         if k not in applies:
             applies[k] = start_ok(scn)
@@ -401,6 +461,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", nargs="*", type=int, default=None, help="random terrain seeds (default 0-4)")
     p.add_argument("--no-building", action="store_true", help="leave out the building")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--render-only", action="store_true",
+        help="re-render the report from the last run's rows (out/envelope/envelope.json), flying nothing",
+    )  # fmt: skip
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -416,6 +480,14 @@ def main(argv: list[str] | None = None) -> int:
         print("tools.envelope: error: --quick never writes into docs/ (use --out out/...)", file=sys.stderr)
         return 2
     work = Path("out/envelope") if not a.quick else out
+    if a.render_only:
+        try:
+            meta = json.loads((work / "envelope-run.json").read_text())
+            rows = json.loads((work / "envelope.json").read_text())
+        except (OSError, ValueError) as e:
+            print(f"tools.envelope: error: --render-only: no recorded run in {work}: {e}", file=sys.stderr)
+            return 2
+        return _report(rows, meta["wall_s"], meta["command"], out)
     building = write_building(work / "terrains")
     if a.quick:
         scns = grid(building, names[:2] if not a.presets else names, (5.0, 40.0), (10.0,), ("step",), (1,))
@@ -430,16 +502,22 @@ def main(argv: list[str] | None = None) -> int:
     from tools.sweep import write_rows
 
     write_rows(rows, json_path=work / "envelope.json")
+    cmd = "python -m tools.envelope " + " ".join(argv if argv is not None else sys.argv[1:])
+    (work / "envelope-run.json").write_text(json.dumps({"wall_s": wall, "command": cmd.strip()}) + "\n")
+    return _report(rows, wall, cmd.strip(), out)
+
+
+def _report(rows: list[dict], wall: float, cmd: str, out: Path) -> int:
+    """docs/envelope.md (or ``out``) and the plots from the rows; the summary on stdout."""
     plots = {}
     name = "envelope"
-    for pr in sorted({s.preset for s in scns}):
+    for pr in sorted({r["preset"] for r in rows}):
         rel = f"{name}/{pr}.png"
         try:
             plot_preset(rows, pr, out / rel)
             plots[pr] = rel
         except ImportError:
             log.warning("no matplotlib: no plots")
-    cmd = "python -m tools.envelope " + " ".join(argv if argv is not None else sys.argv[1:])
     md = markdown(rows, wall, cmd, plots)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.md").write_text(md)

@@ -20,6 +20,9 @@ only the window): they say whether the mission was flown, and a failed one is a 
 ``mean_speed_mps``     along-track distance over time, to completion (or to the end when not completed)
 ``min_speed_mps``      the lowest along-track speed between first reaching ``CRUISE_FRACTION`` of the
                        commanded speed and completion (the whole mission when it never got there)
+``cruise_speed_mps``   along-track distance over time from first reaching ``CRUISE_FRACTION`` of the
+                       commanded speed to completion (or the end): the mean speed without a start from
+                       rest's acceleration; 0 when it never got there
 ``ground_contact``     clearance <= 0 or the SITL's crash flag at any time from ``t_from`` on
 """
 
@@ -117,6 +120,11 @@ def mission_metrics(
         "time_to_complete_s": elapsed if completed else None,
         "mean_speed_mps": float(progress[end] / elapsed) if elapsed > 0 else 0.0,
         "min_speed_mps": float(np.min(vx[start : end + 1])),
+        "cruise_speed_mps": (
+            float((progress[end] - progress[start]) / (t[end] - t[start]))
+            if cruise.size and t[end] > t[start]
+            else 0.0
+        ),
         "speed_asked_mps": None if speed_mps is None else float(speed_mps),
         "ground_contact": first_contact is not None,
         "failure": failure,

@@ -26,6 +26,12 @@ worse). A restricted search: the true joint optimum can only be lower. ``v0_mps`
 that speed (0: from rest, as a hover start; the profile then speeds up at ``max_accel_mps2``; default: at
 the asked speed).
 
+``band=(up, down)`` (m/s^2) also keeps the vertical acceleration within ``[-down, +up]``: the companion's
+bounded-authority band in level flight at the clearance (``Pipeline.level_band``, docs/safety.md), which
+its planners plan within, so that no target held for the autopilot's timeout brings the vehicle below the
+floor. Without it the oracle solves the thesis's problem, which a companion that keeps that rule cannot
+reach where the flight must descend hard (``tools.envelope`` reports the ratio to both).
+
     python -m tools.oracle --terrain step
     python -m tools.oracle --terrain step --preset realistic --limits --speed-free
 """
@@ -134,6 +140,7 @@ def oracle(
     slow_after_m: float = 5.0,
     eps: float = 1e-8,
     v0_mps: float | None = None,
+    band: tuple[float, float] | None = None,
 ) -> OracleResult:
     """Solve the whole-flight QP. ``terrain``/``preset`` are names (sitl) or objects with
     ``.heights(xs)`` / ``.mass_kg, .g, .thrust_min_n, .thrust_max_n``.
@@ -141,7 +148,8 @@ def oracle(
     ``w_effort`` weighs (U - m g)^2 [1/N^2 relative to m^2]; it only regularises (default keeps its
     share of the objective negligible). ``thrust_limits=False`` drops the thrust bounds (the thesis's
     "without constraints" case); ``du_max`` [N per step] adds the MPC's rate limit. ``limits``: the
-    airframe's comfort limits; ``speed_free``: the speed search (module docstring), ``w_time`` [m^2/s].
+    airframe's comfort limits; ``speed_free``: the speed search (module docstring), ``w_time`` [m^2/s];
+    ``band``: the bounded-authority band (module docstring).
     """
     ter = _load_terrain(terrain, seed)
     pre = _load_preset(preset)
@@ -152,6 +160,10 @@ def oracle(
     m, g = float(pre.mass_kg), float(pre.g)
     lim = _limits(preset, g, m) if (limits or speed_free) else None
     vert = lim[:4] if limits else None
+    if band is not None:  # the bounded-authority band narrows the vertical acceleration each way
+        up, down = band
+        v_up, v_dn, a_up, a_dn = vert if vert is not None else (np.inf, np.inf, np.inf, np.inf)
+        vert = (v_up, v_dn, min(a_up, up), min(a_dn, down))
     if not speed_free:
         n = int(round(distance_m / speed_mps / dt))
         t = np.arange(n + 1) * dt

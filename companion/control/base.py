@@ -27,6 +27,9 @@ class VehicleParams:
     max_descent_mps: float  # m/s, comfort descent rate
     max_vert_accel_mps2: float  # m/s^2, comfort vertical acceleration
     max_accel_mps2: float  # m/s^2, comfort horizontal acceleration
+    speed_kp: float = 9.0  # rad per m/s, the forward-speed loop (the airframe's; B.5's by default)
+    speed_ki: float = 0.0  # rad per m
+    speed_kd: float = 0.5  # rad s per m
 
     @classmethod
     def from_airframe(cls, af: Airframe, source: str | None = None) -> VehicleParams:
@@ -42,6 +45,9 @@ class VehicleParams:
             max_descent_mps=af.max_descent_mps,
             max_vert_accel_mps2=af.max_vert_accel_mps2,
             max_accel_mps2=af.max_accel_mps2,
+            speed_kp=af.speed_kp,
+            speed_ki=af.speed_ki,
+            speed_kd=af.speed_kd,
         )
 
     @classmethod

@@ -87,9 +87,9 @@ class LqiController:
         q=(0.01, 0.01, 10000.0),
         r: float = 10.0,
         form: str = "thesis",
-        vel_kp: float = 9.0,
-        vel_ki: float = 0.0,
-        vel_kd: float = 0.5,
+        vel_kp: float | None = None,
+        vel_ki: float | None = None,
+        vel_kd: float | None = None,
     ):
         if dt <= 0:
             raise ValueError(f"lqi: dt must be > 0, got {dt}")
@@ -101,7 +101,7 @@ class LqiController:
         self.form = form
         self.k_z = altitude_gains(self.vehicle.mass_kg, q, r)
         self.k_pitch = pitch_gains(self.vehicle.iyy, self.vehicle.g)
-        self.velocity = VelocityLoop(dt, vel_kp, vel_ki, vel_kd, self.vehicle.max_pitch_rad)
+        self.velocity = VelocityLoop.for_vehicle(dt, self.vehicle, vel_kp, vel_ki, vel_kd)
         self.reset()
 
     def reset(self) -> None:

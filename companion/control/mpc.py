@@ -288,9 +288,9 @@ class MpcController:
         max_slew_n: float = 3.0,
         use_profile: bool = True,
         eps: float = 1e-3,
-        vel_kp: float = 9.0,
-        vel_ki: float = 0.0,
-        vel_kd: float = 0.5,
+        vel_kp: float | None = None,
+        vel_ki: float | None = None,
+        vel_kd: float | None = None,
     ):
         if dt <= 0:
             raise ValueError(f"mpc: dt must be > 0, got {dt}")
@@ -304,7 +304,7 @@ class MpcController:
         self.core = DoubleIntegratorMPC(
             dt, horizon, q, r, (p, p), 1.0 / v.mass_kg, w_min, w_max, max_slew_n, eps=eps
         )
-        self.velocity = VelocityLoop(dt, vel_kp, vel_ki, vel_kd, v.max_pitch_rad)
+        self.velocity = VelocityLoop.for_vehicle(dt, v, vel_kp, vel_ki, vel_kd)
         self.reset()
 
     def reset(self) -> None:

@@ -38,9 +38,9 @@ class PidController:
         kp: float = 13.8,
         ki: float = 8.27,
         kd: float = 6.07,
-        vel_kp: float = 9.0,
-        vel_ki: float = 0.0,
-        vel_kd: float = 0.5,
+        vel_kp: float | None = None,
+        vel_ki: float | None = None,
+        vel_kd: float | None = None,
         derivative_kick: bool = False,
     ):
         if dt <= 0:
@@ -50,7 +50,7 @@ class PidController:
         self.thrust_limits = thrust_limits
         self.kp, self.ki, self.kd = kp, ki, kd
         self.derivative_kick = derivative_kick
-        self.velocity = VelocityLoop(dt, vel_kp, vel_ki, vel_kd, self.vehicle.max_pitch_rad, derivative_kick)
+        self.velocity = VelocityLoop.for_vehicle(dt, self.vehicle, vel_kp, vel_ki, vel_kd, derivative_kick)
         self.reset()
 
     def reset(self) -> None:

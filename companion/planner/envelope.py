@@ -69,6 +69,7 @@ from companion.terrain import TerrainMap
 log = logging.getLogger(__name__)
 
 G = 9.8
+BLOCKED_MPS = 0.05  # m/s: a wall-limited speed below this is a stop (climb until the beam sees over)
 
 
 @PLANNERS.register(
@@ -307,7 +308,9 @@ class EnvelopePlanner(QpPlanner):
                 known_k[stacked] = True
         # blocked: stopped at the wall (nothing known past it, within reach of the stop): climb at the
         # limit until the beam sees over whatever stands there and the wall moves on
-        self.blocked = v_t == 0.0 and limit == "wall" and d_wall <= self.stop_margin + self.lift_m
+        # (a creep below BLOCKED_MPS is a stop: its speed command is a few mm/s, which the speed loop of an
+        # airframe with real tilt flies as standing still, so the beam never sees further)
+        self.blocked = v_t < BLOCKED_MPS and limit == "wall" and d_wall <= self.stop_margin + self.lift_m
         if self.blocked:
             lift = max(lift, p0 + 2.0 * c.max_climb_mps)  # 2 s of climb ahead, every replan
         if math.isfinite(lift):

@@ -99,6 +99,21 @@ def held_band(
     return r_hi, -r_lo
 
 
+def narrowed_band(band: tuple[float, float], safe_vz_mps: float, hold_s: float) -> tuple[float, float]:
+    """``band`` (up, down m/s^2) narrowed so that a target held ``hold_s`` builds at most ``safe_vz_mps``
+    (just inside :func:`hold_check`'s limit); unchanged when it already does."""
+    a = safe_vz_mps / hold_s * (1.0 - 1e-9)
+    return band if max(band) <= a else (min(band[0], a), min(band[1], a))
+
+
+def level_band(safety, clearance_m: float, hold_s: float, band: tuple[float, float]) -> tuple[float, float]:
+    """(up, down) m/s^2: ``band`` as far as a target held ``hold_s`` in level flight at ``clearance_m``
+    allows (``safety`` a ``SafetyConfig``: its floor, ceiling and ``hold_decel_mps2``) -- what the
+    controller and the planner plan within (:func:`held_band` bounds each cycle)."""
+    below, above = clearance_m - safety.min_clearance_m, safety.ceiling_m - clearance_m
+    return held_band(0.0, below, above, hold_s, safety.hold_decel_mps2, *band)
+
+
 def hold_check(
     hold_s: float | None, name: str, up_mps2: float, down_mps2: float, safe_vz_mps: float
 ) -> str | None:
@@ -128,5 +143,7 @@ __all__ = [
     "held_band",
     "held_loss",
     "hold_check",
+    "level_band",
+    "narrowed_band",
     "thrust_bounds",
 ]

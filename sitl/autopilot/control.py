@@ -117,11 +117,20 @@ class AttitudeController:
     """Angle command [rad] -> body torque [N m] (B.4: derivative of the angle error only), clamped."""
 
     def __init__(
-        self, inertia: float, torque_max_nm: float, gains: PidGains = ATTITUDE_GAINS, motor_tau_s: float = 0.0
+        self,
+        inertia: float,
+        torque_max_nm: float,
+        gains: PidGains = ATTITUDE_GAINS,
+        motor_tau_s: float = 0.0,
+        angle_p_per_s: float = 0.0,
     ):
-        """``motor_tau_s``: the motors' first-order lag (the commanded torque reaches the airframe so)."""
+        """``motor_tau_s``: the motors' first-order lag (the commanded torque reaches the airframe so).
+        ``angle_p_per_s``: the angle stiffness (ArduCopter's ATC_ANG_PIT_P): the derivative law drives the
+        pitch rate toward the command's, and this adds a rate of ``angle_p_per_s`` x the angle error, so an
+        offset the vehicle picked up by itself (a gust, the unpowered gap of a reset in flight) decays at
+        that rate; 0 is the thesis's law (B.4), which keeps such an offset for good."""
         scale = inertia / THESIS_IYY
-        self.kp, self.kd = gains.kp * scale, gains.kd * scale
+        self.kp, self.kd = gains.kp * scale + gains.kd * scale * angle_p_per_s, gains.kd * scale
         self.inertia = inertia
         self.motor_tau = motor_tau_s
         self._lag_dt, self._lag_a = 0.0, 0.0  # the step the lag factor exp(-dt / motor_tau_s) is for

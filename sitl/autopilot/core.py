@@ -126,7 +126,9 @@ class Autopilot:
         self._accel_max = BRAKE_ACCEL_FRACTION * p.g * math.tan(p.tilt_max_rad)
         self.alt_ctl = AltitudeController(p.mass_kg, p.g, p.thrust_min_n, p.thrust_max_n)
         self.vel_ctl = VelocityController(p.tilt_max_rad)
-        self.att_ctl = AttitudeController(p.iyy, p.torque_max_nm, motor_tau_s=p.motor_tau_s)
+        self.att_ctl = AttitudeController(
+            p.iyy, p.torque_max_nm, motor_tau_s=p.motor_tau_s, angle_p_per_s=p.angle_p_per_s
+        )
         self.roll_hold = RateDamper(p.ixx, p.torque_max_nm)
         self.yaw_hold = RateDamper(p.izz, p.torque_max_nm)
         # guidance state (the rules read hold_x/hold_alt/target/target_t; only this class writes them)

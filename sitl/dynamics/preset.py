@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from companion.airframe import AIRFRAME_DIR, LIMIT_KEYS, AirframeError, list_airframes, read_airframe_file
+from companion.airframe import AIRFRAME_DIR, COMPANION_KEYS, AirframeError, list_airframes, read_airframe_file
 
 PRESET_DIR = AIRFRAME_DIR
 
@@ -37,6 +37,9 @@ class Preset:
     linear_drag_n_per_mps: float  # N/(m/s), force -k (v - wind) on each world axis
     tilt_max_rad: float  # rad, tilt limit the autopilot enforces on attitude targets
     physics_dt_s: float = 0.0025  # s, RK4 step
+    # 1/s, the autopilot's angle stiffness (ArduCopter ATC_ANG_PIT_P: the angle error's correction rate); 0 =
+    # the thesis's derivative-only attitude law, which never corrects an angle offset it did not command
+    angle_p_per_s: float = 0.0
 
     @property
     def hover_thrust_n(self) -> float:
@@ -56,7 +59,7 @@ class Preset:
 
 
 _NUMERIC = [f.name for f in fields(Preset) if f.name != "name"]
-_OPTIONAL = {"physics_dt_s"}
+_OPTIONAL = {"physics_dt_s", "angle_p_per_s"}
 _POSITIVE = {
     "mass_kg",
     "ixx",
@@ -89,8 +92,8 @@ def load_preset(name_or_path: str) -> Preset:
 
 def preset_from_dict(data: dict, source: str = "<dict>", default_name: str = "custom") -> Preset:
     """Validate a mapping of preset keys (as in the TOML files) and build a Preset; the companion's comfort
-    limits (``LIMIT_KEYS``) may be present and are not the physics' business."""
-    unknown = sorted(set(data) - set(_NUMERIC) - {"name", *LIMIT_KEYS})
+    limits and speed gains (``COMPANION_KEYS``) may be present and are not the physics' business."""
+    unknown = sorted(set(data) - set(_NUMERIC) - {"name", *COMPANION_KEYS})
     if unknown:
         raise PresetError(f"{source}: unknown key {unknown[0]!r} (known: {', '.join(_NUMERIC)})")
     values: dict[str, float] = {}

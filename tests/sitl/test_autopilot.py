@@ -459,16 +459,19 @@ def test_each_flavor_implements_every_rule():
             assert hasattr(cls, n), (flavor.name, n)
 
 
-def _pitch_hold(d_nm: float, lag_s: float = 0.0, seconds: float = 3.0, rate=True):
+def _pitch_hold(
+    d_nm: float, lag_s: float = 0.0, seconds: float = 3.0, rate=True, angle_p=0.0, th0=0.0, q0=0.0
+):
     """The pitch loop holding 0 rad on a rigid body (the realistic quad: Iyy 0.025, 1 N m) with a torque
-    ``d_nm`` it does not command and motors of lag ``lag_s``; returns (controller, pitch history)."""
+    ``d_nm`` it does not command and motors of lag ``lag_s``, from pitch ``th0`` at rate ``q0``; returns
+    (controller, pitch history)."""
     import math as _m
 
     from sitl.autopilot.control import AttitudeController
 
     iyy, dt = 0.025, 0.0025
-    ctl = AttitudeController(iyy, 1.0, motor_tau_s=lag_s)
-    th = q = u_act = 0.0
+    ctl = AttitudeController(iyy, 1.0, motor_tau_s=lag_s, angle_p_per_s=angle_p)
+    th, q, u_act = th0, q0, 0.0
     hist = []
     for _ in range(int(seconds / dt)):
         u = ctl.update(dt, 0.0, th, q if rate else None)
@@ -493,6 +496,17 @@ def test_the_pitch_integrator_takes_up_a_torque_the_loop_does_not_command():
     # without it (no rate measured: the thesis's derivative-only loop) the angle runs away
     _, drift = _pitch_hold(-0.17, lag_s=0.05, rate=False)
     assert drift[-1] < -3.0
+
+
+def test_the_angle_stiffness_levels_an_offset_the_derivative_law_keeps():
+    # what a reset in flight leaves (tests/test_reboot.py): pitched over 1.2 rad, still turning at 4 rad/s
+    _, kept = _pitch_hold(0.0, lag_s=0.05, seconds=5.0, th0=-1.2, q0=-4.0)
+    assert kept[-1] < -1.5 and abs(kept[-1] - kept[-200]) < 1e-3  # the thesis's law: stopped, not levelled
+    _, level = _pitch_hold(0.0, lag_s=0.05, seconds=5.0, angle_p=1.0, th0=-1.2, q0=-4.0)
+    # s^2 + 5 s + 5 (rate loop kd / iyy = 5 /s, angle_p 1 /s): slowest pole 1.4 /s, so e^-7 of it by 5 s
+    assert abs(level[-1]) < 0.01 and min(level) > -2.2
+    # the overdamped loop does not overshoot: it comes back from below and stays there
+    assert max(level) < 0.01
 
 
 def test_the_pitch_integrator_is_zero_without_a_disturbance_and_bounded_with_a_large_one():

@@ -28,7 +28,8 @@ def test_building_has_vertical_faces(tmp_path):
 
 def _row(preset, method, contact=False, ratio=1.2, guarantee=True, **kw):
     return {
-        "preset": preset, "method": method, "completed": not contact, "mean_speed": 9.8, "speed_mps": 10.0,
+        "preset": preset, "method": method, "completed": not contact, "mean_speed": 7.5, "speed_mps": 10.0,
+        "cruise_speed": 9.8,
         "rms_err": 1.0, "min_clear": 0.0 if contact else 3.0, "contact": contact, "ratio": ratio,
         "guarantee": guarantee, "clearance_m": 40.0, "terrain_label": "step", "oracle_rms": 1.0 / ratio, **kw,
     }  # fmt: skip
@@ -47,6 +48,24 @@ def test_summary_counts_contacts_where_the_guarantee_applies():
     assert s["gaussian+pid"]["completed"] == 0 and s["envelope+mpc"]["at_speed"] == 2
     md = env.markdown(rows, 60.0, "python -m tools.envelope", {})
     assert "| thesis | gaussian+pid | 2 | 1 | 0 | 0 | 2 (1) | 0.00 | 5.00 |" in md
+    # at speed: completed and the cruise speed (not the mean from rest) at >= 95 % of the asked
+    assert env.at_speed(_row("thesis", "envelope+mpc")) and not env.at_speed(
+        _row("thesis", "x", cruise_speed=9.4)
+    )
+    assert not env.at_speed(_row("thesis", "x", contact=True))
+
+
+def test_the_oracle_band_is_what_the_companion_plans_within():
+    from companion.safety.authority import held_band
+    from tools.fly import Scenario
+
+    # thesis at 40 m: floor 10 m (30 m below), ceiling 150 m, GUID_TIMEOUT 3 s, stopped at 1 m/s^2, band 6/6
+    up, down = env.scenario_band(Scenario(preset="thesis", clearance_m=40.0, start="hover"))
+    assert (up, down) == pytest.approx(held_band(0.0, 30.0, 110.0, 3.0, 1.0, 6.0, 6.0), abs=1e-6)
+    # a -2.13 m/s^2 target held 3 s from level flight reaches -6.4 m/s and loses 9.6 + 20.4 = 30 m
+    assert down == pytest.approx(2.13, abs=0.01) and up == pytest.approx(4.47, abs=0.01)
+    assert env.scenario_band(Scenario(preset="thesis", mode="position")) is None
+    assert env.scenario_band(Scenario(preset="thesis", bounded_authority=False)) is None
 
 
 def test_quick_never_writes_into_docs(capsys):

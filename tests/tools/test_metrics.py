@@ -85,3 +85,23 @@ def test_ground_contact_fails_and_min_speed_counts_once_at_cruise():
     assert failed(m) == m["failure"]
     assert failed({"error": "boom"}) == "error: boom" and failed({"crash": True}) == "crash"
     assert failed({"failure": None, "crash": False}) is None
+
+
+def test_cruise_speed_leaves_out_the_start_from_rest_but_not_a_slow_down():
+    # from rest at 2 m/s^2 to 10 m/s (5 s, 25 m), then 10 m/s: mean 100 m / 12.5 s, cruise 10
+    ramp = lambda t: min(2.0 * t, 10.0)  # noqa: E731
+    m = flight_metrics(truth(speed=ramp, seconds=20.0), 40.0, 0.0, 100.0, x_to=100.0, distance_m=100.0,
+                       speed_mps=10.0)  # fmt: skip
+    assert m["mean_speed_mps"] == pytest.approx(100.0 / 12.5, rel=0.01)
+    assert m["cruise_speed_mps"] == pytest.approx(10.0, rel=0.01)
+    # a stop for 2 s once at cruise counts: the (100 - 4.75^2) m from reaching 9.5 m/s at 4.75 s take 2 s more
+    stop = lambda t: 0.0 if 8.0 <= t < 10.0 else ramp(t)  # noqa: E731
+    m = flight_metrics(truth(speed=stop, seconds=20.0), 40.0, 0.0, 100.0, x_to=100.0, distance_m=100.0,
+                       speed_mps=10.0)  # fmt: skip
+    assert m["cruise_speed_mps"] == pytest.approx(
+        (100.0 - 4.75**2) / ((100.0 - 4.75**2) / 10.0 + 2.0), rel=0.01
+    )
+    # never at 95 %: no cruise at all
+    m = flight_metrics(truth(speed=lambda t: 9.0, seconds=20.0), 40.0, 0.0, 100.0, x_to=100.0,
+                       distance_m=100.0, speed_mps=10.0)  # fmt: skip
+    assert m["cruise_speed_mps"] == 0.0 and m["mean_speed_mps"] == pytest.approx(9.0)

@@ -126,6 +126,17 @@ def test_airframe_limits_hold_and_cost_tracking():
     assert dynamics_residual(lim, THESIS.mass_kg, THESIS.g, 0.02) < 1e-4
 
 
+def test_the_bounded_authority_band_holds_each_way_and_costs_tracking():
+    lim = oracle(STEP, THESIS, dt=0.02, limits=True)
+    # the thesis at 40 m: a held target may pull 4.47 m/s^2 up but only 2.13 down (tools.envelope)
+    band = oracle(STEP, THESIS, dt=0.02, limits=True, band=(4.47, 2.13))
+    acc = band.thrust[:-1] / THESIS.mass_kg - THESIS.g
+    assert acc.max() <= 4.47 + 1e-3 and acc.min() >= -2.13 - 1e-3
+    assert acc.min() < -2.0 and acc.max() > 4.3  # both limits are used: they bind
+    assert band.rms_err > lim.rms_err + 0.02
+    assert dynamics_residual(band, THESIS.mass_kg, THESIS.g, 0.02) < 1e-4
+
+
 RAMPS = _Profile("ramps", lambda x: np.interp(x, [0, 50, 55, 75, 80, 200], [0, 0, 5, 5, 0, 0]))
 
 
