@@ -97,6 +97,18 @@ def test_every_preset_flies_the_commanded_speed_and_distance(tmp_path, preset, m
     assert m["mean_speed_mps"] >= 0.95 * PRESET_SPEED_MPS, m
     assert m["min_speed_mps"] >= 0.85 * PRESET_SPEED_MPS, m  # no crawl anywhere on the way
     assert m["min_clear"] > 9.0 and not m["ground_contact"]
+    if mode == "attitude":  # and flies it smoothly: the speed loop does not drive the pitch limit to limit
+        import statistics
+
+        from companion.airframe import load_airframe
+        from companion.log.reader import read_json_topic
+
+        pitch = [
+            c["pitch"] for c in read_json_topic(res.companion_log, "/command") if c.get("pitch") is not None
+        ]
+        at_limit = sum(abs(x) >= load_airframe(preset).tilt_max_rad - 1e-6 for x in pitch) / len(pitch)
+        # the thesis's Kp 9 on the realistic quad: 79 % at its +-0.61 rad limit, sd 0.53 rad
+        assert at_limit <= 0.01 and statistics.pstdev(pitch) < 0.1, (at_limit, statistics.pstdev(pitch))
 
 
 @pytest.mark.parametrize(
