@@ -398,6 +398,17 @@ def render(rows: list[dict], fuzz: dict | None, sign: dict | None, command: str,
             f"{_fmt(min((r['min_clear'] for r in ok), default=None))} m, largest altitude above the plan "
             f"{_fmt(max((r['max_above_plan'] for r in ok), default=None))} m."
         )
+    px4_falls = [
+        r for r, v in zip(rows, verdicts, strict=True)
+        if v == "FAIL" and _family(r["fault"]) == "autopilot reboot" and r["flavor"] == "px4" and r["crashed"]
+    ]  # fmt: skip
+    if px4_falls:
+        lines.append(
+            f"  - {len(px4_falls)} of the failures are PX4 reboots: PX4 has no in-air restore, its new boot "
+            "is disarmed and nothing drives the motors, so the vehicle falls. The companion sees the reboot, "
+            "leaves the vehicle to the autopilot and never arms it by itself (tests/test_reboot.py); only a "
+            "forced arm in the air could catch it, which is the pilot's call, not the companion's."
+        )
     for preset in dict.fromkeys(r["preset"] for r in rows):
         base = [
             v for r, v in zip(rows, verdicts, strict=True) if r["preset"] == preset and r["fault"] == "none"

@@ -77,3 +77,18 @@ def test_a_stall_is_timed_from_its_end_to_engaged_and_nominal_again():
         link, _rows(lambda t: 40.0), {"/safety": safety, "/state": []}, "done: holding in LOITER", 0.0
     )
     assert r["did"] == "nominal throughout" and r["recover_s"] == "-"  # lasts to the end of the flight
+
+
+def test_a_px4_reboot_that_falls_is_a_failure_and_the_summary_says_why():
+    from tools.reliability import render
+
+    scn = Scenario(start="airborne", distance_m=250.0, flavor="px4", reboot="8")
+    topics = {
+        "/safety": [{"t": 0.0, "state": "nominal"}],
+        "/state": [{"t": 8.5, "state": "waiting_for_pilot"}],
+    }
+    r = analyse(scn, _rows(lambda t: 40.0 - 3.0 * t), topics, "waiting_for_pilot: left to the autopilot", 0.0)
+    r.update(fault="autopilot reboot 0.3 s", preset="thesis", terrain="step", mode="attitude", flavor="px4")
+    assert r["crashed"] and _verdict(r) == "FAIL"
+    md = render([r], None, None, "python -m tools.reliability", 1.0)
+    assert "1 failed" in md and "1 of the failures are PX4 reboots: PX4 has no in-air restore" in md
