@@ -25,6 +25,7 @@ import base64
 import dataclasses
 import logging
 import math
+import sys
 import threading
 from collections import deque
 
@@ -175,6 +176,11 @@ class CompanionLog:
     """
 
     MAX_PENDING = 512
+    # s, CPython's GIL switch interval while the writer runs (default 5 ms): a control cycle that wakes
+    # while the writer encodes a batch waits for the GIL that long, so the qp + mpc cycle p99 of a flight
+    # with every message logged was 2.82 ms (1.76 ms with no message log); at 0.2 ms it is 1.30 ms
+    # (the cycle flight of ``python -m tools.bench flight``). Only ever lowered, for the whole process.
+    GIL_SWITCH_S = 0.0002
     MAX_QUEUED = 20_000  # records (about 4 s of a 100 Hz flight with every message logged)
     MIN_FREE_BYTES = 16 * 1024 * 1024  # a disk with less free space is full: refused before take-off
 
@@ -196,6 +202,8 @@ class CompanionLog:
         self.stats = {"queued": 0, "written": 0, "dropped": 0, "errors": 0, "max_queued": 0, "error": None}
         self._noted_drops = 0
         self._t_last = 0.0  # log time of the newest record written
+        if sys.getswitchinterval() > self.GIL_SWITCH_S:
+            sys.setswitchinterval(self.GIL_SWITCH_S)
         self._thread = threading.Thread(target=self._run, name="companion-log-writer", daemon=True)
         self._thread.start()
 
