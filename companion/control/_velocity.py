@@ -9,13 +9,13 @@ model accelerates forward with positive pitch (``xddot = +theta U/m``, B.3); in 
 command is the negative of B.5's.
 
 The gains are the airframe's (``speed_kp/ki/kd`` in its file and ``[vehicle]``); a file
-without them gets B.5's (Kp 9, Ki 0, Kd 0.5, tuned on the thesis airframe, where they keep the pitch at
-its +-0.2 rad limit). On an airframe with a real tilt limit B.5's Kp of 9 rad per m/s drove the pitch
-from limit to limit (the realistic quad: commanded pitch at its +-0.61 rad limit 79 % of a cruise over
-flat ground); its file's 0.5 rad per m/s (crossover ~ Kp g = 5 /s, the SITL attitude loop's bandwidth)
-with Ki 0.1 for the drag trim tracks without it. The integral does not grow while the command is at the
-limit in the direction of the error (no wind-up on a start from rest: the realistic quad overshot to
-10.6 m/s of 10 without this).
+without them gets B.5's (Kp 9, Ki 0, Kd 0.5, tuned on the thesis airframe and its +-0.2 rad limit).
+On an airframe with a real tilt limit B.5's Kp of 9 rad per m/s drove the pitch from limit to limit
+(the realistic quad: commanded pitch at its +-0.61 rad limit 79 % of a cruise over flat ground); its
+file's 0.5 rad per m/s (crossover ~ Kp g = 5 /s, about the bandwidth of the autopilot's attitude loop
+in the SITL) with Ki 0.1 for the drag trim tracks without it. The integral does not grow while the
+command is at the limit in the direction of the error (no wind-up on a start from rest: the realistic
+quad overshot to 10.6 m/s of 10 without this).
 """
 
 from __future__ import annotations
