@@ -154,6 +154,27 @@ def test_the_airframe_file_gives_the_controllers_model_and_the_limits(tmp_path):
         load_config(write(tmp_path, '[vehicle]\nairframe = "nope"\n'))
 
 
+def test_the_speed_loop_gains_come_from_the_airframe_and_a_vehicle_key_wins(tmp_path):
+    from companion.airframe import AirframeError, airframe_from_dict, read_airframe_file
+    from companion.control.base import CONTROLLERS
+
+    thesis, real = load_config().vehicle, config_from_args(["run", "--airframe", "realistic"]).vehicle
+    assert (thesis.speed_kp, thesis.speed_ki, thesis.speed_kd) == (9.0, 0.0, 0.5)  # B.5's
+    assert (real.speed_kp, real.speed_ki, real.speed_kd) == (0.5, 0.1, 0.0)  # the file's
+    cfg = load_config(write(tmp_path, '[vehicle]\nairframe = "realistic"\nspeed_kp = 0.3\n'))
+    ctl = CONTROLLERS.create("mpc", vehicle=cfg.vehicle, dt=0.01, thrust_limits=True)
+    assert (ctl.velocity.kp, ctl.velocity.ki, ctl.velocity.kd) == (0.3, 0.1, 0.0)
+    # a [controller.mpc] vel_kp still wins over both
+    ctl = CONTROLLERS.create("mpc", vehicle=cfg.vehicle, dt=0.01, thrust_limits=True, vel_kp=2.0)
+    assert (ctl.velocity.kp, ctl.velocity.ki) == (2.0, 0.1)
+    data, src, _ = read_airframe_file("realistic")
+    del data["speed_ki"]
+    with pytest.raises(
+        AirframeError, match="'speed_ki' missing .speed_kp, speed_ki and speed_kd go together"
+    ):
+        airframe_from_dict(data, src)
+
+
 def test_low_clearance_floor_is_a_fraction_and_a_floor_at_the_clearance_names_both_keys(tmp_path):
     for c in (3.0, 5.0, 10.0, 15.0, 40.0):
         cfg = config_from_args(["run", "--clearance", str(c)])

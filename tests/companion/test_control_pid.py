@@ -1,4 +1,5 @@
 import dataclasses
+import math
 
 import pytest
 
@@ -59,3 +60,32 @@ def test_step_response_settles():
     assert 1.0 < over < 2.0  # measured 1.50 m with the 0..100 N limits
     assert settle < 4.5  # measured 3.61 s to +-0.1 m
     assert us.min() >= 0.0 and us.max() <= 100.0
+
+
+def test_the_speed_loop_integral_does_not_wind_up_at_the_tilt_limit():
+    from companion.control._velocity import VelocityLoop
+
+    # a start from rest to 10 m/s, xddot = -g tan(pitch) against 0.3 N/(m/s) of drag on 1.5 kg (the
+    # realistic quad): the pitch sits at the 0.61 rad limit while the error is large
+    def fly(loop, seconds=20.0, dt=0.01):
+        v, top = 0.0, 0.0
+        for _ in range(int(seconds / dt)):
+            pitch = loop.update(10.0, v)
+            v += (-9.81 * math.tan(pitch) - 0.3 / 1.5 * v) * dt
+            top = max(top, v)
+        return v, top
+
+    v, top = fly(VelocityLoop(0.01, 0.5, 0.1, 0.0, 0.61))
+    assert v == pytest.approx(10.0, abs=0.05) and top < 10.1  # measured: 9.99 after 20 s, never above
+
+    # integrating while saturated (the plain B.5 sum) overshoots: the wind-up the clamp-hold prevents
+    class Plain(VelocityLoop):
+        def update(self, speed_ref, vx):
+            e = speed_ref - vx
+            self._int += e * self.dt
+            return -min(max(self.kp * e + self.ki * self._int, -self.max_pitch), self.max_pitch)
+
+    assert fly(Plain(0.01, 0.5, 0.1, 0.0, 0.61))[1] > 10.3  # measured: 11.08 m/s
+    # with Ki 0 (B.5's gains) the integral never matters: the thesis's commands are unchanged
+    b5 = VelocityLoop(0.01, 9.0, 0.0, 0.5, 0.2)
+    assert b5.update(10.0, 9.99) == pytest.approx(-9 * 0.01)
