@@ -10,14 +10,17 @@ the best method (``envelope`` + ``mpc``) and the thesis method (``gaussian`` + `
 hover start (airborne at the clearance, at rest: the take-off is not the subject, and the planner
 accelerates to the asked speed itself), no companion log (the numbers come from the truth), through
 ``tools.sweep.run_sweep`` (local cores or Dask). Per flight: completed (flew the distance without ground
-contact), mean along-track speed, rms clearance error, min clearance, the ratio of rms_err to the oracle's
-(``tools.oracle`` with the airframe's limits, from rest, the speed free, ``w_time``), ground contact.
+contact), mean along-track and cruise speed, rms clearance error, min clearance, the ratio of rms_err to the
+oracle's (``tools.oracle`` with the airframe's limits, from rest, the speed free, ``w_time``, and the
+vertical acceleration within the companion's bounded-authority band, ``scenario_band``) and to the oracle
+without that band (``ratio_free``), ground contact.
 
-Cost (a seeded sample of 30 flights + 12 oracles of the full default grid, CPU time): about 5.8 s per
-``envelope`` flight (the low clearances fly slowly and long), 0.7 s per ``gaussian`` flight, 0.36 s per
-oracle: the full grid (5 presets, 1950 flights, 975 oracles) is about 110 CPU-min, under an hour on 2
-idle cores; ``--presets thesis realistic hexa_spray quad_fast`` (``thesis_table31`` is ``thesis`` at
-1.2 kg) a quarter less.
+Cost: the full grid (5 presets, 1950 flights, 975 oracles with the band and 975 without) took 2016 s wall
+on 2 idle cores (``python -m tools.envelope --jobs 2``, the committed report); a seeded sample of 30
+flights + 12 oracles gave, in CPU time, about 5.8 s per ``envelope`` flight (the low clearances fly slowly
+and long), 0.7 s per ``gaussian`` flight, 0.36 s per oracle. ``--presets thesis realistic hexa_spray
+quad_fast`` (``thesis_table31`` is ``thesis`` at 1.2 kg) costs a fifth less. ``--render-only`` re-renders
+the report from the last run's rows.
 """
 
 from __future__ import annotations
@@ -163,7 +166,9 @@ def scenario_band(scn: Scenario) -> tuple[float, float] | None:
     level flight at the clearance allows (``companion.safety.authority.level_band``); None when the
     authority is not bounded (position mode, ``bounded_authority`` off) or the config is refused."""
     from companion.cli import config_from_args
+    from companion.link.encode import Flavor
     from companion.messages import CommandMode
+    from companion.mission import HOLD_PARAMS
     from companion.safety.authority import level_band, narrowed_band
     from sitl.autopilot import FLAVORS
     from tools.fly import companion_args
@@ -177,12 +182,16 @@ def scenario_band(scn: Scenario) -> tuple[float, float] | None:
     s = cfg.safety
     if cfg.controller.mode != CommandMode.ATTITUDE or not s.bounded_authority:
         return None
-    params = FLAVORS[scn.flavor].params  # the SITL's defaults, which the companion reads
-    hold_s = float(params["GUID_TIMEOUT" if scn.flavor == "ardupilot" else "COM_OF_LOSS_T"].value)
+    hold_name = HOLD_PARAMS[Flavor(scn.flavor)][0]  # the hold time the companion reads at start ...
+    hold_s = float(FLAVORS[scn.flavor].params[hold_name].value)  # ... the SITL's default
     band = (s.max_accel_up_mps2, s.max_accel_down_mps2)
     if all(cfg.is_derived("safety", k) for k in ("max_accel_up_mps2", "max_accel_down_mps2")):
         band = narrowed_band(band, s.safe_hold_vz_mps, hold_s)
     return tuple(round(b, 6) for b in level_band(s, cfg.mission.clearance_m, hold_s, band))
+
+
+def _band_key(scn: Scenario) -> tuple:
+    return (scn.preset, scn.clearance_m, scn.flavor, scn.mode, scn.bounded_authority)
 
 
 def _oracle_key(scn: Scenario, band: tuple[float, float] | None) -> tuple:
@@ -420,12 +429,11 @@ def run(
     rows = run_sweep(
         scenarios, functools.partial(fly_row, out_dir=str(flights)), jobs=jobs, dask=dask, progress=progress
     )
-    bands = {}
+    bands: dict[tuple, tuple[float, float] | None] = {}  # the band depends on these fields only
     for scn in scenarios:
-        k = (scn.preset, scn.clearance_m, scn.flavor, scn.mode, scn.bounded_authority)
-        if k not in bands:
-            bands[k] = scenario_band(scn)
-    band_of = [bands[(s.preset, s.clearance_m, s.flavor, s.mode, s.bounded_authority)] for s in scenarios]
+        if _band_key(scn) not in bands:
+            bands[_band_key(scn)] = scenario_band(scn)
+    band_of = [bands[_band_key(s)] for s in scenarios]
     keys = [_oracle_key(s, b) for s, b in zip(scenarios, band_of, strict=True)]
     keys += [_oracle_key(s, None) for s in scenarios]
     orc = oracles(keys, jobs, dask)

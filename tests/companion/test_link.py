@@ -433,13 +433,19 @@ def test_an_answer_read_late_cannot_make_the_ages_younger_than_the_arrivals_show
     assert clock.age(last) == pytest.approx(1.0)  # the report from before the stall is 1 s old
 
 
-def test_the_link_requests_timesync_every_second_and_uses_the_answer():
+def _timesync_link():
+    """A link on a pipe with a fake clock, after the autopilot's first heartbeat: (autopilot end, link,
+    clock, the TIMESYNC requests the link sent)."""
     a, b = pipe_pair()
     clock = FakeClock()
     link = Link(b, clock=clock, request_streams=True)
     hb(a)
     link.poll()
-    req = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
+    return a, link, clock, [m for m in drain(a) if m.get_type() == "TIMESYNC"]
+
+
+def test_the_link_requests_timesync_every_second_and_uses_the_answer():
+    a, link, clock, req = _timesync_link()
     assert len(req) == 1 and req[0].tc1 == 0
     clock.t += 0.01
     a.mav.timesync_send(int(5.0 * 1e9), req[0].ts1)  # the autopilot's time: 5 s
@@ -454,12 +460,7 @@ def test_the_link_requests_timesync_every_second_and_uses_the_answer():
 
 
 def test_on_a_slow_link_the_answer_after_the_next_request_is_still_the_answer():
-    a, b = pipe_pair()
-    clock = FakeClock()
-    link = Link(b, clock=clock, request_streams=True)
-    hb(a)
-    link.poll()
-    first = [m for m in drain(a) if m.get_type() == "TIMESYNC"]
+    a, link, clock, first = _timesync_link()
     clock.t += 1.0
     link.poll()
     assert len([m for m in drain(a) if m.get_type() == "TIMESYNC"]) == 1  # the next request went out
