@@ -1,0 +1,269 @@
+"""Real autopilots as a test target: ArduCopter SITL and PX4 SITL (SIH), started, watched and stopped.
+
+The project's own SITL (:mod:`sitl`) imitates the autopilots; this module runs the real firmware so the
+companion can be flown against it unchanged. The binaries are not part of the project: a folder holding
+``start-arducopter`` and ``start-px4`` (each execs its autopilot in the foreground; ``--workdir``,
+``--instance N`` shifts every port) is found through the environment variable ``TERRAIN_REALSITL_DIR``,
+else ``../shared/realsitl`` beside the repo when it is there. :func:`find` says why when there is none, so a
+test can skip with that one line; a user points the variable at their own builds.
+
+Ports, per instance N (as the start scripts bind them, loopback only):
+
+======================  =================================  ==================================
+                        ArduCopter                         PX4 (SIH)
+======================  =================================  ==================================
+the companion's link    ``tcp:127.0.0.1:5760+10N``         ``udpin:127.0.0.1:14540+N``
+an observer's link      ``tcp:127.0.0.1:5762+10N``         ``udpin:127.0.0.1:18550+N`` (GCS)
+======================  =================================  ==================================
+
+:class:`Observer` is a second, independent MAVLink client (a ground station's view): it asks for the
+streams it needs and records the autopilot's own telemetry (HEARTBEAT mode and armed state,
+LOCAL_POSITION_NED, ATTITUDE, DISTANCE_SENSOR, RC_CHANNELS) and reads parameters, so a flight's metrics come
+from the autopilot, never from the companion under test.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pymavlink import mavutil
+
+ENV = "TERRAIN_REALSITL_DIR"
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DIR = ROOT.parent / "shared" / "realsitl"
+KINDS = ("arducopter", "px4")
+SCRIPTS = {"arducopter": "start-arducopter", "px4": "start-px4"}
+
+
+def find() -> tuple[Path | None, str]:
+    """(the folder, "") or (None, why there is none) -- the why is one line, for a test's skip."""
+    env = os.environ.get(ENV)
+    where = Path(env) if env else DEFAULT_DIR
+    how = f"${ENV}={env}" if env else f"default {DEFAULT_DIR}"
+    if not where.is_dir():
+        return None, f"no real autopilot SITL: {how} is not a folder (set {ENV} to a folder with start-arducopter/start-px4)"
+    missing = [s for s in SCRIPTS.values() if not os.access(where / s, os.X_OK)]
+    if missing:
+        return None, f"no real autopilot SITL: {how} has no executable {', '.join(missing)}"
+    return where, ""
+
+
+@dataclass
+class RealAutopilot:
+    """One running autopilot (its PID is the firmware's: the scripts exec it)."""
+
+    kind: str
+    instance: int
+    proc: subprocess.Popen
+    workdir: Path
+    speed: float  # simulated seconds per wall second it was asked to run at
+    output: Path  # its console output
+
+    @property
+    def companion_url(self) -> str:
+        if self.kind == "arducopter":
+            return f"tcp:127.0.0.1:{5760 + 10 * self.instance}"
+        return f"udpin:127.0.0.1:{14540 + self.instance}"
+
+    @property
+    def observer_url(self) -> str:
+        if self.kind == "arducopter":
+            return f"tcp:127.0.0.1:{5762 + 10 * self.instance}"
+        return f"udpin:127.0.0.1:{18550 + self.instance}"
+
+    @property
+    def sysid(self) -> int:
+        """The vehicle's MAVLink system id: ArduCopter keeps 1; PX4 SITL takes 1 + instance."""
+        return 1 if self.kind == "arducopter" else 1 + self.instance
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """SIGTERM, then SIGKILL after ``timeout_s``."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+    def __enter__(self) -> RealAutopilot:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def start(
+    kind: str,
+    instance: int = 0,
+    *,
+    speed: float = 1.0,
+    rangefinder: bool = True,
+    extra: tuple[str, ...] = (),
+    workdir: Path | None = None,
+    folder: Path | None = None,
+) -> RealAutopilot:
+    """Start ``kind`` (``arducopter`` | ``px4``) as instance ``instance`` at ``speed`` x real time (ArduCopter
+    ``--speedup``, PX4 ``--speed-factor``) in a fresh ``workdir`` (a temporary folder by default).
+    ``rangefinder``: ArduCopter's simulated downward rangefinder (PX4's SIH always has one). ``extra``:
+    arguments passed to the firmware (ArduCopter, after ``--``). Raises RuntimeError without the folder."""
+    if kind not in KINDS:
+        raise ValueError(f"real autopilot: kind must be one of {', '.join(KINDS)}, not {kind!r}")
+    if folder is None:
+        folder, why = find()
+        if folder is None:
+            raise RuntimeError(why)
+    workdir = Path(workdir or tempfile.mkdtemp(prefix=f"{kind}{instance}-"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    argv = [str(folder / SCRIPTS[kind]), "--workdir", str(workdir), "--instance", str(instance)]
+    if kind == "arducopter":
+        argv += ["--speedup", f"{speed:g}", "--wipe"] + (["--rangefinder"] if rangefinder else [])
+        argv += ["--", *extra] if extra else []
+    else:
+        argv += ["--clean"] + (["--speed-factor", f"{speed:g}"] if speed != 1.0 else [])
+        if extra:
+            raise ValueError("real autopilot: PX4's start script takes no extra firmware arguments")
+    output = workdir / "console.out"
+    with open(output, "w") as out:
+        proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    return RealAutopilot(kind, instance, proc, workdir, speed, output)
+
+
+# --- the observer: the autopilot's own telemetry ---------------------------------------------------------
+STREAMS = ("HEARTBEAT", "LOCAL_POSITION_NED", "ATTITUDE", "DISTANCE_SENSOR", "RC_CHANNELS", "STATUSTEXT")
+OBSERVER_HZ = 20.0  # the rate the observer asks for: enough for metrics, light on the link
+
+
+@dataclass
+class Telemetry:
+    """What the observer recorded, each row (wall s, autopilot s, ...)."""
+
+    mode: list[tuple[float, int, bool]] = field(default_factory=list)  # (wall, custom_mode, armed)
+    pos: list[tuple[float, float, float, float, float, float, float]] = field(default_factory=list)
+    # (wall, t, x, y, z, vx, vy) NED, from LOCAL_POSITION_NED (z down)
+    att: list[tuple[float, float, float, float, float]] = field(default_factory=list)  # wall, t, r, p, y
+    rng: list[tuple[float, float, float, int]] = field(default_factory=list)  # (wall, t, m, orientation)
+    text: list[tuple[float, str]] = field(default_factory=list)
+
+
+class Observer:
+    """A second MAVLink client of a :class:`RealAutopilot` (the ground station's view), reading in a
+    thread. ``params(names)`` reads parameters; ``telemetry`` holds what arrived."""
+
+    def __init__(self, ap: RealAutopilot, hz: float = OBSERVER_HZ):
+        self.ap = ap
+        self.hz = hz
+        self.mav = mavutil.mavlink_connection(ap.observer_url, source_system=250, source_component=190)
+        self.telemetry = Telemetry()
+        self.param_values: dict[str, float] = {}
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._target: tuple[int, int] | None = None
+        self._thread = threading.Thread(target=self._loop, name="observer", daemon=True)
+        self._thread.start()
+
+    # -- reading ---------------------------------------------------------------------------------------
+    def _loop(self) -> None:
+        asked = 0.0
+        while not self._stop.is_set():
+            msg = self.mav.recv_match(blocking=True, timeout=0.2)
+            now = time.monotonic()
+            if self._target is not None and now - asked > 5.0:
+                asked = now
+                self._ask_streams()
+            if msg is None:
+                continue
+            self._on(msg, now)
+
+    def _on(self, msg, wall: float) -> None:
+        kind = msg.get_type()
+        if msg.get_srcSystem() != self.ap.sysid:
+            return
+        tel = self.telemetry
+        with self._lock:
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
+                self._target = (msg.get_srcSystem(), 1)
+                armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+                tel.mode.append((wall, int(msg.custom_mode), armed))
+            elif kind == "LOCAL_POSITION_NED":
+                tel.pos.append((wall, msg.time_boot_ms * 1e-3, msg.x, msg.y, msg.z, msg.vx, msg.vy))
+            elif kind == "ATTITUDE":
+                tel.att.append((wall, msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw))
+            elif kind == "DISTANCE_SENSOR":
+                tel.rng.append((wall, msg.time_boot_ms * 1e-3, msg.current_distance * 0.01, msg.orientation))
+            elif kind == "STATUSTEXT":
+                tel.text.append((wall, msg.text))
+            elif kind == "PARAM_VALUE":
+                self.param_values[msg.param_id] = float(msg.param_value)
+
+    def _ask_streams(self) -> None:
+        sysid, comp = self._target
+        for name in ("LOCAL_POSITION_NED", "ATTITUDE", "DISTANCE_SENSOR", "RC_CHANNELS"):
+            msg_id = getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}")
+            self.mav.mav.command_long_send(
+                sysid, comp, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / self.hz, 0, 0, 0, 0, 0
+            )
+
+    def wait_heartbeat(self, timeout_s: float) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self._target is not None:
+                return True
+            time.sleep(0.05)
+        return False
+
+    def params(self, names: tuple[str, ...], timeout_s: float = 10.0) -> dict[str, float]:
+        """Read ``names`` (PARAM_REQUEST_READ, retried every second); the ones that answered."""
+        if not self.wait_heartbeat(timeout_s):
+            return {}
+        sysid, comp = self._target
+        for n in names:
+            self.param_values.pop(n, None)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            missing = [n for n in names if n not in self.param_values]
+            if not missing:
+                break
+            for n in missing:
+                self.mav.mav.param_request_read_send(sysid, comp, n.encode(), -1)
+            time.sleep(1.0)
+        return {n: self.param_values[n] for n in names if n in self.param_values}
+
+    def snapshot(self) -> Telemetry:
+        with self._lock:
+            t = self.telemetry
+            return Telemetry(list(t.mode), list(t.pos), list(t.att), list(t.rng), list(t.text))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+        self.mav.close()
+
+    def __enter__(self) -> Observer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+# --- a flight's metrics from the autopilot's telemetry ---------------------------------------------------
+def track_frame(heading_rad: float, x0: float, y0: float, x: float, y: float) -> tuple[float, float]:
+    """(along-track s, cross-track e) of NED (x, y) on the line through (x0, y0) at ``heading_rad``
+    (from north toward east); e positive to the right of the track."""
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    dx, dy = x - x0, y - y0
+    return dx * c + dy * s, -dx * s + dy * c
+
+
+__all__ = ["ENV", "KINDS", "Observer", "RealAutopilot", "Telemetry", "find", "start", "track_frame"]
