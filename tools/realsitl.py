@@ -49,7 +49,7 @@ def find() -> tuple[Path | None, str]:
     where = Path(env) if env else DEFAULT_DIR
     how = f"${ENV}={env}" if env else f"default {DEFAULT_DIR}"
     if not where.is_dir():
-        return None, f"no real autopilot SITL: {how} is not a folder (set {ENV} to a folder with start-arducopter/start-px4)"
+        return None, f"no real autopilot SITL: {how} is not a folder (set {ENV})"
     missing = [s for s in SCRIPTS.values() if not os.access(where / s, os.X_OK)]
     if missing:
         return None, f"no real autopilot SITL: {how} has no executable {', '.join(missing)}"
@@ -211,9 +211,8 @@ class Observer:
         sysid, comp = self._target
         for name in ("LOCAL_POSITION_NED", "ATTITUDE", "DISTANCE_SENSOR", "RC_CHANNELS"):
             msg_id = getattr(mavutil.mavlink, f"MAVLINK_MSG_ID_{name}")
-            self.mav.mav.command_long_send(
-                sysid, comp, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, 1e6 / self.hz, 0, 0, 0, 0, 0
-            )
+            cmd = mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+            self.mav.mav.command_long_send(sysid, comp, cmd, 0, msg_id, 1e6 / self.hz, 0, 0, 0, 0, 0)
 
     def wait_heartbeat(self, timeout_s: float) -> bool:
         end = time.monotonic() + timeout_s
