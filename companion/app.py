@@ -346,6 +346,7 @@ class Companion:
                 self.pipeline.vehicle.thrust_max_n,  # the calibrated thrust model
                 yaw,
                 clamp=self.cfg.controller.thrust_limits,
+                vertical=self.calibrator.vertical_throttle,
             )
             self._record(msg)
         else:

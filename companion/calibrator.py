@@ -1,9 +1,10 @@
 """Calibration in flight: the vehicle model the stages fly, from the autopilot and from the vehicle.
 
 The mission's :class:`~companion.mission.Calibrate` (what the autopilot's parameters said) becomes a model
-(:func:`companion.control.calibration.calibrate`) that rebuilds the stages; without a hover parameter,
-attitude mode measures the hover throttle in the first seconds of steady flight
-(:class:`~companion.control.calibration.HoverEstimator`) and rebuilds the controller with it. Each is a
+(:func:`companion.control.calibration.calibrate`) that rebuilds the stages; in attitude mode the hover
+throttle is then learnt in flight, all along (:class:`~companion.control.calibration.HoverEstimator`), and
+the controller is rebuilt on it whenever it moved more than ``HOVER_FOLLOW_REL`` from the model's (the
+bounded-authority band, in newtons around the model's hover, then maps onto the learnt throttle). Each is a
 /calibration record (every number and its source, ``n_from``: from which inbound message it applies) and
 STATUSTEXT lines (``say``); replay applies the recorded rows where the recording applied them.
 """
@@ -16,10 +17,13 @@ from collections.abc import Callable
 from companion.config import AUTHORITY_MARGIN, CompanionConfig
 from companion.control.base import VehicleParams
 from companion.control.calibration import Calibration, HoverEstimator, calibrate
+from companion.link.encode import throttle
 from companion.messages import Command, CommandMode
 from companion.mission import Calibrate
 from companion.pipeline import Pipeline, VehicleState
 from companion.telemetry import Telemetry
+
+HOVER_FOLLOW_REL = 0.01  # a learnt hover this far (relative) from the model's rebuilds the controller
 
 
 class Calibrator:
@@ -38,7 +42,8 @@ class Calibrator:
         self._say, self._now, self._n_in = say, now, n_in
         self.calibration: Calibration | None = None  # the newest (None: the airframe file's model)
         self._read: Calibrate | None = None  # what the autopilot reported, for a measured hover
-        self._hover: HoverEstimator | None = None  # measuring hover (no hover parameter was read)
+        self._hover: HoverEstimator | None = None  # learning the hover (attitude mode, in flight)
+        self._recorded_vertical = False  # replay: the recorded calibration's thrust semantics
 
     @property
     def attitude(self) -> bool:
@@ -74,6 +79,7 @@ class Calibrator:
                 "params": dict(read.params),
                 "unread": dict(read.unread),
                 "measured_hover": measured_hover,
+                "vertical_throttle": cal.vertical_throttle,
                 "band_mps2": list(read.band),
                 "hold_s": read.hold_s,
                 "notes": list(cal.notes) + ([read.band_note] if read.band_note else []),
@@ -81,15 +87,27 @@ class Calibrator:
         )
         for name, why in () if measured else read.unread.items():
             self._say(f"calibration: {name} not read ({why}): from the airframe file")
-        for note in cal.notes if measured else (*cal.notes, read.band_note):
+        said = (*cal.notes, read.band_note)
+        if measured:  # only the new thrust model: the rest was said at the first calibration
+            said = [n for n in cal.notes if n.startswith("thrust_max_n")]
+        for note in said:
             if note:
                 self._say(f"calibration: {note}")
-        hover_from_file = dict(cal.sources).get("thrust_max_n", "").startswith("airframe")
-        if self.attitude and not measured and hover_from_file:
-            self._hover = HoverEstimator()
+        if self.attitude and not measured:
+            self._hover = HoverEstimator(g=v.g)
+            hover_from_file = dict(cal.sources).get("thrust_max_n", "").startswith("airframe")
             self._say(
-                "calibration: no hover parameter: measuring hover in the first seconds of steady flight"
+                "calibration: "
+                + ("no hover parameter: " if hover_from_file else "")
+                + "learning the hover throttle in flight"
             )
+
+    @property
+    def vertical_throttle(self) -> bool:
+        """SET_ATTITUDE_TARGET thrust is sent as its vertical component (ArduCopter's angle boost)."""
+        if self.calibration is not None:
+            return self.calibration.vertical_throttle
+        return self._recorded_vertical  # replay: as the recording sent it
 
     def apply_recorded(self, row: dict) -> None:
         """Replay: the recorded calibration, where the recording applied it."""
@@ -97,17 +115,18 @@ class Calibrator:
         vehicle = VehicleParams(**row["vehicle"])
         measured = row.get("kind") == "measured"
         self.pipeline.set_vehicle(vehicle, band=band, controller_only=measured, hold_s=row.get("hold_s"))
+        self._recorded_vertical = bool(row.get("vertical_throttle", False))
         self.telemetry.calibration(self._now(), dict(row))
 
     def after_cycle(self, t: float, cmd: Command, vs: VehicleState) -> None:
-        """While measuring hover: one flown attitude cycle; once measured, the controller is rebuilt."""
+        """One flown attitude cycle: the hover learnt so far; the controller is rebuilt when it moved."""
         if self._hover is None or cmd.mode != CommandMode.ATTITUDE:
             return
-        throttle = float(cmd.thrust_n) / self.pipeline.vehicle.thrust_max_n
-        hover = self._hover.update(t, throttle, vs.pitch, vs.vz_up)
-        if hover is not None:  # from the next cycle on, with the measured thrust model
-            self._hover = None
-            self.apply(self._read, measured_hover=hover)
+        v = self.pipeline.vehicle
+        sent = throttle(float(cmd.thrust_n), v.thrust_max_n, float(cmd.pitch), self.vertical_throttle)
+        hover = self._hover.update(t, sent, vs.pitch, vs.vz_up, self.vertical_throttle)
+        if hover is not None and abs(hover / (v.hover_thrust_n / v.thrust_max_n) - 1.0) > HOVER_FOLLOW_REL:
+            self.apply(self._read, measured_hover=hover)  # from the next cycle on, with the learnt model
 
 
 __all__ = ["Calibrator"]

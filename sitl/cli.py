@@ -45,6 +45,16 @@ def _reboot(s: str) -> str:
     return s.strip()
 
 
+def _hover_error(s: str) -> float:
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
+    if not -0.5 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be within -0.5..1 (a fraction of the hover), got {s!r}")
+    return v
+
+
 def _nonneg(s: str) -> float:
     try:
         v = float(s)
@@ -247,6 +257,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="simulated seconds after boot before the position estimate is ready (arming refused)",
     )
+    p.add_argument(
+        "--hover-param-error",
+        type=_hover_error,
+        default=0.0,
+        metavar="F",
+        help="report the hover throttle parameter (MOT_THST_HOVER / MPC_THR_HOVER) off by this fraction of "
+        "the true hover, -0.5..1 (a stored value from another flight, as ArduCopter's learnt one is)",
+    )
     p.add_argument("--list-terrains", action="store_true", help="list terrain profiles and exit")
     p.add_argument("--list-presets", action="store_true", help="list airframe presets and exit")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
@@ -299,6 +317,7 @@ def config_from_args(args):
         orientation=args.orientation,
         sysid=args.sysid,
         ekf_delay_s=args.ekf_delay,
+        hover_param_scale=1.0 + args.hover_param_error,
         rf_faults=tuple(getattr(args, "rf_fault", ())),
         reboot=getattr(args, "reboot_at", None) or "",
     )

@@ -78,6 +78,7 @@ class SimConfig:
     period_s: float = 0.01  # s, control period (message handling and telemetry granularity)
     terrain_params: dict = field(default_factory=dict)  # overrides for the profile's parameters
     streams_until_asked: bool = False  # ArduPilot flavor: only HEARTBEAT until a client asks (ArduCopter)
+    hover_param_scale: float = 1.0  # the hover throttle parameter reported = the true hover x this
     rf_faults: tuple[str, ...] = ()  # rangefinder faults, KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
     reboot: str = ""  # autopilot reboot mid-flight, T[+D] s (sitl.autopilot.reboot); "" = none
 
@@ -151,6 +152,7 @@ class Simulator:
             period_s=self.period_dt,
             attitude_thrust_clamp=cfg.thrust_limits,
             streams_until_asked=cfg.streams_until_asked,
+            hover_param_scale=cfg.hover_param_scale,
         )
         self.autopilot = self._boot()
         self.codec = Codec(

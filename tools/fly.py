@@ -78,6 +78,9 @@ class Scenario:
     # (sitl.linkfaults.Relay) with the SITL free-running, the faults timed by the wall clock
     link_faults: str = ""
     reboot: str = ""  # autopilot reboot mid-flight, T[+D] s (sitl --reboot-at, sitl.autopilot.reboot)
+    # the autopilot's hover throttle parameter off by this fraction (sitl --hover-param-error): a stored
+    # MOT_THST_HOVER / MPC_THR_HOVER that is not this flight's hover
+    hover_param_error: float = 0.0
 
     @property
     def companion_airframe(self) -> str:
@@ -217,6 +220,8 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
         args += ["--rf-fault", fault]
     if scn.reboot:
         args += ["--reboot-at", scn.reboot]
+    if scn.hover_param_error:
+        args += ["--hover-param-error", repr(float(scn.hover_param_error))]
     if scn.start in AIRBORNE:
         args += ["--start-airborne", "--start-alt", str(scn.clearance_m), "--start-vx", str(start_vx(scn))]
     if not scn.thrust_limits and scn.physics == "planar":
@@ -260,7 +265,7 @@ def sim_config(scn: Scenario, out: str, truth_log: Path):
         start_vx_mps=start_vx(scn) if air else d.start_vx_mps,
         thrust_limits=scn.thrust_limits or scn.physics != "planar",
         speedup=DEFAULT_SPEEDUP, free_run_speedup=FREE_RUN_SPEEDUP, rf_faults=tuple(scn.rf_faults.split()),
-        reboot=scn.reboot,
+        reboot=scn.reboot, hover_param_scale=1.0 + float(scn.hover_param_error),
     )  # fmt: skip
 
 

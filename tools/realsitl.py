@@ -265,4 +265,65 @@ def track_frame(heading_rad: float, x0: float, y0: float, x: float, y: float) ->
     return dx * c + dy * s, -dx * s + dy * c
 
 
-__all__ = ["ENV", "KINDS", "Observer", "RealAutopilot", "Telemetry", "find", "start", "track_frame"]
+def flight_metrics(
+    tel: Telemetry,
+    clearance_m: float,
+    distance_m: float,
+    offboard_modes: tuple[int, ...],
+    heading_rad: float = 0.0,
+) -> dict:
+    """A flight's numbers from the autopilot's own telemetry over flat ground at the home altitude.
+
+    The mission is the stretch flown in the offboard mode (``offboard_modes``: custom_mode values, GUIDED /
+    OFFBOARD) from the first sample within 1 m of ``clearance_m`` (the take-off done) on, along the track
+    through that point at ``heading_rad``, until ``distance_m`` along it. ``speed_mps`` is the speed over its
+    middle 60 % (between 20 % and 80 % of the distance: no acceleration or braking in it); ``rms_err_m`` /
+    ``max_err_m`` the height error against ``clearance_m`` over the whole stretch; ``cross_rms_m`` /
+    ``cross_max_m`` the distance off the track; ``flown_m`` the furthest along it."""
+    mode_at = [(w, m) for w, m, _ in tel.mode]
+    in_mode, k = [], 0
+    for row in tel.pos:
+        while k + 1 < len(mode_at) and mode_at[k + 1][0] <= row[0]:
+            k += 1
+        in_mode.append(bool(mode_at) and mode_at[k][0] <= row[0] and mode_at[k][1] in offboard_modes)
+    rows = [r for r, ok in zip(tel.pos, in_mode, strict=True) if ok]
+    start = next((i for i, r in enumerate(rows) if abs(-r[4] - clearance_m) <= 1.0), None)
+    if start is None:
+        return {"flown_m": 0.0, "samples": 0}
+    x0, y0 = rows[start][2], rows[start][3]
+    track = []
+    for r in rows[start:]:
+        s, e = track_frame(heading_rad, x0, y0, r[2], r[3])
+        track.append((r[1], s, e, -r[4]))
+        if s >= distance_m:
+            break
+    err = [alt - clearance_m for _, _, _, alt in track]
+    cross = [e for _, _, e, _ in track]
+
+    def time_at(frac: float) -> float | None:
+        return next((t for t, s, _, _ in track if s >= frac * distance_m), None)
+
+    t20, t80 = time_at(0.2), time_at(0.8)
+    speed = 0.6 * distance_m / (t80 - t20) if t20 is not None and t80 is not None and t80 > t20 else 0.0
+    return {
+        "flown_m": max(s for _, s, _, _ in track),
+        "samples": len(track),
+        "speed_mps": speed,
+        "rms_err_m": math.sqrt(sum(x * x for x in err) / len(err)),
+        "max_err_m": max(abs(x) for x in err),
+        "cross_rms_m": math.sqrt(sum(x * x for x in cross) / len(cross)),
+        "cross_max_m": max(abs(x) for x in cross),
+    }
+
+
+__all__ = [
+    "ENV",
+    "KINDS",
+    "Observer",
+    "RealAutopilot",
+    "Telemetry",
+    "find",
+    "flight_metrics",
+    "start",
+    "track_frame",
+]

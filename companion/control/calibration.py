@@ -8,10 +8,13 @@ With the airframe's mass, the model that makes the companion's hover thrust the 
 ``PILOT_SPEED_UP``/``PILOT_SPEED_DN`` cm/s; PX4 ``MPC_TILTMAX_AIR`` deg, ``MPC_Z_VEL_MAX_UP``/``_DN`` m/s)
 cap the airframe file's: the tighter one wins. Whatever the autopilot did not report (or reported out of
 range) is taken from the airframe file, and ``calibrate`` says so in its notes (for the log and STATUSTEXT).
+ArduCopter's ``ATC_ANGLE_BOOST`` (default 1) says the autopilot raises an attitude target's throttle by
+1/cos(tilt) itself: the thrust is then sent as its vertical component (``Calibration.vertical_throttle``,
+``companion.link.encode.throttle``).
 
-Without a hover parameter, ``HoverEstimator`` measures the hover throttle in the first seconds of steady
-flight from what the companion commanded (the vertical component of the commanded throttle while the
-vehicle neither climbs nor accelerates vertically); ``calibrate(..., measured_hover=...)`` uses it.
+The hover parameter is a stored number, not this flight's hover: in attitude mode ``HoverEstimator`` learns
+the hover throttle in flight, continuously, from the throttle sent and the vehicle's vertical acceleration;
+``calibrate(..., measured_hover=...)`` builds the model on it (it replaces the parameter).
 
 Pure: no I/O, no clock.
 """
@@ -36,6 +39,7 @@ PARAMS = {
         "tilt": ("ANGLE_MAX", math.radians(0.01)),  # cdeg
         "climb": ("PILOT_SPEED_UP", 0.01),  # cm/s
         "descent": ("PILOT_SPEED_DN", 0.01),  # cm/s; 0 = PILOT_SPEED_UP (ArduCopter)
+        "boost": ("ATC_ANGLE_BOOST", 1.0),  # 1: attitude targets' throttle raised by 1/cos(tilt)
     },
     "px4": {
         "hover": ("MPC_THR_HOVER", 1.0),
@@ -68,6 +72,9 @@ class Calibration:
     notes: tuple[str, ...]  # one line per quantity: what it is now and where it came from
     # (field, source) per calibrated quantity: "MOT_THST_HOVER 0.36", "airframe thesis", "hover measured ..."
     sources: tuple[tuple[str, str], ...] = ()
+    # SET_ATTITUDE_TARGET thrust is the vertical component (the autopilot boosts it by 1/cos(tilt) itself:
+    # ArduCopter's ATC_ANGLE_BOOST) rather than the body thrust (PX4)
+    vertical_throttle: bool = False
 
     def text(self) -> str:
         return "; ".join(self.notes)
@@ -110,7 +117,9 @@ def calibrate(
         notes.append(f"{name} {hover:g} outside [{lo:g}, {hi:g}], not used")
         hover = None
     how = name
-    if hover is None and measured_hover is not None and lo <= measured_hover <= hi:
+    if measured_hover is not None and lo <= measured_hover <= hi:  # learnt in flight: this flight's hover
+        if hover is not None:
+            notes.append(f"{name} {hover:g} read; the hover learnt in flight replaces it")
         hover, how = measured_hover, "hover measured in flight"
     if hover is None:
         notes.append(
@@ -165,61 +174,94 @@ def calibrate(
             how = "agrees" if _agrees(name, si, k, own) else "allows more"
             notes.append(f"{field} {own:.3g} {unit} from the {src} ({name} {v:g} {how})")
             sources.append((field, src))
+    vertical = False
+    if "boost" in names:
+        name, _ = names["boost"]
+        v = _value(params, name)
+        vertical = v is None or v != 0.0  # ArduCopter's default is 1
+        read += [name] if v is not None else []
+        how = f"{name} {v:g}" if v is not None else f"{name} not reported: ArduCopter's default 1"
+        notes.append(f"attitude thrust sent as {'vertical' if vertical else 'body'} thrust ({how})")
+        sources.append(("vertical_throttle", how))
     for note in notes:  # the caller sends them as STATUSTEXT / events too (``Calibration.text``)
         log.info("thrust model: %s", note)
-    return Calibration(dataclasses.replace(vehicle, **changes), tuple(read), tuple(notes), tuple(sources))
+    return Calibration(
+        dataclasses.replace(vehicle, **changes), tuple(read), tuple(notes), tuple(sources), vertical
+    )
 
 
 class HoverEstimator:
-    """Hover throttle from the companion's own commands in steady flight (the fallback when the autopilot
-    reports no hover parameter).
+    """The hover throttle learnt in flight from what the companion commanded and how the vehicle answered.
 
-    ``update(t, throttle, pitch, vz_up)`` once per cycle with the throttle just commanded (0..1) and the
-    vehicle's state: a sample counts when the vehicle is near level (``|pitch| <= max_pitch_rad``: an
-    autopilot that boosts the throttle by 1/cos(tilt) itself, as ArduCopter does, and one that does not,
-    then agree within 3 % at 0.25 rad; the thesis airframe cruises on its 0.2 rad limit), neither climbs
-    (``|vz_up| <= max_vz_mps``) nor changes its climb rate faster than ``max_az_mps2``; then the vertical
-    component ``throttle cos(pitch)`` is what holds the weight. ``hover`` is their mean once ``min_s``
-    seconds of samples are in (None before), taken from the first samples after ``settle_s`` of flight.
+    The autopilot's hover parameter is a stored number (ArduCopter learns MOT_THST_HOVER in flight and keeps
+    the last flight's; PX4's MPC_THR_HOVER is a setting): a real ArduCopter SITL hovered at 0.36 with 0.39
+    stored, and a model 8 % off climbs or sinks as long as nothing takes up the error. Over each window of
+    ``window_s`` of attitude cycles the vertical part of the throttle sent, ``u`` (the throttle itself where
+    the autopilot boosts it by 1/cos(tilt), else ``throttle cos(tilt)``), and the mean vertical acceleration
+    over the same window, ``a = (vz_end - vz_start) / window`` (a difference of speeds, no differentiated
+    noise), give ``hover = g mean(u) / (g + a)`` -- the throttle that would hold the vehicle, climbing or not
+    (a slow climb's drag included: the learnt hover is the effective one). A window counts when the vehicle
+    stayed within ``max_tilt_rad`` of level and ``max_vz_mps`` of level flight (a steady climb on a thrust floor
+    still counts; a fast one's drag and a manoeuvre's motor lag would bias it), its mean vertical
+    acceleration is within ``max_az_mps2``, and its throttle never reached 0 or 1 (a clamped command says
+    nothing of the model). ``hover`` is the mean of the last ``windows`` windows once that many are in (None
+    before), after ``settle_s`` of flight; ``update`` returns it.
     """
 
     def __init__(
         self,
+        g: float = 9.81,
         settle_s: float = 2.0,
-        min_s: float = 2.0,
-        max_vz_mps: float = 0.3,
-        max_az_mps2: float = 0.5,
-        max_pitch_rad: float = 0.25,
+        window_s: float = 1.0,
+        windows: int = 3,
+        max_tilt_rad: float = 0.7,
+        max_vz_mps: float = 1.0,
+        max_az_mps2: float = 1.0,
     ):
-        self.settle_s, self.min_s = settle_s, min_s
-        self.max_vz, self.max_az, self.max_pitch = max_vz_mps, max_az_mps2, max_pitch_rad
+        self.g, self.settle_s, self.window_s, self.windows = g, settle_s, window_s, windows
+        self.max_tilt, self.max_vz, self.max_az = max_tilt_rad, max_vz_mps, max_az_mps2
         self.reset()
 
     def reset(self) -> None:
         self._t0: float | None = None
-        self._last: tuple[float, float] | None = None  # (t, vz_up)
+        self._start: tuple[float, float] | None = None  # (t, vz_up) the current window started at
         self._sum = 0.0
-        self._span = 0.0
         self._n = 0
+        self._ok = True
+        self._done: list[float] = []
 
     @property
     def hover(self) -> float | None:
-        return self._sum / self._n if self._n and self._span >= self.min_s else None
+        done = self._done[-self.windows :]
+        return sum(done) / len(done) if len(done) >= self.windows else None
 
-    def update(self, t: float, throttle: float, pitch: float, vz_up: float) -> float | None:
+    def update(
+        self, t: float, throttle: float, tilt: float, vz_up: float, vertical: bool = False
+    ) -> float | None:
+        """One attitude cycle: the throttle just sent (0..1), the vehicle's tilt (rad) and vertical speed
+        (m/s up); ``vertical``: the throttle is the vertical thrust (angle boost). Returns ``hover``."""
         if self._t0 is None:
             self._t0 = t
-        last, self._last = self._last, (t, vz_up)
-        if self.hover is not None or last is None or t - self._t0 < self.settle_s or t <= last[0]:
+        if t - self._t0 < self.settle_s:
             return self.hover
-        dt = t - last[0]
-        steady = (
-            abs(vz_up) <= self.max_vz
-            and abs(vz_up - last[1]) / dt <= self.max_az
-            and abs(pitch) <= self.max_pitch
-        )
-        if steady and math.isfinite(throttle) and 0.0 < throttle < 1.0:
-            self._sum += throttle * math.cos(pitch)
-            self._n += 1
-            self._span += dt
+        start = self._start
+        if start is not None and t - start[0] >= self.window_s:  # the window's samples acted until now
+            a = (vz_up - start[1]) / (t - start[0])
+            if self._ok and self._n and abs(a) <= self.max_az:
+                hover = self.g * (self._sum / self._n) / max(self.g + a, 0.1 * self.g)
+                lo, hi = HOVER_RANGE
+                if lo <= hover <= hi:
+                    self._done = (self._done + [hover])[-self.windows :]
+            start = None
+        if start is None or t <= start[0]:  # a new window (or time went back: start over)
+            self._start, self._sum, self._n, self._ok = (t, vz_up), 0.0, 0, True
+        if not (
+            math.isfinite(throttle)
+            and 0.0 < throttle < 1.0
+            and abs(tilt) <= self.max_tilt
+            and abs(vz_up) <= self.max_vz
+        ):
+            self._ok = False
+        self._sum += throttle if vertical else throttle * math.cos(tilt)
+        self._n += 1
         return self.hover

@@ -187,6 +187,22 @@ def position_target(
     )
 
 
+def throttle(thrust_n: float, thrust_max_n: float, tilt: float, vertical: bool, clamp: bool = True) -> float:
+    """The normalised SET_ATTITUDE_TARGET thrust for a body thrust ``thrust_n`` at ``tilt`` (rad from level).
+
+    ``vertical``: the autopilot reads the thrust as the vertical component and boosts it by 1/cos(tilt) itself
+    (ArduCopter with ATC_ANGLE_BOOST 1), so the companion sends ``thrust_n cos(tilt)``; otherwise (PX4, whose
+    offboard attitude thrust is the body z thrust) the body thrust as it is. ``clamp=False`` (the thesis's
+    unconstrained comparison, ``thrust_limits = false``) sends it outside [0, 1]: real autopilots clamp it,
+    the SITL's ``--no-thrust-limits`` does not."""
+    if thrust_max_n <= 0:
+        raise ValueError(f"thrust_max_n must be > 0 (got {thrust_max_n})")
+    thrust = thrust_n / thrust_max_n
+    if vertical:
+        thrust *= max(math.cos(tilt), 0.1)
+    return min(max(thrust, 0.0), 1.0) if clamp else thrust
+
+
 def attitude_target(
     t: float,
     target_system: int,
@@ -196,17 +212,11 @@ def attitude_target(
     thrust_max_n: float,
     yaw: float = 0.0,
     clamp: bool = True,
+    vertical: bool = False,
 ):
-    """SET_ATTITUDE_TARGET: roll 0, ``pitch`` (rad, nose up), ``yaw`` held; thrust normalised to [0, 1].
-
-    ``clamp=False`` (the thesis's unconstrained comparison, ``thrust_limits = false``) sends the
-    normalised thrust as it is: real autopilots clamp it, the SITL's ``--no-thrust-limits`` does not.
-    """
-    if thrust_max_n <= 0:
-        raise ValueError(f"thrust_max_n must be > 0 (got {thrust_max_n})")
-    thrust = thrust_n / thrust_max_n
-    if clamp:
-        thrust = min(max(thrust, 0.0), 1.0)
+    """SET_ATTITUDE_TARGET: roll 0, ``pitch`` (rad, nose up), ``yaw`` held; thrust normalised by
+    :func:`throttle` (``vertical``: the autopilot boosts it by 1/cos(tilt) itself)."""
+    thrust = throttle(thrust_n, thrust_max_n, pitch, vertical, clamp)
     q = quaternion_from_euler(0.0, pitch, yaw)
     return mavlink.MAVLink_set_attitude_target_message(
         time_ms(t), target_system, target_component, ATT_MASK_IGNORE_RATES, list(q), 0.0, 0.0, 0.0, thrust

@@ -31,10 +31,11 @@ class Setpoints:
         thrust_max_n: float,
         yaw: float = 0.0,
         clamp: bool = True,
+        vertical: bool = False,
     ):
         link = self.link
         msg = encode.attitude_target(
-            t, link.target_system, link.target_component, pitch, thrust_n, thrust_max_n, yaw, clamp
+            t, link.target_system, link.target_component, pitch, thrust_n, thrust_max_n, yaw, clamp, vertical
         )
         link.send(msg)
         return msg

@@ -139,7 +139,11 @@ SCHEMAS: dict[str, dict] = {
             "sources": {"type": "object", "description": "field -> where it came from (parameter or file)"},
             "params": {"type": "object", "description": "autopilot parameter name -> value read"},
             "unread": {"type": "object", "description": "parameter name -> why it was not read"},
-            "measured_hover": {"type": ["number", "null"], "description": "hover throttle measured, 0..1"},
+            "measured_hover": {"type": ["number", "null"], "description": "hover throttle learnt, 0..1"},
+            "vertical_throttle": {
+                "type": "boolean",
+                "description": "attitude thrust sent as its vertical component (the autopilot's angle boost)",
+            },
             "band_mps2": {"type": "array", "items": _NUM, "description": "thrust band: up, down, m/s^2"},
             "hold_s": {"type": ["number", "null"], "description": "s the autopilot holds a target (read)"},
             "notes": {"type": "array", "items": _STR},

@@ -42,7 +42,7 @@ class ArduPilotRules(Rules):
 
     def init_params(self, params, cfg, preset) -> None:
         # the hover throttle (SET_ATTITUDE_TARGET thrust x thrust_max_n = m g) and tilt limit of the preset
-        params["MOT_THST_HOVER"] = preset.mass_kg * preset.g / preset.thrust_max_n
+        params["MOT_THST_HOVER"] = preset.mass_kg * preset.g / preset.thrust_max_n * cfg.hover_param_scale
         params["SYSID_THISMAV"] = cfg.sysid
         params["RNGFND1_ORIENT"] = cfg.rangefinder_orient
         params["RNGFND1_MIN"] = cfg.rangefinder_min_m
@@ -151,6 +151,16 @@ class ArduPilotRules(Rules):
     def thrust_is_normalised(self) -> bool:
         return bool(int(self.ap.params.get("GUID_OPTIONS", 0)) & GUID_OPTIONS_THRUST)
 
+    def thrust_boost(self, truth) -> float:
+        """ATC_ANGLE_BOOST 1 (the default): ArduCopter raises an attitude target's throttle by 1/cos(tilt), so
+        the throttle sent is the vertical thrust (AC_AttitudeControl_Multi::get_throttle_boosted: the boost
+        1 / max(cos tilt, 0.1), faded to 0 between 60 and 90 deg of tilt; ModeGuided::angle_control_run calls
+        set_throttle_out(thrust, apply_angle_boost=true))."""
+        if not int(self.ap.params.get("ATC_ANGLE_BOOST", 1)):
+            return 1.0
+        cos_tilt = math.cos(truth.pitch) * math.cos(getattr(truth, "roll", 0.0))
+        return min(max(10.0 * cos_tilt, 0.0), 1.0) / min(max(cos_tilt, 0.1), 1.0)
+
     def thrust_climb_rate(self, thrust: float) -> float:
         fv = self.ap.flavor
         return ardupilot_climb_rate(thrust, fv.max_climb_mps, fv.max_descent_mps)
@@ -224,6 +234,7 @@ ARDUPILOT = Flavor(
         "PILOT_SPEED_DN": Param(150, P.INT32),  # cm/s
         "ANGLE_MAX": Param(4500, P.INT32),  # cdeg, replaced by the preset's tilt limit
         "MOT_THST_HOVER": Param(0.35, P.REAL32),  # 0..1, replaced by the preset's hover throttle
+        "ATC_ANGLE_BOOST": Param(1, P.INT8),  # attitude targets' throttle raised by 1/cos(tilt)
         "SYSID_THISMAV": Param(1, P.INT32),
         "FENCE_ENABLE": Param(0, P.INT8),  # ArduCopter's default: no fence
     },

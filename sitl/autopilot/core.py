@@ -88,6 +88,10 @@ class AutopilotConfig:
     # Stream only HEARTBEAT until a client asks (SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM), as ArduCopter
     # does; applies to flavors whose rules say so (ArduPilot). Off by default: the emulator's own defaults.
     streams_until_asked: bool = False
+    # The hover throttle parameter reported (MOT_THST_HOVER / MPC_THR_HOVER) = the preset's true hover x this:
+    # ArduCopter learns MOT_THST_HOVER in flight and stores it (MOT_HOVER_LEARN), so at boot it is the last
+    # flight's, not this one's (real ArduCopter SITL hovers at 0.36 with MOT_THST_HOVER 0.39).
+    hover_param_scale: float = 1.0
 
 
 def sqrt_controller(error: float, p: float, accel: float) -> float:
@@ -571,7 +575,7 @@ class Autopilot:
             if self._att is not None:
                 pitch_cmd, thrust01 = self._att
                 if self.rules.thrust_is_normalised():
-                    thrust_direct = thrust01 * p.thrust_max_n
+                    thrust_direct = thrust01 * p.thrust_max_n * self.rules.thrust_boost(truth)
                 else:
                     climb_ff = self.rules.thrust_climb_rate(thrust01)
                     self._alt_ref += climb_ff * dt

@@ -85,7 +85,7 @@ class Px4Rules(Rules):
     def init_params(self, params, cfg, preset) -> None:
         params["MAV_SYS_ID"] = cfg.sysid
         # the hover throttle (SET_ATTITUDE_TARGET thrust x thrust_max_n = m g) and tilt limit of the preset
-        params["MPC_THR_HOVER"] = preset.mass_kg * preset.g / preset.thrust_max_n
+        params["MPC_THR_HOVER"] = preset.mass_kg * preset.g / preset.thrust_max_n * cfg.hover_param_scale
         params["MPC_TILTMAX_AIR"] = math.degrees(preset.tilt_max_rad)
 
     def system_status(self) -> int:

@@ -173,6 +173,10 @@ class Rules:
         target this flavor flies (kind "invalid": one it refuses to fly)."""
         raise NotImplementedError
 
+    def thrust_boost(self, truth) -> float:
+        """Factor on a normalised SET_ATTITUDE_TARGET thrust at the vehicle's tilt (1: the body thrust)."""
+        return 1.0
+
     def thrust_is_normalised(self) -> bool:
         """SET_ATTITUDE_TARGET thrust: normalised thrust (True) or a climb-rate demand."""
         raise NotImplementedError

@@ -37,7 +37,7 @@ def test_told_the_wrong_airframe_it_calibrates_from_the_sitl_and_flies_the_missi
         scn, out_dir=tmp_path, until="holding", companion_topics=("/events", "/calibration", "/command")
     )
     assert_flew_the_mission(res)
-    (cal,) = res.extra["topics"]["/calibration"]
+    cal, *learnt = res.extra["topics"]["/calibration"]
     real = load_preset("realistic")
     hover_param = real.mass_kg * real.g / real.thrust_max_n  # what the SITL reports: 0.5
     v = cal["vehicle"]
@@ -51,6 +51,9 @@ def test_told_the_wrong_airframe_it_calibrates_from_the_sitl_and_flies_the_missi
     assert v["max_pitch_rad"] == 0.2 and v["max_climb_mps"] == 5.0
     events = calibration_events(res)
     assert any("thrust_max_n 19.6 N from" in e and "(airframe thesis: 100.0 N)" in e for e in events)
+    # the hover learnt in flight (if it moved the model by over 1 %) is the true one within 2 %
+    assert all(c["kind"] == "measured" for c in learnt)
+    assert all(c["measured_hover"] == pytest.approx(hover_param, rel=0.02) for c in learnt)
     # what was sent: in the cruise the vertical throttle is the real hover throttle, 0.5, within 3 %
     cruise = [c for c in res.extra["topics"]["/command"] if c["t"] > res.engage_t + 1.0]
     vertical = [c["thrust_n"] / v["thrust_max_n"] * math.cos(c["pitch"]) for c in cruise]
@@ -73,7 +76,7 @@ def test_parameters_the_autopilot_does_not_answer_come_from_the_file_and_hover_i
         scn, out_dir=tmp_path, until="holding", companion_topics=("/events", "/calibration"), sim_setup=hide
     )
     assert_flew_the_mission(res)
-    start, measured = res.extra["topics"]["/calibration"]
+    start, *learnt = res.extra["topics"]["/calibration"]
     assert set(start["unread"]) == set(names)
     assert set(start["params"]) == set(param_names("ardupilot")) - set(names)
     assert start["sources"]["thrust_max_n"] == "airframe thesis" and start["vehicle"]["thrust_max_n"] == 100.0
@@ -82,14 +85,15 @@ def test_parameters_the_autopilot_does_not_answer_come_from_the_file_and_hover_i
         assert any(
             e.startswith(f"calibration: {name} not read") and "from the airframe file" in e for e in events
         )
-    assert any("measuring hover" in e for e in events)
+    assert any("no hover parameter: learning the hover throttle in flight" in e for e in events)
     thesis = load_preset("thesis")
     true_hover = thesis.mass_kg * thesis.g / thesis.thrust_max_n
-    assert measured["kind"] == "measured" and measured["n_from"] > start["n_from"]
-    assert measured["measured_hover"] == pytest.approx(true_hover, rel=0.03)
-    v = measured["vehicle"]
-    assert v["thrust_max_n"] == pytest.approx(v["mass_kg"] * v["g"] / measured["measured_hover"], rel=1e-9)
-    assert any("from hover measured in flight" in e for e in events)
+    # the file's model is the true one (0.098): a learnt hover moves it by under 1 %, or not at all
+    assert all(c["kind"] == "measured" and c["n_from"] > start["n_from"] for c in learnt)
+    for c in learnt:
+        assert c["measured_hover"] == pytest.approx(true_hover, rel=0.03)
+        v = c["vehicle"]
+        assert v["thrust_max_n"] == pytest.approx(v["mass_kg"] * v["g"] / c["measured_hover"], rel=1e-9)
 
 
 @pytest.mark.parametrize("hide_hover", [False, True])
@@ -109,9 +113,8 @@ def test_replay_of_a_calibrated_flight_reproduces_every_setpoint(tmp_path, hide_
     res = fly(scn, out_dir=tmp_path, until="holding", sim_setup=hide)
     assert res.failure is None, res.failure
     rec = read_recording(res.companion_log)
-    assert [c["kind"] for c in rec.calibrations] == (
-        ["parameters", "measured"] if hide_hover else ["parameters"]
-    )
+    kinds = [c["kind"] for c in rec.calibrations]
+    assert kinds[0] == "parameters" and set(kinds[1:]) <= {"measured"}
     out = replay(rec, replay_config(rec))
     assert out.compared > 500 and out.mismatches == 0
     rec.calibrations = []

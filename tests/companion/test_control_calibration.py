@@ -92,22 +92,56 @@ def test_hover_measured_in_the_first_seconds_of_a_closed_loop_with_a_wrong_model
     assert cal.vehicle.thrust_max_n == pytest.approx(true_max, rel=0.02)
 
 
-def test_hover_estimator_ignores_climbs_tilt_and_the_first_seconds():
-    est = HoverEstimator(settle_s=1.0, min_s=1.0)
-    t = 0.0
-    for _ in range(100):  # settling: ignored
-        est.update(t, 0.9, 0.0, 0.0)
-        t += 0.01
-    for _ in range(100):  # climbing, then tilted: ignored
-        est.update(t, 0.8, 0.0, 2.0)
-        t += 0.01
-    for _ in range(100):
-        est.update(t, 0.7, 0.5, 0.0)
-        t += 0.01
+def test_hover_estimator_reads_the_hover_from_the_throttle_and_the_vertical_acceleration():
+    """Each 1 s window gives g mean(u) / (g + dvz/dt): level flight at u 0.4 is hover 0.4; u 0.44 while
+    accelerating up at 0.981 m/s^2 is 9.81 x 0.44 / 10.791 = 0.4 too. The first 2 s, a tilt beyond 0.7 rad,
+    a throttle at 0 or 1 (a clamped command), over 1 m/s of climb or 1 m/s^2 say nothing."""
+    g = 9.81
+    est = HoverEstimator(g=g)
+    t, vz = 0.0, 0.0
+
+    def fly(n, u, tilt=0.0, a=0.0, vertical=True):
+        nonlocal t, vz
+        for _ in range(n):
+            est.update(t, u, tilt, vz, vertical)
+            t, vz = t + 0.01, vz + a * 0.01
+
+    fly(200, 0.9)  # settling
+    fly(300, 0.5, tilt=0.8)  # tilted beyond 0.7 rad
+    fly(300, 1.0)  # clamped
     assert est.hover is None
-    for _ in range(110):
-        est.update(t, 0.4, 0.1, 0.05)
-        t += 0.01
-    assert est.hover == pytest.approx(0.4 * math.cos(0.1))
-    est.reset()
-    assert est.hover is None and dataclasses.is_dataclass(VehicleParams)
+    fly(350, 0.4)  # level flight
+    assert est.hover == pytest.approx(0.4, rel=1e-9)
+    fly(100, 0.44, a=0.1 * g)  # accelerating up at 0.98 m/s^2 for 1 s: the same hover
+    assert est.hover == pytest.approx(0.4, rel=1e-9)
+    fly(200, 0.5, a=1.5)  # faster than 1 m/s up, accelerating at 1.5 m/s^2: ignored
+    assert est.hover == pytest.approx(0.4, rel=1e-9)
+    # the body thrust (PX4): its vertical part u cos(tilt) holds the weight
+    est2 = HoverEstimator(g=g, settle_s=0.0)
+    for k in range(400):
+        est2.update(k * 0.01, 0.5, 0.3, 0.8, vertical=False)
+    assert est2.hover == pytest.approx(0.5 * math.cos(0.3), rel=1e-9)
+    est2.reset()
+    assert est2.hover is None and dataclasses.is_dataclass(VehicleParams)
+
+
+def test_the_hover_learnt_in_flight_replaces_the_parameter_and_says_so():
+    v = VehicleParams.load("realistic")
+    cal = calibrate(v, {"MOT_THST_HOVER": 0.39}, "ardupilot", measured_hover=0.36)
+    assert cal.vehicle.thrust_max_n == pytest.approx(1.5 * 9.81 / 0.36)
+    assert "MOT_THST_HOVER 0.39 read; the hover learnt in flight replaces it" in cal.notes
+
+
+@pytest.mark.parametrize(
+    ("params", "vertical", "note"),
+    [
+        ({"ATC_ANGLE_BOOST": 1}, True, "vertical thrust (ATC_ANGLE_BOOST 1)"),
+        ({"ATC_ANGLE_BOOST": 0}, False, "body thrust (ATC_ANGLE_BOOST 0)"),
+        ({}, True, "vertical thrust (ATC_ANGLE_BOOST not reported: ArduCopter's default 1)"),
+    ],
+)
+def test_arducopters_angle_boost_makes_the_thrust_vertical(params, vertical, note):
+    cal = calibrate(VehicleParams.load("realistic"), params, "ardupilot")
+    assert cal.vertical_throttle is vertical
+    assert f"attitude thrust sent as {note}" in cal.notes
+    assert calibrate(VehicleParams.load("realistic"), {}, "px4").vertical_throttle is False

@@ -451,6 +451,7 @@ def test_each_flavor_implements_every_rule():
             optional.add("auto_takeoff_alt")  # asked only in a take-off mode
         if flavor is PX4:
             optional.add("thrust_climb_rate")  # PX4's thrust is always normalised
+            optional.add("thrust_boost")  # PX4 flies the body thrust as sent (no angle boost)
         for n in rules:
             impl = inspect.getattr_static(cls, n)
             overridden = impl is not inspect.getattr_static(Rules, n)
