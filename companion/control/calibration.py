@@ -201,8 +201,8 @@ class HoverEstimator:
     over the same window, ``a = (vz_end - vz_start) / window`` (a difference of speeds, no differentiated
     noise), give ``hover = g mean(u) / (g + a)`` -- the throttle that would hold the vehicle, climbing or not
     (a slow climb's drag included: the learnt hover is the effective one). A window counts when the vehicle
-    stayed within ``max_tilt_rad`` of level and ``max_vz_mps`` of level flight (a steady climb on a thrust floor
-    still counts; a fast one's drag and a manoeuvre's motor lag would bias it), its mean vertical
+    stayed within ``max_tilt_rad`` of level and ``max_vz_mps`` of level flight (a slow climb on a thrust
+    floor still counts; a fast one's drag and a manoeuvre's motor lag would bias it), its mean vertical
     acceleration is within ``max_az_mps2``, and its throttle never reached 0 or 1 (a clamped command says
     nothing of the model). ``hover`` is the mean of the last ``windows`` windows once that many are in (None
     before), after ``settle_s`` of flight; ``update`` returns it.

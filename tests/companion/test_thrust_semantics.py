@@ -12,11 +12,11 @@ import pytest
 from companion.link import encode
 from sitl.autopilot.ardupilot import ARDUPILOT
 from sitl.dynamics.truth import planar_truth
+from tools.fly import Scenario, fly
 
 
 def at_pitch(pitch: float):
     return planar_truth(0.0, 10.0, 0.0, 0.0, pitch, 0.0, 10.0)
-from tools.fly import Scenario, fly
 
 
 def test_the_throttle_is_the_vertical_thrust_where_the_autopilot_boosts_it():
