@@ -8,16 +8,24 @@ any ``.toml`` path works too. Each number in a bundled file carries a comment wi
 
 ``Airframe`` is what the companion reads from a file; ``calibrate`` (``companion.control.calibration``) turns
 it, with what a real autopilot reports, into the model the controllers use.
+
+``auto`` (the companion's default, when no airframe is given) is a generic multicopter: the ``realistic``
+file's dynamics, comfort limits and speed-loop gains, named ``auto`` so that ``calibrate`` takes the tilt and
+climb limits from the autopilot itself (not the tighter of the two) -- a real vehicle is never flown on a
+bundled toy's limits (the thesis airframe's 0.2 rad of tilt capped real ArduCopter at 4.9 of 10 m/s).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 AIRFRAME_DIR = Path(__file__).resolve().parent.parent / "sitl" / "presets"
+AUTO = "auto"  # no airframe given: AUTO_BASE's numbers, the limits from the autopilot
+AUTO_BASE = "realistic"
 
 
 class AirframeError(ValueError):
@@ -145,13 +153,17 @@ def airframe_from_dict(data: dict, source: str = "<dict>", default_name: str = "
 
 
 def load_airframe(name_or_path: str) -> Airframe:
-    """A bundled airframe by name (``thesis``, ``realistic``, ...) or any airframe ``.toml`` by path."""
+    """A bundled airframe by name (``thesis``, ``realistic``, ...), any airframe ``.toml`` by path, or
+    ``auto`` (``AUTO_BASE``'s numbers under the name ``auto``)."""
+    if name_or_path == AUTO:
+        return dataclasses.replace(load_airframe(AUTO_BASE), name=AUTO)
     data, source, stem = read_airframe_file(name_or_path)
     return airframe_from_dict(data, source, stem)
 
 
 __all__ = [
     "AIRFRAME_DIR",
+    "AUTO",
     "COMPANION_KEYS",
     "LIMIT_KEYS",
     "SPEED_KEYS",

@@ -31,13 +31,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from companion.airframe import AirframeError, list_airframes
+from companion.airframe import AUTO, AUTO_BASE, AirframeError, list_airframes
 from companion.control.base import VehicleParams
 from companion.filter import FilterConfig
 from companion.ingest import IngestConfig
 from companion.safety import SafetyConfig
 
-DEFAULT_AIRFRAME = "thesis"
+DEFAULT_AIRFRAME = AUTO
 # [safety] min_clearance_m, when not set: this fraction of [mission] clearance_m (10 m at the default 40 m)
 MIN_CLEARANCE_FRACTION = 0.25
 # [safety] max_accel_up/down_mps2 (the bounded-authority band), when not set: this multiple of the airframe's
@@ -198,7 +198,8 @@ class VehicleConfig:
     """The ``[vehicle]`` section: an airframe file and, optionally, numbers that override it."""
 
     airframe: str = key(DEFAULT_AIRFRAME, doc="airframe file (the one `sitl --preset` reads): "
-                        f"{', '.join(list_airframes())} or a .toml path")  # fmt: skip
+                        f"{', '.join(list_airframes())} or a .toml path; {AUTO} = a generic multicopter "
+                        f"({AUTO_BASE}'s numbers) with the autopilot's tilt and climb limits")  # fmt: skip
     mass_kg: float | None = _from_airframe("kg", "vehicle mass")
     g: float | None = _from_airframe("m/s^2", "gravity")
     thrust_min_n: float | None = _from_airframe("N", "thrust at throttle 0", NONNEG)

@@ -6,7 +6,8 @@ autopilot knows its hover throttle (ArduPilot ``MOT_THST_HOVER``, learnt in flig
 With the airframe's mass, the model that makes the companion's hover thrust the autopilot's hover throttle is
 ``thrust_max_n = m g / hover``. The autopilot's tilt and climb limits (ArduPilot ``ANGLE_MAX`` cdeg,
 ``PILOT_SPEED_UP``/``PILOT_SPEED_DN`` cm/s; PX4 ``MPC_TILTMAX_AIR`` deg, ``MPC_Z_VEL_MAX_UP``/``_DN`` m/s)
-cap the airframe file's: the tighter one wins. Whatever the autopilot did not report (or reported out of
+cap the airframe file's: the tighter one wins; with no airframe given (``auto``) they are the vehicle's
+limits, looser or not. Whatever the autopilot did not report (or reported out of
 range) is taken from the airframe file, and ``calibrate`` says so in its notes (for the log and STATUSTEXT).
 ArduCopter's ``ATC_ANGLE_BOOST`` (default 1) says the autopilot raises an attitude target's throttle by
 1/cos(tilt) itself: the thrust is then sent as its vertical component (``Calibration.vertical_throttle``,
@@ -27,6 +28,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from companion.airframe import AUTO
 from companion.control.base import VehicleParams
 
 log = logging.getLogger(__name__)
@@ -104,6 +106,7 @@ def calibrate(
     if flavor not in PARAMS:
         raise ValueError(f"calibrate: flavor must be one of {', '.join(PARAMS)}, not {flavor!r}")
     names = PARAMS[flavor]
+    auto = vehicle.airframe == AUTO  # no airframe given: the autopilot's limits are the vehicle's
     changes: dict[str, float] = {}
     read: list[str] = []
     notes: list[str] = []
@@ -166,9 +169,10 @@ def calibrate(
                 f"{field} {own:.3g} {unit} from the {src} ({name} {v:g} does not limit attitude targets)"
             )
             sources.append((field, src))
-        elif si < own and not _agrees(name, si, k, own):
+        elif (si < own or auto) and not _agrees(name, si, k, own):
             changes[field] = si
-            notes.append(f"{field} {si:.3g} {unit} from {name} {v:g} (tighter than the {src}'s {own:.3g})")
+            why = "no airframe given: the autopilot's" if auto else f"tighter than the {src}'s {own:.3g}"
+            notes.append(f"{field} {si:.3g} {unit} from {name} {v:g} ({why})")
             sources.append((field, f"{name} {v:g}"))
         else:
             how = "agrees" if _agrees(name, si, k, own) else "allows more"

@@ -33,6 +33,7 @@ def thesis_calibration(flavor: str) -> dict[str, float]:
             "ANGLE_MAX": 1146.0,
             "PILOT_SPEED_UP": 500.0,
             "PILOT_SPEED_DN": 300.0,
+            "ATC_ANGLE_BOOST": 1.0,
         }
     return {"MPC_THR_HOVER": hover, "MPC_TILTMAX_AIR": math.degrees(0.2), "MPC_Z_VEL_MAX_UP": 5.0,
             "MPC_Z_VEL_MAX_DN": 3.0}  # fmt: skip

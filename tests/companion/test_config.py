@@ -136,7 +136,10 @@ def test_to_dict_round_trips_through_config_data():
 
 
 def test_the_airframe_file_gives_the_controllers_model_and_the_limits(tmp_path):
-    thesis = load_config()
+    # no airframe given: `auto`, the realistic file's numbers (the limits then come from the autopilot)
+    auto = load_config().vehicle
+    assert (auto.airframe, auto.mass_kg, auto.thrust_max_n, auto.speed_kp) == ("auto", 1.5, 29.43, 0.5)
+    thesis = config_from_args(["run", "--airframe", "thesis"])
     v = thesis.vehicle
     assert (v.airframe, v.mass_kg, v.g, v.thrust_max_n, v.max_pitch_rad) == ("thesis", 1.0, 9.8, 100.0, 0.2)
     assert (thesis.safety.max_climb_mps, thesis.safety.max_descent_mps) == (5.0, 3.0)
@@ -158,7 +161,8 @@ def test_the_speed_loop_gains_come_from_the_airframe_and_a_vehicle_key_wins(tmp_
     from companion.airframe import AirframeError, airframe_from_dict, read_airframe_file
     from companion.control.base import CONTROLLERS
 
-    thesis, real = load_config().vehicle, config_from_args(["run", "--airframe", "realistic"]).vehicle
+    thesis = config_from_args(["run", "--airframe", "thesis"]).vehicle
+    real = config_from_args(["run", "--airframe", "realistic"]).vehicle
     assert (thesis.speed_kp, thesis.speed_ki, thesis.speed_kd) == (9.0, 0.0, 0.5)  # B.5's
     assert (real.speed_kp, real.speed_ki, real.speed_kd) == (0.5, 0.1, 0.0)  # the file's
     cfg = load_config(write(tmp_path, '[vehicle]\nairframe = "realistic"\nspeed_kp = 0.3\n'))

@@ -145,3 +145,17 @@ def test_arducopters_angle_boost_makes_the_thrust_vertical(params, vertical, not
     assert cal.vertical_throttle is vertical
     assert f"attitude thrust sent as {note}" in cal.notes
     assert calibrate(VehicleParams.load("realistic"), {}, "px4").vertical_throttle is False
+
+
+def test_with_no_airframe_given_the_autopilots_limits_are_the_vehicles():
+    """`auto` (the default): PX4's MPC_TILTMAX_AIR 45 deg and MPC_Z_VEL_MAX_UP 3 m/s are taken as they are,
+    looser than the realistic file's 35 deg or not; the same numbers on `--airframe realistic` only cap."""
+    px4 = {"MPC_THR_HOVER": 0.5, "MPC_TILTMAX_AIR": 45.0, "MPC_Z_VEL_MAX_UP": 5.0, "MPC_Z_VEL_MAX_DN": 1.0}
+    auto = calibrate(VehicleParams.load("auto"), px4, "px4").vehicle
+    assert auto.max_pitch_rad == pytest.approx(math.radians(45.0), rel=1e-12)
+    assert (auto.max_climb_mps, auto.max_descent_mps) == (5.0, 1.0)
+    real = calibrate(VehicleParams.load("realistic"), px4, "px4").vehicle
+    assert real.max_pitch_rad == pytest.approx(0.6108652382) and real.max_climb_mps == 4.0
+    assert real.max_descent_mps == 1.0  # tighter: capped
+    note = calibrate(VehicleParams.load("auto"), px4, "px4").notes
+    assert any("MPC_TILTMAX_AIR 45 (no airframe given: the autopilot's)" in n for n in note)

@@ -48,6 +48,8 @@ def snap(**kw):
 
 
 def mission(policy=None, **sections):
+    """A mission on the thesis airframe (its numbers are what these tests check)."""
+    sections.setdefault("vehicle", {"airframe": "thesis"})
     return Mission(load_config(None, sections), policy)
 
 
@@ -155,7 +157,7 @@ def test_link_loss_and_reboot():
     m.connected("pipe")
     acts = m.reinit(snap())
     # the calibration's parameters, then attitude mode on ArduPilot: GUID_OPTIONS set, GUID_TIMEOUT read
-    cal = ("MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN")
+    cal = ("MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN", "ATC_ANGLE_BOOST")
     assert acts == [ReadParam(n, "cal:" + n, CAL_TRIES) for n in cal] + [
         EnsureParamBits("GUID_OPTIONS", 8, "guid"),
         ReadParam("GUID_TIMEOUT", "param:GUID_TIMEOUT"),
@@ -294,7 +296,7 @@ def test_a_band_from_the_airframe_is_narrowed_to_the_autopilots_hold_time():
     assert len(cal) == 1 and cal[0].band == pytest.approx((4.0, 4.0), rel=1e-8) and max(cal[0].band) < 4.0
     assert "not the airframe's +6/-6" in cal[0].band_note and "GUID_TIMEOUT 5 s" in cal[0].band_note
     assert cal[0].params == {} and set(cal[0].unread) == {"MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP",
-                                                          "PILOT_SPEED_DN"}  # fmt: skip
+                                                          "PILOT_SPEED_DN", "ATC_ANGLE_BOOST"}  # fmt: skip
     assert states(acts) == [State.WAITING_FOR_PILOT]  # engaged within the narrowed band, not refused
 
 
@@ -320,15 +322,17 @@ def test_nothing_is_taken_off_before_the_calibration_reads_are_answered_or_timed
     m.connected("pipe")
     acts = m.reinit(snap())
     ops = dict(zip(acts, started(m, acts), strict=True))
-    assert [a.param for a in acts] == ["MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN"]
+    assert [a.param for a in acts] == [
+        "MOT_THST_HOVER", "ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN", "ATC_ANGLE_BOOST"
+    ]  # fmt: skip
     assert m.transition(snap()) == []  # every read pending: waits
-    values = {"MOT_THST_HOVER": 0.36, "ANGLE_MAX": 3000.0, "PILOT_SPEED_UP": 250.0}
+    values = {"MOT_THST_HOVER": 0.36, "ANGLE_MAX": 3000.0, "PILOT_SPEED_UP": 250.0, "ATC_ANGLE_BOOST": 1.0}
     for a, op in ops.items():
         if a.param in values:
             op.value = values[a.param]
             op.finish()
     assert m.transition(snap()) == []  # PILOT_SPEED_DN still pending
-    ops[acts[-1]].finish(ok=False, error="no PARAM_VALUE for PILOT_SPEED_DN after 2 tries")
+    ops[acts[3]].finish(ok=False, error="no PARAM_VALUE for PILOT_SPEED_DN after 2 tries")
     out = m.transition(snap())
     cal = out[0]
     assert isinstance(cal, Calibrate) and cal.flavor == "ardupilot" and cal.params == values

@@ -27,8 +27,11 @@ def flown(pipe, n=100, alt=40.0, ground=0.0):
     return res
 
 
+THESIS = {"airframe": "thesis"}  # the numbers these tests check are the thesis airframe's
+
+
 def test_the_same_inputs_give_the_same_cycle():
-    cfg = load_config(None, {"planner": {"name": "qp"}, "controller": {"name": "mpc"}})
+    cfg = load_config(None, {"planner": {"name": "qp"}, "controller": {"name": "mpc"}, "vehicle": THESIS})
     a, b = flown(Pipeline(cfg)), flown(Pipeline(cfg))
     assert a.command == b.command and a.plan.alt_ref == b.plan.alt_ref
     # level at the clearance over flat ground: the plan holds 40 m, the thrust is about hover (1 kg, 9.8)
@@ -38,7 +41,7 @@ def test_the_same_inputs_give_the_same_cycle():
 
 
 def test_holding_flies_no_forward_speed():
-    cfg = load_config(None, {"planner": {"name": "qp"}, "controller": {"name": "mpc"}})
+    cfg = load_config(None, {"planner": {"name": "qp"}, "controller": {"name": "mpc"}, "vehicle": THESIS})
     pipe = Pipeline(cfg)
     flown(pipe)
     vs = vehicle_state(Position(t=1.0, x=10.0, y=0.0, z=-40.0, vx=10.0, vy=0.0, vz=0.0), None)
@@ -56,7 +59,9 @@ def test_start_check_refuses_a_clearance_beyond_the_range():
 def test_a_calibrated_model_rebuilds_the_stages_with_its_tighter_limits():
     import dataclasses
 
-    cfg = load_config(None, {"planner": {"name": "qp"}, "controller": {"name": "position"}})
+    cfg = load_config(
+        None, {"planner": {"name": "qp"}, "controller": {"name": "position"}, "vehicle": THESIS}
+    )
     p = Pipeline(cfg)
     assert p.safety.cfg.max_climb_mps == 5.0 and p.planner.ctx.max_climb_mps == 5.0
     # PX4 SITL: MPC_Z_VEL_MAX_UP 3, MPC_Z_VEL_MAX_DN 1 (position mode: the autopilot enforces them)
@@ -71,7 +76,7 @@ def test_a_calibrated_model_rebuilds_the_stages_with_its_tighter_limits():
 def test_the_thrust_band_follows_the_calibrated_model():
     import dataclasses
 
-    cfg = load_config(None, {"controller": {"name": "mpc"}})
+    cfg = load_config(None, {"controller": {"name": "mpc"}, "vehicle": THESIS})
     p = Pipeline(cfg)
     assert p.band == (6.0, 6.0) and p.vehicle.thrust_max_n == 100.0
     # hover throttle 0.5 on the 1 kg thesis model: 19.6 N at full throttle, the band 9.8 +- 6 N within it
