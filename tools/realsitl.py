@@ -24,6 +24,7 @@ from the autopilot, never from the companion under test.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import signal
@@ -313,6 +314,83 @@ def flight_metrics(
         "max_err_m": max(abs(x) for x in err),
         "cross_rms_m": math.sqrt(sum(x * x for x in cross) / len(cross)),
         "cross_max_m": max(abs(x) for x in cross),
+    }
+
+
+# custom_mode of the offboard mode and of the holds, per autopilot (ArduCopter: mode numbers; PX4: main mode
+# << 16 | sub mode << 24)
+OFFBOARD_MODE = {"arducopter": 4, "px4": 6 << 16}  # GUIDED, OFFBOARD
+HOLD_MODES = {"arducopter": {5: "LOITER", 17: "BRAKE"}, "px4": {(4 << 16) | (3 << 24): "AUTO.LOITER"}}
+# parameters the companion may change (it must leave them as it found them)
+CHANGED_PARAMS = {"arducopter": ("GUID_OPTIONS",), "px4": ()}
+DEFAULT_SPEED = {"arducopter": 5.0, "px4": 1.0}  # x real time the tier runs each autopilot at
+
+
+@dataclass(frozen=True)
+class RealFlight:
+    """One companion flight against a real autopilot: flat ground at home, the downward rangefinder."""
+
+    kind: str  # arducopter | px4
+    mode: str  # position | attitude
+    speed_mps: float
+    clearance_m: float
+    distance_m: float = 100.0
+    instance: int = 0
+    ap_speed: float | None = None  # x real time; None = DEFAULT_SPEED
+    hold_check_s: float = 5.0  # autopilot seconds the hold is watched after the companion exits
+    max_wall_s: float = 240.0  # the companion's own --max-wall
+
+    def companion_args(self, ap: RealAutopilot) -> list[str]:
+        """The companion unchanged: connection, the rangefinder's tilt and range, the mission."""
+        return [
+            "run", "--connect", ap.companion_url, "--sysid", str(ap.sysid), "--tilt-deg", "0",
+            "--max-range", "50", "--auto-takeoff", "--mode", self.mode, "--speed", f"{self.speed_mps:g}",
+            "--clearance", f"{self.clearance_m:g}", "--distance", f"{self.distance_m:g}",
+            "--max-wall", f"{self.max_wall_s:g}",
+        ]  # fmt: skip
+
+
+def fly(flight: RealFlight, out_dir: Path, python: str | None = None) -> dict:
+    """Start the autopilot, fly ``companion run`` against it, watch the hold after it exits; every number
+    from the autopilot's own telemetry (:class:`Observer`). Returns the flight's result: the companion's
+    exit code and output, ``metrics`` (:func:`flight_metrics`), the final mode, the height lost in the hold,
+    and the parameters the companion may change, before and after."""
+    import sys
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    speed = flight.ap_speed or DEFAULT_SPEED[flight.kind]
+    ap = start(flight.kind, flight.instance, speed=speed, workdir=out_dir / f"{flight.kind}-work")
+    try:
+        with Observer(ap) as ob:
+            if not ob.wait_heartbeat(60.0):
+                raise RuntimeError(f"{flight.kind}: no heartbeat on {ap.observer_url} in 60 s")
+            before = ob.params(CHANGED_PARAMS[flight.kind])
+            cmd = [python or sys.executable, "-m", "companion", *flight.companion_args(ap)]
+            with open(out_dir / "companion.out", "w") as out:
+                rc = subprocess.run(
+                    cmd, stdout=out, stderr=subprocess.STDOUT, timeout=flight.max_wall_s + 30
+                ).returncode
+            exit_wall = time.monotonic()
+            time.sleep(flight.hold_check_s / speed)
+            tel = ob.snapshot()
+            after = ob.params(CHANGED_PARAMS[flight.kind])
+    finally:
+        ap.stop()
+    metrics = flight_metrics(tel, flight.clearance_m, flight.distance_m, (OFFBOARD_MODE[flight.kind],))
+    at_exit = [-r[4] for r in tel.pos if r[0] <= exit_wall]
+    later = [-r[4] for r in tel.pos if r[0] > exit_wall]
+    final = tel.mode[-1][1] if tel.mode else None
+    return {
+        "flight": dataclasses.asdict(flight),
+        "returncode": rc,
+        "output": (out_dir / "companion.out").read_text(errors="replace"),
+        "metrics": metrics,
+        "final_mode": HOLD_MODES[flight.kind].get(final, str(final)),
+        "final_armed": bool(tel.mode[-1][2]) if tel.mode else None,
+        "hold_drop_m": (at_exit[-1] - min(later)) if at_exit and later else None,
+        "params_before": before,
+        "params_after": after,
     }
 
 
