@@ -77,7 +77,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="sitl",
         description="Python SITL: an emulated ArduPilot/PX4 quadrotor over MAVLink 2 with a tilted "
-        "rangefinder above a terrain profile. Simulated time appears in every time_boot_ms/time_usec.",
+        "rangefinder above a terrain profile. Simulated time appears in every time_boot_ms/time_usec. "
+        "`sitl json --help`: the same world as the physics of a real ArduPilot SITL (--model JSON).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument(
@@ -306,6 +307,11 @@ def config_from_args(args):
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["json"]:  # `sitl json ...`: the physics of a real ArduPilot SITL (sitl.jsonsim)
+        from sitl import jsonsim
+
+        return jsonsim.main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(

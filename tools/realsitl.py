@@ -113,11 +113,14 @@ def start(
     extra: tuple[str, ...] = (),
     workdir: Path | None = None,
     folder: Path | None = None,
+    defaults: tuple[Path, ...] = (),
 ) -> RealAutopilot:
     """Start ``kind`` (``arducopter`` | ``px4``) as instance ``instance`` at ``speed`` x real time (ArduCopter
     ``--speedup``, PX4 ``--speed-factor``) in a fresh ``workdir`` (a temporary folder by default).
     ``rangefinder``: ArduCopter's simulated downward rangefinder (PX4's SIH always has one). ``extra``:
-    arguments passed to the firmware (ArduCopter, after ``--``). Raises RuntimeError without the folder."""
+    arguments passed to the firmware (ArduCopter, after ``--``). ``defaults``: ArduCopter parameter files
+    read after the folder's ``ardupilot/copter.parm`` (and the rangefinder's), so theirs win (e.g.
+    ``sitl.jsonsim.write_params``). Raises RuntimeError without the folder."""
     if kind not in KINDS:
         raise ValueError(f"real autopilot: kind must be one of {', '.join(KINDS)}, not {kind!r}")
     if folder is None:
@@ -129,11 +132,18 @@ def start(
     argv = [str(folder / SCRIPTS[kind]), "--workdir", str(workdir), "--instance", str(instance)]
     if kind == "arducopter":
         argv += ["--speedup", f"{speed:g}", "--wipe"] + (["--rangefinder"] if rangefinder else [])
+        if defaults:  # the firmware keeps the last --defaults: the script's files, then these
+            files = [folder / "ardupilot" / "copter.parm"] + (
+                [workdir / "rangefinder.parm"] if rangefinder else []
+            )
+            extra = ("--defaults", ",".join(str(Path(f).resolve()) for f in [*files, *defaults]), *extra)
         argv += ["--", *extra] if extra else []
     else:
         argv += ["--clean"] + (["--speed-factor", f"{speed:g}"] if speed != 1.0 else [])
-        if extra:
-            raise ValueError("real autopilot: PX4's start script takes no extra firmware arguments")
+        if extra or defaults:
+            raise ValueError(
+                "real autopilot: PX4's start script takes no extra firmware arguments or defaults"
+            )
     output = workdir / "console.out"
     with open(output, "w") as out:
         proc = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)

@@ -155,7 +155,13 @@ class FullModel:
             raise ValueError(f"non-finite command (thrust, roll, pitch, yaw torques) = {cmd}")
         tmax = p.torque_max_nm
         uc = min(max(thrust_n, p.thrust_min_n), p.thrust_max_n)
-        w_cmd = clamp_rotors(mix(uc, *(min(max(t, -tmax), tmax) for t in cmd[1:]), p), p)
+        self.step_rotors(dt, clamp_rotors(mix(uc, *(min(max(t, -tmax), tmax) for t in cmd[1:]), p), p))
+
+    def step_rotors(self, dt: float, w_cmd: tuple) -> None:
+        """One step with the rotors commanded to ``w_cmd`` (Omega^2 each, within the rotor limits), as
+        motor outputs drive them (an autopilot's mixer upstream, e.g. ``sitl.jsonsim``); the motor lag
+        and ``rotor_scale`` act on it as on ``step``'s mixed command."""
+        p = self.preset
         if self.rotor_scale != (1.0, 1.0, 1.0, 1.0):
             w_cmd = tuple(w * k for w, k in zip(w_cmd, self.rotor_scale, strict=True))
         s = self._s
