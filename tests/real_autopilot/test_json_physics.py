@@ -1,0 +1,116 @@
+"""The real ArduCopter firmware over our world: `sitl json` is its physics (`--model JSON`).
+
+Three processes: ``python -m sitl.jsonsim`` (our terrain, the 45 deg beam into rng_1, the ``realistic``
+airframe's 6-DOF rotor model; it writes the ArduCopter defaults the world needs), the real ArduCopter 4.7
+SITL (``tools.realsitl``, lockstep with the physics: it waits for every answer) and ``companion run
+--auto-takeoff``. The flight's metrics come from the physics' truth log (``tools.metrics``, as every flight
+of the project), from the companion's engagement on: the truth log's clock is the firmware's (its
+LOCAL_POSITION_NED time_boot_ms matches the truth log's t: docs/json-physics.md).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from companion.log.reader import read_json_topic
+from sitl.dynamics import load_preset
+from tools import realsitl
+from tools.fly import engage_time
+from tools.metrics import flight_metrics
+
+pytestmark = pytest.mark.real_autopilot
+
+ROOT = Path(__file__).resolve().parents[2]
+INSTANCE = 15  # this test's firmware instance: TCP 5910/5912, JSON UDP 9152
+PRESET, TERRAIN, TILT_DEG = "realistic", "step", 45.0
+CLEARANCE_M, SPEED_MPS, DISTANCE_M, MAX_RANGE_M = 20.0, 5.0, 110.0, 50.0
+SPEEDUP = 5  # asked of the firmware; it reached 3.8x on the 2-core machine under a load average of 8
+WALL_LIMIT_S = 150.0  # the companion gives up after this (the flight takes ~35 s of wall)
+# Bounds (docs/json-physics.md, "Measured"): over N flights of this test the rms error was A-B m and the
+# minimum clearance C-D m (the step's 5 m face costs the look-ahead a few metres); these leave room for
+# the stale-data holds a loaded machine causes (the firmware does not wait for the companion).
+RMS_MAX_M = 3.0
+MIN_CLEAR_M = 14.0
+
+found, why = realsitl.find()
+if found is None:
+    pytest.skip(why, allow_module_level=True)
+
+
+def _env() -> dict:
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join([str(ROOT), e.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    return e
+
+
+def _stop(p: subprocess.Popen) -> None:
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(10)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def _out(path: Path) -> str:
+    return path.read_text()[-3000:] if path.exists() else ""
+
+
+def test_companion_flies_real_arducopter_over_step_with_our_physics(tmp_path):
+    params, truth, comp_log = tmp_path / "json.parm", tmp_path / "truth.mcap", tmp_path / "companion.mcap"
+    phys_out, comp_out = tmp_path / "jsonsim.out", tmp_path / "companion.out"
+    physics = subprocess.Popen(
+        [sys.executable, "-m", "sitl.jsonsim", "--instance", str(INSTANCE), "--preset", PRESET,
+         "--terrain", TERRAIN, "--tilt-deg", str(TILT_DEG), "--range-max", str(MAX_RANGE_M),
+         "--truth-log", str(truth), "--params-out", str(params)],
+        env=_env(), stdout=open(phys_out, "w"), stderr=subprocess.STDOUT,  # noqa: SIM115
+    )  # fmt: skip
+    procs = [physics]
+    ap = None
+    try:
+        end = time.monotonic() + 30.0
+        while not params.exists():  # written once it listens
+            assert physics.poll() is None, f"sitl json exited: {_out(phys_out)}"
+            assert time.monotonic() < end, "sitl json did not start listening in 30 s"
+            time.sleep(0.05)
+        ap = realsitl.start(
+            "arducopter", INSTANCE, speed=SPEEDUP, rangefinder=False, extra=("--model", "JSON"),
+            defaults=(params,), workdir=tmp_path / "arducopter",
+        )  # fmt: skip
+        companion = subprocess.Popen(
+            [sys.executable, "-m", "companion", "run", "--connect", ap.companion_url, "--auto-takeoff",
+             "--mode", "position", "--airframe", PRESET, "--tilt-deg", str(TILT_DEG),
+             "--clearance", str(CLEARANCE_M), "--speed", str(SPEED_MPS), "--distance", str(DISTANCE_M),
+             "--max-range", str(MAX_RANGE_M), "--max-wall", str(WALL_LIMIT_S), "--log", str(comp_log)],
+            env=_env(), stdout=open(comp_out, "w"), stderr=subprocess.STDOUT,  # noqa: SIM115
+        )  # fmt: skip
+        procs.append(companion)
+        rc = companion.wait(WALL_LIMIT_S + 30.0)
+    finally:
+        for p in reversed(procs[1:]):
+            _stop(p)
+        if ap is not None:
+            ap.stop()
+        _stop(physics)
+    log = _out(comp_out)
+    assert rc == 0 and "final: done: holding" in log, log
+    rows = read_json_topic(truth, "/truth")
+    engaged = engage_time(comp_log)
+    assert engaged is not None, log
+    preset = load_preset(PRESET)
+    m = flight_metrics(
+        rows, CLEARANCE_M, preset.thrust_min_n, preset.thrust_max_n, t_from=engaged, x_from=0.0,
+        x_to=DISTANCE_M, distance_m=DISTANCE_M, speed_mps=SPEED_MPS,
+    )  # fmt: skip
+    print(f"real ArduCopter + sitl json: {m}")
+    assert m["completed"] and m["distance_flown_m"] >= DISTANCE_M - 0.5, m
+    assert not m["ground_contact"], m
+    assert m["min_clear"] >= MIN_CLEAR_M, m
+    assert m["rms_err"] <= RMS_MAX_M, m
