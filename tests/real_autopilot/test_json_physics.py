@@ -30,13 +30,17 @@ ROOT = Path(__file__).resolve().parents[2]
 INSTANCE = 15  # this test's firmware instance: TCP 5910/5912, JSON UDP 9152
 PRESET, TERRAIN, TILT_DEG = "realistic", "step", 45.0
 CLEARANCE_M, SPEED_MPS, DISTANCE_M, MAX_RANGE_M = 20.0, 5.0, 110.0, 50.0
-SPEEDUP = 5  # asked of the firmware; it reached 3.8x on the 2-core machine under a load average of 8
-WALL_LIMIT_S = 150.0  # the companion gives up after this (the flight takes ~35 s of wall)
-# Bounds (docs/json-physics.md, "Measured"): over N flights of this test the rms error was A-B m and the
-# minimum clearance C-D m (the step's 5 m face costs the look-ahead a few metres); these leave room for
-# the stale-data holds a loaded machine causes (the firmware does not wait for the companion).
+SPEEDUP = 5  # asked of the firmware. The firmware and the physics alternate (lockstep) and took 0.067 and
+# 0.098 CPU s per firmware second, which caps the pair near 6x; a flight is ~85 s of firmware time. Under a
+# load average of 15-25 on the 2 cores it ran at 1-2x and the test took 86-173 s of wall.
+WALL_LIMIT_S = 200.0  # the companion gives up after this (a hung flight, not a slow one)
+# Bounds (docs/json-physics.md, "Measured"): over 8 runs of this test (load average 15-25) the rms error
+# was 1.00-2.71 m and the minimum clearance 15.36-16.37 m, with 2-7 stale-data holds a run (the firmware
+# waits for the physics, not for the companion: a stall of the companion's process over 0.1 s of firmware
+# time is a hold). Our emulator flies the same mission at 0.77 m rms. The minimum clearance is at the
+# step's 5 m face: a vehicle that had not climbed before reaching it would have 15 m there.
 RMS_MAX_M = 3.0
-MIN_CLEAR_M = 14.0
+MIN_CLEAR_M = 15.0
 
 found, why = realsitl.find()
 if found is None:
@@ -99,17 +103,18 @@ def test_companion_flies_real_arducopter_over_step_with_our_physics(tmp_path):
         if ap is not None:
             ap.stop()
         _stop(physics)
-    log = _out(comp_out)
-    assert rc == 0 and "final: done: holding" in log, log
+    log = comp_out.read_text()
+    assert rc == 0 and "final: done: holding" in log, log[-3000:]
     rows = read_json_topic(truth, "/truth")
     engaged = engage_time(comp_log)
-    assert engaged is not None, log
+    assert engaged is not None, log[-3000:]
     preset = load_preset(PRESET)
     m = flight_metrics(
         rows, CLEARANCE_M, preset.thrust_min_n, preset.thrust_max_n, t_from=engaged, x_from=0.0,
         x_to=DISTANCE_M, distance_m=DISTANCE_M, speed_mps=SPEED_MPS,
     )  # fmt: skip
-    print(f"real ArduCopter + sitl json: {m}")
+    holds = log.count("stale:")  # the companion held because its data went stale (a loaded machine)
+    print(f"real ArduCopter + sitl json: {holds} stale holds, {m}")
     assert m["completed"] and m["distance_flown_m"] >= DISTANCE_M - 0.5, m
     assert not m["ground_contact"], m
     assert m["min_clear"] >= MIN_CLEAR_M, m
