@@ -10,7 +10,8 @@ simulator is ours: the terrain (``sitl.terrain``), the tilted beam ray-cast agai
 
 Servo packet (little endian): ``uint16 magic, uint16 frame_rate, uint32 frame_count, uint16 pwm[n]`` with
 magic 18458 and n = 16, or magic 29569 and n = 32 (``SERVO_32_ENABLE``); frame_rate is ``SIM_RATE_HZ``
-(1200 Hz for Copter) and each frame is stepped by ``1 / frame_rate``. A repeated frame_count is the
+(Copter's default 1200 Hz; ``ardupilot_params`` sets ``SIM_RATE_HZ``) and each frame is stepped by
+``1 / frame_rate``. A repeated frame_count is the
 firmware re-sending an unanswered frame (after 1 s): it gets the same answer, the physics does not step; a
 frame_count that goes back is a restarted firmware: the vehicle is put back at its start.
 
@@ -19,7 +20,7 @@ State line (``_STATE``), preceded and ended by ``\\n`` (the firmware parses the 
 rates p, q, r, rad/s), ``imu.accel_body`` (specific force in body FRD, m/s^2: ``(0, 0, -g)`` at rest),
 ``position`` (NED from the start point, m), ``velocity`` (NED, m/s), ``attitude`` (roll, pitch, yaw, rad,
 ZYX as ours) and ``rng_1`` (m: the beam's distance; ``max + 1`` when nothing is in range, which the
-firmware reports as out of range high).
+firmware classes out of range high: ``AP_RangeFinder_Backend::update_status``).
 
 Motors (FRAME_CLASS 1 quad, FRAME_TYPE 0 plus; ``AP_MotorsMatrix``): servo 1 right, 2 left, 3 front,
 4 rear. A PWM becomes a rotor's thrust as ArduPilot's own SITL motor turns it (``SIM_Motor.cpp``
