@@ -381,3 +381,31 @@ def test_the_command_writes_its_params_once_listening_and_stops_on_sigterm(tmp_p
         if p.poll() is None:
             p.kill()
             p.wait()
+
+
+def test_realsitl_passes_the_params_after_the_folders_defaults(tmp_path):
+    # a stand-in folder whose start-arducopter records its arguments: the firmware keeps the last
+    # --defaults, so ours must come after copter.parm (and the rangefinder's file) in that one list
+    from tools import realsitl
+
+    folder = tmp_path / "realsitl"
+    folder.mkdir()
+    for script in realsitl.SCRIPTS.values():
+        (folder / script).write_text(f'#!/bin/sh\necho "$@" > "{tmp_path}/argv"\n')
+        (folder / script).chmod(0o755)
+    params = tmp_path / "json.parm"
+    J.write_params(params, {"SIM_RATE_HZ": 800})
+    for rangefinder, files in ((False, ["copter.parm"]), (True, ["copter.parm", "rangefinder.parm"])):
+        ap = realsitl.start(
+            "arducopter", 15, speed=5, rangefinder=rangefinder, extra=("--model", "JSON"),
+            defaults=(params,), workdir=tmp_path / "ap", folder=folder,
+        )  # fmt: skip
+        ap.proc.wait(10)
+        argv = (tmp_path / "argv").read_text().split()
+        tail = argv[argv.index("--") + 1 :]
+        expected = [str(folder / "ardupilot" / "copter.parm")]
+        if rangefinder:
+            expected.append(str((tmp_path / "ap" / "rangefinder.parm").resolve()))
+        assert tail == ["--defaults", ",".join([*expected, str(params.resolve())]), "--model", "JSON"], files
+    with pytest.raises(ValueError, match="no extra firmware arguments or defaults"):
+        realsitl.start("px4", 15, defaults=(params,), workdir=tmp_path / "px4", folder=folder)
