@@ -34,8 +34,8 @@ SPEEDUP = 5  # asked of the firmware. The firmware and the physics alternate (lo
 # 0.098 CPU s per firmware second, which caps the pair near 6x; a flight is ~85 s of firmware time. Under a
 # load average of 15-25 on the 2 cores it ran at 1-2x and the test took 86-173 s of wall.
 WALL_LIMIT_S = 200.0  # the companion gives up after this (a hung flight, not a slow one)
-# Bounds (docs/json-physics.md, "Measured"): over 8 runs of this test (load average 15-25) the rms error
-# was 1.00-2.71 m and the minimum clearance 15.36-16.37 m, with 2-7 stale-data holds a run (the firmware
+# Bounds (docs/json-physics.md, "Measured"): over 9 runs of this test (load average 15-25) the rms error
+# was 0.98-2.71 m and the minimum clearance 15.36-16.37 m, with 2-7 stale-data holds a run (the firmware
 # waits for the physics, not for the companion: a stall of the companion's process over 0.1 s of firmware
 # time is a hold). Our emulator flies the same mission at 0.77 m rms. The minimum clearance is at the
 # step's 5 m face: a vehicle that had not climbed before reaching it would have 15 m there.
