@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 ARGS ?=
 
-.PHONY: demo test test-quick lint bench clean browser
+.PHONY: demo test test-quick test-real lint bench clean browser
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -18,8 +18,13 @@ demo: $(STAMP)
 
 # on every core (pytest-xdist); the few tests that measure wall-clock rates run after, alone
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -q -n auto -m "not realtime"
+	$(BIN)/python -m pytest -q -n auto -m "not realtime and not real_autopilot"
 	$(BIN)/python -m pytest -q -m realtime
+
+# The companion against real ArduCopter and PX4 SITL (binaries from $$TERRAIN_REALSITL_DIR, default
+# ../shared/realsitl; every test skips with one line without them): one autopilot instance per worker
+test-real: $(STAMP)
+	$(BIN)/python -m pytest -q -n 2 -m real_autopilot tests/real_autopilot
 
 # The studio's browser test drives Debian's Chromium through its own chromedriver (selenium downloads
 # nothing). Installed when missing and we are root with apt-get (CI); otherwise that test says why it skips.
@@ -31,7 +36,7 @@ browser:
 	else echo "browser: no /usr/bin/chromium + chromedriver and cannot apt-get them (not root): the studio browser test will skip"; fi
 
 test-quick: $(STAMP)
-	$(BIN)/python -m pytest -q -n auto -m "not loopback and not realtime"
+	$(BIN)/python -m pytest -q -n auto -m "not loopback and not realtime and not real_autopilot"
 
 lint: $(STAMP)
 	$(BIN)/ruff check companion sitl tools tests

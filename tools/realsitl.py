@@ -333,7 +333,7 @@ OFFBOARD_MODE = {"arducopter": 4, "px4": 6 << 16}  # GUIDED, OFFBOARD
 HOLD_MODES = {"arducopter": {5: "LOITER", 17: "BRAKE"}, "px4": {(4 << 16) | (3 << 24): "AUTO.LOITER"}}
 # parameters the companion may change (it must leave them as it found them)
 CHANGED_PARAMS = {"arducopter": ("GUID_OPTIONS",), "px4": ()}
-DEFAULT_SPEED = {"arducopter": 5.0, "px4": 1.0}  # x real time the tier runs each autopilot at
+DEFAULT_SPEED = {"arducopter": 2.0, "px4": 1.0}  # x real time the tier runs each autopilot at
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,6 @@ from tools.metrics import flight_metrics
 pytestmark = pytest.mark.real_autopilot
 
 ROOT = Path(__file__).resolve().parents[2]
-INSTANCE = 15  # this test's firmware instance: TCP 5910/5912, JSON UDP 9152
 PRESET, TERRAIN, TILT_DEG = "realistic", "step", 45.0
 CLEARANCE_M, SPEED_MPS, DISTANCE_M, MAX_RANGE_M = 20.0, 5.0, 110.0, 50.0
 SPEEDUP = 5  # asked of the firmware. The firmware and the physics alternate (lockstep) and took 0.067 and
@@ -67,11 +66,11 @@ def _out(path: Path) -> str:
     return path.read_text()[-3000:] if path.exists() else ""
 
 
-def test_companion_flies_real_arducopter_over_step_with_our_physics(tmp_path):
+def test_companion_flies_real_arducopter_over_step_with_our_physics(tmp_path, instance):
     params, truth, comp_log = tmp_path / "json.parm", tmp_path / "truth.mcap", tmp_path / "companion.mcap"
     phys_out, comp_out = tmp_path / "jsonsim.out", tmp_path / "companion.out"
     physics = subprocess.Popen(
-        [sys.executable, "-m", "sitl.jsonsim", "--instance", str(INSTANCE), "--preset", PRESET,
+        [sys.executable, "-m", "sitl.jsonsim", "--instance", str(instance), "--preset", PRESET,
          "--terrain", TERRAIN, "--tilt-deg", str(TILT_DEG), "--range-max", str(MAX_RANGE_M),
          "--truth-log", str(truth), "--params-out", str(params)],
         env=_env(), stdout=open(phys_out, "w"), stderr=subprocess.STDOUT,  # noqa: SIM115
@@ -85,7 +84,7 @@ def test_companion_flies_real_arducopter_over_step_with_our_physics(tmp_path):
             assert time.monotonic() < end, "sitl json did not start listening in 30 s"
             time.sleep(0.05)
         ap = realsitl.start(
-            "arducopter", INSTANCE, speed=SPEEDUP, rangefinder=False, extra=("--model", "JSON"),
+            "arducopter", instance, speed=SPEEDUP, rangefinder=False, extra=("--model", "JSON"),
             defaults=(params,), workdir=tmp_path / "arducopter",
         )  # fmt: skip
         companion = subprocess.Popen(
