@@ -1,6 +1,5 @@
 import numpy as np
 import pytest
-from scipy.optimize import minimize
 
 from companion.control import CONTROLLERS, VehicleParams
 from companion.messages import Plan, VehicleState
@@ -12,7 +11,10 @@ DT, N, G = 0.01, 50, 9.8
 
 
 def _independent_first_move(z, v, ref, u_last):
-    """The Table 4.2 QP in the N thrusts, written out directly and solved with SLSQP."""
+    """The Table 4.2 QP in the N thrusts, written out directly and solved exactly: an active-set
+    iteration on its KKT system (numpy's linear algebra), accepted only when the KKT conditions hold
+    (feasible, multipliers >= 0: the unique optimum of this strictly convex QP). No iterative solver's
+    stopping rule is involved (SLSQP's line search stopped short on some machines' floating point)."""
 
     def states(u):
         zk, vk, out = z, v, []
@@ -27,35 +29,41 @@ def _independent_first_move(z, v, ref, u_last):
     sens = np.column_stack([states(G + np.eye(N)[j]).ravel() - base for j in range(N)])
     w = np.tile([100.0, 0.01], N)
     w[-2:] = 500.0
-    target = np.tile([ref, 0.0], N)
-    scale = 1e-3  # keeps SLSQP's line search well conditioned
-
-    def cost(u):
-        e = base + sens @ (u - G) - target
-        return scale * float(e @ (w * e) + 0.01 * ((u - G) ** 2).sum())
-
-    def grad(u):
-        e = base + sens @ (u - G) - target
-        return scale * (2 * sens.T @ (w * e) + 0.02 * (u - G))
-
-    def slew(u):
-        du = np.diff(np.concatenate([[u_last], u]))
-        return np.concatenate([3.0 - du, 3.0 + du])
-
-    diff = np.eye(N) - np.eye(N, k=-1)  # du = diff @ u - [u_last, 0, ...]: the slew rows are linear
-
-    u0 = np.full(N, u_last)
-    res = minimize(
-        cost,
-        u0,
-        jac=grad,
-        method="SLSQP",
-        bounds=[(0.0, 100.0)] * N,
-        constraints=[{"type": "ineq", "fun": slew, "jac": lambda u: np.vstack([-diff, diff])}],
-        options={"ftol": 1e-15, "maxiter": 1000},
-    )
-    assert res.success, res.message
-    return res.x[0]
+    c = base - sens @ np.full(N, G) - np.tile([ref, 0.0], N)  # the error is sens @ u + c
+    # cost = e' W e + 0.01 |u - G|^2 = 1/2 u' H u + f' u + const
+    hess = 2.0 * (sens.T @ (w[:, None] * sens) + 0.01 * np.eye(N))
+    f = 2.0 * (sens.T @ (w * c) - 0.01 * G)
+    diff = np.eye(N) - np.eye(N, k=-1)  # du = diff @ u - [u_last, 0, ...]
+    d0 = np.zeros(N)
+    d0[0] = u_last
+    a = np.vstack([-np.eye(N), np.eye(N), diff, -diff])  # a @ u <= b: thrust 0..100, |du| <= 3
+    b = np.concatenate([np.zeros(N), np.full(N, 100.0), 3.0 + d0, 3.0 - d0])
+    # a primal active-set method (Nocedal & Wright, Algorithm 16.3) from a feasible start: hold u_last
+    u, active, lam = np.full(N, u_last), [], np.zeros(0)
+    for _ in range(10 * N):
+        m = len(active)
+        kkt = np.block([[hess, a[active].T], [a[active], np.zeros((m, m))]])
+        sol = np.linalg.solve(kkt, np.concatenate([-(hess @ u + f), np.zeros(m)]))
+        p, lam = sol[:N], sol[N:]
+        if np.abs(p).max() < 1e-9:
+            if m == 0 or lam.min() >= -1e-9:
+                break
+            active.pop(int(np.argmin(lam)))  # a multiplier of the wrong sign: leave that constraint
+            continue
+        ap = a @ p
+        blocking = [
+            (float((b[i] - a[i] @ u) / ap[i]), i) for i in range(len(b)) if i not in active and ap[i] > 1e-15
+        ]
+        step, i = min(blocking, default=(1.0, -1))
+        u = u + min(step, 1.0) * p
+        if step < 1.0:
+            active.append(i)  # the constraint that stopped the step joins the working set
+    else:
+        raise AssertionError("the active-set iteration did not converge")
+    # the optimality conditions, checked on their own: stationarity, feasibility, signs
+    assert np.abs(hess @ u + f + a[active].T @ lam).max() < 1e-9
+    assert (a @ u - b).max() <= 1e-9 and (lam >= -1e-9).all()
+    return u[0]
 
 
 @pytest.mark.parametrize(
