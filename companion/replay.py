@@ -52,6 +52,7 @@ class Recording:
     engage_at: list[int] | None = None  # inbound message indices (1-based) where the companion engaged
     answers_at: set[int] | None = None  # inbound message counts after which the companion answered
     calibrations: list[dict] = field(default_factory=list)  # the recorded /calibration rows
+    lockstep: bool = False  # the companion sent lockstep ticks (a .tlog has no config that says so)
     error: str | None = None  # where reading stopped, if the log is damaged
     bad: int = 0  # unparseable records skipped
 
@@ -189,6 +190,7 @@ def read_tlog(path: str | Path) -> Recording:
                         engage[-1] = min(engage[-1], _answered(rec.inbound, msg.time_boot_ms, engage[-1]))
                 if msg.get_type() in SETPOINT_TYPES or is_lockstep_tick(msg):
                     answers.add(len(rec.inbound))
+                rec.lockstep = rec.lockstep or is_lockstep_tick(msg)
                 continue
             rec.inbound.append((getattr(msg, "_timestamp", 0.0), msg))
     finally:
@@ -259,6 +261,8 @@ def replay_config(
     """The log's config (MCAP) unless ``config_path`` is given; ``overrides`` on top; no log/takeoff."""
     ov = {k: dict(v) for k, v in (overrides or {}).items()}
     ov.setdefault("mission", {})["auto_takeoff"] = None
+    if rec.lockstep and ov.setdefault("link", {}).get("lockstep") is None:
+        ov["link"]["lockstep"] = True  # flown in lockstep: the ages were not measured, as live
     if config_path is None and rec.config is not None:
         data = config_data(rec.config)
         data.setdefault("log", {}).pop("path", None)

@@ -232,6 +232,7 @@ def test_a_burst_of_queued_reports_is_answered_once_on_the_newest_with_every_ran
     n_sent = len(sent(ap, "SET_POSITION_TARGET_LOCAL_NED"))
     for _ in range(5):  # five periods queued (0.05 s: not stale)
         ap.step(0.01)
+        ap.wall[0] += 0.01  # the companion's clock goes on while it does not run
     comp.spin_once()
     ap._read()
     assert comp.counters["cycles"] == cycles + 1  # one cycle, not five
@@ -249,8 +250,9 @@ def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_b
     ap, comp = make(controller__name="pid", ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
     fly(ap, comp, 2.0)
     assert comp.state == "engaged"
-    for _ in range(30):  # the companion stalls 0.3 s; the autopilot goes on
+    for _ in range(30):  # the companion stalls 0.3 s; the autopilot (and the local clock) go on
         ap.step(0.01)
+        ap.wall[0] += 0.01
     n_att = len(sent(ap, "SET_ATTITUDE_TARGET"))
     fly(ap, comp, 0.05)
     assert (

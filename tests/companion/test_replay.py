@@ -18,7 +18,9 @@ from tests.companion.scripted import ScriptedAutopilot
 def flight(path, seconds, sections, ap_kw):
     a, b = pipe_pair()
     ap = ScriptedAutopilot(a, terrain=lambda x: 5.0 if 20 < x < 40 else 0.0, **ap_kw)
-    comp = Companion(load_config(None, sections), b, log_path=path)
+    # the companion's clock advances with the script, not with the wall (a scripted 10 ms takes what
+    # this machine's load makes it: the data ages would be that machine's)
+    comp = Companion(load_config(None, sections), b, log_path=path, clock=lambda: ap.t)
     for _ in range(int(seconds / 0.01)):
         ap.step(0.01)
         comp.spin_once()
@@ -165,7 +167,9 @@ def test_replay_reproduces_a_stale_episode_and_the_re_engagement(tmp_path):
     path = tmp_path / "stall.mcap"
     a, b = pipe_pair()
     ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
-    comp = Companion(load_config(None, {"planner": {"name": "gaussian"}}), b, log_path=path)
+    comp = Companion(
+        load_config(None, {"planner": {"name": "gaussian"}}), b, log_path=path, clock=lambda: ap.t
+    )
     for i in range(600):
         ap.step(0.01)
         if not 200 <= i < 230:
@@ -180,3 +184,33 @@ def _states(path):
     from companion.log.reader import read_json_topic
 
     return [r["state"] for r in read_json_topic(path, "/state")]
+
+
+def test_a_lockstep_flights_tlog_is_replayed_in_lockstep(tmp_path):
+    # In lockstep the autopilot waits for each answer: the live companion measures no data ages (only
+    # its own gaps, in autopilot time). A recorder's tlog of such a flight on a loaded machine: at 3 s
+    # everything stopped for 0.5 s of its clock, which the companion's clock, fed the tlog's stamps, reads
+    # as data 0.5 s old. A .tlog has no config; the companion's lockstep ticks in it say how it flew,
+    # and the replay flies the same way
+    path, tlog = tmp_path / "lockstep.mcap", tmp_path / "lockstep.tlog"
+    a, b = pipe_pair()
+    ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
+    cfg = load_config(None, {"planner": {"name": "gaussian"}, "link": {"lockstep": True}})
+    comp = Companion(cfg, b, log_path=path, clock=lambda: ap.t)
+    for _ in range(600):
+        ap.step(0.01)
+        comp.spin_once()
+    comp.close()
+    with open(tlog, "wb") as fh:
+        for _topic, t, payload in read_log(path, ["/mavlink/in", "/mavlink/out"]).messages:
+            stamp = t + (0.5 if t >= 3.0 else 0.0)
+            fh.write(struct.pack(">Q", int(stamp * 1e6) + 1_700_000_000_000_000))
+            fh.write(base64.b64decode(json.loads(payload)["raw"]))
+    rec = read_recording(tlog)
+    assert rec.lockstep and not read_recording(path).lockstep  # (the MCAP has its config instead)
+    overrides = {"planner": {"name": "gaussian"}}
+    res = replay(rec, replay_config(rec, overrides=overrides))
+    assert res.compared > 500 and res.mismatches == 0
+    # measured against the tlog's stamps, the pause is stale data: the replay would hold
+    measured = replay(rec, replay_config(rec, overrides={**overrides, "link": {"lockstep": False}}))
+    assert measured.mismatches > 0
