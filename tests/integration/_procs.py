@@ -113,10 +113,10 @@ def stage_flags(scn: Scenario) -> list[str]:
             "--filter", scn.filter]  # fmt: skip
 
 
-def replay_json(log: Path, scn: Scenario, out: Path) -> dict:
-    """`companion replay LOG` with the flight's flags; its "replay" metrics."""
+def replay_json(log: Path, scn: Scenario, out: Path, extra=()) -> dict:
+    """`companion replay LOG` with the flight's flags (and ``extra``); its "replay" metrics."""
     p = subprocess.run(
-        [sys.executable, "-m", "companion", "replay", str(log), *stage_flags(scn), "--out", str(out)],
+        [sys.executable, "-m", "companion", "replay", str(log), *stage_flags(scn), *extra, "--out", str(out)],
         env=env(), capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert p.returncode == 0, p.stderr[-2000:]

@@ -127,6 +127,14 @@ def test_sitl_mavproxy_companion_and_ground_station_at_once(tmp_path):
     master, comp_port, gcs_port = free_port(), free_port(), free_port()
     truth, log = tmp_path / "truth.mcap", tmp_path / "companion.mcap"
     scn = SHORT
+    # The replay below reads MAVProxy's tlog, stamped by MAVProxy's clock, not the companion's: what the
+    # companion decides on its own clock cannot be replayed from it. Link loss is such a decision (3 s
+    # without a heartbeat, local time): on a loaded machine the lockstep SITL ran at 0.4x real time,
+    # its heartbeats (1 Hz of its time) 2.5 s apart, and the companion lost the link once mid-flight,
+    # its replay twice at other points (494 replayed setpoints, 491 recorded). Here the link is lost
+    # only after 60 s, in the flight and in its replay, which is lockstep like the flight (no data ages).
+    conf = tmp_path / "companion.toml"
+    conf.write_text("[link]\nlockstep = true\nlink_timeout_s = 60.0\n")
     with Procs(tmp_path) as procs:
         procs.start(
             "mavproxy",
@@ -135,7 +143,10 @@ def test_sitl_mavproxy_companion_and_ground_station_at_once(tmp_path):
              f"--state-basedir={tmp_path / 'mavproxy'}"],
         )  # fmt: skip
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
-        comp = procs.start("companion", companion_cmd(scn, f"udpin:127.0.0.1:{comp_port}", log))
+        comp = procs.start(
+            "companion",
+            companion_cmd(scn, f"udpin:127.0.0.1:{comp_port}", log, extra=["--config", str(conf)]),
+        )
         time.sleep(1.0)  # both listeners bound before the SITL speaks
         procs.start("sitl", sitl_cmd(scn, f"udpout:127.0.0.1:{master}", truth))
         try:
@@ -143,7 +154,7 @@ def test_sitl_mavproxy_companion_and_ground_station_at_once(tmp_path):
             assert hb is not None and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
             # the GCS reads a parameter through MAVProxy while the companion flies
             pv = None
-            for _ in range(10):  # as a ground station does: ask again until answered
+            for _ in range(30):  # as a ground station does: ask again until answered
                 gcs.mav.param_request_read_send(1, 1, b"GUID_TIMEOUT", -1)
                 # (the answers to the companion's own GUID_OPTIONS reads reach every output too)
                 pv = gcs.recv_match(
@@ -156,7 +167,7 @@ def test_sitl_mavproxy_companion_and_ground_station_at_once(tmp_path):
                     break
             assert pv is not None and pv.param_value == 3.0
             xs = []
-            end = time.monotonic() + 60
+            end = time.monotonic() + 150  # the companion gives up after --max-wall 120 s
             while comp.poll() is None and time.monotonic() < end:
                 m = gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1)
                 if m is not None:
@@ -170,5 +181,7 @@ def test_sitl_mavproxy_companion_and_ground_station_at_once(tmp_path):
     # MAVProxy's own telemetry log has both directions: replay flies every recorded cycle from it. Not
     # always bit for bit: MAVProxy logs the companion's "engaged" text after vehicle messages it
     # received later, so the engagement point is known to within one position report (`--tlog` is exact)
-    r = replay_json(tmp_path / "mavproxy" / "mav.tlog", scn, tmp_path / "replay.json")
+    r = replay_json(
+        tmp_path / "mavproxy" / "mav.tlog", scn, tmp_path / "replay.json", ["--config", str(conf)]
+    )
     assert r["recorded_setpoints"] >= 390 and abs(r["setpoints"] - r["recorded_setpoints"]) <= 1, r
