@@ -198,14 +198,20 @@ class Companion:
 
         Every message updates what is known (every range sample goes into the map); only the newest
         state is flown, so a backlog can never build: a wake after a stall or under load runs one
-        control cycle, not one per queued report.
+        control cycle, not one per queued report. A companion that reads slower than the messages
+        come would never end its wake: after ``stale_s`` of local time with a position report at hand
+        it answers that one (its age says how far behind it is) and reads on in the next wake.
         """
         n = 0
         if not self.done:
+            clock = self.link.conn.clock
+            start = clock()
             for msg in self.link.receive(max_messages):
                 n += 1
                 self._safely(msg)
                 if self.done:
+                    break
+                if self._unanswered is not None and clock() - start > self.cfg.safety.stale_s:
                     break
             self.answer()
         self.tick()

@@ -269,3 +269,37 @@ def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_b
     fly(ap, comp, 0.5)
     assert len(sent(ap, "SET_ATTITUDE_TARGET")) > n_att + 40  # streaming again
     comp.close()
+
+
+def test_a_companion_slower_than_the_stream_still_answers_within_the_stale_bound():
+    # Reading slower than the messages come, a wake that drains "everything the link has" never ends:
+    # no cycle, no hold (the free-running 4x SITL under load: 0 cycles in 37 s of its time). Here 1 s of
+    # reports is queued and every look at the clock costs 1 ms: the wake answers once 0.1 s has passed
+    # and reads the rest in the next wakes (before: one wake read all 300 messages)
+    a, b = pipe_pair()
+    ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
+    local, slow = [0.0], [False]
+
+    def clock():
+        local[0] += 0.001 if slow[0] else 0.0
+        return local[0]
+
+    comp = Companion(load_config(None, {"planner": {"name": "gaussian"}}), b, clock=clock)
+    for _ in range(200):
+        ap.step(0.01)
+        local[0] += 0.01
+        comp.spin_once()
+    assert comp.state == "engaged"
+    for _ in range(100):
+        ap.step(0.01)
+        local[0] += 0.01
+    slow[0] = True
+    answered, t_newest = comp.freshness.last_t, ap.t
+    n = comp.spin_once()
+    assert 0 < n < 300
+    assert answered < comp.freshness.last_t < t_newest - 0.5  # it answered a state from early in the queue
+    assert comp.state == "stale"  # which is old: the autopilot holds
+    while comp.spin_once():
+        pass
+    assert comp.freshness.last_t == pytest.approx(t_newest)  # and caught up
+    comp.close()
