@@ -8,13 +8,10 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
 
 from companion.link.connection import LinkError
 from companion.link.ops import ArmOp, CommandOp, ModeOp, Op, ParamBitOp, ParamReadOp, mavlink
-
-if TYPE_CHECKING:
-    from companion.link.facade import Link
+from companion.link.port import LinkPort
 
 DEFAULT_STREAMS = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: 100.0,
@@ -24,7 +21,7 @@ DEFAULT_STREAMS = {
 
 
 class Operations:
-    def __init__(self, link: Link, streams: dict[int, float] | None = None, request_streams: bool = True):
+    def __init__(self, link: LinkPort, streams: dict[int, float] | None = None, request_streams: bool = True):
         """``streams``: message id -> rate (Hz), requested with SET_MESSAGE_INTERVAL on every (re)connect."""
         self.link = link
         self.streams = dict(streams) if streams is not None else dict(DEFAULT_STREAMS)

@@ -8,16 +8,13 @@ import enum
 import logging
 import math
 import os
-from typing import TYPE_CHECKING
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from companion.link import encode  # noqa: E402
 from companion.link.encode import Flavor, command_name, result_name  # noqa: E402
-
-if TYPE_CHECKING:
-    from companion.link.facade import Link
+from companion.link.port import LinkPort  # noqa: E402
 
 log = logging.getLogger(__name__)
 mavlink = mavutil.mavlink
@@ -62,16 +59,16 @@ class Op:
         log.warning("%s failed: %s", self.name, error)
 
     # --- driven by the Link --------------------------------------------------------------------
-    def start(self, link: Link) -> None:
+    def start(self, link: LinkPort) -> None:
         self.started = True
         self._send(link)
 
-    def _send(self, link: Link) -> None:
+    def _send(self, link: LinkPort) -> None:
         self.tries += 1
         self._hb_since_send = 0
         self.send(link)
 
-    def on_heartbeat(self, link: Link) -> None:
+    def on_heartbeat(self, link: LinkPort) -> None:
         """One autopilot heartbeat has passed: resend if nothing came back in ``retry_heartbeats``."""
         self._hb_since_send += 1
         if self.pending and self._hb_since_send >= self.retry_heartbeats:
@@ -84,10 +81,10 @@ class Op:
     def timeout_message(self) -> str:
         return f"no answer after {self.tries} tries"
 
-    def send(self, link: Link) -> None:
+    def send(self, link: LinkPort) -> None:
         raise NotImplementedError
 
-    def on_message(self, link: Link, msg) -> None:
+    def on_message(self, link: LinkPort, msg) -> None:
         pass
 
     def key(self):
@@ -117,7 +114,7 @@ class CommandOp(Op):
     def key(self):
         return ("cmd", self.command)
 
-    def send(self, link: Link) -> None:
+    def send(self, link: LinkPort) -> None:
         self._st_seq = link.statustext_seq
         link.send(
             mavlink.MAVLink_command_long_message(
@@ -128,13 +125,13 @@ class CommandOp(Op):
     def timeout_message(self) -> str:
         return f"no COMMAND_ACK for {command_name(self.command)} after {self.tries} tries"
 
-    def on_message(self, link: Link, msg) -> None:
+    def on_message(self, link: LinkPort, msg) -> None:
         if msg.get_type() != "COMMAND_ACK" or msg.command != self.command:
             return
         self.result = msg.result
         self.on_ack(link, msg.result)
 
-    def on_ack(self, link: Link, result: int) -> None:
+    def on_ack(self, link: LinkPort, result: int) -> None:
         if result == mavlink.MAV_RESULT_ACCEPTED or self.accept_any:
             if result != mavlink.MAV_RESULT_ACCEPTED:
                 log.info("%s: autopilot answered %s", self.name, result_name(result))
@@ -172,19 +169,19 @@ class ModeOp(CommandOp):
         self.mode = mode
         self.flavor = flavor
 
-    def start(self, link: Link) -> None:
+    def start(self, link: LinkPort) -> None:
         if link.custom_mode is not None and encode.mode_matches(self.flavor, link.custom_mode, self.mode):
             self.started = True
             self.done()
             return
         super().start(link)
 
-    def on_ack(self, link: Link, result: int) -> None:
+    def on_ack(self, link: LinkPort, result: int) -> None:
         if result in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_IN_PROGRESS):
             return  # wait for the heartbeat
         super().on_ack(link, result)
 
-    def on_message(self, link: Link, msg) -> None:
+    def on_message(self, link: LinkPort, msg) -> None:
         if msg.get_type() == "HEARTBEAT" and link.is_autopilot(msg):
             if encode.mode_matches(self.flavor, msg.custom_mode, self.mode):
                 self.done()
@@ -210,14 +207,14 @@ class ArmOp(CommandOp):
         self.arm = arm
         self._acked = False
 
-    def start(self, link: Link) -> None:
+    def start(self, link: LinkPort) -> None:
         if link.armed == self.arm:
             self.started = True
             self.done()
             return
         super().start(link)
 
-    def on_ack(self, link: Link, result: int) -> None:
+    def on_ack(self, link: LinkPort, result: int) -> None:
         if result == mavlink.MAV_RESULT_ACCEPTED:
             self._acked = True
             if link.armed == self.arm:
@@ -225,7 +222,7 @@ class ArmOp(CommandOp):
             return
         super().on_ack(link, result)
 
-    def on_message(self, link: Link, msg) -> None:
+    def on_message(self, link: LinkPort, msg) -> None:
         if msg.get_type() == "HEARTBEAT" and link.is_autopilot(msg):
             if link.armed == self.arm:
                 self.done()
@@ -253,7 +250,7 @@ class ParamBitOp(Op):
     def key(self):
         return ("param", self.param)
 
-    def send(self, link: Link) -> None:
+    def send(self, link: LinkPort) -> None:
         pid = self.param.encode()
         if self._set_value is None:
             link.send(
@@ -283,7 +280,7 @@ class ParamBitOp(Op):
             f"(bits {self.mask} not set)"
         )
 
-    def on_message(self, link: Link, msg) -> None:
+    def on_message(self, link: LinkPort, msg) -> None:
         if not _is_param(msg, self.param):
             return
         if not math.isfinite(msg.param_value):
@@ -326,7 +323,7 @@ class ParamReadOp(Op):
     def key(self):
         return ("param", self.param)
 
-    def send(self, link: Link) -> None:
+    def send(self, link: LinkPort) -> None:
         link.send(
             mavlink.MAVLink_param_request_read_message(
                 link.target_system, link.target_component, self.param.encode(), -1
@@ -336,7 +333,7 @@ class ParamReadOp(Op):
     def timeout_message(self) -> str:
         return f"no PARAM_VALUE for {self.param} after {self.tries} tries"
 
-    def on_message(self, link: Link, msg) -> None:
+    def on_message(self, link: LinkPort, msg) -> None:
         if not _is_param(msg, self.param):
             return
         if not math.isfinite(msg.param_value):

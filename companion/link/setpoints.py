@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from companion.link import encode
 from companion.link.encode import Flavor
-
-if TYPE_CHECKING:
-    from companion.link.facade import Link
+from companion.link.port import LinkPort
 
 
 class Setpoints:
-    def __init__(self, link: Link):
+    def __init__(self, link: LinkPort):
         self.link = link
 
     def position(self, t: float, alt: float, climb: float, vx: float, x: float, y: float = 0.0):
