@@ -8,8 +8,10 @@ same SET_MESSAGE_INTERVAL requests), then for a few seconds measures and reads:
 * the autopilot's identity (flavor, system/component id, mode, armed);
 * its parameters: ArduPilot ``GUID_OPTIONS`` (bit 3 in attitude mode, which ``run`` sets itself),
   ``GUID_TIMEOUT``, ``RNGFND1_TYPE/ORIENT/MAX``; PX4 ``COM_OF_LOSS_T`` and ``COM_OBL_RC_ACT``;
-* the streams the companion asked for: the measured rate of ATTITUDE, LOCAL_POSITION_NED and
-  DISTANCE_SENSOR in autopilot time against ``[link] stream_hz``;
+* the streams the companion asked for, each against what its source gives (in autopilot time): the
+  measured rate of ATTITUDE and LOCAL_POSITION_NED against ``[link] stream_hz`` (slower: the link or a
+  rate cap); DISTANCE_SENSOR's (the rangefinder's own rate: PX4 SIH gives 50 Hz whatever is asked)
+  against what the map needs at ``[mission] speed_mps``;
 * the rangefinder: the beam direction it reports (orientation enum or quaternion) against
   ``[mission] tilt_deg``, its maximum range against ``[mission] max_range_m``, and, in the air, the
   ground height the range implies against the altitude;
@@ -31,7 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from companion.config import CompanionConfig
-from companion.linkbudget import budget, is_serial
+from companion.linkbudget import SENSOR_STREAM, STATE_STREAMS, budget, is_serial
 
 OK, WARN, FAIL = "ok", "warn", "FAIL"
 RATE_TOLERANCE = 0.8  # a stream slower than this fraction of the asked rate fails
@@ -100,9 +102,10 @@ def _param_name(msg) -> str:
 
 
 def run_check(
-    cfg: CompanionConfig, timeout_s: float = 10.0, sample_s: float = 3.0, clock=time.monotonic
+    cfg: CompanionConfig, timeout_s: float = 10.0, sample_s: float = 3.0, clock=time.monotonic, conn=None
 ) -> CheckReport:
-    """Connect with ``cfg.link``, measure for ``sample_s`` wall seconds, return the report."""
+    """Connect with ``cfg.link`` (or over ``conn``, an open mavfile), measure for ``sample_s`` seconds of
+    ``clock``, return the report."""
     from companion.link.connection import LinkError
     from companion.link.encode import mavlink
     from companion.link.facade import Link
@@ -127,7 +130,7 @@ def run_check(
         mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR: lc.stream_hz,
     }
     try:
-        link = Link(lc.connect, baud=lc.baud, sysid=lc.sysid, streams=streams, clock=clock)
+        link = Link(conn or lc.connect, baud=lc.baud, sysid=lc.sysid, streams=streams, clock=clock)
     except LinkError as e:
         report.add("link", FAIL, str(e))
         return report
@@ -208,20 +211,60 @@ def _check_vehicle(cfg, link, report, timeout_s, sample_s, clock, mavlink) -> No
 
 
 def _report_streams(cfg, link, report, times) -> None:
+    """Each stream against what its source gives: the state streams (the autopilot's) against the rate
+    asked -- slower is the link or a rate cap; DISTANCE_SENSOR (the rangefinder's own rate) against what the
+    map and the sensor-health timeout need at the mission's speed."""
     want = cfg.link.stream_hz
     if not link.streams_ready:
         report.add("streams", FAIL, "the autopilot did not acknowledge SET_MESSAGE_INTERVAL for the streams")
         return
-    for mt in ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR"):
+    link_ok = True
+    for mt in (*STATE_STREAMS, SENSOR_STREAM):
         ts = sorted(set(times.get(mt, [])))
         if len(ts) < 2 or ts[-1] <= ts[0]:
             report.add("streams", FAIL, f"{mt}: not received (asked for {want:g} Hz)")
+            link_ok = False
             continue
         hz = (len(ts) - 1) / (ts[-1] - ts[0])
         report.rates_hz[mt] = hz
+        if mt == SENSOR_STREAM:
+            _report_sensor_rate(cfg, report, hz, link_ok)
+            continue
         status = OK if hz >= RATE_TOLERANCE * want else FAIL
+        link_ok = link_ok and status == OK
         hint = "" if status == OK else " (link too slow, or the autopilot caps it: SRn_*/MAV_n_RATE)"
         report.add("streams", status, f"{mt} at {hz:.1f} Hz (asked {want:g} Hz){hint}")
+
+
+def _report_sensor_rate(cfg, report, hz: float, link_ok: bool) -> None:
+    """The rangefinder's rate: a reading at least every ``[filter] timeout_s`` (or the sensor is declared
+    unhealthy between two), and at the mission's speed readings no farther apart along track than
+    ``[filter] fill_gap_m`` (or the map has gaps between them)."""
+    f, speed = cfg.filter, cfg.mission.speed_mps
+    source = "the rangefinder's own rate" if link_ok else "the link may limit it too: see above"
+    text = f"{SENSOR_STREAM} at {hz:.1f} Hz ({source}; asked {cfg.link.stream_hz:g} Hz)"
+    apart = speed / hz
+    if 1.0 / hz >= f.timeout_s:
+        report.add(
+            "streams",
+            FAIL,
+            f"{text}: a reading every {1.0 / hz:.2f} s, not within [filter] timeout_s {f.timeout_s:g} s: "
+            "the sensor would be declared unhealthy between readings",
+        )
+    elif apart > f.fill_gap_m:
+        report.add(
+            "streams",
+            WARN,
+            f"{text}: readings {apart:.2f} m apart at {speed:g} m/s, more than [filter] fill_gap_m "
+            f"{f.fill_gap_m:g} m: the map has gaps between them (fly at most {hz * f.fill_gap_m:.1f} m/s)",
+        )
+    else:
+        report.add(
+            "streams",
+            OK,
+            f"{text}: readings {apart:.2f} m apart at {speed:g} m/s (joined up to [filter] fill_gap_m "
+            f"{f.fill_gap_m:g} m)",
+        )
 
 
 def _report_params(cfg, link, report, names) -> None:

@@ -427,7 +427,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     def on_tick(c: Companion) -> None:
         if c.link.streams_ready:  # the streams were asked for and acknowledged: are they arriving?
-            for text in watch.update(c.link.t, c.pipeline.ingest.accepted):
+            for text in watch.update(c.link.t, c.pipeline.ingest.received):
                 _err(text)
                 c.link.statustext(text, MAV_SEVERITY_WARNING)
                 if c.log is not None:

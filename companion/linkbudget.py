@@ -7,6 +7,12 @@ trailing zero bytes of the payload, so the full payload size is the upper bound 
 Inbound (autopilot -> companion) the companion needs ATTITUDE, LOCAL_POSITION_NED and DISTANCE_SENSOR
 at the control rate ``stream_hz`` plus the HEARTBEAT and EXTENDED_SYS_STATE; outbound it sends one
 setpoint per control cycle plus its HEARTBEAT. 57600 baud (5760 B/s) cannot carry 100 Hz of either.
+
+What a stream's rate says depends on its source: the state streams (``STATE_STREAMS``: the control loop
+runs on them) come from the autopilot at the rate asked, so one slower than asked is the link (or a
+rate cap); DISTANCE_SENSOR comes at the rangefinder's own rate (PX4 SIH: 50 Hz whatever is asked), so it
+is judged against what the sensor gives and what the map needs, never as a link fault (:class:`RateWatch`,
+``companion.check``).
 """
 
 from __future__ import annotations
@@ -24,8 +30,10 @@ SIGNATURE_BYTES = 13
 BITS_PER_BYTE = 10  # 8N1: start + 8 data + stop
 USABLE = 0.8  # plan for at most this fraction of the raw budget (bursts, the autopilot's own traffic)
 
-# Messages per control cycle in (the control streams) and their fixed-rate companions.
+# Messages per control cycle in (the control streams, all asked at stream_hz) and their fixed-rate companions.
 CONTROL_STREAMS = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR")
+STATE_STREAMS = ("ATTITUDE", "LOCAL_POSITION_NED")  # the autopilot's: at the rate asked, or the link is slow
+SENSOR_STREAM = "DISTANCE_SENSOR"  # the rangefinder's: at the sensor's own rate
 SLOW_IN = {"HEARTBEAT": 1.0, "EXTENDED_SYS_STATE": 2.0}  # Hz
 SETPOINT = {"attitude": "SET_ATTITUDE_TARGET", "position": "SET_POSITION_TARGET_LOCAL_NED"}
 SLOW_OUT = {"HEARTBEAT": 1.0}
@@ -87,12 +95,19 @@ def budget(baud: int, stream_hz: float, mode: str = "attitude") -> Budget:
 
 
 class RateWatch:
-    """Says when a control stream arrives slower than asked (a slow or lossy link), from message counts.
+    """Says when a stream arrives slower than its source gives it (a slow or lossy link, a slowed sensor),
+    from message counts.
 
-    ``update(t, counts)`` with the autopilot time (s) and the running count of each stream's accepted
-    messages returns the warnings due: a stream below ``tolerance`` of ``stream_hz`` over the last
-    ``window_s`` of autopilot time, each stream at most once every ``repeat_s``. A count that goes back
-    (the pipeline was re-initialised) restarts the window.
+    ``update(t, counts)`` with the autopilot time (s) and the running count of each stream's messages
+    returns the warnings due, judged over the last ``window_s`` of autopilot time, each stream at most
+    once every ``repeat_s``:
+
+    * a state stream (``STATE_STREAMS``) below ``tolerance`` of ``stream_hz``: "link too slow";
+    * DISTANCE_SENSOR below ``tolerance`` of the best rate it has given over a window so far: "rangefinder
+      slowed" -- a sensor that gives 50 Hz of the 100 asked is not a fault; one that gave 50 and now gives
+      20 is. Not said while a state stream is slow too (then it is the link, already said).
+
+    A count that goes back (the pipeline was re-initialised) restarts the window.
     """
 
     def __init__(
@@ -102,8 +117,16 @@ class RateWatch:
         self.window_s = window_s
         self.tolerance = tolerance
         self.repeat_s = repeat_s
+        self.sensor_best_hz = 0.0  # the rangefinder's best window rate so far
         self._start: tuple[float, dict[str, int]] | None = None
         self._said: dict[str, float] = {}
+
+    def _due(self, name: str, t: float) -> bool:
+        last = self._said.get(name)
+        if last is None or t - last >= self.repeat_s:
+            self._said[name] = t
+            return True
+        return False
 
     def update(self, t: float | None, counts: dict[str, int]) -> list[str]:
         if t is None:
@@ -118,18 +141,36 @@ class RateWatch:
         t0, c0 = self._start
         if t - t0 < self.window_s:
             return []
+        hz = {name: (counts.get(name, 0) - c0.get(name, 0)) / (t - t0) for name in CONTROL_STREAMS}
         out = []
-        for name in CONTROL_STREAMS:
-            hz = (counts.get(name, 0) - c0.get(name, 0)) / (t - t0)
-            last = self._said.get(name)
-            if hz < self.tolerance * self.stream_hz and (last is None or t - last >= self.repeat_s):
-                self._said[name] = t
-                out.append(
-                    f"link too slow: {name} at {hz:.1f} Hz of the {self.stream_hz:g} Hz asked "
-                    f"(a slow or lossy link, or the autopilot caps the rate)"
-                )
+        link_slow = False
+        for name in STATE_STREAMS:
+            if hz[name] < self.tolerance * self.stream_hz:
+                link_slow = True
+                if self._due(name, t):
+                    out.append(
+                        f"link too slow: {name} at {hz[name]:.1f} Hz of the {self.stream_hz:g} Hz asked "
+                        f"(a slow or lossy link, or the autopilot caps the rate)"
+                    )
+        sensor, best = hz[SENSOR_STREAM], self.sensor_best_hz
+        if sensor < self.tolerance * best and not link_slow and self._due(SENSOR_STREAM, t):
+            out.append(
+                f"rangefinder slowed: {SENSOR_STREAM} at {sensor:.1f} Hz, it gave {best:.1f} Hz "
+                f"(the sensor, or its connection to the autopilot; the link carries the state streams)"
+            )
+        self.sensor_best_hz = max(best, sensor)
         self._start = (t, dict(counts))
         return out
 
 
-__all__ = ["Budget", "RateWatch", "budget", "frame_bytes", "is_serial", "CONTROL_STREAMS", "USABLE"]
+__all__ = [
+    "Budget",
+    "RateWatch",
+    "budget",
+    "frame_bytes",
+    "is_serial",
+    "CONTROL_STREAMS",
+    "SENSOR_STREAM",
+    "STATE_STREAMS",
+    "USABLE",
+]

@@ -161,6 +161,9 @@ class Ingest:
         self.accepted: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()  # message types this stage does not use
+        self.received: Counter[str] = (
+            Counter()
+        )  # messages of the types it uses from the autopilot, valid or not
         self.reboots = 0
         self._rebooted = False
         self.t_latest: float | None = None
@@ -188,6 +191,7 @@ class Ingest:
             return None
         if msg.get_srcSystem() != self.cfg.autopilot_sysid:
             return self._reject("wrong_sysid")
+        self.received[kind] += 1
         t = msg.time_boot_ms / 1000.0
         if not self._clock(t, may_reboot=kind != "DISTANCE_SENSOR"):
             return None
