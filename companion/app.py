@@ -98,7 +98,7 @@ class Companion:
             self.link = Link(
                 link,
                 baud=lc.baud,
-                sysid=lc.sysid,
+                sysid=lc.vehicle_sysid,
                 heartbeat_hz=lc.heartbeat_hz,
                 link_timeout_s=lc.link_timeout_s,
                 streams=self._streams(),

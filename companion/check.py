@@ -33,11 +33,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from companion.config import CompanionConfig
+from companion.ingest import MISMATCH_CHOICES, beam_angles, orientation_mismatch
 from companion.linkbudget import SENSOR_STREAM, STATE_STREAMS, budget, is_serial
 
 OK, WARN, FAIL = "ok", "warn", "FAIL"
 RATE_TOLERANCE = 0.8  # a stream slower than this fraction of the asked rate fails
-TILT_TOLERANCE_DEG = 3.0
 MAX_LOSS_TIMEOUT_S = 3.0  # GUID_TIMEOUT / COM_OF_LOSS_T above this lets a stalled companion's target fly on
 MIN_FREE_MB = 500.0  # a 10-minute flight with every message logged is ~190 MB
 IN_AIR_ALT_M = 2.0
@@ -130,7 +130,7 @@ def run_check(
         mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR: lc.stream_hz,
     }
     try:
-        link = Link(conn or lc.connect, baud=lc.baud, sysid=lc.sysid, streams=streams, clock=clock)
+        link = Link(conn or lc.connect, baud=lc.baud, sysid=lc.vehicle_sysid, streams=streams, clock=clock)
     except LinkError as e:
         report.add("link", FAIL, str(e))
         return report
@@ -151,7 +151,9 @@ def _check_vehicle(cfg, link, report, timeout_s, sample_s, clock, mavlink) -> No
         if not link.poll():
             link.mav.select(0.05) if getattr(link.mav, "fd", None) is not None else time.sleep(0.01)
     if link.flavor is None:
-        report.add("link", FAIL, f"no autopilot heartbeat on {cfg.link.connect} within {timeout_s:g} s")
+        report.add(
+            "link", FAIL, f"no autopilot on {cfg.link.connect} within {timeout_s:g} s: {link.waiting()}"
+        )
         return
     report.add(
         "autopilot",
@@ -318,21 +320,19 @@ def _report_rangefinder(cfg, report, orientations, beams, hits, no_return, last_
     if not beams:
         report.add("rangefinder", FAIL, "no usable DISTANCE_SENSOR (see the ingest rules: orientation, id)")
         return
-    bx, by, bz = (sum(b[i] for b in beams) / len(beams) for i in range(3))
-    tilt = math.degrees(math.atan2(bx, bz))
-    lateral = math.degrees(math.atan2(by, math.hypot(bx, bz)))
+    beam = tuple(sum(b[i] for b in beams) / len(beams) for i in range(3))
+    tilt, _lateral = beam_angles(beam)
     orient = ", ".join(str(o) for o in sorted(orientations))
+    why = None if cfg.ingest.tilt_override else orientation_mismatch(orient, beam, m.tilt_deg)
     if cfg.ingest.tilt_override:
         report.add(
             "rangefinder", OK, f"orientation {orient} ignored: [ingest] tilt_override, {m.tilt_deg:g} deg"
         )
-    elif abs(tilt - m.tilt_deg) > TILT_TOLERANCE_DEG or abs(lateral) > TILT_TOLERANCE_DEG:
+    elif why is not None and cfg.ingest.orientation_mismatch == "refuse":
+        report.add("rangefinder", FAIL, f"{why}: fix the mount/orientation, or {MISMATCH_CHOICES}")
+    elif why is not None:
         report.add(
-            "rangefinder",
-            FAIL,
-            f"the beam it reports (orientation {orient}) is tilted {tilt:.1f} deg "
-            f"from down toward the nose ({lateral:.1f} deg sideways), but [mission] tilt_deg = "
-            f"{m.tilt_deg:g}: fix the mount/orientation, or set [ingest] tilt_override = true",
+            "rangefinder", WARN, f'{why}: [ingest] orientation_mismatch = "warn": run flies the reported one'
         )
     else:
         report.add(

@@ -91,6 +91,15 @@ def _add_verbosity(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _sysid(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be auto or a system id 0..255, not {text!r}") from None
+
+
 def _add_link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--connect",
@@ -100,7 +109,11 @@ def _add_link_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--baud", type=int, metavar="BPS", help="serial baud rate, bit/s (default 57600)")
     p.add_argument(
-        "--sysid", type=int, metavar="N", help="vehicle system id; 0 = first autopilot heard (default 1)"
+        "--sysid",
+        type=_sysid,
+        metavar="N",
+        help="vehicle system id 1..255, or auto: the only autopilot on the link, never one of several "
+        "(default auto); 0 = the first heard",
     )
     p.add_argument(
         "--stream-hz",
@@ -370,6 +383,7 @@ def _serial_streams(link, cfg: CompanionConfig) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from companion.app import Companion, StartCheckError
+    from companion.ingest import MISMATCH_CHOICES
     from companion.link.connection import LinkError
     from companion.log.mcap_log import LogPathError
 
@@ -420,12 +434,36 @@ def cmd_run(args: argparse.Namespace) -> int:
     signing.apply(comp.link.mav, sig)
     comp.link.allow_sources = allow
     _say(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
-    last = {"status": comp.status, "t": time.monotonic(), "lost": False}
+    last = {"status": comp.status, "t": time.monotonic(), "lost": False, "waiting": None, "mismatch": None}
+    refused: list[str] = []
     from companion.linkbudget import RateWatch
 
     watch = RateWatch(cfg.link.stream_hz)
 
     def on_tick(c: Companion) -> None:
+        mismatch = c.pipeline.ingest.orientation_mismatch
+        if mismatch is not None and last["mismatch"] is None:  # the sensor contradicts tilt_deg: once
+            last["mismatch"] = mismatch
+            if cfg.ingest.orientation_mismatch == "refuse":
+                refused.append(
+                    f'refusing to fly: {mismatch}; [ingest] orientation_mismatch = "refuse": '
+                    f"{MISMATCH_CHOICES}"
+                )
+                c.done = True
+            else:
+                text = (
+                    f"warning: {mismatch}; flying the reported orientation "
+                    '([ingest] orientation_mismatch = "warn")'
+                )
+                _err(text)
+                c.link.statustext(text, MAV_SEVERITY_WARNING)
+        waiting = c.link.waiting()
+        if waiting != last["waiting"]:  # what the link hears while no autopilot is taken, once per change
+            last["waiting"] = waiting
+            ap = c.link.autopilot
+            if waiting is not None and ap.heard:  # a problem (not the one asked for, several) is an error
+                benign = ap.sysid_wanted is None and len(ap.heard) == 1
+                (_say if benign else _err)(f"waiting for the autopilot: {waiting}")
         if c.link.streams_ready:  # the streams were asked for and acknowledged: are they arriving?
             for text in watch.update(c.link.t, c.pipeline.ingest.received):
                 _err(text)
@@ -442,6 +480,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             _say(
                 f"[{p['state']}] t={_fmt(p['t'], 's')} mode {p['mode']} flown {_fmt(p['flown_m'], 'm')} "
                 f"alt {_fmt(p['alt'], 'm')} clearance {_fmt(p['clearance_m'], 'm')}"
+                + (f"; {waiting}" if waiting is not None else "")
             )
         if args.exit_on_link_loss and c.state == "link_lost":
             last["lost"] = True
@@ -458,6 +497,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         comp.close()
         if tlog is not None:
             tlog.close()
+    if refused:
+        _err(refused[0])
+        return EXIT_CONFIG
     cyc = m["cycle_ms"]
     if cyc["n"]:
         _say(f"cycles {cyc['n']}, compute median {cyc['median']:.3f} ms, p99 {cyc['p99']:.3f} ms")

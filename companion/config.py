@@ -89,11 +89,18 @@ class LinkConfig:
         "udpin:0.0.0.0:14550", doc="pymavlink connection: udpin:/udpout:/tcp:HOST:PORT or a serial device"
     )
     baud: int = key(57600, unit="bit/s", doc="serial baud rate (serial links only)", check=POSITIVE)
-    sysid: int = key(
-        1,
-        doc="vehicle system id; 0 = the first autopilot heard",
-        check=Check(lambda v: 0 <= v <= 255, "in 0..255"),
+    sysid: int | str = key(
+        "auto",
+        doc='vehicle system id 1..255; "auto" = the only autopilot on the link (never one of several); '
+        "0 = the first heard",
+        check=Check(lambda v: v == "auto" or (isinstance(v, int) and 0 <= v <= 255), '"auto" or in 0..255'),
     )
+
+    @property
+    def vehicle_sysid(self) -> int | None:
+        """``sysid`` as the link takes it: None = auto."""
+        return None if self.sysid == "auto" else self.sysid
+
     heartbeat_hz: float = key(1.0, unit="Hz", doc="own HEARTBEAT rate (autopilot time)", check=POSITIVE)
     link_timeout_s: float = key(
         3.0, unit="s", doc="no autopilot heartbeat this long (local time) = link lost", check=POSITIVE
@@ -266,6 +273,12 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "tilt_override": ("bool", "use [mission] tilt_deg, not the reported sensor orientation"),
         "sensor_id": ("", "DISTANCE_SENSOR id to use; omit = any", None, "", 0),
         "reboot_back_s": ("s", "autopilot time going back by more = reboot"),
+        "orientation_mismatch": (
+            "",
+            "the sensor reports an orientation > 3 deg off [mission] tilt_deg: refuse (`run` stops, exit 2) "
+            "| warn (flies the reported one); tilt_override = true flies tilt_deg",
+            one_of("refuse", "warn"),
+        ),
     },
     "filter": {
         "kind": (

@@ -125,4 +125,6 @@ def test_companion_link_has_no_import_cycle():
     link = {m: {d for d in deps if d.startswith("companion.link")} for m, deps in g.items()}
     link = {m: deps for m, deps in link.items() if m.startswith("companion.link")}
     assert "companion.link.operations" in link["companion.link.facade"]
-    assert cycles(link) == [], "companion/link imports itself in a circle: the parts must not import the facade"
+    assert cycles(link) == [], (
+        "companion/link imports itself in a circle: the parts must not import the facade"
+    )

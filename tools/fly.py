@@ -226,6 +226,9 @@ def sitl_args(scn: Scenario, out: str, truth_log: Path, lockstep: bool = True) -
     return [*args, "--lockstep", "--lockstep-timeout", str(LOCKSTEP_TIMEOUT_S)] if lockstep else args
 
 
+VEHICLE_SYSID = 1  # the system id of the SITL the runner starts (`sitl --sysid`'s default): named, not "auto"
+
+
 def companion_args(
     scn: Scenario, connect: str, log: Path, config: Path | None = None, lockstep: bool = True
 ) -> list[str]:
@@ -233,7 +236,8 @@ def companion_args(
     ``lockstep`` the companion answers every period (``--lockstep``), so a SITL in another process stays
     in lockstep through the take-off too (in-process, the runner steps both itself)."""
     return [
-        "run", "--connect", connect, "--planner", scn.planner, "--controller", scn.controller,
+        "run", "--connect", connect, "--sysid", str(VEHICLE_SYSID), "--planner", scn.planner,
+        "--controller", scn.controller,
         "--mode", scn.mode, "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
         "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m), "--filter", scn.filter,
         "--airframe", scn.companion_airframe, "--auto-takeoff", "--log", str(log),
@@ -270,7 +274,7 @@ def companion_config(scn: Scenario, log: Path, connect: str = "pipe"):
     from companion.config import load_config
 
     overrides = {
-        "link": {"connect": connect},
+        "link": {"connect": connect, "sysid": VEHICLE_SYSID},
         "mission": {"clearance_m": float(scn.clearance_m), "speed_mps": float(scn.speed_mps),
                     "tilt_deg": float(scn.tilt_deg), "distance_m": float(scn.distance_m),
                     "auto_takeoff": True},

@@ -191,7 +191,9 @@ def fuzz_companion(
     with tempfile.TemporaryDirectory() as tmp:
         a, b = pipe_pair()
         ap = ScriptedAutopilot(a, alt=40.0, mode="GUIDED", armed=True)
-        cfg = load_config(None, {"planner": {"name": "qp"}, "mission": {"distance_m": None}})
+        cfg = load_config(
+            None, {"link": {"sysid": 1}, "planner": {"name": "qp"}, "mission": {"distance_m": None}}
+        )
         # link loss on the simulated clock: a loaded machine must not make the run depend on its speed
         comp = Companion(cfg, b, log_path=os.path.join(tmp, "fuzz.mcap"), clock=lambda: ap.t)
         warm = max(frames // 10, 1)

@@ -8,10 +8,24 @@ beam as a unit FRD vector), and rejects what must not reach the pipeline, counti
 
 from companion.ingest.decode import (
     ENUM_ORIENTATIONS,
+    MISMATCH_CHOICES,
+    TILT_TOLERANCE_DEG,
     Ingest,
     IngestConfig,
+    beam_angles,
     beam_from_quaternion,
+    orientation_mismatch,
     tilt_quaternion,
 )
 
-__all__ = ["ENUM_ORIENTATIONS", "Ingest", "IngestConfig", "beam_from_quaternion", "tilt_quaternion"]
+__all__ = [
+    "ENUM_ORIENTATIONS",
+    "MISMATCH_CHOICES",
+    "TILT_TOLERANCE_DEG",
+    "Ingest",
+    "IngestConfig",
+    "beam_angles",
+    "beam_from_quaternion",
+    "orientation_mismatch",
+    "tilt_quaternion",
+]

@@ -14,7 +14,14 @@ use it; MAVLink's own text has left and right the wrong way round)). That is wha
 believes; a tilted sensor is often reported as PITCH_270 because ArduPilot Copter only accepts a
 downward rangefinder. With
 ``IngestConfig.tilt_override`` the configured ``tilt_deg`` replaces whatever orientation the
-message reports: beam = (sin tilt, 0, cos tilt).
+message reports: beam = (sin tilt, 0, cos tilt). Without it, a reported beam more than
+``TILT_TOLERANCE_DEG`` from ``tilt_deg`` (forward or sideways) contradicts the configuration: the
+first such sample's description is kept in ``Ingest.orientation_mismatch`` and the sample decoded as
+reported; ``IngestConfig.orientation_mismatch`` says what ``companion run`` does about it ("refuse":
+stop, exit 2; "warn": fly the reported orientation), ``companion check`` fails or warns the same way.
+ArduPilot reports its ``RNGFND1_ORIENT`` (documented values 0-7 = horizontal, 24 up, 25 down; a
+45 deg mount is 39 PITCH_315, outside that list), PX4 SIH 25: a tilted sensor reported as down needs
+``tilt_override = true``.
 
 Time and staleness
 ------------------
@@ -97,6 +104,32 @@ ENUM_ORIENTATIONS: dict[int, tuple[float, float, float]] = {
     value: rotation_beam(r, p, y) for value, _, r, p, y in SENSOR_ROTATIONS
 }
 DEFAULT_VARIANCE_M2 = 1.0 / 12.0  # uniform +-0.5 m noise (thesis 3.5), when covariance is unknown
+TILT_TOLERANCE_DEG = 3.0  # a reported beam farther than this from tilt_deg contradicts it
+MISMATCH_ACTIONS = ("refuse", "warn")
+
+
+def beam_angles(beam: tuple[float, float, float]) -> tuple[float, float]:
+    """(tilt from down toward the nose, sideways) of an FRD beam, deg."""
+    bx, by, bz = beam
+    return math.degrees(math.atan2(bx, bz)), math.degrees(math.atan2(by, math.hypot(bx, bz)))
+
+
+def orientation_mismatch(orientation: str, beam, tilt_deg: float) -> str | None:
+    """What contradicts ``[mission] tilt_deg`` in a reported beam (``orientation``: how it was reported,
+    e.g. ``"25"``), or None when it agrees within ``TILT_TOLERANCE_DEG``."""
+    tilt, lateral = beam_angles(beam)
+    if abs(tilt - tilt_deg) <= TILT_TOLERANCE_DEG and abs(lateral) <= TILT_TOLERANCE_DEG:
+        return None
+    return (
+        f"the rangefinder reports orientation {orientation}: its beam is tilted {tilt:.1f} deg from down "
+        f"toward the nose ({lateral:.1f} deg sideways), but [mission] tilt_deg = {tilt_deg:g} (--tilt-deg)"
+    )
+
+
+MISMATCH_CHOICES = (
+    'set [ingest] tilt_override = true to fly tilt_deg, or orientation_mismatch = "warn" to fly the '
+    "reported orientation"
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,6 +139,7 @@ class IngestConfig:
     tilt_deg: float = 45.0  # deg from body down toward the nose; used with tilt_override
     tilt_override: bool = False  # True: ignore the reported orientation, use tilt_deg
     sensor_id: int | None = None  # DISTANCE_SENSOR.id to use; None = any
+    orientation_mismatch: str = "refuse"  # a reported orientation contradicting tilt_deg: "refuse" | "warn"
     reboot_back_s: float = 2.0  # s; time going back by more than this = autopilot reboot
 
 
@@ -156,6 +190,8 @@ class Ingest:
         self.cfg = cfg or IngestConfig()
         if self.cfg.stale_s <= 0 or self.cfg.reboot_back_s < self.cfg.stale_s:
             raise ValueError("IngestConfig: need stale_s > 0 and reboot_back_s >= stale_s")
+        if self.cfg.orientation_mismatch not in MISMATCH_ACTIONS:
+            raise ValueError(f"IngestConfig: orientation_mismatch must be one of {MISMATCH_ACTIONS}")
         a = math.radians(self.cfg.tilt_deg)
         self._override_beam = (math.sin(a), 0.0, math.cos(a))
         self.accepted: Counter[str] = Counter()
@@ -171,6 +207,8 @@ class Ingest:
         self.position: Position | None = None
         self._last_q: tuple | None = None  # the last good custom-orientation quaternion and its beam
         self._last_beam: tuple[float, float, float] | None = None
+        self.orientation_mismatch: str | None = None  # the first reported beam contradicting tilt_deg
+        self._judged: tuple | None = None  # the last (orientation, beam) compared with tilt_deg
 
     def reset(self) -> None:
         """Forget time and the last attitude/position (after an autopilot reboot)."""
@@ -252,6 +290,14 @@ class Ingest:
         beam = self._beam(msg)
         if beam is None:
             return None
+        if (
+            not cfg.tilt_override
+            and self.orientation_mismatch is None
+            and (msg.orientation, beam) != self._judged
+        ):
+            self._judged = (msg.orientation, beam)
+            how = "100 (quaternion)" if msg.orientation == ORIENTATION_CUSTOM else str(int(msg.orientation))
+            self.orientation_mismatch = orientation_mismatch(how, beam, cfg.tilt_deg)
         quality = int(getattr(msg, "signal_quality", 0) or 0)
         cov = msg.covariance
         variance = DEFAULT_VARIANCE_M2 if cov in (None, 255) or cov <= 0 else cov * 1e-4

@@ -98,7 +98,7 @@ class Connection:
         conn,
         *,
         baud: int = 57600,
-        sysid: int = 0,
+        sysid: int | None = 0,
         heartbeat_hz: float = 1.0,
         link_timeout_s: float = 3.0,
         clock: Callable[[], float] = time.monotonic,

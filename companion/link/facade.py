@@ -46,7 +46,7 @@ class Link:
         conn,
         *,
         baud: int = 57600,
-        sysid: int = 0,
+        sysid: int | None = 0,
         heartbeat_hz: float = 1.0,
         link_timeout_s: float = 3.0,
         streams: dict[int, float] | None = None,
@@ -55,7 +55,8 @@ class Link:
         on_recv: Hook | None = None,
         request_streams: bool = True,
     ):
-        """``sysid``: the vehicle's system id (0 = adopt the first autopilot heard). ``streams``: message
+        """``sysid``: the vehicle's system id (None = auto: the only autopilot on the link; 0 = the first
+        heard; ``companion.link.state.AutopilotState``). ``streams``: message
         id -> rate (Hz) requested after every (re)connect. ``on_send``/``on_recv``: logging hooks."""
         self.events: list[tuple[float, str]] = []
         self.on_recv = on_recv
@@ -108,6 +109,10 @@ class Link:
 
     def is_autopilot(self, msg) -> bool:
         return self.autopilot.is_autopilot(msg)
+
+    def waiting(self) -> str | None:
+        """Why no autopilot is taken yet, naming what the link hears (None: one is)."""
+        return self.autopilot.waiting()
 
     def event(self, text: str, level: int = logging.INFO) -> None:
         log.log(level, "%s", text)

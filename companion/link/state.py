@@ -1,8 +1,9 @@
 """What the companion knows about the autopilot, fed message by message: pure (no I/O, no clock).
 
-Identity (the first autopilot heartbeat: flavor, system/component ids), mode, armed, landed state,
-autopilot time (the newest ``time_boot_ms``), reboots (``time_boot_ms`` going back on one message
-type), and the autopilot's STATUSTEXT (multi-chunk texts joined).
+Identity (which autopilot: the one of ``sysid``, or the only one on the link, :meth:`AutopilotState.waiting`
+says why none yet; then its flavor, system/component ids), mode, armed, landed state, autopilot time
+(the newest ``time_boot_ms``), reboots (``time_boot_ms`` going back on one message type), and the
+autopilot's STATUSTEXT (multi-chunk texts joined).
 """
 
 from __future__ import annotations
@@ -46,14 +47,29 @@ class Fed:
 _NOTHING = Fed()
 
 
+def describe_source(src: tuple[int, int], kind: tuple[int, int]) -> str:
+    """``13/1 (PX4, QUADROTOR)``: system/component id, MAV_AUTOPILOT, MAV_TYPE of a heartbeat's sender."""
+    mav_type, autopilot = kind
+
+    def name(enum: str, value: int) -> str:
+        e = mavlink.enums[enum].get(value)
+        return e.name.removeprefix(enum + "_") if e is not None else str(value)
+
+    return f"{src[0]}/{src[1]} ({name('MAV_AUTOPILOT', autopilot)}, {name('MAV_TYPE', mav_type)})"
+
+
 class AutopilotState:
-    def __init__(self, sysid_wanted: int = 0, event=None):
-        """``sysid_wanted``: the vehicle's system id (0 = adopt the first autopilot heard).
-        ``event(text, level)``: where state changes are reported."""
+    def __init__(self, sysid_wanted: int | None = 0, event=None):
+        """``sysid_wanted``: the vehicle's system id; None = auto: the only autopilot on the link, taken at
+        its second heartbeat when no other was heard meanwhile (every autopilot heartbeats at >= 1 Hz),
+        never one of several; 0 = the first autopilot heard. ``event(text, level)``: where state changes
+        are reported."""
         self.sysid_wanted = sysid_wanted
+        self.heard: dict[tuple[int, int], tuple[int, int]] = {}  # every autopilot: (sys, comp) -> (type, ap)
+        self._waiting_said: str | None = None
         self._event = event or (lambda text, level=logging.INFO: None)
         self.flavor: Flavor | None = None
-        self.target_system = sysid_wanted or 1
+        self.target_system = sysid_wanted or 1  # until one is taken
         self.target_component = 1
         self.autopilot_type: int | None = None
         self.custom_mode: int | None = None
@@ -97,12 +113,52 @@ class AutopilotState:
             and msg.get_srcComponent() == self.target_component
         )
 
+    def waiting(self) -> str | None:
+        """Why no autopilot is taken yet, naming what is heard and the setting that decides (None: taken)."""
+        if self.flavor is not None:
+            return None
+        if not self.heard:
+            return "no autopilot heartbeat heard"
+        heard = ", ".join(describe_source(src, kind) for src, kind in sorted(self.heard.items()))
+        ids = ", ".join(str(i) for i in sorted({src[0] for src in self.heard}))
+        if self.sysid_wanted:
+            return (
+                f"no autopilot with system id {self.sysid_wanted} (--sysid / [link] sysid), but heard "
+                f"{heard}: set --sysid {ids} if that is the vehicle"
+            )
+        if len(self.heard) > 1:
+            return (
+                f"{len(self.heard)} autopilots on the link: {heard}; not choosing one: set --sysid "
+                f"([link] sysid) to one of {ids}"
+            )
+        return f"heard {heard}: taken at its next heartbeat if it is the only autopilot on the link"
+
+    def _chosen(self, src: tuple[int, int], new: bool) -> bool:
+        if self.sysid_wanted is None:
+            return not new and len(self.heard) == 1
+        return not self.sysid_wanted or src[0] == self.sysid_wanted
+
     def _is_autopilot_heartbeat(self, msg) -> bool:
         if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID or msg.type in _NOT_AUTOPILOT_TYPES:
             return False
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        new = src not in self.heard
+        self.heard[src] = (msg.type, msg.autopilot)
         if self.flavor is not None:
+            if new:
+                self._event(
+                    f"another autopilot on the link: {describe_source(src, self.heard[src])}; talking to "
+                    f"{self.target_system}/{self.target_component} only",
+                    logging.WARNING,
+                )
             return self.is_autopilot(msg)
-        return not self.sysid_wanted or msg.get_srcSystem() == self.sysid_wanted
+        if self._chosen(src, new):
+            return True
+        why = self.waiting()
+        if why != self._waiting_said and (self.sysid_wanted or len(self.heard) > 1):
+            self._event(why)
+        self._waiting_said = why
+        return False
 
     # --- feeding ---------------------------------------------------------------------------------
     def feed(self, msg) -> Fed:
@@ -186,4 +242,4 @@ class AutopilotState:
         return Fed(reboot=reboot, stamp=t)
 
 
-__all__ = ["AutopilotState", "Fed", "REBOOT_BACKSTEP_S"]
+__all__ = ["AutopilotState", "Fed", "REBOOT_BACKSTEP_S", "describe_source"]

@@ -9,7 +9,7 @@ from tests.companion.scripted import ScriptedAutopilot
 
 
 def make(flavor="ardupilot", log_path=None, ap_kw=None, **ov):
-    sections = {"planner": {"name": "gaussian"}}
+    sections = {"planner": {"name": "gaussian"}, "link": {"sysid": 1}}  # the scripted autopilot's
     for key, value in ov.items():
         section, k = key.split("__")
         sections.setdefault(section, {})[k] = value

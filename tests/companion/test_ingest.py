@@ -199,3 +199,47 @@ def test_an_old_rangefinder_sample_is_stale_not_a_reboot():
     assert ing.rejected["stale"] == 1 and ing.reboots == 0 and not ing.pop_reboot()
     assert ing.decode(wire(mav.MAVLink_attitude_message(5_000, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
     assert ing.reboots == 1 and ing.pop_reboot()
+
+
+@pytest.mark.parametrize(
+    ("orient", "q_deg", "tilt_deg", "said"),
+    [
+        # PX4 SIH / ArduPilot's default RNGFND1_ORIENT 25: down, against a 45 deg mount
+        (
+            25,
+            None,
+            45.0,
+            "orientation 25: its beam is tilted 0.0 deg from down toward the nose (0.0 deg sideways)",
+        ),
+        (39, None, 45.0, None),  # PITCH_315: 45 deg forward-down, as configured
+        (39, None, 40.0, "orientation 39: its beam is tilted 45.0 deg"),  # 5 deg off: more than 3
+        (39, None, 43.0, None),  # 2 deg off: within TILT_TOLERANCE_DEG
+        (
+            2,
+            None,
+            0.0,
+            "orientation 2: its beam is tilted 0.0 deg from down toward the nose (90.0 deg sideways)",
+        ),
+        (100, 30.0, 45.0, "orientation 100 (quaternion): its beam is tilted 30.0 deg"),
+        (100, 45.0, 45.0, None),
+    ],
+)
+def test_a_reported_orientation_that_contradicts_tilt_deg_is_named_and_decoded_as_reported(
+    orient, q_deg, tilt_deg, said
+):
+    q = (0, 0, 0, 0) if q_deg is None else tilt_quaternion(math.radians(q_deg))
+    ing = Ingest(IngestConfig(tilt_deg=tilt_deg))
+    r = ing.decode(wire(dist(orient=orient, q=q)))
+    assert r is not None  # decoded as reported: what run does about it is [ingest] orientation_mismatch's
+    if said is None:
+        assert ing.orientation_mismatch is None
+    else:
+        assert said in ing.orientation_mismatch, ing.orientation_mismatch
+        assert ing.orientation_mismatch.endswith(f"but [mission] tilt_deg = {tilt_deg:g} (--tilt-deg)")
+
+
+def test_tilt_override_never_contradicts_and_the_setting_is_checked():
+    ing = Ingest(IngestConfig(tilt_deg=45.0, tilt_override=True))
+    assert ing.decode(wire(dist(orient=25, q=(0, 0, 0, 0)))) is not None and ing.orientation_mismatch is None
+    with pytest.raises(ValueError, match="orientation_mismatch must be one of"):
+        Ingest(IngestConfig(orientation_mismatch="ignore"))

@@ -491,3 +491,66 @@ def test_the_shortest_round_trip_of_the_last_answers_gives_the_offset():
     for _ in range(TIMESYNC_WINDOW):  # a latency that lasts (0.4 s up, none down) is in every answer
         answer(0.4, 0.0)
     assert clock.sync_rtt == pytest.approx(0.4) and clock.sync_offset == pytest.approx(-89.8)
+
+
+def _hb_from(end, sysid: int, autopilot=M.MAV_AUTOPILOT_PX4, mav_type=M.MAV_TYPE_QUADROTOR):
+    msg = M.MAVLink_heartbeat_message(mav_type, autopilot, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, 4, 3)
+    end.write(bytes(msg.pack(M.MAVLink(None, srcSystem=sysid, srcComponent=1))))
+
+
+def test_auto_takes_the_only_autopilot_at_its_second_heartbeat():
+    a, b = pipe_pair()
+    link = Link(b, sysid=None, clock=FakeClock())
+    assert link.waiting() == "no autopilot heartbeat heard"
+    _hb_from(a, 13)
+    link.poll()
+    assert link.flavor is None  # one heartbeat: another autopilot may still speak within its period
+    assert link.waiting() == (
+        "heard 13/1 (PX4, QUADROTOR): taken at its next heartbeat if it is the only autopilot on the link"
+    )
+    _hb_from(a, 13)
+    link.poll()
+    assert link.flavor is Flavor.PX4 and (link.target_system, link.target_component) == (13, 1)
+    assert link.waiting() is None and link.state == "connected"
+    # one that speaks up later is named, never taken
+    _hb_from(a, 4, autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA)
+    link.poll()
+    assert link.target_system == 13
+    assert link.pop_events()[-1][1] == (
+        "another autopilot on the link: 4/1 (ARDUPILOTMEGA, QUADROTOR); talking to 13/1 only"
+    )
+
+
+def test_auto_with_two_autopilots_takes_neither_and_names_sysid():
+    a, b = pipe_pair()
+    link = Link(b, sysid=None, clock=FakeClock())
+    for _ in range(5):
+        _hb_from(a, 1, autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA)
+        _hb_from(a, 2)
+        link.poll()
+    assert link.flavor is None and link.state == "waiting_autopilot"
+    said = (
+        "2 autopilots on the link: 1/1 (ARDUPILOTMEGA, QUADROTOR), 2/1 (PX4, QUADROTOR); not choosing one: "
+        "set --sysid ([link] sysid) to one of 1, 2"
+    )
+    assert link.waiting() == said
+    assert [text for _, text in link.pop_events()] == [said]  # said once, not every heartbeat
+    # nothing was asked of either: no stream request, no parameter read
+    sent = {m.get_type() for m in drain(a)}
+    assert sent == {"HEARTBEAT"}, sent
+
+
+def test_a_sysid_not_on_the_link_names_the_ones_heard_and_the_flag():
+    a, b = pipe_pair()
+    link = Link(b, sysid=1, clock=FakeClock())
+    for _ in range(3):
+        _hb_from(a, 13)
+        link.poll()
+    assert link.flavor is None
+    assert link.waiting() == (
+        "no autopilot with system id 1 (--sysid / [link] sysid), but heard 13/1 (PX4, QUADROTOR): "
+        "set --sysid 13 if that is the vehicle"
+    )
+    _hb_from(a, 1, autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA)  # the one asked for: taken at once
+    link.poll()
+    assert link.flavor is Flavor.ARDUPILOT and link.target_system == 1

@@ -156,7 +156,7 @@ def _flight(tmp_path, name, slow_sink, flavor="ardupilot", mode="position"):
     step = lambda x: 5.0 if 20 < x < 40 else 0.0  # noqa: E731
     offboard = "GUIDED" if flavor == "ardupilot" else "OFFBOARD"
     ap = ScriptedAutopilot(a, flavor=flavor, terrain=step, alt=40.0, mode=offboard, armed=True)
-    sections = {"planner": {"name": "gaussian"}, "mission": {"distance_m": 40.0}}
+    sections = {"planner": {"name": "gaussian"}, "mission": {"distance_m": 40.0}, "link": {"sysid": 1}}
     if mode == "attitude":
         sections["controller"] = {"name": "pid", "mode": "attitude"}
     wall = [0.0]  # the companion's clock runs with the script: the machine's load cannot make data stale
