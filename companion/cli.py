@@ -444,17 +444,20 @@ def cmd_run(args: argparse.Namespace) -> int:
         mismatch = c.pipeline.ingest.orientation_mismatch
         if mismatch is not None and last["mismatch"] is None:  # the sensor contradicts tilt_deg: once
             last["mismatch"] = mismatch
-            if cfg.ingest.orientation_mismatch == "refuse":
+            idle = c.state in ("connecting", "waiting_autopilot", "waiting_for_pilot", "link_lost")
+            if cfg.ingest.orientation_mismatch == "refuse" and idle:  # it commands nothing yet: refuse
                 refused.append(
                     f'refusing to fly: {mismatch}; [ingest] orientation_mismatch = "refuse": '
                     f"{MISMATCH_CHOICES}"
                 )
                 c.done = True
-            else:
-                text = (
-                    f"warning: {mismatch}; flying the reported orientation "
-                    '([ingest] orientation_mismatch = "warn")'
+            else:  # "warn"; or seen while commanding the vehicle, which is never dropped in the air
+                how = (
+                    'flying the reported orientation ([ingest] orientation_mismatch = "warn")'
+                    if cfg.ingest.orientation_mismatch == "warn"
+                    else f"seen while {c.state}: not stopping in flight (the in-flight checks stay)"
                 )
+                text = f"warning: {mismatch}; {how}"
                 _err(text)
                 c.link.statustext(text, MAV_SEVERITY_WARNING)
         waiting = c.link.waiting()

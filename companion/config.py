@@ -275,8 +275,8 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "reboot_back_s": ("s", "autopilot time going back by more = reboot"),
         "orientation_mismatch": (
             "",
-            "the sensor reports an orientation > 3 deg off [mission] tilt_deg: refuse (`run` stops, exit 2) "
-            "| warn (flies the reported one); tilt_override = true flies tilt_deg",
+            "the sensor reports an orientation > 3 deg off [mission] tilt_deg: refuse (`run` does not start "
+            "flying: exit 2) | warn (flies the reported one); tilt_override = true flies tilt_deg",
             one_of("refuse", "warn"),
         ),
     },

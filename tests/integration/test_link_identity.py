@@ -70,3 +70,18 @@ def test_run_refuses_a_sensor_orientation_that_contradicts_tilt_deg_or_warns_by_
         assert "flying the reported orientation" in p.stderr and p.returncode != 2
         p = _run(port, "--tilt-deg", "0")  # what it reports is what is configured: nothing said
         assert "rangefinder reports" not in p.stderr and p.returncode != 2, p.stderr
+
+
+def test_a_contradicting_orientation_seen_in_flight_is_said_and_the_vehicle_never_dropped(tmp_path):
+    port = free_port()
+    with Procs(tmp_path) as procs:
+        # airborne in GUIDED: the companion engages at once; 8 s in, the sensor starts reporting PITCH_270
+        procs.start("sitl", _sitl(port, "--start-airborne", "--rf-fault", "wrong_orientation@8+999"))
+        p = _run(port, "--distance", "1000", max_wall=25.0)
+    err = p.stderr
+    assert "engaged" in err, err
+    said = next((ln for ln in err.splitlines() if "the rangefinder reports orientation 25" in ln), "")
+    assert said.startswith("companion: warning: ") and "not stopping in flight" in said, err
+    # engaged, or (on a loaded machine) holding for fresh data: commanding the vehicle either way
+    assert "seen while engaged:" in said or "seen while stale:" in said, said
+    assert p.returncode != 2 and "refusing to fly" not in err
