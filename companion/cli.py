@@ -444,14 +444,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         mismatch = c.pipeline.ingest.orientation_mismatch
         if mismatch is not None and last["mismatch"] is None:  # the sensor contradicts tilt_deg: once
             last["mismatch"] = mismatch
-            idle = c.state in ("connecting", "waiting_autopilot", "waiting_for_pilot", "link_lost")
-            if cfg.ingest.orientation_mismatch == "refuse" and idle:  # it commands nothing yet: refuse
+            # not following terrain yet (an auto take-off is the autopilot's own climb): refuse to start
+            idle = c.state in ("connecting", "waiting_autopilot", "takeoff", "waiting_for_pilot", "link_lost")
+            if cfg.ingest.orientation_mismatch == "refuse" and idle:
                 refused.append(
                     f'refusing to fly: {mismatch}; [ingest] orientation_mismatch = "refuse": '
                     f"{MISMATCH_CHOICES}"
                 )
                 c.done = True
-            else:  # "warn"; or seen while commanding the vehicle, which is never dropped in the air
+            else:  # "warn"; or seen while following terrain: the vehicle is never dropped in the air
                 how = (
                     'flying the reported orientation ([ingest] orientation_mismatch = "warn")'
                     if cfg.ingest.orientation_mismatch == "warn"

@@ -276,7 +276,7 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "orientation_mismatch": (
             "",
             "the sensor reports an orientation > 3 deg off [mission] tilt_deg: refuse (`run` does not start "
-            "flying: exit 2) | warn (flies the reported one); tilt_override = true flies tilt_deg",
+            "following terrain: exit 2) | warn (flies the reported one); tilt_override = true flies tilt_deg",
             one_of("refuse", "warn"),
         ),
     },

@@ -18,11 +18,11 @@ message reports: beam = (sin tilt, 0, cos tilt). Without it, a reported beam mor
 ``TILT_TOLERANCE_DEG`` from ``tilt_deg`` (forward or sideways) contradicts the configuration: the
 first such sample's description is kept in ``Ingest.orientation_mismatch`` and the sample decoded as
 reported; ``IngestConfig.orientation_mismatch`` says what ``companion run`` does about it ("refuse":
-it does not start flying, exit 2 -- seen while it already commands the vehicle, it says so and never drops
-it in the air; "warn": it flies the reported orientation), ``companion check`` fails or warns the same way.
-ArduPilot reports its ``RNGFND1_ORIENT`` (documented values 0-7 = horizontal, 24 up, 25 down; a
-45 deg mount is 39 PITCH_315, outside that list), PX4 SIH 25: a tilted sensor reported as down needs
-``tilt_override = true``.
+it does not start following terrain, exit 2 -- seen while it already does, it says so and never drops
+the vehicle in the air; "warn": it flies the reported orientation); ``companion check`` fails or warns
+the same way. ArduPilot reports its ``RNGFND1_ORIENT`` (documented values 0-7 horizontal, 24 up, 25
+down; ArduCopter 4.7 also takes 39, PITCH_315, a 45 deg forward-down mount, and then reports 39), PX4
+SIH 25: a tilted sensor reported as down needs ``tilt_override = true``.
 
 Time and staleness
 ------------------
