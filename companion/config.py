@@ -95,12 +95,6 @@ class LinkConfig:
         "0 = the first heard",
         check=Check(lambda v: v == "auto" or (isinstance(v, int) and 0 <= v <= 255), '"auto" or in 0..255'),
     )
-
-    @property
-    def vehicle_sysid(self) -> int | None:
-        """``sysid`` as the link takes it: None = auto."""
-        return None if self.sysid == "auto" else self.sysid
-
     heartbeat_hz: float = key(1.0, unit="Hz", doc="own HEARTBEAT rate (autopilot time)", check=POSITIVE)
     link_timeout_s: float = key(
         3.0, unit="s", doc="no autopilot heartbeat this long (local time) = link lost", check=POSITIVE
@@ -117,6 +111,11 @@ class LinkConfig:
         doc="with `sitl --lockstep`: answer every LOCAL_POSITION_NED "
         "(a TIMESYNC request when no setpoint is due)",
     )
+
+    @property
+    def vehicle_sysid(self) -> int | None:
+        """``sysid`` as the link takes it: None = auto."""
+        return None if self.sysid == "auto" else self.sysid
 
 
 @dataclass(frozen=True, slots=True)

@@ -30,6 +30,7 @@ _NOT_AUTOPILOT_TYPES = {
     mavlink.MAV_TYPE_ANTENNA_TRACKER,
 }
 _TIMED_TYPES = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR", "SYSTEM_TIME", "GLOBAL_POSITION_INT")
+HEARD_SHOWN = 5  # autopilots named in a waiting message (a hostile link may forge many)
 REBOOT_BACKSTEP_S = 0.05  # time_boot_ms going back more than this on one message type = reboot
 
 
@@ -119,8 +120,10 @@ class AutopilotState:
             return None
         if not self.heard:
             return "no autopilot heartbeat heard"
-        heard = ", ".join(describe_source(src, kind) for src, kind in sorted(self.heard.items()))
-        ids = ", ".join(str(i) for i in sorted({src[0] for src in self.heard}))
+        items = sorted(self.heard.items())
+        heard = ", ".join(describe_source(src, kind) for src, kind in items[:HEARD_SHOWN])
+        heard += f" and {len(items) - HEARD_SHOWN} more" if len(items) > HEARD_SHOWN else ""
+        ids = ", ".join(str(i) for i in sorted({src[0] for src, _ in items[:HEARD_SHOWN]}))
         if self.sysid_wanted:
             return (
                 f"no autopilot with system id {self.sysid_wanted} (--sysid / [link] sysid), but heard "

@@ -554,3 +554,15 @@ def test_a_sysid_not_on_the_link_names_the_ones_heard_and_the_flag():
     _hb_from(a, 1, autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA)  # the one asked for: taken at once
     link.poll()
     assert link.flavor is Flavor.ARDUPILOT and link.target_system == 1
+
+
+def test_a_link_full_of_forged_autopilots_is_named_in_a_bounded_line():
+    a, b = pipe_pair()
+    link = Link(b, sysid=None, clock=FakeClock())
+    for sysid in range(10, 18):  # eight "autopilots"
+        _hb_from(a, sysid)
+    link.poll()
+    said = link.waiting()
+    assert said.startswith("8 autopilots on the link: 10/1 (PX4, QUADROTOR), 11/1") and link.flavor is None
+    assert "14/1 (PX4, QUADROTOR) and 3 more; not choosing one" in said and "15/1" not in said
+    assert said.endswith("set --sysid ([link] sysid) to one of 10, 11, 12, 13, 14")
