@@ -4,7 +4,9 @@
 behaviour that differs between autopilots: what is refused and with which text and result, how a setpoint
 is read and tracked, which timeouts apply. The state machine in ``sitl.autopilot.core`` asks its
 ``Autopilot.rules`` (one instance per vehicle, so a flavor may keep its own state, e.g. PX4's offboard
-stream clock) and never branches on the flavor itself. ``sitl.autopilot.ardupilot`` and
+stream clock) and never branches on the flavor itself. The layers depend one way: ``core`` imports this
+module, never the reverse; what the rules may read and call on the vehicle is :class:`Vehicle` below,
+which ``core.Autopilot`` provides. ``sitl.autopilot.ardupilot`` and
 ``sitl.autopilot.px4`` are the two implementations.
 """
 
@@ -12,12 +14,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar, Protocol
 
 from sitl.autopilot import protocol as P
-
-if TYPE_CHECKING:
-    from sitl.autopilot.core import Autopilot
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,6 +80,35 @@ class Flavor:
         return default if v is None or not math.isfinite(v) else v
 
 
+class Vehicle(Protocol):
+    """The vehicle as the rules see it (``sitl.autopilot.core.Autopilot`` provides it): its state and the
+    small internal API the rules call."""
+
+    flavor: Flavor
+    params: dict[str, float]
+    mode: Mode
+    armed: bool
+    landed: bool
+    failsafe: bool
+    crashed: bool
+    ekf_ready: bool
+    t: float
+    target: AxisTarget | None
+    target_t: float
+    attitude_target_t: float | None
+    guided_timed_out: bool
+    hold_x: float
+    hold_alt: float
+
+    def text(self, severity: int, text: str) -> None: ...
+    def ack(self, command: int, result: int, src: tuple[int, int]) -> None: ...
+    def set_mode(self, mode: Mode, reason: str = "") -> None: ...
+    def start_takeoff(self, rel_alt: float) -> None: ...
+    def end_setpoint(self, why: str) -> None: ...
+    def alt_toward(self, dt: float, alt_target: float, vz_ff: float) -> tuple[float, float]: ...
+    def alt_climb(self, dt: float, vz_up: float) -> tuple[float, float]: ...
+
+
 class Rules:
     """What one autopilot does where the others differ. Subclasses set the class attributes and implement
     the methods; ``self.ap`` is the vehicle (its state and its small internal API: ``text``, ``ack``,
@@ -117,7 +145,7 @@ class Rules:
     armed_text: ClassVar[str]
     land_complete_text: ClassVar[str]
 
-    def __init__(self, ap: Autopilot):
+    def __init__(self, ap: Vehicle):
         self.ap = ap
 
     # ---- identity and status
