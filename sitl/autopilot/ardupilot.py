@@ -38,6 +38,9 @@ class ArduPilotRules(Rules):
     quiet_until_asked = True  # ArduCopter 4.7: every SRn_ stream rate defaults to 0
     restores_armed_after_reset = True  # hal.util->was_watchdog_armed(): armed state from persistent data
     armed_text = "Arming motors"
+    # GCS_MAVLINK::set_mavlink_message_id_interval: no ap_message for the id -> a text and DENIED (measured
+    # on ArduCopter 4.7 SITL: docs/conformance.md)
+    unknown_interval = ("No ap_message for mavlink id ({mid})", P.DENIED)
     land_complete_text = "Land complete"
 
     def init_params(self, params, cfg, preset) -> None:

@@ -304,8 +304,14 @@ class Autopilot:
             self._request_mode(self.rules.rtl_mode, command, src)
         elif command == P.CMD_SET_MESSAGE_INTERVAL:
             mid, interval = int(p[0]), p[1]
-            self.streams.set_interval(mid, interval)
-            self.ack(command, P.ACCEPTED, src)
+            if mid in REQUESTABLE or mid in self.streams.defaults:
+                self.streams.set_interval(mid, interval)
+                self.ack(command, P.ACCEPTED, src)
+            else:  # a message this autopilot has no stream for
+                text, result = self.rules.unknown_interval
+                if text:
+                    self.text(P.SEV_INFO, text.format(mid=mid))
+                self.ack(command, result, src)
         elif command == P.CMD_GET_MESSAGE_INTERVAL:
             self.ack(command, P.ACCEPTED, src)
             self.outbox.append(MessageInterval(int(p[0]), self.streams.interval_us(int(p[0]))))

@@ -61,6 +61,9 @@ class Px4Rules(Rules):
     bad_frame_stops = False
     attitude_required = False
     arm_refused_result = P.TEMPORARILY_REJECTED
+    # MavlinkReceiver::set_message_interval: no stream of that id -> PX4_ERROR -> FAILED, no text (measured
+    # on PX4 1.17 SIH: docs/conformance.md)
+    unknown_interval = ("", P.FAILED)
     default_streams = {
         MSG_LINK_NODE_STATUS: 1.0,
         MSG_TIME_ESTIMATE_TO_TARGET: 1.0,

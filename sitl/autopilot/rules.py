@@ -140,6 +140,9 @@ class Rules:
     bad_frame_stops: ClassVar[bool] = True  # an unsupported frame stops the vehicle (else: message dropped)
     attitude_required: ClassVar[bool] = True  # SET_ATTITUDE_TARGET with the attitude ignored is rejected
     arm_refused_result: ClassVar[int] = P.FAILED
+    # SET_MESSAGE_INTERVAL of a message id it has no stream for: (STATUSTEXT or "", MAV_RESULT); the text
+    # may name the id as {mid}
+    unknown_interval: ClassVar[tuple[str, int]] = ("", P.FAILED)
     mode_refusal_severity: ClassVar[int] = P.SEV_CRITICAL
     disarm_refused: ClassVar[tuple[str, int]]  # (text, result) of a disarm while flying
     armed_text: ClassVar[str]
