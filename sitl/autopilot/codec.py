@@ -442,8 +442,12 @@ class Codec:
         if mid == SYSTEM_TIME:
             m = mav.system_time_encode(0, ms)
         elif mid == AUTOPILOT_VERSION:
+            # PX4 announces that its integer parameters travel bytewise (measured: docs/conformance.md)
+            bytewise = (
+                mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if ap.rules.int_params_bytewise else 0
+            )
             m = mav.autopilot_version_encode(
-                CAPABILITIES,
+                CAPABILITIES | bytewise,
                 ap.flavor.flight_sw_version,
                 0,
                 0,

@@ -64,7 +64,15 @@ class Px4Rules(Rules):
     # MavlinkReceiver::set_message_interval: no stream of that id -> PX4_ERROR -> FAILED, no text (measured
     # on PX4 1.17 SIH: docs/conformance.md)
     unknown_interval = ("", P.FAILED)
+    # what PX4 1.17 streams unasked on its onboard link (mavlink -m onboard; measured on SIH:
+    # docs/conformance.md), of the messages emulated here
     default_streams = {
+        P.MSG_ATTITUDE: 100.0,
+        P.MSG_LOCAL_POSITION_NED: 30.0,
+        P.MSG_GLOBAL_POSITION_INT: 50.0,
+        P.MSG_SYS_STATUS: 5.0,
+        P.MSG_EXTENDED_SYS_STATE: 5.0,
+        P.MSG_ALTITUDE: 10.0,
         MSG_LINK_NODE_STATUS: 1.0,
         MSG_TIME_ESTIMATE_TO_TARGET: 1.0,
         MSG_CURRENT_EVENT_SEQUENCE: 1.0,
@@ -123,7 +131,8 @@ class Px4Rules(Rules):
     def mode_refusal(self, custom_mode: int, mode: Mode | None) -> tuple[str, int] | None:
         ap = self.ap
         if mode is None:
-            return f"Unknown mode {custom_mode:#x}", P.DENIED
+            # PX4 1.17 answers a mode it does not have TEMPORARILY_REJECTED (measured: docs/conformance.md)
+            return f"Unknown mode {custom_mode:#x}", P.TEMPORARILY_REJECTED
         if mode.needs_position and not ap.ekf_ready:
             return "Switching to " + mode.name + " is currently not available", P.TEMPORARILY_REJECTED
         if mode.kind == "offboard" and not ap.landed and self.stream_age(ap.t) < OFFBOARD_AIR_S:
@@ -248,17 +257,18 @@ PX4 = Flavor(
         "COM_DISARM_PRFLT": Param(10.0, P.REAL32),  # s
         "COM_DISARM_LAND": Param(2.0, P.REAL32),  # s
         "MPC_TKO_SPEED": Param(1.5, P.REAL32),  # m/s
-        "RTL_RETURN_ALT": Param(60.0, P.REAL32),  # m
+        "RTL_RETURN_ALT": Param(30.0, P.REAL32),  # m (PX4 1.17 SIH reports 30: docs/conformance.md)
         "MPC_THR_HOVER": Param(0.5, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "MPC_TILTMAX_AIR": Param(45.0, P.REAL32),  # deg, replaced by the preset's tilt limit
         "MPC_Z_VEL_MAX_UP": Param(3.0, P.REAL32),  # m/s (= max_climb_mps below)
-        "MPC_Z_VEL_MAX_DN": Param(1.0, P.REAL32),  # m/s (= max_descent_mps below)
+        "MPC_Z_VEL_MAX_DN": Param(1.5, P.REAL32),  # m/s (= max_descent_mps below; PX4 1.17 reports 1.5)
         "MAV_SYS_ID": Param(1, P.INT32),
     },
-    flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 0,
+    # type 64 FIRMWARE_VERSION_TYPE_ALPHA: what PX4 1.17 main reports (measured: docs/conformance.md)
+    flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 64,
     takeoff_speed_mps=1.5,
     max_climb_mps=3.0,  # MPC_Z_VEL_MAX_UP
-    max_descent_mps=1.0,  # MPC_Z_VEL_MAX_DN
+    max_descent_mps=1.5,  # MPC_Z_VEL_MAX_DN
     accel_z_mps2=3.0,  # MPC_ACC_DOWN_MAX
     return_speed_mps=5.0,
 )

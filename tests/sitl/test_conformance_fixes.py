@@ -32,3 +32,49 @@ def test_message_interval_of_a_message_it_has_no_stream_for(flavor, result, text
     assert [a.result for a in r.cmd(SET_MESSAGE_INTERVAL, 30, 50_000)] == [0]
     got = [m for m in r.run(1.0) if m.get_type() == "ATTITUDE"]
     assert len(got) == 20
+
+
+REQUEST_MESSAGE, AUTOPILOT_VERSION = 512, 148
+BYTEWISE = 16  # MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+
+
+@pytest.mark.parametrize(
+    ("flavor", "version", "bytewise"),
+    [("ardupilot", (4, 7, 0, 0), 0), ("px4", (1, 17, 0, 64), BYTEWISE)],  # PX4 main: ALPHA (64)
+)
+def test_autopilot_version_says_how_integer_parameters_travel(flavor, version, bytewise):
+    r = Rig(flavor=flavor)
+    r.run(0.1)
+    r.cmd(REQUEST_MESSAGE, AUTOPILOT_VERSION, wait=0.05)
+    (av,) = [m for m in r.seen if m.get_type() == "AUTOPILOT_VERSION"]
+    v = av.flight_sw_version
+    assert (v >> 24, v >> 16 & 255, v >> 8 & 255, v & 255) == version
+    assert av.capabilities & BYTEWISE == bytewise
+
+
+def _param(r: Rig, name: str) -> float:
+    r.c.param_request_read_send(1, 1, name.encode(), -1)
+    (pv,) = [m for m in r.run(0.05) if m.get_type() == "PARAM_VALUE"]
+    return pv.param_value
+
+
+def test_px4_descent_limit_and_return_altitude_are_px4_1_17s():
+    r = Rig(flavor="px4")
+    r.run(0.1)
+    assert (_param(r, "MPC_Z_VEL_MAX_DN"), _param(r, "RTL_RETURN_ALT")) == (1.5, 30.0)
+
+
+def test_px4_answers_a_mode_it_does_not_have_temporarily_rejected():
+    r = Rig(flavor="px4")
+    r.run(0.1)
+    assert [a.result for a in r.cmd(176, 1, 15, 0)] == [0, 1]  # the receiver's ACCEPTED, then the verdict
+
+
+def test_px4_streams_its_onboard_link_defaults_unasked():
+    r = Rig(flavor="px4")
+    got = r.run(2.0)
+    per_s = {k: sum(1 for m in got if m.get_type() == k) / 2.0 for k in ("ATTITUDE", "LOCAL_POSITION_NED",
+             "GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE", "ALTITUDE")}  # fmt: skip
+    # measured on PX4 1.17 SIH: 100, 30, 46 (50), 5, 5, 10 Hz; here in whole 10 ms periods (30 Hz: every 3rd)
+    assert per_s == {"ATTITUDE": 100, "LOCAL_POSITION_NED": 33.5, "GLOBAL_POSITION_INT": 50, "SYS_STATUS": 5,
+                     "EXTENDED_SYS_STATE": 5, "ALTITUDE": 10}  # fmt: skip

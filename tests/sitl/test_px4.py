@@ -204,9 +204,10 @@ def test_offboard_position_target_from_hover_up_and_down_within_limits():
     vmax, _, amax = _fly_and_watch(r, 14.0, lambda: sp_dc3(r, 40.0))
     assert vmax <= 3.0 * 1.05 and amax <= 40.5
     assert r.tr.alt == pytest.approx(40.0, abs=0.2)
-    _, vmin, _ = _fly_and_watch(r, 5.0, lambda: sp_dc3(r, 30.0))  # down: MPC_Z_VEL_MAX_DN (1 m/s)
-    assert -1.0 * 1.05 <= vmin <= -0.95
-    assert r.tr.alt == pytest.approx(40.0 - 1.0 * 5.0, abs=0.5)
+    # down: MPC_Z_VEL_MAX_DN, 1.5 m/s as real PX4 1.17 reports it (docs/conformance.md)
+    _, vmin, _ = _fly_and_watch(r, 5.0, lambda: sp_dc3(r, 30.0))
+    assert -1.5 * 1.05 <= vmin <= -1.5 * 0.95
+    assert r.tr.alt == pytest.approx(40.0 - 1.5 * 5.0, abs=0.5)
     r.run(7.0, lambda: sp_dc3(r, 30.0))
     assert r.tr.alt == pytest.approx(30.0, abs=0.2)
 
