@@ -35,6 +35,9 @@ class ArduPilotRules(Rules):
     disarm_refused = ("Disarm: not landed", P.FAILED)
     mode_refusal_severity = P.SEV_WARNING  # Copter::mode_change_failed, notify_no_such_mode
     data_streams = True  # GCS_MAVLINK::handle_request_data_stream
+    # GCS_MAVLINK::update_receive: a TIMESYNC request every 10 s on every non-private link, asked or not
+    # ("for data collection"; measured at 0.1 Hz on ArduCopter 4.7 SITL: docs/conformance.md)
+    timesync_request_s = 10.0
     quiet_until_asked = True  # ArduCopter 4.7: every SRn_ stream rate defaults to 0
     restores_armed_after_reset = True  # hal.util->was_watchdog_armed(): armed state from persistent data
     armed_text = "Arming motors"
@@ -98,7 +101,7 @@ class ArduPilotRules(Rules):
         if not ap.ekf_ready:
             return "PreArm: Need Position Estimate"
         if not ap.mode.armable:
-            return "Arm: Mode not armable"
+            return f"Arm: {ap.mode.name} mode not armable"  # AP_Arming_Copter: the mode's name()
         return None
 
     def takeoff(self, p: tuple, src) -> None:
@@ -223,9 +226,11 @@ ARDUPILOT = Flavor(
         "RNGFND1_MAX": Param(70.0, P.REAL32),  # m
         "RTL_ALT": Param(1500, P.INT32),  # cm
         "WPNAV_SPEED_UP": Param(250, P.REAL32),  # cm/s
-        "PILOT_SPEED_UP": Param(250, P.INT32),  # cm/s
-        "PILOT_SPEED_DN": Param(150, P.INT32),  # cm/s
-        "ANGLE_MAX": Param(4500, P.INT32),  # cdeg, replaced by the preset's tilt limit
+        "WPNAV_ACCEL_Z": Param(100, P.REAL32),  # cm/s^2 (= accel_z_mps2 below; ArduCopter 4.7's default)
+        # ArduCopter 4.7 (measured: docs/conformance.md): AP_Int16, PILOT_SPEED_DN 0 = use PILOT_SPEED_UP
+        "PILOT_SPEED_UP": Param(250, P.INT16),  # cm/s
+        "PILOT_SPEED_DN": Param(0, P.INT16),  # cm/s
+        "ANGLE_MAX": Param(4500, P.INT16),  # cdeg, replaced by the preset's tilt limit
         "MOT_THST_HOVER": Param(0.35, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "SYSID_THISMAV": Param(1, P.INT32),
         "FENCE_ENABLE": Param(0, P.INT8),  # ArduCopter's default: no fence

@@ -140,6 +140,7 @@ class Autopilot:
         self._att: tuple[float, float] | None = None  # (pitch rad, thrust 0..1)
         self._att_t = -math.inf
         self.guided_timed_out = False
+        self._timesync_t = 0.0  # the autopilot's last own TIMESYNC request (rules.timesync_request_s)
         self._takeoff_alt: float | None = None
         self._alt_ref = self.home_alt  # m, ramped altitude reference (take-off / land / climb-rate modes)
         self._accel_ff = 0.0
@@ -541,6 +542,10 @@ class Autopilot:
         self.t = t
         self._truth = truth
         self.landed = landed
+        every = self.rules.timesync_request_s
+        if every > 0 and t - self._timesync_t > every:
+            self._timesync_t = t
+            self.outbox.append(TimesyncOut(0, int(t * 1e9)))
         if not self.armed:
             self.thrust_cmd = 0.0
             return 0.0, 0.0

@@ -133,6 +133,7 @@ class Rules:
     sends_events: ClassVar[bool] = (
         False  # every STATUSTEXT also goes out as an EVENT (PX4's events interface)
     )
+    timesync_request_s: ClassVar[float] = 0.0  # s between the autopilot's own TIMESYNC requests; 0: none
     acks_mode_twice: ClassVar[bool] = False  # an immediate ACCEPTED before the mode change's verdict
     # setpoints outside the guided mode: counted and rejected (ArduPilot), or kept quietly (PX4 keeps
     # the stream for its offboard checks)

@@ -64,10 +64,46 @@ def test_px4_descent_limit_and_return_altitude_are_px4_1_17s():
     assert (_param(r, "MPC_Z_VEL_MAX_DN"), _param(r, "RTL_RETURN_ALT")) == (1.5, 30.0)
 
 
+@pytest.mark.parametrize("mode", [("RTL", 6), ("LAND", 9)])
+def test_ardupilot_names_the_mode_it_will_not_arm_in(mode):
+    name, number = mode
+    r = Rig()
+    r.run(1.1)  # the estimate is ready
+    assert r.cmd(176, 1, number)[0].result == 0
+    assert r.cmd(400, 1)[0].result == 4  # FAILED
+    assert f"Arm: {name} mode not armable" in r.texts()
+
+
 def test_px4_answers_a_mode_it_does_not_have_temporarily_rejected():
     r = Rig(flavor="px4")
     r.run(0.1)
     assert [a.result for a in r.cmd(176, 1, 15, 0)] == [0, 1]  # the receiver's ACCEPTED, then the verdict
+
+
+def test_ardupilot_pilot_speed_and_angle_parameters_are_int16_and_descent_defaults_to_climb():
+    r = Rig()
+    r.run(0.1)
+    got = {}
+    for name in ("ANGLE_MAX", "PILOT_SPEED_UP", "PILOT_SPEED_DN", "WPNAV_ACCEL_Z"):
+        r.c.param_request_read_send(1, 1, name.encode(), -1)
+        (pv,) = [m for m in r.run(0.05) if m.get_type() == "PARAM_VALUE"]
+        got[name] = (pv.param_type, pv.param_value)
+    int16, real32 = 4, 9  # MAV_PARAM_TYPE
+    assert [t for t, _ in got.values()] == [int16, int16, int16, real32]
+    assert (got["PILOT_SPEED_UP"][1], got["PILOT_SPEED_DN"][1], got["WPNAV_ACCEL_Z"][1]) == (250, 0, 100)
+
+
+def test_ardupilot_sends_its_own_timesync_request_every_10_s_unasked():
+    r = Rig(flavor="ardupilot", streams_until_asked=True)
+    got = [(m.tc1, m.ts1) for m in r.run(35.0) if m.get_type() == "TIMESYNC"]
+    # requests (tc1 = 0) stamped with the autopilot's clock, a little over 10 s apart
+    assert [tc1 for tc1, _ in got] == [0, 0, 0]
+    stamps = [ts1 * 1e-9 for _, ts1 in got]
+    assert 10.0 < stamps[0] <= 10.02
+    gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    assert all(10.0 < g <= 10.02 for g in gaps)  # one 10 ms period late at most
+    px4 = Rig(flavor="px4")
+    assert not [m for m in px4.run(11.0) if m.get_type() == "TIMESYNC"]
 
 
 def test_px4_streams_its_onboard_link_defaults_unasked():
