@@ -239,6 +239,6 @@ ARDUPILOT = Flavor(
     takeoff_speed_mps=2.5,
     max_climb_mps=2.5,
     max_descent_mps=1.5,
-    accel_z_mps2=2.5,  # WPNAV_ACCEL_Z 250 cm/s^2
+    accel_z_mps2=1.0,  # WPNAV_ACCEL_Z 100 cm/s^2
     return_speed_mps=10.0,
 )

@@ -243,7 +243,7 @@ class Autopilot:
         tr = self._truth
         alt = tr.alt if tr is not None else self.home_alt
         self._takeoff_alt = self.home_alt + rel_alt
-        self._alt_ref = alt
+        self._alt_ref, self._alt_ref_v = alt, 0.0
         self.hold_x = tr.x if tr is not None else self.home_x
         self.hold_alt = self._takeoff_alt
         self.target = None
@@ -569,9 +569,10 @@ class Autopilot:
         elif kind == "althold":
             pitch_cmd = 0.0
         elif self._takeoff_alt is not None:
-            climb = fv.takeoff_speed_mps
-            self._alt_ref = min(self._alt_ref + climb * dt, self._takeoff_alt)
-            alt_t, climb_ff = self._alt_ref, (climb if self._alt_ref < self._takeoff_alt else 0.0)
+            # the take-off altitude as a position target: accelerated and braked at the flavor's vertical
+            # acceleration, at most the take-off speed (ArduCopter's take-off is a pos_control target at
+            # WPNAV_SPEED_UP / WPNAV_ACCEL_Z; measured 10.9 s to 19.5 m on ArduCopter 4.7 SITL)
+            alt_t, climb_ff = self.alt_toward(dt, self._takeoff_alt, 0.0, max_up=fv.takeoff_speed_mps)
             if truth.alt >= self._takeoff_alt - TAKEOFF_DONE_M:
                 self.hold_alt = alt_t = self._takeoff_alt
                 self._takeoff_alt = None
@@ -637,7 +638,9 @@ class Autopilot:
         self._alt_ref_v = v
         return self._alt_ref, v
 
-    def alt_toward(self, dt: float, alt_target: float, vz_ff: float) -> tuple[float, float]:
+    def alt_toward(
+        self, dt: float, alt_target: float, vz_ff: float, max_up: float | None = None
+    ) -> tuple[float, float]:
         """Move the altitude reference toward a position target: (reference m, its climb rate m/s).
 
         Both autopilots turn a position error into a *velocity* demand and limit it: PX4's
@@ -650,6 +653,7 @@ class Autopilot:
         """
         fv = self.flavor
         a = fv.accel_z_mps2
+        up = fv.max_climb_mps if max_up is None else min(max_up, fv.max_climb_mps)
         e = alt_target - (self._alt_ref + vz_ff * dt)  # what the feed-forward alone would leave
         ae = abs(e)
         corr = min(ae / dt, math.sqrt(2.0 * a * ae))
@@ -657,10 +661,10 @@ class Autopilot:
         if ae > ALT_SYNC_M:  # closing a gap: the reference also accelerates at most at the braking rate
             v0 = self._alt_ref_v
             v = min(max(v, v0 - a * dt), v0 + a * dt)
-            v = min(max(v, -fv.max_descent_mps), fv.max_climb_mps)
+            v = min(max(v, -fv.max_descent_mps), up)
             self._accel_ff = (v - v0) / dt  # so the PID does not lag the shaped reference and overshoot
         else:
-            v = min(max(v, -fv.max_descent_mps), fv.max_climb_mps)
+            v = min(max(v, -fv.max_descent_mps), up)
         self._alt_ref += v * dt
         self._alt_ref_v = v
         return self._alt_ref, v

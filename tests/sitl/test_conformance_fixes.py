@@ -114,3 +114,22 @@ def test_px4_streams_its_onboard_link_defaults_unasked():
     # measured on PX4 1.17 SIH: 100, 30, 46 (50), 5, 5, 10 Hz; here in whole 10 ms periods (30 Hz: every 3rd)
     assert per_s == {"ATTITUDE": 100, "LOCAL_POSITION_NED": 33.5, "GLOBAL_POSITION_INT": 50, "SYS_STATUS": 5,
                      "EXTENDED_SYS_STATE": 5, "ALTITUDE": 10}  # fmt: skip
+
+
+def test_ardupilot_take_off_accelerates_at_wpnav_accel_z_to_wpnav_speed_up():
+    # ArduCopter 4.7 SITL: NAV_TAKEOFF to 20 m in GUIDED reached 19.5 m after 10.9 s, never above 2.5 m/s
+    r = Rig(preset="realistic", physics="full")
+    r.run(1.1)
+    assert r.cmd(176, 1, 4)[0].result == 0
+    assert r.cmd(400, 1)[0].result == 0
+    assert r.cmd(22, 0, 0, 0, 0, 0, 0, 20.0)[0].result == 0
+    t0, fastest, reached = r.sim.t, 0.0, None
+    while r.sim.t - t0 < 15.0:
+        r.run(0.1)
+        fastest = max(fastest, r.tr.vz_up)
+        if reached is None and r.tr.alt >= 19.5:
+            reached = r.sim.t - t0
+    # 1 m/s^2 to 2.5 m/s, 2.5 m/s, braking at 1 m/s^2: 10.5 s to 20 m for the reference
+    assert 9.5 <= reached <= 11.5
+    assert fastest <= 2.5 * 1.1
+    assert r.tr.alt == pytest.approx(20.0, abs=0.3)
