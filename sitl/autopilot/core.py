@@ -144,6 +144,7 @@ class Autopilot:
         self._att: tuple[float, float] | None = None  # (pitch rad, thrust 0..1)
         self._att_t = -math.inf
         self.guided_timed_out = False
+        self._timesync_t = 0.0  # the autopilot's last own TIMESYNC request (rules.timesync_request_s)
         self._takeoff_alt: float | None = None
         self._alt_ref = self.home_alt  # m, ramped altitude reference (take-off / land / climb-rate modes)
         self._accel_ff = 0.0
@@ -246,7 +247,7 @@ class Autopilot:
         tr = self._truth
         alt = tr.alt if tr is not None else self.home_alt
         self._takeoff_alt = self.home_alt + rel_alt
-        self._alt_ref = alt
+        self._alt_ref, self._alt_ref_v = alt, 0.0
         self.hold_x = tr.x if tr is not None else self.home_x
         self.hold_alt = self._takeoff_alt
         self.target = None
@@ -308,8 +309,14 @@ class Autopilot:
             self._request_mode(self.rules.rtl_mode, command, src)
         elif command == P.CMD_SET_MESSAGE_INTERVAL:
             mid, interval = int(p[0]), p[1]
-            self.streams.set_interval(mid, interval)
-            self.ack(command, P.ACCEPTED, src)
+            if mid in REQUESTABLE or mid in self.streams.defaults:
+                self.streams.set_interval(mid, interval)
+                self.ack(command, P.ACCEPTED, src)
+            else:  # a message this autopilot has no stream for
+                text, result = self.rules.unknown_interval
+                if text:
+                    self.text(P.SEV_INFO, text.format(mid=mid))
+                self.ack(command, result, src)
         elif command == P.CMD_GET_MESSAGE_INTERVAL:
             self.ack(command, P.ACCEPTED, src)
             self.outbox.append(MessageInterval(int(p[0]), self.streams.interval_us(int(p[0]))))
@@ -539,6 +546,10 @@ class Autopilot:
         self.t = t
         self._truth = truth
         self.landed = landed
+        every = self.rules.timesync_request_s
+        if every > 0 and t - self._timesync_t > every:
+            self._timesync_t = t
+            self.outbox.append(TimesyncOut(0, int(t * 1e9)))
         if not self.armed:
             self.thrust_cmd = 0.0
             return 0.0, 0.0
@@ -562,9 +573,10 @@ class Autopilot:
         elif kind == "althold":
             pitch_cmd = 0.0
         elif self._takeoff_alt is not None:
-            climb = fv.takeoff_speed_mps
-            self._alt_ref = min(self._alt_ref + climb * dt, self._takeoff_alt)
-            alt_t, climb_ff = self._alt_ref, (climb if self._alt_ref < self._takeoff_alt else 0.0)
+            # the take-off altitude as a position target: accelerated and braked at the flavor's vertical
+            # acceleration, at most the take-off speed (ArduCopter's take-off is a pos_control target at
+            # WPNAV_SPEED_UP / WPNAV_ACCEL_Z; measured 10.9 s to 19.5 m on ArduCopter 4.7 SITL)
+            alt_t, climb_ff = self.alt_toward(dt, self._takeoff_alt, 0.0, max_up=fv.takeoff_speed_mps)
             if truth.alt >= self._takeoff_alt - TAKEOFF_DONE_M:
                 self.hold_alt = alt_t = self._takeoff_alt
                 self._takeoff_alt = None
@@ -630,7 +642,9 @@ class Autopilot:
         self._alt_ref_v = v
         return self._alt_ref, v
 
-    def alt_toward(self, dt: float, alt_target: float, vz_ff: float) -> tuple[float, float]:
+    def alt_toward(
+        self, dt: float, alt_target: float, vz_ff: float, max_up: float | None = None
+    ) -> tuple[float, float]:
         """Move the altitude reference toward a position target: (reference m, its climb rate m/s).
 
         Both autopilots turn a position error into a *velocity* demand and limit it: PX4's
@@ -643,6 +657,7 @@ class Autopilot:
         """
         fv = self.flavor
         a = fv.accel_z_mps2
+        up = fv.max_climb_mps if max_up is None else min(max_up, fv.max_climb_mps)
         e = alt_target - (self._alt_ref + vz_ff * dt)  # what the feed-forward alone would leave
         ae = abs(e)
         corr = min(ae / dt, math.sqrt(2.0 * a * ae))
@@ -650,10 +665,10 @@ class Autopilot:
         if ae > ALT_SYNC_M:  # closing a gap: the reference also accelerates at most at the braking rate
             v0 = self._alt_ref_v
             v = min(max(v, v0 - a * dt), v0 + a * dt)
-            v = min(max(v, -fv.max_descent_mps), fv.max_climb_mps)
+            v = min(max(v, -fv.max_descent_mps), up)
             self._accel_ff = (v - v0) / dt  # so the PID does not lag the shaped reference and overshoot
         else:
-            v = min(max(v, -fv.max_descent_mps), fv.max_climb_mps)
+            v = min(max(v, -fv.max_descent_mps), up)
         self._alt_ref += v * dt
         self._alt_ref_v = v
         return self._alt_ref, v
