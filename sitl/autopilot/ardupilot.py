@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 
+from companion.handover import loiter_climb_mps
 from sitl.autopilot import protocol as P
 from sitl.autopilot.rules import AxisTarget, Flavor, Mode, Param, Rules
 
@@ -173,6 +174,22 @@ class ArduPilotRules(Rules):
             return (None, tg.vx, *ap.alt_climb(dt, tg.vz_up))
         return ap.hold_x, 0.0, ap.hold_alt, 0.0
 
+    def hold_climb_rate(self) -> float:
+        """LOITER flies the throttle stick as a climb rate (ArduCopter/mode_loiter.cpp ->
+        Copter::get_pilot_desired_climb_rate, ArduCopter/Attitude.cpp): with the emulated RC's throttle at
+        minimum it descends at PILOT_SPEED_DN (0: PILOT_SPEED_UP) and lands. BRAKE reads no stick
+        (ArduCopter/mode_brake.cpp: climb rate 0), and without an RC receiver LOITER's climb rate is 0."""
+        ap = self.ap
+        if ap.mode.name != "LOITER":
+            return 0.0
+        n = int(ap.params["RCMAP_THROTTLE"])
+        p = {
+            k: ap.params[k]
+            for k in ("THR_DZ", "PILOT_SPEED_UP", "PILOT_SPEED_DN", "FS_THR_ENABLE", "FS_THR_VALUE")
+        }
+        p.update({k: ap.params[f"RC{n}_{k}"] for k in ("MIN", "MAX", "DZ", "REVERSED")})
+        return loiter_climb_mps(ap.rc_throttle(), p)
+
     def rtl_alt_rel(self) -> float:
         return self.ap.params["RTL_ALT"] / 100  # cm
 
@@ -226,6 +243,16 @@ ARDUPILOT = Flavor(
         "MOT_THST_HOVER": Param(0.35, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "SYSID_THISMAV": Param(1, P.INT32),
         "FENCE_ENABLE": Param(0, P.INT8),  # ArduCopter's default: no fence
+        # the RC input (the throttle channel LOITER reads; copter.parm of ArduPilot's SITL: RC3 1000-2000 us)
+        "RCMAP_THROTTLE": Param(3, P.INT8),
+        "RC3_MIN": Param(1000, P.INT16),  # us
+        "RC3_MAX": Param(2000, P.INT16),  # us
+        "RC3_TRIM": Param(1500, P.INT16),  # us
+        "RC3_DZ": Param(30, P.INT16),  # us
+        "RC3_REVERSED": Param(0, P.INT8),
+        "THR_DZ": Param(100, P.INT16),  # 0..1000 around mid stick: LOITER's climb dead band
+        "FS_THR_ENABLE": Param(1, P.INT8),
+        "FS_THR_VALUE": Param(975, P.INT16),  # us
     },
     flight_sw_version=(4 << 24) | (7 << 16) | (0 << 8) | 0,
     takeoff_speed_mps=2.5,

@@ -27,6 +27,8 @@ HOME_LON_DEG = 8.545594  # deg
 HOME_AMSL_M = 0.0  # m; 0 so PX4's AMSL take-off altitude equals the relative one
 EARTH_RADIUS_M = 6378137.0
 AUTOPILOT_VERSION, HOME_POSITION, SYSTEM_TIME = S.AUTOPILOT_VERSION, S.HOME_POSITION, S.SYSTEM_TIME
+RC_CHANNELS = S.RC_CHANNELS
+RC_RSSI_UNKNOWN = 255  # RC_CHANNELS.rssi: GCS_MAVLINK::receiver_rssi() without an AP_RSSI source
 REQUESTABLE = S.REQUESTABLE
 MAVLINK_VERSION = 3  # HEARTBEAT.mavlink_version (pymavlink's default for the v2 dialects)
 UID_BASE = 0x5349544C  # AUTOPILOT_VERSION.uid: "SITL" + sysid
@@ -441,6 +443,9 @@ class Codec:
         mav = self.mav
         if mid == SYSTEM_TIME:
             m = mav.system_time_encode(0, ms)
+        elif mid == RC_CHANNELS:
+            pwm = ap.rc_channels()
+            m = mav.rc_channels_encode(ms, len(pwm), *(list(pwm) + [0] * (18 - len(pwm))), RC_RSSI_UNKNOWN)
         elif mid == AUTOPILOT_VERSION:
             m = mav.autopilot_version_encode(
                 CAPABILITIES,

@@ -88,6 +88,15 @@ class AutopilotConfig:
     # Stream only HEARTBEAT until a client asks (SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM), as ArduCopter
     # does; applies to flavors whose rules say so (ArduPilot). Off by default: the emulator's own defaults.
     streams_until_asked: bool = False
+    # The RC input's throttle channel (us): ArduCopter's SITL without a ground station's RC reports 8
+    # channels with the throttle at RC3_MIN (measured on ArduCopter 4.7 SITL), so its LOITER descends.
+    # None: no RC receiver (RC_CHANNELS chancount 0).
+    rc_throttle_pwm: int | None = 1000
+
+
+# RC_CHANNELS of ArduCopter 4.7's SITL without a ground station's RC (measured): sticks centred, the throttle
+# (replaced by ``rc_throttle_pwm`` on RCMAP_THROTTLE) at minimum, channel 5 (flight mode) 1800
+SITL_RC_PWM = (1500, 1500, 1000, 1500, 1800, 1000, 1000, 1800)
 
 
 def sqrt_controller(error: float, p: float, accel: float) -> float:
@@ -172,6 +181,21 @@ class Autopilot:
     @property
     def mode_name(self) -> str:
         return self.mode.name
+
+    def rc_throttle(self) -> int | None:
+        """The RC throttle channel (us), None without an RC receiver."""
+        return self.cfg.rc_throttle_pwm
+
+    def rc_channels(self) -> tuple[int, ...]:
+        """RC_CHANNELS' channel values (us); () without an RC receiver."""
+        pwm = self.cfg.rc_throttle_pwm
+        if pwm is None:
+            return ()
+        ch = list(SITL_RC_PWM)
+        n = int(self.params.get("RCMAP_THROTTLE", 3))
+        if 1 <= n <= len(ch):
+            ch[n - 1] = int(pwm)
+        return tuple(ch)
 
     @property
     def attitude_target_t(self) -> float | None:
@@ -582,6 +606,9 @@ class Autopilot:
             x_t, alt_t, climb_ff = self._land_ref(dt, truth)
         elif kind == "rtl":
             x_t, vx_ff, alt_t, climb_ff = self._rtl_ref(dt, truth)
+        elif kind == "hold" and (pilot_climb := self.rules.hold_climb_rate()):
+            alt_t, climb_ff = self.alt_climb(dt, pilot_climb)  # a hold that flies the throttle stick
+            self.hold_alt = alt_t
         # "hold": the defaults (hold point)
 
         if landed and thrust_direct is None and alt_t <= truth.alt + GROUND_IDLE_M and climb_ff <= 0.0:

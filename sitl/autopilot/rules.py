@@ -186,6 +186,10 @@ class Rules:
         raise NotImplementedError
 
     # ---- the loops
+    def hold_climb_rate(self) -> float:
+        """m/s the current hold mode climbs at from the pilot's sticks (0: it holds altitude by itself)."""
+        return 0.0
+
     def rtl_alt_rel(self) -> float:
         """m above home an RTL climbs to."""
         raise NotImplementedError

@@ -22,6 +22,7 @@ SYSTEM_TIME, AUTOPILOT_VERSION, HOME_POSITION = (
     P.MSG_AUTOPILOT_VERSION,
     P.MSG_HOME_POSITION,
 )
+RC_CHANNELS = P.MSG_RC_CHANNELS
 # what REQUEST_MESSAGE may ask for (``sitl.autopilot.codec`` encodes each of them)
 REQUESTABLE = frozenset(
     (
@@ -36,20 +37,22 @@ REQUESTABLE = frozenset(
         DISTANCE_SENSOR,
         AUTOPILOT_VERSION,
         HOME_POSITION,
+        RC_CHANNELS,
     )
 )
 
 # REQUEST_DATA_STREAM (ArduPilot's legacy stream groups, GCS_MAVLink's all_stream_entries): MAV_DATA_STREAM
 # id -> the messages of that group this emulator sends. EXTENDED_STATUS also carries POWER_STATUS, MEMINFO,
 # GPS_RAW ...; EXTRA1 ATTITUDE (+ AHRS2, SIMSTATE); EXTRA3 DISTANCE_SENSOR and SYSTEM_TIME (+ AHRS, ...);
-# RAW_SENSORS, RC_CHANNELS, RAW_CONTROLLER and EXTRA2 (VFR_HUD) hold nothing emulated here.
+# RC_CHANNELS: RC_CHANNELS (+ SERVO_OUTPUT_RAW, RC_CHANNELS_RAW); RAW_SENSORS, RAW_CONTROLLER and EXTRA2
+# (VFR_HUD) hold nothing emulated here.
 # MAV_DATA_STREAM_ALL (0) sets every group (not the internal PARAMS/ADSB ones). ALTITUDE and
 # EXTENDED_SYS_STATE are in no group.
 DATA_STREAM_ALL = 0
 DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
     1: (),  # RAW_SENSORS
     2: (SYS_STATUS,),  # EXTENDED_STATUS
-    3: (),  # RC_CHANNELS
+    3: (RC_CHANNELS,),  # RC_CHANNELS
     4: (),  # RAW_CONTROLLER
     6: (GLOBAL_POSITION_INT, LOCAL_POSITION_NED),  # POSITION
     10: (ATTITUDE,),  # EXTRA1

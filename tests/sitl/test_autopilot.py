@@ -238,7 +238,7 @@ def test_velocity_stream_stop_guid_timeout_holds():
 def test_setpoints_ignored_outside_guided():
     r = Rig()
     r.takeoff(10.0)
-    r.cmd(176, 1, 5)  # LOITER
+    r.cmd(176, 1, 17)  # BRAKE (LOITER would fly the RC throttle, at minimum: a descent)
     x0 = r.tr.x
     r.run(2.0, lambda: r.posvel(0x0DC0, r.tr.x + 0.1, 15.0, 10.0))
     assert abs(r.tr.x - x0) < 0.2 and r.tr.alt == pytest.approx(10.0, abs=0.3)
@@ -451,6 +451,7 @@ def test_each_flavor_implements_every_rule():
             optional.add("auto_takeoff_alt")  # asked only in a take-off mode
         if flavor is PX4:
             optional.add("thrust_climb_rate")  # PX4's thrust is always normalised
+            optional.add("hold_climb_rate")  # PX4's hold reads no stick
         for n in rules:
             impl = inspect.getattr_static(cls, n)
             overridden = impl is not inspect.getattr_static(Rules, n)
@@ -516,3 +517,42 @@ def test_the_pitch_integrator_is_zero_without_a_disturbance_and_bounded_with_a_l
     assert ctl.integrator == pytest.approx(-0.5)
     ctl.reset_integrator()
     assert ctl.integrator == 0.0
+
+
+# ---------------------------------------------------------------- the RC input and the holds (ArduCopter)
+def _rc(r):
+    r.cmd(511, 65, 100000)  # SET_MESSAGE_INTERVAL RC_CHANNELS 10 Hz
+    return [m for m in r.run(0.3) if m.get_type() == "RC_CHANNELS"][-1]
+
+
+def test_loiter_flies_the_rc_throttle_at_minimum_down_and_brake_holds():
+    # ArduCopter's SITL without a ground station's RC: 8 channels, throttle at RC3_MIN 1000 us (measured);
+    # LOITER reads it as a descent at PILOT_SPEED_DN (here 150 cm/s), BRAKE reads no stick
+    r = Rig()
+    r.takeoff(20.0)
+    rc = _rc(r)
+    assert (rc.chancount, rc.chan3_raw, rc.chan1_raw, rc.rssi) == (8, 1000, 1500, 255)
+    r.cmd(176, 1, 5)  # LOITER
+    a0 = r.tr.alt
+    r.run(4.0)
+    assert r.tr.vz_up == pytest.approx(-1.5, abs=0.1) and a0 - r.tr.alt > 4.0
+    r.cmd(176, 1, 17)  # BRAKE
+    r.run(2.0)
+    a1 = r.tr.alt
+    r.run(4.0)
+    assert abs(r.tr.alt - a1) < 0.1 and abs(r.tr.vz_up) < 0.05
+
+
+@pytest.mark.parametrize("pwm", [1500, None])
+def test_loiter_holds_with_the_throttle_at_mid_stick_or_without_rc(pwm):
+    # mid stick is inside THR_DZ's band; without an RC receiver get_pilot_desired_climb_rate is 0
+    r = Rig()
+    r.sim.autopilot.cfg.rc_throttle_pwm = pwm
+    r.takeoff(20.0)
+    rc = _rc(r)
+    assert rc.chancount == (8 if pwm else 0) and rc.chan3_raw == (pwm or 0)
+    r.cmd(176, 1, 5)  # LOITER
+    r.run(1.0)
+    a0 = r.tr.alt
+    r.run(4.0)
+    assert abs(r.tr.alt - a0) < 0.1
