@@ -11,7 +11,7 @@ import time
 from typing import TYPE_CHECKING
 
 from companion.link.connection import LinkError
-from companion.link.ops import ArmOp, CommandOp, ModeOp, Op, ParamBitOp, ParamReadOp, mavlink
+from companion.link.ops import ArmOp, CommandOp, ModeOp, Op, ParamBitOp, ParamReadOp, ParamRestoreOp, mavlink
 
 if TYPE_CHECKING:
     from companion.link.facade import Link
@@ -101,6 +101,10 @@ class Operations:
 
     def ensure_param_bits(self, param: str, mask: int) -> ParamBitOp:
         return self.submit(ParamBitOp(param, mask))
+
+    def restore_param(self, param: str, expect: int, value: int) -> ParamRestoreOp:
+        """Put ``param`` back to ``value`` if it is still ``expect`` (``ops.ParamRestoreOp``)."""
+        return self.submit(ParamRestoreOp(param, expect, value))
 
     def read_param(self, param: str, max_tries: int | None = None) -> ParamReadOp:
         """Read a parameter's value (``op.value``, float) from the autopilot; ``max_tries``

@@ -247,11 +247,17 @@ class ParamBitOp(Op):
         self.param = param
         self.mask = mask
         self.value: int | None = None
+        self.before: int | None = None  # the value first read (what to restore when it was changed)
         self._set_value: int | None = None
         self._answered_without = False  # a PARAM_VALUE without the bits came after a PARAM_SET
 
     def key(self):
         return ("param", self.param)
+
+    @property
+    def changed(self) -> bool:
+        """The bits were set by this op (the autopilot's value was ``before``, now ``value``)."""
+        return self.ok and self.before is not None and self.before != self.value
 
     def send(self, link: Link) -> None:
         pid = self.param.encode()
@@ -290,6 +296,8 @@ class ParamBitOp(Op):
             self.fail(f"autopilot reported {self.param} = {msg.param_value}")
             return
         self.value = int(round(msg.param_value))
+        if self.before is None:
+            self.before = self.value
         if self.value & self.mask == self.mask:
             self.done()
         elif self._set_value is None:
@@ -346,6 +354,58 @@ class ParamReadOp(Op):
         self.done()
 
 
+class ParamRestoreOp(Op):
+    """Put int parameter ``param`` back to ``value``, but only while it is still ``expect`` (what the
+    companion set): read it; ``expect`` -> PARAM_SET ``value``, verified by the PARAM_VALUE that answers
+    it (the autopilot's stored value). Already ``value``: done. Anything else (someone changed it since):
+    done without a write, ``note`` says so."""
+
+    def __init__(self, param: str, expect: int, value: int, max_tries: int | None = 3):
+        super().__init__(f"restore {param} = {value}", max_tries=max_tries)
+        self.param, self.expect, self.value = param, expect, value
+        self.now: int | None = None  # the value last reported
+        self.note = ""
+        self._setting = False
+
+    def key(self):
+        return ("param", self.param)
+
+    def send(self, link: Link) -> None:
+        pid = self.param.encode()
+        ts, tc = link.target_system, link.target_component
+        if self._setting:
+            msg = mavlink.MAVLink_param_set_message(
+                ts, tc, pid, float(self.value), mavlink.MAV_PARAM_TYPE_INT32
+            )
+        else:
+            msg = mavlink.MAVLink_param_request_read_message(ts, tc, pid, -1)
+        link.send(msg)
+
+    def timeout_message(self) -> str:
+        what = "PARAM_SET" if self._setting else "PARAM_REQUEST_READ"
+        return f"no PARAM_VALUE for {self.param} after {self.tries} tries of {what}"
+
+    def on_message(self, link: Link, msg) -> None:
+        if not _is_param(msg, self.param) or not math.isfinite(msg.param_value):
+            return
+        self.now = int(round(msg.param_value))
+        if self.now == self.value:
+            self.done()
+        elif self._setting:  # an answer to the read, or a refusal: set again (tries bound it)
+            if self.max_tries is not None and self.tries >= self.max_tries:
+                self.fail(
+                    f"autopilot kept {self.param} = {self.now} after {self.tries} PARAM_SETs of {self.value}"
+                )
+            else:
+                self._send(link)
+        elif self.now == self.expect:
+            self._setting, self.tries = True, 0
+            self._send(link)
+        else:
+            self.note = f"{self.param} is {self.now}, not the {self.expect} the companion set: left as it is"
+            self.done()
+
+
 def describe_result(op: Op) -> str:
     return f"{op.name}: {op.state}" + (f" ({op.error})" if op.error else "")
 
@@ -358,6 +418,7 @@ __all__ = [
     "OpState",
     "ParamBitOp",
     "ParamReadOp",
+    "ParamRestoreOp",
     "describe_result",
     "result_name",
 ]
