@@ -27,6 +27,7 @@ from collections import Counter
 from companion.calibrator import Calibrator
 from companion.config import CompanionConfig
 from companion.cycletime import CycleTimes
+from companion.handover import RC_STREAM_HZ, Pilot
 from companion.link import encode
 from companion.link.facade import Link
 from companion.messages import Attitude, CommandMode, Plan, Position, RangeSample
@@ -41,6 +42,7 @@ from companion.mission import (
     Output,
     ReadParam,
     ResetStages,
+    RestoreParam,
     SetMode,
     Snapshot,
     State,
@@ -53,6 +55,9 @@ from companion.telemetry import Telemetry
 
 log = logging.getLogger(__name__)
 SEV = encode.mavlink
+# s of the companion's clock (wall time live) the leaving may take: the hold asked for and seen in a
+# heartbeat (the mode request retried every 2 autopilot heartbeats), then the parameters restored
+LEAVE_BOUND_S = 5.0
 
 
 class Companion:
@@ -93,6 +98,10 @@ class Companion:
             self._unanswered: Position | None = None  # the newest position report, not answered yet
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
+            self._clock = clock
+            self.pilot = Pilot()  # RC_CHANNELS and the RC parameters: which hold holds (companion.handover)
+            self.leave_bound_s = LEAVE_BOUND_S
+            self._leave_t0: float | None = None
             self.telemetry.config(cfg)
             lc = cfg.link
             self.link = Link(
@@ -107,6 +116,7 @@ class Companion:
                 on_recv=lambda t, msg, n_in: self.telemetry.mavlink("in", t, msg, n_in),
                 request_streams=self.policy.talks_to_autopilot,
             )
+            self.link.ops.optional_streams[encode.mavlink.MAVLINK_MSG_ID_RC_CHANNELS] = RC_STREAM_HZ
             self.calibrator = Calibrator(
                 cfg,
                 self.pipeline,
@@ -144,6 +154,7 @@ class Companion:
 
     def _snapshot(self) -> Snapshot:
         link, last = self.link, self.freshness.last_t
+        hold = self.pilot.hold(link.flavor, link.t)
         return Snapshot(
             t=link.t,
             flavor=link.flavor,
@@ -156,6 +167,8 @@ class Companion:
             pos=self._pos,
             have_attitude=self._att is not None,
             silent_s=0.0 if last is None or link.t is None else link.t - last,
+            hold=hold.mode,
+            hold_why=hold.why,
         )
 
     def _run(self, actions) -> None:
@@ -178,6 +191,8 @@ class Companion:
                 self.mission.started(a, ops.ensure_param_bits(a.param, a.mask))
             elif isinstance(a, ReadParam):
                 self.mission.started(a, ops.read_param(a.param, a.tries))
+            elif isinstance(a, RestoreParam):
+                self.mission.started(a, ops.restore_param(a.param, a.expect, a.value))
             elif isinstance(a, Calibrate):
                 self.calibrator.apply(a)
             else:
@@ -201,11 +216,11 @@ class Companion:
         control cycle, not one per queued report.
         """
         n = 0
-        if not self.done:
+        if self.active:
             for msg in self.link.receive(max_messages):
                 n += 1
                 self._safely(msg)
-                if self.done:
+                if not self.active:
                     break
             self.answer()
         self.tick()
@@ -217,9 +232,39 @@ class Companion:
         self.link.tick()
         self._drain_link_events()
         self._run(self.mission.on_link(self._snapshot()))
+        if self.leaving and self._clock() - self._leave_t0 >= self.leave_bound_s:
+            self._run(self.mission.leave_timeout(self._clock() - self._leave_t0))
+
+    # --- leaving the vehicle ---------------------------------------------------------------------
+    @property
+    def leaving(self) -> bool:
+        return self.state == State.LEAVING
+
+    @property
+    def active(self) -> bool:
+        """Messages are handled: the run is on, or it is leaving the vehicle."""
+        return not self.done or self.leaving
+
+    def leave(self, why: str) -> None:
+        """Start leaving the vehicle (``Mission.leave``): the hold that holds, verified, the parameters
+        restored; ``spin_once()`` carries it on, bounded by ``leave_bound_s`` of the companion's clock."""
+        if self._leave_t0 is None:
+            self._leave_t0 = self._clock()
+            self._run(self.mission.leave(self._snapshot(), why))
+
+    def finish_leaving(self, idle_wait_s: float = 0.01, on_tick=None) -> str:
+        """Block until the leaving is over (at most ``leave_bound_s``); returns its one line."""
+        mav = self.link.mav
+        while self.leaving:
+            if self.spin_once() == 0:
+                mav.select(idle_wait_s if getattr(mav, "fd", None) is not None else 0.001)
+            if on_tick is not None:
+                on_tick(self)
+        return self.mission.left
 
     def run(self, max_wall_s: float | None = None, idle_wait_s: float = 0.01, on_tick=None) -> str:
-        """Block until ``done`` (or ``max_wall_s`` of wall time). Returns the final status.
+        """Block until ``done`` (or ``max_wall_s`` of the companion's clock: wall time live). Returns the
+        final status.
 
         With nothing to read it waits for the link's input (pymavlink's ``select`` on its current file
         descriptor, which a tcpin link changes on accept; at most ``idle_wait_s``, so the own heartbeat
@@ -227,10 +272,10 @@ class Companion:
         lets a lockstep SITL run many times faster than real time. A link without a descriptor (an
         in-memory pipe) is polled every millisecond instead.
         """
-        end = None if max_wall_s is None else time.monotonic() + max_wall_s
+        end = None if max_wall_s is None else self._clock() + max_wall_s
         mav = self.link.mav
         while not self.done:
-            if end is not None and time.monotonic() >= end:
+            if end is not None and self._clock() >= end:
                 break
             if self.spin_once() == 0:
                 mav.select(idle_wait_s if getattr(mav, "fd", None) is not None else 0.001)
@@ -241,7 +286,7 @@ class Companion:
     def answer(self) -> None:
         """Answer the newest position report (if one arrived since the last answer)."""
         pos, self._unanswered = self._unanswered, None
-        if pos is None or self.done:
+        if pos is None or not self.active:
             return
         try:
             self._on_cycle_clock(pos)
@@ -295,7 +340,11 @@ class Companion:
             self._range = out
             if self._att is not None and self._pos is not None:
                 self.telemetry.range(out, self.pipeline.on_range(out, self._att, self._pos))
-        if self.done:
+        self.pilot.on_message(msg, link.t)
+        if link.flavor is encode.Flavor.ARDUPILOT and self.policy.talks_to_autopilot:
+            for name in self.pilot.wanted():  # the RC parameters LOITER reads (none once asked)
+                link.ops.read_param(name)
+        if not self.active:
             return
         self._run(self.mission.transition(self._snapshot()))
 

@@ -6,9 +6,15 @@
     companion --list-planners
 
 Exit codes (every subcommand): 0 done / check passed; 1 runtime failure (link lost with
---exit-on-link-loss, a refused take-off step, a check that found a problem, an unreadable log);
+--exit-on-link-loss, a refused take-off step, --max-wall reached, a fatal error, a hold that did not
+take or a parameter not restored when leaving, a check that found a problem, an unreadable log);
 2 usage or config error (bad flag, config key, environment variable, start check, unwritable log,
-a serial link too slow for the control rate), reported before take-off; 130 interrupted.
+a serial link too slow for the control rate), reported before take-off; 130 interrupted (SIGINT),
+143 terminated (SIGTERM).
+
+However ``run`` ends (mission over, SIGINT, SIGTERM, --max-wall, a fatal error, link loss) it first
+leaves the vehicle (``Companion.leave``, at most ``app.LEAVE_BOUND_S`` s): the hold that holds without a
+pilot, verified in the heartbeat, and GUID_OPTIONS back to what it was; one line says what took.
 
 Configuration precedence: built-in defaults < the config file (``--config`` or ``$COMPANION_CONFIG``)
 < environment variables ``COMPANION_<SECTION>_<KEY>`` (e.g. ``COMPANION_LINK_CONNECT=/dev/ttyAMA0``,
@@ -21,6 +27,7 @@ import argparse
 import json
 import logging
 import os
+import signal
 import sys
 import time
 import tomllib
@@ -28,7 +35,7 @@ import tomllib
 from companion.config import CompanionConfig, ConfigError, load_config, section_keys, section_types
 from companion.link import signing
 
-EXIT_OK, EXIT_FAIL, EXIT_CONFIG, EXIT_INTERRUPTED = 0, 1, 2, 130
+EXIT_OK, EXIT_FAIL, EXIT_CONFIG, EXIT_INTERRUPTED, EXIT_TERMINATED = 0, 1, 2, 130, 143
 MAV_SEVERITY_WARNING = 4
 ENV_PREFIX = "COMPANION_"
 ENV_CONFIG = "COMPANION_CONFIG"
@@ -368,6 +375,58 @@ def _serial_streams(link, cfg: CompanionConfig) -> None:
             link.ops.optional_streams[mid] = 0.0  # SET_MESSAGE_INTERVAL -1: off (at the first heartbeat)
 
 
+class Terminated(Exception):
+    """SIGTERM, raised in the main loop (as SIGINT raises KeyboardInterrupt) so the vehicle is left first."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
+def _noted(signum, frame) -> None:
+    _err(f"{signal.Signals(signum).name} while leaving the vehicle: finishing that first (bounded)")
+
+
+def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False) -> tuple[str, int]:
+    """Run ``comp`` until it ends -- mission over, SIGINT, SIGTERM (``Terminated``), ``max_wall_s``, a
+    fatal error, link loss (``lost()``) -- then leave the vehicle (``Companion.leave``; a second signal is
+    only reported meanwhile). Returns (the final line, the exit code)."""
+    code = None
+    old_term = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        comp.run(max_wall_s=max_wall_s, on_tick=on_tick)
+        if lost():
+            why, code = "link lost", EXIT_FAIL
+        elif comp.done:
+            why = "mission over"
+            code = EXIT_FAIL if comp.state == "error" else EXIT_OK
+        else:
+            why, code = f"--max-wall {max_wall_s:g} s reached", EXIT_FAIL
+    except KeyboardInterrupt:
+        why, code = "interrupted (SIGINT)", EXIT_INTERRUPTED
+    except Terminated:
+        why, code = "terminated (SIGTERM)", EXIT_TERMINATED
+    except Exception as e:  # a fatal error in the loop: leave the vehicle, then fail
+        logging.getLogger(__name__).debug("fatal error in the run loop", exc_info=True)
+        why, code = f"fatal error: {type(e).__name__}: {e}", EXIT_FAIL
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
+    handlers = {sig: signal.signal(sig, _noted) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        comp.leave(why)
+        comp.finish_leaving(on_tick=on_tick)
+        left, ok = comp.mission.left, comp.mission.left_ok
+    except Exception as e:
+        left, ok = f"leaving failed: {type(e).__name__}: {e}", False
+    finally:
+        for sig, old in handlers.items():
+            signal.signal(sig, old)
+    outcome = comp.mission.outcome or comp.status
+    if why != "mission over":
+        outcome = f"{why}, in {outcome}"
+    return f"{outcome}; left: {left}", code if ok else EXIT_FAIL
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from companion.app import Companion, StartCheckError
     from companion.link.connection import LinkError
@@ -448,11 +507,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             c.done = True
 
     try:
-        comp.run(max_wall_s=args.max_wall, on_tick=on_tick)
-    except KeyboardInterrupt:
-        _err("interrupted: stopped sending")
-        comp.close()
-        return EXIT_INTERRUPTED
+        final, code = fly(comp, args.max_wall, on_tick, lambda: last["lost"])
     finally:
         m = comp.metrics()
         comp.close()
@@ -467,9 +522,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         _say(f"pace: {sim:.2f} s autopilot time in {wall:.2f} s wall ({x:.1f}x real time)")
     if rot is not None:
         _say(f"logs: {', '.join(str(p) for p in rot.files)}")
-    failed = comp.state == "error" or last["lost"] or not comp.done
-    (_err if failed else _say)(f"final: {comp.status}")
-    return EXIT_FAIL if failed else EXIT_OK
+    (_err if code != EXIT_OK else _say)(f"final: {final}")
+    return code
 
 
 def cmd_check(args: argparse.Namespace) -> int:

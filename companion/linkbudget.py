@@ -5,8 +5,8 @@ A MAVLink 2 frame is 10 header bytes + payload + 2 CRC bytes (+ 13 when signed);
 trailing zero bytes of the payload, so the full payload size is the upper bound used here.
 
 Inbound (autopilot -> companion) the companion needs ATTITUDE, LOCAL_POSITION_NED and DISTANCE_SENSOR
-at the control rate ``stream_hz`` plus the HEARTBEAT and EXTENDED_SYS_STATE; outbound it sends one
-setpoint per control cycle plus its HEARTBEAT. 57600 baud (5760 B/s) cannot carry 100 Hz of either.
+at the control rate ``stream_hz`` plus the HEARTBEAT, EXTENDED_SYS_STATE and RC_CHANNELS; outbound it
+sends one setpoint per control cycle plus its HEARTBEAT. 57600 baud (5760 B/s) cannot carry 100 Hz of either.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ USABLE = 0.8  # plan for at most this fraction of the raw budget (bursts, the au
 
 # Messages per control cycle in (the control streams) and their fixed-rate companions.
 CONTROL_STREAMS = ("ATTITUDE", "LOCAL_POSITION_NED", "DISTANCE_SENSOR")
-SLOW_IN = {"HEARTBEAT": 1.0, "EXTENDED_SYS_STATE": 2.0}  # Hz
+SLOW_IN = {"HEARTBEAT": 1.0, "EXTENDED_SYS_STATE": 2.0, "RC_CHANNELS": 1.0}  # Hz (RC: companion.handover)
 SETPOINT = {"attitude": "SET_ATTITUDE_TARGET", "position": "SET_POSITION_TARGET_LOCAL_NED"}
 SLOW_OUT = {"HEARTBEAT": 1.0}
 

@@ -10,6 +10,16 @@ States::
     any --(reboot: time_boot_ms back)--> waiting_autopilot (decides on the new boot's first heartbeat)
     waiting_autopilot --(took off or engaged before; now not in GUIDED/OFFBOARD)--> waiting_for_pilot
     error (a refused take-off step, GUID_OPTIONS not settable): done, ``status`` says why
+    any --(leave: the run ends, however)--> leaving -> left   (:meth:`Mission.leave`)
+
+Leaving (every exit: done, Ctrl-C, SIGTERM, --max-wall, a fatal error, a link loss): if the companion
+still has the vehicle (armed in GUIDED/OFFBOARD after it engaged or took off) it asks for the hold that
+holds without a pilot (``Snapshot.hold``: ``companion.handover``), answering every position report with
+"hold here" meanwhile, and waits for the heartbeat to show it; a vehicle a pilot (or the autopilot's
+failsafe) has put in another mode is left alone. Then every parameter it changed (GUID_OPTIONS) goes
+back to the value first read, if it is still the one the companion set. ``left`` is one line of what
+took and what did not, ``left_ok`` whether the vehicle is held (or needed no hold) and the parameters
+are back. The caller bounds the time (:meth:`Mission.leave_timeout`).
 
 Live, ``waiting_autopilot`` first reads the autopilot's calibration parameters (hover throttle, tilt
 and climb limits: ``companion.control.calibration``; each read times out after ``CAL_TRIES`` tries, its
@@ -66,10 +76,12 @@ class State(enum.StrEnum):
     LINK_LOST = "link_lost"
     DONE = "done"
     ERROR = "error"
+    LEAVING = "leaving"  # the run ends: the hold asked for, the parameters restored
+    LEFT = "left"
 
 
 FLYING = (State.ENGAGED, State.HOLDING, State.FAILSAFE)  # the plan is streamed
-OVER = (State.DONE, State.ERROR)
+OVER = (State.DONE, State.ERROR, State.LEAVING, State.LEFT)
 
 
 class Output(enum.Enum):
@@ -110,6 +122,8 @@ class Snapshot:
     pos: Position | None = None
     have_attitude: bool = False
     silent_s: float = 0.0  # autopilot time since the companion's last answer (s)
+    hold: str | None = None  # the hold that holds without a pilot (companion.handover); None: the flavor's
+    hold_why: str = ""  # why that hold
 
     @property
     def px4(self) -> bool:
@@ -122,7 +136,14 @@ class Snapshot:
         return self.pos is not None and self.pos.alt > IN_AIR_ALT_M
 
     def intent_mode(self, intent: str) -> str:
+        if intent == "hold" and self.hold is not None:
+            return self.hold
         return INTENT_MODES[self.flavor or Flavor.GENERIC][intent]
+
+    def hold_text(self) -> str:
+        """The hold asked for, with why (``"BRAKE (no RC input: ...)"``)."""
+        hold = self.intent_mode("hold")
+        return f"{hold} ({self.hold_why})" if self.hold_why else hold
 
 
 # --- actions --------------------------------------------------------------------------------------------
@@ -185,7 +206,19 @@ class ResetStages:
     """Planner, controller and safety start over (engagement)."""
 
 
-Action = Announce | SetMode | Arm | TakeOff | EnsureParamBits | ReadParam | Calibrate | ResetStages
+@dataclass(frozen=True, slots=True)
+class RestoreParam:
+    """Put ``param`` back to ``value`` if it is still ``expect`` (what the companion set)."""
+
+    param: str
+    expect: int
+    value: int
+    slot: str
+
+
+Action = (
+    Announce | SetMode | Arm | TakeOff | EnsureParamBits | ReadParam | Calibrate | ResetStages | RestoreParam
+)
 # how long each flavor flies a held setpoint before its own failsafe (attitude mode checks them)
 HOLD_PARAMS = {Flavor.ARDUPILOT: ("GUID_TIMEOUT",), Flavor.PX4: ("COM_OF_LOSS_T", "COM_OBL_RC_ACT")}
 PX4_SAFE_LOSS_ACTIONS = {0: "position/return", 3: "return", 4: "land", 5: "hold"}  # COM_OBL_RC_ACT
@@ -221,6 +254,16 @@ class Mission:
         sc = cfg.safety
         self.band = (sc.max_accel_up_mps2, sc.max_accel_down_mps2)  # bounded authority, m/s^2 (up, down)
         self._out: list[Action] = []
+        self._hold_why = ""  # why the hold asked for is the one it is (companion.handover)
+        self.changed: dict[str, tuple[int, int]] = {}  # parameter -> (value first read, value set)
+        self.left = ""  # one line: what the leaving did (the hold, the parameters)
+        self.outcome = ""  # the run's own end: ``status`` when leaving began
+        self.left_ok = False
+        self._leave_at: tuple[float, float] | None = None  # (alt, x) held while leaving
+        self._leave_hold = ""  # what became of the hold ("holding in BRAKE (...)", "left alone: ...")
+        self._leave_hold_ok = True
+        self._restoring = False
+        self._held_here = False  # a "hold here" position target went out while leaving
 
     # --- entry points ------------------------------------------------------------------------------
     def started(self, action: Action, op) -> None:
@@ -260,7 +303,7 @@ class Mission:
 
     def transition(self, snap: Snapshot) -> list[Action]:
         """One step on a new message."""
-        if self.done:
+        if self.done and self.state != State.LEAVING:
             return []
         st = self.state
         if st in (State.WAITING_AUTOPILOT, State.WAITING_FOR_PILOT):
@@ -296,14 +339,25 @@ class Mission:
             op = self._ops.get(HOLD)
             if op is not None and not op.pending:
                 if self.policy.hold_confirmed(op):
-                    self._go(State.DONE, self._failsafe_reason or f"holding in {snap.mode}")
+                    held = f"holding in {snap.mode}" + (f" ({self._hold_why})" if self._hold_why else "")
+                    self._go(State.DONE, self._failsafe_reason or held)
                 else:
                     self._go(State.DONE, f"{op.name} refused ({op.error}); stopped sending", WARNING)
+        elif st == State.LEAVING:
+            self._leave_step(snap)
         return self._flush()
 
     def on_position(self, snap: Snapshot, fresh: Freshness = Freshness()) -> tuple[Answer, list[Action]]:
         """What the newest position report is answered with, given how fresh it is."""
         pos = snap.pos
+        if self.state == State.LEAVING:  # "hold here" while the vehicle is still in the offboard mode
+            if self._leave_at is None or not snap.offboard or not self.policy.talks_to_autopilot:
+                return Answer(Output.IDLE), self._flush()
+            if not self._restoring:  # no attitude target flies any more: the parameters may go back
+                self._held_here = True
+                self._leave_step(snap)
+            # the altitude where leaving began, the position reached: a brake, never a way back
+            return Answer(Output.HOLD_HERE, self._leave_at[0], pos.x), self._flush()
         if self.state == State.ENGAGED and fresh.stale:
             self._go_stale(snap, fresh.stale)
         elif self.state == State.STALE and not fresh.stale:
@@ -338,10 +392,7 @@ class Mission:
         d = self.cfg.mission.distance_m
         if self.state == State.ENGAGED and d is not None and pos.x - self.x0 >= d:
             self._request(snap, "hold")
-            self._go(
-                State.HOLDING,
-                f"flew {pos.x - self.x0:.1f} m of {d:g} m; asking for {snap.intent_mode('hold')}",
-            )
+            self._go(State.HOLDING, f"flew {pos.x - self.x0:.1f} m of {d:g} m; asking for {snap.hold_text()}")
         return self._flush()
 
     @property
@@ -390,6 +441,8 @@ class Mission:
                     ERROR,
                 )
                 return
+            if getattr(guid, "changed", False):  # the first value read is kept across reboots
+                self.changed.setdefault(guid.param, (guid.before, guid.value))
         if not self._calibration_step(snap):
             return
         if self.policy.talks_to_autopilot and self._attitude and self.cfg.safety.bounded_authority:
@@ -593,9 +646,8 @@ class Mission:
         if not snap.offboard:
             text = f"{why}: stopped commanding, the autopilot flies {snap.mode}"
         elif self._attitude:
-            hold = snap.intent_mode("hold")
-            self._out.append(SetMode(hold, STALE_HOLD))
-            text = f"{why}: stopped commanding attitude, asking for {hold}"
+            self._out.append(SetMode(snap.intent_mode("hold"), STALE_HOLD))
+            text = f"{why}: stopped commanding attitude, asking for {snap.hold_text()}"
         else:
             text = f"{why}: holding position at {pos.x:.1f} m, {pos.alt:.1f} m"
         self._go(State.STALE, text, CRITICAL)
@@ -645,10 +697,107 @@ class Mission:
         self._go(State.WAITING_FOR_PILOT, f"{reason}: handing back, stopped sending", WARNING)
 
     def _request(self, snap: Snapshot, intent: str) -> None:
+        self._hold_why = snap.hold_why if intent == "hold" else ""
         self._out.append(SetMode(snap.intent_mode(intent), HOLD))
+
+    # --- leaving -----------------------------------------------------------------------------------
+    def has_vehicle(self, snap: Snapshot) -> bool:
+        """The companion still has the vehicle: armed in the offboard mode after it engaged or took off."""
+        return (self.engaged_t is not None or self._took_off) and snap.offboard and snap.armed
+
+    def leave(self, snap: Snapshot, why: str) -> list[Action]:
+        """The run ends (``why``): hand the vehicle to a hold that holds, then restore the parameters.
+        ``outcome`` keeps the run's own end (``status`` before leaving)."""
+        if self.state in (State.LEAVING, State.LEFT):
+            return []
+        was, op = self.state, self._ops.get(HOLD)
+        self.outcome = self.status
+        ask = ""
+        if op is not None and op.pending:  # the hold (or land) asked for is under way: wait for its verdict
+            self._leave_hold, ask = "", f"waiting for {op.mode}"
+        elif self.has_vehicle(snap) and self.policy.talks_to_autopilot:
+            self._request(snap, "hold")
+            self._leave_hold, ask = "", f"asking for {snap.hold_text()}"
+        elif op is not None and self.policy.hold_confirmed(op) and snap.mode == op.mode:
+            self._leave_hold = self._held(op.mode)
+        elif snap.mode == "UNKNOWN":
+            self._leave_hold = "no autopilot heard: nothing to hold"
+        elif not snap.armed:
+            self._leave_hold = f"no hold needed: the vehicle is disarmed ({snap.mode})"
+        elif snap.offboard:
+            self._leave_hold = f"left alone in {snap.mode}: the companion never flew it"
+        else:
+            self._leave_hold = f"left alone in {snap.mode}: the pilot or the autopilot has it"
+        pos = snap.pos
+        self._leave_at = None if pos is None else (pos.alt, pos.x)
+        self._stream_since = None
+        self._go(State.LEAVING, f"{why} (was {was}); {self._leave_hold or ask}")
+        self._leave_step(snap)
+        return self._flush()
+
+    def _held(self, mode: str) -> str:
+        if mode in (INTENT_MODES[f]["land"] for f in INTENT_MODES):
+            return f"landing in {mode}"
+        return f"holding in {mode}" + (f" ({self._hold_why})" if self._hold_why else "")
+
+    def _leave_step(self, snap: Snapshot) -> None:
+        """The hold's verdict, and the parameters restored: once the hold is decided or a "hold here"
+        position target replaced the attitude targets (GUID_OPTIONS bit 3 only changes how those read)."""
+        if not self._leave_hold:
+            op = self._ops.get(HOLD)
+            if op is None or op.pending:
+                if self._held_here and not self._restoring:
+                    self._start_restoring()
+                return
+            if self.policy.hold_confirmed(op):
+                self._leave_hold = self._held(op.mode)
+            else:
+                self._leave_hold_ok = False
+                self._leave_hold = f"hold NOT confirmed: {op.name} failed ({op.error})"
+        if not self._restoring:
+            self._start_restoring()
+        ops = [(n, self._ops.get("restore:" + n)) for n in self.changed if self.policy.talks_to_autopilot]
+        if any(op is None or op.pending for _, op in ops):
+            return
+        self._finish(ops)
+
+    def _start_restoring(self) -> None:
+        self._restoring = True
+        if self.policy.talks_to_autopilot:
+            for name, (before, now) in self.changed.items():
+                self._out.append(RestoreParam(name, now, before, "restore:" + name))
+
+    def leave_timeout(self, waited_s: float) -> list[Action]:
+        """The caller's bound on the leaving passed: report what did not take."""
+        if self.state != State.LEAVING:
+            return []
+        if not self._leave_hold:
+            op = self._ops.get(HOLD)
+            self._leave_hold_ok = False
+            what = f"{op.name} not confirmed" if op is not None else "no hold asked for"
+            self._leave_hold = f"hold NOT confirmed: {what} after {waited_s:.1f} s"
+        ops = [(n, self._ops.get("restore:" + n)) for n in self.changed if self.policy.talks_to_autopilot]
+        self._finish(ops, waited_s)
+        return self._flush()
+
+    def _finish(self, ops, waited_s: float | None = None) -> None:
+        parts, ok = [self._leave_hold], self._leave_hold_ok
+        for name, op in ops:
+            before, _now = self.changed[name]
+            if op is not None and op.ok:
+                parts.append(op.note or f"{name} restored to {before}")
+            else:
+                ok = False
+                err = (
+                    op.error if op is not None and op.error else f"not answered within {waited_s or 0:.1f} s"
+                )
+                parts.append(f"{name} NOT restored to {before} ({err})")
+        self.left, self.left_ok = "; ".join(parts), ok
+        self._go(State.LEFT, self.left, INFO if ok else ERROR)
 
 
 __all__ = [
     "Action", "Announce", "Answer", "Arm", "CAL_TRIES", "Calibrate", "EnsureParamBits", "FLYING", "Freshness",
-    "Mission", "Output", "ReadParam", "ResetStages", "SetMode", "Snapshot", "State", "TakeOff",
+    "Mission", "Output", "ReadParam", "ResetStages", "RestoreParam", "SetMode", "Snapshot", "State",
+    "TakeOff",
 ]  # fmt: skip

@@ -92,7 +92,8 @@ def test_engages_when_the_pilot_has_it_guided_armed_in_the_air_and_hands_back():
     comp.close()
 
 
-@pytest.mark.parametrize("flavor,hold", [("ardupilot", "LOITER"), ("px4", "AUTO.LOITER")])
+# ArduPilot: BRAKE, no RC_CHANNELS from this autopilot (no pilot known: its LOITER could descend)
+@pytest.mark.parametrize("flavor,hold", [("ardupilot", "BRAKE"), ("px4", "AUTO.LOITER")])
 def test_auto_takeoff_flies_the_distance_then_holds(flavor, hold):
     ap, comp = make(flavor, mission__auto_takeoff=True, mission__distance_m=50.0, mission__clearance_m=20.0)
     fly(ap, comp, 30.0)
@@ -257,8 +258,8 @@ def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_b
         comp.state == "stale" and "no control cycle for 0.31 s" in comp.status
     )  # 30 periods + the one it wakes on
     assert len(sent(ap, "SET_ATTITUDE_TARGET")) == n_att  # no attitude target on stale data
-    fly(ap, comp, 1.5, until=lambda: ap.mode == "LOITER")
-    assert ap.mode == "LOITER"
+    fly(ap, comp, 1.5, until=lambda: ap.mode == "BRAKE")
+    assert ap.mode == "BRAKE"  # no RC_CHANNELS: no pilot known, LOITER could descend
     texts = "".join(m.text for m in sent(ap, "STATUSTEXT"))
     assert "stale" in texts and "stopped commanding attitude" in texts
     fly(ap, comp, 3.0, until=lambda: comp.state == "engaged")

@@ -17,8 +17,8 @@ from companion.link.encode import Flavor  # noqa: E402
 # PILOT_SPEED_DN 0, FS_THR_ENABLE 1, FS_THR_VALUE 975
 SITL = {"RCMAP_THROTTLE": 3, "RC3_MIN": 1000, "RC3_MAX": 2000, "RC3_DZ": 30, "RC3_REVERSED": 0, "THR_DZ": 100,
         "PILOT_SPEED_UP": 250, "PILOT_SPEED_DN": 0, "FS_THR_ENABLE": 1, "FS_THR_VALUE": 975}  # fmt: skip
-P = {"MIN": 1000, "MAX": 2000, "DZ": 30, "REVERSED": 0, "THR_DZ": 100, "PILOT_SPEED_UP": 250, "PILOT_SPEED_DN": 0,
-     "FS_THR_ENABLE": 1, "FS_THR_VALUE": 975}  # fmt: skip
+P = {"MIN": 1000, "MAX": 2000, "DZ": 30, "REVERSED": 0, "THR_DZ": 100, "PILOT_SPEED_UP": 250,
+     "PILOT_SPEED_DN": 0, "FS_THR_ENABLE": 1, "FS_THR_VALUE": 975}  # fmt: skip
 
 
 def test_loiter_climb_rate_is_arducopters():

@@ -22,8 +22,9 @@ def test_frame_sizes_are_mavlink2_header_payload_crc():
 def test_budget(baud, hz, fits, max_hz):
     b = budget(baud, hz)
     assert b.capacity == baud / 10
-    # 100 Hz of the three streams: 100 x 131 B + heartbeat 21 + 2 x 14 B of EXTENDED_SYS_STATE
-    assert b.need_in == pytest.approx(hz * 131 + 21 + 28)
+    # 100 Hz of the three streams: 100 x 131 B + heartbeat 21 + 2 x 14 B of EXTENDED_SYS_STATE + 54 B of
+    # RC_CHANNELS
+    assert b.need_in == pytest.approx(hz * 131 + 21 + 28 + 54)
     assert b.fits is fits and b.max_stream_hz == max_hz
     assert budget(baud, max_hz).fits and not budget(baud, max_hz + 1).fits
 

@@ -37,7 +37,7 @@ def takeoff_log(tmp_path_factory):
         "mission": {"auto_takeoff": True, "distance_m": 40.0, "clearance_m": 20.0},
     }
     ap = flight(path, 30.0, sections, {})
-    assert ap.mode == "LOITER"
+    assert ap.mode == "BRAKE"  # no RC_CHANNELS from the scripted autopilot: no pilot known
     return path, ap
 
 
