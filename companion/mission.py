@@ -646,6 +646,7 @@ class Mission:
         if not snap.offboard:
             text = f"{why}: stopped commanding, the autopilot flies {snap.mode}"
         elif self._attitude:
+            self._hold_why = snap.hold_why
             self._out.append(SetMode(snap.intent_mode("hold"), STALE_HOLD))
             text = f"{why}: stopped commanding attitude, asking for {snap.hold_text()}"
         else:
@@ -711,6 +712,8 @@ class Mission:
         if self.state in (State.LEAVING, State.LEFT):
             return []
         was, op = self.state, self._ops.get(HOLD)
+        if self.state == State.STALE and STALE_HOLD in self._ops:  # the stale hold is the one asked for
+            op = self._ops[HOLD] = self._ops.pop(STALE_HOLD)
         self.outcome = self.status
         ask = ""
         if op is not None and op.pending:  # the hold (or land) asked for is under way: wait for its verdict

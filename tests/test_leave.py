@@ -151,3 +151,15 @@ def test_a_hold_that_does_not_take_fails_within_the_bound(tmp_path):
     check_held(rows, "GUIDED")  # ArduCopter's GUIDED holds the last "hold here" position target
     # bounded: the leaving began at the signal and ended within the bound (simulated seconds here)
     assert rows[0]["t"] - END_AT_S <= comp.leave_bound_s + 0.1
+
+
+def test_the_companions_own_stale_hold_is_verified_not_left_alone(tmp_path):
+    def stall(sim, c):  # from 3 s the companion answers only every 0.16 s: stale, it asks for its hold
+        if sim.t >= 3.0:
+            for _ in range(15):
+                sim.step_period()
+
+    final, code, rows, ap, comp = leave_flight(tmp_path, _signal(signal.SIGINT), during=stall)
+    assert code == EXIT_INTERRUPTED and "in stale:" in final and BRAKE in final, final
+    assert "GUID_OPTIONS restored to 0" in final and ap.params["GUID_OPTIONS"] == 0, final
+    check_held(rows)
