@@ -275,8 +275,16 @@ class Mission:
         return self._flush()
 
     def reinit(self, snap: Snapshot) -> list[Action]:
-        """A new autopilot or a reboot: operations forgotten; ArduPilot attitude mode checks GUID_OPTIONS."""
+        """A new autopilot or a reboot: operations forgotten; ArduPilot attitude mode checks GUID_OPTIONS.
+        While leaving nothing is set up again: the parameters are put back on this boot too."""
         was = self.state
+        if was in (State.LEAVING, State.LEFT):
+            for slot in [k for k in self._ops if k.startswith("restore:")]:
+                del self._ops[slot]
+            if was == State.LEAVING:
+                self._restoring = False
+                self._leave_step(snap)
+            return self._flush()
         for slot in [k for k in self._ops if k != HOLD]:
             del self._ops[slot]
         self._stream_since = None

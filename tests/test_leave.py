@@ -30,11 +30,11 @@ END_AT_S = 5.0  # s (simulated) of an interrupted flight: engaged, flying at 10 
 
 
 def leave_flight(tmp_path, end=None, *, flavor="ardupilot", mode="attitude", distance=300.0, rc=1000,
-                 max_wall=None, during=None):  # fmt: skip
+                 max_wall=None, during=None, reboot=""):  # fmt: skip
     """Fly until ``end(sim)`` does what ends the run (or the mission/``max_wall`` does); returns what
     ``fly`` returned, the truth rows after the companion exited, and the emulated autopilot."""
     scn = Scenario(terrain="flat", start="airborne", flavor=flavor, mode=mode, distance_m=distance,
-                   log_messages=False, truth_rate_hz=50.0)  # fmt: skip
+                   log_messages=False, truth_rate_hz=50.0, reboot=reboot)  # fmt: skip
     truth = tmp_path / "truth.mcap"
     a, b = pipe_pair()
     sim = Simulator(sim_config(scn, "pipe", truth), [a], truth_log_path=str(truth))
@@ -162,4 +162,13 @@ def test_the_companions_own_stale_hold_is_verified_not_left_alone(tmp_path):
     final, code, rows, ap, comp = leave_flight(tmp_path, _signal(signal.SIGINT), during=stall)
     assert code == EXIT_INTERRUPTED and "in stale:" in final and BRAKE in final, final
     assert "GUID_OPTIONS restored to 0" in final and ap.params["GUID_OPTIONS"] == 0, final
+    check_held(rows)
+
+
+def test_an_autopilot_reset_while_leaving_still_gets_its_parameter_back(tmp_path):
+    # a watchdog reset 5 ms after the signal (ArduCopter comes back armed in its mode, GUID_OPTIONS 8 kept in
+    # its eeprom): the leaving goes on on the new boot -- the hold verified, the parameter restored there
+    final, code, rows, ap, comp = leave_flight(tmp_path, _signal(signal.SIGINT), reboot="5.005+0.3")
+    assert code == EXIT_INTERRUPTED and BRAKE in final and "GUID_OPTIONS restored to 0" in final, final
+    assert ap.params["GUID_OPTIONS"] == 0
     check_held(rows)
