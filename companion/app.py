@@ -26,6 +26,7 @@ from collections import Counter
 
 from companion.calibrator import Calibrator
 from companion.config import CompanionConfig
+from companion.control.track import CrossTrack
 from companion.cycletime import CycleTimes
 from companion.link import encode
 from companion.link.facade import Link
@@ -91,6 +92,7 @@ class Companion:
             self._pos: Position | None = None
             self._range: RangeSample | None = None
             self._unanswered: Position | None = None  # the newest position report, not answered yet
+            self._cross_track: tuple | None = None  # (the vehicle model, its CrossTrack loop)
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
             self.telemetry.config(cfg)
@@ -315,7 +317,7 @@ class Companion:
             if self.policy.lockstep_ticks(self.cfg.link.lockstep):
                 self.link.setpoints.timesync(pos.t)  # the lockstep answer when no setpoint is due
         elif answer.output is Output.HOLD_HERE:
-            self._send_position(pos.t, answer.alt, 0.0, 0.0, answer.x)
+            self._send_position(pos.t, answer.alt, 0.0, 0.0, answer.x, answer.y)
         else:
             self._cycle(pos, snap)
 
@@ -337,23 +339,35 @@ class Companion:
             self.calibrator.after_cycle(t, res.command, vs)
 
     def _send_command(self, t: float, cmd, pos: Position) -> None:
+        """The cycle's command to the autopilot. ``pos`` is in the track frame (ingest): an attitude target
+        flies the track's heading and rolls by the cross-track loop toward the mission's line."""
         if cmd.mode == CommandMode.ATTITUDE:
-            yaw = self._att.yaw if self._att is not None else 0.0
+            vehicle = self.pipeline.vehicle  # the calibrated model
+            if self._cross_track is None or self._cross_track[0] is not vehicle:
+                self._cross_track = (vehicle, CrossTrack.for_vehicle(vehicle))
+            track = self.pipeline.ingest.track
             msg = self.link.setpoints.attitude(
                 t,
                 float(cmd.pitch),
                 float(cmd.thrust_n),
-                self.pipeline.vehicle.thrust_max_n,  # the calibrated thrust model
-                yaw,
+                vehicle.thrust_max_n,
+                track.heading_rad,
                 clamp=self.cfg.controller.thrust_limits,
+                roll=self._cross_track[1].roll(pos.y - self.mission.y_hold, pos.vy),
             )
             self._record(msg)
         else:
             x = cmd.x if cmd.x is not None else pos.x
             self._send_position(t, float(cmd.alt), float(cmd.climb or 0.0), float(cmd.vx or 0.0), float(x))
 
-    def _send_position(self, t: float, alt: float, climb: float, vx: float, x: float) -> None:
-        self._record(self.link.setpoints.position(t, alt, climb, vx, x, self.mission.y_hold))
+    def _send_position(
+        self, t: float, alt: float, climb: float, speed: float, along: float, cross: float | None = None
+    ) -> None:
+        """A position target at the along-track carrot on ``cross`` (None: the mission's line), in the track
+        frame: encode turns it into LOCAL_NED."""
+        cross = self.mission.y_hold if cross is None else cross
+        track = self.pipeline.ingest.track
+        self._record(self.link.setpoints.position(t, alt, climb, speed, along, cross, track))
 
     def _record(self, msg) -> None:
         self.counters["setpoints"] += 1
@@ -362,7 +376,8 @@ class Companion:
 
     # --- reporting -------------------------------------------------------------------------------
     def progress(self) -> dict:
-        """A snapshot for progress lines: state, time, distance flown, clearance below (m)."""
+        """A snapshot for progress lines: state, time, distance flown along the track (s from the engagement
+        point), cross-track error (m right of the line), clearance below (m)."""
         pos = self._pos
         clearance = None
         if pos is not None:
@@ -370,12 +385,14 @@ class Companion:
             clearance = None if h is None or not math.isfinite(h) else pos.alt - h
         flying = self.state in FLYING or self.state == State.DONE
         flown = (pos.x - self.mission.x0) if (pos is not None and flying) else 0.0
+        cross = (pos.y - self.mission.y_hold) if (pos is not None and flying) else None
         return {
             "state": self.state,
             "t": self.link.t,
             "x": pos.x if pos else None,
             "alt": pos.alt if pos else None,
             "flown_m": flown,
+            "cross_m": cross,
             "clearance_m": clearance,
             "mode": self.link.mode,
         }

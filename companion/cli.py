@@ -168,6 +168,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-wall", type=float, metavar="S", help="give up after this many seconds of wall time"
     )
     run.add_argument("--progress-s", type=float, default=5.0, metavar="S", help="progress line period, s (5)")
+    run.add_argument(
+        "--heading",
+        type=float,
+        metavar="DEG",
+        help="track heading from north toward east, deg: the line through the engagement point (default 0)",
+    )
     signing.add_arguments(run)  # --signing-key-file/--signing-key-env/--require-signing/--allow-source
     _add_stage_options(run)
     chk = sub.add_parser(
@@ -222,6 +228,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict]:
             "auto_takeoff": g("auto_takeoff"),
             "takeoff_alt_m": g("takeoff_alt"),
             "max_range_m": g("max_range"),
+            "heading_deg": g("heading"),
         },
         "planner": {"name": g("planner")},
         "controller": {
@@ -441,6 +448,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             p = c.progress()
             _say(
                 f"[{p['state']}] t={_fmt(p['t'], 's')} mode {p['mode']} flown {_fmt(p['flown_m'], 'm')} "
+                f"cross-track {_fmt(p['cross_m'], 'm')} "
                 f"alt {_fmt(p['alt'], 'm')} clearance {_fmt(p['clearance_m'], 'm')}"
             )
         if args.exit_on_link_loss and c.state == "link_lost":

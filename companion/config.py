@@ -115,7 +115,7 @@ class LinkConfig:
 @dataclass(frozen=True, slots=True)
 class MissionConfig:
     clearance_m: float = key(40.0, unit="m", doc="desired clearance above the terrain (c*)", check=POSITIVE)
-    speed_mps: float = key(10.0, unit="m/s", doc="forward speed along +x", check=NONNEG)
+    speed_mps: float = key(10.0, unit="m/s", doc="forward speed along the track", check=NONNEG)
     distance_m: float | None = key(
         None,
         unit="m",
@@ -131,6 +131,13 @@ class MissionConfig:
     )
     max_range_m: float = key(
         70.0, unit="m", doc="rangefinder maximum range (start check, look-ahead)", check=POSITIVE
+    )
+    heading_deg: float = key(
+        0.0,
+        unit="deg",
+        doc="the track: a line through the engagement point at this heading, from north toward east "
+        "(companion run --heading)",
+        check=Check(lambda v: -360 <= v <= 360, "in [-360, 360]"),
     )
     auto_takeoff: bool = key(False, unit="bool", doc="switch mode, arm and take off by itself (SITL use)")
     takeoff_alt_m: float | None = key(
@@ -346,7 +353,8 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "ceiling_m": ("m", "above the take-off point (the local origin), never exceeded"),
     },
 }
-_DERIVED = {"ingest": {"autopilot_sysid", "tilt_deg"}}  # owned by [link]/[mission], not settable here
+# owned by [link]/[mission], not settable here
+_DERIVED = {"ingest": {"autopilot_sysid", "tilt_deg", "heading_deg"}}
 _TABLED = {"planner", "controller"}  # sections whose sub-tables are per-stage params
 
 SECTIONS: dict[str, type] = {
@@ -424,9 +432,10 @@ class CompanionConfig:
         return out
 
     def ingest_config(self, autopilot_sysid: int):
-        """IngestConfig with what other sections own: the vehicle's sysid and the mission's tilt."""
+        """IngestConfig with what other sections own: the vehicle's sysid, the mission's tilt and heading."""
+        m = self.mission
         return dataclasses.replace(
-            self.ingest, autopilot_sysid=autopilot_sysid, tilt_deg=self.mission.tilt_deg
+            self.ingest, autopilot_sysid=autopilot_sysid, tilt_deg=m.tilt_deg, heading_deg=m.heading_deg
         )
 
 

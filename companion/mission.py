@@ -84,7 +84,8 @@ class Output(enum.Enum):
 class Answer:
     output: Output
     alt: float = 0.0  # m, HOLD_HERE
-    x: float = 0.0  # m, HOLD_HERE
+    x: float = 0.0  # m, HOLD_HERE (along track)
+    y: float | None = None  # m, HOLD_HERE cross-track; None = the mission's line (y_hold)
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,8 +205,8 @@ class Mission:
         self.state = State.CONNECTING
         self.status = "connecting"
         self.done = False
-        self.x0 = 0.0  # along-track position at engagement (m)
-        self.y_hold = 0.0  # cross-track position held (m)
+        self.x0 = 0.0  # along-track s at engagement (m, track frame): distance is counted from here
+        self.y_hold = 0.0  # cross-track e at engagement (m, track frame): the line flown
         self.engaged_t: float | None = None  # autopilot time of the first engagement (s)
         self._ops: dict[str, object] = {}
         self._takeoff_sent = False
@@ -317,7 +318,7 @@ class Mission:
         if self.state == State.TAKEOFF:
             return Answer(Output.HOLD_HERE, self.cfg.mission.takeoff_alt, pos.x), self._flush()
         if self.state == State.WAITING_FOR_PILOT:
-            return Answer(Output.HOLD_HERE, pos.alt, pos.x), self._flush()
+            return Answer(Output.HOLD_HERE, pos.alt, pos.x, pos.y), self._flush()  # here, not on a line
         if self.state == State.STALE:  # position mode: where it was detected; attitude (PX4): here
             alt, x = self._stale_at if not self._attitude else (pos.alt, pos.x)
             return Answer(Output.HOLD_HERE, alt, x), self._flush()

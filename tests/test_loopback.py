@@ -173,14 +173,14 @@ def test_px4_real_input_rules_and_message_mix_with_logging_on(tmp_path, mode):
     assert {"UNKNOWN_8", "UNKNOWN_380", "UNKNOWN_410", "UNKNOWN_411"} <= logged, sorted(logged)
     out = read_json_topic(res.companion_log, "/mavlink/out")
     masks = {r["fields"]["type_mask"] for r in out if r["type"] == "SET_POSITION_TARGET_LOCAL_NED"}
-    assert masks == {0x0DC3}  # z + vx + vy + vz: valid for PX4
+    assert masks == {0x09C0}  # x y z + vx vy vz + yaw: valid for PX4
 
 
 def test_px4_flavor_refuses_the_old_z_vx_vz_mask(tmp_path, monkeypatch):
     # Real PX4 1.17 with 0x0DD3 (vx without vy): "invalid setpoints", the vehicle sat on the ground.
     from companion.link import encode
 
-    monkeypatch.setattr(encode, "MASK_PX4_Z_VEL", 0x0DD3)
+    monkeypatch.setattr(encode, "MASK_POS_VEL_YAW", 0x0DD3)
     scn = Scenario(flavor="px4", mode="position", log_messages=False)
     res = fly(scn, out_dir=tmp_path)
     assert not res.status.startswith("done"), res.status

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.loopback
 def test_a_refused_takeoff_setpoint_is_handed_back_to_the_autopilot(tmp_path, monkeypatch):
     from companion.link import encode
 
-    monkeypatch.setattr(encode, "MASK_PX4_Z_VEL", 0x0DD3)
+    monkeypatch.setattr(encode, "MASK_POS_VEL_YAW", 0x0DD3)
     scn = Scenario(flavor="px4", mode="position", log_messages=False)
     res = fly(scn, out_dir=tmp_path, companion_topics=("/events",))
     check_s = load_config(None, {}).mission.takeoff_check_s

@@ -16,6 +16,14 @@ downward rangefinder. With
 ``IngestConfig.tilt_override`` the configured ``tilt_deg`` replaces whatever orientation the
 message reports: beam = (sin tilt, 0, cos tilt).
 
+The track frame
+---------------
+LOCAL_POSITION_NED and ATTITUDE are decoded into the track frame (:mod:`companion.track`,
+``IngestConfig.heading_deg``, replaceable as ``Ingest.track``): ``Position.x, y`` are along- and
+cross-track (m), ``vx, vy`` their rates, ``Attitude.yaw`` the yaw relative to the track. Roll and pitch
+are the body's and need no turn; the beam geometry (:mod:`companion.terrain.geometry`) then puts each hit
+at its along-track ``s``. At heading 0 the decoded numbers are the message's, bit for bit.
+
 Time and staleness
 ------------------
 ``t`` = ``time_boot_ms`` / 1000. ``t_latest`` is the newest autopilot time seen on any accepted
@@ -32,6 +40,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from companion.messages import Attitude, Position, RangeSample
+from companion.track import TrackFrame
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +116,7 @@ class IngestConfig:
     tilt_override: bool = False  # True: ignore the reported orientation, use tilt_deg
     sensor_id: int | None = None  # DISTANCE_SENSOR.id to use; None = any
     reboot_back_s: float = 2.0  # s; time going back by more than this = autopilot reboot
+    heading_deg: float = 0.0  # deg from north toward east: the track frame positions and yaw are decoded into
 
 
 def tilt_quaternion(tilt_rad: float) -> tuple[float, float, float, float]:
@@ -158,6 +168,7 @@ class Ingest:
             raise ValueError("IngestConfig: need stale_s > 0 and reboot_back_s >= stale_s")
         a = math.radians(self.cfg.tilt_deg)
         self._override_beam = (math.sin(a), 0.0, math.cos(a))
+        self.track = TrackFrame.from_deg(self.cfg.heading_deg)  # replaceable (a survey's next leg)
         self.accepted: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()  # message types this stage does not use
@@ -224,7 +235,8 @@ class Ingest:
         vals = _floats(msg, _ATTITUDE_FIELDS)
         if vals is None:
             return self._reject("attitude_nan")
-        self.attitude = Attitude(t, *vals)
+        roll, pitch, yaw, *rates = vals
+        self.attitude = Attitude(t, roll, pitch, self.track.yaw_to_track(yaw), *rates)
         return self.attitude
 
     def _position(self, msg, t: float) -> Position | None:
@@ -233,7 +245,10 @@ class Ingest:
             return self._reject("position_nan")
         if any(abs(v) > MAX_LOCAL_M for v in vals[:3]) or any(abs(v) > MAX_SPEED_MPS for v in vals[3:]):
             return self._reject("position_absurd")  # a corrupt or hostile frame, not a vehicle state
-        self.position = Position(t, *vals)
+        track = self.track
+        s, e = track.to_track(vals[0], vals[1])
+        vs, ve = track.to_track(vals[3], vals[4])
+        self.position = Position(t, s, e, vals[2], vs, ve, vals[5])
         return self.position
 
     def _range(self, msg, t: float) -> RangeSample | None:

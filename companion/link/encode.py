@@ -3,15 +3,20 @@
 Pure functions: they build pymavlink message objects and never touch a connection.
 Flavor rules (what the autopilots do, observed on ArduCopter 4.7 and PX4 1.17 SITLs):
 
-* ArduPilot Copter ignores whole groups of SET_POSITION_TARGET_LOCAL_NED: any of x/y/z ignored means
-  the position is ignored. So it gets position + velocity (``0x0DC0``) with the along-track carrot x.
-* PX4 handles each axis alone, but its position controller refuses a setpoint ("invalid setpoints",
-  "Failsafe: stop and wait") unless every axis has a position, velocity or acceleration and x/y come in
-  pairs for each of them: so z + vx + vy + vz (``0x0DC3``, vy = 0), frame LOCAL_NED. (z + vx + vz,
-  0x0DD3, leaves y without a setpoint and the vehicle does not move.)
-* SET_ATTITUDE_TARGET: quaternion from (roll 0, pitch, current yaw), thrust normalised by the maximum
-  thrust, body rates ignored (type_mask 7). ArduPilot reads thrust as a climb rate unless GUID_OPTIONS
-  bit 3 is set (the link verifies it before attitude mode engages).
+* SET_POSITION_TARGET_LOCAL_NED, both flavors: position + velocity + yaw (``0x09C0``), frame LOCAL_NED, the
+  targets given in the track frame (:mod:`companion.track`: the along-track carrot, the cross-track line,
+  the speed along the track) and turned into LOCAL_NED here; yaw = the track's heading, so the beam looks
+  along the track. ArduPilot Copter ignores whole groups (any of x/y/z ignored means the position is
+  ignored). PX4 takes each field alone (MavlinkReceiver::handle_message_set_position_target_local_ned: an
+  ignored field becomes NaN in the trajectory_setpoint, the position controller adds the velocity as
+  feed-forward to its position loop) but refuses a setpoint ("invalid setpoints", "Failsafe: stop and
+  wait") unless every axis has a position, velocity or acceleration and x/y come in pairs (0x0DD3, z + vx +
+  vz, leaves y without a setpoint and the vehicle does not move). The former PX4 mask, z + vx + vy + vz
+  (0x0DC3), held no position across the track: the vehicle drifted 3.6-5.1 m off it.
+* SET_ATTITUDE_TARGET: quaternion from (roll, pitch, yaw) with yaw the track's heading (not the vehicle's
+  current yaw) and roll the cross-track controller's, thrust normalised by the maximum thrust, body rates
+  ignored (type_mask 7). ArduPilot reads thrust as a climb rate unless GUID_OPTIONS bit 3 is set (the link
+  verifies it before attitude mode engages).
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from enum import StrEnum
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+
+from companion.track import NORTH, TrackFrame  # noqa: E402
 
 mavlink = mavutil.mavlink
 
@@ -43,8 +50,7 @@ def flavor_of(autopilot: int) -> Flavor:
 
 
 # type_mask bits: set = ignore.
-MASK_ARDUPILOT_POS_VEL = 0x0DC0  # x y z + vx vy vz; accel, yaw, yaw rate ignored
-MASK_PX4_Z_VEL = 0x0DC3  # z + vx vy vz (vy = 0); x, y, accel, yaw, yaw rate ignored
+MASK_POS_VEL_YAW = 0x09C0  # x y z + vx vy vz + yaw; accel and yaw rate ignored (every flavor)
 ATT_MASK_IGNORE_RATES = 0x07  # roll/pitch/yaw body rates ignored; attitude and thrust used
 FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 GUID_OPTIONS_THRUST_BIT = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
@@ -148,41 +154,37 @@ def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float,
 
 
 def position_target(
-    flavor: Flavor,
     t: float,
     target_system: int,
     target_component: int,
     alt: float,
     climb: float,
-    vx: float,
-    x: float,
-    y: float = 0.0,
+    speed: float,
+    along: float,
+    cross: float = 0.0,
+    track: TrackFrame = NORTH,
 ):
-    """SET_POSITION_TARGET_LOCAL_NED for altitude ``alt`` (m up), climb (m/s up), forward speed vx (m/s).
-
-    ``x`` is the along-track carrot (m) and ``y`` the cross-track hold (m); PX4 ignores both.
-    """
-    z, vz = -alt, -climb
-    if flavor is Flavor.ARDUPILOT:
-        mask, px, py = MASK_ARDUPILOT_POS_VEL, x, y
-    else:
-        mask, px, py = MASK_PX4_Z_VEL, 0.0, 0.0
+    """SET_POSITION_TARGET_LOCAL_NED for altitude ``alt`` (m up), climb (m/s up), ``speed`` along the track
+    (m/s), at the along-track carrot ``along`` (m) on the line ``cross`` (m) of ``track``; yaw = its
+    heading. Every flavor gets the same (see the module docstring)."""
+    x, y = track.to_ned(along, cross)
+    vx, vy = track.to_ned(speed, 0.0)
     return mavlink.MAVLink_set_position_target_local_ned_message(
         time_ms(t),
         target_system,
         target_component,
         FRAME_LOCAL_NED,
-        mask,
-        px,
-        py,
-        z,
+        MASK_POS_VEL_YAW,
+        x,
+        y,
+        -alt,
         vx,
-        0.0,
-        vz,
-        0.0,
-        0.0,
+        vy,
+        -climb,
         0.0,
         0.0,
+        0.0,
+        track.heading_rad,
         0.0,
     )
 
@@ -196,8 +198,10 @@ def attitude_target(
     thrust_max_n: float,
     yaw: float = 0.0,
     clamp: bool = True,
+    roll: float = 0.0,
 ):
-    """SET_ATTITUDE_TARGET: roll 0, ``pitch`` (rad, nose up), ``yaw`` held; thrust normalised to [0, 1].
+    """SET_ATTITUDE_TARGET: ``roll`` (rad, right down), ``pitch`` (rad, nose up), ``yaw`` (rad, LOCAL_NED);
+    thrust normalised to [0, 1].
 
     ``clamp=False`` (the thesis's unconstrained comparison, ``thrust_limits = false``) sends the
     normalised thrust as it is: real autopilots clamp it, the SITL's ``--no-thrust-limits`` does not.
@@ -207,7 +211,7 @@ def attitude_target(
     thrust = thrust_n / thrust_max_n
     if clamp:
         thrust = min(max(thrust, 0.0), 1.0)
-    q = quaternion_from_euler(0.0, pitch, yaw)
+    q = quaternion_from_euler(roll, pitch, yaw)
     return mavlink.MAVLink_set_attitude_target_message(
         time_ms(t), target_system, target_component, ATT_MASK_IGNORE_RATES, list(q), 0.0, 0.0, 0.0, thrust
     )

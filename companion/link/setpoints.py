@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from companion.link import encode
-from companion.link.encode import Flavor
+from companion.track import NORTH, TrackFrame
 
 if TYPE_CHECKING:
     from companion.link.facade import Link
@@ -15,10 +15,14 @@ class Setpoints:
     def __init__(self, link: Link):
         self.link = link
 
-    def position(self, t: float, alt: float, climb: float, vx: float, x: float, y: float = 0.0):
+    def position(
+        self, t: float, alt: float, climb: float, speed: float, along: float, cross: float = 0.0,
+        track: TrackFrame = NORTH,
+    ):  # fmt: skip
+        """A position target in the track frame (see :func:`encode.position_target`)."""
         link = self.link
         msg = encode.position_target(
-            link.flavor or Flavor.GENERIC, t, link.target_system, link.target_component, alt, climb, vx, x, y
+            t, link.target_system, link.target_component, alt, climb, speed, along, cross, track
         )
         link.send(msg)
         return msg
@@ -31,10 +35,11 @@ class Setpoints:
         thrust_max_n: float,
         yaw: float = 0.0,
         clamp: bool = True,
+        roll: float = 0.0,
     ):
         link = self.link
         msg = encode.attitude_target(
-            t, link.target_system, link.target_component, pitch, thrust_n, thrust_max_n, yaw, clamp
+            t, link.target_system, link.target_component, pitch, thrust_n, thrust_max_n, yaw, clamp, roll
         )
         link.send(msg)
         return msg

@@ -74,7 +74,7 @@ def test_engages_when_the_pilot_has_it_guided_armed_in_the_air_and_hands_back():
     fly(ap, comp, 3.0)
     assert comp.state == "engaged"
     sps = sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
-    assert sps and all(m.type_mask == 0x0DC0 and m.coordinate_frame == 1 for m in sps)
+    assert sps and all(m.type_mask == 0x09C0 and m.coordinate_frame == 1 for m in sps)
     assert sps[-1].z == pytest.approx(-40.0, abs=3.0) and sps[-1].vx == pytest.approx(10.0, abs=0.5)
     # one answer per LOCAL_POSITION_NED once streaming (the SITL's lockstep relies on it)
     n0 = len(sps)
@@ -106,7 +106,7 @@ def test_auto_takeoff_flies_the_distance_then_holds(flavor, hold):
             i for i, m in enumerate(ap.received) if m.get_type() == "COMMAND_LONG" and m.command == 176
         )
         before = [m for m in ap.received[:i_mode] if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
-        assert len(before) >= 50 and all(m.type_mask == 0x0DC3 for m in before)
+        assert len(before) >= 50 and all(m.type_mask == 0x09C0 for m in before)
         assert 22 not in commands(ap)
     else:
         assert 22 in commands(ap)

@@ -13,6 +13,7 @@ from companion.link.connection import open_connection  # noqa: E402
 from companion.link.encode import Flavor  # noqa: E402
 from companion.link.facade import Link  # noqa: E402
 from companion.link.memory import pipe_pair  # noqa: E402
+from companion.track import TrackFrame  # noqa: E402
 from tests.companion.scripted import ScriptedAutopilot  # noqa: E402
 
 M = mavutil.mavlink
@@ -106,16 +107,23 @@ def test_requests_intervals_at_100hz_until_acked():
     assert link.streams_ready
 
 
-def test_position_target_per_flavor_in_metres():
-    ap = encode.position_target(Flavor.ARDUPILOT, 12.345, 1, 1, alt=40.0, climb=1.5, vx=10.0, x=55.0, y=0.25)
-    assert ap.type_mask == 0x0DC0 and ap.coordinate_frame == M.MAV_FRAME_LOCAL_NED
-    assert (ap.x, ap.y, ap.z, ap.vx, ap.vy, ap.vz) == (55.0, 0.25, -40.0, 10.0, 0.0, -1.5)
+def test_position_target_in_metres_position_velocity_and_yaw_on_the_track():
+    # heading 0 (the old behaviour's frame): along = north, cross = east, yaw 0
+    ap = encode.position_target(12.345, 1, 1, alt=40.0, climb=1.5, speed=10.0, along=55.0, cross=0.25)
+    assert ap.type_mask == 0x09C0 and ap.coordinate_frame == M.MAV_FRAME_LOCAL_NED
+    assert (ap.x, ap.y, ap.z, ap.vx, ap.vy, ap.vz, ap.yaw) == (55.0, 0.25, -40.0, 10.0, 0.0, -1.5, 0.0)
     assert ap.time_boot_ms == 12345
-    px4 = encode.position_target(Flavor.PX4, 1.0, 1, 1, alt=40.0, climb=-2.0, vx=10.0, x=55.0)
-    assert px4.type_mask == 0x0DC3 and px4.coordinate_frame == 1
-    assert (px4.z, px4.vx, px4.vy, px4.vz) == (-40.0, 10.0, 0.0, 2.0)
-    # ignore bits: PX4 mask drops x, y (vx with vy = 0: PX4 wants x/y in pairs); ArduPilot keeps all
-    assert px4.type_mask & 0b111111 == 0b000011 and ap.type_mask & 0b111111 == 0
+    # ignore bits: position, velocity and yaw used (PX4 wants x/y in pairs, ArduPilot whole groups);
+    # acceleration and yaw rate ignored
+    assert ap.type_mask & 0b111111 == 0 and ap.type_mask & 0x400 == 0 and ap.type_mask & 0x800
+    # heading 90 (east): 55 m along is 55 m east, 2 m right of the track is 2 m south
+    east = encode.position_target(1.0, 1, 1, 40.0, 0.0, 10.0, 55.0, 2.0, TrackFrame.from_deg(90.0))
+    assert (east.x, east.y) == pytest.approx((-2.0, 55.0), abs=1e-5)
+    assert (east.vx, east.vy) == pytest.approx((0.0, 10.0), abs=1e-6)
+    assert east.yaw == pytest.approx(math.pi / 2)
+    # heading 200: the speed points 20 deg west of south
+    sw = encode.position_target(1.0, 1, 1, 40.0, 0.0, 5.0, 0.0, 0.0, TrackFrame.from_deg(200.0))
+    assert (sw.vx, sw.vy) == pytest.approx((5 * math.cos(math.radians(200)), 5 * math.sin(math.radians(200))))
 
 
 def test_attitude_target_quaternion_and_normalised_thrust():
@@ -129,6 +137,12 @@ def test_attitude_target_quaternion_and_normalised_thrust():
     w, x, y, z = encode.attitude_target(0, 1, 1, -0.1, 50.0, 100.0, yaw=math.pi / 2).q
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     assert pitch == pytest.approx(-0.1, abs=1e-6)
+    # roll (the cross-track loop's) and the track's heading: the autopilot's ZYX reading gets both back
+    w, x, y, z = encode.attitude_target(0, 1, 1, -0.1, 50.0, 100.0, yaw=math.radians(200), roll=0.2).q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    assert (roll, math.asin(2 * (w * y - z * x))) == pytest.approx((0.2, -0.1), abs=1e-6)
+    assert yaw == pytest.approx(math.radians(200) - 2 * math.pi, abs=1e-6)
 
 
 def test_statustext_chunks_of_50():

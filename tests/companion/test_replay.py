@@ -75,7 +75,7 @@ def test_replay_attitude_mode_log(tmp_path):
 def test_replay_position_mode_log_too(pilot_log):
     res = replay_file(pilot_log)
     assert res.compared > 100 and res.mismatches == 0
-    assert {m.type_mask for m in res.setpoints} == {0x0DC0}
+    assert {m.type_mask for m in res.setpoints} == {0x09C0}
 
 
 def test_replay_with_another_planner_engages_at_the_same_point(pilot_log):
