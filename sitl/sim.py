@@ -151,6 +151,7 @@ class Simulator:
             period_s=self.period_dt,
             attitude_thrust_clamp=cfg.thrust_limits,
             streams_until_asked=cfg.streams_until_asked,
+            six_dof=cfg.physics == "full",
         )
         self.autopilot = self._boot()
         self.codec = Codec(

@@ -119,33 +119,42 @@ class ArduPilotRules(Rules):
 
     def airborne_target(self, t: float, truth) -> AxisTarget:
         # posvel: ArduPilot moves the target along vx (and stops it after GUID_TIMEOUT, as for any target)
-        return AxisTarget(truth.x, truth.vx, truth.alt, 0.0, "posvel")
+        return AxisTarget(truth.x, truth.vx, truth.alt, 0.0, "posvel", y=truth.y, vy=0.0)
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
+        type_mask: int,
+        x: float,
+        vx: float,
+        alt: float,
+        vz_up: float,
+        y=0.0,
+        vy=0.0,
+        accel=(0.0, 0.0, 0.0),
+        yaw=math.nan,
     ) -> AxisTarget:
         """ArduPilot ignores whole groups: any position bit set => no position (MAVLink's group rule).
 
         GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned(): force setpoints, non-finite
         velocities (sane_vel_or_acc_vector) and "position + acceleration without velocity" are not valid:
-        the vehicle stops (mode_guided.init)."""
+        the vehicle stops (mode_guided.init). The yaw is used unless its bit is set (and finite)."""
         pos_ignore = bool(type_mask & (P.PT_X | P.PT_Y | P.PT_Z))
         vel_ignore = bool(type_mask & (P.PT_VX | P.PT_VY | P.PT_VZ))
         acc_ignore = bool(type_mask & (P.PT_AX | P.PT_AY | P.PT_AZ))
         stop = AxisTarget(None, None, None, None, "stop")
         if type_mask & P.PT_FORCE and not acc_ignore:
             return stop
-        if not vel_ignore and not (math.isfinite(vx) and math.isfinite(vz_up)):
+        if not vel_ignore and not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(vz_up)):
             return stop
+        yaw_t = None if type_mask & P.PT_YAW or not math.isfinite(yaw) else yaw
         if not pos_ignore and not vel_ignore:
-            return AxisTarget(x, vx, alt, vz_up, "posvel")
+            return AxisTarget(x, vx, alt, vz_up, "posvel", y=y, vy=vy, yaw=yaw_t)
         if pos_ignore and not vel_ignore:
-            return AxisTarget(None, vx, None, vz_up, "vel")
+            return AxisTarget(None, vx, None, vz_up, "vel", vy=vy, yaw=yaw_t)
         if pos_ignore and not acc_ignore:
             return AxisTarget(None, None, None, None, "accel")  # tracked as a stop here (no accel controller)
         if not pos_ignore and acc_ignore:
-            return AxisTarget(x, None, alt, None, "pos")
+            return AxisTarget(x, None, alt, None, "pos", y=y, yaw=yaw_t)
         return stop
 
     def thrust_is_normalised(self) -> bool:
@@ -172,6 +181,21 @@ class ArduPilotRules(Rules):
         if kind == "vel":
             return (None, tg.vx, *ap.alt_climb(dt, tg.vz_up))
         return ap.hold_x, 0.0, ap.hold_alt, 0.0
+
+    def track_lateral(self, t: float) -> tuple[float | None, float]:
+        """The east axis, as ``track`` flies north: a posvel target moves along vy until GUID_TIMEOUT."""
+        ap = self.ap
+        tg = ap.target
+        if tg.kind == "posvel":
+            tmo, age = ap.params["GUID_TIMEOUT"], t - ap.target_t
+            run = min(age, tmo) if tmo > 0 else age
+            vy = tg.vy or 0.0
+            return (ap.hold_y if tg.y is None else tg.y) + vy * run, vy if age <= tmo or tmo <= 0 else 0.0
+        if tg.kind == "pos":
+            return ap.hold_y if tg.y is None else tg.y, 0.0
+        if tg.kind == "vel":
+            return None, tg.vy or 0.0
+        return ap.hold_y, 0.0
 
     def rtl_alt_rel(self) -> float:
         return self.ap.params["RTL_ALT"] / 100  # cm

@@ -257,6 +257,7 @@ class Codec:
             msg.vy,
             -msg.vz,
             (msg.afx, msg.afy, msg.afz),
+            msg.yaw,
         )
 
     def _attitude_target(self, msg, t: float) -> None:

@@ -44,6 +44,11 @@ class PidGains:
 
 ALTITUDE_GAINS = PidGains(13.8, 8.27, 6.07)  # Table 4.1 "Altitude" (1/s^2, 1/s^3, 1/s)
 VELOCITY_GAINS = PidGains(9.0, 0.0, 0.5)  # Table 4.1 "Horizontal velocity" (rad s/m, -, rad s^2/m)
+# Both horizontal axes in the 6-DOF physics (the thesis's planar model has only B.5's north axis):
+# ArduCopter's horizontal velocity PID defaults, PSC_VELXY_P 2.0, _I 1.0, _D 0.5 (m/s^2 per m/s, per m, per
+# m/s^2), as tilt (rad) per m/s: / g. B.5's Kp of 9 rad per m/s drives the realistic quad's pitch from limit
+# to limit (+-35 deg even in a hover); at a yaw off north that swing is half roll, and the vehicle flipped.
+HORIZONTAL_GAINS_6DOF = PidGains(2.0 / 9.81, 1.0 / 9.81, 0.5 / 9.81)
 ATTITUDE_GAINS = PidGains(0.0, 0.0, 0.01)  # Table 4.1 "Attitude" (N m s, for Iyy = 0.002)
 INTEGRAL_LIMIT = 5.0  # m s, bound on the altitude integral so a long saturation cannot wind it up
 INTEGRATOR_TAU_S = 0.1  # s, how fast the pitch integrator takes up an unexplained torque

@@ -14,7 +14,14 @@ import math
 from dataclasses import dataclass
 
 from sitl.autopilot import protocol as P
-from sitl.autopilot.control import AltitudeController, AttitudeController, RateDamper, VelocityController
+from sitl.autopilot.control import (
+    HORIZONTAL_GAINS_6DOF,
+    VELOCITY_GAINS,
+    AltitudeController,
+    AttitudeController,
+    RateDamper,
+    VelocityController,
+)
 from sitl.autopilot.rules import AxisTarget, Flavor, Mode
 from sitl.autopilot.streams import REQUESTABLE, StreamSchedule
 
@@ -29,6 +36,17 @@ RTL_AT_HOME_M, RTL_AT_HOME_MPS = 1.0, 0.5  # m, m/s: close and slow enough over 
 BRAKE_ACCEL_FRACTION = 0.7  # of g tan(tilt limit): the braking the position loop plans with
 VERTICAL_BRAKE_G = 0.5  # of g: the vertical braking the stopping point assumes
 SUPPORTED_FRAMES = (P.FRAME_LOCAL_NED, P.FRAME_LOCAL_OFFSET_NED, P.FRAME_BODY_NED, P.FRAME_BODY_OFFSET_NED)
+# Yaw, the axis both autopilots give the least authority (their mixers give it the headroom thrust, roll and
+# pitch leave: ArduCopter MOT_YAW_HEADROOM, PX4's yaw reduction under saturation). As ArduCopter's attitude
+# controller shapes it: the angle error -> a rate demand through the sqrt controller (ATC_ANG_YAW_P 4.5 /s),
+# at most YAW_SLEW_RAD_S (PX4 MPC_YAWRAUTO_MAX 45 deg/s; ArduCopter ATC_SLEW_YAW 60 deg/s), changing at most
+# at the acceleration YAW_TORQUE_SHARE of the rotors' drag torque at hover gives (ATC_ACCEL_Y_MAX), so a
+# turn never takes the thrust's rotor speed; a rate loop of YAW_RATE_BW tracks it (the torque limit's
+# full authority left for disturbances).
+YAW_TORQUE_SHARE = 0.25
+YAW_ANGLE_P = 4.5  # 1/s
+YAW_SLEW_RAD_S = math.radians(45.0)
+YAW_RATE_BW = 8.0  # 1/s, as the roll damper's (RateDamper)
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,6 +106,10 @@ class AutopilotConfig:
     # Stream only HEARTBEAT until a client asks (SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM), as ArduCopter
     # does; applies to flavors whose rules say so (ArduPilot). Off by default: the emulator's own defaults.
     streams_until_asked: bool = False
+    # The vehicle has roll, yaw and an east axis (sitl.dynamics.full): both horizontal velocity loops, with
+    # HORIZONTAL_GAINS_6DOF, turned into pitch and roll by the yaw. False (the planar model): B.5's north
+    # loop alone, the thesis's.
+    six_dof: bool = False
 
 
 def sqrt_controller(error: float, p: float, accel: float) -> float:
@@ -125,19 +147,24 @@ class Autopilot:
         # m/s^2, braking the position loop may plan with: a margin below g tan(tilt limit)
         self._accel_max = BRAKE_ACCEL_FRACTION * p.g * math.tan(p.tilt_max_rad)
         self.alt_ctl = AltitudeController(p.mass_kg, p.g, p.thrust_min_n, p.thrust_max_n)
-        self.vel_ctl = VelocityController(p.tilt_max_rad)
+        gains = HORIZONTAL_GAINS_6DOF if cfg.six_dof else VELOCITY_GAINS
+        self.vel_ctl = VelocityController(p.tilt_max_rad, gains)  # north
+        self.vel_ctl_y = VelocityController(p.tilt_max_rad, gains)  # east (6-DOF physics only)
         self.att_ctl = AttitudeController(
             p.iyy, p.torque_max_nm, motor_tau_s=p.motor_tau_s, angle_p_per_s=p.angle_p_per_s
         )
         self.roll_hold = RateDamper(p.ixx, p.torque_max_nm)
-        self.yaw_hold = RateDamper(p.izz, p.torque_max_nm)
+        hover_yaw_nm = p.drag_factor_d * p.mass_kg * p.g / p.thrust_factor_b
+        self._yaw_accel = YAW_TORQUE_SHARE * hover_yaw_nm / p.izz  # rad/s^2, a turn's acceleration
+        self._yaw_rate_dem = 0.0  # rad/s, the shaped yaw rate demand
         # guidance state (the rules read hold_x/hold_alt/target/target_t; only this class writes them)
         self._truth = None
         self.hold_x = cfg.home_x_m
+        self.hold_y = 0.0  # m east: the hold point (6-DOF physics; the planar model has no east axis)
         self.hold_alt = self.home_alt
         self.target: AxisTarget | None = None
         self.target_t = -math.inf
-        self._att: tuple[float, float] | None = None  # (pitch rad, thrust 0..1)
+        self._att: tuple[float, float, float] | None = None  # (pitch rad, thrust 0..1, roll rad)
         self._att_t = -math.inf
         self.guided_timed_out = False
         self._takeoff_alt: float | None = None
@@ -149,6 +176,8 @@ class Autopilot:
         self._landed_since: float | None = None
         self.thrust_cmd = 0.0
         self.pitch_cmd = 0.0
+        self.roll_cmd = 0.0
+        self.yaw_target = 0.0  # rad: held unless a target carries a yaw
         self.stats = {
             "setpoints": 0,
             "setpoints_ignored": 0,
@@ -202,6 +231,7 @@ class Autopilot:
         if tr is not None:
             a = self._accel_max
             self.hold_x = tr.x + tr.vx * abs(tr.vx) / (2.0 * a)
+            self.hold_y = tr.y + tr.vy * abs(tr.vy) / (2.0 * a)
             self.hold_alt = tr.alt + tr.vz_up * abs(tr.vz_up) / (2.0 * VERTICAL_BRAKE_G * self.preset.g)
         self._alt_ref, self._x_ref = self.hold_alt, self.hold_x
 
@@ -235,6 +265,7 @@ class Autopilot:
         self._landed_since = None
         self.alt_ctl.reset()
         self.vel_ctl.reset()
+        self.vel_ctl_y.reset()
         self.att_ctl.reset()
         self.text(P.SEV_INFO, f"Disarming motors ({why})" if why else "Disarming motors")
 
@@ -244,6 +275,7 @@ class Autopilot:
         self._takeoff_alt = self.home_alt + rel_alt
         self._alt_ref = alt
         self.hold_x = tr.x if tr is not None else self.home_x
+        self.hold_y = tr.y if tr is not None else 0.0
         self.hold_alt = self._takeoff_alt
         self.target = None
         self._att = None
@@ -259,13 +291,15 @@ class Autopilot:
         self._truth = truth
         self.armed, self.landed, self.crashed = True, False, False
         self.mode = self.flavor.mode(self.rules.guided_mode)
-        self.hold_x, self.hold_alt = truth.x, truth.alt
+        self.hold_x, self.hold_y, self.hold_alt = truth.x, truth.y, truth.alt
+        self.yaw_target = truth.yaw
         self._alt_ref, self._alt_ref_v = truth.alt, 0.0
         self._landed_since = None
         self.target = self.rules.airborne_target(t, truth)
         self.target_t = t
         self.alt_ctl.reset()
         self.vel_ctl.reset()
+        self.vel_ctl_y.reset()
         self.text(
             P.SEV_INFO, f"Started in the air in {self.mode.name}: {truth.alt:.1f} m, {truth.vx:.1f} m/s"
         )
@@ -277,7 +311,9 @@ class Autopilot:
         self.t = t
         self._truth = truth
         self.landed = landed
-        for ctl in (self.alt_ctl, self.vel_ctl, self.att_ctl):  # a new boot's loops start from nothing
+        self.yaw_target = truth.yaw  # a new boot holds the yaw it finds
+        # a new boot's loops start from nothing
+        for ctl in (self.alt_ctl, self.vel_ctl, self.vel_ctl_y, self.att_ctl):
             ctl.reset()
         if not (was_armed and self.rules.restores_armed_after_reset):
             self.text(P.SEV_WARNING, "Rebooted in flight: disarmed" if not landed else "Rebooted")
@@ -361,6 +397,7 @@ class Autopilot:
         self._landed_since = self.t
         self.alt_ctl.reset()
         self.vel_ctl.reset()
+        self.vel_ctl_y.reset()
         self.text(P.SEV_INFO, rules.armed_text)
         self.ack(cmd, P.ACCEPTED, src)
         if self.mode.kind == "takeoff":
@@ -404,9 +441,11 @@ class Autopilot:
         vy: float,
         vz_up: float,
         accel: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        yaw: float = math.nan,
     ) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED in SI (alt up, vz up; ``accel`` afx, afy, afz NED m/s^2). Frames 1,
-        7, 8, 9 (yaw is 0 here). Acceleration only takes part in the flavor's validity rules."""
+        """SET_POSITION_TARGET_LOCAL_NED in SI (alt up, vz up; ``accel`` afx, afy, afz NED m/s^2; ``yaw``
+        rad). Frames 1, 7, 8, 9 (read as LOCAL_NED, no body rotation). Acceleration only takes part in the
+        flavor's validity rules."""
         self.t = t
         rules = self.rules
         rules.note_setpoint(t)
@@ -414,14 +453,16 @@ class Autopilot:
         if self._outside_guided():
             return
         if frame in rules.relative_frames and tr is not None:
-            x, alt = x + tr.x, alt + tr.alt
+            x, y, alt = x + tr.x, y + tr.y, alt + tr.alt
         elif frame not in SUPPORTED_FRAMES:
             self.stats["setpoints_ignored"] += 1
             log.info("position target in unsupported frame %d", frame)
             if not rules.bad_frame_stops:
                 return
             type_mask = P.PT_IGNORE_ALL  # ArduCopter: "input is not valid so stop"
-        target = rules.interpret_position_target(type_mask, x, vx, alt, vz_up, y=y, vy=vy, accel=accel)
+        target = rules.interpret_position_target(
+            type_mask, x, vx, alt, vz_up, y=y, vy=vy, accel=accel, yaw=yaw
+        )
         self.stats["setpoints"] += 1
         if target.kind == "invalid":
             self.stats["invalid_setpoints"] += 1
@@ -447,7 +488,9 @@ class Autopilot:
             and tr is not None
             and (self.target is None or self.target.x is not None or self.target.vx is not None)
         ):
-            self.hold_x = tr.x
+            self.hold_x, self.hold_y = tr.x, tr.y
+        if target.yaw is not None:
+            self.yaw_target = target.yaw
         self.target = target
         self.target_t = t
 
@@ -472,9 +515,15 @@ class Autopilot:
         pitch = math.asin(max(-1.0, min(1.0, sinp)))
         tilt = self.preset.tilt_max_rad
         pitch = max(-tilt, min(tilt, pitch))
+        # roll and yaw of the ZYX reading (as both autopilots take the quaternion); exactly 0 for a target
+        # without them (the planar model's)
+        roll = math.atan2(2.0 * (w * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+        roll = max(-tilt, min(tilt, roll))
+        self.yaw_target = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         if self._att is None and self._truth is not None:
             self._alt_ref = self._truth.alt
-        self._att = (pitch, min(max(thrust, 0.0), 1.0) if self.cfg.attitude_thrust_clamp else thrust)
+        thrust = min(max(thrust, 0.0), 1.0) if self.cfg.attitude_thrust_clamp else thrust
+        self._att = (pitch, thrust, roll)
         self._att_t = t
         self._takeoff_alt = None
         self.target = None
@@ -546,6 +595,7 @@ class Autopilot:
         fv = self.flavor
         kind = self.mode.kind
         pitch_cmd = None  # rad; None = from the velocity loop
+        roll_cmd = 0.0  # rad: an attitude target's, or the east velocity loop's
         thrust_direct = None  # N; None = from the altitude loop
         climb_ff = 0.0
         self._accel_ff = 0.0  # m/s^2, set by alt_toward while it shapes a gap
@@ -569,7 +619,7 @@ class Autopilot:
                     self.set_mode(fv.mode("AUTO.LOITER"), "takeoff complete")
         elif kind == self.rules.guided_kind:
             if self._att is not None:
-                pitch_cmd, thrust01 = self._att
+                pitch_cmd, thrust01, roll_cmd = self._thrust_first(*self._att, truth.yaw)
                 if self.rules.thrust_is_normalised():
                     thrust_direct = thrust01 * p.thrust_max_n
                 else:
@@ -588,8 +638,9 @@ class Autopilot:
             # Ground idle: nothing asks to climb, so do not push against the ground or wind up.
             self.alt_ctl.reset()
             self.vel_ctl.reset()
+            self.vel_ctl_y.reset()
             self.att_ctl.reset_integrator()
-            thrust_direct, pitch_cmd = p.thrust_min_n, 0.0
+            thrust_direct, pitch_cmd, roll_cmd = p.thrust_min_n, 0.0, 0.0
         if pitch_cmd is None:
             vx_cmd = (
                 vx_ff if x_t is None else vx_ff + sqrt_controller(x_t - truth.x, fv.pos_p, self._accel_max)
@@ -597,26 +648,77 @@ class Autopilot:
             ms = fv.max_speed_mps
             vx_cmd = ms if vx_cmd > ms else -ms if vx_cmd < -ms else vx_cmd
             pitch_cmd = self.vel_ctl.update(dt, vx_cmd, truth.vx)
+            guided = kind == self.rules.guided_kind and self.target is not None and self._takeoff_alt is None
+            y_t, vy_ff = self.rules.track_lateral(t) if guided else (self.hold_y, 0.0)
+            pitch_cmd, roll_cmd = self._tilt(dt, pitch_cmd, y_t, vy_ff, truth)
         if thrust_direct is None:
             u = self.alt_ctl.update(dt, alt_t, climb_ff, truth.alt, truth.vz_up, self._accel_ff)
         else:
             u = thrust_direct
         self.thrust_cmd = u
         self.pitch_cmd = pitch_cmd
+        self.roll_cmd = roll_cmd
         return u, pitch_cmd
 
+    def _thrust_first(self, pitch: float, thrust01: float, roll: float, yaw: float) -> tuple:
+        """An attitude target's (pitch, thrust, roll) as flown at the vehicle's ``yaw``: both autopilots turn
+        the thrust vector first and the heading after (ArduPilot's AC_AttitudeControl corrects the thrust
+        vector before the heading; PX4's attitude controller weights yaw by MC_YAW_WEIGHT), so while the
+        vehicle still turns toward the target's yaw, the tilt it flies is the target's thrust direction seen
+        from its present heading: with ``d = yaw - target yaw``, ``theta = cos(d) pitch - sin(d) roll``,
+        ``phi = sin(d) pitch + cos(d) roll`` (small angles, the rotation ``_tilt`` uses)."""
+        d = math.remainder(yaw - self.yaw_target, math.tau)
+        if d == 0.0:
+            return pitch, thrust01, roll
+        c, s = math.cos(d), math.sin(d)
+        return c * pitch - s * roll, thrust01, s * pitch + c * roll
+
+    def _tilt(self, dt: float, pitch_n: float, y_t: float | None, vy_ff: float, truth) -> tuple[float, float]:
+        """The velocity loops' tilt in the body frame: (pitch, roll) rad. ``pitch_n`` is the north loop's
+        pitch (``xddot = -g pitch_n`` at yaw 0); the east loop (the same PID on ``y_t``, ``vy_ff``) gives
+        ``pitch_e`` (``yddot = -g pitch_e``), and the pair, bounded to the tilt limit as a vector, is turned
+        by the yaw: with ``xddot = -g (cos(psi) theta + sin(psi) phi)``, ``yddot = -g (sin(psi) theta -
+        cos(psi) phi)`` (small angles, ``sitl.dynamics.full``), ``theta = c pitch_n + s pitch_e`` and
+        ``phi = s pitch_n - c pitch_e``. The planar model (no east axis, no yaw) gets ``(pitch_n, 0)``."""
+        if not self.cfg.six_dof:
+            return pitch_n, 0.0
+        fv = self.flavor
+        vy_cmd = vy_ff if y_t is None else vy_ff + sqrt_controller(y_t - truth.y, fv.pos_p, self._accel_max)
+        vy_cmd = min(max(vy_cmd, -fv.max_speed_mps), fv.max_speed_mps)
+        pitch_e = self.vel_ctl_y.update(dt, vy_cmd, truth.vy)
+        tilt = self.preset.tilt_max_rad
+        norm = math.hypot(pitch_n, pitch_e)
+        if norm > tilt:
+            pitch_n, pitch_e = pitch_n * tilt / norm, pitch_e * tilt / norm
+        c, s = math.cos(truth.yaw), math.sin(truth.yaw)
+        return c * pitch_n + s * pitch_e, s * pitch_n - c * pitch_e
+
     def attitude(self, dt: float, truth) -> tuple[float, float, float]:
-        """Attitude loop at the physics rate on the latest pitch command: (tau_roll, tau_pitch, tau_yaw)."""
+        """Attitude loop at the physics rate on the latest commands: (tau_roll, tau_pitch, tau_yaw). Roll
+        (6-DOF physics) is held by a PD damper on the roll command, yaw as the YAW_* constants say."""
         if not self.armed:
             return 0.0, 0.0, 0.0
         tau_p = self.att_ctl.update(dt, self.pitch_cmd, truth.pitch, truth.pitch_rate)
-        if truth.roll == 0.0 and truth.roll_rate == 0.0 and truth.yaw == 0.0 and truth.yaw_rate == 0.0:
+        if (
+            truth.roll == 0.0
+            and truth.roll_rate == 0.0
+            and truth.yaw == 0.0
+            and truth.yaw_rate == 0.0
+            and self.roll_cmd == 0.0
+            and self.yaw_target == 0.0
+        ):
             return 0.0, tau_p, 0.0  # planar model: nothing to level
-        return (
-            self.roll_hold.update(0.0, truth.roll, truth.roll_rate),
-            tau_p,
-            self.yaw_hold.update(0.0, truth.yaw, truth.yaw_rate),
-        )
+        p, tau_max, accel = self.preset, self.preset.torque_max_nm, self._yaw_accel
+        yaw_err = math.remainder(self.yaw_target - truth.yaw, math.tau)
+        rate = sqrt_controller(yaw_err, YAW_ANGLE_P, accel)
+        rate = min(max(rate, -YAW_SLEW_RAD_S), YAW_SLEW_RAD_S)
+        prev = self._yaw_rate_dem
+        rate = self._yaw_rate_dem = min(max(rate, prev - accel * dt), prev + accel * dt)
+        # the Euler yaw rate (sitl.dynamics.full: roll and pitch rates move the yaw too while tilted)
+        sph, cph = math.sin(truth.roll), math.cos(truth.roll)
+        yaw_rate = (truth.pitch_rate * sph + truth.yaw_rate * cph) / math.cos(truth.pitch)
+        tau_y = min(max(p.izz * YAW_RATE_BW * (rate - yaw_rate), -tau_max), tau_max)
+        return self.roll_hold.update(self.roll_cmd, truth.roll, truth.roll_rate), tau_p, tau_y
 
     def alt_climb(self, dt: float, vz_up: float) -> tuple[float, float]:
         """A climb-rate target: the reference integrates it, limited to the flavor's climb/descent speeds."""

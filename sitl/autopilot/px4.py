@@ -76,6 +76,7 @@ class Px4Rules(Rules):
         self.sp_last_t = -math.inf  # the offboard stream's bookkeeping
         self.sp_stream_start = math.inf
         self.last_valid: tuple[AxisTarget, float] | None = None  # (target, its time) last flown
+        self._flown: AxisTarget = STOP_AND_WAIT  # the target ``track`` chose this period (east axis too)
         self._warned_t = -math.inf
 
     def stream_age(self, t: float) -> float:
@@ -163,10 +164,20 @@ class Px4Rules(Rules):
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
+        type_mask: int,
+        x: float,
+        vx: float,
+        alt: float,
+        vz_up: float,
+        y=0.0,
+        vy=0.0,
+        accel=(0.0, 0.0, 0.0),
+        yaw=math.nan,
     ) -> AxisTarget:
-        """PX4 takes each axis alone (MavlinkReceiver: an ignored field becomes NaN); a setpoint that fails
-        the position controller's input check is kind "invalid" (not flown)."""
+        """PX4 takes each axis alone (MavlinkReceiver::handle_message_set_position_target_local_ned: an
+        ignored field becomes NaN in the trajectory_setpoint; the position controller adds a velocity to
+        its position loop as feed-forward); a setpoint that fails the position controller's input check is
+        kind "invalid" (not flown). A NaN yaw holds the current one."""
         valid = px4_input_valid(type_mask, x, y, alt, vx, vy, vz_up, *accel)
         return AxisTarget(
             x=x if _set(type_mask, P.PT_X, x) else None,
@@ -174,6 +185,9 @@ class Px4Rules(Rules):
             alt=alt if _set(type_mask, P.PT_Z, alt) else None,
             vz_up=vz_up if _set(type_mask, P.PT_VZ, vz_up) else None,
             kind="axes" if valid else "invalid",
+            y=y if _set(type_mask, P.PT_Y, y) else None,
+            vy=vy if _set(type_mask, P.PT_VY, vy) else None,
+            yaw=yaw if _set(type_mask, P.PT_YAW, yaw) else None,
         )
 
     def thrust_is_normalised(self) -> bool:
@@ -195,6 +209,7 @@ class Px4Rules(Rules):
                 log.warning("invalid setpoints")
                 log.warning("Failsafe: stop and wait")
                 self._warned_t = t
+        self._flown = tg
         x_t = tg.x if tg.x is not None else (None if tg.vx is not None else ap.hold_x)
         vx_ff = tg.vx or 0.0
         if tg.alt is not None:
@@ -202,6 +217,12 @@ class Px4Rules(Rules):
         if tg.vz_up is not None:
             return (x_t, vx_ff, *ap.alt_climb(dt, tg.vz_up))
         return x_t, vx_ff, ap.hold_alt, 0.0
+
+    def track_lateral(self, t: float) -> tuple[float | None, float]:
+        """The east axis of the target ``track`` chose, read as its north axis is."""
+        tg = self._flown
+        y_t = tg.y if tg.y is not None else (None if tg.vy is not None else self.ap.hold_y)
+        return y_t, tg.vy or 0.0
 
     def rtl_alt_rel(self) -> float:
         return self.ap.params["RTL_RETURN_ALT"]

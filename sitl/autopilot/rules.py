@@ -44,6 +44,9 @@ class AxisTarget:
     alt: float | None  # m, altitude target
     vz_up: float | None  # m/s, climb (feed-forward when alt is set)
     kind: str  # "posvel" | "pos" | "vel" | "accel" | "stop" (ArduPilot) / "axes" | "invalid" (PX4)
+    y: float | None = None  # m, east position target (None: not commanded)
+    vy: float | None = None  # m/s, east velocity (feed-forward when y is set)
+    yaw: float | None = None  # rad, yaw target (None: the yaw is held)
 
 
 @dataclass(frozen=True)
@@ -167,10 +170,18 @@ class Rules:
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
+        type_mask: int,
+        x: float,
+        vx: float,
+        alt: float,
+        vz_up: float,
+        y=0.0,
+        vy=0.0,
+        accel=(0.0, 0.0, 0.0),
+        yaw=math.nan,
     ) -> AxisTarget:
-        """SET_POSITION_TARGET_LOCAL_NED (SI: alt and vz_up up; ``accel`` the NED afx, afy, afz) -> the
-        target this flavor flies (kind "invalid": one it refuses to fly)."""
+        """SET_POSITION_TARGET_LOCAL_NED (SI: alt and vz_up up; ``accel`` the NED afx, afy, afz; ``yaw`` rad)
+        -> the target this flavor flies (kind "invalid": one it refuses to fly)."""
         raise NotImplementedError
 
     def thrust_is_normalised(self) -> bool:
@@ -183,6 +194,10 @@ class Rules:
 
     def track(self, t: float, dt: float, truth) -> tuple:
         """The current position target -> (x target | None, vx feed-forward, alt reference, climb)."""
+        raise NotImplementedError
+
+    def track_lateral(self, t: float) -> tuple[float | None, float]:
+        """The east axis of the target ``track`` flies this period -> (y target | None, vy feed-forward)."""
         raise NotImplementedError
 
     # ---- the loops
