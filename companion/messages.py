@@ -1,8 +1,9 @@
 """The messages passed between pipeline stages.
 
 Frozen dataclasses, SI units, every one stamped with ``t`` (seconds of autopilot
-time, from ``time_boot_ms``/``time_usec``; never the wall clock). World frame is
-LOCAL_NED (x north = along track, z down); ``alt = -z``. Body frame is FRD.
+time, from ``time_boot_ms``/``time_usec``; never the wall clock). Positions are in the track frame
+(:mod:`companion.track`: LOCAL_NED turned by the track's heading; x along the track, y to its right, z
+down; ingest does the turn); ``alt = -z``. Body frame is FRD; ``Attitude.yaw`` is relative to the track.
 """
 
 from __future__ import annotations
@@ -26,11 +27,11 @@ class Attitude:
 
 @dataclass(frozen=True, slots=True)
 class Position:
-    """LOCAL_POSITION_NED in metres and m/s."""
+    """LOCAL_POSITION_NED in metres and m/s, in the track frame (x along, y right of the track)."""
 
     t: float  # s
-    x: float  # m north (along track)
-    y: float  # m east
+    x: float  # m along the track (north at heading 0)
+    y: float  # m right of the track (east at heading 0)
     z: float  # m down
     vx: float  # m/s
     vy: float  # m/s
