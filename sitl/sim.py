@@ -153,6 +153,7 @@ class Simulator:
             attitude_thrust_clamp=cfg.thrust_limits,
             streams_until_asked=cfg.streams_until_asked,
             hover_param_scale=cfg.hover_param_scale,
+            six_dof=cfg.physics == "full",
         )
         self.autopilot = self._boot()
         self.codec = Codec(
