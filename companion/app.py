@@ -362,12 +362,15 @@ class Companion:
 
     # --- reporting -------------------------------------------------------------------------------
     def progress(self) -> dict:
-        """A snapshot for progress lines: state, time, distance flown, clearance below (m)."""
+        """A snapshot for progress lines: state, time, distance flown, and the clearance (m) from the ground
+        actually seen -- the newest hit, ``seen_ahead_m`` ahead of the vehicle (negative: behind: a downward
+        beam); ``look_ahead``: None while the beam sees ahead, else what the companion assumes."""
         pos = self._pos
-        clearance = None
-        if pos is not None:
-            h = self.pipeline.terrain.height_at(pos.x)
-            clearance = None if h is None or not math.isfinite(h) else pos.alt - h
+        clearance = seen_ahead = None
+        newest = self.pipeline.terrain.newest
+        if pos is not None and newest is not None and math.isfinite(newest[1]):
+            clearance, seen_ahead = pos.alt - newest[1], newest[0] - pos.x
+        seen = self.pipeline.seen
         flying = self.state in FLYING or self.state == State.DONE
         flown = (pos.x - self.mission.x0) if (pos is not None and flying) else 0.0
         return {
@@ -377,6 +380,8 @@ class Companion:
             "alt": pos.alt if pos else None,
             "flown_m": flown,
             "clearance_m": clearance,
+            "seen_ahead_m": seen_ahead,
+            "look_ahead": None if seen is None else seen.text(),
             "mode": self.link.mode,
         }
 

@@ -328,6 +328,13 @@ def _fmt(v, unit: str) -> str:
     return "-" if v is None else f"{v:.1f} {unit}"
 
 
+def _seen(ahead_m) -> str:
+    """Where the ground the clearance is measured from was seen: " over the ground seen 6.2 m behind"."""
+    if ahead_m is None:
+        return ""
+    return f" over the ground seen {abs(ahead_m):.1f} m {'ahead' if ahead_m > 0 else 'behind'}"
+
+
 def _open_log(cfg: CompanionConfig):
     """The rotating log when ``[log] rotate_mb`` is set (the Companion then gets none of its own)."""
     if not (cfg.log.path and cfg.log.rotate_mb):
@@ -442,6 +449,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             _say(
                 f"[{p['state']}] t={_fmt(p['t'], 's')} mode {p['mode']} flown {_fmt(p['flown_m'], 'm')} "
                 f"alt {_fmt(p['alt'], 'm')} clearance {_fmt(p['clearance_m'], 'm')}"
+                + _seen(p["seen_ahead_m"])
+                + ("" if p["look_ahead"] is None else " (no look-ahead: following it)")
             )
         if args.exit_on_link_loss and c.state == "link_lost":
             last["lost"] = True

@@ -32,6 +32,9 @@ from companion.safety.authority import (
     level_band,
     thrust_bounds,
 )
+from companion.terrain.lookahead import ground_seen_ctx
+
+SAY_AFTER_S = 1.0  # s a look-ahead decision holds before the log says it
 
 
 class StartCheckError(ValueError):
@@ -80,6 +83,8 @@ class Pipeline:
         self.band = (s.max_accel_up_mps2, s.max_accel_down_mps2)  # bounded authority, m/s^2 up, down
         self.hold_s = DEFAULT_HOLD_S  # s the autopilot flies a held target (its GUID_TIMEOUT / COM_OF_LOSS_T)
         self._engaged_t: float | None = None  # the first cycle since the last reset (the hand-over ramp)
+        self.seen = None  # this cycle's look-ahead decision (terrain.lookahead): None = the beam sees ahead
+        self._said, self._since = True, None  # what the log last said (True: sees ahead); since when not
         self.set_vehicle(cfg.vehicle)
         self._fresh(sysid if sysid is not None else (cfg.link.sysid or 1))
 
@@ -141,6 +146,7 @@ class Pipeline:
             max_accel_mps2=vehicle.max_accel_mps2,
             max_tilt_rad=vehicle.max_pitch_rad,
         )
+        self.ctx = ctx  # the look-ahead decision's limits (terrain.lookahead), the planner's
         try:
             self.planner = PLANNERS.create(cfg.planner.name, ctx=ctx, **cfg.planner.params)
         except (TypeError, ValueError, UnknownNameError) as e:
@@ -200,6 +206,8 @@ class Pipeline:
         self.controller.reset()
         self.safety.reset()
         self._engaged_t = None
+        self.seen = None
+        self._said, self._since = True, None
 
     def decode(self, msg):
         return self.ingest.decode(msg)
@@ -214,17 +222,37 @@ class Pipeline:
         self.estimator.tick(t)
         plan = self.planner.plan(t, vs, self.terrain)
         health = self.estimator.health
-        decision = self.safety.check(t, vs, plan, health, self.terrain)
+        self.seen = seen = ground_seen_ctx(self.terrain, vs.x, max(vs.vx, 0.0), self.ctx)
+        look = self._look_ahead_event(t, seen, vs.x)
+        decision = self.safety.check(t, vs, plan, health, self.terrain, seen)
         scale = speed_to_fly(decision, inputs.holding)
         fly = dataclasses.replace(decision.plan, speed_ref=decision.plan.speed_ref * scale)
         cmd = self.controller.update(t, vs, fly)
         if self.bounded and cmd.mode == CommandMode.ATTITUDE:
             v = self.vehicle
             cmd = bound_thrust(cmd, v.mass_kg, v.g, *self.held_band(t, vs, float(cmd.pitch or 0.0)))
-        events = tuple(("safety", text) for text in decision.events) + tuple(
-            ("filter", text) for _t, text in self.estimator.pop_events()
+        events = (
+            tuple(("safety", text) for text in decision.events)
+            + tuple(("filter", text) for _t, text in self.estimator.pop_events())
+            + look
         )
         return CycleResult(fly, decision, cmd, scale, health, events)
+
+    def _look_ahead_event(self, t: float, seen, x: float) -> tuple[tuple[str, str], ...]:
+        """("terrain", text) once the beam has stopped or started seeing ahead (``terrain.lookahead``) for
+        ``SAY_AFTER_S``: a footprint that hovers about the distance needed is said once, not every cycle."""
+        sees = seen is None
+        if sees == self._said:
+            self._since = None
+            return ()
+        if self._since is None:
+            self._since = t
+        if t - self._since < SAY_AFTER_S:
+            return ()
+        self._said, self._since = sees, None
+        if seen is not None:
+            return (("terrain", seen.text()),)
+        return (("terrain", f"look-ahead: the beam sees {self.terrain.newest[0] - x:.1f} m ahead"),)
 
     def level_band(self) -> tuple[float, float]:
         """(up, down) m/s^2: the band as far as a target held in level flight at the clearance allows

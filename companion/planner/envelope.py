@@ -42,8 +42,13 @@ keep the planner well inside the tilt limit), it never flies into ground it has 
 terrain whose slopes the airframe can climb at zero speed (vertical faces included: it stops and
 climbs). It starts with the first beam: before it the speed is kept, and the stretch between the
 vehicle and its first hits is taken as no higher than those hits (nothing else can be known about it
-at engagement). A beam that sees nothing ahead (tilt 0, or pitched back) keeps the vehicle stopped: safe,
-but the mission is not flown.
+at engagement). It holds while the beam sees ahead (:mod:`companion.terrain.lookahead`: its footprint
+lands at least the distance needed to stop a descent ahead of the vehicle). A beam that does not (a downward
+one, or one pitched so) sees no wall and no ground ahead, and nothing can be guaranteed about what is there:
+the unknown cells ahead take the newest seen ground as theirs (its height the target, the highest ground
+seen recently + min clearance the floor, the descent within its limits) and the speed is the one for
+that ground, as ArduCopter's surface tracking follows a downward rangefinder (``last_seen`` holds the
+assumption; the pipeline says it in the log).
 
 Output: ``alt_ref``/``climb_ref`` the altitude plan ``lead_s`` ahead, ``speed_ref`` the speed plan
 (rate-limited up by the acceleration limit, a braking target at once). The profile ``s``/``alt``
@@ -64,7 +69,7 @@ import numpy as np
 from companion.messages import Plan, VehicleState
 from companion.planner.base import PLANNERS, PlannerContext
 from companion.planner.qp import QpPlanner
-from companion.terrain import TerrainMap
+from companion.terrain import TerrainMap, ground_seen_ctx
 
 log = logging.getLogger(__name__)
 
@@ -156,8 +161,9 @@ class EnvelopePlanner(QpPlanner):
         self._start: tuple[float, float, float] | None = None  # (s from, s to, highest ground) at engagement
 
     # --- the map ahead ------------------------------------------------------------------------
-    def _cells(self, x: float, terrain: TerrainMap):
-        """(s, mean, known, ceiling G, floor F) from ``behind_m`` behind to the look-ahead length."""
+    def _cells(self, x: float, v0: float, terrain: TerrainMap):
+        """(s, mean, known, ceiling G, behind, lowest) from ``behind_m`` behind to the look-ahead length;
+        ``lowest``: no look-ahead, the highest ground seen recently (no floor below it + min clearance)."""
         c = self.ctx
         v = c.speed_mps
         length = (
@@ -187,7 +193,17 @@ class EnvelopePlanner(QpPlanner):
             sel = (win.s >= lo) & (win.s < hi) & ~known
             if sel.any():
                 ceil_g = np.where(sel, np.minimum(ceil_g, top), ceil_g)
-        return win.s, win.h, known, ceil_g, behind
+        seen = self.last_seen = ground_seen_ctx(terrain, x, v0, c)
+        mean, lowest = win.h, None
+        if seen is not None:  # no look-ahead: the unknown cells take the newest seen ground as theirs
+            if self._start is None:  # the beam has seen the ground (under or behind): nothing to assume
+                self._start = (x, x, seen.h)
+            assumed = ~np.isfinite(ceil_g)
+            ceil_g = np.where(assumed, seen.h, ceil_g)
+            mean = np.where(assumed, seen.h, mean)
+            known = known | assumed
+            lowest = seen.highest  # the floor stays over the highest ground seen recently
+        return win.s, mean, known, ceil_g, behind, lowest
 
     # --- speed --------------------------------------------------------------------------------
     def _tau(self, dz: np.ndarray, v0: float) -> np.ndarray:
@@ -263,7 +279,7 @@ class EnvelopePlanner(QpPlanner):
         ):
             return self._continue(t, state)
         x, v0 = state.x, max(state.vx, 0.0)
-        s, mean, known, ceil_g, behind = self._cells(x, terrain)
+        s, mean, known, ceil_g, behind, lowest = self._cells(x, v0, terrain)
         cell = terrain.cell_m
         # the wall: the first unknown cell from the vehicle on
         ahead_unknown = np.flatnonzero(~np.isfinite(ceil_g[behind:]))
@@ -271,6 +287,8 @@ class EnvelopePlanner(QpPlanner):
         d_wall = (s[wall_i] - 0.5 * cell - x) if wall_i < s.size else (s[-1] - x)
         self.last_wall_m = d_wall
         floor = ceil_g + c.min_clearance_m
+        if lowest is not None:
+            floor = np.maximum(floor, lowest + c.min_clearance_m)
         finite = np.isfinite(floor)
         # unknown cells: at the highest floor known before them (the QP never plans into them)
         if not finite.all():

@@ -23,6 +23,10 @@ sparsity fixed), the floor is the highest known ``upper`` of the nearest known k
 after + min clearance, and the rate must be >= 0 there and at the known knot just before -- the
 plan never descends into unknown terrain. If even the first knots are unknown, the floor is the
 highest sample up to 2 m behind.
+A beam that does not see ahead (a downward one: :mod:`companion.terrain.lookahead`) leaves every knot
+ahead unknown, and that rule would forbid any descent: then the unknown knots take the newest seen ground
+as theirs -- tracked at its height + c*, the floor over the highest ground seen recently + min clearance,
+descending within the rate limits (``last_seen`` holds the assumption, None while the beam sees ahead).
 Rate bounds are relaxed to what is reachable from the initial rate under the acceleration
 limits, so the problem is always feasible.
 
@@ -50,7 +54,7 @@ from companion.control._osqp import OsqpCycle
 from companion.messages import Plan, VehicleState
 from companion.planner._common import ReferenceAnchor
 from companion.planner.base import PLANNERS, PlannerContext
-from companion.terrain import TerrainMap
+from companion.terrain import GroundSeen, TerrainMap, ground_seen_ctx
 
 log = logging.getLogger(__name__)
 
@@ -152,6 +156,7 @@ class QpPlanner:
         self.last_iter = 0
         self.solves = 0
         self._last: tuple[float, Plan] | None = None  # (t, plan) of the last solve
+        self.last_seen: GroundSeen | None = None  # the newest seen ground taken as the ground ahead, or None
 
     # --- terrain at the knots -------------------------------------------------------------------
     def knot_terrain(self, x: float, speed: float, terrain: TerrainMap):
@@ -180,7 +185,13 @@ class QpPlanner:
         known_k = cnt_k > 0
         nk = int(np.count_nonzero(known_k))
         if nk == self.n:  # all known: what the general expressions below give, in fewer steps
+            self.last_seen = None
             return h_k / cnt_k + c.clearance_m, up_k + c.min_clearance_m, known_k
+        seen = self.last_seen = ground_seen_ctx(terrain, x, speed, c)
+        if seen is not None:  # no look-ahead: the newest seen ground stands for the unknown knots
+            d_k = np.where(known_k, h_k / np.maximum(cnt_k, 1.0), seen.h) + c.clearance_m
+            floor_up = np.maximum(np.where(known_k, up_k, -np.inf), seen.highest)
+            return d_k, floor_up + c.min_clearance_m, np.ones(self.n, dtype=bool)
         d_k = np.where(known_k, h_k / np.maximum(cnt_k, 1.0), np.nan) + c.clearance_m
         # unknown knots: the highest upper of the nearest known knots before and after
         if nk and known_k[:nk].all():  # known knots, then unknown ones beyond the beam's reach: usual

@@ -20,6 +20,10 @@ Each :meth:`Safety.check` takes the planner's :class:`Plan` and returns a possib
 * horizontal slow-down exactly as ArduPilot's WPNAV_TER_MARGIN: with ``e = alt_ref - alt`` and
   ``M = ter_margin_m``, ``speed_scale = clamp(1 - (|e| - M/2) / (M/2), min_speed_scale, 1)``.
 
+With ``seen`` (the beam does not see ahead, :mod:`companion.terrain.lookahead`: the newest seen ground
+stands for the ground ahead) "the ground below" is at least the highest ground seen recently, so the
+``low_clearance`` floor holds over it while the plan follows the ground under or behind the vehicle.
+
 Every state transition (and the ceiling clamp starting/stopping) yields an event string with
 its reason, for the log and STATUSTEXT.
 """
@@ -33,6 +37,7 @@ from dataclasses import dataclass
 
 from companion.filter.health import SensorHealth
 from companion.messages import Plan, VehicleState
+from companion.terrain.lookahead import GroundSeen
 from companion.terrain.map import TerrainMap
 
 log = logging.getLogger(__name__)
@@ -162,11 +167,15 @@ class Safety:
 
     # --- per cycle ----------------------------------------------------------------------------
     def check(
-        self, t: float, state: VehicleState, plan: Plan, health: SensorHealth, terrain: TerrainMap
-    ) -> SafetyDecision:
+        self, t: float, state: VehicleState, plan: Plan, health: SensorHealth, terrain: TerrainMap,
+        seen: GroundSeen | None = None,
+    ) -> SafetyDecision:  # fmt: skip
+        """``seen``: the beam does not see ahead (module doc), None when it does."""
         c = self.cfg
         events: list[str] = []
         ground = self._ground_below(state.x, terrain)
+        if seen is not None:  # no look-ahead: the floor holds over the highest ground seen recently
+            ground = seen.highest if ground is None else max(ground, seen.highest)
         lost_reason = self._lost_reason(t, health)
         alt_ref, climb_ref = plan.alt_ref, plan.climb_ref
         action = None

@@ -15,6 +15,8 @@ Storage is a sliding array of twice the window, so every read is a contiguous sl
 wrap-around, no index arithmetic per cell): absolute cell ``i`` lives at ``i - base``. When the
 window reaches the end of the array the live part is moved to the front (once every
 ``ahead_m + behind_m`` metres flown) and the rest cleared, so an unwritten slot is always empty.
+``newest`` is the newest sample written, ``(s, h)``: where the beam's footprint was last (a segment's
+last cell is its newest hit), for the look-ahead decision (:mod:`companion.terrain.lookahead`).
 The per-cell arrays are kept in their read form -- mean ``nan``, variance ``inf``, highest
 ``-inf`` where unknown -- so the readers copy slices instead of masking them.
 """
@@ -59,6 +61,7 @@ class TerrainMap:
         self._origin = 0  # absolute index of the oldest cell allowed (vehicle - behind)
         self.hits = 0
         self.rejected_out_of_window = 0
+        self.newest: tuple[float, float] | None = None  # (s, h) of the newest sample written
 
     # --- geometry -----------------------------------------------------------------------------
     def cell_of(self, s: float) -> int:
@@ -122,6 +125,7 @@ class TerrainMap:
         self._var[k] = (m2 / (c - 1) if c > 1 else 0.0) + svar
         self._upper[k] = max(upper, h)
         self.hits += 1
+        self.newest = (s, h)
         return True
 
     def add_segment(
@@ -247,6 +251,13 @@ class TerrainMap:
         if not hs:
             return None
         return min(hs), max(hs)
+
+    def known_span(self, s0: float, s1: float) -> bool:
+        """Whether every cell with its centre in ``[s0, s1]`` (at least the cell of ``s0``) has been hit."""
+        i0 = self.cell_of(s0)
+        i1 = max(i0, self.cell_of(s1))
+        a, b = self._span(i0, i1)
+        return b - a == i1 - i0 + 1 and bool(self._count[a:b].all())
 
     def count_at(self, s: float) -> int:
         """Number of samples in the cell containing ``s`` (0 when unknown)."""

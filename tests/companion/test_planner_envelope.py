@@ -227,3 +227,27 @@ def test_guarantee_no_ground_contact_over_vertical_faces(tmp_path, preset, clear
     floor = MIN_CLEARANCE_FRACTION * clearance
     assert m["min_clear"] > floor - PLANNERS.create("envelope", ctx=CTX).alt_margin, (r.status, m)
     assert m["completed"] and "holding" in r.status, (r.status, m)
+
+
+DOWN_CTX = PlannerContext(
+    clearance_m=10.0, speed_mps=5.0, max_climb_mps=2.5, max_descent_mps=1.5, max_vert_accel_mps2=5.0,
+    min_clearance_m=2.5,
+)  # fmt: skip
+
+
+def test_over_ground_seen_behind_by_a_downward_beam_the_plan_descends_to_it_within_limits_and_floor():
+    # ground falling 0.25 m/m seen from 0 to 20 m, the vehicle at 23 m (its beam lands behind it) and 4 m too
+    # high over the newest seen ground (-5 m); every cell ahead is unknown
+    m = TerrainMap()
+    m.follow(23.0)
+    for i in range(0, 201):
+        m.add_hit(0.1 * i, -0.25 * 0.1 * i)
+    p = PLANNERS.create("envelope", ctx=DOWN_CTX, init="state")
+    plan = p.plan(0.0, VehicleState(t=0.0, x=23.0, alt=9.0, vx=5.0, vz_up=0.0), m)
+    v = np.diff(plan.alt) / p.dt
+    assert plan.alt[-1] < 9.0 - 3.0  # it descends (the old rule: never, into unknown cells)
+    assert plan.alt[-1] > -5.0 + 10.0 - 0.5  # toward the newest ground + the clearance, not past it
+    assert v.min() >= -DOWN_CTX.max_descent_mps - 1e-3  # within the descent limit
+    assert plan.alt.min() >= -0.25 * 18.0 + 2.5 - 1e-3  # the floor: highest ground seen recently + min
+    assert p.last_seen is not None and p.last_seen.behind_m == pytest.approx(3.0)
+    assert plan.speed_ref > 0.0 and p.last_limit == "cruise"  # no wall: it flies on

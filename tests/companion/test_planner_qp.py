@@ -135,7 +135,10 @@ def test_knot_floor_follows_its_definition_for_every_known_pattern(pattern):
     m = TerrainMap()
     for i in range(-20, 700):
         s = 10.0 + 0.1 * i
-        seen = {"all": True, "prefix": s < 40.0, "holes": (s % 9.0) < 5.0, "none": s < 9.5}[pattern]
+        # "none": no knot known, but the beam sees ahead (its newest hits are past the knots' span)
+        seen = {"all": True, "prefix": s < 40.0, "holes": (s % 9.0) < 5.0, "none": s < 9.5 or s > 75.0}[
+            pattern
+        ]
         if seen:
             m.add_hit(s, rng.uniform(0.0, 6.0))
     d_k, floor_k, known_k = qp.knot_terrain(10.0, 10.0, m)
@@ -156,3 +159,26 @@ def test_knot_floor_follows_its_definition_for_every_known_pattern(pattern):
     behind_up = behind.upper[behind.known].max() if behind.known.any() else -np.inf
     np.testing.assert_array_equal(floor_k, _floor_by_definition(want_known, up_k, behind_up) + 10.0)
     assert {"all": known_k.all(), "prefix": 0 < known_k.sum() < qp.n, "holes": True, "none": True}[pattern]
+
+
+DOWN_CTX = PlannerContext(
+    clearance_m=10.0, speed_mps=5.0, max_climb_mps=2.5, max_descent_mps=1.5, max_vert_accel_mps2=5.0,
+    min_clearance_m=2.5,
+)  # fmt: skip
+
+
+def test_over_ground_seen_behind_by_a_downward_beam_the_plan_descends_to_it_within_limits_and_floor():
+    # ground falling 0.25 m/m seen from 0 to 20 m, the vehicle at 23 m (its beam lands behind it) and 4 m too
+    # high over the newest seen ground (-5 m); every cell ahead is unknown
+    m = TerrainMap()
+    m.follow(23.0)
+    for i in range(0, 201):
+        m.add_hit(0.1 * i, -0.25 * 0.1 * i)
+    p = PLANNERS.create("qp", ctx=DOWN_CTX, init="state")
+    plan = p.plan(0.0, VehicleState(t=0.0, x=23.0, alt=9.0, vx=5.0, vz_up=0.0), m)
+    v = np.diff(plan.alt) / p.dt
+    assert plan.alt[-1] < 9.0 - 3.0  # it descends (the old rule: never, into unknown cells)
+    assert plan.alt[-1] > -5.0 + 10.0 - 0.5  # toward the newest ground + the clearance, not past it
+    assert v.min() >= -DOWN_CTX.max_descent_mps - 1e-3  # within the descent limit
+    assert plan.alt.min() >= -0.25 * 18.0 + 2.5 - 1e-3  # the floor: highest ground seen recently + min
+    assert p.last_seen is not None and p.last_seen.behind_m == pytest.approx(3.0)
