@@ -15,9 +15,10 @@ The beam sees ahead -- the look-ahead rules hold unchanged -- when it lands ahea
 (``reach`` more than one map cell: a footprint in the vehicle's own cell, where a level downward beam lands
 give or take the pitch noise and the sample's latency, is not ahead; short of ``need`` too: a face seen
 close ahead is a wall to stop or climb at, the guarantee of ``envelope``: a 15 deg beam 3 m up pitched
-0.2 rad nose down still lands 0.18 m ahead), or when the map is known from the vehicle to ``need`` ahead (a tilted beam
-pitched nose down past its tilt to speed up lands behind for a moment, over ground it saw a moment
-before). A 45 deg beam always does (pitched 0.2 rad nose down it lands 0.66 x the clearance ahead).
+0.2 rad nose down still lands 0.18 m ahead), or when the map is known from the vehicle to ``need``
+ahead (a tilted beam pitched nose down past its tilt to speed up lands behind for a moment, over ground
+it saw a moment before). A 45 deg beam always does (pitched 0.2 rad nose down it lands 0.66 x the
+clearance ahead).
 Otherwise -- the beam lands at or behind the vehicle and the map ahead of it is unknown before ``need`` --
 the ground ahead is taken to be the newest seen ground, as ArduCopter's own surface tracking
 (``ArduCopter/surface_tracking.cpp``) follows a downward rangefinder: the surface under the vehicle, as last
