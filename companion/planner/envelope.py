@@ -42,13 +42,15 @@ keep the planner well inside the tilt limit), it never flies into ground it has 
 terrain whose slopes the airframe can climb at zero speed (vertical faces included: it stops and
 climbs). It starts with the first beam: before it the speed is kept, and the stretch between the
 vehicle and its first hits is taken as no higher than those hits (nothing else can be known about it
-at engagement). It holds while the beam sees ahead (:mod:`companion.terrain.lookahead`: its footprint
-lands at least the distance needed to stop a descent ahead of the vehicle). A beam that does not (a downward
-one, or one pitched so) sees no wall and no ground ahead, and nothing can be guaranteed about what is there:
-the unknown cells ahead take the newest seen ground as theirs (its height the target, the highest ground
-seen recently + min clearance the floor, the descent within its limits) and the speed is the one for
-that ground, as ArduCopter's surface tracking follows a downward rangefinder (``last_seen`` holds the
-assumption; the pipeline says it in the log).
+at engagement). It holds while the beam sees ahead (:mod:`companion.terrain.lookahead`: its newest hit
+lands ahead of the vehicle -- however short: a face seen close ahead is a wall -- or the map is known to
+the distance needed ahead), whatever the tilt the config accepts (the closed-loop test below). A beam
+that does not (a downward one: it lands under or behind the vehicle, and the wall stands at the vehicle
+itself, where the plan would stop and climb for ever) sees no ground ahead, and nothing can be guaranteed
+about what is there: the unknown cells ahead take the newest seen ground as theirs (its height the
+target, the highest ground seen recently + min clearance the floor, the descent within its limits) and
+the speed is the one for that ground, as ArduCopter's surface tracking follows a downward rangefinder
+(``last_seen`` holds the assumption; the pipeline says it in the log).
 
 Output: ``alt_ref``/``climb_ref`` the altitude plan ``lead_s`` ahead, ``speed_ref`` the speed plan
 (rate-limited up by the acceleration limit, a braking target at once). The profile ``s``/``alt``

@@ -267,3 +267,26 @@ def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_b
     fly(ap, comp, 0.5)
     assert len(sent(ap, "SET_ATTITUDE_TARGET")) > n_att + 40  # streaming again
     comp.close()
+
+
+@pytest.mark.parametrize("tilt", [0.0, 45.0])
+def test_progress_shows_the_clearance_over_the_ground_seen_and_where(tilt):
+    # a level vehicle 40 m over flat ground, about 15 m flown: a downward beam lands under it and sees nothing
+    # ahead, a 45 deg one lands 35 m ahead on the 5 m step past 30 m: 35 m over the ground it sees there
+    ap, comp = make(
+        ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True, "tilt_deg": tilt},
+        mission__tilt_deg=tilt, planner__name="qp",
+    )  # fmt: skip
+    fly(ap, comp, 1.5)
+    assert comp.state == "engaged", comp.status
+    p = comp.progress()
+    newest = comp.pipeline.terrain.newest
+    assert p["clearance_m"] == pytest.approx(p["alt"] - newest[1]) and p["seen_ahead_m"] == newest[0] - p["x"]
+    if tilt == 0.0:
+        assert p["clearance_m"] == pytest.approx(40.0, abs=1.0) and -1.0 < p["seen_ahead_m"] <= 0.1
+        assert p["look_ahead"].startswith("no look-ahead: following the ground seen")
+    else:
+        assert p["clearance_m"] == pytest.approx(35.0, abs=1.0) and p["x"] + p["seen_ahead_m"] > 30.0
+        assert p["seen_ahead_m"] == pytest.approx(35.0, abs=1.5)  # (40 - 5) m x tan 45 deg
+        assert p["look_ahead"] is None
+    comp.close()

@@ -3,7 +3,7 @@
 The ground is flat to 30 m, falls 15 m over the next 60 m (0.25 m/m: 1.25 m/s at 5 m/s, inside the 1.5 m/s
 descent limit the emulated ArduPilot's PILOT_SPEED_DN sets), then is flat again. The beam lands under the
 vehicle, never ahead: the old rule (never descend into unknown cells) held the altitude of the take-off
-ground -- 15 m too high at the bottom (rms 9.05 m over the fall, measured) -- the look-ahead decision now
+ground -- 15 m too high at the bottom (rms 9.47 m over the fall, measured) -- the look-ahead decision now
 takes the ground seen under the vehicle as the ground ahead.
 """
 
@@ -45,8 +45,9 @@ def test_a_downward_beam_follows_falling_ground(falling, tmp_path, planner, mode
     fall = (x >= 40.0) & (x <= 90.0)  # the falling ground, from 10 m after it starts
     e = c[fall] - CLEARANCE
     rms, worst = float(np.sqrt(np.mean(e**2))), float(np.abs(e).max())
-    # measured: qp position 1.14 / 1.21 m, qp + mpc 1.32 / 1.39 m, envelope + mpc 1.17 / 1.27 m (the beam sees
-    # the ground a control lag behind the vehicle); the old code 9.05 / 15.0 m (it never descended)
+    # measured (rms / max): qp position 1.18 / 1.29 m, qp + mpc 1.33 / 1.39 m, envelope + mpc 1.18 / 1.27 m
+    # (the ground is followed as it is seen, under the vehicle: a lag); the old code 9.47 / 15.0 m (qp: it
+    # never descended), envelope: never done
     assert rms < 2.0 and worst < 2.5, (rms, worst)
     assert vz.min() > -DESCENT - 0.3  # within the descent limit (the autopilot's own overshoot aside)
     texts = [ev["text"] for ev in res.extra["topics"]["/events"]]
