@@ -2,11 +2,11 @@
 
 The schema is the dataclass fields: each carries its unit, meaning and range check as metadata (``key()``;
 the ``[ingest]``, ``[filter]`` and ``[safety]`` dataclasses live with their stages, their metadata is
-``STAGE_KEYS`` here). ``companion/configs/example.toml`` and the config table of the README are generated
+``STAGE_KEYS`` here). ``companion/configs/example.toml`` and the config table of docs/reference.md are generated
 from it and a test keeps them in sync:
 
     python -m companion.config --example > companion/configs/example.toml
-    python -m companion.config --table          # the README's markdown table
+    python -m companion.config --table          # docs/reference.md's markdown table
 
 Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the file, line, section
 and key (with close matches). Planner/controller params are checked against the constructor's signature at
@@ -826,7 +826,7 @@ def _default_text(k: Key) -> str:
 
 
 def markdown_table() -> str:
-    """The README's config table: section, key, unit, default, meaning."""
+    """docs/reference.md's config table: section, key, unit, default, meaning."""
     lines = ["| section | key | unit | default | meaning |", "|---|---|---|---|---|"]
     for k in schema():
         doc = k.doc.replace("|", "\\|")
@@ -842,7 +842,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--example", action="store_true", help="print companion/configs/example.toml")
-    g.add_argument("--table", action="store_true", help="print the README's markdown config table")
+    g.add_argument("--table", action="store_true", help="print the markdown config table of docs/reference.md")
     a = p.parse_args(argv)
     sys.stdout.write(example_toml() if a.example else markdown_table())
     return 0

@@ -12,7 +12,7 @@ Ports, per instance N (as the start scripts bind them, loopback only):
 ======================  =================================  ==================================
                         ArduCopter                         PX4 (SIH)
 ======================  =================================  ==================================
-the companion's link    ``tcp:127.0.0.1:5760+10N``         ``udpin:127.0.0.1:14540+N``
+the companion's link    ``tcp:127.0.0.1:5760+10N``         ``udpout:127.0.0.1:14580+N``
 an observer's link      ``tcp:127.0.0.1:5762+10N``         ``udpin:127.0.0.1:18550+N`` (GCS)
 ======================  =================================  ==================================
 
@@ -72,7 +72,9 @@ class RealAutopilot:
     def companion_url(self) -> str:
         if self.kind == "arducopter":
             return f"tcp:127.0.0.1:{5760 + 10 * self.instance}"
-        return f"udpin:127.0.0.1:{14540 + self.instance}"
+        # PX4 1.17 SIH sends on its onboard link only once it has heard from a partner, and then only to
+        # that first one: the companion speaks first (its HEARTBEAT) to the port PX4 listens on
+        return f"udpout:127.0.0.1:{14580 + self.instance}"
 
     @property
     def observer_url(self) -> str:

@@ -1,4 +1,4 @@
-"""The README's option tables state the defaults the code has.
+"""The option tables of docs/reference.md state the defaults the code has.
 
 Each row of the `sitl` and `companion run` tables names its options in the first column and their
 defaults, in the same order and comma-separated, in the last. A row whose defaults do not pair one to
@@ -15,13 +15,14 @@ from pathlib import Path
 
 import pytest
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-NONE_WORDS = {"none", "forever", "= clearance", "any", "off"}  # how the README says "not set"
+# the reference moved from the README front page to docs/reference.md; the front page links it
+REFERENCE = (Path(__file__).resolve().parents[1] / "docs" / "reference.md").read_text()
+NONE_WORDS = {"none", "forever", "= clearance", "any", "off"}  # how the reference says "not set"
 
 
 def table_after(heading: str) -> list[tuple[list[str], list[str]]]:
     """(options, defaults) of each row of the first option table after ``heading``."""
-    text = README[README.index(heading) :]
+    text = REFERENCE[REFERENCE.index(heading) :]
     start = text.index("| option |")
     rows = []
     for line in text[start:].splitlines()[2:]:
@@ -67,10 +68,10 @@ def test_sitl_table_states_the_argparse_defaults():
     wrong = []
     for opt, stated in paired("## `sitl`"):
         act = actions.get(opt)
-        assert act is not None, f"README lists {opt}, sitl has no such option"
+        assert act is not None, f"REFERENCE lists {opt}, sitl has no such option"
         value = DEFAULT_OUT if opt == "--out" else act.default  # --out: repeatable, None = this one
         if not isinstance(act, argparse._CountAction) and not matches(stated, value):
-            wrong.append(f"{opt}: README says {stated!r}, code {value!r}")
+            wrong.append(f"{opt}: REFERENCE says {stated!r}, code {value!r}")
     assert not wrong, wrong
 
 
@@ -101,7 +102,7 @@ def test_companion_table_states_the_config_defaults():
     wrong, checked = [], 0
     for opt, stated in paired("## `companion`"):
         act = actions.get(opt)
-        assert act is not None, f"README lists {opt}, neither `companion run` nor `check` has it"
+        assert act is not None, f"REFERENCE lists {opt}, neither `companion run` nor `check` has it"
         where = _config_key(opt, act)
         if where is not None:
             section, key = where
@@ -112,7 +113,7 @@ def test_companion_table_states_the_config_defaults():
             value = act.default
         checked += 1
         if not matches(stated, value):
-            wrong.append(f"{opt}: README says {stated!r}, code {value!r}")
+            wrong.append(f"{opt}: REFERENCE says {stated!r}, code {value!r}")
     assert not wrong, wrong
     assert checked >= 12
 
