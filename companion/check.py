@@ -216,11 +216,13 @@ def _report_streams(cfg, link, report, times) -> None:
     """Each stream against what its source gives: the state streams (the autopilot's) against the rate
     asked -- slower is the link or a rate cap; DISTANCE_SENSOR (the rangefinder's own rate) against what the
     map and the sensor-health timeout need at the mission's speed."""
-    want = cfg.link.stream_hz
+    want, lc = cfg.link.stream_hz, cfg.link
     if not link.streams_ready:
         report.add("streams", FAIL, "the autopilot did not acknowledge SET_MESSAGE_INTERVAL for the streams")
         return
-    link_ok = True
+    # a serial link over its byte budget starves the last stream of each period: DISTANCE_SENSOR (measured
+    # at 57600 baud: ATTITUDE 100 Hz, DISTANCE_SENSOR 6 Hz), so its rate is not the sensor's alone
+    link_ok = not is_serial(lc.connect) or budget(lc.baud, want, cfg.controller.mode).fits
     for mt in (*STATE_STREAMS, SENSOR_STREAM):
         ts = sorted(set(times.get(mt, [])))
         if len(ts) < 2 or ts[-1] <= ts[0]:

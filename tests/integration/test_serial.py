@@ -84,7 +84,8 @@ def test_57600_cannot_carry_100_hz_and_check_says_so():
     assert down["Bps"] == pytest.approx(5760, rel=0.05), down
     assert down["dropped_frames"] > 0
     assert down["by_type"].get("DISTANCE_SENSOR", {"hz": 0})["hz"] < 80
-    assert "DISTANCE_SENSOR at" in out and "link too slow" in out
+    # the state streams pass; DISTANCE_SENSOR, starved, is not taken for the sensor's own rate
+    assert "DISTANCE_SENSOR at" in out and "(the link may limit it too: see above; asked 100 Hz)" in out
 
 
 @pytest.mark.loopback
