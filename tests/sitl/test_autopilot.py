@@ -452,6 +452,7 @@ def test_each_flavor_implements_every_rule():
         if flavor is PX4:
             optional.add("thrust_climb_rate")  # PX4's thrust is always normalised
             optional.add("hold_climb_rate")  # PX4's hold reads no stick
+            optional.add("thrust_boost")  # PX4 flies the body thrust as sent (no angle boost)
         for n in rules:
             impl = inspect.getattr_static(cls, n)
             overridden = impl is not inspect.getattr_static(Rules, n)
