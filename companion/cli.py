@@ -375,8 +375,9 @@ def _serial_streams(link, cfg: CompanionConfig) -> None:
             link.ops.optional_streams[mid] = 0.0  # SET_MESSAGE_INTERVAL -1: off (at the first heartbeat)
 
 
-class Terminated(Exception):
-    """SIGTERM, raised in the main loop (as SIGINT raises KeyboardInterrupt) so the vehicle is left first."""
+class Terminated(BaseException):
+    """SIGTERM, raised in the main loop (as SIGINT raises KeyboardInterrupt) so the vehicle is left first; a
+    BaseException like KeyboardInterrupt, so the loop's per-message ``except Exception`` never swallows it."""
 
 
 def _raise_terminated(signum, frame) -> None:

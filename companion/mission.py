@@ -729,7 +729,7 @@ class Mission:
         elif self.has_vehicle(snap) and self.policy.talks_to_autopilot:
             self._request(snap, "hold")
             self._leave_hold, ask = "", f"asking for {snap.hold_text()}"
-        elif op is not None and self.policy.hold_confirmed(op) and snap.mode == op.mode:
+        elif op is not None and snap.mode == op.mode:  # the heartbeat shows it (even if its ack was lost)
             self._leave_hold = self._held(op.mode)
         elif snap.mode == "UNKNOWN":
             self._leave_hold = "no autopilot heard: nothing to hold"
@@ -760,7 +760,7 @@ class Mission:
                 if self._held_here and not self._restoring:
                     self._start_restoring()
                 return
-            if self.policy.hold_confirmed(op):
+            if self.policy.hold_confirmed(op) or snap.mode == op.mode:
                 self._leave_hold = self._held(op.mode)
             else:
                 self._leave_hold_ok = False

@@ -172,3 +172,23 @@ def test_an_autopilot_reset_while_leaving_still_gets_its_parameter_back(tmp_path
     assert code == EXIT_INTERRUPTED and BRAKE in final and "GUID_OPTIONS restored to 0" in final, final
     assert ap.params["GUID_OPTIONS"] == 0
     check_held(rows)
+
+
+def test_sigterm_while_a_message_is_handled_is_not_swallowed(tmp_path):
+    # the signal lands inside the per-message handling (whose ``except Exception`` keeps one bad message
+    # from ending the run): it still ends the run and leaves the vehicle
+    def arm(sim, c):
+        if sim.t >= END_AT_S and not hasattr(c, "_decode"):
+            c._decode = c.pipeline.decode
+
+            def decode(msg):
+                c.pipeline.decode = c._decode
+                os.kill(os.getpid(), signal.SIGTERM)
+                return c._decode(msg)
+
+            c.pipeline.decode = decode
+
+    final, code, rows, ap, comp = leave_flight(tmp_path, during=arm)
+    assert code == EXIT_TERMINATED and "terminated (SIGTERM)" in final and BRAKE in final, final
+    assert ap.params["GUID_OPTIONS"] == 0
+    check_held(rows)

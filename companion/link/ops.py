@@ -360,7 +360,7 @@ class ParamRestoreOp(Op):
     it (the autopilot's stored value). Already ``value``: done. Anything else (someone changed it since):
     done without a write, ``note`` says so."""
 
-    def __init__(self, param: str, expect: int, value: int, max_tries: int | None = 3):
+    def __init__(self, param: str, expect: int, value: int, max_tries: int | None = 10):
         super().__init__(f"restore {param} = {value}", max_tries=max_tries)
         self.param, self.expect, self.value = param, expect, value
         self.now: int | None = None  # the value last reported
