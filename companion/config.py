@@ -2,8 +2,8 @@
 
 The schema is the dataclass fields: each carries its unit, meaning and range check as metadata (``key()``;
 the ``[ingest]``, ``[filter]`` and ``[safety]`` dataclasses live with their stages, their metadata is
-``STAGE_KEYS`` here). ``companion/configs/example.toml`` and the config table of docs/reference.md are generated
-from it and a test keeps them in sync:
+``STAGE_KEYS`` here). ``companion/configs/example.toml`` and the config table of docs/reference.md are
+generated from it and a test keeps them in sync:
 
     python -m companion.config --example > companion/configs/example.toml
     python -m companion.config --table          # docs/reference.md's markdown table
@@ -842,7 +842,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--example", action="store_true", help="print companion/configs/example.toml")
-    g.add_argument("--table", action="store_true", help="print the markdown config table of docs/reference.md")
+    g.add_argument("--table", action="store_true", help="print the config table of docs/reference.md")
     a = p.parse_args(argv)
     sys.stdout.write(example_toml() if a.example else markdown_table())
     return 0

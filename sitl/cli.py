@@ -8,6 +8,10 @@ import math
 import signal
 import sys
 
+from sitl.argtypes import hover_error as _hover_error
+from sitl.argtypes import nonneg as _nonneg
+from sitl.argtypes import positive as _positive
+from sitl.argtypes import prob as _prob
 from sitl.autopilot.reboot import WATCHDOG_GAP_S, RebootSpecError, parse_reboot
 
 EXIT_USAGE = 2
@@ -24,19 +28,6 @@ FREE_RUN_SPEEDUP = 4.0  # x wall clock, --lockstep free-run pace without --speed
 DEFAULT_OUT = "udpout:127.0.0.1:14550"  # where a SITL without --out sends (a ground station's port)
 
 
-def _positive(kind):
-    def conv(s: str):
-        try:
-            v = kind(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-        if not math.isfinite(v) or v <= 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {s!r}")
-        return v
-
-    return conv
-
-
 def _reboot(s: str) -> str:
     try:
         parse_reboot(s)
@@ -45,39 +36,12 @@ def _reboot(s: str) -> str:
     return s.strip()
 
 
-def _hover_error(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-    if not -0.5 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"must be within -0.5..1 (a fraction of the hover), got {s!r}")
-    return v
-
-
-def _nonneg(s: str) -> float:
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {s!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {s!r}")
-    return v
-
-
 ORIENTATIONS = ("custom", "pitch270", "pitch315", "none")  # sitl.autopilot.protocol.SENSOR_ORIENTATIONS
 
 
 def _orientation(s: str) -> str:
     """``PITCH_315``, ``MAV_SENSOR_ROTATION_PITCH_315`` and ``pitch315`` are one name."""
     return s.lower().removeprefix("mav_sensor_rotation_").replace("_", "")
-
-
-def _prob(s: str) -> float:
-    v = _nonneg(s)
-    if v > 1:
-        raise argparse.ArgumentTypeError(f"a probability must be in [0, 1], got {s!r}")
-    return v
 
 
 def build_parser() -> argparse.ArgumentParser:

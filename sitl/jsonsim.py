@@ -416,7 +416,9 @@ def open_socket(instance: int, host: str = "127.0.0.1") -> socket.socket:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from sitl.cli import _nonneg, _positive, _prob
+    from sitl.argtypes import nonneg as _nonneg
+    from sitl.argtypes import positive as _positive
+    from sitl.argtypes import prob as _prob
 
     p = argparse.ArgumentParser(
         prog="sitl json",

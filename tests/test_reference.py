@@ -32,7 +32,7 @@ def test_the_config_table_is_the_schema():
     start, end = "<!-- config-table:start -->\n", "<!-- config-table:end -->"
     assert start in REFERENCE and end in REFERENCE
     table = REFERENCE[REFERENCE.index(start) + len(start) : REFERENCE.index(end)]
-    assert table == markdown_table(), "docs/reference.md config table is stale: python -m companion.config --table"
+    assert table == markdown_table(), "stale table: python -m companion.config --table"
 
 
 def test_every_airframe_is_in_the_readme():

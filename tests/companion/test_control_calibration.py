@@ -29,8 +29,9 @@ def test_the_sitl_reports_what_the_preset_is_and_calibration_gives_the_file_back
     assert cal.vehicle.thrust_max_n == pytest.approx(v.thrust_max_n, rel=1e-9)
     assert cal.vehicle.max_pitch_rad == pytest.approx(v.max_pitch_rad, abs=1e-4)  # ANGLE_MAX is in cdeg
     assert set(cal.read) == set(param_names(flavor))
-    # the autopilot's climb limits cap the airframe's comfort limits
-    up, dn = (2.5, 1.5) if flavor == "ardupilot" else (3.0, 1.0)
+    # the autopilot's climb limits cap the airframe's comfort limits: ArduCopter 4.7's PILOT_SPEED_UP 250
+    # cm/s with PILOT_SPEED_DN 0 (= PILOT_SPEED_UP), PX4 1.17's MPC_Z_VEL_MAX_UP 3 / _DN 1.5 m/s
+    up, dn = (2.5, 2.5) if flavor == "ardupilot" else (3.0, 1.5)
     assert cal.vehicle.max_climb_mps == min(v.max_climb_mps, up)
     assert cal.vehicle.max_descent_mps == min(v.max_descent_mps, dn)
 
