@@ -195,7 +195,7 @@ def test_a_lockstep_flights_tlog_is_replayed_in_lockstep(tmp_path):
     path, tlog = tmp_path / "lockstep.mcap", tmp_path / "lockstep.tlog"
     a, b = pipe_pair()
     ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
-    cfg = load_config(None, {"planner": {"name": "gaussian"}, "link": {"lockstep": True}})
+    cfg = load_config(None, {"planner": {"name": "gaussian"}, "link": {"lockstep": True, "sysid": 1}})
     comp = Companion(cfg, b, log_path=path, clock=lambda: ap.t)
     for _ in range(600):
         ap.step(0.01)
@@ -208,7 +208,7 @@ def test_a_lockstep_flights_tlog_is_replayed_in_lockstep(tmp_path):
             fh.write(base64.b64decode(json.loads(payload)["raw"]))
     rec = read_recording(tlog)
     assert rec.lockstep and not read_recording(path).lockstep  # (the MCAP has its config instead)
-    overrides = {"planner": {"name": "gaussian"}}
+    overrides = {"planner": {"name": "gaussian"}, "link": {"sysid": 1}}  # as the flight took its autopilot
     res = replay(rec, replay_config(rec, overrides=overrides))
     assert res.compared > 500 and res.mismatches == 0
     # measured against the tlog's stamps, the pause is stale data: the replay would hold
