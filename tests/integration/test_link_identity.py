@@ -44,7 +44,8 @@ def test_two_autopilots_on_one_link_auto_takes_neither_and_sysid_picks_one(tmp_p
             "one: set --sysid ([link] sysid) to one of 1, 2"
         )
         assert f"companion: waiting for the autopilot: {said}" in err, err
-        assert f"[waiting_autopilot] t=- mode UNKNOWN flown 0.0 m cross-track - alt - clearance -; {said}" in err, err
+        line = f"[waiting_autopilot] t=- mode UNKNOWN flown 0.0 m cross-track - alt - clearance -; {said}"
+        assert line in err, err
         assert "waiting_for_pilot" not in err and "engaged" not in err, err  # neither was taken
         p = _run(port, "--sysid", "2", "--stream-hz", "10")  # 10 Hz: light on a loaded machine
         assert "waiting_for_pilot: waiting for the pilot to switch to OFFBOARD" in p.stderr, p.stderr
