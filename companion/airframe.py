@@ -26,6 +26,10 @@ from pathlib import Path
 AIRFRAME_DIR = Path(__file__).resolve().parent.parent / "sitl" / "presets"
 AUTO = "auto"  # no airframe given: AUTO_BASE's numbers, the limits from the autopilot
 AUTO_BASE = "realistic"
+# rad per m: the speed loop's integral, which finds the pitch that holds the speed against drag. The
+# realistic file's 0.1 (a 5 s time constant with Kp 0.5) suits its 0.3 N/(m/s); an unknown vehicle's drag
+# may need far more pitch (real ArduCopter SITL: 0.48 rad at 10 m/s, 0.4 m/s short after 6 s at 0.1)
+AUTO_SPEED_KI = 0.4
 
 
 class AirframeError(ValueError):
@@ -156,7 +160,7 @@ def load_airframe(name_or_path: str) -> Airframe:
     """A bundled airframe by name (``thesis``, ``realistic``, ...), any airframe ``.toml`` by path, or
     ``auto`` (``AUTO_BASE``'s numbers under the name ``auto``)."""
     if name_or_path == AUTO:
-        return dataclasses.replace(load_airframe(AUTO_BASE), name=AUTO)
+        return dataclasses.replace(load_airframe(AUTO_BASE), name=AUTO, speed_ki=AUTO_SPEED_KI)
     data, source, stem = read_airframe_file(name_or_path)
     return airframe_from_dict(data, source, stem)
 

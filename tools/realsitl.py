@@ -379,6 +379,7 @@ def fly(flight: RealFlight, out_dir: Path, python: str | None = None) -> dict:
                 raise RuntimeError(f"{flight.kind}: no heartbeat on {ap.observer_url} in 60 s")
             before = ob.params(CHANGED_PARAMS[flight.kind])
             cmd = [python or sys.executable, "-m", "companion", *flight.companion_args(ap)]
+            cmd += ["--log", str(out_dir / "companion.mcap")]  # for a failure's post-mortem
             with open(out_dir / "companion.out", "w") as out:
                 rc = subprocess.run(
                     cmd, stdout=out, stderr=subprocess.STDOUT, timeout=flight.max_wall_s + 30
