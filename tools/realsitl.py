@@ -252,6 +252,29 @@ class Observer:
             time.sleep(1.0)
         return {n: self.param_values[n] for n in names if n in self.param_values}
 
+    def set_param(self, name: str, value: float, timeout_s: float = 10.0) -> bool:
+        """PARAM_SET ``name`` (REAL32), retried every second until PARAM_VALUE reads it back."""
+        if not self.wait_heartbeat(timeout_s):
+            return False
+        sysid, comp = self._target
+        end = time.monotonic() + timeout_s
+        self.param_values.pop(name, None)
+        while time.monotonic() < end:
+            self.mav.mav.param_set_send(sysid, comp, name.encode(), float(value), 9)  # 9: REAL32
+            time.sleep(0.5)
+            if self.param_values.get(name) == float(value):
+                return True
+        return False
+
+    def wait_text(self, text: str, timeout_s: float) -> bool:
+        """Wait until the autopilot said (STATUSTEXT) something containing ``text``."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if any(text in t for _, t in self.snapshot().text):
+                return True
+            time.sleep(0.1)
+        return False
+
     def snapshot(self) -> Telemetry:
         with self._lock:
             t = self.telemetry
@@ -335,7 +358,10 @@ OFFBOARD_MODE = {"arducopter": 4, "px4": 6 << 16}  # GUIDED, OFFBOARD
 HOLD_MODES = {"arducopter": {5: "LOITER", 17: "BRAKE"}, "px4": {(4 << 16) | (3 << 24): "AUTO.LOITER"}}
 # parameters the companion may change (it must leave them as it found them)
 CHANGED_PARAMS = {"arducopter": ("GUID_OPTIONS",), "px4": ()}
-DEFAULT_SPEED = {"arducopter": 2.0, "px4": 1.0}  # x real time the tier runs each autopilot at
+DEFAULT_SPEED = {"arducopter": 1.0, "px4": 1.0}  # x real time the flights run at
+# ArduCopter boots (its EKF waits ~37 s of its time for GPS) at this speed-up, then flies at the flight's
+# (SIM_SPEEDUP is read at run time): 4 s of wall time to armable instead of 40
+ARDUCOPTER_BOOT_SPEED = 10.0
 
 
 @dataclass(frozen=True)
@@ -372,11 +398,18 @@ def fly(flight: RealFlight, out_dir: Path, python: str | None = None) -> dict:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     speed = flight.ap_speed or DEFAULT_SPEED[flight.kind]
-    ap = start(flight.kind, flight.instance, speed=speed, workdir=out_dir / f"{flight.kind}-work")
+    fast_boot = flight.kind == "arducopter" and speed < ARDUCOPTER_BOOT_SPEED
+    boot = ARDUCOPTER_BOOT_SPEED if fast_boot else speed
+    ap = start(flight.kind, flight.instance, speed=boot, workdir=out_dir / f"{flight.kind}-work")
     try:
         with Observer(ap) as ob:
             if not ob.wait_heartbeat(60.0):
                 raise RuntimeError(f"{flight.kind}: no heartbeat on {ap.observer_url} in 60 s")
+            if fast_boot:
+                if not ob.wait_text("is using GPS", 60.0):
+                    raise RuntimeError(f"{flight.kind}: its EKF did not use GPS within 60 s of wall time")
+                if not ob.set_param("SIM_SPEEDUP", speed):
+                    raise RuntimeError(f"{flight.kind}: SIM_SPEEDUP {speed:g} not taken")
             before = ob.params(CHANGED_PARAMS[flight.kind])
             cmd = [python or sys.executable, "-m", "companion", *flight.companion_args(ap)]
             cmd += ["--log", str(out_dir / "companion.mcap")]  # for a failure's post-mortem
