@@ -155,3 +155,15 @@ def test_quiet_prints_errors_only(tmp_path, capsys):
     assert main(["run", "--clearance", "60", "--connect", "udpin:127.0.0.1:0", "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "start check failed" in err[0]
+
+
+def test_heading_flag_sets_the_track_and_a_bad_one_exits_2(capsys):
+    from companion.cli import config_from_args
+
+    cfg = config_from_args(["run", "--heading", "200"], {})
+    assert cfg.mission.heading_deg == 200.0
+    assert cfg.ingest_config(1).heading_deg == 200.0  # ingest decodes into that track
+    assert config_from_args(["run"], {}).mission.heading_deg == 0.0  # north, the old behaviour
+    assert main(["run", "--heading", "400", "--connect", "udpin:127.0.0.1:0"]) == 2
+    err = capsys.readouterr().err
+    assert "heading_deg" in err and "[-360, 360]" in err and "Traceback" not in err
