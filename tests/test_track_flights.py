@@ -37,16 +37,16 @@ def test_the_track_is_held_in_a_crosswind(tmp_path, heading, flavor, mode):
     # the distance is counted along the track: flown there, not along north
     assert r.s[-1] == pytest.approx(DISTANCE_M, abs=0.5)
     if mode == "position":
-        # the autopilot's own position loop on the track (x/y targets on both flavors); measured 0.02-0.2 m
-        # rms, 0.07-0.9 m max (the larger ones at engagement, while the vehicle turns onto the heading)
-        assert r.rms < 0.3 and r.max < 1.2, (r.rms, r.max)
+        # the autopilot's own position loop on the track (x/y targets on both flavors); measured 0.02-0.16 m
+        # rms, 0.04-0.46 m max (the larger ones at 45 and 200 deg: at engagement, while the vehicle turns)
+        assert r.rms < 0.3 and r.max < 0.8, (r.rms, r.max)
     else:
         # the cross-track PD has no integrator: the crosswind leaves e = (k/m) w T^2 (0.40 m here, on the
-        # side it blows to); measured 0.36 m rms, 0.50 m max
+        # side it blows to); measured 0.30-0.40 m rms, 0.36-0.46 m max, 0.33-0.44 m mean over the second half
         offset = DRAG_PER_MASS * WIND_MPS * CrossTrack.for_vehicle(REALISTIC).tau_s ** 2
         late = r.e[len(r.e) // 2 :]
         assert sum(late) / len(late) == pytest.approx(offset, rel=0.2)
-        assert r.rms < 0.5 and r.max < 0.8, (r.rms, r.max)
+        assert r.rms < 0.5 and r.max < 0.7, (r.rms, r.max)
     # the beam looks along the track: the yaw is the heading once the vehicle has turned onto it
     late_yaw = r.yaw_err_deg[len(r.yaw_err_deg) // 2 :]
     assert max(abs(y) for y in late_yaw) < 3.0
