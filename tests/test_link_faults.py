@@ -156,7 +156,8 @@ def test_a_constant_latency_beyond_the_stale_bound_is_seen_as_stale_and_held(tmp
     check_safe(r)
     ages = [float(a) for a in re.findall(r"stale: newest state ([0-9.]+) s old", r["events"])]
     assert len(ages) == 1 and 0.2 <= ages[0] <= 0.26, r["events"]
-    assert r["mode_end"] == "LOITER" and r["status"].startswith("stale:") and "re-engaged" not in r["events"]
+    # BRAKE: the emulated RC's throttle is at minimum, so its LOITER would descend (companion.handover)
+    assert r["mode_end"] == "BRAKE" and r["status"].startswith("stale:") and "re-engaged" not in r["events"]
     assert r["max_alt"] - 40.0 < STEP_M + 5.0
 
 
