@@ -26,6 +26,7 @@ from collections import Counter
 
 from companion.calibrator import Calibrator
 from companion.config import CompanionConfig
+from companion.control.track import CrossTrack
 from companion.cycletime import CycleTimes
 from companion.handover import RC_STREAM_HZ, Pilot
 from companion.link import encode
@@ -96,6 +97,7 @@ class Companion:
             self._pos: Position | None = None
             self._range: RangeSample | None = None
             self._unanswered: Position | None = None  # the newest position report, not answered yet
+            self._cross_track: tuple | None = None  # (the vehicle model, its CrossTrack loop)
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
             self._clock = clock
@@ -107,7 +109,7 @@ class Companion:
             self.link = Link(
                 link,
                 baud=lc.baud,
-                sysid=lc.sysid,
+                sysid=lc.vehicle_sysid,
                 heartbeat_hz=lc.heartbeat_hz,
                 link_timeout_s=lc.link_timeout_s,
                 streams=self._streams(),
@@ -213,14 +215,20 @@ class Companion:
 
         Every message updates what is known (every range sample goes into the map); only the newest
         state is flown, so a backlog can never build: a wake after a stall or under load runs one
-        control cycle, not one per queued report.
+        control cycle, not one per queued report. A companion that reads slower than the messages
+        come would never end its wake: after ``stale_s`` of local time with a position report at hand
+        it answers that one (its age says how far behind it is) and reads on in the next wake.
         """
         n = 0
         if self.active:
+            clock = self.link.conn.clock
+            start = clock()
             for msg in self.link.receive(max_messages):
                 n += 1
                 self._safely(msg)
                 if not self.active:
+                    break
+                if self._unanswered is not None and clock() - start > self.cfg.safety.stale_s:
                     break
             self.answer()
         self.tick()
@@ -364,7 +372,7 @@ class Companion:
             if self.policy.lockstep_ticks(self.cfg.link.lockstep):
                 self.link.setpoints.timesync(pos.t)  # the lockstep answer when no setpoint is due
         elif answer.output is Output.HOLD_HERE:
-            self._send_position(pos.t, answer.alt, 0.0, 0.0, answer.x)
+            self._send_position(pos.t, answer.alt, 0.0, 0.0, answer.x, answer.y)
         else:
             self._cycle(pos, snap)
 
@@ -386,24 +394,36 @@ class Companion:
             self.calibrator.after_cycle(t, res.command, vs)
 
     def _send_command(self, t: float, cmd, pos: Position) -> None:
+        """The cycle's command to the autopilot. ``pos`` is in the track frame (ingest): an attitude target
+        flies the track's heading and rolls by the cross-track loop toward the mission's line."""
         if cmd.mode == CommandMode.ATTITUDE:
-            yaw = self._att.yaw if self._att is not None else 0.0
+            vehicle = self.pipeline.vehicle  # the calibrated model
+            if self._cross_track is None or self._cross_track[0] is not vehicle:
+                self._cross_track = (vehicle, CrossTrack.for_vehicle(vehicle))
+            track = self.pipeline.ingest.track
             msg = self.link.setpoints.attitude(
                 t,
                 float(cmd.pitch),
                 float(cmd.thrust_n),
-                self.pipeline.vehicle.thrust_max_n,  # the calibrated thrust model
-                yaw,
+                vehicle.thrust_max_n,
+                track.heading_rad,
                 clamp=self.cfg.controller.thrust_limits,
                 vertical=self.calibrator.vertical_throttle,
+                roll=self._cross_track[1].roll(pos.y - self.mission.y_hold, pos.vy),
             )
             self._record(msg)
         else:
             x = cmd.x if cmd.x is not None else pos.x
             self._send_position(t, float(cmd.alt), float(cmd.climb or 0.0), float(cmd.vx or 0.0), float(x))
 
-    def _send_position(self, t: float, alt: float, climb: float, vx: float, x: float) -> None:
-        self._record(self.link.setpoints.position(t, alt, climb, vx, x, self.mission.y_hold))
+    def _send_position(
+        self, t: float, alt: float, climb: float, speed: float, along: float, cross: float | None = None
+    ) -> None:
+        """A position target at the along-track carrot on ``cross`` (None: the mission's line), in the track
+        frame: encode turns it into LOCAL_NED."""
+        cross = self.mission.y_hold if cross is None else cross
+        track = self.pipeline.ingest.track
+        self._record(self.link.setpoints.position(t, alt, climb, speed, along, cross, track))
 
     def _record(self, msg) -> None:
         self.counters["setpoints"] += 1
@@ -412,21 +432,29 @@ class Companion:
 
     # --- reporting -------------------------------------------------------------------------------
     def progress(self) -> dict:
-        """A snapshot for progress lines: state, time, distance flown, clearance below (m)."""
+        """A snapshot for progress lines: state, time, distance flown along the track (s from the engagement
+        point), cross-track error (m right of the line), and the clearance (m) from the ground actually seen
+        -- the newest hit, ``seen_ahead_m`` ahead of the vehicle (negative: behind: a downward beam);
+        ``look_ahead``: None while the beam sees ahead, else what the companion assumes."""
         pos = self._pos
-        clearance = None
-        if pos is not None:
-            h = self.pipeline.terrain.height_at(pos.x)
-            clearance = None if h is None or not math.isfinite(h) else pos.alt - h
+        clearance = seen_ahead = None
+        newest = self.pipeline.terrain.newest
+        if pos is not None and newest is not None and math.isfinite(newest[1]):
+            clearance, seen_ahead = pos.alt - newest[1], newest[0] - pos.x
+        seen = self.pipeline.seen
         flying = self.state in FLYING or self.state == State.DONE
         flown = (pos.x - self.mission.x0) if (pos is not None and flying) else 0.0
+        cross = (pos.y - self.mission.y_hold) if (pos is not None and flying) else None
         return {
             "state": self.state,
             "t": self.link.t,
             "x": pos.x if pos else None,
             "alt": pos.alt if pos else None,
             "flown_m": flown,
+            "cross_m": cross,
             "clearance_m": clearance,
+            "seen_ahead_m": seen_ahead,
+            "look_ahead": None if seen is None else seen.text(),
             "mode": self.link.mode,
         }
 

@@ -98,6 +98,15 @@ def _add_verbosity(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _sysid(text: str) -> int | str:
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be auto or a system id 0..255, not {text!r}") from None
+
+
 def _add_link_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--connect",
@@ -107,7 +116,11 @@ def _add_link_options(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--baud", type=int, metavar="BPS", help="serial baud rate, bit/s (default 57600)")
     p.add_argument(
-        "--sysid", type=int, metavar="N", help="vehicle system id; 0 = first autopilot heard (default 1)"
+        "--sysid",
+        type=_sysid,
+        metavar="N",
+        help="vehicle system id 1..255, or auto: the only autopilot on the link, never one of several "
+        "(default auto); 0 = the first heard",
     )
     p.add_argument(
         "--stream-hz",
@@ -175,6 +188,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-wall", type=float, metavar="S", help="give up after this many seconds of wall time"
     )
     run.add_argument("--progress-s", type=float, default=5.0, metavar="S", help="progress line period, s (5)")
+    run.add_argument(
+        "--heading",
+        type=float,
+        metavar="DEG",
+        help="track heading from north toward east, deg: the line through the engagement point (default 0)",
+    )
     signing.add_arguments(run)  # --signing-key-file/--signing-key-env/--require-signing/--allow-source
     _add_stage_options(run)
     chk = sub.add_parser(
@@ -229,6 +248,7 @@ def overrides_from_args(args: argparse.Namespace) -> dict[str, dict]:
             "auto_takeoff": g("auto_takeoff"),
             "takeoff_alt_m": g("takeoff_alt"),
             "max_range_m": g("max_range"),
+            "heading_deg": g("heading"),
         },
         "planner": {"name": g("planner")},
         "controller": {
@@ -335,6 +355,13 @@ def _fmt(v, unit: str) -> str:
     return "-" if v is None else f"{v:.1f} {unit}"
 
 
+def _seen(ahead_m) -> str:
+    """Where the ground the clearance is measured from was seen: " over the ground seen 6.2 m behind"."""
+    if ahead_m is None:
+        return ""
+    return f" over the ground seen {abs(ahead_m):.1f} m {'ahead' if ahead_m > 0 else 'behind'}"
+
+
 def _open_log(cfg: CompanionConfig):
     """The rotating log when ``[log] rotate_mb`` is set (the Companion then gets none of its own)."""
     if not (cfg.log.path and cfg.log.rotate_mb):
@@ -430,6 +457,7 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
 
 def cmd_run(args: argparse.Namespace) -> int:
     from companion.app import Companion, StartCheckError
+    from companion.ingest import MISMATCH_CHOICES
     from companion.link.connection import LinkError
     from companion.log.mcap_log import LogPathError
 
@@ -480,14 +508,42 @@ def cmd_run(args: argparse.Namespace) -> int:
     signing.apply(comp.link.mav, sig)
     comp.link.allow_sources = allow
     _say(f"{comp.status} ({cfg.planner.name} + {cfg.controller.name}, {cfg.controller.mode} mode)")
-    last = {"status": comp.status, "t": time.monotonic(), "lost": False}
+    last = {"status": comp.status, "t": time.monotonic(), "lost": False, "waiting": None, "mismatch": None}
+    refused: list[str] = []
     from companion.linkbudget import RateWatch
 
     watch = RateWatch(cfg.link.stream_hz)
 
     def on_tick(c: Companion) -> None:
+        mismatch = c.pipeline.ingest.orientation_mismatch
+        if mismatch is not None and last["mismatch"] is None:  # the sensor contradicts tilt_deg: once
+            last["mismatch"] = mismatch
+            # not following terrain yet (an auto take-off is the autopilot's own climb): refuse to start
+            idle = c.state in ("connecting", "waiting_autopilot", "takeoff", "waiting_for_pilot", "link_lost")
+            if cfg.ingest.orientation_mismatch == "refuse" and idle:
+                refused.append(
+                    f'refusing to fly: {mismatch}; [ingest] orientation_mismatch = "refuse": '
+                    f"{MISMATCH_CHOICES}"
+                )
+                c.done = True
+            else:  # "warn"; or seen while following terrain: the vehicle is never dropped in the air
+                how = (
+                    'flying the reported orientation ([ingest] orientation_mismatch = "warn")'
+                    if cfg.ingest.orientation_mismatch == "warn"
+                    else f"seen while {c.state}: not stopping in flight (the in-flight checks stay)"
+                )
+                text = f"warning: {mismatch}; {how}"
+                _err(text)
+                c.link.statustext(text, MAV_SEVERITY_WARNING)
+        waiting = c.link.waiting()
+        if waiting != last["waiting"]:  # what the link hears while no autopilot is taken, once per change
+            last["waiting"] = waiting
+            ap = c.link.autopilot
+            if waiting is not None and ap.heard:  # a problem (not the one asked for, several) is an error
+                benign = ap.sysid_wanted is None and len(ap.heard) == 1
+                (_say if benign else _err)(f"waiting for the autopilot: {waiting}")
         if c.link.streams_ready:  # the streams were asked for and acknowledged: are they arriving?
-            for text in watch.update(c.link.t, c.pipeline.ingest.accepted):
+            for text in watch.update(c.link.t, c.pipeline.ingest.received):
                 _err(text)
                 c.link.statustext(text, MAV_SEVERITY_WARNING)
                 if c.log is not None:
@@ -501,7 +557,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             p = c.progress()
             _say(
                 f"[{p['state']}] t={_fmt(p['t'], 's')} mode {p['mode']} flown {_fmt(p['flown_m'], 'm')} "
+                f"cross-track {_fmt(p['cross_m'], 'm')} "
                 f"alt {_fmt(p['alt'], 'm')} clearance {_fmt(p['clearance_m'], 'm')}"
+                + _seen(p["seen_ahead_m"])
+                + ("" if p["look_ahead"] is None else " (no look-ahead: following it)")
+                + (f"; {waiting}" if waiting is not None else "")
             )
         if args.exit_on_link_loss and c.state == "link_lost":
             last["lost"] = True
@@ -514,6 +574,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         comp.close()
         if tlog is not None:
             tlog.close()
+    if refused:
+        _err(refused[0])
+        return EXIT_CONFIG
     cyc = m["cycle_ms"]
     if cyc["n"]:
         _say(f"cycles {cyc['n']}, compute median {cyc['median']:.3f} ms, p99 {cyc['p99']:.3f} ms")

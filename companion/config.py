@@ -2,11 +2,11 @@
 
 The schema is the dataclass fields: each carries its unit, meaning and range check as metadata (``key()``;
 the ``[ingest]``, ``[filter]`` and ``[safety]`` dataclasses live with their stages, their metadata is
-``STAGE_KEYS`` here). ``companion/configs/example.toml`` and the config table of the README are generated
-from it and a test keeps them in sync:
+``STAGE_KEYS`` here). ``companion/configs/example.toml`` and the config table of docs/reference.md are
+generated from it and a test keeps them in sync:
 
     python -m companion.config --example > companion/configs/example.toml
-    python -m companion.config --table          # the README's markdown table
+    python -m companion.config --table          # docs/reference.md's markdown table
 
 Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` naming the file, line, section
 and key (with close matches). Planner/controller params are checked against the constructor's signature at
@@ -89,10 +89,11 @@ class LinkConfig:
         "udpin:0.0.0.0:14550", doc="pymavlink connection: udpin:/udpout:/tcp:HOST:PORT or a serial device"
     )
     baud: int = key(57600, unit="bit/s", doc="serial baud rate (serial links only)", check=POSITIVE)
-    sysid: int = key(
-        1,
-        doc="vehicle system id; 0 = the first autopilot heard",
-        check=Check(lambda v: 0 <= v <= 255, "in 0..255"),
+    sysid: int | str = key(
+        "auto",
+        doc='vehicle system id 1..255; "auto" = the only autopilot on the link (never one of several); '
+        "0 = the first heard",
+        check=Check(lambda v: v == "auto" or (isinstance(v, int) and 0 <= v <= 255), '"auto" or in 0..255'),
     )
     heartbeat_hz: float = key(1.0, unit="Hz", doc="own HEARTBEAT rate (autopilot time)", check=POSITIVE)
     link_timeout_s: float = key(
@@ -111,11 +112,16 @@ class LinkConfig:
         "(a TIMESYNC request when no setpoint is due)",
     )
 
+    @property
+    def vehicle_sysid(self) -> int | None:
+        """``sysid`` as the link takes it: None = auto."""
+        return None if self.sysid == "auto" else self.sysid
+
 
 @dataclass(frozen=True, slots=True)
 class MissionConfig:
     clearance_m: float = key(40.0, unit="m", doc="desired clearance above the terrain (c*)", check=POSITIVE)
-    speed_mps: float = key(10.0, unit="m/s", doc="forward speed along +x", check=NONNEG)
+    speed_mps: float = key(10.0, unit="m/s", doc="forward speed along the track", check=NONNEG)
     distance_m: float | None = key(
         None,
         unit="m",
@@ -131,6 +137,13 @@ class MissionConfig:
     )
     max_range_m: float = key(
         70.0, unit="m", doc="rangefinder maximum range (start check, look-ahead)", check=POSITIVE
+    )
+    heading_deg: float = key(
+        0.0,
+        unit="deg",
+        doc="the track: a line through the engagement point at this heading, from north toward east "
+        "(companion run --heading)",
+        check=Check(lambda v: -360 <= v <= 360, "in [-360, 360]"),
     )
     auto_takeoff: bool = key(False, unit="bool", doc="switch mode, arm and take off by itself (SITL use)")
     takeoff_alt_m: float | None = key(
@@ -267,6 +280,12 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "tilt_override": ("bool", "use [mission] tilt_deg, not the reported sensor orientation"),
         "sensor_id": ("", "DISTANCE_SENSOR id to use; omit = any", None, "", 0),
         "reboot_back_s": ("s", "autopilot time going back by more = reboot"),
+        "orientation_mismatch": (
+            "",
+            "the sensor reports an orientation > 3 deg off [mission] tilt_deg: refuse (`run` does not start "
+            "following terrain: exit 2) | warn (flies the reported one); tilt_override = true flies tilt_deg",
+            one_of("refuse", "warn"),
+        ),
     },
     "filter": {
         "kind": (
@@ -347,7 +366,8 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "ceiling_m": ("m", "above the take-off point (the local origin), never exceeded"),
     },
 }
-_DERIVED = {"ingest": {"autopilot_sysid", "tilt_deg"}}  # owned by [link]/[mission], not settable here
+# owned by [link]/[mission], not settable here
+_DERIVED = {"ingest": {"autopilot_sysid", "tilt_deg", "heading_deg"}}
 _TABLED = {"planner", "controller"}  # sections whose sub-tables are per-stage params
 
 SECTIONS: dict[str, type] = {
@@ -425,9 +445,10 @@ class CompanionConfig:
         return out
 
     def ingest_config(self, autopilot_sysid: int):
-        """IngestConfig with what other sections own: the vehicle's sysid and the mission's tilt."""
+        """IngestConfig with what other sections own: the vehicle's sysid, the mission's tilt and heading."""
+        m = self.mission
         return dataclasses.replace(
-            self.ingest, autopilot_sysid=autopilot_sysid, tilt_deg=self.mission.tilt_deg
+            self.ingest, autopilot_sysid=autopilot_sysid, tilt_deg=m.tilt_deg, heading_deg=m.heading_deg
         )
 
 
@@ -805,7 +826,7 @@ def _default_text(k: Key) -> str:
 
 
 def markdown_table() -> str:
-    """The README's config table: section, key, unit, default, meaning."""
+    """docs/reference.md's config table: section, key, unit, default, meaning."""
     lines = ["| section | key | unit | default | meaning |", "|---|---|---|---|---|"]
     for k in schema():
         doc = k.doc.replace("|", "\\|")
@@ -821,7 +842,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--example", action="store_true", help="print companion/configs/example.toml")
-    g.add_argument("--table", action="store_true", help="print the README's markdown config table")
+    g.add_argument("--table", action="store_true", help="print the config table of docs/reference.md")
     a = p.parse_args(argv)
     sys.stdout.write(example_toml() if a.example else markdown_table())
     return 0

@@ -14,7 +14,23 @@ use it; MAVLink's own text has left and right the wrong way round)). That is wha
 believes; a tilted sensor is often reported as PITCH_270 because ArduPilot Copter only accepts a
 downward rangefinder. With
 ``IngestConfig.tilt_override`` the configured ``tilt_deg`` replaces whatever orientation the
-message reports: beam = (sin tilt, 0, cos tilt).
+message reports: beam = (sin tilt, 0, cos tilt). Without it, a reported beam more than
+``TILT_TOLERANCE_DEG`` from ``tilt_deg`` (forward or sideways) contradicts the configuration: the
+first such sample's description is kept in ``Ingest.orientation_mismatch`` and the sample decoded as
+reported; ``IngestConfig.orientation_mismatch`` says what ``companion run`` does about it ("refuse":
+it does not start following terrain, exit 2 -- seen while it already does, it says so and never drops
+the vehicle in the air; "warn": it flies the reported orientation); ``companion check`` fails or warns
+the same way. ArduPilot reports its ``RNGFND1_ORIENT`` (documented values 0-7 horizontal, 24 up, 25
+down; ArduCopter 4.7 also takes 39, PITCH_315, a 45 deg forward-down mount, and then reports 39), PX4
+SIH 25: a tilted sensor reported as down needs ``tilt_override = true``.
+
+The track frame
+---------------
+LOCAL_POSITION_NED and ATTITUDE are decoded into the track frame (:mod:`companion.track`,
+``IngestConfig.heading_deg``, replaceable as ``Ingest.track``): ``Position.x, y`` are along- and
+cross-track (m), ``vx, vy`` their rates, ``Attitude.yaw`` the yaw relative to the track. Roll and pitch
+are the body's and need no turn; the beam geometry (:mod:`companion.terrain.geometry`) then puts each hit
+at its along-track ``s``. At heading 0 the decoded numbers are the message's, bit for bit.
 
 Time and staleness
 ------------------
@@ -32,6 +48,7 @@ from collections import Counter
 from dataclasses import dataclass
 
 from companion.messages import Attitude, Position, RangeSample
+from companion.track import TrackFrame
 
 log = logging.getLogger(__name__)
 
@@ -97,6 +114,32 @@ ENUM_ORIENTATIONS: dict[int, tuple[float, float, float]] = {
     value: rotation_beam(r, p, y) for value, _, r, p, y in SENSOR_ROTATIONS
 }
 DEFAULT_VARIANCE_M2 = 1.0 / 12.0  # uniform +-0.5 m noise (thesis 3.5), when covariance is unknown
+TILT_TOLERANCE_DEG = 3.0  # a reported beam farther than this from tilt_deg contradicts it
+MISMATCH_ACTIONS = ("refuse", "warn")
+
+
+def beam_angles(beam: tuple[float, float, float]) -> tuple[float, float]:
+    """(tilt from down toward the nose, sideways) of an FRD beam, deg."""
+    bx, by, bz = beam
+    return math.degrees(math.atan2(bx, bz)), math.degrees(math.atan2(by, math.hypot(bx, bz)))
+
+
+def orientation_mismatch(orientation: str, beam, tilt_deg: float) -> str | None:
+    """What contradicts ``[mission] tilt_deg`` in a reported beam (``orientation``: how it was reported,
+    e.g. ``"25"``), or None when it agrees within ``TILT_TOLERANCE_DEG``."""
+    tilt, lateral = beam_angles(beam)
+    if abs(tilt - tilt_deg) <= TILT_TOLERANCE_DEG and abs(lateral) <= TILT_TOLERANCE_DEG:
+        return None
+    return (
+        f"the rangefinder reports orientation {orientation}: its beam is tilted {tilt:.1f} deg from down "
+        f"toward the nose ({lateral:.1f} deg sideways), but [mission] tilt_deg = {tilt_deg:g} (--tilt-deg)"
+    )
+
+
+MISMATCH_CHOICES = (
+    'set [ingest] tilt_override = true to fly tilt_deg, or orientation_mismatch = "warn" to fly the '
+    "reported orientation"
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -106,7 +149,9 @@ class IngestConfig:
     tilt_deg: float = 45.0  # deg from body down toward the nose; used with tilt_override
     tilt_override: bool = False  # True: ignore the reported orientation, use tilt_deg
     sensor_id: int | None = None  # DISTANCE_SENSOR.id to use; None = any
+    orientation_mismatch: str = "refuse"  # a reported orientation contradicting tilt_deg: "refuse" | "warn"
     reboot_back_s: float = 2.0  # s; time going back by more than this = autopilot reboot
+    heading_deg: float = 0.0  # deg from north toward east: the track frame positions and yaw are decoded into
 
 
 def tilt_quaternion(tilt_rad: float) -> tuple[float, float, float, float]:
@@ -156,11 +201,17 @@ class Ingest:
         self.cfg = cfg or IngestConfig()
         if self.cfg.stale_s <= 0 or self.cfg.reboot_back_s < self.cfg.stale_s:
             raise ValueError("IngestConfig: need stale_s > 0 and reboot_back_s >= stale_s")
+        if self.cfg.orientation_mismatch not in MISMATCH_ACTIONS:
+            raise ValueError(f"IngestConfig: orientation_mismatch must be one of {MISMATCH_ACTIONS}")
         a = math.radians(self.cfg.tilt_deg)
         self._override_beam = (math.sin(a), 0.0, math.cos(a))
+        self.track = TrackFrame.from_deg(self.cfg.heading_deg)  # replaceable (a survey's next leg)
         self.accepted: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
         self.ignored: Counter[str] = Counter()  # message types this stage does not use
+        self.received: Counter[str] = (
+            Counter()
+        )  # messages of the types it uses from the autopilot, valid or not
         self.reboots = 0
         self._rebooted = False
         self.t_latest: float | None = None
@@ -168,6 +219,8 @@ class Ingest:
         self.position: Position | None = None
         self._last_q: tuple | None = None  # the last good custom-orientation quaternion and its beam
         self._last_beam: tuple[float, float, float] | None = None
+        self.orientation_mismatch: str | None = None  # the first reported beam contradicting tilt_deg
+        self._judged: tuple | None = None  # the last (orientation, beam) compared with tilt_deg
 
     def reset(self) -> None:
         """Forget time and the last attitude/position (after an autopilot reboot)."""
@@ -188,6 +241,7 @@ class Ingest:
             return None
         if msg.get_srcSystem() != self.cfg.autopilot_sysid:
             return self._reject("wrong_sysid")
+        self.received[kind] += 1
         t = msg.time_boot_ms / 1000.0
         if not self._clock(t, may_reboot=kind != "DISTANCE_SENSOR"):
             return None
@@ -224,7 +278,8 @@ class Ingest:
         vals = _floats(msg, _ATTITUDE_FIELDS)
         if vals is None:
             return self._reject("attitude_nan")
-        self.attitude = Attitude(t, *vals)
+        roll, pitch, yaw, *rates = vals
+        self.attitude = Attitude(t, roll, pitch, self.track.yaw_to_track(yaw), *rates)
         return self.attitude
 
     def _position(self, msg, t: float) -> Position | None:
@@ -233,7 +288,10 @@ class Ingest:
             return self._reject("position_nan")
         if any(abs(v) > MAX_LOCAL_M for v in vals[:3]) or any(abs(v) > MAX_SPEED_MPS for v in vals[3:]):
             return self._reject("position_absurd")  # a corrupt or hostile frame, not a vehicle state
-        self.position = Position(t, *vals)
+        track = self.track
+        s, e = track.to_track(vals[0], vals[1])
+        vs, ve = track.to_track(vals[3], vals[4])
+        self.position = Position(t, s, e, vals[2], vs, ve, vals[5])
         return self.position
 
     def _range(self, msg, t: float) -> RangeSample | None:
@@ -248,6 +306,14 @@ class Ingest:
         beam = self._beam(msg)
         if beam is None:
             return None
+        if (
+            not cfg.tilt_override
+            and self.orientation_mismatch is None
+            and (msg.orientation, beam) != self._judged
+        ):
+            self._judged = (msg.orientation, beam)
+            how = "100 (quaternion)" if msg.orientation == ORIENTATION_CUSTOM else str(int(msg.orientation))
+            self.orientation_mismatch = orientation_mismatch(how, beam, cfg.tilt_deg)
         quality = int(getattr(msg, "signal_quality", 0) or 0)
         cov = msg.covariance
         variance = DEFAULT_VARIANCE_M2 if cov in (None, 255) or cov <= 0 else cov * 1e-4

@@ -36,9 +36,15 @@ class ArduPilotRules(Rules):
     disarm_refused = ("Disarm: not landed", P.FAILED)
     mode_refusal_severity = P.SEV_WARNING  # Copter::mode_change_failed, notify_no_such_mode
     data_streams = True  # GCS_MAVLINK::handle_request_data_stream
+    # GCS_MAVLINK::update_receive: a TIMESYNC request every 10 s on every non-private link, asked or not
+    # ("for data collection"; measured at 0.1 Hz on ArduCopter 4.7 SITL: docs/conformance.md)
+    timesync_request_s = 10.0
     quiet_until_asked = True  # ArduCopter 4.7: every SRn_ stream rate defaults to 0
     restores_armed_after_reset = True  # hal.util->was_watchdog_armed(): armed state from persistent data
     armed_text = "Arming motors"
+    # GCS_MAVLINK::set_mavlink_message_id_interval: no ap_message for the id -> a text and DENIED (measured
+    # on ArduCopter 4.7 SITL: docs/conformance.md)
+    unknown_interval = ("No ap_message for mavlink id ({mid})", P.DENIED)
     land_complete_text = "Land complete"
 
     def init_params(self, params, cfg, preset) -> None:
@@ -96,7 +102,7 @@ class ArduPilotRules(Rules):
         if not ap.ekf_ready:
             return "PreArm: Need Position Estimate"
         if not ap.mode.armable:
-            return "Arm: Mode not armable"
+            return f"Arm: {ap.mode.name} mode not armable"  # AP_Arming_Copter: the mode's name()
         return None
 
     def takeoff(self, p: tuple, src) -> None:
@@ -120,33 +126,42 @@ class ArduPilotRules(Rules):
 
     def airborne_target(self, t: float, truth) -> AxisTarget:
         # posvel: ArduPilot moves the target along vx (and stops it after GUID_TIMEOUT, as for any target)
-        return AxisTarget(truth.x, truth.vx, truth.alt, 0.0, "posvel")
+        return AxisTarget(truth.x, truth.vx, truth.alt, 0.0, "posvel", y=truth.y, vy=0.0)
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
+        type_mask: int,
+        x: float,
+        vx: float,
+        alt: float,
+        vz_up: float,
+        y=0.0,
+        vy=0.0,
+        accel=(0.0, 0.0, 0.0),
+        yaw=math.nan,
     ) -> AxisTarget:
         """ArduPilot ignores whole groups: any position bit set => no position (MAVLink's group rule).
 
         GCS_MAVLINK_Copter::handle_message_set_position_target_local_ned(): force setpoints, non-finite
         velocities (sane_vel_or_acc_vector) and "position + acceleration without velocity" are not valid:
-        the vehicle stops (mode_guided.init)."""
+        the vehicle stops (mode_guided.init). The yaw is used unless its bit is set (and finite)."""
         pos_ignore = bool(type_mask & (P.PT_X | P.PT_Y | P.PT_Z))
         vel_ignore = bool(type_mask & (P.PT_VX | P.PT_VY | P.PT_VZ))
         acc_ignore = bool(type_mask & (P.PT_AX | P.PT_AY | P.PT_AZ))
         stop = AxisTarget(None, None, None, None, "stop")
         if type_mask & P.PT_FORCE and not acc_ignore:
             return stop
-        if not vel_ignore and not (math.isfinite(vx) and math.isfinite(vz_up)):
+        if not vel_ignore and not (math.isfinite(vx) and math.isfinite(vy) and math.isfinite(vz_up)):
             return stop
+        yaw_t = None if type_mask & P.PT_YAW or not math.isfinite(yaw) else yaw
         if not pos_ignore and not vel_ignore:
-            return AxisTarget(x, vx, alt, vz_up, "posvel")
+            return AxisTarget(x, vx, alt, vz_up, "posvel", y=y, vy=vy, yaw=yaw_t)
         if pos_ignore and not vel_ignore:
-            return AxisTarget(None, vx, None, vz_up, "vel")
+            return AxisTarget(None, vx, None, vz_up, "vel", vy=vy, yaw=yaw_t)
         if pos_ignore and not acc_ignore:
             return AxisTarget(None, None, None, None, "accel")  # tracked as a stop here (no accel controller)
         if not pos_ignore and acc_ignore:
-            return AxisTarget(x, None, alt, None, "pos")
+            return AxisTarget(x, None, alt, None, "pos", y=y, yaw=yaw_t)
         return stop
 
     def thrust_is_normalised(self) -> bool:
@@ -200,6 +215,21 @@ class ArduPilotRules(Rules):
         p.update({k: ap.params[f"RC{n}_{k}"] for k in ("MIN", "MAX", "DZ", "REVERSED")})
         return loiter_climb_mps(ap.rc_throttle(), p)
 
+    def track_lateral(self, t: float) -> tuple[float | None, float]:
+        """The east axis, as ``track`` flies north: a posvel target moves along vy until GUID_TIMEOUT."""
+        ap = self.ap
+        tg = ap.target
+        if tg.kind == "posvel":
+            tmo, age = ap.params["GUID_TIMEOUT"], t - ap.target_t
+            run = min(age, tmo) if tmo > 0 else age
+            vy = tg.vy or 0.0
+            return (ap.hold_y if tg.y is None else tg.y) + vy * run, vy if age <= tmo or tmo <= 0 else 0.0
+        if tg.kind == "pos":
+            return ap.hold_y if tg.y is None else tg.y, 0.0
+        if tg.kind == "vel":
+            return None, tg.vy or 0.0
+        return ap.hold_y, 0.0
+
     def rtl_alt_rel(self) -> float:
         return self.ap.params["RTL_ALT"] / 100  # cm
 
@@ -247,9 +277,11 @@ ARDUPILOT = Flavor(
         "RNGFND1_MAX": Param(70.0, P.REAL32),  # m
         "RTL_ALT": Param(1500, P.INT32),  # cm
         "WPNAV_SPEED_UP": Param(250, P.REAL32),  # cm/s
-        "PILOT_SPEED_UP": Param(250, P.INT32),  # cm/s
-        "PILOT_SPEED_DN": Param(150, P.INT32),  # cm/s
-        "ANGLE_MAX": Param(4500, P.INT32),  # cdeg, replaced by the preset's tilt limit
+        "WPNAV_ACCEL_Z": Param(100, P.REAL32),  # cm/s^2 (= accel_z_mps2 below; ArduCopter 4.7's default)
+        # ArduCopter 4.7 (measured: docs/conformance.md): AP_Int16, PILOT_SPEED_DN 0 = use PILOT_SPEED_UP
+        "PILOT_SPEED_UP": Param(250, P.INT16),  # cm/s
+        "PILOT_SPEED_DN": Param(0, P.INT16),  # cm/s
+        "ANGLE_MAX": Param(4500, P.INT16),  # cdeg, replaced by the preset's tilt limit
         "MOT_THST_HOVER": Param(0.35, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "ATC_ANGLE_BOOST": Param(1, P.INT8),  # attitude targets' throttle raised by 1/cos(tilt)
         "SYSID_THISMAV": Param(1, P.INT32),
@@ -269,6 +301,6 @@ ARDUPILOT = Flavor(
     takeoff_speed_mps=2.5,
     max_climb_mps=2.5,
     max_descent_mps=1.5,
-    accel_z_mps2=2.5,  # WPNAV_ACCEL_Z 250 cm/s^2
+    accel_z_mps2=1.0,  # WPNAV_ACCEL_Z 100 cm/s^2
     return_speed_mps=10.0,
 )

@@ -259,6 +259,7 @@ class Codec:
             msg.vy,
             -msg.vz,
             (msg.afx, msg.afy, msg.afz),
+            msg.yaw,
         )
 
     def _attitude_target(self, msg, t: float) -> None:
@@ -447,8 +448,12 @@ class Codec:
             pwm = ap.rc_channels()
             m = mav.rc_channels_encode(ms, len(pwm), *(list(pwm) + [0] * (18 - len(pwm))), RC_RSSI_UNKNOWN)
         elif mid == AUTOPILOT_VERSION:
+            # PX4 announces that its integer parameters travel bytewise (measured: docs/conformance.md)
+            bytewise = (
+                mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if ap.rules.int_params_bytewise else 0
+            )
             m = mav.autopilot_version_encode(
-                CAPABILITIES,
+                CAPABILITIES | bytewise,
                 ap.flavor.flight_sw_version,
                 0,
                 0,

@@ -61,7 +61,18 @@ class Px4Rules(Rules):
     bad_frame_stops = False
     attitude_required = False
     arm_refused_result = P.TEMPORARILY_REJECTED
+    # MavlinkReceiver::set_message_interval: no stream of that id -> PX4_ERROR -> FAILED, no text (measured
+    # on PX4 1.17 SIH: docs/conformance.md)
+    unknown_interval = ("", P.FAILED)
+    # what PX4 1.17 streams unasked on its onboard link (mavlink -m onboard; measured on SIH:
+    # docs/conformance.md), of the messages emulated here
     default_streams = {
+        P.MSG_ATTITUDE: 100.0,
+        P.MSG_LOCAL_POSITION_NED: 30.0,
+        P.MSG_GLOBAL_POSITION_INT: 50.0,
+        P.MSG_SYS_STATUS: 5.0,
+        P.MSG_EXTENDED_SYS_STATE: 5.0,
+        P.MSG_ALTITUDE: 10.0,
         MSG_LINK_NODE_STATUS: 1.0,
         MSG_TIME_ESTIMATE_TO_TARGET: 1.0,
         MSG_CURRENT_EVENT_SEQUENCE: 1.0,
@@ -76,6 +87,7 @@ class Px4Rules(Rules):
         self.sp_last_t = -math.inf  # the offboard stream's bookkeeping
         self.sp_stream_start = math.inf
         self.last_valid: tuple[AxisTarget, float] | None = None  # (target, its time) last flown
+        self._flown: AxisTarget = STOP_AND_WAIT  # the target ``track`` chose this period (east axis too)
         self._warned_t = -math.inf
 
     def stream_age(self, t: float) -> float:
@@ -120,7 +132,8 @@ class Px4Rules(Rules):
     def mode_refusal(self, custom_mode: int, mode: Mode | None) -> tuple[str, int] | None:
         ap = self.ap
         if mode is None:
-            return f"Unknown mode {custom_mode:#x}", P.DENIED
+            # PX4 1.17 answers a mode it does not have TEMPORARILY_REJECTED (measured: docs/conformance.md)
+            return f"Unknown mode {custom_mode:#x}", P.TEMPORARILY_REJECTED
         if mode.needs_position and not ap.ekf_ready:
             return "Switching to " + mode.name + " is currently not available", P.TEMPORARILY_REJECTED
         if mode.kind == "offboard" and not ap.landed and self.stream_age(ap.t) < OFFBOARD_AIR_S:
@@ -163,10 +176,20 @@ class Px4Rules(Rules):
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
+        type_mask: int,
+        x: float,
+        vx: float,
+        alt: float,
+        vz_up: float,
+        y=0.0,
+        vy=0.0,
+        accel=(0.0, 0.0, 0.0),
+        yaw=math.nan,
     ) -> AxisTarget:
-        """PX4 takes each axis alone (MavlinkReceiver: an ignored field becomes NaN); a setpoint that fails
-        the position controller's input check is kind "invalid" (not flown)."""
+        """PX4 takes each axis alone (MavlinkReceiver::handle_message_set_position_target_local_ned: an
+        ignored field becomes NaN in the trajectory_setpoint; the position controller adds a velocity to
+        its position loop as feed-forward); a setpoint that fails the position controller's input check is
+        kind "invalid" (not flown). A NaN yaw holds the current one."""
         valid = px4_input_valid(type_mask, x, y, alt, vx, vy, vz_up, *accel)
         return AxisTarget(
             x=x if _set(type_mask, P.PT_X, x) else None,
@@ -174,6 +197,9 @@ class Px4Rules(Rules):
             alt=alt if _set(type_mask, P.PT_Z, alt) else None,
             vz_up=vz_up if _set(type_mask, P.PT_VZ, vz_up) else None,
             kind="axes" if valid else "invalid",
+            y=y if _set(type_mask, P.PT_Y, y) else None,
+            vy=vy if _set(type_mask, P.PT_VY, vy) else None,
+            yaw=yaw if _set(type_mask, P.PT_YAW, yaw) else None,
         )
 
     def thrust_is_normalised(self) -> bool:
@@ -195,6 +221,7 @@ class Px4Rules(Rules):
                 log.warning("invalid setpoints")
                 log.warning("Failsafe: stop and wait")
                 self._warned_t = t
+        self._flown = tg
         x_t = tg.x if tg.x is not None else (None if tg.vx is not None else ap.hold_x)
         vx_ff = tg.vx or 0.0
         if tg.alt is not None:
@@ -202,6 +229,12 @@ class Px4Rules(Rules):
         if tg.vz_up is not None:
             return (x_t, vx_ff, *ap.alt_climb(dt, tg.vz_up))
         return x_t, vx_ff, ap.hold_alt, 0.0
+
+    def track_lateral(self, t: float) -> tuple[float | None, float]:
+        """The east axis of the target ``track`` chose, read as its north axis is."""
+        tg = self._flown
+        y_t = tg.y if tg.y is not None else (None if tg.vy is not None else self.ap.hold_y)
+        return y_t, tg.vy or 0.0
 
     def rtl_alt_rel(self) -> float:
         return self.ap.params["RTL_RETURN_ALT"]
@@ -245,17 +278,18 @@ PX4 = Flavor(
         "COM_DISARM_PRFLT": Param(10.0, P.REAL32),  # s
         "COM_DISARM_LAND": Param(2.0, P.REAL32),  # s
         "MPC_TKO_SPEED": Param(1.5, P.REAL32),  # m/s
-        "RTL_RETURN_ALT": Param(60.0, P.REAL32),  # m
+        "RTL_RETURN_ALT": Param(30.0, P.REAL32),  # m (PX4 1.17 SIH reports 30: docs/conformance.md)
         "MPC_THR_HOVER": Param(0.5, P.REAL32),  # 0..1, replaced by the preset's hover throttle
         "MPC_TILTMAX_AIR": Param(45.0, P.REAL32),  # deg, replaced by the preset's tilt limit
         "MPC_Z_VEL_MAX_UP": Param(3.0, P.REAL32),  # m/s (= max_climb_mps below)
-        "MPC_Z_VEL_MAX_DN": Param(1.0, P.REAL32),  # m/s (= max_descent_mps below)
+        "MPC_Z_VEL_MAX_DN": Param(1.5, P.REAL32),  # m/s (= max_descent_mps below; PX4 1.17 reports 1.5)
         "MAV_SYS_ID": Param(1, P.INT32),
     },
-    flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 0,
+    # type 64 FIRMWARE_VERSION_TYPE_ALPHA: what PX4 1.17 main reports (measured: docs/conformance.md)
+    flight_sw_version=(1 << 24) | (17 << 16) | (0 << 8) | 64,
     takeoff_speed_mps=1.5,
     max_climb_mps=3.0,  # MPC_Z_VEL_MAX_UP
-    max_descent_mps=1.0,  # MPC_Z_VEL_MAX_DN
+    max_descent_mps=1.5,  # MPC_Z_VEL_MAX_DN
     accel_z_mps2=3.0,  # MPC_ACC_DOWN_MAX
     return_speed_mps=5.0,
 )

@@ -4,7 +4,9 @@
 behaviour that differs between autopilots: what is refused and with which text and result, how a setpoint
 is read and tracked, which timeouts apply. The state machine in ``sitl.autopilot.core`` asks its
 ``Autopilot.rules`` (one instance per vehicle, so a flavor may keep its own state, e.g. PX4's offboard
-stream clock) and never branches on the flavor itself. ``sitl.autopilot.ardupilot`` and
+stream clock) and never branches on the flavor itself. The layers depend one way: ``core`` imports this
+module, never the reverse; what the rules may read and call on the vehicle is :class:`Vehicle` below,
+which ``core.Autopilot`` provides. ``sitl.autopilot.ardupilot`` and
 ``sitl.autopilot.px4`` are the two implementations.
 """
 
@@ -12,12 +14,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar
+from typing import ClassVar, Protocol
 
 from sitl.autopilot import protocol as P
-
-if TYPE_CHECKING:
-    from sitl.autopilot.core import Autopilot
 
 
 @dataclass(frozen=True, slots=True)
@@ -44,6 +43,9 @@ class AxisTarget:
     alt: float | None  # m, altitude target
     vz_up: float | None  # m/s, climb (feed-forward when alt is set)
     kind: str  # "posvel" | "pos" | "vel" | "accel" | "stop" (ArduPilot) / "axes" | "invalid" (PX4)
+    y: float | None = None  # m, east position target (None: not commanded)
+    vy: float | None = None  # m/s, east velocity (feed-forward when y is set)
+    yaw: float | None = None  # rad, yaw target (None: the yaw is held)
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,35 @@ class Flavor:
         return default if v is None or not math.isfinite(v) else v
 
 
+class Vehicle(Protocol):
+    """The vehicle as the rules see it (``sitl.autopilot.core.Autopilot`` provides it): its state and the
+    small internal API the rules call."""
+
+    flavor: Flavor
+    params: dict[str, float]
+    mode: Mode
+    armed: bool
+    landed: bool
+    failsafe: bool
+    crashed: bool
+    ekf_ready: bool
+    t: float
+    target: AxisTarget | None
+    target_t: float
+    attitude_target_t: float | None
+    guided_timed_out: bool
+    hold_x: float
+    hold_alt: float
+
+    def text(self, severity: int, text: str) -> None: ...
+    def ack(self, command: int, result: int, src: tuple[int, int]) -> None: ...
+    def set_mode(self, mode: Mode, reason: str = "") -> None: ...
+    def start_takeoff(self, rel_alt: float) -> None: ...
+    def end_setpoint(self, why: str) -> None: ...
+    def alt_toward(self, dt: float, alt_target: float, vz_ff: float) -> tuple[float, float]: ...
+    def alt_climb(self, dt: float, vz_up: float) -> tuple[float, float]: ...
+
+
 class Rules:
     """What one autopilot does where the others differ. Subclasses set the class attributes and implement
     the methods; ``self.ap`` is the vehicle (its state and its small internal API: ``text``, ``ack``,
@@ -105,6 +136,7 @@ class Rules:
     sends_events: ClassVar[bool] = (
         False  # every STATUSTEXT also goes out as an EVENT (PX4's events interface)
     )
+    timesync_request_s: ClassVar[float] = 0.0  # s between the autopilot's own TIMESYNC requests; 0: none
     acks_mode_twice: ClassVar[bool] = False  # an immediate ACCEPTED before the mode change's verdict
     # setpoints outside the guided mode: counted and rejected (ArduPilot), or kept quietly (PX4 keeps
     # the stream for its offboard checks)
@@ -112,12 +144,15 @@ class Rules:
     bad_frame_stops: ClassVar[bool] = True  # an unsupported frame stops the vehicle (else: message dropped)
     attitude_required: ClassVar[bool] = True  # SET_ATTITUDE_TARGET with the attitude ignored is rejected
     arm_refused_result: ClassVar[int] = P.FAILED
+    # SET_MESSAGE_INTERVAL of a message id it has no stream for: (STATUSTEXT or "", MAV_RESULT); the text
+    # may name the id as {mid}
+    unknown_interval: ClassVar[tuple[str, int]] = ("", P.FAILED)
     mode_refusal_severity: ClassVar[int] = P.SEV_CRITICAL
     disarm_refused: ClassVar[tuple[str, int]]  # (text, result) of a disarm while flying
     armed_text: ClassVar[str]
     land_complete_text: ClassVar[str]
 
-    def __init__(self, ap: Autopilot):
+    def __init__(self, ap: Vehicle):
         self.ap = ap
 
     # ---- identity and status
@@ -167,10 +202,18 @@ class Rules:
 
     @staticmethod
     def interpret_position_target(
-        type_mask: int, x: float, vx: float, alt: float, vz_up: float, y=0.0, vy=0.0, accel=(0.0, 0.0, 0.0)
+        type_mask: int,
+        x: float,
+        vx: float,
+        alt: float,
+        vz_up: float,
+        y=0.0,
+        vy=0.0,
+        accel=(0.0, 0.0, 0.0),
+        yaw=math.nan,
     ) -> AxisTarget:
-        """SET_POSITION_TARGET_LOCAL_NED (SI: alt and vz_up up; ``accel`` the NED afx, afy, afz) -> the
-        target this flavor flies (kind "invalid": one it refuses to fly)."""
+        """SET_POSITION_TARGET_LOCAL_NED (SI: alt and vz_up up; ``accel`` the NED afx, afy, afz; ``yaw`` rad)
+        -> the target this flavor flies (kind "invalid": one it refuses to fly)."""
         raise NotImplementedError
 
     def thrust_boost(self, truth) -> float:
@@ -187,6 +230,10 @@ class Rules:
 
     def track(self, t: float, dt: float, truth) -> tuple:
         """The current position target -> (x target | None, vx feed-forward, alt reference, climb)."""
+        raise NotImplementedError
+
+    def track_lateral(self, t: float) -> tuple[float | None, float]:
+        """The east axis of the target ``track`` flies this period -> (y target | None, vy feed-forward)."""
         raise NotImplementedError
 
     # ---- the loops

@@ -9,7 +9,7 @@ from tests.companion.scripted import ScriptedAutopilot
 
 
 def make(flavor="ardupilot", log_path=None, ap_kw=None, **ov):
-    sections = {"planner": {"name": "gaussian"}}
+    sections = {"planner": {"name": "gaussian"}, "link": {"sysid": 1}}  # the scripted autopilot's
     for key, value in ov.items():
         section, k = key.split("__")
         sections.setdefault(section, {})[k] = value
@@ -74,7 +74,7 @@ def test_engages_when_the_pilot_has_it_guided_armed_in_the_air_and_hands_back():
     fly(ap, comp, 3.0)
     assert comp.state == "engaged"
     sps = sent(ap, "SET_POSITION_TARGET_LOCAL_NED")
-    assert sps and all(m.type_mask == 0x0DC0 and m.coordinate_frame == 1 for m in sps)
+    assert sps and all(m.type_mask == 0x09C0 and m.coordinate_frame == 1 for m in sps)
     assert sps[-1].z == pytest.approx(-40.0, abs=3.0) and sps[-1].vx == pytest.approx(10.0, abs=0.5)
     # one answer per LOCAL_POSITION_NED once streaming (the SITL's lockstep relies on it)
     n0 = len(sps)
@@ -107,7 +107,7 @@ def test_auto_takeoff_flies_the_distance_then_holds(flavor, hold):
             i for i, m in enumerate(ap.received) if m.get_type() == "COMMAND_LONG" and m.command == 176
         )
         before = [m for m in ap.received[:i_mode] if m.get_type() == "SET_POSITION_TARGET_LOCAL_NED"]
-        assert len(before) >= 50 and all(m.type_mask == 0x0DC3 for m in before)
+        assert len(before) >= 50 and all(m.type_mask == 0x09C0 for m in before)
         assert 22 not in commands(ap)
     else:
         assert 22 in commands(ap)
@@ -233,6 +233,7 @@ def test_a_burst_of_queued_reports_is_answered_once_on_the_newest_with_every_ran
     n_sent = len(sent(ap, "SET_POSITION_TARGET_LOCAL_NED"))
     for _ in range(5):  # five periods queued (0.05 s: not stale)
         ap.step(0.01)
+        ap.wall[0] += 0.01  # the companion's clock goes on while it does not run
     comp.spin_once()
     ap._read()
     assert comp.counters["cycles"] == cycles + 1  # one cycle, not five
@@ -250,8 +251,9 @@ def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_b
     ap, comp = make(controller__name="pid", ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True})
     fly(ap, comp, 2.0)
     assert comp.state == "engaged"
-    for _ in range(30):  # the companion stalls 0.3 s; the autopilot goes on
+    for _ in range(30):  # the companion stalls 0.3 s; the autopilot (and the local clock) go on
         ap.step(0.01)
+        ap.wall[0] += 0.01
     n_att = len(sent(ap, "SET_ATTITUDE_TARGET"))
     fly(ap, comp, 0.05)
     assert (
@@ -267,4 +269,60 @@ def test_a_stall_is_stale_data_the_autopilot_holds_and_the_companion_reengages_b
     n_att = len(sent(ap, "SET_ATTITUDE_TARGET"))
     fly(ap, comp, 0.5)
     assert len(sent(ap, "SET_ATTITUDE_TARGET")) > n_att + 40  # streaming again
+    comp.close()
+
+
+def test_a_companion_slower_than_the_stream_still_answers_within_the_stale_bound():
+    # Reading slower than the messages come, a wake that drains "everything the link has" never ends:
+    # no cycle, no hold (the free-running 4x SITL under load: 0 cycles in 37 s of its time). Here 1 s of
+    # reports is queued and every look at the clock costs 1 ms: the wake answers once 0.1 s has passed
+    # and reads the rest in the next wakes (before: one wake read all 300 messages)
+    a, b = pipe_pair()
+    ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
+    local, slow = [0.0], [False]
+
+    def clock():
+        local[0] += 0.001 if slow[0] else 0.0
+        return local[0]
+
+    comp = Companion(load_config(None, {"planner": {"name": "gaussian"}}), b, clock=clock)
+    for _ in range(200):
+        ap.step(0.01)
+        local[0] += 0.01
+        comp.spin_once()
+    assert comp.state == "engaged"
+    for _ in range(100):
+        ap.step(0.01)
+        local[0] += 0.01
+    slow[0] = True
+    answered, t_newest = comp.freshness.last_t, ap.t
+    n = comp.spin_once()
+    assert 0 < n < 300
+    assert answered < comp.freshness.last_t < t_newest - 0.5  # it answered a state from early in the queue
+    assert comp.state == "stale"  # which is old: the autopilot holds
+    while comp.spin_once():
+        pass
+    assert comp.freshness.last_t == pytest.approx(t_newest)  # and caught up
+
+
+@pytest.mark.parametrize("tilt", [0.0, 45.0])
+def test_progress_shows_the_clearance_over_the_ground_seen_and_where(tilt):
+    # a level vehicle 40 m over flat ground, about 15 m flown: a downward beam lands under it and sees nothing
+    # ahead, a 45 deg one lands 35 m ahead on the 5 m step past 30 m: 35 m over the ground it sees there
+    ap, comp = make(
+        ap_kw={"alt": 40.0, "mode": "GUIDED", "armed": True, "tilt_deg": tilt},
+        mission__tilt_deg=tilt, planner__name="qp",
+    )  # fmt: skip
+    fly(ap, comp, 1.5)
+    assert comp.state == "engaged", comp.status
+    p = comp.progress()
+    newest = comp.pipeline.terrain.newest
+    assert p["clearance_m"] == pytest.approx(p["alt"] - newest[1]) and p["seen_ahead_m"] == newest[0] - p["x"]
+    if tilt == 0.0:
+        assert p["clearance_m"] == pytest.approx(40.0, abs=1.0) and -1.0 < p["seen_ahead_m"] <= 0.1
+        assert p["look_ahead"].startswith("no look-ahead: following the ground seen")
+    else:
+        assert p["clearance_m"] == pytest.approx(35.0, abs=1.0) and p["x"] + p["seen_ahead_m"] > 30.0
+        assert p["seen_ahead_m"] == pytest.approx(35.0, abs=1.5)  # (40 - 5) m x tan 45 deg
+        assert p["look_ahead"] is None
     comp.close()

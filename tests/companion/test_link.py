@@ -13,6 +13,7 @@ from companion.link.connection import open_connection  # noqa: E402
 from companion.link.encode import Flavor  # noqa: E402
 from companion.link.facade import Link  # noqa: E402
 from companion.link.memory import pipe_pair  # noqa: E402
+from companion.track import TrackFrame  # noqa: E402
 from tests.companion.scripted import ScriptedAutopilot  # noqa: E402
 
 M = mavutil.mavlink
@@ -106,16 +107,23 @@ def test_requests_intervals_at_100hz_until_acked():
     assert link.streams_ready
 
 
-def test_position_target_per_flavor_in_metres():
-    ap = encode.position_target(Flavor.ARDUPILOT, 12.345, 1, 1, alt=40.0, climb=1.5, vx=10.0, x=55.0, y=0.25)
-    assert ap.type_mask == 0x0DC0 and ap.coordinate_frame == M.MAV_FRAME_LOCAL_NED
-    assert (ap.x, ap.y, ap.z, ap.vx, ap.vy, ap.vz) == (55.0, 0.25, -40.0, 10.0, 0.0, -1.5)
+def test_position_target_in_metres_position_velocity_and_yaw_on_the_track():
+    # heading 0 (the old behaviour's frame): along = north, cross = east, yaw 0
+    ap = encode.position_target(12.345, 1, 1, alt=40.0, climb=1.5, speed=10.0, along=55.0, cross=0.25)
+    assert ap.type_mask == 0x09C0 and ap.coordinate_frame == M.MAV_FRAME_LOCAL_NED
+    assert (ap.x, ap.y, ap.z, ap.vx, ap.vy, ap.vz, ap.yaw) == (55.0, 0.25, -40.0, 10.0, 0.0, -1.5, 0.0)
     assert ap.time_boot_ms == 12345
-    px4 = encode.position_target(Flavor.PX4, 1.0, 1, 1, alt=40.0, climb=-2.0, vx=10.0, x=55.0)
-    assert px4.type_mask == 0x0DC3 and px4.coordinate_frame == 1
-    assert (px4.z, px4.vx, px4.vy, px4.vz) == (-40.0, 10.0, 0.0, 2.0)
-    # ignore bits: PX4 mask drops x, y (vx with vy = 0: PX4 wants x/y in pairs); ArduPilot keeps all
-    assert px4.type_mask & 0b111111 == 0b000011 and ap.type_mask & 0b111111 == 0
+    # ignore bits: position, velocity and yaw used (PX4 wants x/y in pairs, ArduPilot whole groups);
+    # acceleration and yaw rate ignored
+    assert ap.type_mask & 0b111111 == 0 and ap.type_mask & 0x400 == 0 and ap.type_mask & 0x800
+    # heading 90 (east): 55 m along is 55 m east, 2 m right of the track is 2 m south
+    east = encode.position_target(1.0, 1, 1, 40.0, 0.0, 10.0, 55.0, 2.0, TrackFrame.from_deg(90.0))
+    assert (east.x, east.y) == pytest.approx((-2.0, 55.0), abs=1e-5)
+    assert (east.vx, east.vy) == pytest.approx((0.0, 10.0), abs=1e-6)
+    assert east.yaw == pytest.approx(math.pi / 2)
+    # heading 200: the speed points 20 deg west of south
+    sw = encode.position_target(1.0, 1, 1, 40.0, 0.0, 5.0, 0.0, 0.0, TrackFrame.from_deg(200.0))
+    assert (sw.vx, sw.vy) == pytest.approx((5 * math.cos(math.radians(200)), 5 * math.sin(math.radians(200))))
 
 
 def test_attitude_target_quaternion_and_normalised_thrust():
@@ -129,6 +137,12 @@ def test_attitude_target_quaternion_and_normalised_thrust():
     w, x, y, z = encode.attitude_target(0, 1, 1, -0.1, 50.0, 100.0, yaw=math.pi / 2).q
     pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
     assert pitch == pytest.approx(-0.1, abs=1e-6)
+    # roll (the cross-track loop's) and the track's heading: the autopilot's ZYX reading gets both back
+    w, x, y, z = encode.attitude_target(0, 1, 1, -0.1, 50.0, 100.0, yaw=math.radians(200), roll=0.2).q
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    assert (roll, math.asin(2 * (w * y - z * x))) == pytest.approx((0.2, -0.1), abs=1e-6)
+    assert yaw == pytest.approx(math.radians(200) - 2 * math.pi, abs=1e-6)
 
 
 def test_statustext_chunks_of_50():
@@ -323,116 +337,6 @@ def test_one_read_path_handles_each_message_before_handing_it_over():
     assert link.counters["in"] == 2 and link.counters["bad_data"] >= 1
 
 
-def test_autopilot_clock_measures_the_age_of_a_state_in_real_time_only():
-    from companion.link.clock import AutopilotClock
-
-    local = FakeClock()
-    clock = AutopilotClock(local)
-    assert clock.age(5.0) == 0.0  # nothing known yet
-    for k in range(250):  # 2.5 s of reports, each 20 ms in transit, autopilot time = local - 90 s
-        local.t = 100.0 + 0.01 * k
-        clock.on_time(local.t - 90.0 - 0.02)
-    assert clock.real_time and clock.rate == pytest.approx(1.0)
-    assert clock.now() == pytest.approx(local.t - 90.02)
-    # a report read now but stamped 0.5 s ago (queued behind a stall) is 0.5 s old
-    assert clock.age(local.t - 90.02 - 0.5) == pytest.approx(0.5)
-    # a simulator at 4x real time: autopilot time is not the local clock's, the age is not measured
-    fast = AutopilotClock(local)
-    for k in range(250):
-        local.t = 200.0 + 0.01 * k
-        fast.on_time(4.0 * (local.t - 200.0))
-    assert fast.rate == pytest.approx(4.0) and not fast.real_time and fast.age(0.0) == 0.0
-
-
-def test_reports_read_late_in_bursts_are_old_not_a_slow_autopilot():
-    # a loaded companion: twice a second it reads nothing for 50-200 ms, then every report queued meanwhile.
-    # Measured between single reports, the rate looked off by more than 5 % for 13 % of the reports (their
-    # age then unmeasured); between the least-delayed reports of each window it is 1
-    import random
-
-    from companion.link.clock import AutopilotClock
-
-    rng = random.Random(0)
-    pauses = [(0.5 * i + rng.uniform(0.0, 0.3), rng.uniform(0.05, 0.2)) for i in range(121)]
-
-    def read_at(arrived: float) -> float:
-        p, d = pauses[int(arrived / 0.5)]
-        return p + d if p <= arrived < p + d else arrived
-
-    local = FakeClock()
-    clock = AutopilotClock(local)
-    verdicts, ages = [], []
-    for k in range(6000):  # 60 s of reports 10 ms apart, each 10 ms in transit, autopilot = local - 90 s
-        stamp = 0.01 * k
-        local.t = 90.0 + read_at(stamp + 0.01)
-        clock.on_time(stamp)
-        if stamp >= 3.0:
-            verdicts.append(clock.real_time)
-            ages.append(clock.age(stamp))
-    assert all(verdicts) and clock.rate == pytest.approx(1.0, abs=0.01)
-    longest = max(d for p, d in pauses if p >= 3.0)
-    assert longest - 0.01 <= max(ages) <= longest  # a report queued through a pause is that old
-
-
-def test_timesync_offset_from_the_autopilots_answer():
-    from companion.link.clock import AutopilotClock
-
-    local = FakeClock()
-    clock = AutopilotClock(local)
-    ts1 = clock.request_stamp()
-    assert ts1 % 1_000_000 != 0  # never mistaken for a lockstep tick
-    local.t += 0.04  # 40 ms round trip; the autopilot (its clock 90 s behind ours) answered half-way
-    clock.on_timesync(int((100.02 - 90.0) * 1e9), ts1)
-    assert clock.sync_rtt == pytest.approx(0.04) and clock.sync_offset == pytest.approx(-90.0)
-    assert clock.now() == pytest.approx(local.t - 90.0)
-
-
-def reports(clock, local, transit_s: float, n: int = 250) -> None:
-    """``n`` reports 10 ms apart, each read ``transit_s`` after it was stamped (autopilot = local - 90 s)."""
-    for k in range(n):
-        local.t = 100.0 + 0.01 * k
-        clock.on_time(local.t - 90.0 - transit_s)
-
-
-def test_a_constant_latency_shows_in_the_age_as_half_the_round_trip():
-    from companion.link.clock import AutopilotClock
-
-    local = FakeClock()
-    clock = AutopilotClock(local)
-    reports(clock, local, 0.2)  # 0.2 s on the way, every one: the arrivals cannot see it
-    assert clock.age(local.t - 90.2) == pytest.approx(0.0)
-    ts1 = clock.request_stamp()
-    tc1 = local.t + 0.2 - 90.0  # the autopilot answers 0.2 s later; the answer takes 0.2 s back
-    local.t += 0.4
-    clock.on_timesync(int(tc1 * 1e9), ts1)
-    assert clock.sync_rtt == pytest.approx(0.4) and clock.sync_offset == pytest.approx(-90.0)
-    assert clock.age(local.t - 90.2) == pytest.approx(0.2)  # the report read now is 0.2 s old
-    # all of the delay on the way down (0.4 s, none up): the same round trip; its half is the age
-    late = AutopilotClock(local)
-    reports(late, local, 0.4)
-    ts1 = late.request_stamp()
-    tc1 = local.t - 90.0
-    local.t += 0.4
-    late.on_timesync(int(tc1 * 1e9), ts1)
-    assert late.age(local.t - 90.4) == pytest.approx(0.2)
-
-
-def test_an_answer_read_late_cannot_make_the_ages_younger_than_the_arrivals_show():
-    from companion.link.clock import AutopilotClock
-
-    local = FakeClock()
-    clock = AutopilotClock(local)
-    reports(clock, local, 0.01)  # a fast link: 10 ms
-    last = local.t - 90.01  # the stamp of the last report before the stall
-    ts1 = clock.request_stamp()
-    tc1 = local.t + 0.005 - 90.0
-    local.t += 1.0  # the companion stalled 1 s with the answer unread: its midpoint is 0.5 s low
-    clock.on_timesync(int(tc1 * 1e9), ts1)
-    assert clock.sync_rtt == pytest.approx(1.0) and clock.sync_offset == pytest.approx(-90.495)
-    assert clock.now() == pytest.approx(local.t - 90.01)  # the arrivals' bound
-    assert clock.age(last) == pytest.approx(1.0)  # the report from before the stall is 1 s old
-
-
 def _timesync_link():
     """A link on a pipe with a fake clock, after the autopilot's first heartbeat: (autopilot end, link,
     clock, the TIMESYNC requests the link sent)."""
@@ -471,23 +375,76 @@ def test_on_a_slow_link_the_answer_after_the_next_request_is_still_the_answer():
     assert link.clock.sync_offset == pytest.approx(6.0 - (first[0].ts1 * 1e-9 + clock.t) / 2)
 
 
-def test_the_shortest_round_trip_of_the_last_answers_gives_the_offset():
-    from companion.link.clock import TIMESYNC_WINDOW, AutopilotClock
+def _hb_from(end, sysid: int, autopilot=M.MAV_AUTOPILOT_PX4, mav_type=M.MAV_TYPE_QUADROTOR):
+    msg = M.MAVLink_heartbeat_message(mav_type, autopilot, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, 4, 3)
+    end.write(bytes(msg.pack(M.MAVLink(None, srcSystem=sysid, srcComponent=1))))
 
-    local = FakeClock()
-    clock = AutopilotClock(local)
 
-    def answer(up_s: float, down_s: float) -> None:  # autopilot = local - 90 s
-        ts1 = clock.request_stamp()
-        tc1 = local.t + up_s - 90.0
-        local.t += up_s + down_s
-        clock.on_timesync(int(tc1 * 1e9), ts1)
-        local.t += 1.0
+def test_auto_takes_the_only_autopilot_at_its_second_heartbeat():
+    a, b = pipe_pair()
+    link = Link(b, sysid=None, clock=FakeClock())
+    assert link.waiting() == "no autopilot heartbeat heard"
+    _hb_from(a, 13)
+    link.poll()
+    assert link.flavor is None  # one heartbeat: another autopilot may still speak within its period
+    assert link.waiting() == (
+        "heard 13/1 (PX4, QUADROTOR): taken at its next heartbeat if it is the only autopilot on the link"
+    )
+    _hb_from(a, 13)
+    link.poll()
+    assert link.flavor is Flavor.PX4 and (link.target_system, link.target_component) == (13, 1)
+    assert link.waiting() is None and link.state == "connected"
+    # one that speaks up later is named, never taken
+    _hb_from(a, 4, autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA)
+    link.poll()
+    assert link.target_system == 13
+    assert link.pop_events()[-1][1] == (
+        "another autopilot on the link: 4/1 (ARDUPILOTMEGA, QUADROTOR); talking to 13/1 only"
+    )
 
-    answer(0.01, 0.01)
-    assert clock.sync_offset == pytest.approx(-90.0)
-    answer(0.3, 0.01)  # one answer late on its way up (the peer answered late): the estimate stays
-    assert clock.sync_rtt == pytest.approx(0.02) and clock.sync_offset == pytest.approx(-90.0)
-    for _ in range(TIMESYNC_WINDOW):  # a latency that lasts (0.4 s up, none down) is in every answer
-        answer(0.4, 0.0)
-    assert clock.sync_rtt == pytest.approx(0.4) and clock.sync_offset == pytest.approx(-89.8)
+
+def test_auto_with_two_autopilots_takes_neither_and_names_sysid():
+    a, b = pipe_pair()
+    link = Link(b, sysid=None, clock=FakeClock())
+    for _ in range(5):
+        _hb_from(a, 1, autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA)
+        _hb_from(a, 2)
+        link.poll()
+    assert link.flavor is None and link.state == "waiting_autopilot"
+    said = (
+        "2 autopilots on the link: 1/1 (ARDUPILOTMEGA, QUADROTOR), 2/1 (PX4, QUADROTOR); not choosing one: "
+        "set --sysid ([link] sysid) to one of 1, 2"
+    )
+    assert link.waiting() == said
+    assert [text for _, text in link.pop_events()] == [said]  # said once, not every heartbeat
+    # nothing was asked of either: no stream request, no parameter read
+    sent = {m.get_type() for m in drain(a)}
+    assert sent == {"HEARTBEAT"}, sent
+
+
+def test_a_sysid_not_on_the_link_names_the_ones_heard_and_the_flag():
+    a, b = pipe_pair()
+    link = Link(b, sysid=1, clock=FakeClock())
+    for _ in range(3):
+        _hb_from(a, 13)
+        link.poll()
+    assert link.flavor is None
+    assert link.waiting() == (
+        "no autopilot with system id 1 (--sysid / [link] sysid), but heard 13/1 (PX4, QUADROTOR): "
+        "set --sysid 13 if that is the vehicle"
+    )
+    _hb_from(a, 1, autopilot=M.MAV_AUTOPILOT_ARDUPILOTMEGA)  # the one asked for: taken at once
+    link.poll()
+    assert link.flavor is Flavor.ARDUPILOT and link.target_system == 1
+
+
+def test_a_link_full_of_forged_autopilots_is_named_in_a_bounded_line():
+    a, b = pipe_pair()
+    link = Link(b, sysid=None, clock=FakeClock())
+    for sysid in range(10, 18):  # eight "autopilots"
+        _hb_from(a, sysid)
+    link.poll()
+    said = link.waiting()
+    assert said.startswith("8 autopilots on the link: 10/1 (PX4, QUADROTOR), 11/1") and link.flavor is None
+    assert "14/1 (PX4, QUADROTOR) and 3 more; not choosing one" in said and "15/1" not in said
+    assert said.endswith("set --sysid ([link] sysid) to one of 10, 11, 12, 13, 14")
