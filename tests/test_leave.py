@@ -6,7 +6,7 @@ bound are in simulated seconds here, wall seconds live). The end comes as in a r
 done, a real SIGINT / SIGTERM to this process, ``--max-wall``, an exception in the loop. Then the
 companion is gone and the SITL flies on alone for 5 s; from its truth log: the final mode, and the
 altitude did not go down. The emulator's RC is ArduCopter's SITL's (throttle at minimum, so its LOITER
-descends at 1.5 m/s): the hold must be BRAKE. GUID_OPTIONS (bit 3 set for attitude mode) is back to 0.
+descends at 2.5 m/s): the hold must be BRAKE. GUID_OPTIONS (bit 3 set for attitude mode) is back to 0.
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ def check_held(rows, hold="BRAKE"):
     assert abs(rows[-1]["vx"]) < max(0.3, abs(rows[0]["vx"]) - 5.0), (rows[0]["vx"], rows[-1]["vx"])
 
 
-BRAKE = "left: holding in BRAKE (RC throttle 1000 us, below mid stick: LOITER would descend at 1.5 m/s)"
+BRAKE = "left: holding in BRAKE (RC throttle 1000 us, below mid stick: LOITER would descend at 2.5 m/s)"
 
 
 def _signal(sig):

@@ -673,8 +673,11 @@ class Autopilot:
         elif kind == "rtl":
             x_t, vx_ff, alt_t, climb_ff = self._rtl_ref(dt, truth)
         elif kind == "hold" and (pilot_climb := self.rules.hold_climb_rate()):
-            alt_t, climb_ff = self.alt_climb(dt, pilot_climb)  # a hold that flies the throttle stick
-            self.hold_alt = alt_t
+            # a hold that flies the throttle stick, at the pilot's rate (its own limits: PILOT_SPEED_UP/DN)
+            self._alt_ref += pilot_climb * dt
+            self._alt_ref_v = pilot_climb
+            alt_t = self.hold_alt = self._alt_ref
+            climb_ff = pilot_climb
         # "hold": the defaults (hold point)
 
         if landed and thrust_direct is None and alt_t <= truth.alt + GROUND_IDLE_M and climb_ff <= 0.0:

@@ -528,7 +528,7 @@ def _rc(r):
 
 def test_loiter_flies_the_rc_throttle_at_minimum_down_and_brake_holds():
     # ArduCopter's SITL without a ground station's RC: 8 channels, throttle at RC3_MIN 1000 us (measured);
-    # LOITER reads it as a descent at PILOT_SPEED_DN (here 150 cm/s), BRAKE reads no stick
+    # LOITER reads it as a descent at PILOT_SPEED_DN (0: PILOT_SPEED_UP, 250 cm/s), BRAKE reads no stick
     r = Rig()
     r.takeoff(20.0)
     rc = _rc(r)
@@ -536,7 +536,7 @@ def test_loiter_flies_the_rc_throttle_at_minimum_down_and_brake_holds():
     r.cmd(176, 1, 5)  # LOITER
     a0 = r.tr.alt
     r.run(4.0)
-    assert r.tr.vz_up == pytest.approx(-1.5, abs=0.1) and a0 - r.tr.alt > 4.0
+    assert r.tr.vz_up == pytest.approx(-2.5, abs=0.1) and a0 - r.tr.alt > 7.0
     r.cmd(176, 1, 17)  # BRAKE
     r.run(2.0)
     a1 = r.tr.alt
