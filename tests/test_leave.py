@@ -21,7 +21,7 @@ from companion.cli import EXIT_FAIL, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED,
 from companion.link.memory import pipe_pair
 from companion.log.reader import read_json_topic
 from sitl.sim import Simulator
-from tools.fly import Scenario, companion_config, sim_config
+from tools.fly import Scenario, companion_config, inject_link_faults, sim_config
 
 pytestmark = pytest.mark.loopback
 
@@ -30,29 +30,37 @@ END_AT_S = 5.0  # s (simulated) of an interrupted flight: engaged, flying at 10 
 
 
 def leave_flight(tmp_path, end=None, *, flavor="ardupilot", mode="attitude", distance=300.0, rc=1000,
-                 max_wall=None, during=None, reboot=""):  # fmt: skip
+                 max_wall=None, during=None, reboot="", link_faults=""):  # fmt: skip
     """Fly until ``end(sim)`` does what ends the run (or the mission/``max_wall`` does); returns what
     ``fly`` returned, the truth rows after the companion exited, and the emulated autopilot."""
     scn = Scenario(terrain="flat", start="airborne", flavor=flavor, mode=mode, distance_m=distance,
-                   log_messages=False, truth_rate_hz=50.0, reboot=reboot)  # fmt: skip
+                   log_messages=False, truth_rate_hz=50.0, reboot=reboot,
+                   link_faults=link_faults)  # fmt: skip
     truth = tmp_path / "truth.mcap"
     a, b = pipe_pair()
     sim = Simulator(sim_config(scn, "pipe", truth), [a], truth_log_path=str(truth))
     sim.autopilot.cfg.rc_throttle_pwm = rc
-    comp = Companion(companion_config(scn, tmp_path / "c.mcap"), b, clock=lambda: sim.t)
+    clock = lambda: sim.t  # noqa: E731
+    if link_faults:
+        inject_link_faults(scn, sim, a, b, clock)
+    comp = Companion(companion_config(scn, tmp_path / "c.mcap"), b, clock=clock)
     fired = []
 
     def on_tick(c):
         sim.step_period()
         if during is not None:
             during(sim, c)
+        if link_faults and c.state == "link_lost":
+            c.done = True  # what `companion run --exit-on-link-loss` does
         if end is not None and not fired and sim.t >= END_AT_S:
             fired.append(sim.t)
             end()
         assert sim.t < 120.0, "flight budget"
 
     try:
-        final, code = fly(comp, max_wall, on_tick)
+        final, code = fly(
+            comp, max_wall, on_tick, lost=lambda: bool(link_faults) and comp.engaged_t is not None
+        )
         exit_t = sim.t
     finally:
         comp.close()
@@ -191,4 +199,14 @@ def test_sigterm_while_a_message_is_handled_is_not_swallowed(tmp_path):
     final, code, rows, ap, comp = leave_flight(tmp_path, during=arm)
     assert code == EXIT_TERMINATED and "terminated (SIGTERM)" in final and BRAKE in final, final
     assert ap.params["GUID_OPTIONS"] == 0
+    check_held(rows)
+
+
+def test_a_link_loss_that_ends_the_run_still_leaves_the_vehicle_once_the_link_is_back(tmp_path):
+    # both directions out from 4 s for 4 s: after 3 s without a heartbeat the link is lost and the run ends
+    # (--exit-on-link-loss); the mode request goes out into the outage, is retried on the link's return and
+    # the hold is confirmed within the bound
+    final, code, rows, ap, comp = leave_flight(tmp_path, link_faults="outage=4+4")
+    assert code == EXIT_FAIL and final.startswith("link lost, in link_lost") and BRAKE in final, final
+    assert "GUID_OPTIONS restored to 0" in final and ap.params["GUID_OPTIONS"] == 0, final
     check_held(rows)
