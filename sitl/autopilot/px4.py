@@ -73,11 +73,14 @@ class Px4Rules(Rules):
         P.MSG_SYS_STATUS: 5.0,
         P.MSG_EXTENDED_SYS_STATE: 5.0,
         P.MSG_ALTITUDE: 10.0,
+        P.MSG_SYSTEM_TIME: 1.0,
+        P.MSG_HOME_POSITION: 0.5,
         MSG_LINK_NODE_STATUS: 1.0,
         MSG_TIME_ESTIMATE_TO_TARGET: 1.0,
         MSG_CURRENT_EVENT_SEQUENCE: 1.0,
     }
     sends_events = True
+    timesync_request_s = 0.1  # the onboard link's TIMESYNC stream: a request at 10 Hz (measured on SIH)
     disarm_refused = ("Disarming denied: not landed", P.TEMPORARILY_REJECTED)
     armed_text = "Armed by external command"
     land_complete_text = "Landing detected"

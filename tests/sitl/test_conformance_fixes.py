@@ -102,18 +102,22 @@ def test_ardupilot_sends_its_own_timesync_request_every_10_s_unasked():
     assert 10.0 < stamps[0] <= 10.02
     gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
     assert all(10.0 < g <= 10.02 for g in gaps)  # one 10 ms period late at most
-    px4 = Rig(flavor="px4")
-    assert not [m for m in px4.run(11.0) if m.get_type() == "TIMESYNC"]
 
 
 def test_px4_streams_its_onboard_link_defaults_unasked():
     r = Rig(flavor="px4")
     got = r.run(2.0)
-    per_s = {k: sum(1 for m in got if m.get_type() == k) / 2.0 for k in ("ATTITUDE", "LOCAL_POSITION_NED",
-             "GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE", "ALTITUDE")}  # fmt: skip
-    # measured on PX4 1.17 SIH: 100, 30, 46 (50), 5, 5, 10 Hz; here in whole 10 ms periods (30 Hz: every 3rd)
-    assert per_s == {"ATTITUDE": 100, "LOCAL_POSITION_NED": 33.5, "GLOBAL_POSITION_INT": 50, "SYS_STATUS": 5,
-                     "EXTENDED_SYS_STATE": 5, "ALTITUDE": 10}  # fmt: skip
+    names = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYS_STATUS", "EXTENDED_SYS_STATE",
+             "ALTITUDE", "SYSTEM_TIME", "HOME_POSITION")  # fmt: skip
+    per_s = {k: sum(1 for m in got if m.get_type() == k) / 2.0 for k in names}
+    # measured on PX4 1.17 SIH: 100, 30, 44-46 (50), 5, 5, 10, 1, 0.5 Hz; here in whole 10 ms periods (30 Hz:
+    # every 3rd period)
+    assert per_s == {"ATTITUDE": 100, "LOCAL_POSITION_NED": 33.5, "GLOBAL_POSITION_INT": 50,
+                     "SYS_STATUS": 5, "EXTENDED_SYS_STATE": 5, "ALTITUDE": 10, "SYSTEM_TIME": 1,
+                     "HOME_POSITION": 0.5}  # fmt: skip
+    # and its TIMESYNC requests (tc1 = 0) at 10 Hz: here every 11th period, > 0.1 s apart
+    sync = [m for m in got if m.get_type() == "TIMESYNC"]
+    assert {m.tc1 for m in sync} == {0} and len(sync) == 18
 
 
 def test_ardupilot_take_off_accelerates_at_wpnav_accel_z_to_wpnav_speed_up():
