@@ -24,6 +24,7 @@ from the autopilot, never from the companion under test.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import os
@@ -388,19 +389,14 @@ class RealFlight:
         ]  # fmt: skip
 
 
-def fly(flight: RealFlight, out_dir: Path, python: str | None = None) -> dict:
-    """Start the autopilot, fly ``companion run`` against it, watch the hold after it exits; every number
-    from the autopilot's own telemetry (:class:`Observer`). Returns the flight's result: the companion's
-    exit code and output, ``metrics`` (:func:`flight_metrics`), the final mode, the height lost in the hold,
-    and the parameters the companion may change, before and after."""
-    import sys
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+@contextlib.contextmanager
+def booted(flight: RealFlight, out_dir: Path):
+    """The autopilot of ``flight`` started in ``out_dir``, ready to arm and running at the flight's speed,
+    with an :class:`Observer` on it: yields ``(autopilot, observer, speed)``; stopped on exit."""
     speed = flight.ap_speed or DEFAULT_SPEED[flight.kind]
     fast_boot = flight.kind == "arducopter" and speed < ARDUCOPTER_BOOT_SPEED
     boot = ARDUCOPTER_BOOT_SPEED if fast_boot else speed
-    ap = start(flight.kind, flight.instance, speed=boot, workdir=out_dir / f"{flight.kind}-work")
+    ap = start(flight.kind, flight.instance, speed=boot, workdir=Path(out_dir) / f"{flight.kind}-work")
     try:
         with Observer(ap) as ob:
             if not ob.wait_heartbeat(60.0):
@@ -410,19 +406,31 @@ def fly(flight: RealFlight, out_dir: Path, python: str | None = None) -> dict:
                     raise RuntimeError(f"{flight.kind}: its EKF did not use GPS within 60 s of wall time")
                 if not ob.set_param("SIM_SPEEDUP", speed):
                     raise RuntimeError(f"{flight.kind}: SIM_SPEEDUP {speed:g} not taken")
-            before = ob.params(CHANGED_PARAMS[flight.kind])
-            cmd = [python or sys.executable, "-m", "companion", *flight.companion_args(ap)]
-            cmd += ["--log", str(out_dir / "companion.mcap")]  # for a failure's post-mortem
-            with open(out_dir / "companion.out", "w") as out:
-                rc = subprocess.run(
-                    cmd, stdout=out, stderr=subprocess.STDOUT, timeout=flight.max_wall_s + 30
-                ).returncode
-            exit_wall = time.monotonic()
-            time.sleep(flight.hold_check_s / speed)
-            tel = ob.snapshot()
-            after = ob.params(CHANGED_PARAMS[flight.kind])
+            yield ap, ob, speed
     finally:
         ap.stop()
+
+
+def fly(flight: RealFlight, out_dir: Path, python: str | None = None) -> dict:
+    """Start the autopilot, fly ``companion run`` against it, watch the hold after it exits; every number
+    from the autopilot's own telemetry (:class:`Observer`). Returns the flight's result: the companion's
+    exit code and output, ``metrics`` (:func:`flight_metrics`), the final mode, the height lost in the hold,
+    and the parameters the companion may change, before and after."""
+    import sys
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with booted(flight, out_dir) as (ap, ob, speed):
+        before = ob.params(CHANGED_PARAMS[flight.kind])
+        cmd = [python or sys.executable, "-m", "companion", *flight.companion_args(ap)]
+        cmd += ["--log", str(out_dir / "companion.mcap")]  # for a failure's post-mortem
+        with open(out_dir / "companion.out", "w") as out:
+            timeout = flight.max_wall_s + 30
+            rc = subprocess.run(cmd, stdout=out, stderr=subprocess.STDOUT, timeout=timeout).returncode
+        exit_wall = time.monotonic()
+        time.sleep(flight.hold_check_s / speed)
+        tel = ob.snapshot()
+        after = ob.params(CHANGED_PARAMS[flight.kind])
     metrics = flight_metrics(tel, flight.clearance_m, flight.distance_m, (OFFBOARD_MODE[flight.kind],))
     at_exit = [-r[4] for r in tel.pos if r[0] <= exit_wall]
     later = [-r[4] for r in tel.pos if r[0] > exit_wall]

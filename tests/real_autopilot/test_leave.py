@@ -23,33 +23,27 @@ HOLD = {"arducopter": "BRAKE", "px4": "AUTO.LOITER"}
 @pytest.mark.parametrize("kind", realsitl.KINDS)
 def test_sigterm_mid_mission_leaves_the_real_autopilot_holding(tmp_path, instance, kind):
     flight = realsitl.RealFlight(kind, MODE[kind], 5.0, 10.0, distance_m=1000.0, instance=instance)
-    speed = flight.ap_speed or realsitl.DEFAULT_SPEED[kind]
-    ap = realsitl.start(kind, instance, speed=speed, workdir=tmp_path / f"{kind}-work")
     lines: list[str] = []
-    try:
-        with realsitl.Observer(ap) as ob:
-            assert ob.wait_heartbeat(60.0), f"{kind}: no heartbeat on {ap.observer_url} in 60 s"
-            before = ob.params(realsitl.CHANGED_PARAMS[kind])
-            cmd = [sys.executable, "-m", "companion", *flight.companion_args(ap)]
-            comp = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
-            try:
-                for line in comp.stderr:  # bounded by the companion's own --max-wall
-                    lines.append(line.rstrip())
-                    if "engaged:" in line:
-                        time.sleep(2.0 / speed)  # 2 s of autopilot time into the mission
-                        comp.send_signal(signal.SIGTERM)
-                        break
-                lines += [line.rstrip() for line in comp.stderr]
-                rc = comp.wait(timeout=30)
-            finally:
-                if comp.poll() is None:
-                    comp.kill()
-            exit_wall = time.monotonic()
-            time.sleep(flight.hold_check_s / speed)
-            tel = ob.snapshot()
-            after = ob.params(realsitl.CHANGED_PARAMS[kind])
-    finally:
-        ap.stop()
+    with realsitl.booted(flight, tmp_path) as (ap, ob, speed):
+        before = ob.params(realsitl.CHANGED_PARAMS[kind])
+        cmd = [sys.executable, "-m", "companion", *flight.companion_args(ap)]
+        comp = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+        try:
+            for line in comp.stderr:  # bounded by the companion's own --max-wall
+                lines.append(line.rstrip())
+                if "engaged:" in line:
+                    time.sleep(2.0 / speed)  # 2 s of autopilot time into the mission
+                    comp.send_signal(signal.SIGTERM)
+                    break
+            lines += [line.rstrip() for line in comp.stderr]
+            rc = comp.wait(timeout=30)
+        finally:
+            if comp.poll() is None:
+                comp.kill()
+        exit_wall = time.monotonic()
+        time.sleep(flight.hold_check_s / speed)
+        tel = ob.snapshot()
+        after = ob.params(realsitl.CHANGED_PARAMS[kind])
     tail = "\n".join(lines[-8:])
     last = tel.mode[-1:] if tel.mode else None
     print(f"{kind}: {lines[-1] if lines else ''}; exit {rc}; mode after {last}; params {before} -> {after}")
