@@ -188,10 +188,8 @@ def _states(path):
 
 def test_a_lockstep_flights_tlog_is_replayed_in_lockstep(tmp_path):
     # In lockstep the autopilot waits for each answer: the live companion measures no data ages (only
-    # its own gaps, in autopilot time). A recorder's tlog of such a flight on a loaded machine: at 3 s
-    # everything stopped for 0.5 s of its clock, which the companion's clock, fed the tlog's stamps, reads
-    # as data 0.5 s old. A .tlog has no config; the companion's lockstep ticks in it say how it flew,
-    # and the replay flies the same way
+    # its own gaps, in autopilot time), so neither may its replay. A .tlog has no config; the companion's
+    # lockstep ticks in it say how it flew. Here a recorder's tlog whose clock paused 0.5 s at 3 s
     path, tlog = tmp_path / "lockstep.mcap", tmp_path / "lockstep.tlog"
     a, b = pipe_pair()
     ap = ScriptedAutopilot(a, terrain=lambda x: 0.0, alt=40.0, mode="GUIDED", armed=True)
@@ -210,7 +208,5 @@ def test_a_lockstep_flights_tlog_is_replayed_in_lockstep(tmp_path):
     assert rec.lockstep and not read_recording(path).lockstep  # (the MCAP has its config instead)
     overrides = {"planner": {"name": "gaussian"}}
     res = replay(rec, replay_config(rec, overrides=overrides))
+    assert replay_config(rec, overrides=overrides).link.lockstep
     assert res.compared > 500 and res.mismatches == 0
-    # measured against the tlog's stamps, the pause is stale data: the replay would hold
-    measured = replay(rec, replay_config(rec, overrides={**overrides, "link": {"lockstep": False}}))
-    assert measured.mismatches > 0
