@@ -837,12 +837,11 @@ REASONS: dict[tuple[str, str], str] = {
         "reported with the type the LiDAR sends (LASER)"
     ),
     ("ardupilot", "attitude targets: GUID_OPTIONS 8*"): (
-        "thrust as thrust (GUID_OPTIONS bit 3): real ArduCopter climbs on its own MOT_THST_HOVER (0.39, "
-        "above what its SITL frame needs to hover) and boosts the thrust "
-        "by 1/cos(tilt) itself, so a pitched target holds its climb; ours hovers exactly on its hover "
-        "throttle and applies the thrust as commanded, since the thesis flights (which send thrust = "
-        "T / T_max in GUIDED) must stay bit-identical. The companion estimates the hover throttle in flight "
-        "(`HoverEstimator`) and tolerates either boost"
+        "thrust as thrust (GUID_OPTIONS bit 3): both boost the thrust by 1/cos(tilt) (ours as "
+        "AC_AttitudeControl_Multi::get_throttle_boosted does), but real ArduCopter climbs on its stored "
+        "MOT_THST_HOVER (0.39, above the 0.36 its SITL frame hovers on) while ours reports its true hover "
+        "(`sitl --hover-param-error` reports it off). The companion learns the hover in flight "
+        "(`HoverEstimator`) and sends the vertical thrust where ATC_ANGLE_BOOST is 1"
     ),
     ("ardupilot", "take-off: time to *"): (
         "ArduCopter's take-off also limits the jerk and spools the motors up first: it reaches the altitude "
@@ -853,9 +852,9 @@ REASONS: dict[tuple[str, str], str] = {
         "left it with, which differs by the inner loops (see the setpoint masks)"
     ),
     ("ardupilot", "hand-back modes: LOITER*"): (
-        "LOITER without a pilot: real ArduCopter reads the absent throttle stick as minimum and descends at "
-        "2.5 m/s (PILOT_SPEED_DN 0 = PILOT_SPEED_UP) until it lands; ours holds. Emulated by another change "
-        "(issue 18: BRAKE / RC_CHANNELS / LOITER without a pilot), not this one"
+        "LOITER without a pilot: both read the absent throttle stick as minimum and descend (real "
+        "ArduCopter at 2.5 m/s, PILOT_SPEED_DN 0 = PILOT_SPEED_UP, until it lands); the rate differs by the "
+        "inner loops. The companion holds in BRAKE where no pilot is on the sticks"
     ),
     ("ardupilot", "hand-back modes: RTL*"): (
         "RTL: ours returns at its return speed at once; ArduCopter accelerates toward it (WPNAV_ACCEL); "

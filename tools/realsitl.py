@@ -24,6 +24,7 @@ from the autopilot, never from the companion under test.
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import dataclasses
 import math
@@ -316,7 +317,12 @@ def flight_metrics(
     through that point at ``heading_rad``, until ``distance_m`` along it. ``speed_mps`` is the speed over its
     middle 60 % (between 20 % and 80 % of the distance: no acceleration or braking in it); ``rms_err_m`` /
     ``max_err_m`` the height error against ``clearance_m`` over the whole stretch; ``cross_rms_m`` /
-    ``cross_max_m`` the distance off the track; ``flown_m`` the furthest along it."""
+    ``cross_max_m`` the distance off the track; ``flown_m`` the furthest along it.
+
+    The height above the ground is the autopilot's downward rangefinder (DISTANCE_SENSOR orientation 25,
+    the reading nearest in time, times cos(roll) cos(pitch) of the nearest ATTITUDE) where it reports one,
+    else ``-z``: PX4 SIH's LOCAL_POSITION_NED height drifts from the ground by its barometer (0.3-0.9 m
+    measured over a 100 m flight), the rangefinder sees the ground itself. ``height_from`` says which."""
     mode_at = [(w, m) for w, m, _ in tel.mode]
     in_mode, k = [], 0
     for row in tel.pos:
@@ -328,10 +334,24 @@ def flight_metrics(
     if start is None:
         return {"flown_m": 0.0, "samples": 0}
     x0, y0 = rows[start][2], rows[start][3]
+    down = [(t, d) for _, t, d, orient in tel.rng if orient == 25 and d > 0.0]
+    att = [(t, r, p) for _, t, r, p, _ in tel.att]
+
+    def nearest(series, t):
+        i = bisect.bisect_left(series, (t,))
+        near = [series[j] for j in (i - 1, i) if 0 <= j < len(series)]
+        return min(near, key=lambda row: abs(row[0] - t)) if near else None
+
+    def height(r) -> float:
+        d, a = nearest(down, r[1]), nearest(att, r[1])
+        if d is None or a is None:
+            return -r[4]
+        return d[1] * math.cos(a[1]) * math.cos(a[2])
+
     track = []
     for r in rows[start:]:
         s, e = track_frame(heading_rad, x0, y0, r[2], r[3])
-        track.append((r[1], s, e, -r[4]))
+        track.append((r[1], s, e, height(r)))
         if s >= distance_m:
             break
     err = [alt - clearance_m for _, _, _, alt in track]
@@ -350,6 +370,7 @@ def flight_metrics(
         "max_err_m": max(abs(x) for x in err),
         "cross_rms_m": math.sqrt(sum(x * x for x in cross) / len(cross)),
         "cross_max_m": max(abs(x) for x in cross),
+        "height_from": "rangefinder" if down and att else "local position",
     }
 
 

@@ -16,13 +16,14 @@ SPEEDS = (5.0, 10.0)
 CLEARANCES = (10.0, 20.0)
 
 
-# PX4 1.17 SIH is not yet flown to the targets every time: in the tier's run at load average 12 (other work
-# on the machine) 4 of its 8 flights missed one -- rms 0.54-0.66 m against 0.5 after the companion held on
-# data 0.10 s old (SIH slowed by the load), and 9.24 of 10 m/s in attitude mode (SIH's drag needs more
-# pitch than the speed loop's integral has found by mid-flight); the same flights passed alone (rms
-# 0.16-0.29 m). Each PX4 flight is still flown and asserted; a miss shows as XFAIL, a pass as XPASS.
+# PX4 1.17 SIH is not yet flown to the targets every time. Two tier runs on a quiet machine (load 3-4): 6
+# and 7 of its 8 flights missed one, every miss on the height -- position mode 0.49-0.56 m rms against 0.5
+# (the height from SIH's own downward rangefinder; its LOCAL_POSITION_NED height drifts 0.3-0.9 m from
+# the ground by its barometer, and the companion, following the rangefinder, sits 0.2-0.9 m above the
+# local 20 m), attitude mode also 9.24 of 10 m/s once (SIH's drag needs more pitch than the speed loop's
+# integral found by mid-flight). Each PX4 flight is still flown and asserted: a miss is XFAIL, a pass XPASS.
 PX4_NOT_YET = pytest.mark.xfail(
-    reason="PX4 SIH: stale holds under load and the attitude speed trim (see the comment above)", strict=False
+    reason="PX4 SIH: the height within 0.5 m rms, the attitude speed trim (the comment above)", strict=False
 )
 
 

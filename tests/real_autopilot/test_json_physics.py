@@ -66,12 +66,6 @@ def _out(path: Path) -> str:
     return path.read_text()[-3000:] if path.exists() else ""
 
 
-@pytest.mark.xfail(
-    reason="the firmware runs at the pace of our physics, which varies with the machine's load; the "
-    "companion's clock estimate then runs ahead of it and every state looks 0.1 s old (a stale hold it "
-    "never left in the tier's run at load average 12, --max-wall 200 s): companion/link/clock.py",
-    strict=False,
-)
 def test_companion_flies_real_arducopter_over_step_with_our_physics(tmp_path, instance):
     params, truth, comp_log = tmp_path / "json.parm", tmp_path / "truth.mcap", tmp_path / "companion.mcap"
     phys_out, comp_out = tmp_path / "jsonsim.out", tmp_path / "companion.out"

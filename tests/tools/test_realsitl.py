@@ -48,3 +48,20 @@ def test_a_flights_numbers_from_the_autopilots_telemetry():
     s, e = realsitl.track_frame(math.radians(90.0), 0.0, 0.0, 1.0, 2.0)  # 2 m east, 1 m north
     assert (s, e) == (pytest.approx(2.0), pytest.approx(-1.0))  # north of an eastward track is left
     assert realsitl.flight_metrics(realsitl.Telemetry(), 10.0, 100.0, (4,)) == {"flown_m": 0.0, "samples": 0}
+
+
+def test_the_height_is_the_downward_rangefinders_where_it_reports():
+    """LOCAL_POSITION_NED says 10.5 m (a barometer drift); the downward rangefinder, pitched 0.3 rad, reads
+    10 / cos(0.3): the height is 10 m, error 0."""
+    tel = realsitl.Telemetry()
+    tel.mode = [(0.0, 4, True)]
+    for k in range(2200):
+        t = 0.01 * k
+        tel.pos.append((t, t, 0.05 * k, 0.0, -10.5, 5.0, 0.0))
+        tel.att.append((t, t, 0.0, -0.3, 0.0))
+        tel.rng.append((t, t, 10.0 / math.cos(0.3), 25))
+    m = realsitl.flight_metrics(tel, 10.0, 100.0, (4,))
+    assert m["height_from"] == "rangefinder" and m["rms_err_m"] == pytest.approx(0.0, abs=1e-9)
+    tel.rng = [(w, t, d, 39) for w, t, d, _ in tel.rng]  # not a downward one: the local position
+    m = realsitl.flight_metrics(tel, 10.0, 100.0, (4,))
+    assert m["height_from"] == "local position" and m["rms_err_m"] == pytest.approx(0.5)
