@@ -421,6 +421,9 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
     only reported meanwhile). Returns (the final line, the exit code)."""
     code = None
     old_term = signal.signal(signal.SIGTERM, _raise_terminated)
+    # SIGINT raises KeyboardInterrupt even where the process inherited it ignored (a job started in the
+    # background by a non-interactive shell): a Ctrl-C or a supervisor's SIGINT always leaves the vehicle
+    old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         comp.run(max_wall_s=max_wall_s, on_tick=on_tick)
         if lost():
@@ -439,6 +442,7 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
         why, code = f"fatal error: {type(e).__name__}: {e}", EXIT_FAIL
     finally:
         signal.signal(signal.SIGTERM, old_term)
+        signal.signal(signal.SIGINT, old_int)
     handlers = {sig: signal.signal(sig, _noted) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         comp.leave(why)

@@ -267,7 +267,20 @@ def replay_config(
         data = config_data(rec.config)
         data.setdefault("log", {}).pop("path", None)
         return load_config(None, ov, data=data)
+    recorded = _recorded_autopilot(rec)
+    if config_path is None and recorded is not None and ov.setdefault("link", {}).get("sysid") is None:
+        # no config (a .tlog): the autopilot recorded, by its id, taken at its first heartbeat as the flight
+        # did ("auto" would wait for a second one and answer a second later than the recording)
+        ov["link"]["sysid"] = recorded
     return load_config(config_path, ov)
+
+
+def _recorded_autopilot(rec: Recording) -> int | None:
+    """The system id of the first autopilot HEARTBEAT in the recording (not a ground station's)."""
+    for _t, msg in rec.inbound:
+        if msg.get_type() == "HEARTBEAT" and msg.autopilot != mavutil.mavlink.MAV_AUTOPILOT_INVALID:
+            return msg.get_srcSystem()
+    return None
 
 
 def replay(

@@ -110,7 +110,7 @@ def stage_flags(scn: Scenario) -> list[str]:
     return ["--planner", scn.planner, "--controller", scn.controller, "--mode", scn.mode,
             "--clearance", str(scn.clearance_m), "--speed", str(scn.speed_mps),
             "--tilt-deg", str(scn.tilt_deg), "--distance", str(scn.distance_m),
-            "--filter", scn.filter]  # fmt: skip
+            "--filter", scn.filter, "--airframe", scn.companion_airframe]  # fmt: skip
 
 
 def replay_json(log: Path, scn: Scenario, out: Path, extra=()) -> dict:
