@@ -291,21 +291,7 @@ class JsonPhysics:
         if self.truth_log is not None and t >= self._next_row_t - 1e-9:
             self._next_row_t = t + (1.0 / cfg.truth_rate_hz if cfg.truth_rate_hz else 0.0)
             self.truth_log.write(
-                TruthRow(
-                    t,
-                    truth.x,
-                    truth.alt,
-                    truth.vx,
-                    truth.vz_up,
-                    truth.pitch,
-                    h,
-                    None if r is None else r.true_m,
-                    None if r is None else r.distance_m,
-                    truth.thrust_n,
-                    self.armed,
-                    "",  # the physics does not see the flight mode (the autopilot's telemetry has it)
-                    self.crashed,
-                )
+                TruthRow.of(t, truth, h, r, self.armed, "", self.crashed)  # "": the physics sees no mode
             )
         return self.state_line(r)
 

@@ -313,23 +313,7 @@ class Simulator:
             if n >= every and row is not None:
                 n = 0
                 r = self.reading
-                rows.append(
-                    TruthRow(
-                        t,
-                        truth.x,
-                        truth.alt,
-                        truth.vx,
-                        truth.vz_up,
-                        truth.pitch,
-                        h,
-                        None if r is None else r.true_m,
-                        None if r is None else r.distance_m,
-                        truth.thrust_n,
-                        ap.armed,
-                        ap.mode.name,
-                        self.crashed,
-                    )
-                )
+                rows.append(TruthRow.of(t, truth, h, r, ap.armed, ap.mode.name, self.crashed))
         if rf.faults is not None and rf.faults.events:  # each fault's start and end, in the truth log
             if tlog is not None:
                 for ev in rf.faults.events:

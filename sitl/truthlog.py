@@ -117,6 +117,15 @@ class TruthRow:
     mode: str
     crashed: bool
 
+    @classmethod
+    def of(cls, t: float, truth, terrain: float, reading, armed: bool, mode: str, crashed: bool) -> TruthRow:
+        """The row of a ``VehicleTruth`` over ``terrain`` with the rangefinder's ``reading`` (or None)."""
+        return cls(
+            t, truth.x, truth.alt, truth.vx, truth.vz_up, truth.pitch, terrain,
+            None if reading is None else reading.true_m, None if reading is None else reading.distance_m,
+            truth.thrust_n, armed, mode, crashed,
+        )  # fmt: skip
+
 
 class TruthLog:
     """Append truth rows to an MCAP file (``companion.log.McapLog``)."""
