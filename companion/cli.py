@@ -470,6 +470,8 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
         outcome = f"{why}, in {outcome}"
     if comp.not_as_asked:
         outcome = f"{outcome}; not flown as asked: {comp.not_as_asked}"
+    elif comp.verdict is not None and comp.mission.flown and (tilt := comp.verdict.tilt_bound):
+        outcome = f"{outcome}; flown {tilt}"  # fast enough, and the autopilot's limit is why not faster
     return f"{outcome}; left: {left}", code if ok else EXIT_FAIL
 
 

@@ -134,6 +134,19 @@ class Verdict:
             return 0.0
         return (self._last[1] - self._cruise_from[1]) / (self._last[0] - self._cruise_from[0])
 
+    @property
+    def tilt_bound(self) -> str | None:
+        """``at the autopilot's N deg tilt limit for T of D s`` when the vehicle spent at least
+        ``TILT_BOUND_FRACTION`` of the mission there (its speed was the vehicle's, not the plan's), else None.
+        Part of a "slow" reason; said on its own when the cruise was still fast enough to pass."""
+        took = None if self._first is None else self._last[0] - self._first[0]
+        if not took or self.tilt_limit_rad is None or self.at_tilt_limit_s < TILT_BOUND_FRACTION * took:
+            return None
+        return (
+            f"at the autopilot's {math.degrees(self.tilt_limit_rad):.0f} deg tilt limit for "
+            f"{self.at_tilt_limit_s:.1f} of {took:.1f} s"
+        )
+
     def reasons(self) -> list[str]:
         """Every way the mission was not flown as asked, most severe first (empty: it was)."""
         out = []
@@ -145,12 +158,7 @@ class Verdict:
             )
         ideal = self.ideal_s
         took = None if self._first is None else self._last[0] - self._first[0]
-        bound = ""
-        if took and self.tilt_limit_rad is not None and self.at_tilt_limit_s >= TILT_BOUND_FRACTION * took:
-            bound = (
-                f"; at the autopilot's {math.degrees(self.tilt_limit_rad):.0f} deg tilt limit for "
-                f"{self.at_tilt_limit_s:.1f} of {took:.1f} s: more than this vehicle flies"
-            )
+        bound = "" if (tilt := self.tilt_bound) is None else f"; {tilt}: more than this vehicle flies"
         n_before = len(out)
         if self.speed_mps:
             v = self.cruise_speed_mps

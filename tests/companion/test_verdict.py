@@ -1,6 +1,7 @@
 """companion.verdict: a mission flown to its end and still not the one asked (issue 21, part 0)."""
 
 import math
+import re
 
 import pytest
 
@@ -116,6 +117,29 @@ def test_a_slow_flight_at_the_autopilots_tilt_limit_says_the_vehicle_cannot_fly_
         (reason,) = w.reasons()
         assert reason.startswith("slow: never reached 90%") and "tilt limit" not in reason, reason
     assert "at_tilt_limit_s" not in Verdict(20.0, 1.2, 10.0, 4.0).summary()
+
+
+def test_a_flight_fast_enough_at_the_autopilots_tilt_limit_passes_and_names_it():
+    # PX4 SIH at 10 m/s: 9.2-9.6 m/s at 45 deg -- at least 90 % of the asked, so flown as asked, but below
+    # the real tier's 95 %: the limit is said beside the pass (the final line's "flown at the ...")
+    lim = math.radians(45.0)
+    t, s, speed, v = 0.0, 0.0, 0.0, Verdict(20.0, 1.2, 10.0, 4.0, lim)
+    while s < 100.0:
+        v.add(t, s, 20.0, speed, math.radians(44.0) if t > 1.0 else 0.0)
+        speed, s, t = min(speed + 4.0 * 0.1, 9.3), s + speed * 0.1, t + 0.1
+    assert v.failure() is None and 9.2 < v.cruise_speed_mps < 9.4, v.reasons()
+    took = v._last[0] - v._first[0]
+    m = re.fullmatch(r"at the autopilot's 45 deg tilt limit for ([\d.]+) of ([\d.]+) s", v.tilt_bound or "")
+    assert m, v.tilt_bound
+    assert float(m.group(1)) == pytest.approx(took - 1.0, abs=0.15) and float(m.group(2)) == pytest.approx(
+        took, abs=0.05
+    )
+    # below the limit, or with no limit known, nothing to say
+    assert Verdict(20.0, 1.2, 10.0, 4.0).tilt_bound is None
+    w = Verdict(20.0, 1.2, 10.0, 4.0, lim)
+    for k in range(100):
+        w.add(0.1 * k, 0.9 * k, 20.0, 9.0, math.radians(40.0))
+    assert w.tilt_bound is None
 
 
 def test_the_autopilots_tilt_limit_from_its_parameter():
