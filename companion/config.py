@@ -326,6 +326,16 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "stale_s": ("s", "a message older than the newest autopilot time by more is stale"),
         "tilt_override": ("bool", "use [mission] tilt_deg, not the reported sensor orientation"),
         "sensor_id": ("", "DISTANCE_SENSOR id to use; omit = any", None, "", 0),
+        "sensors": (
+            "",
+            "several rangefinders fused into one map (docs/fusion.md): ID[=MODEL][@TILT_DEG], ... (the tilt "
+            "from down toward the nose, else the orientation it reports, 25 = down; MODEL: its variance when "
+            'it sends no covariance) or "all"; each its own detectors, one that fails is dropped; omit = '
+            "one beam (sensor_id)",
+            None,
+            "",
+            "0=sf11-c@45, 1=tf03",
+        ),
         "reboot_back_s": ("s", "autopilot time going back by more = reboot"),
         "orientation_mismatch": (
             "",

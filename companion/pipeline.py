@@ -225,6 +225,20 @@ class Pipeline:
         self.field = FieldMap(t.field_cell_m, t.field_radius_m) if self.cfg.mission.plan else None
         self._followed: tuple[float, float] | None = None  # where the field map last dropped far tiles
         self.leg_end_m: float | None = None  # s of the leg's end (a route's corner), None: a single line
+        if self.ingest.fused:  # [ingest] sensors: one estimator per rangefinder, one map (filter.fusion)
+            from companion.filter.fusion import FusedEstimator
+
+            specs = self.ingest.sensor_specs
+            self.estimator = FusedEstimator(
+                self.cfg.filter,
+                self.terrain,
+                None if specs is None else tuple(sp.sensor_id for sp in specs),
+                t.surface,
+                t.stable_floor,
+                field=self.field,
+                track=self.ingest.track,
+            )
+            return
         self.estimator = TerrainEstimator(
             self.cfg.filter,
             self.terrain,

@@ -94,8 +94,12 @@ class Scenario:
     # rangefinder): "" = the ideal beam of noise/noise_m and the companion's default max range
     rangefinder: str = ""
     # more rangefinders, space-separated MODEL@TILT_DEG (sitl --extra-beam): DISTANCE_SENSOR id 1, 2, ...;
-    # the companion reads one beam ([ingest] sensor_id)
+    # the companion reads them as ``sensors`` says
     extra_beams: str = ""
+    # the companion's [ingest] sensors (companion.filter.fusion): "" = one beam, as always; e.g. "0,1" fuses
+    # the main beam (id 0) and the first extra beam with their reported orientations, "0=tf03,1=tf03" with
+    # their models' variances (fused_sensors(): the ids of this scenario's beams with their models)
+    sensors: str = ""
     # what covers the ground (sitl --cover FAMILY[:K=V,...], --water ponds[:K=V,...], --dust START+DUR[:P],
     # space-separated; docs/surfaces.md) and the surface the companion holds its clearance above
     # ([terrain] surface: "ground" | "canopy")
@@ -343,8 +347,17 @@ def companion_config(scn: Scenario, log: Path, connect: str = "pipe"):
         "log": {"path": str(log), "every_message": None if scn.log_messages else False},
         "safety": {"bounded_authority": None if scn.bounded_authority else False},
         "terrain": {"surface": scn.surface, "stable_floor": scn.stable_floor},
+        "ingest": {"sensors": scn.sensors or None},
     }  # fmt: skip
     return load_config(None, overrides)
+
+
+def fused_sensors(scn: Scenario) -> str:
+    """``[ingest] sensors`` for every beam of ``scn``: the main one (id 0, its ``rangefinder`` model if
+    named) and each of ``extra_beams`` (id 1, 2, ... with its model), all with their reported orientations."""
+    specs = [f"0={scn.rangefinder}" if scn.rangefinder else "0"]
+    specs += [f"{i}={b.split('@')[0]}" for i, b in enumerate(scn.extra_beams.split(), start=1)]
+    return ",".join(specs)
 
 
 def _terrain_toml(scn: Scenario) -> str:
@@ -361,6 +374,7 @@ def log_config(scn: Scenario) -> str | None:
         + ("" if scn.bounded_authority else "[safety]\nbounded_authority = false\n")
         + (f"[mission]\nrangefinder = {json.dumps(scn.rangefinder)}\n" if scn.rangefinder else "")
         + _terrain_toml(scn)
+        + (f"[ingest]\nsensors = {json.dumps(scn.sensors)}\n" if scn.sensors else "")
     )
     return toml or None
 

@@ -45,6 +45,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import re
 from collections import Counter
 from dataclasses import dataclass
 
@@ -150,9 +151,76 @@ class IngestConfig:
     tilt_deg: float = 45.0  # deg from body down toward the nose; used with tilt_override
     tilt_override: bool = False  # True: ignore the reported orientation, use tilt_deg
     sensor_id: int | None = None  # DISTANCE_SENSOR.id to use; None = any
+    # several rangefinders fused (companion.filter.fusion): "ID[=MODEL][@TILT_DEG], ..." or "all"
+    # (parse_sensors); None = one beam (sensor_id), as always
+    sensors: str | None = None
     orientation_mismatch: str = "refuse"  # a reported orientation contradicting tilt_deg: "refuse" | "warn"
     reboot_back_s: float = 2.0  # s; time going back by more than this = autopilot reboot
     heading_deg: float = 0.0  # deg from north toward east: the track frame positions and yaw are decoded into
+
+    def __post_init__(self):
+        if self.sensors is not None:
+            parse_sensors(self.sensors)  # raises ValueError naming what is wrong
+            if self.sensor_id is not None:
+                raise ValueError("set sensor_id (one beam) or sensors (several fused), not both")
+
+
+@dataclass(frozen=True, slots=True)
+class SensorSpec:
+    """One rangefinder of ``[ingest] sensors``: its DISTANCE_SENSOR id, the model it is (a
+    :mod:`companion.rangefinders` name: its variance when the message carries no covariance) and its tilt
+    from down toward the nose (deg; None: the orientation the message reports)."""
+
+    sensor_id: int
+    model: str = ""
+    tilt_deg: float | None = None
+
+
+ALL_SENSORS = "all"
+_SENSOR_RE = re.compile(
+    r"^(?P<id>[0-9]+)(?:=(?P<model>[a-z0-9_.-]+))?(?:@(?P<tilt>[-+]?[0-9]+(?:\.[0-9]*)?))?$"
+)
+
+
+def parse_sensors(text: str) -> tuple[SensorSpec, ...] | None:
+    """``[ingest] sensors``: ``"all"`` (every DISTANCE_SENSOR id, each with the orientation it reports: None)
+    or comma-separated ``ID[=MODEL][@TILT_DEG]``, e.g. ``"0=sf11-c@45, 1=tf03"``: id 0 an SF11/C tilted 45 deg
+    from down toward the nose whatever it reports (ArduPilot Copter reports a tilted sensor as 25, down), id 1
+    a TF03 with its reported orientation (25 = down). Raises ValueError naming the bad entry."""
+    from companion import rangefinders
+
+    t = text.strip().lower()
+    if t == ALL_SENSORS:
+        return None
+    out: list[SensorSpec] = []
+    for part in t.split(","):
+        entry = part.strip()
+        m = _SENSOR_RE.match(entry)
+        if m is None:
+            raise ValueError(
+                f"sensors entry {entry!r}: expected ID[=MODEL][@TILT_DEG] (e.g. '0=sf11-c@45, 1=tf03') "
+                "or 'all'"
+            )
+        sid, model, tilt = int(m.group("id")), m.group("model") or "", m.group("tilt")
+        if sid > 255:
+            raise ValueError(f"sensors entry {entry!r}: DISTANCE_SENSOR id is 0..255")
+        if model and model not in rangefinders.MODELS:
+            known = ", ".join(rangefinders.MODELS)
+            raise ValueError(f"sensors entry {entry!r}: unknown model {model!r}: one of {known}")
+        tilt_deg = None if tilt is None else float(tilt)
+        if tilt_deg is not None and not -90.0 < tilt_deg < 90.0:
+            raise ValueError(f"sensors entry {entry!r}: the tilt from down must be within (-90, 90) deg")
+        if any(o.sensor_id == sid for o in out):
+            raise ValueError(f"sensors: id {sid} is listed twice")
+        out.append(SensorSpec(sid, model, tilt_deg))
+    return tuple(out)
+
+
+def _tilt_beam(tilt_deg: float | None) -> tuple[float, float, float] | None:
+    if tilt_deg is None:
+        return None
+    a = math.radians(tilt_deg)
+    return (math.sin(a), 0.0, math.cos(a))
 
 
 def tilt_quaternion(tilt_rad: float) -> tuple[float, float, float, float]:
@@ -206,6 +274,13 @@ class Ingest:
             raise ValueError(f"IngestConfig: orientation_mismatch must be one of {MISMATCH_ACTIONS}")
         a = math.radians(self.cfg.tilt_deg)
         self._override_beam = (math.sin(a), 0.0, math.cos(a))
+        # [ingest] sensors: id -> (its spec, its configured beam or None); None: one beam (sensor_id)
+        self.fused = self.cfg.sensors is not None
+        specs = parse_sensors(self.cfg.sensors) if self.fused else None
+        self.sensor_specs: tuple[SensorSpec, ...] | None = specs  # None with fused: "all"
+        self._specs: dict[int, tuple[SensorSpec, tuple | None]] | None = (
+            None if specs is None else {sp.sensor_id: (sp, _tilt_beam(sp.tilt_deg)) for sp in specs}
+        )
         self.track = TrackFrame.from_deg(self.cfg.heading_deg)  # replaceable (a survey's next leg)
         self.accepted: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
@@ -311,6 +386,8 @@ class Ingest:
 
     def _range(self, msg, t: float) -> RangeSample | None:
         cfg = self.cfg
+        if self.fused:
+            return self._fused_range(msg, t)
         if cfg.sensor_id is not None and msg.id != cfg.sensor_id:
             return self._reject("wrong_sensor_id")
         if _floats(msg, _RANGE_FIELDS) is None:
@@ -351,9 +428,61 @@ class Ingest:
             variance=variance,
         )
 
+    def _fused_range(self, msg, t: float) -> RangeSample | None:
+        """One of several rangefinders (``[ingest] sensors``): a listed id (any with ``"all"``), its beam the
+        configured tilt or, without one, the orientation it reports (no comparison with ``[mission]
+        tilt_deg``: a down beam beside a tilted one is not a mismatch); with its model named and no covariance
+        in the message, that model's variance at the range read."""
+        try:
+            sid = int(msg.id)
+        except (TypeError, ValueError):
+            return self._reject("wrong_sensor_id")
+        spec, beam = None, None
+        if self._specs is not None:
+            got = self._specs.get(sid)
+            if got is None:
+                return self._reject("wrong_sensor_id")
+            spec, beam = got
+        if _floats(msg, _RANGE_FIELDS) is None:
+            return self._reject("range_nan")
+        d, lo, hi = msg.current_distance / 100.0, msg.min_distance / 100.0, msg.max_distance / 100.0
+        if hi <= 0 or hi <= lo:
+            return self._reject("bad_limits")
+        if beam is None:
+            beam = self._reported_beam(msg)
+            if beam is None:
+                return None
+        quality = int(getattr(msg, "signal_quality", 0) or 0)
+        cov = msg.covariance
+        no_return = d > hi or (quality == 1 and d >= hi)
+        if cov in (None, 255) or cov <= 0:
+            model = spec.model if spec is not None else ""
+            if model and not no_return:
+                from companion import rangefinders
+
+                variance = rangefinders.get(model).variance_m2(d)
+            else:
+                variance = DEFAULT_VARIANCE_M2
+        else:
+            variance = cov * 1e-4
+        if not no_return:
+            if quality == 1:
+                return self._reject("signal_invalid")
+            if d < lo:
+                return self._reject("range_below_min")
+        else:
+            self.accepted["no_return"] += 1
+        return RangeSample(
+            t=t, distance_m=None if no_return else d, min_m=lo, max_m=hi, beam_body=beam, sensor_id=sid,
+            quality=quality, variance=variance,
+        )  # fmt: skip
+
     def _beam(self, msg) -> tuple[float, float, float] | None:
         if self.cfg.tilt_override:
             return self._override_beam
+        return self._reported_beam(msg)
+
+    def _reported_beam(self, msg) -> tuple[float, float, float] | None:
         if msg.orientation == ORIENTATION_CUSTOM:
             q = getattr(msg, "quaternion", None) or (0, 0, 0, 0)
             try:
