@@ -220,7 +220,8 @@ class Pipeline:
 
         t = self.cfg.terrain
         self.ingest = Ingest(self.cfg.ingest_config(sysid))
-        self.terrain = TerrainMap(t.cell_m, t.ahead_m, t.behind_m)
+        # several rangefinders ([ingest] sensors): each hit weighs by its own variance (filter.fusion)
+        self.terrain = TerrainMap(t.cell_m, t.ahead_m, t.behind_m, weighted=self.ingest.fused)
         # the 2-D map only for a mission (its legs need it): a single line's flight writes nothing more
         self.field = FieldMap(t.field_cell_m, t.field_radius_m) if self.cfg.mission.plan else None
         self._followed: tuple[float, float] | None = None  # where the field map last dropped far tiles

@@ -170,7 +170,10 @@ class AutopilotState:
             return self._on_heartbeat(msg)
         if self.flavor is not None and self.is_autopilot(msg):
             if mtype in _TIMED_TYPES and hasattr(msg, "time_boot_ms"):
-                return self._on_time(mtype, msg.time_boot_ms / 1000.0)
+                # each rangefinder is its own stream: an autopilot re-sending a silent sensor's last reading
+                # (its old stamp) between another sensor's fresh ones has not rebooted
+                key = (mtype, getattr(msg, "id", 0)) if mtype == "DISTANCE_SENSOR" else mtype
+                return self._on_time(mtype, msg.time_boot_ms / 1000.0, key)
             if mtype == "EXTENDED_SYS_STATE":
                 self.landed_state = msg.landed_state
             elif mtype == "STATUSTEXT":
@@ -226,8 +229,10 @@ class AutopilotState:
         self.statustext_seq += 1
         self._event(f"autopilot says: {text}")
 
-    def _on_time(self, mtype: str, t: float) -> Fed:
-        prev = self._last_type_t.get(mtype)
+    def _on_time(self, mtype: str, t: float, key=None) -> Fed:
+        """``key``: the stream the stamp is compared within (default ``mtype``; DISTANCE_SENSOR: per id)."""
+        key = mtype if key is None else key
+        prev = self._last_type_t.get(key)
         reboot = prev is not None and t < prev - REBOOT_BACKSTEP_S
         if reboot:
             self.reboots += 1
@@ -239,7 +244,7 @@ class AutopilotState:
             self.landed_state = None
             # the old boot's mode and armed state are not this boot's: unknown until its first heartbeat
             self.custom_mode, self.base_mode, self.system_status = None, 0, 0
-        self._last_type_t[mtype] = t
+        self._last_type_t[key] = t
         if self.t is None or t > self.t:
             self.t = t
         return Fed(reboot=reboot, stamp=t)

@@ -41,8 +41,16 @@ class MapWindow:
     free: np.ndarray | None = None  # m, free-space upper bound of the ground (inf where no beam crossed)
 
 
+VAR_FLOOR_M2 = 1e-6  # m^2: a sample's variance below this weighs as this (a weighted map's 0-variance hit)
+
+
 class TerrainMap:
-    def __init__(self, cell_m: float = 0.1, ahead_m: float = 120.0, behind_m: float = 60.0):
+    def __init__(
+        self, cell_m: float = 0.1, ahead_m: float = 120.0, behind_m: float = 60.0, weighted: bool = False
+    ):
+        """``weighted``: a cell's mean weighs each sample by the inverse of its own variance (several
+        rangefinders of different noise in one map: ``companion.filter.fusion``); False: every sample the
+        same (one beam, as always)."""
         if cell_m <= 0 or ahead_m <= 0 or behind_m < 0:
             raise ValueError("TerrainMap: cell_m and ahead_m must be > 0, behind_m >= 0")
         self.cell_m = cell_m
@@ -57,6 +65,8 @@ class TerrainMap:
         self._var = np.full(size, np.inf)  # sample variance + svar; inf = unknown
         self._upper = np.full(size, -np.inf)  # -inf = unknown
         self._free = np.full(size, np.inf)  # inf = no beam crossed the cell
+        self.weighted = weighted
+        self._wsum = np.zeros(size) if weighted else None  # sum of the samples' weights (1 / variance)
         self._base = 0  # absolute cell index held at array position 0
         self._origin = 0  # absolute index of the oldest cell allowed (vehicle - behind)
         self.hits = 0
@@ -92,7 +102,7 @@ class TerrainMap:
 
     def _arrays(self) -> tuple:
         """Every per-cell array with the value of a cell nothing is known about."""
-        return (
+        out = (
             (self._count, 0),
             (self._mean, np.nan),
             (self._m2, 0.0),
@@ -101,6 +111,7 @@ class TerrainMap:
             (self._upper, -np.inf),
             (self._free, np.inf),
         )
+        return out if self._wsum is None else (*out, (self._wsum, 0.0))
 
     def restart(self, s_vehicle: float) -> tuple[int, int]:
         """Forget every cell (the track frame changed: a mission's next leg) and start the window at the
@@ -131,6 +142,8 @@ class TerrainMap:
         self._var[sl] = np.where(k, var, np.inf)
         self._upper[sl] = np.where(k, upper, -np.inf)
         np.minimum(self._free[sl], free, out=self._free[sl])
+        if self._wsum is not None:
+            self._wsum[sl] = np.where(k, np.asarray(count) / np.maximum(var, VAR_FLOOR_M2), 0.0)
         return int(k.sum())
 
     # --- writing ------------------------------------------------------------------------------
@@ -141,6 +154,8 @@ class TerrainMap:
             self.rejected_out_of_window += 1
             return False
         k = idx - self._base
+        if self._wsum is not None:
+            return self._add_weighted(k, s, h, variance)
         c0 = int(self._count[k])
         if c0 == 0:
             mean = m2 = svar = 0.0
@@ -158,6 +173,35 @@ class TerrainMap:
         self._m2[k] = m2
         self._svar[k] = svar
         self._var[k] = (m2 / (c - 1) if c > 1 else 0.0) + svar
+        self._upper[k] = max(upper, h)
+        self.hits += 1
+        self.newest = (s, h)
+        return True
+
+    def _add_weighted(self, k: int, s: float, h: float, variance: float) -> bool:
+        """``add_hit`` of a weighted map: West's weighted Welford update, weight 1 / variance. The spread
+        term is the weighted sample variance (``m2 / W x c / (c - 1)``: with equal weights the unweighted
+        one, exactly as ``add_hit``'s)."""
+        w = 1.0 / max(variance, VAR_FLOOR_M2)
+        c0 = int(self._count[k])
+        if c0 == 0:
+            mean = m2 = svar = wsum = 0.0
+            upper = -math.inf
+        else:
+            mean, m2, svar = float(self._mean[k]), float(self._m2[k]), float(self._svar[k])
+            wsum, upper = float(self._wsum[k]), float(self._upper[k])
+        c = c0 + 1
+        wsum += w
+        d = h - mean
+        mean += d * w / wsum
+        m2 += w * d * (h - mean)
+        svar += (variance - svar) / c
+        self._count[k] = c
+        self._mean[k] = mean
+        self._m2[k] = m2
+        self._svar[k] = svar
+        self._wsum[k] = wsum
+        self._var[k] = (m2 / wsum * c / (c - 1) if c > 1 else 0.0) + svar
         self._upper[k] = max(upper, h)
         self.hits += 1
         self.newest = (s, h)
@@ -323,5 +367,4 @@ class TerrainMap:
 
     @property
     def nbytes(self) -> int:
-        arrays = (self._count, self._mean, self._m2, self._svar, self._var, self._upper, self._free)
-        return sum(a.nbytes for a in arrays)
+        return sum(a.nbytes for a, _ in self._arrays())

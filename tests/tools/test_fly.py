@@ -161,6 +161,7 @@ def test_low_clearance_scenarios_are_valid_and_file_terrains_make_flat_names(tmp
         Scenario(physics="full", heading_deg=200.0),  # a profile laid along the heading
         Scenario(rangefinder="tfmini-s", clearance_m=4.0, tilt_deg=30.0),  # a real sensor on both sides
         Scenario(extra_beams="tf03@0 sf11-c@60"),  # and more beams
+        Scenario(extra_beams="tf03@0", sensors="0,1=tf03@0"),  # fused ([ingest] sensors)
     ],
 )  # fmt: skip
 def test_direct_in_process_configs_are_what_the_two_processes_parse(tmp_path, scn):
