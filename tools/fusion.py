@@ -162,12 +162,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--families", default=",".join(FAMILIES))
     p.add_argument("--seeds", default=",".join(map(str, SEEDS)))
     p.add_argument("--flights", action="store_true", help="also fly the three closed-loop flights")
+    p.add_argument("--flight-seeds", default=None, help="the seeds flown (default: --seeds)")
     a = p.parse_args(argv)
     fams = [f for f in a.families.split(",") if f]
     try:
         seeds = [int(s) for s in a.seeds.split(",") if s]
+        flight_seeds = seeds if a.flight_seeds is None else [int(s) for s in a.flight_seeds.split(",") if s]
     except ValueError:
-        print(f"tools.fusion: error: --seeds must be integers, got {a.seeds!r}", file=sys.stderr)
+        print("tools.fusion: error: --seeds and --flight-seeds must be integers", file=sys.stderr)
         return 2
     bad = [f for f in fams if f not in FAMILIES]
     if bad:
@@ -195,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         print("|---|---|---|---|---|")
         for f in fams:
-            for s in seeds:
+            for s in flight_seeds:
                 r = flights(f, s)
                 rms = " / ".join(f"{r[k]['rms_err']:.2f}" for k in KINDS)
                 mc = " / ".join(f"{r[k]['min_clear']:.1f}" for k in KINDS)
