@@ -166,6 +166,7 @@ def _check_vehicle(cfg, link, report, timeout_s, sample_s, clock, mavlink) -> No
     times: dict[str, list[float]] = defaultdict(list)
     orientations: set[int] = set()
     beams: list[tuple] = []
+    per_id: dict[int, tuple] = {}  # [ingest] sensors: id -> (its orientation, its beam, a 1 per reading)
     last_att = last_pos = None
     hits: list[tuple[float, float, float]] = []  # (alt, range, ground height)
     no_return = 0
@@ -202,6 +203,7 @@ def _check_vehicle(cfg, link, report, timeout_s, sample_s, clock, mavlink) -> No
             elif isinstance(out, RangeSample):
                 orientations.add(int(msg.orientation))
                 beams.append(out.beam_body)
+                per_id.setdefault(out.sensor_id, (int(msg.orientation), out.beam_body, []))[2].append(1)
                 if out.distance_m is None:
                     no_return += 1
                 elif last_att is not None and last_pos is not None:
@@ -209,7 +211,33 @@ def _check_vehicle(cfg, link, report, timeout_s, sample_s, clock, mavlink) -> No
                     hits.append((last_pos.alt, out.distance_m, h))
     _report_streams(cfg, link, report, times)
     _report_params(cfg, link, report, names)
-    _report_rangefinder(cfg, report, orientations, beams, hits, no_return, last_pos)
+    if ingest.fused:
+        _report_fused(cfg, report, ingest, per_id, hits, no_return, last_pos)
+    else:
+        _report_rangefinder(cfg, report, orientations, beams, hits, no_return, last_pos)
+
+
+def _report_fused(cfg, report, ingest, per_id, hits, no_return, last_pos) -> None:
+    """``[ingest] sensors``: one line per rangefinder (its beam: configured or reported; none is compared with
+    ``[mission] tilt_deg``), a listed one never heard a warning (the others fly), none at all a failure; the
+    range against the altitude over all of them."""
+    if not per_id:
+        report.add("rangefinder", FAIL, "no usable DISTANCE_SENSOR of [ingest] sensors (ingest rules)")
+        return
+    specs = {sp.sensor_id: sp for sp in ingest.sensor_specs or ()}
+    for sid, (orient, beam, n) in sorted(per_id.items()):
+        tilt, lateral = beam_angles(beam)
+        sp = specs.get(sid)
+        how = f"configured @{sp.tilt_deg:g}" if sp is not None and sp.tilt_deg is not None else "reported"
+        report.add(
+            f"rangefinder {sid}",
+            OK,
+            f"orientation {orient}: beam {tilt:.1f} deg from down, {lateral:.1f} deg sideways ({how}); "
+            f"{len(n)} readings",
+        )
+    for sid in sorted(set(specs) - set(per_id)):
+        report.add(f"rangefinder {sid}", WARN, "listed in [ingest] sensors but not heard: the others fly")
+    _report_range(cfg, report, hits, no_return, last_pos)
 
 
 def _report_streams(cfg, link, report, times) -> None:
@@ -342,6 +370,12 @@ def _report_rangefinder(cfg, report, orientations, beams, hits, no_return, last_
             OK,
             f"orientation {orient}: beam {tilt:.1f} deg from down (tilt_deg {m.tilt_deg:g})",
         )
+    _report_range(cfg, report, hits, no_return, last_pos)
+
+
+def _report_range(cfg, report, hits, no_return, last_pos) -> None:
+    """In the air: the range read against the altitude (the ground it implies, the reach it needs)."""
+    m = cfg.mission
     if last_pos is None or last_pos.alt < IN_AIR_ALT_M:
         report.add("range", OK, "on the ground: range against altitude not checked")
         return

@@ -222,3 +222,22 @@ def test_a_stuck_beam_writes_nothing_once_dropped_and_a_sound_one_is_untouched_b
     events = [e for _, e in est.pop_events()]
     assert any(e.startswith("rangefinder 0 dropped (stuck") for e in events), events
     assert hits_while_dropped == 0 and not est.beams[0].in_use and est.health.healthy
+
+
+def test_companion_check_reports_each_listed_rangefinder_and_one_not_heard():
+    """``companion check`` with ``sensors``: one line per id heard (no mismatch against [mission] tilt_deg),
+    a listed id never heard a warning, the range against the altitude as with one beam."""
+    from companion.check import FAIL, OK, WARN, run_check
+    from companion.link.memory import pipe_pair
+    from tests.companion.test_check_rates import CappedAutopilot, WaitingEnd
+
+    a, _ = pipe_pair()
+    ap = CappedAutopilot(a, 50.0, flavor="px4", alt=20.0, t0=5.0)  # sends id 0 only
+    b = WaitingEnd(ap)
+    a.peer, b.peer = b, a
+    cfg = load_config(None, {"link": {"sysid": 1}, "ingest": {"sensors": "0@45, 1=tf03"}})
+    report = run_check(cfg, timeout_s=5.0, sample_s=2.0, clock=lambda: ap.t, conn=b)
+    items = {i.name: i for i in report.items}
+    assert items["rangefinder 0"].status == OK and "configured @45" in items["rangefinder 0"].text
+    assert items["rangefinder 1"].status == WARN and "not heard" in items["rangefinder 1"].text
+    assert "rangefinder" not in items and items["range"].status != FAIL
