@@ -241,3 +241,17 @@ def test_companion_check_reports_each_listed_rangefinder_and_one_not_heard():
     assert items["rangefinder 0"].status == OK and "configured @45" in items["rangefinder 0"].text
     assert items["rangefinder 1"].status == WARN and "not heard" in items["rangefinder 1"].text
     assert "rangefinder" not in items and items["range"].status != FAIL
+
+
+def test_all_makes_a_beam_of_every_id_heard_each_with_its_own_health():
+    est = FusedEstimator(FilterConfig(), TerrainMap(weighted=True), None)
+    t = 0.0
+    for _ in range(50):
+        t += 0.01
+        _feed(est, t, 7, 30.0 / S45, (S45, 0.0, S45))
+        _feed(est, t, 3, 30.0, (0.0, 0.0, 1.0))
+        est.tick(t)
+    assert sorted(est.beams) == [3, 7] and est.health.healthy
+    assert est.health.reason == "rangefinders 7, 3 healthy, of 2"
+    c = est.counters
+    assert c["accepted"] == c["3.accepted"] + c["7.accepted"] and c["3.accepted"] > 40
