@@ -40,7 +40,9 @@ def test_the_fused_map_knows_more_than_either_beam_and_is_as_good_as_the_better(
 
 @pytest.mark.loopback
 @pytest.mark.parametrize("family, seed", [("dunes", 1), ("crest", 2)])
-def test_a_fused_flight_flies_as_well_as_the_45_deg_beam_alone_without_contact(tmp_path, family, seed):
+def test_a_fused_flight_flies_as_well_as_the_45_deg_beam_alone_without_contact(
+    tmp_path, caplog, family, seed
+):
     """Closed loop, 50 m: the fused flight's rms clearance error is the 45 deg beam's (the planner reads the
     ground ahead, which only that beam sees; measured within 0.1 %), no contact, no false alarm."""
     scns = {
@@ -54,11 +56,29 @@ def test_a_fused_flight_flies_as_well_as_the_45_deg_beam_alone_without_contact(t
     assert f["min_clear"] > f["floor_m"]
     events = [e["text"] for e in read_json_topic(res["fused"].companion_log, "/events")]
     assert not [e for e in events if "dropped" in e or "failsafe" in e or "sensor_lost" in e], events
+    assert not [r for r in caplog.records if "error processing" in r.getMessage()]  # no message failed
+
+
+@pytest.mark.loopback
+def test_a_fused_survey_mission_flies_its_legs_over_the_2d_map(caplog):
+    """A mission (the 2-D map, leg by leg) with both beams fused: both write the 2-D map through their
+    gates; flown to its end without contact, every message handled. (The 6-line survey of
+    tests/companion/test_survey_mission.py fused: docs/fusion.md.)"""
+    from tools.survey_flight import fly_companion, pattern_for
+
+    f = fly_companion(
+        pattern_for(2, 6.0, 12.0, 10.0, 7.0), mode="position", wind="7@270", max_s=60.0, airborne=True,
+        extra_beams=("tf03@0",), sensors="0,1=tf03",
+    )  # fmt: skip
+    t = f.metrics["total"]
+    assert f.complete and not f.crashed and f.metrics["legs"] == 4, f.status
+    assert not t["ground_contact"] and t["lowest_clearance_m"] > 8.0 and t["clearance_rms_m"] < 0.5, t
+    assert not [r for r in caplog.records if "error processing" in r.getMessage()]
 
 
 @pytest.mark.loopback
 @pytest.mark.parametrize("fault", ["dropout@24+200", "stuck@24+200"])
-def test_a_beam_failing_mid_flight_is_dropped_and_the_flight_goes_on_on_the_other(tmp_path, fault):
+def test_a_beam_failing_mid_flight_is_dropped_and_the_flight_goes_on_on_the_other(tmp_path, caplog, fault):
     """The 45 deg beam (id 0) goes silent (``dropout``: it stops sending) or freezes (``stuck``) 4 s after the
     engagement: the companion names it dropped, keeps the down beam, and flies the distance without contact
     and without a failsafe (slower: a down beam sees nothing ahead)."""
@@ -72,3 +92,4 @@ def test_a_beam_failing_mid_flight_is_dropped_and_the_flight_goes_on_on_the_othe
     assert [e for e in events if e.startswith(f"rangefinder 0 dropped ({kind}") and e.endswith("in use: 1")]
     assert not [e for e in events if "failsafe" in e or "sensor_lost" in e or "rangefinder 1 dropped" in e]
     assert "reboot" not in " ".join(events)
+    assert not [r for r in caplog.records if "error processing" in r.getMessage()]

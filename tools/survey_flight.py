@@ -14,7 +14,7 @@ its downward rangefinder; PX4's AUTO flies the altitudes above home as given), a
 
     python -m tools.survey_flight [--who companion|auto|both] [--flavor ardupilot] [--mode position]
         [--lines 6] [--spacing 10] [--length 40] [--height 10] [--speed 7] [--wind 7@270]
-        [--field hillside] [--seed 1] [--json]
+        [--field hillside] [--seed 1] [--extra-beam tf03@0 --sensors 0,1=tf03] [--json]
 """
 
 from __future__ import annotations
@@ -122,27 +122,28 @@ def pattern_for(lines: int, spacing: float, length: float, height: float, speed:
 
 
 def _sim(flavor: str, field_spec: str, wind: str, seed: int, tilt_deg: float, orientation: str, pipe_end,
-         airborne_m: float | None = None):  # fmt: skip
+         airborne_m: float | None = None, extra_beams: tuple[str, ...] = ()):  # fmt: skip
     from sitl.sim import SimConfig, Simulator
 
     air = {} if airborne_m is None else {"start_airborne": True, "start_alt_m": airborne_m}
     cfg = SimConfig(
         flavor=flavor, preset="realistic", physics="full", terrain="flat", field_spec=field_spec, wind=wind,
         seed=seed, noise="gaussian", noise_m=0.02, tilt_deg=tilt_deg, orientation=orientation, lockstep=False,
-        **air,
+        extra_beams=tuple(extra_beams), **air,
     )  # fmt: skip
     return Simulator(cfg, pipe_end if isinstance(pipe_end, list) else [pipe_end])
 
 
 def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "position",
                   field_spec: str = "hillside", wind: str = "", seed: int = 1, tilt_deg: float = 45.0,
-                  max_s: float = 400.0, airborne: bool = False,
-                  source: str = "file") -> SurveyFlight:  # fmt: skip
+                  max_s: float = 400.0, airborne: bool = False, source: str = "file",
+                  extra_beams: tuple[str, ...] = (), sensors: str | None = None) -> SurveyFlight:  # fmt: skip
     """The companion flies ``pattern`` (its items as a GCS would have planned them) from an auto take-off
     (``airborne``: from the SITL's start in the air at the pattern's height, in GUIDED / OFFBOARD, over
     home: the take-off's 8 s left out). ``source``: "file" -- the items handed over as a mission file's;
     "autopilot" -- a GCS (tools.mission.Gcs, on a second link) uploads them first, and the companion
-    downloads them (``--mission autopilot``)."""
+    downloads them (``--mission autopilot``). ``extra_beams`` (``sitl --extra-beam``) and ``sensors`` (the
+    companion's ``[ingest] sensors``, None: one beam): several rangefinders fused (docs/fusion.md)."""
     from companion.app import Companion
     from companion.config import load_config
     from companion.link.memory import pipe_pair
@@ -151,7 +152,15 @@ def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "p
     a, b = pipe_pair()
     g_a, g_b = pipe_pair()
     sim = _sim(
-        flavor, field_spec, wind, seed, tilt_deg, "custom", [a, g_a], pattern.alt_m if airborne else None
+        flavor,
+        field_spec,
+        wind,
+        seed,
+        tilt_deg,
+        "custom",
+        [a, g_a],
+        pattern.alt_m if airborne else None,
+        extra_beams,
     )
     items = lawnmower(HOME_LAT_DEG, HOME_LON_DEG, pattern)
     if source == "autopilot":  # the GCS uploads; the companion gets no items but downloads them
@@ -174,6 +183,7 @@ def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "p
         "controller": {"name": controller, "mode": mode},
         "vehicle": {"airframe": "realistic"},
         "log": {"path": ""},
+        "ingest": {"sensors": sensors},
     })  # fmt: skip
     given = items if source == "file" else None
     comp = Companion(cfg, b, log_path="", clock=lambda: sim.t, mission_items=given)
@@ -267,6 +277,8 @@ def main(argv=None) -> int:
         default="file",
         help="the companion's mission: the items as a file's, or downloaded after a GCS upload",
     )
+    ap.add_argument("--extra-beam", action="append", default=[], help="sitl --extra-beam MODEL@TILT_DEG")
+    ap.add_argument("--sensors", default=None, help="the companion's [ingest] sensors (docs/fusion.md)")
     ap.add_argument("--json", action="store_true")
     a = ap.parse_args(argv)
     try:
@@ -276,13 +288,23 @@ def main(argv=None) -> int:
 
         parse_wind(a.wind) if a.wind else None
         make_field(a.field, a.seed) if a.field else None
+        from sitl.rangefinder import parse_beam
+
+        for beam in a.extra_beam:
+            parse_beam(beam)
+        if a.sensors is not None:
+            from companion.ingest.decode import parse_sensors
+
+            parse_sensors(a.sensors)
     except (ValueError, MissionFileError) as e:
         print(f"survey_flight: {e}", file=sys.stderr)
         return 2
     out = {}
     kw = dict(flavor=a.flavor, field_spec=a.field, wind=a.wind, seed=a.seed)
     if a.who in ("companion", "both"):
-        out["companion"] = fly_companion(pattern, mode=a.mode, source=a.source, **kw)
+        out["companion"] = fly_companion(
+            pattern, mode=a.mode, source=a.source, extra_beams=tuple(a.extra_beam), sensors=a.sensors, **kw
+        )
     if a.who in ("auto", "both"):
         out["auto"] = fly_auto(pattern, **kw)
     res = {k: {"status": f.status, "complete": f.complete, **f.metrics} for k, f in out.items()}

@@ -58,7 +58,7 @@ class _Gated:
         before = getattr(m, "hits", None)
         ok = m.add_hit(*args, **kw)
         if before is not None and m.hits != before:
-            self.newest = m.newest
+            self.newest = getattr(m, "newest", None)  # the 2-D map keeps none
         return ok
 
     def add_segment(self, *args, **kw):
