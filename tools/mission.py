@@ -156,8 +156,11 @@ class Gcs:
                 return None
             self.t += self.pump()
 
-    def messages(self, mtype: str) -> list:
-        return [m for _, m in self.got if m.get_type() == mtype]
+    def messages(self, mtype: str, seen_only: bool = False) -> list:
+        """Every ``mtype`` received; ``seen_only``: only those :meth:`wait` has looked at (received before
+        the message it returned last -- the drain may already hold later ones, far later on a slow reader)."""
+        got = self.got[: self._seen] if seen_only else self.got
+        return [m for _, m in got if m.get_type() == mtype]
 
     def command(self, command: int, *p: float, timeout_s: float = 3.0):
         p = list(p) + [0.0] * (7 - len(p))
@@ -323,7 +326,7 @@ def _fly(args) -> dict:
         n, e = latlon_offset(*home, m.lat * 1e-7, m.lon * 1e-7)
         home_alt = m.relative_alt * 1e-3
         samples.append((n, e, home_alt))
-        hbs = gcs.messages("HEARTBEAT")
+        hbs = gcs.messages("HEARTBEAT", seen_only=True)  # the state at this sample, not the newest drained
         if hbs and not hbs[-1].base_mode & 128 and len(samples) > 50:
             break  # disarmed: landed after the RTL
     reached = [m.seq for m in gcs.messages("MISSION_ITEM_REACHED")]

@@ -197,7 +197,8 @@ def test_the_foxglove_layout_shows_fields_the_flight_logged(flight):
     hits = [(r["hit_s"], r["hit_h"]) for r in _rows(flight["files"], "/range") if r.get("hit_s") is not None]
     assert len(hits) > 300
     assert all(abs(h) <= 0.6 for s, h in hits if s < 48.5), [x for x in hits if x[0] < 48.5][:5]
-    assert all(abs(h - 5.0) <= 0.6 for s, h in hits if 51.5 < s < 80), [x for x in hits if x[0] > 51.5][:5]
+    top = [(s, h) for s, h in hits if 51.5 < s < 78.5]  # and 1.5 m short of the far face at 80 m
+    assert top and all(abs(h - 5.0) <= 0.6 for s, h in top), [x for x in top if abs(x[1] - 5.0) > 0.6][:5]
     assert max(s for s, _ in hits) > 70.0  # 40 m flown, the beam 40 m ahead at 40 m up
 
 

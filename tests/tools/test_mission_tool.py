@@ -60,3 +60,35 @@ def test_bad_input_is_a_one_line_error_and_exit_2(capsys, argv, needle):
     assert main(["--connect", "udpin:127.0.0.1:9", *argv]) == 2  # refused before connecting
     err = capsys.readouterr().err
     assert needle in err and err.count("\n") == 1, err
+
+
+def test_a_slow_reader_judges_the_disarm_at_the_sample_it_reads_not_at_the_newest_drained():
+    # the drain pulls in everything the socket holds: on a loaded machine the landing's disarmed HEARTBEAT
+    # arrives with many positions still unread -- judged from it, the recording stopped there and the last
+    # lines had no samples (seen in a fresh-clone make test at load 11: lines 5 and 6 empty)
+    from pymavlink.dialects.v20 import common as mav
+
+    from tools.mission import Gcs
+
+    def hb(armed: bool):
+        return mav.MAVLink_heartbeat_message(2, 3, 128 | 1 if armed else 1, 4, 4, 3)
+
+    def pos(n: int):
+        return mav.MAVLink_global_position_int_message(n, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    burst = [hb(True), pos(1), pos(2), hb(True), pos(3), pos(4), hb(False), pos(5)]
+
+    class Link:
+        def recv_msg(self):
+            return burst.pop(0) if burst else None
+
+    gcs = Gcs(Link(), pump=lambda: 0.01)
+    assert gcs.wait(("GLOBAL_POSITION_INT",), 1.0).time_boot_ms == 1
+    assert len(gcs.messages("HEARTBEAT")) == 3  # all drained at once, the disarm among them
+    assert [bool(m.base_mode & 128) for m in gcs.messages("HEARTBEAT", seen_only=True)] == [True]
+    assert gcs.wait(("GLOBAL_POSITION_INT",), 1.0).time_boot_ms == 2
+    assert gcs.wait(("GLOBAL_POSITION_INT",), 1.0).time_boot_ms == 3
+    assert [bool(m.base_mode & 128) for m in gcs.messages("HEARTBEAT", seen_only=True)] == [True, True]
+    assert gcs.wait(("GLOBAL_POSITION_INT",), 1.0).time_boot_ms == 4
+    assert gcs.wait(("GLOBAL_POSITION_INT",), 1.0).time_boot_ms == 5
+    assert not gcs.messages("HEARTBEAT", seen_only=True)[-1].base_mode & 128  # now it has landed
