@@ -223,7 +223,7 @@ class Companion:
     def _set_track(self, a: SetTrack) -> None:
         """A route's next leg: the stages fly it; the newest position and attitude are in its frame now;
         MISSION_CURRENT says the item flown to, a STATUSTEXT the leg."""
-        seeded = self.pipeline.set_track(a.track, a.length_m)
+        seeded = self.pipeline.set_track(a.track, a.length_m, a.next_heading_rad)
         ing = self.pipeline.ingest
         if self._pos is not None:
             self._pos = ing.position
@@ -580,16 +580,20 @@ class Companion:
             self._record(msg)
         else:
             x = cmd.x if cmd.x is not None else pos.x
-            self._send_position(t, float(cmd.alt), float(cmd.climb or 0.0), float(cmd.vx or 0.0), float(x))
+            yaw = self.pipeline.yaw_rad  # None: the track's heading; else a route's next leg, turning early
+            self._send_position(
+                t, float(cmd.alt), float(cmd.climb or 0.0), float(cmd.vx or 0.0), float(x), yaw=yaw
+            )
 
     def _send_position(
-        self, t: float, alt: float, climb: float, speed: float, along: float, cross: float | None = None
-    ) -> None:
+        self, t: float, alt: float, climb: float, speed: float, along: float, cross: float | None = None,
+        yaw: float | None = None,
+    ) -> None:  # fmt: skip
         """A position target at the along-track carrot on ``cross`` (None: the mission's line), in the track
-        frame: encode turns it into LOCAL_NED."""
+        frame: encode turns it into LOCAL_NED; ``yaw`` (rad from north, None: the track's heading)."""
         cross = self.mission.y_hold if cross is None else cross
         track = self.pipeline.ingest.track
-        self._record(self.link.setpoints.position(t, alt, climb, speed, along, cross, track))
+        self._record(self.link.setpoints.position(t, alt, climb, speed, along, cross, track, yaw))
 
     def _record(self, msg) -> None:
         self.counters["setpoints"] += 1

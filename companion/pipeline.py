@@ -225,6 +225,8 @@ class Pipeline:
         self.field = FieldMap(t.field_cell_m, t.field_radius_m) if self.cfg.mission.plan else None
         self._followed: tuple[float, float] | None = None  # where the field map last dropped far tiles
         self.leg_end_m: float | None = None  # s of the leg's end (a route's corner), None: a single line
+        self.next_heading_rad: float | None = None  # the next leg's heading (a route's corner ahead)
+        self.yaw_rad: float | None = None  # this cycle's yaw target: None = the track's heading
         self.estimator = TerrainEstimator(
             self.cfg.filter,
             self.terrain,
@@ -234,7 +236,9 @@ class Pipeline:
             track=self.ingest.track,
         )
 
-    def set_track(self, track: TrackFrame, length_m: float | None = None) -> int:
+    def set_track(
+        self, track: TrackFrame, length_m: float | None = None, next_heading_rad: float | None = None
+    ) -> int:
         """The one entry point to change the track (a mission's next leg): ingest decodes into ``track`` from
         now on (the newest position and attitude it holds are turned into it), the along-track map starts
         over along the new line, seeded from the 2-D map (the ground seen so far under the new line and
@@ -242,7 +246,8 @@ class Pipeline:
         planner and the controller start from the vehicle's state again (their along-track state was the
         old line's). The safety and the sensor's health carry on. ``length_m``: the leg ends there (a
         corner): the speed flown is held to what brakes to ``CORNER_SPEED_MPS`` at its end
-        (:func:`corner_speed`). Returns the cells seeded."""
+        (:func:`corner_speed`); ``next_heading_rad``: the next leg's heading, turned to before the corner in
+        position output (:meth:`_turn_early`). Returns the cells seeded."""
         import numpy as np
 
         self.ingest.set_track(track)
@@ -257,6 +262,10 @@ class Pipeline:
             seeded = self.terrain.load(i0, *self.field.band_profile(xs, ys, nx, ny, SEED_BAND_M))
         self.estimator.new_track(track)
         self.leg_end_m = length_m
+        self.next_heading_rad = next_heading_rad if length_m is not None else None
+        self.yaw_rad = None
+        if hasattr(self.planner, "margin_floor"):  # a route's leg: the altitude plan keeps the speed's margin
+            self.planner.margin_floor = length_m is not None
         self.planner.reset()
         self.controller.reset()
         self.seen = None
@@ -307,6 +316,7 @@ class Pipeline:
             vmax = corner_speed(self.leg_end_m - vs.x, CORNER_ACCEL_FRACTION * self.vehicle.max_accel_mps2)
             if fly.speed_ref > vmax:
                 fly = dataclasses.replace(fly, speed_ref=vmax)
+        self.yaw_rad = self._turn_early(vs)
         cmd = self.controller.update(t, vs, fly)
         if self.bounded and cmd.mode == CommandMode.ATTITUDE:
             v = self.vehicle
@@ -321,6 +331,40 @@ class Pipeline:
             + look
         )
         return CycleResult(fly, decision, cmd, scale, health, events)
+
+    def _turn_early(self, vs: VehicleState) -> float | None:
+        """The next leg's heading when the vehicle may face it before the corner, else None (the leg's own).
+
+        Position output only (an attitude target's pitch and roll are about its yaw), on a route's leg with a
+        leg after it, from where the slow-down to the corner begins (:func:`corner_speed` below the asked
+        speed: up to there the beam looks along the leg, as on a single line), while the beam sees ahead
+        (``self.seen`` None) and once the along-track map holds no
+        unknown cell from the vehicle to the corner and the envelope planner's stop beyond it (its reaction
+        time and stop margin at ``CORNER_SPEED_MPS``): the rest of the leg is then bounded ground the planner
+        flies without another beam, its wall (the first unknown cell) stays where it is, and the beam, turned
+        early, sweeps the next leg's first metres from short of the corner. Yawing at the corner instead, the
+        45 deg beam bounds them only from the corner itself (free space ``clearance - s`` at ``s`` along the
+        new leg), which the floor reads as ground within ``min_clearance`` of the vehicle's own height, and
+        the vehicle waited for the yaw (``TURN_ALIGN_RAD``) at each corner."""
+        if (
+            self.next_heading_rad is None
+            or self.leg_end_m is None
+            or self.seen is not None
+            or self.cfg.controller.mode != CommandMode.POSITION
+        ):
+            return None
+        to_go = self.leg_end_m - vs.x
+        if corner_speed(to_go, CORNER_ACCEL_FRACTION * self.vehicle.max_accel_mps2) >= self.ctx.speed_mps:
+            return None
+        p = self.planner
+        t_r, stop, a_brk = (getattr(p, k, None) for k in ("t_r", "stop_margin", "a_brk"))
+        if t_r is None or stop is None or not a_brk:
+            return None
+        v = CORNER_SPEED_MPS
+        beyond = v * t_r + v * v / (2.0 * a_brk) + stop
+        win = self.terrain.window(vs.x, self.leg_end_m + beyond)
+        bounded = win.known if win.free is None else (win.known | (win.free < math.inf))
+        return self.next_heading_rad if bool(bounded.all()) else None
 
     def _look_ahead_event(self, t: float, seen, x: float) -> tuple[tuple[str, str], ...]:
         """("terrain", text) once the beam has stopped or started seeing ahead (``terrain.lookahead``) for

@@ -163,10 +163,12 @@ def position_target(
     along: float,
     cross: float = 0.0,
     track: TrackFrame = NORTH,
+    yaw: float | None = None,
 ):
     """SET_POSITION_TARGET_LOCAL_NED for altitude ``alt`` (m up), climb (m/s up), ``speed`` along the track
     (m/s), at the along-track carrot ``along`` (m) on the line ``cross`` (m) of ``track``; yaw = its
-    heading. Every flavor gets the same (see the module docstring)."""
+    heading, or ``yaw`` (rad from north: a route's next leg, turning before the corner). Every flavor gets
+    the same (see the module docstring)."""
     x, y = track.point_to_ned(along, cross)
     vx, vy = track.to_ned(speed, 0.0)
     return mavlink.MAVLink_set_position_target_local_ned_message(
@@ -184,7 +186,7 @@ def position_target(
         0.0,
         0.0,
         0.0,
-        track.heading_rad,
+        track.heading_rad if yaw is None else yaw,
         0.0,
     )
 

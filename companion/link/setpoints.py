@@ -13,12 +13,12 @@ class Setpoints:
 
     def position(
         self, t: float, alt: float, climb: float, speed: float, along: float, cross: float = 0.0,
-        track: TrackFrame = NORTH,
+        track: TrackFrame = NORTH, yaw: float | None = None,
     ):  # fmt: skip
         """A position target in the track frame (see :func:`encode.position_target`)."""
         link = self.link
         msg = encode.position_target(
-            t, link.target_system, link.target_component, alt, climb, speed, along, cross, track
+            t, link.target_system, link.target_component, alt, climb, speed, along, cross, track, yaw
         )
         link.send(msg)
         return msg

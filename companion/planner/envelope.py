@@ -89,6 +89,7 @@ log = logging.getLogger(__name__)
 
 G = 9.8
 BLOCKED_MPS = 0.05  # m/s: a wall-limited speed below this is a stop (climb until the beam sees over)
+MARGIN_EPS_M = 0.05  # m: with ``margin_floor`` the QP's floor is this over floor + alt_margin_m
 
 
 @PLANNERS.register(
@@ -174,6 +175,9 @@ class EnvelopePlanner(QpPlanner):
         self.slack_s = slack_s
         self.ramp_lead_s = ramp_lead_s
         self._tk_all = np.concatenate([[0.0], self._tk])
+        # a route's legs (set by the pipeline, Pipeline.set_track): the altitude plan keeps the alt_margin_m
+        # above the floor that the speed bound asks of it (see ``plan``); off on a single line
+        self.margin_floor = False
         from scipy.ndimage import maximum_filter1d  # here, not at import (as osqp in qp)
 
         self._max_filter = maximum_filter1d
@@ -371,6 +375,13 @@ class EnvelopePlanner(QpPlanner):
             v_t, limit = min(v0, c.speed_mps), "no beam yet"
         self.last_limit = limit
         args = (limit, x, p0, v0z, a_prev, v0, s, mean, known, floor, ceil_g, wall_i, d_wall)
+        if self.margin_floor:
+            # the speed bound lets the vehicle reach a cell only at ``floor + alt_margin``; the QP's floor is
+            # raised to that (and MARGIN_EPS_M over it, so the plan's own altitude needs no climb), or a plan
+            # resting just above the floor keeps "climb" binding at the next cell for ever: after a route's
+            # corner the 45 deg beam's free-space wedge held it at 0.1-0.2 m/s for 20 s (docs/missions.md)
+            qp_floor = floor + (self.alt_margin + MARGIN_EPS_M)
+            args = (limit, x, p0, v0z, a_prev, v0, s, mean, known, qp_floor, ceil_g, wall_i, d_wall)
         y, acc, sk, d_k, known_k, self.blocked = self._alt_for(v_t, *args)
         if self.w_time is not None and v_t > 1.0 and not self.blocked:
             # the speed trade (off by default): a slower speed where the altitude plan at v_t misses the
