@@ -10,7 +10,10 @@ its downward rangefinder; PX4's AUTO flies the altitudes above home as given), a
   rms / min / max against the asked height, ground contact, cross-track rms / max, time, mean speed, the
   fraction of the samples within +-0.5 m of the asked height -- on each line's part ``trim_m`` or more from
   both ends and within half a spacing of it (the turns are the autopilot's or the companion's business).
-  A mission not flown to its end is ``failed`` with the reason.
+  A mission not flown to its end is ``failed`` with the reason. Per line also where the vehicle first flies
+  ``REACH_FRACTION`` of the asked speed along it (``reach_m`` from the line's start, None: never) and how
+  long after it left the line's first metre (``reach_s``, the turn's hold not counted): the corner's cost
+  on the line.
 
     python -m tools.survey_flight [--who companion|auto|both] [--flavor ardupilot] [--mode position]
         [--lines 6] [--spacing 10] [--length 40] [--height 10] [--speed 7] [--wind 7@270]
@@ -32,6 +35,8 @@ from tools.mission import Gcs, Pattern, lawnmower, lawnmower_pattern
 BAND_M = 0.5  # m: "within the asked height" (the spraying figure)
 CONTACT_M = 0.05  # m above the ground: a sample this low is ground contact
 TRIM_M = 5.0  # m of each line's ends left to the turns
+REACH_FRACTION = 0.95  # of the asked speed: a line's ``reach_m`` / ``reach_s``
+SPEED_WINDOW_S = 0.1  # s over which the along-track speed is taken for them
 
 
 @dataclass
@@ -55,9 +60,12 @@ def mission_metrics(samples, pattern: Pattern, asked_m: float, complete: bool = 
         length = math.hypot(ux, uy)
         ux, uy = ux / length, uy / length
         err, es, ts, ss = [], [], [], []
+        on = []  # (t, s) within half a spacing of the line, from 1 m before its start to its end
         for t, x, y, c in samples:
             s = (x - a[0]) * ux + (y - a[1]) * uy
             e = -(x - a[0]) * uy + (y - a[1]) * ux
+            if -1.0 <= s <= length and abs(e) < band:
+                on.append((t, s))
             if trim_m <= s <= length - trim_m and abs(e) < band:
                 err.append(c - asked_m)
                 es.append(e)
@@ -81,6 +89,7 @@ def mission_metrics(samples, pattern: Pattern, asked_m: float, complete: bool = 
                 "time_s": span_t,
                 "mean_speed_mps": (max(ss) - min(ss)) / span_t if span_t > 0 else 0.0,
                 "within_band": sum(abs(v) <= BAND_M for v in err) / len(err),
+                **_reach(on, REACH_FRACTION * pattern.speed_mps),
             }
         )
         all_err += err
@@ -109,6 +118,22 @@ def mission_metrics(samples, pattern: Pattern, asked_m: float, complete: bool = 
         "within_band": sum(abs(v) <= BAND_M for v in all_err) / len(all_err) if all_err else 0.0,
     }
     return {"lines": lines, "total": total, "complete": not failed, "failed": failed}
+
+
+def _reach(on, speed: float) -> dict:
+    """``reach_m``: the along-track position where the speed along the line (over ``SPEED_WINDOW_S``) first
+    reaches ``speed``; ``reach_s``: the time from the last sample before it in the line's first metre (the
+    vehicle leaving the corner) to there. None both when it never does."""
+    left_t, j = None, 0
+    for t, s in on:
+        if s < 1.0:
+            left_t = t
+        while on[j][0] < t - SPEED_WINDOW_S:
+            j += 1
+        t0, s0 = on[j]
+        if left_t is not None and t - t0 >= 0.5 * SPEED_WINDOW_S and (s - s0) / (t - t0) >= speed:
+            return {"reach_m": s, "reach_s": t - left_t}
+    return {"reach_m": None, "reach_s": None}
 
 
 def _rms(v) -> float:
