@@ -265,7 +265,12 @@ class Pipeline:
         self.next_heading_rad = next_heading_rad if length_m is not None else None
         self.yaw_rad = None
         if hasattr(self.planner, "margin_floor"):  # a route's leg: the altitude plan keeps the speed's margin
-            self.planner.margin_floor = length_m is not None
+            # position output only, where the vehicle turns before the corner (_turn_early): yawing at the
+            # corner (attitude output) the wedge of free space from the corner stands ~3 m over its own
+            # height; climbing over it at each corner ratcheted the still-air survey up to +10 m on its third
+            # line (today's creep under it stays there: docs/missions.md)
+            position = self.cfg.controller.mode == CommandMode.POSITION
+            self.planner.margin_floor = length_m is not None and position
         self.planner.reset()
         self.controller.reset()
         self.seen = None
