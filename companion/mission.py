@@ -63,8 +63,8 @@ STALE_BACKOFF_MAX = 4  # at most 2**4 x reengage_s
 # this closely (the beam looks along the leg then); yawing in place it looked aside, saw nothing of the leg,
 # and the envelope planner climbed at its limit meanwhile (5.6 m in 2.5 s on the survey flight)
 TURN_ALIGN_RAD = 0.26  # 15 deg
-# ... and until it is this close to the new leg's line and its speed across it below TURN_CROSS_MPS: turned
-# before the corner (position output, companion.pipeline.Pipeline._turn_early) it arrives at the corner
+# ... and (position output) until it is this close to the new leg's line and its speed across it below
+# TURN_CROSS_MPS: turned before the corner (companion.pipeline.Pipeline._turn_early) it arrives at the corner
 # speed across the new leg; released at once it overshot the new line by 1.4 m in the survey's crosswind and
 # flew the line 0.3 m off (the hold used to settle it while it yawed)
 TURN_CROSS_M = 0.5
@@ -423,7 +423,9 @@ class Mission:
             alt, x = self._stale_at if not self._attitude else (pos.alt, pos.x)
             return Answer(Output.HOLD_HERE, alt, x), self._flush()
         if self.turn_alt is not None and self.state == State.ENGAGED:
-            settled = abs(pos.y - self.y_hold) <= TURN_CROSS_M and abs(pos.vy) <= TURN_CROSS_MPS
+            settled = self._attitude or (  # attitude output turns at the corner, as before: no early turn
+                abs(pos.y - self.y_hold) <= TURN_CROSS_M and abs(pos.vy) <= TURN_CROSS_MPS
+            )
             if snap.yaw is not None and (abs(snap.yaw) > TURN_ALIGN_RAD or not settled):
                 return Answer(Output.HOLD_HERE, self.turn_alt, 0.0), self._flush()  # the leg's start
             self.turn_alt = None

@@ -44,9 +44,11 @@ def test_the_companion_flies_the_lawnmower_in_a_crosswind_without_contact_on_the
     t = _flown(f)
     assert f.metrics["legs"] == 2 * LINES  # the leg to the first waypoint, then waypoint to waypoint
     assert not t["ground_contact"] and t["lowest_clearance_m"] > 0.8 * HEIGHT_M
-    # the bar in wind: cross-track rms <= 0.5 m; measured 0.078 m (max 0.155 m)
+    # the bar in wind: cross-track rms <= 0.5 m; measured 0.069 m (max 0.148 m; 0.078 / 0.155 m
+    # before the corner fix of docs/missions.md)
     assert t["cross_track_rms_m"] <= 0.5 and t["cross_track_max_m"] < 0.5, t
-    # every line within 1 m of the asked height; measured clearance error -0.59..+0.06 m, rms 0.294 m
+    # every line within 1 m of the asked height; measured clearance error -0.39..+0.20 m,
+    # rms 0.150 m (-0.59..+0.06 m, 0.294 m before the corner fix)
     for line in f.metrics["lines"]:
         assert line["clearance_err_min_m"] > -1.0 and line["clearance_err_max_m"] < 1.0, line
     assert t["clearance_rms_m"] < 0.5 and t["within_band"] > 0.8, t
@@ -60,7 +62,8 @@ def test_the_companion_downloads_the_uploaded_mission_and_holds_the_line_to_auto
     assert f.metrics["downloaded"] and f.metrics["legs"] == 2 * LINES
     t = _flown(f)
     assert not t["ground_contact"]
-    # ArduCopter AUTO's own level (0.01-0.08 m on the real one); measured 0.071 m (max 0.155 m)
+    # ArduCopter AUTO's own level (0.01-0.08 m on the real one); measured 0.071 m (max 0.155 m) before the
+    # corner fix
     assert t["cross_track_rms_m"] <= 0.1, t
 
 
@@ -71,10 +74,11 @@ def test_the_companion_against_autos_terrain_following_on_the_same_mission():
     ratio = c["clearance_rms_m"] / a["clearance_rms_m"]
     cr, ar = c["clearance_rms_m"], a["clearance_rms_m"]
     print(f"clearance rms companion / AUTO: {ratio:.3f} ({cr:.3f} / {ar:.3f} m)")
-    # the number the docs report (docs/missions.md); not yet the issue's <= 0.5: both follow the hillside
-    # along its contour, where a downward rangefinder is at its best -- measured 0.930 (0.294 / 0.317 m)
+    # the number the docs report (docs/missions.md): both follow the hillside along its contour, where a
+    # downward rangefinder is at its best -- measured 0.930 (0.294 / 0.317 m) before the corner fix, 0.47
+    # (0.150 / 0.317 m) since
     assert 0.3 < ratio < 1.3, ratio
-    # the companion's line is held tighter than AUTO's in the crosswind (measured 0.078 m vs 0.160 m)
+    # the companion's line is held tighter than AUTO's in the crosswind (measured 0.069 m vs 0.160 m)
     assert c["cross_track_rms_m"] < a["cross_track_rms_m"]
 
 
