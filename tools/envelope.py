@@ -3,6 +3,7 @@
     python -m tools.envelope                 # the full grid -> docs/envelope.md + docs/envelope/*.png
     python -m tools.envelope --quick         # a small grid -> out/envelope/ (never the committed docs)
     python -m tools.envelope --dask tcp://scheduler:8786
+    python -m tools.envelope --families-only # the random families' section of docs/envelope.md, in place
 
 Grid: every preset (``sitl --list-presets``) x clearance 3, 5, 10, 20, 40 m x speed 5, 10, 15 m/s x terrain
 (every built-in profile but ``random``, a building with vertical faces, ``random`` seeds 0-4), each flown by
@@ -21,6 +22,14 @@ flights + 12 oracles gave, in CPU time, about 5.8 s per ``envelope`` flight (the
 and long), 0.7 s per ``gaussian`` flight, 0.36 s per oracle. ``--presets thesis realistic hexa_spray
 quad_fast`` (``thesis_table31`` is ``thesis`` at 1.2 kg) costs a fifth less. ``--render-only`` re-renders
 the report from the last run's rows.
+
+The random families (``sitl/terrain/families.py``: take-off on a slope, in a hollow, under a crest, beside a
+wall, on dunes; no flat lead-in) get their own section: every family x seeds 0-4 at 40 m and 10 m/s, every
+preset, both methods, each flight with its two oracles, per family the median and worst ratio; a flight
+that failed (not completed, ground contact, cruise below 95 % of the asked speed, a verdict failure) counts
+as worse than any ratio (``flight_failure``). The full run writes it too; ``--families-only`` flies just
+those flights and rewrites only the text between ``FAMILIES_BEGIN`` and ``FAMILIES_END`` in
+docs/envelope.md (with ``--render-only``: from the last such run's rows, flying nothing).
 """
 
 from __future__ import annotations
@@ -51,6 +60,13 @@ DISTANCE_M = 110.0
 TILT_DEG = 45.0
 W_TIME = 1.0  # m^2 per s, the oracle's time weight
 ORACLE_DT = 0.05
+# the random families' section: every family x these seeds at the thesis scenario, the aim on the ratio
+FAMILY_SEEDS = (0, 1, 2, 3, 4)
+FAMILY_CLEARANCE_M = 40.0
+FAMILY_SPEED_MPS = 10.0
+FAMILY_AIM = 1.5  # issue 20: at most 1.5 x the oracle on every family
+FAMILIES_BEGIN = "<!-- families:begin (python -m tools.envelope --families-only rewrites to families:end) -->"
+FAMILIES_END = "<!-- families:end -->"
 BUILDING = "building"
 # a 12 m building, 30 m deep, with vertical faces, after 50 m of flat ground
 BUILDING_PROFILE = ((0.0, 0.0), (50.0, 0.0), (50.0, 12.0), (80.0, 12.0), (80.0, 0.0), (400.0, 0.0))
@@ -68,6 +84,39 @@ def builtin_terrains() -> list[str]:
     return [n for n, p in PROFILES.items() if n != "random" and p.family is None]  # not the seeded families
 
 
+def family_names() -> list[str]:
+    """The seeded random terrain families (``sitl/terrain/families.py``), in the registry's order."""
+    from sitl.terrain import PROFILES
+
+    return [n for n, p in PROFILES.items() if p.family is not None]
+
+
+def family_grid(
+    preset_names: Sequence[str],
+    families: Sequence[str] | None = None,
+    seeds: Sequence[int] = FAMILY_SEEDS,
+    methods=(BEST, THESIS),
+) -> list[Scenario]:
+    """Every family x seed x preset x method at the thesis scenario (40 m, 10 m/s), as the grid flies."""
+    base = Scenario(
+        start="hover",
+        log_messages=False,
+        write_companion_log=False,
+        truth_rate_hz=50.0,
+        distance_m=DISTANCE_M,
+        tilt_deg=TILT_DEG,
+        clearance_m=FAMILY_CLEARANCE_M,
+        speed_mps=FAMILY_SPEED_MPS,
+    )
+    return [
+        dataclasses.replace(base, preset=p, terrain=f, seed=seed, planner=pl, controller=ct)
+        for f in (family_names() if families is None else families)
+        for seed in seeds
+        for p in preset_names
+        for pl, ct in methods
+    ]
+
+
 def write_building(folder: Path) -> str:
     """The building as a ``file:`` terrain CSV in ``folder``; returns the terrain spec."""
     folder.mkdir(parents=True, exist_ok=True)
@@ -79,7 +128,9 @@ def write_building(folder: Path) -> str:
 def terrain_label(scn: Scenario) -> str:
     if scn.terrain.startswith("file:"):
         return Path(scn.terrain[5:]).stem
-    return f"random{scn.seed}" if scn.terrain == "random" else scn.terrain
+    if scn.terrain == "random" or scn.terrain in family_names():
+        return f"{scn.terrain}{scn.seed}"
+    return scn.terrain
 
 
 def grid(
@@ -293,8 +344,19 @@ def thesis_scenario(rows: Sequence[dict], preset: str) -> list[dict]:
     ]  # fmt: skip
 
 
-def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str, str]) -> str:
+def markdown(
+    rows: Sequence[dict],
+    wall_s: float,
+    command: str,
+    plots: dict[str, str],
+    families: tuple[float, str] | None = None,
+) -> str:
+    """The report; the random families' rows (``family`` set) go to their own section (between
+    ``FAMILIES_BEGIN`` / ``FAMILIES_END``; ``families`` = its wall time and command, default the run's),
+    not into the grid's tables."""
     best, thesis = "+".join(BEST), "+".join(THESIS)
+    fam_rows = [r for r in rows if r.get("family")]
+    rows = [r for r in rows if not r.get("family")]
     lines = [
         "# The envelope: every airframe, clearance, speed and terrain",
         "",
@@ -364,6 +426,9 @@ def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str,
         "without it). The target is ×or <= 1.25.",
         "",
     ]
+    if fam_rows:
+        fw, fc = families if families is not None else (wall_s, command)
+        lines += [FAMILIES_BEGIN, families_markdown(fam_rows, fw, fc).rstrip(), FAMILIES_END, ""]
     for p in ps:
         lines += [f"## {p}", ""]
         if p in plots:
@@ -396,6 +461,190 @@ def markdown(rows: Sequence[dict], wall_s: float, command: str, plots: dict[str,
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines) + "\n"
+
+
+def flight_failure(r: dict) -> str:
+    """Why a flight of the families' table failed ('' if it did not): a flight that raised, touched the
+    ground, did not fly the asked distance, cruised below 95 % of the asked speed (``at_speed``; 0: never
+    reached it), failed the verdict (below the floor, too high) or has no oracle to compare with. A failed
+    flight counts as worse than any ratio: its rms, however low, is not what was asked."""
+    if r.get("error"):
+        return "error"
+    if r["contact"]:
+        return "ground contact"
+    if not r["completed"]:
+        return f"not completed ({_fmt(r.get('flown_m'), 0)} m)"
+    if not at_speed(r):
+        return f"slow (cruise {_fmt(r.get('cruise_speed'), 1)} of {r['speed_mps']:g} m/s)"
+    if r.get("failure"):
+        return r["failure"].split(":")[0]
+    if not math.isfinite(r.get("ratio", math.nan)):
+        return "no oracle"
+    return ""
+
+
+def _judged(rs: Sequence[dict], key: str) -> np.ndarray:
+    """The rows' ``key`` ratios, a failed flight (``flight_failure``) as +inf: worse than any ratio."""
+    return np.array([math.inf if flight_failure(r) else r[key] for r in rs], dtype=float)
+
+
+def family_summary(rows: Sequence[dict]) -> list[dict]:
+    """Per family x preset x method of the families' rows: flights, completed, at speed, contacts, failed,
+    min clearance, the median and worst ``ratio`` (×or) and ``ratio_free`` (×free) with failed flights as
+    +inf, the worst ratio of the flights that did not fail, and whether the aim (every flight flown as
+    asked, worst ×or <= ``FAMILY_AIM``) is met."""
+    fam_rows = [r for r in rows if r.get("family")]
+    order = {f: i for i, f in enumerate(family_names())}
+    keys = sorted(
+        {(r["family"], r["preset"], r["method"]) for r in fam_rows}, key=lambda k: (order.get(k[0], 99), k)
+    )
+    out = []
+    for fam, preset, method in keys:
+        rs = [r for r in fam_rows if (r["family"], r["preset"], r["method"]) == (fam, preset, method)]
+        ok = [r for r in rs if not r.get("error")]
+        failed = [r for r in rs if flight_failure(r)]
+        ratio, free = _judged(rs, "ratio"), _judged(rs, "ratio_free")
+        passed = [r["ratio"] for r in rs if not flight_failure(r)]
+        worst = float(ratio.max())
+        out.append(
+            {
+                "family": fam, "preset": preset, "method": method, "flights": len(rs),
+                "seeds": sorted(r["seed"] for r in rs),
+                "completed": sum(1 for r in ok if r["completed"]),
+                "at_speed": sum(1 for r in ok if at_speed(r)),
+                "contacts": sum(1 for r in ok if r["contact"]),
+                "failed": len(failed),
+                "failures": sorted({flight_failure(r).split(" (")[0] for r in failed}),
+                "min_clear": min((r["min_clear"] for r in ok), default=math.nan),
+                "ratio_median": float(np.median(ratio)), "ratio_worst": worst,
+                "free_median": float(np.median(free)), "free_worst": float(free.max()),
+                "ratio_worst_passed": max(passed, default=math.nan),
+                "meets": not failed and worst <= FAMILY_AIM,
+            }
+        )  # fmt: skip
+    return out
+
+
+def _ratio_cell(v: float) -> str:
+    return "**fail**" if v == math.inf else _fmt(v)
+
+
+def families_markdown(rows: Sequence[dict], wall_s: float, command: str) -> str:
+    """The random families' section of docs/envelope.md (without its markers)."""
+    from sitl.terrain.families import FAMILIES
+
+    best, thesis = "+".join(BEST), "+".join(THESIS)
+    fam_rows = [r for r in rows if r.get("family")]
+    summ = family_summary(fam_rows)
+    fams = [f for f in family_names() if any(s["family"] == f for s in summ)]
+    ps = sorted({r["preset"] for r in fam_rows})
+    seeds = sorted({r["seed"] for r in fam_rows})
+    lines = [
+        f"## The random families ({FAMILY_CLEARANCE_M:g} m, {FAMILY_SPEED_MPS:g} m/s): ratio to the oracle",
+        "",
+        f"Regenerated by `{command}`: {wall_s / 60:.1f} min wall for this section ({len(fam_rows)} flights + "
+        "their oracles). On its own: `python -m tools.envelope --families-only --jobs 2` rewrites just this "
+        "section in place (the full run writes it too). Every family of `sitl/terrain/families.py` "
+        f"(no flat lead-in: the feature is at the take-off spot) x seeds {', '.join(map(str, seeds))} "
+        "(`--terrain NAME --seed N`; the seed also seeds the noise) x every preset, at "
+        f"{FAMILY_CLEARANCE_M:g} m and {FAMILY_SPEED_MPS:g} m/s, flown as the grid above (hover start, "
+        f"{TILT_DEG:g}° beam, {DISTANCE_M:g} m asked) by the best method `{best}` and the thesis method "
+        f"`{thesis}`, each against the same oracles (×or: within the bounded-authority band; ×free: "
+        f"without it). The aim (issue 20): ×or at most {FAMILY_AIM:g} on every family.",
+        "",
+        "A flight *fails* when it raised, touched the ground, did not fly the asked distance, cruised below "
+        "95 % of the asked speed (cruise 0: never reached it), failed the verdict (below the floor, too "
+        "high) or has no oracle; a failed flight counts as worse than any ratio (**fail**) in the median "
+        "and the worst, whatever its rms, and a family meets the aim only when none of its flights failed "
+        f"and its worst ×or is at most {FAMILY_AIM:g}.",
+        "",
+        "| family | what |",
+        "|---|---|",
+        *[f"| {f} | {FAMILIES[f][1]} |" for f in fams],
+        "",
+    ]
+    for method in (best, thesis):
+        ms = [s for s in summ if s["method"] == method]
+        if not ms:
+            continue
+        meets = [f for f in fams if all(s["meets"] for s in ms if s["family"] == f)]
+        misses = [f for f in fams if f not in meets]
+
+        def _why(f: str, ms=ms) -> str:
+            parts = []
+            for s in (s for s in ms if s["family"] == f and not s["meets"]):
+                w = f"worst ×or {_fmt(s['ratio_worst'])}" if not s["failed"] else (
+                    f"{s['failed']}/{s['flights']} failed ({', '.join(s['failures'])}), worst ×or of the "
+                    f"rest {_fmt(s['ratio_worst_passed'])}"
+                )  # fmt: skip
+                parts.append(f"{s['preset']}: median ×or {_ratio_cell(s['ratio_median'])}, {w}")
+            return f"**{f}** ({'; '.join(parts)})"
+
+        lines += [
+            f"**{method}** meets the {FAMILY_AIM:g} x aim on every preset on: "
+            + (", ".join(meets) if meets else "no family")
+            + ". Not on: " + ("; ".join(_why(f) for f in misses) if misses else "none") + ".",
+            "",
+        ]  # fmt: skip
+    lines += [
+        "| family | preset | method | flights | completed | at ≥95 % speed | contacts | failed | "
+        "min clearance [m] | median ×or | worst ×or | median ×free | worst ×free | ≤ 1.5 × |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for s in summ:
+        lines.append(
+            f"| {s['family']} | {s['preset']} | {s['method']} | {s['flights']} | {s['completed']} | "
+            f"{s['at_speed']} | {s['contacts']} | {s['failed']} | {_fmt(s['min_clear'])} | "
+            f"{_ratio_cell(s['ratio_median'])} | {_ratio_cell(s['ratio_worst'])} | "
+            f"{_ratio_cell(s['free_median'])} | {_ratio_cell(s['free_worst'])} | "
+            f"{'yes' if s['meets'] else '**no**'} |"
+        )
+    lines += [
+        "",
+        f"### Every flight of `{best}`",
+        "",
+        "Cells: ×or (flown rms / the oracle's within the band, m); ×free; a failed flight starts with "
+        "**FAIL** and its reason.",
+        "",
+        "| terrain | " + " | ".join(ps) + " |",
+        "|---|" + "---|" * len(ps),
+    ]
+    by = {(r["terrain_label"], r["preset"]): r for r in fam_rows if r["method"] == best}
+    labels = sorted({(fams.index(r["family"]), r["seed"], r["terrain_label"]) for r in fam_rows})
+    for *_, t in labels:
+        cells = []
+        for p in ps:
+            r = by.get((t, p))
+            if r is None:
+                cells.append("-")
+                continue
+            why = flight_failure(r)
+            cell = "" if r.get("error") else (
+                f"{_fmt(r['ratio'])} ({_fmt(r['rms_err'])} / {_fmt(r['oracle_rms'])}); "
+                f"×free {_fmt(r.get('ratio_free'))}; min {_fmt(r['min_clear'], 1)}"
+            )  # fmt: skip
+            cells.append(f"**FAIL** {why}; {cell}" if why else cell)
+        lines.append(f"| {t} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def replace_section(text: str, section: str) -> str:
+    """``text`` with the families' section (between ``FAMILIES_BEGIN`` and ``FAMILIES_END``) replaced by
+    ``section``; without the markers, inserted before the first ``## `` heading after the thesis scenario's
+    (or at the end)."""
+    block = f"{FAMILIES_BEGIN}\n{section.rstrip()}\n{FAMILIES_END}\n"
+    i = text.find(FAMILIES_BEGIN)
+    if i >= 0:
+        j = text.find(FAMILIES_END, i)
+        if j < 0:
+            raise ValueError(f"{FAMILIES_BEGIN!r} without {FAMILIES_END!r}")
+        j += len(FAMILIES_END)
+        return text[:i] + block + text[j:].removeprefix("\n")
+    k = text.find("\n## The thesis scenario")
+    k = text.find("\n## ", k + 1) if k >= 0 else -1
+    if k < 0:
+        return text.rstrip("\n") + "\n\n" + block
+    return text[: k + 1] + block + "\n" + text[k + 1 :]
 
 
 def plot_preset(rows: Sequence[dict], preset: str, path: Path) -> None:
@@ -453,9 +702,11 @@ def run(
     keys += [_oracle_key(s, None) for s in scenarios]
     orc = oracles(keys, jobs, dask)
     applies = {}
+    fams = set(family_names())
     for scn, band, r in zip(scenarios, band_of, rows, strict=True):
         r["method"] = f"{scn.planner}+{scn.controller}"
         r["terrain_label"] = terrain_label(scn)
+        r["family"] = scn.terrain if scn.terrain in fams else ""
         r["band"] = band
         r.update(orc[_oracle_key(scn, band)])
         r["oracle_free_rms"] = orc[_oracle_key(scn, None)]["oracle_rms"]
@@ -483,10 +734,23 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--terrains", nargs="*", default=None, help="built-in terrains (default: all but random)")
     p.add_argument("--seeds", nargs="*", type=int, default=None, help="random terrain seeds (default 0-4)")
     p.add_argument("--no-building", action="store_true", help="leave out the building")
+    p.add_argument(
+        "--families-only", action="store_true",
+        help="fly only the random families (40 m, 10 m/s) and rewrite only their section of "
+        "<out>/envelope.md in place",
+    )  # fmt: skip
+    p.add_argument(
+        "--families", nargs="*", default=None,
+        help="random terrain families (default: all; with --quick: none unless named)",
+    )  # fmt: skip
+    p.add_argument(
+        "--family-seeds", nargs="*", type=int, default=None, help="the families' seeds (default 0-4)"
+    )
     p.add_argument("--no-progress", action="store_true")
     p.add_argument(
         "--render-only", action="store_true",
-        help="re-render the report from the last run's rows (out/envelope/envelope.json), flying nothing",
+        help="re-render the report from the last run's rows (out/envelope/envelope.json, families.json), "
+        "flying nothing",
     )  # fmt: skip
     a = p.parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
@@ -495,22 +759,43 @@ def main(argv: list[str] | None = None) -> int:
         unknown = sorted(set(names) - set(presets()))
         if unknown:
             raise ValueError(f"unknown preset {unknown[0]!r}; choose from {', '.join(presets())}")
+        fams = family_names() if a.families is None else a.families
+        unknown = sorted(set(fams) - set(family_names()))
+        if unknown:
+            raise ValueError(f"unknown family {unknown[0]!r}; choose from {', '.join(family_names())}")
+        if a.families_only and not fams:
+            raise ValueError("--families-only with no family")
     except ValueError as e:
         print(f"tools.envelope: error: {e}", file=sys.stderr)
         return 2
+    fam_seeds = FAMILY_SEEDS if a.family_seeds is None else tuple(a.family_seeds)
+    if a.quick and a.families is None:
+        fams = []  # the quick grid flies no family unless named
     out = Path(a.out) if a.out else (Path("out/envelope") if a.quick else Path("docs"))
     if a.quick and out.resolve().is_relative_to(Path("docs").resolve()):
         print("tools.envelope: error: --quick never writes into docs/ (use --out out/...)", file=sys.stderr)
         return 2
     work = Path("out/envelope") if not a.quick else out
+    cmd = ("python -m tools.envelope " + " ".join(argv if argv is not None else sys.argv[1:])).strip()
     if a.render_only:
         try:
+            fam_meta, fam_rows = _load_families(work)
+            if a.families_only:
+                if fam_meta is None:
+                    raise OSError(f"no {work / 'families.json'}")
+                return _families_report(fam_rows, fam_meta["wall_s"], fam_meta["command"], out)
             meta = json.loads((work / "envelope-run.json").read_text())
             rows = json.loads((work / "envelope.json").read_text())
         except (OSError, ValueError) as e:
             print(f"tools.envelope: error: --render-only: no recorded run in {work}: {e}", file=sys.stderr)
             return 2
-        return _report(rows, meta["wall_s"], meta["command"], out)
+        fam = (fam_meta["wall_s"], fam_meta["command"]) if fam_meta else None
+        return _report([*rows, *fam_rows], meta["wall_s"], meta["command"], out, fam)
+    if a.families_only:
+        fam_rows, fam_wall = run_families(
+            names, fams, fam_seeds, work, a.jobs, a.dask, not a.no_progress, cmd
+        )
+        return _families_report(fam_rows, fam_wall, cmd, out)
     building = write_building(work / "terrains")
     if a.quick:
         scns = grid(building, names[:2] if not a.presets else names, (5.0, 40.0), (10.0,), ("step",), (1,))
@@ -521,30 +806,91 @@ def main(argv: list[str] | None = None) -> int:
     scns += [s for s in grid(building, names, (40.0,), (10.0,), None, (), (BEST,), False) if s not in scns]
     t0 = time.perf_counter()
     rows = run(scns, work, a.jobs, a.dask, progress=not a.no_progress)
-    wall = time.perf_counter() - t0
     from tools.sweep import write_rows
 
     write_rows(rows, json_path=work / "envelope.json")
-    cmd = "python -m tools.envelope " + " ".join(argv if argv is not None else sys.argv[1:])
-    (work / "envelope-run.json").write_text(json.dumps({"wall_s": wall, "command": cmd.strip()}) + "\n")
-    return _report(rows, wall, cmd.strip(), out)
+    fam_rows, fam_wall = (
+        run_families(names, fams, fam_seeds, work, a.jobs, a.dask, not a.no_progress, cmd)
+        if fams
+        else ([], 0.0)
+    )
+    wall = time.perf_counter() - t0
+    (work / "envelope-run.json").write_text(json.dumps({"wall_s": wall, "command": cmd}) + "\n")
+    return _report([*rows, *fam_rows], wall, cmd, out, (fam_wall, cmd) if fam_rows else None)
 
 
-def _report(rows: list[dict], wall: float, cmd: str, out: Path) -> int:
+def run_families(
+    preset_names: Sequence[str],
+    families: Sequence[str],
+    seeds: Sequence[int],
+    work: Path,
+    jobs: int | None,
+    dask,
+    progress: bool,
+    command: str,
+) -> tuple[list[dict], float]:
+    """Fly the random families' grid (``family_grid``, both methods) with their oracles; the rows and the
+    wall time, recorded in ``work``/families.json and families-run.json (for ``--render-only``)."""
+    from tools.sweep import write_rows
+
+    t0 = time.perf_counter()
+    rows = run(family_grid(preset_names, families, seeds), work, jobs, dask, progress=progress)
+    wall = time.perf_counter() - t0
+    write_rows(rows, json_path=work / "families.json")
+    (work / "families-run.json").write_text(json.dumps({"wall_s": wall, "command": command}) + "\n")
+    return rows, wall
+
+
+def _load_families(work: Path) -> tuple[dict | None, list[dict]]:
+    if not (work / "families.json").exists():
+        return None, []
+    meta = json.loads((work / "families-run.json").read_text())
+    return meta, json.loads((work / "families.json").read_text())
+
+
+def _families_report(rows: list[dict], wall: float, cmd: str, out: Path) -> int:
+    """Rewrite only the families' section of ``out``/envelope.md (created if missing); summary on stdout."""
+    md = out / "envelope.md"
+    text = md.read_text() if md.exists() else "# The envelope: every airframe, clearance, speed and terrain\n"
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        md.write_text(replace_section(text, families_markdown(rows, wall, cmd)))
+    except ValueError as e:
+        print(f"tools.envelope: error: {md}: {e}", file=sys.stderr)
+        return 2
+    _print_families(rows)
+    print(f"{len(rows)} flights in {wall:.0f} s -> {md} (the families' section)", file=sys.stderr)
+    return 0
+
+
+def _print_families(rows: Sequence[dict]) -> None:
+    for s in family_summary(rows):
+        print(
+            f"{s['family']:>14} {s['preset']:>14} {s['method']:>14}: {s['failed']}/{s['flights']} failed "
+            f"({', '.join(s['failures']) or '-'}), contacts {s['contacts']}, min clearance "
+            f"{s['min_clear']:.2f} m, x oracle median {_ratio_cell(s['ratio_median'])} worst "
+            f"{_ratio_cell(s['ratio_worst'])}, aim {FAMILY_AIM:g} {'met' if s['meets'] else 'NOT met'}"
+        )
+
+
+def _report(
+    rows: list[dict], wall: float, cmd: str, out: Path, families: tuple[float, str] | None = None
+) -> int:
     """docs/envelope.md (or ``out``) and the plots from the rows; the summary on stdout."""
     plots = {}
     name = "envelope"
-    for pr in sorted({r["preset"] for r in rows}):
+    grid_rows = [r for r in rows if not r.get("family")]
+    for pr in sorted({r["preset"] for r in grid_rows}):
         rel = f"{name}/{pr}.png"
         try:
-            plot_preset(rows, pr, out / rel)
+            plot_preset(grid_rows, pr, out / rel)
             plots[pr] = rel
         except ImportError:
             log.warning("no matplotlib: no plots")
-    md = markdown(rows, wall, cmd, plots)
+    md = markdown(rows, wall, cmd, plots, families)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{name}.md").write_text(md)
-    for s in summarize(rows):
+    for s in summarize(grid_rows):
         print(
             f"{s['preset']:>14} {s['method']:>16}: {s['completed']}/{s['flights']} completed, "
             f"{s['as_asked']} flown as asked (below floor {s['below_floor']}, too high {s['too_high']}, "
@@ -552,6 +898,7 @@ def _report(rows: list[dict], wall: float, cmd: str, out: Path) -> int:
             f"({s['contacts_applies']} where it applies), min clearance {s['min_clear']:.2f} m, "
             f"median x oracle {s['ratio_median']:.2f}"
         )
+    _print_families(rows)
     print(f"{len(rows)} flights in {wall:.0f} s -> {out / (name + '.md')}", file=sys.stderr)
     return 0
 
