@@ -647,6 +647,54 @@ def replace_section(text: str, section: str) -> str:
     return text[: k + 1] + block + "\n" + text[k + 1 :]
 
 
+SEGMENTS_M = (0.0, 20.0, 40.0, 70.0, DISTANCE_M)  # along-track pieces of ``explain_flight``
+
+
+def explain_flight(scn: Scenario, out_dir: str, edges: Sequence[float] = SEGMENTS_M) -> dict:
+    """Where one flight's clearance error is, beside its oracle's (with the band): the flight is flown again
+    (best method unless ``scn`` says otherwise) with its truth log, and per along-track piece ``edges``
+    (the first 40 m at 40 m are the ground a 45 deg beam never saw from the start) the share of the squared
+    error, its rms and max, the mean speed there; the oracle's rms, max and mean speed on the same piece."""
+    from companion.log.reader import read_json_topic
+    from tools.fly import fly
+    from tools.oracle import oracle
+
+    res = fly(scn, out_dir=out_dir, until="holding")
+    rows = read_json_topic(res.truth_log, "/truth")
+    for p in (res.truth_log, res.companion_log):
+        Path(p).unlink(missing_ok=True)
+    x, c, vx = (np.array([r[k] for r in rows], dtype=float) for k in ("x", "clearance", "vx"))
+    sel = (x >= edges[0]) & (x <= edges[-1])
+    x, e, vx = x[sel], c[sel] - scn.clearance_m, vx[sel]
+    o = oracle(
+        scn.terrain, scn.preset, scn.clearance_m, scn.speed_mps, scn.distance_m, dt=ORACLE_DT, seed=scn.seed,
+        limits=True, speed_free=True, w_time=W_TIME, betas=(0.0, 0.3, 0.6), eps=1e-5, v0_mps=0.0,
+        band=scenario_band(scn),
+    )  # fmt: skip
+    oe = o.alt - o.terrain - scn.clearance_m
+    ov = np.gradient(o.x, o.t)
+    pieces = []
+    for i, (a, b) in enumerate(zip(edges, edges[1:], strict=False)):
+        last = i == len(edges) - 2
+        m = (x >= a) & ((x <= b) if last else (x < b))
+        mo = (o.x >= a) & ((o.x <= b) if last else (o.x < b))
+        pieces.append(
+            {
+                "from_m": a, "to_m": b, "share": float(np.sum(e[m] ** 2) / np.sum(e**2)),
+                "rms": float(np.sqrt(np.mean(e[m] ** 2))), "max": float(np.abs(e[m]).max()),
+                "v": float(np.mean(vx[m])), "oracle_rms": float(np.sqrt(np.mean(oe[mo] ** 2))),
+                "oracle_max": float(np.abs(oe[mo]).max()), "oracle_v": float(np.mean(ov[mo])),
+            }
+        )  # fmt: skip
+    m = res.metrics
+    return {
+        "rms_err": float(np.sqrt(np.mean(e**2))), "metrics_rms": m["rms_err"], "oracle_rms": o.rms_err,
+        "mean_speed": m["mean_speed_mps"], "cruise_speed": m["cruise_speed_mps"],
+        "oracle_mean_speed": float((o.x[-1] - o.x[0]) / o.t[-1]), "failure": m["failure"] or "",
+        "pieces": pieces,
+    }  # fmt: skip
+
+
 def plot_preset(rows: Sequence[dict], preset: str, path: Path) -> None:
     """Clearance vs speed per method, coloured by the minimum clearance over every terrain (thesis-style)."""
     import matplotlib
@@ -746,6 +794,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--family-seeds", nargs="*", type=int, default=None, help="the families' seeds (default 0-4)"
     )
+    p.add_argument(
+        "--explain", nargs=2, metavar=("TERRAIN", "SEED"), default=None,
+        help="fly one flight of the families' scenario (40 m, 10 m/s, the first --presets, best method) "
+        "and print where its error is beside its oracle's, per along-track piece",
+    )  # fmt: skip
     p.add_argument("--no-progress", action="store_true")
     p.add_argument(
         "--render-only", action="store_true",
@@ -769,6 +822,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"tools.envelope: error: {e}", file=sys.stderr)
         return 2
     fam_seeds = FAMILY_SEEDS if a.family_seeds is None else tuple(a.family_seeds)
+    if a.explain:
+        return _explain(a.explain, names[0])
     if a.quick and a.families is None:
         fams = []  # the quick grid flies no family unless named
     out = Path(a.out) if a.out else (Path("out/envelope") if a.quick else Path("docs"))
@@ -817,6 +872,34 @@ def main(argv: list[str] | None = None) -> int:
     wall = time.perf_counter() - t0
     (work / "envelope-run.json").write_text(json.dumps({"wall_s": wall, "command": cmd}) + "\n")
     return _report([*rows, *fam_rows], wall, cmd, out, (fam_wall, cmd) if fam_rows else None)
+
+
+def _explain(arg: Sequence[str], preset: str) -> int:
+    from sitl.terrain import PROFILES
+
+    name, seed = arg
+    if name not in PROFILES or not seed.lstrip("-").isdigit():
+        print(
+            f"tools.envelope: error: --explain {name} {seed}: a terrain of {', '.join(PROFILES)} and an "
+            "integer seed",
+            file=sys.stderr,
+        )
+        return 2
+    base = family_grid([preset], [family_names()[0]], (0,), (BEST,))[0]
+    scn = dataclasses.replace(base, terrain=name, seed=int(seed))
+    r = explain_flight(scn, "out/envelope/explain")
+    print(
+        f"{name}{seed} {preset} {'+'.join(BEST)}: rms {r['rms_err']:.3f} m, oracle {r['oracle_rms']:.3f} m, "
+        f"x{r['rms_err'] / r['oracle_rms']:.2f}; mean speed {r['mean_speed']:.2f} m/s (cruise "
+        f"{r['cruise_speed']:.2f}), oracle's {r['oracle_mean_speed']:.2f}; failure: {r['failure'] or '-'}"
+    )
+    for q in r["pieces"]:
+        print(
+            f"  x {q['from_m']:5.1f}-{q['to_m']:5.1f} m: {100 * q['share']:3.0f} % of the squared error, rms "
+            f"{q['rms']:.2f} m (max {q['max']:.2f}) at {q['v']:.1f} m/s; oracle rms {q['oracle_rms']:.2f} m "
+            f"(max {q['oracle_max']:.2f}) at {q['oracle_v']:.1f} m/s"
+        )
+    return 0
 
 
 def run_families(

@@ -141,3 +141,17 @@ def test_bad_family_arguments_are_one_line_errors(capsys):
     err = capsys.readouterr().err
     assert err.startswith("tools.envelope: error: unknown family 'no_such_family'") and err.count("\n") == 1
     assert env.main(["--families-only", "--families"]) == 2
+
+
+def test_explain_splits_the_error_along_the_track_and_adds_up(tmp_path):
+    scn = env.family_grid(["thesis"], ["hollow"], (0,), (env.BEST,))[0]
+    r = env.explain_flight(scn, str(tmp_path))
+    q = r["pieces"]
+    assert [(p["from_m"], p["to_m"]) for p in q] == list(
+        zip(env.SEGMENTS_M, env.SEGMENTS_M[1:], strict=False)
+    )
+    assert sum(p["share"] for p in q) == pytest.approx(1.0, abs=1e-9)
+    assert r["rms_err"] == pytest.approx(r["metrics_rms"], rel=1e-3)  # the metrics' rms, from the truth log
+    assert all(p["max"] >= p["rms"] > 0.0 and p["oracle_max"] >= p["oracle_rms"] > 0.0 for p in q)
+    assert 0.0 < r["oracle_rms"] < r["rms_err"] and 0.0 < q[0]["v"] < q[-1]["v"] <= 10.5
+    assert not list(tmp_path.glob("*.mcap"))  # the logs are not kept
