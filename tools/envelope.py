@@ -504,6 +504,8 @@ def family_summary(rows: Sequence[dict]) -> list[dict]:
         ok = [r for r in rs if not r.get("error")]
         failed = [r for r in rs if flight_failure(r)]
         ratio, free = _judged(rs, "ratio"), _judged(rs, "ratio_free")
+        free_missing = [r["terrain_label"] for r, f in zip(rs, free, strict=True) if np.isnan(f)]
+        free = free[~np.isnan(free)]  # an oracle without the band that did not solve: left out, footnoted
         passed = [r["ratio"] for r in rs if not flight_failure(r)]
         worst = float(ratio.max())
         out.append(
@@ -517,7 +519,8 @@ def family_summary(rows: Sequence[dict]) -> list[dict]:
                 "failures": sorted({flight_failure(r).split(" (")[0] for r in failed}),
                 "min_clear": min((r["min_clear"] for r in ok), default=math.nan),
                 "ratio_median": float(np.median(ratio)), "ratio_worst": worst,
-                "free_median": float(np.median(free)), "free_worst": float(free.max()),
+                "free_median": float(np.median(free)) if free.size else math.nan,
+                "free_worst": float(free.max()) if free.size else math.nan, "free_missing": free_missing,
                 "ratio_worst_passed": max(passed, default=math.nan),
                 "meets": not failed and worst <= FAMILY_AIM,
             }
@@ -592,13 +595,21 @@ def families_markdown(rows: Sequence[dict], wall_s: float, command: str) -> str:
         "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for s in summ:
+        dag = "†" if s["free_missing"] else ""
         lines.append(
             f"| {s['family']} | {s['preset']} | {s['method']} | {s['flights']} | {s['completed']} | "
             f"{s['at_speed']} | {s['contacts']} | {s['failed']} | {_fmt(s['min_clear'])} | "
             f"{_ratio_cell(s['ratio_median'])} | {_ratio_cell(s['ratio_worst'])} | "
-            f"{_ratio_cell(s['free_median'])} | {_ratio_cell(s['free_worst'])} | "
+            f"{_ratio_cell(s['free_median'])}{dag} | {_ratio_cell(s['free_worst'])}{dag} | "
             f"{'yes' if s['meets'] else '**no**'} |"
         )
+    missing = sorted({f"{s['preset']} {t}" for s in summ for t in s["free_missing"]})
+    if missing:
+        lines += [
+            "",
+            "† ×free over the flights whose oracle without the band solved: it did not for "
+            f"{', '.join(missing)} (`tools.oracle`'s QP, see the run's warnings); ×or is unaffected.",
+        ]
     lines += [
         "",
         f"### Every flight of `{best}`",

@@ -155,3 +155,12 @@ def test_explain_splits_the_error_along_the_track_and_adds_up(tmp_path):
     assert all(p["max"] >= p["rms"] > 0.0 and p["oracle_max"] >= p["oracle_rms"] > 0.0 for p in q)
     assert 0.0 < r["oracle_rms"] < r["rms_err"] and 0.0 < q[0]["v"] < q[-1]["v"] <= 10.5
     assert not list(tmp_path.glob("*.mcap"))  # the logs are not kept
+
+
+def test_a_missing_free_oracle_is_left_out_of_xfree_and_footnoted():
+    rows = [_frow(0, 1.2), _frow(1, 1.4, ratio_free=math.nan), _frow(2, 1.3)]
+    (s,) = env.family_summary(rows)
+    assert s["free_missing"] == ["hollow1"] and s["free_median"] == pytest.approx(1.875)
+    assert s["free_worst"] == pytest.approx(1.95) and s["ratio_worst"] == 1.4 and s["meets"]
+    md = env.families_markdown(rows, 1.0, "cmd")
+    assert "| 1.88† | 1.95† | yes |" in md and "it did not for thesis hollow1" in md
