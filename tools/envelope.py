@@ -689,6 +689,11 @@ def explain_flight(scn: Scenario, out_dir: str, edges: Sequence[float] = SEGMENT
         last = i == len(edges) - 2
         m = (x >= a) & ((x <= b) if last else (x < b))
         mo = (o.x >= a) & ((o.x <= b) if last else (o.x < b))
+        if not m.any():  # the flight never got there (e.g. it stalled at the start)
+            pieces.append({"from_m": a, "to_m": b, "share": 0.0, "rms": math.nan, "max": math.nan,
+                           "v": math.nan, "oracle_rms": math.nan, "oracle_max": math.nan,
+                           "oracle_v": math.nan})  # fmt: skip
+            continue
         pieces.append(
             {
                 "from_m": a, "to_m": b, "share": float(np.sum(e[m] ** 2) / np.sum(e**2)),
@@ -905,6 +910,9 @@ def _explain(arg: Sequence[str], preset: str) -> int:
         f"{r['cruise_speed']:.2f}), oracle's {r['oracle_mean_speed']:.2f}; failure: {r['failure'] or '-'}"
     )
     for q in r["pieces"]:
+        if not math.isfinite(q["rms"]):
+            print(f"  x {q['from_m']:5.1f}-{q['to_m']:5.1f} m: not flown")
+            continue
         print(
             f"  x {q['from_m']:5.1f}-{q['to_m']:5.1f} m: {100 * q['share']:3.0f} % of the squared error, rms "
             f"{q['rms']:.2f} m (max {q['max']:.2f}) at {q['v']:.1f} m/s; oracle rms {q['oracle_rms']:.2f} m "
