@@ -29,7 +29,10 @@ preset, both methods, each flight with its two oracles, per family the median an
 that failed (not completed, ground contact, cruise below 95 % of the asked speed, a verdict failure) counts
 as worse than any ratio (``flight_failure``). The full run writes it too; ``--families-only`` flies just
 those flights and rewrites only the text between ``FAMILIES_BEGIN`` and ``FAMILIES_END`` in
-docs/envelope.md (with ``--render-only``: from the last such run's rows, flying nothing).
+docs/envelope.md (with ``--render-only``: from the last such run's rows, flying nothing). Cost: 250 flights +
+250 oracles, 2676 s wall at ``--jobs 2`` on the shared 2-core machine (load 8-11), 18 min CPU.
+``--explain TERRAIN SEED`` flies one flight of that scenario again and prints where its error is
+(docs/envelope-families.md).
 """
 
 from __future__ import annotations

@@ -164,3 +164,31 @@ def test_a_missing_free_oracle_is_left_out_of_xfree_and_footnoted():
     assert s["free_worst"] == pytest.approx(1.95) and s["ratio_worst"] == 1.4 and s["meets"]
     md = env.families_markdown(rows, 1.0, "cmd")
     assert "| 1.88† | 1.95† | yes |" in md and "it did not for thesis hollow1" in md
+
+
+def test_families_only_render_rewrites_just_the_section_of_the_report(tmp_path, monkeypatch, capsys):
+    import json
+
+    monkeypatch.chdir(tmp_path)
+    work = tmp_path / "out" / "envelope"
+    work.mkdir(parents=True)
+    rows = [_frow(k, 1.2 + 0.1 * k, family="crest") for k in range(3)]
+    (work / "families.json").write_text(json.dumps(rows))
+    (work / "families-run.json").write_text(
+        json.dumps({"wall_s": 90.0, "command": "python -m tools.envelope X"})
+    )
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    before = "# The envelope\n\n## The thesis scenario (40 m, 10 m/s): t\n\n| a |\n\n## thesis\n\n| grid |\n"
+    (docs / "envelope.md").write_text(before)
+    assert env.main(["--families-only", "--render-only", "--out", str(docs)]) == 0
+    after = (docs / "envelope.md").read_text()
+    head, rest = after.split(env.FAMILIES_BEGIN)
+    section, tail = rest.split(env.FAMILIES_END)
+    assert head + tail.removeprefix("\n\n") == before  # the rest byte for byte
+    assert "`python -m tools.envelope X`: 1.5 min wall for this section (3 flights" in section
+    assert "| crest | thesis | envelope+mpc | 3 | 3 | 3 | 0 | 0 | 36.00 | 1.30 | 1.40 |" in section
+    assert "**envelope+mpc** meets the 1.5 x aim on every preset on: crest." in section
+    assert "crest thesis envelope+mpc" in " ".join(capsys.readouterr().out.split())
+    (work / "families.json").unlink()
+    assert env.main(["--families-only", "--render-only", "--out", str(docs)]) == 2
