@@ -148,6 +148,22 @@ class AttitudeController:
         self._owed = 0.0  # N m s, angular impulse the torque limit held back
         self.reset_integrator()
 
+    def boot(self, rate: float) -> None:
+        """A new boot of the loop in flight, the vehicle pitching at ``rate`` [rad/s] (a watchdog reset's).
+
+        The B.4 law is an angle P of ``kd / inertia`` (5 1/s) written in its derivative form: with
+        ``I theta'' = kd d(theta_c - theta)/dt`` integrated, ``I theta' = kd (theta_c - theta) + C``, and
+        the constant ``C`` is 0 only because the flight starts at rest on its command (the trim). A loop
+        that starts in flight from nothing takes its first error as the zero of that integral: ``C`` is then
+        ``I rate - kd e`` and the vehicle holds ``theta_c - C / kd`` for good (after the reset in the
+        reboot flight: +5.3 deg against the -11.5 deg sent). ArduCopter's attitude controller on any boot
+        turns the angle error into a rate target and its rate loop drives the measured rate to it; so
+        does this: the first step's derivative reference is set so that it gives ``I rate' = kd e``
+        (``C = 0``), the torque limit delivering what it cuts off in the next steps (``_owed``)."""
+        self.reset()
+        if self.kd > 0.0:
+            self._e_old = self.inertia * rate / self.kd
+
     def reset_integrator(self) -> None:
         self.integrator = 0.0  # N m, the unexplained torque taken up (subtracted from the output)
         self._rate_old: float | None = None

@@ -395,9 +395,11 @@ class Autopilot:
         self._truth = truth
         self.landed = landed
         self.yaw_target = truth.yaw  # a new boot holds the yaw it finds
-        # a new boot's loops start from nothing
-        for ctl in (self.alt_ctl, self.vel_ctl, self.vel_ctl_y, self.att_ctl):
+        # a new boot's loops start from nothing; the attitude loop from the rate it finds (its rate target is
+        # the angle error's, AttitudeController.boot: it does not keep the offset the gap left)
+        for ctl in (self.alt_ctl, self.vel_ctl, self.vel_ctl_y):
             ctl.reset()
+        self.att_ctl.boot(truth.pitch_rate)
         if not (was_armed and self.rules.restores_armed_after_reset):
             self.text(P.SEV_WARNING, "Rebooted in flight: disarmed" if not landed else "Rebooted")
             return

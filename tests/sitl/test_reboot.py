@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -103,3 +104,45 @@ def test_px4_comes_back_disarmed_in_its_boot_mode(tmp_path):
     assert hb and not hb[0].base_mode & P.SAFETY_ARMED
     assert sim.mode_name == "POSCTL" and not sim.armed
     assert sim.truth.vz_up < -5.0  # nobody drives the motors: it falls (PX4 restores no armed state)
+
+
+def _pitch_target(sim, pitch: float) -> None:
+    """A SET_ATTITUDE_TARGET of ``pitch`` (rad), level otherwise, thrust 0.5 (GUID_OPTIONS bit 3 clear:
+    hold the climb rate at 0), handed to the autopilot in its own time."""
+    q = (math.cos(pitch / 2.0), 0.0, math.sin(pitch / 2.0), 0.0)
+    assert sim.autopilot.handle_attitude_target(sim.t - sim.boot_t, 0, q, 0.5)
+
+
+@pytest.mark.parametrize("preset", ["thesis", "realistic"])
+def test_ardupilot_follows_attitude_targets_after_a_watchdog_reset_taken_while_pitching(tmp_path, preset):
+    # The reset comes while the vehicle pitches toward +0.15 rad (0.46 / 0.59 rad/s at the reset); the gap's
+    # 0.3 s without torque keeps that rate. The new boot is sent -0.1 rad. Before the fix the thesis law's
+    # derivative form started from the boot's error and kept it for good: it held +0.389 rad against the
+    # -0.1 sent (realistic: +0.070 rad 1.5 s after the boot, -0.077 after 3 s, its angle stiffness slowly
+    # taking the offset out); AttitudeController.boot starts the loop from the rate it finds.
+    sim, b, _ = _flight(tmp_path, "ardupilot", "1+0.3", preset=preset)
+    try:
+        for _ in range(90):
+            sim.step_period()
+        for _ in range(10):  # 0.9 -> 1.0 s: a pitch step, the vehicle is rotating at the reset
+            _pitch_target(sim, 0.15)
+            sim.step_period()
+        rate_at_reset = sim.truth.pitch_rate
+        while sim.t < 1.3 + 1e-6:
+            sim.step_period()
+        assert sim.armed and sim.mode_name == "GUIDED"
+        seen = []
+        while sim.t < 4.3:
+            _pitch_target(sim, -0.1)
+            sim.step_period()
+            seen.append((sim.t, sim.truth.pitch))
+    finally:
+        sim.close()
+    print(f"{preset}: pitch rate at the reset {rate_at_reset:.2f} rad/s; pitch 1.5 s after the boot "
+          f"{next(p for t, p in seen if t >= 2.8):.3f} rad, at the end {seen[-1][1]:.3f} rad")  # fmt: skip
+    assert abs(rate_at_reset) > 0.2  # the case: rotating at the reset
+    # settled on the target: the thesis law 1.5 s after the boot; the realistic one (its angle stiffness of
+    # 1 1/s has a slow tail: the same step without a reset is -0.111 rad 1.5 s after it, -0.102 after 3 s)
+    settled = 2.8 if preset == "thesis" else 3.8
+    late = [p for t, p in seen if t >= settled]
+    assert max(abs(p + 0.1) for p in late) < 0.01, late[:5]
