@@ -53,6 +53,7 @@ from companion.mission import (
 )
 from companion.pipeline import CycleInputs, Pipeline, StartCheckError, vehicle_state
 from companion.policy import LivePolicy
+from companion.safety.follow import FollowCheck
 from companion.safety.freshness import Freshness as FreshnessMonitor
 from companion.telemetry import Telemetry
 from companion.verdict import VERDICT_BELOW_M, Verdict
@@ -116,6 +117,11 @@ class Companion:
             self._range: RangeSample | None = None
             self._unanswered: Position | None = None  # the newest position report, not answered yet
             self._cross_track: tuple | None = None  # (the vehicle model, its CrossTrack loop)
+            self._sent_att: tuple[float, float] | None = (
+                None  # (pitch, roll) rad of the newest attitude target
+            )
+            self.follow: FollowCheck | None = None  # does the vehicle follow it? (attitude mode, engaged)
+            self.follow_worst = (0.0, 0.0)  # (s, rad): the longest not-followed run and its largest error
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
             self._clock = clock
@@ -314,6 +320,7 @@ class Companion:
                 self._event(text, severity=a.severity)
             elif isinstance(a, ResetStages):
                 self.pipeline.reset()
+                self.follow = None
             elif isinstance(a, SetMode):
                 self.mission.started(a, ops.set_mode(a.mode))
             elif isinstance(a, Arm):
@@ -477,6 +484,7 @@ class Companion:
             self.pipeline.reinit(link.target_system)
             self._att = self._pos = self._range = self._unanswered = None
             self.freshness.reset()
+            self.follow = None
             self._run(self.mission.reinit(self._snapshot()))
         self._run(self.mission.on_link(self._snapshot()))
         out = self.pipeline.decode(msg)
@@ -514,6 +522,8 @@ class Companion:
         snap = self._snapshot()
         answer, actions = self.mission.on_position(snap, Freshness(why, self.freshness.fresh_for(pos.t)))
         self._run(actions)
+        if answer.output is not Output.CYCLE and self.follow is not None:
+            self.follow.reset()  # no attitude target answers this report: the model starts again
         if answer.output is Output.IDLE:
             if self.policy.lockstep_ticks(self.cfg.link.lockstep):
                 self.link.setpoints.timesync(pos.t)  # the lockstep answer when no setpoint is due
@@ -549,9 +559,31 @@ class Companion:
             tilt = math.acos(max(-1.0, min(1.0, math.cos(vs.roll) * math.cos(vs.pitch))))
             clear = None if ground is None else vs.alt - ground
             self.verdict.add(t, self.mission.distance(pos), clear, vs.vx, tilt)
-        self._run(self.mission.after_cycle(snap, res.decision.action, res.decision.state))
+        action, why = res.decision.action, res.decision.state
+        if action is None and res.command.mode == CommandMode.ATTITUDE:
+            verdict = self._follow_cycle(t, vs)
+            if verdict is not None:
+                action, why = "hold", verdict.text()
+        self._run(self.mission.after_cycle(snap, action, why))
         if self.state in FLYING:
             self.calibrator.after_cycle(t, res.command, vs)
+
+    def _follow_cycle(self, t: float, vs):
+        """The follow check (``companion.safety.follow``) on this engaged attitude cycle; its verdict once."""
+        s = self.cfg.safety
+        if not s.follow_check or self.mission.state != State.ENGAGED or self._att is None:
+            self.follow = None
+            return None
+        if self.follow is None:
+            tilt = self.calibrator.autopilot_tilt_rad
+            lim = self.pipeline.vehicle.max_pitch_rad
+            tol = math.radians(s.follow_tol_deg)
+            self.follow = FollowCheck(s.attitude_tau_s, tol, s.follow_window_s, lim, tilt)
+        f = self.follow
+        verdict = f.cycle(t, vs.pitch, vs.roll, vs.yaw, self._sent_att)
+        w = self.follow_worst
+        self.follow_worst = (max(w[0], f.worst_s), max(w[1], f.worst_error))
+        return verdict
 
     def _send_command(self, t: float, cmd, pos: Position) -> None:
         """The cycle's command to the autopilot. ``pos`` is in the track frame (ingest): an attitude target
@@ -577,6 +609,7 @@ class Companion:
                 vertical=self.calibrator.vertical_throttle,
                 roll=roll,
             )
+            self._sent_att = (float(cmd.pitch), roll)
             self._record(msg)
         else:
             x = cmd.x if cmd.x is not None else pos.x

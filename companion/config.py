@@ -416,6 +416,25 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
             "vertical deceleration the autopilot stops a timed-out target with (WPNAV_ACCEL_Z)",
         ),
         "ceiling_m": ("m", "above the take-off point (the local origin), never exceeded"),
+        "follow_check": (
+            "bool",
+            "attitude mode: the autopilot's hold when the vehicle does not follow the attitude sent",
+        ),
+        "attitude_tau_s": (
+            "s",
+            "the autopilot's attitude response time constant the follow check expects",
+            POSITIVE,
+        ),
+        "follow_tol_deg": (
+            "deg",
+            "attitude error beyond the lagged target (plus tau x its rate) = not followed",
+            POSITIVE,
+        ),
+        "follow_window_s": (
+            "s",
+            "not followed (and not closing) this long: ask the autopilot for its hold",
+            POSITIVE,
+        ),
     },
 }
 # owned by [link]/[mission], not settable here

@@ -13,6 +13,7 @@ from sitl.argtypes import hover_error as _hover_error
 from sitl.argtypes import nonneg as _nonneg
 from sitl.argtypes import positive as _positive
 from sitl.argtypes import prob as _prob
+from sitl.autopilot.attfault import AttitudeFaultError, parse_attitude_fault
 from sitl.autopilot.reboot import WATCHDOG_GAP_S, RebootSpecError, parse_reboot
 
 RANGEFINDER_MODELS = tuple(_RF_MODELS)  # sitl --rangefinder MODEL: the real sensors (companion.rangefinders)
@@ -35,6 +36,14 @@ def _reboot(s: str) -> str:
     try:
         parse_reboot(s)
     except RebootSpecError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return s.strip()
+
+
+def _attitude_fault(s: str) -> str:
+    try:
+        parse_attitude_fault(s)
+    except AttitudeFaultError as e:
         raise argparse.ArgumentTypeError(str(e)) from None
     return s.strip()
 
@@ -214,6 +223,15 @@ def build_parser() -> argparse.ArgumentParser:
         f"{WATCHDOG_GAP_S:g} s): it comes back with time_boot_ms from the reset, its boot streams and "
         "(ArduPilot) armed in its mode, (PX4) disarmed; on the truth log's /faults",
     )
+    p.add_argument(
+        "--attitude-fault",
+        type=_attitude_fault,
+        default=None,
+        metavar="frozen@T[+D]",
+        help="from T simulated seconds for D s (default: to the end) the autopilot takes SET_ATTITUDE_TARGET "
+        "and flies its thrust but keeps the pitch and roll it had at T (sitl.autopilot.attfault); on the "
+        "truth log's /faults",
+    )
     p.add_argument("--range-min", type=_nonneg, default=0.2, metavar="M", help="rangefinder minimum range, m")
     p.add_argument(
         "--range-max", type=_positive(float), default=70.0, metavar="M", help="rangefinder maximum range, m"
@@ -381,6 +399,7 @@ def config_from_args(args):
         hover_param_scale=1.0 + args.hover_param_error,
         rf_faults=tuple(getattr(args, "rf_fault", ())),
         reboot=getattr(args, "reboot_at", None) or "",
+        attitude_fault=getattr(args, "attitude_fault", None) or "",
         extra_beams=tuple(getattr(args, "extra_beam", ())),
         cover=args.cover,
         water=args.water,

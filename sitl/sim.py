@@ -19,6 +19,7 @@ from companion.link.signing import message_allowed as _allowed
 from sitl import links as links_mod
 from sitl.autopilot import FLAVORS, Autopilot, AutopilotConfig, Codec
 from sitl.autopilot import streams as S
+from sitl.autopilot.attfault import parse_attitude_fault
 from sitl.autopilot.codec import beam_fields, orientation_number
 from sitl.autopilot.reboot import parse_reboot
 from sitl.clock import Pacer, VirtualClock
@@ -89,6 +90,7 @@ class SimConfig:
     hover_param_scale: float = 1.0  # the hover throttle parameter reported = the true hover x this
     rf_faults: tuple[str, ...] = ()  # rangefinder faults, KIND@START+DUR[:VALUE] (sitl.rangefinder.faults)
     reboot: str = ""  # autopilot reboot mid-flight, T[+D] s (sitl.autopilot.reboot); "" = none
+    attitude_fault: str = ""  # attitude targets not followed, KIND@T[+D] (sitl.autopilot.attfault); "" = none
     # a real sensor of companion.rangefinders (docs/rangefinders.md): its range, rate, noise, resolution,
     # beam cone and (ArduPilot flavor) no-return value replace range_min_m/range_max_m/rate_hz/noise/noise_m/
     # no_return_cm; "" = the ideal beam those describe
@@ -182,6 +184,8 @@ class Simulator:
         self.period_dt = self.substeps * self.dt  # s, the control period actually run
         self.clock = VirtualClock(self.dt)
         self.reboot = parse_reboot(cfg.reboot) if cfg.reboot else None
+        self.att_fault = parse_attitude_fault(cfg.attitude_fault) if cfg.attitude_fault else None
+        self._att_fault_on = False
         self.boot_t = 0.0  # s simulated time of the autopilot's boot (its time_boot_ms counts from here)
         self._back_at: float | None = None  # s simulated time the rebooting autopilot is back
         self._was = (False, "")  # (armed, mode) at the reset: what ArduPilot's persistent data keeps
@@ -287,6 +291,16 @@ class Simulator:
         self.reboot = None
         return False
 
+    def _attitude_fault(self, t: float) -> None:
+        """The attitude fault (``sitl.autopilot.attfault``) on or off at ``t``, on the truth log."""
+        on = self.att_fault.active(t)
+        self.autopilot.attitude_frozen = on
+        if on != self._att_fault_on:
+            self._att_fault_on = on
+            log.warning("attitude fault %s at t=%.2f s", "start" if on else "end", t)
+            if self.truth_log is not None:
+                self.truth_log.fault(t, "start" if on else "end", "attitude", self.att_fault.spec())
+
     def _fault(self, t: float, phase: str) -> None:
         if self.truth_log is not None:
             self.truth_log.fault(t, phase, "reboot", self.cfg.reboot)
@@ -348,6 +362,8 @@ class Simulator:
             )
             u, attitude = 0.0, _no_torque
         else:
+            if self.att_fault is not None:
+                self._attitude_fault(t)
             self.lockstep.got_answer = self._handle_input(ta)
             ap.reading = self.reading  # AUTO's surface tracking reads the rangefinder
             u, _ = ap.update(ta, self.period_dt, truth, self.landed)

@@ -77,6 +77,14 @@ class SafetyConfig:
     # WPNAV_ACCEL_Z, 1 m/s^2 by default; PX4's hold is quicker): what a held target may lose counts it
     hold_decel_mps2: float = 1.0  # m/s^2
     ceiling_m: float = 150.0  # m above the take-off point (the local origin); never exceeded
+    # attitude mode: does the vehicle follow the attitude sent? (companion.safety.follow) -- if not, for
+    # follow_window_s, ask the autopilot for its hold
+    follow_check: bool = True
+    attitude_tau_s: float = (
+        0.2  # s, the autopilot's attitude response (ATC_ANG_PIT_P 4.5 1/s, MC_PITCH_P 6.5)
+    )
+    follow_tol_deg: float = 5.0  # deg, attitude error beyond the lagged target's (plus tau x its rate)
+    follow_window_s: float = 1.0  # s of that error, not closing, before the hold is asked for
 
     def __post_init__(self):
         if self.failsafe_action not in ACTIONS:
@@ -155,6 +163,8 @@ class Safety:
             p.append("stale_s must be > 0 and reengage_s >= 0")
         if c.max_accel_up_mps2 <= 0 or not 0 < c.max_accel_down_mps2 < 9.8 or c.safe_hold_vz_mps <= 0:
             p.append("max_accel_up_mps2 > 0, max_accel_down_mps2 in (0, g) and safe_hold_vz_mps > 0 needed")
+        if c.attitude_tau_s <= 0 or c.follow_tol_deg <= 0 or c.follow_window_s <= 0:
+            p.append("attitude_tau_s, follow_tol_deg and follow_window_s must be > 0")
         if c.hold_decel_mps2 <= 0:
             p.append("hold_decel_mps2 must be > 0")
         if c.max_climb_mps <= 0 or c.max_descent_mps <= 0:

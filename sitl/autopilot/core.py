@@ -191,6 +191,9 @@ class Autopilot:
         self._att: tuple[float, float, float] | None = None  # (pitch rad, thrust 0..1, roll rad)
         self._att_t = -math.inf
         self.guided_timed_out = False
+        # a fault (sitl.autopilot.attfault): attitude targets are taken, their thrust flown, their pitch and
+        # roll not (the sim sets it while the fault lasts)
+        self.attitude_frozen = False
         self._timesync_t = 0.0  # the autopilot's last own TIMESYNC request (rules.timesync_request_s)
         self._takeoff_alt: float | None = None
         self._alt_ref = self.home_alt  # m, ramped altitude reference (take-off / land / climb-rate modes)
@@ -650,6 +653,10 @@ class Autopilot:
         if self._att is None and self._truth is not None:
             self._alt_ref = self._truth.alt
         thrust = min(max(thrust, 0.0), 1.0) if self.cfg.attitude_thrust_clamp else thrust
+        if self.attitude_frozen:  # the fault: the attitude flown stays what it was (level if none yet)
+            pitch, roll = (
+                (self.pitch_cmd, self.roll_cmd) if self._att is None else (self._att[0], self._att[2])
+            )
         self._att = (pitch, thrust, roll)
         self._att_t = t
         self._takeoff_alt = None

@@ -10,6 +10,9 @@ from tests.companion.scripted import ScriptedAutopilot
 
 def make(flavor="ardupilot", log_path=None, ap_kw=None, **ov):
     sections = {"planner": {"name": "gaussian"}, "link": {"sysid": 1}}  # the scripted autopilot's
+    # the scripted vehicle stays level whatever attitude it is sent: the follow check (companion.safety.
+    # follow) would rightly find that it does not follow; the mode logic tested here is not that check's
+    sections["safety"] = {"follow_check": False}
     for key, value in ov.items():
         section, k = key.split("__")
         sections.setdefault(section, {})[k] = value

@@ -159,6 +159,8 @@ def _flight(tmp_path, name, slow_sink, flavor="ardupilot", mode="position"):
     sections = {"planner": {"name": "gaussian"}, "mission": {"distance_m": 40.0}, "link": {"sysid": 1}}
     if mode == "attitude":
         sections["controller"] = {"name": "pid", "mode": "attitude"}
+        # the scripted vehicle stays level whatever it is sent: the follow check would hand it back
+        sections["safety"] = {"follow_check": False}
     wall = [0.0]  # the companion's clock runs with the script: the machine's load cannot make data stale
     comp = Companion(
         load_config(None, sections), b, log_path=tmp_path / f"{name}.mcap", clock=lambda: wall[0]
