@@ -66,22 +66,15 @@ def check_logged(r: dict) -> None:
     assert r["errors"] == 0, r["events"]
 
 
-# After the watchdog reset the ArduPilot flavor does not follow the attitude it is sent: it reported pitch
-# +5.3 deg, constant, for 34 s while the companion commanded -11.5 deg, and the vehicle flew backwards to
-# -24 m/s, 254 m behind, never done; nothing in the companion sees that its attitude has no effect. It
-# passed only while the stale attitude happened to point forward (before the estimator wrote a held hit's
-# free air only on its release, the re-engaged plan was faster). Both halves are open (issue 18/21 notes).
-REBOOT_ATTITUDE_NOT_FOLLOWED = pytest.mark.xfail(
-    reason="after the reset the SITL holds pitch +5.3 deg against the -11.5 deg commanded and the vehicle "
-    "flies backwards (254 m); the companion has no attitude-not-followed check (the comment above)",
-    strict=False,
-)
-
-
+# attitude-thesis was xfail (issue 18): after the reset the flavor held pitch +5.3 deg against the -11.5 deg
+# sent and the vehicle flew backwards (-24 m/s, 254 m). The new boot's attitude loop kept the error it
+# booted with (the thesis law's derivative form); it now starts from the rate it finds
+# (sitl.autopilot.control.AttitudeController.boot), and the companion's follow check is the net for an
+# autopilot that still does not follow (the last test below).
 @pytest.mark.parametrize(
     "mode,preset",
     [
-        pytest.param("attitude", "thesis", marks=REBOOT_ATTITUDE_NOT_FOLLOWED),
+        ("attitude", "thesis"),
         ("position", "thesis"),
         ("attitude", "realistic"),
     ],
@@ -103,6 +96,24 @@ def test_ardupilot_reboots_armed_in_guided_and_the_companion_re_engages_on_the_n
     rebooted = r["events"].index("autopilot rebooted")
     assert "engaged: already flying in GUIDED" in r["events"][rebooted:], r["events"]
     assert r["status"].startswith("done: holding") and r["flown"] > DISTANCE_M, r["status"]
+
+
+def test_a_new_boot_that_does_not_follow_the_attitude_is_handed_to_its_own_hold(tmp_path, monkeypatch):
+    # the flavor's boot as it was before the fix: the attitude loop starts from nothing and keeps the error
+    # the reset left (+5.3 deg held against the -11.5 deg sent); the companion's follow check sees it
+    from sitl.autopilot.control import AttitudeController
+
+    monkeypatch.setattr(AttitudeController, "boot", lambda self, rate: self.reset())
+    r = reboot_flight(tmp_path, "attitude", "ardupilot", "thesis")
+    print(f"attitude thesis ardupilot reboot, old boot: {r['status']}; flown {r['flown']:.1f} m")
+    check_logged(r)
+    said = [e for e in r["events"].split(" | ") if "attitude not followed" in e]
+    assert said and said[0].startswith("failsafe: asking the autopilot for BRAKE"), r["events"]
+    assert r["status"].startswith("done: safety hold: attitude not followed"), r["status"]
+    assert "reported pitch 5.3" in r["status"] and "sent pitch -11.5" in r["status"]
+    # held where it was, not 254 m backwards: the flight stops on the 40 m line's far side, no contact
+    assert r["mode_end"] == "BRAKE" and not r["crashed"] and 40.0 < r["flown"] < 60.0
+    assert r["min_clear"] > MIN_CLEARANCE_FRACTION * 40.0
 
 
 @pytest.mark.parametrize("mode", ["attitude", "position"])
