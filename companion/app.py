@@ -117,11 +117,11 @@ class Companion:
             self._range: RangeSample | None = None
             self._unanswered: Position | None = None  # the newest position report, not answered yet
             self._cross_track: tuple | None = None  # (the vehicle model, its CrossTrack loop)
-            self._sent_att: tuple[float, float] | None = (
-                None  # (pitch, roll) rad of the newest attitude target
-            )
+            # (pitch, roll) rad of the newest attitude target
+            self._sent_att: tuple[float, float] | None = None
             self.follow: FollowCheck | None = None  # does the vehicle follow it? (attitude mode, engaged)
-            self.follow_worst = (0.0, 0.0)  # (s, rad): the longest not-followed run and its largest error
+            # (s, rad, rad): the longest not-followed run, its largest error, the largest error of any cycle
+            self.follow_worst = (0.0, 0.0, 0.0)
             self._gen = 0
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
             self._clock = clock
@@ -582,7 +582,7 @@ class Companion:
         f = self.follow
         verdict = f.cycle(t, vs.pitch, vs.roll, vs.yaw, self._sent_att)
         w = self.follow_worst
-        self.follow_worst = (max(w[0], f.worst_s), max(w[1], f.worst_error))
+        self.follow_worst = (max(w[0], f.worst_s), max(w[1], f.worst_error), max(w[2], f.max_error))
         return verdict
 
     def _send_command(self, t: float, cmd, pos: Position) -> None:

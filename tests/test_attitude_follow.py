@@ -8,18 +8,14 @@ attitude mode, the check gives no verdict (its longest not-followed run stays fa
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import pytest
 
-from companion.app import Companion
 from companion.config import MIN_CLEARANCE_FRACTION
-from companion.link.memory import pipe_pair
-from companion.log.reader import read_json_topic
-from sitl.sim import Simulator
 from sitl.terrain.families import FAMILIES
-from tools.fly import Scenario, companion_config, sim_config, sim_timeout_s
+from tools.fly import Scenario
+from tools.follow import flight
 
 pytestmark = pytest.mark.loopback
 
@@ -28,39 +24,7 @@ FAULT_AT = 4.0  # s: the attitude freezes (over the step's flat lead-in, before 
 # limit, which takes as long as the frozen attitude still roughly does what it wants (measured 1.16 s thesis
 # ArduPilot, 1.25 s thesis PX4, 3.83 s realistic ArduPilot, frozen near the -10 deg it was cruising at)
 BOUND_S = 5.0
-HOLD_S = 10.0  # s flown on after the hold was asked for: it must hold
-
-
-def flight(tmp_path, scn: Scenario, fault: str = "", after_hold_s: float = HOLD_S) -> dict:
-    truth, clog = tmp_path / "truth.mcap", tmp_path / "c.mcap"
-    a, b = pipe_pair()
-    conf = dataclasses.replace(sim_config(scn, "pipe", truth), attitude_fault=fault)
-    sim = Simulator(conf, [a], truth_log_path=str(truth) if fault else "")
-    cfg = companion_config(scn, clog)
-    comp = Companion(cfg, b, log_path=clog if fault else "", clock=lambda: sim.t)
-    out = {"min_clear": math.inf, "failsafe_t": None, "vx_after": [], "crashed": False}
-    try:
-        while sim.t < sim_timeout_s(scn) and not sim.crashed:
-            sim.step_period()
-            comp.spin_once()
-            out["min_clear"] = min(out["min_clear"], sim.truth.alt - sim.terrain_h)
-            if out["failsafe_t"] is None and comp.state == "failsafe":
-                out["failsafe_t"] = sim.t
-            if out["failsafe_t"] is not None:
-                out["vx_after"].append((sim.t, sim.truth.vx))
-                if sim.t > out["failsafe_t"] + after_hold_s:
-                    break
-            elif comp.done:
-                break
-        out.update(status=comp.status, crashed=sim.crashed, mode=sim.mode_name, worst=comp.follow_worst)
-        out.update(x=sim.truth.x, vz=sim.truth.vz_up)
-    finally:
-        comp.close()
-        sim.close()
-    if fault:
-        out["faults"] = read_json_topic(truth, "/faults")
-        out["events"] = [str(e.get("text")) for e in read_json_topic(clog, "/events")]
-    return out
+HOLD_S = 10.0  # s flown on after the hold was asked for (tools.follow.flight's): it must hold
 
 
 @pytest.mark.parametrize(
@@ -105,9 +69,9 @@ def test_no_false_verdict_over_the_seeded_families(tmp_path, family, preset, phy
                    start="airborne", log_messages=False, distance_m=70.0, write_companion_log=False,
                    truth_rate_hz=10.0)  # fmt: skip
     r = flight(tmp_path, scn)
-    run_s, err = r["worst"]
-    print(
-        f"{family} seed {seed} {preset}: longest not-followed run {run_s:.2f} s ({math.degrees(err):.1f} deg)"
-    )
+    run_s, err, largest = r["worst"]
+    d = math.degrees
+    print(f"{family} seed {seed} {preset}: longest not-followed run {run_s:.2f} s ({d(err):.1f} deg); "
+          f"largest error of any cycle {d(largest):.1f} deg")  # fmt: skip
     assert r["failsafe_t"] is None and r["status"].startswith("done: holding"), r["status"]
     assert run_s < 0.5  # the window is 1 s

@@ -97,6 +97,7 @@ class FollowCheck:
         self.verdict: FollowVerdict | None = None
         self.worst_s = 0.0  # s, the longest not-followed run so far (for the log / tests)
         self.worst_error = 0.0  # rad, the largest error of a not-followed cycle so far
+        self.max_error = 0.0  # rad, the largest error of any cycle (followed or not)
         self.reset()
 
     def reset(self) -> None:
@@ -141,6 +142,7 @@ class FollowCheck:
         ep, er = ep0 + (sent_prev[0] - ep0) * a, er0 + (sent_prev[1] - er0) * a
         self._exp = (ep, er)
         err = math.hypot(rp - ep, rr - er)
+        self.max_error = max(self.max_error, err)
         rate = math.hypot(ep - ep0, er - er0) / dt
         tol = self.tol_rad + self.tau_s * rate
         # the vehicle short of a target that asks for all the tilt there is, in the target's direction
