@@ -8,6 +8,9 @@ Two parts, in-process and in lockstep (``tools.fly``'s scenarios):
 * ``families``: attitude-mode flights over the seeded terrain families (``sitl.terrain.families``), each
   preset (``--presets``, ``PRESET:PHYSICS``) from an airborne and a ground start, ``--seeds`` seeds: the
   longest not-followed run, the largest error of any cycle, and whether a verdict came (it must not).
+* ``digest``: default attitude-mode flights (thesis airborne, realistic 6-DOF from the ground) hashed --
+  the truth trajectory and every setpoint's bytes -- so that a checkout without the check can be compared
+  (it uses nothing the check added: ``PYTHONPATH=OTHER_CHECKOUT python path/to/tools/follow.py digest``).
 """
 
 from __future__ import annotations
@@ -122,9 +125,42 @@ def families(out_dir: Path, presets: str, seeds: int) -> list[str]:
     return lines
 
 
+def digest() -> list[str]:
+    import hashlib
+
+    from companion.app import Companion
+    from companion.link.memory import pipe_pair
+    from sitl.sim import Simulator
+
+    lines = []
+    for preset, physics, start in (("thesis", "planar", "airborne"), ("realistic", "full", "ground")):
+        scn = Scenario(mode="attitude", preset=preset, physics=physics, start=start, log_messages=False,
+                       write_companion_log=False, distance_m=70.0)  # fmt: skip
+        a, b = pipe_pair()
+        sim = Simulator(sim_config(scn, "pipe", Path("unused.mcap")), [a], truth_log_path="")
+        cfg = companion_config(scn, Path("unused.mcap"))
+        comp = Companion(cfg, b, log_path="", clock=lambda: sim.t, record_setpoints=True)  # noqa: B023
+        h = hashlib.sha256()
+        try:
+            while not comp.done and sim.t < sim_timeout_s(scn) and not sim.crashed:
+                sim.step_period()
+                comp.spin_once()
+                tr = sim.truth
+                h.update(repr((tr.x, tr.alt, tr.vx, tr.pitch)).encode())
+            for m in comp.setpoints:
+                h.update(m.get_msgbuf())
+            lines.append(
+                f"{preset} {start}: {len(comp.setpoints)} setpoints, {comp.status[:40]}; {h.hexdigest()[:16]}"
+            )
+        finally:
+            comp.close()
+            sim.close()
+    return lines
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m tools.follow", description=__doc__.splitlines()[0])
-    p.add_argument("part", nargs="?", choices=("all", "faults", "families"), default="all")
+    p.add_argument("part", nargs="?", choices=("all", "faults", "families", "digest"), default="all")
     p.add_argument("--presets", default=DEFAULT_PRESETS, help="PRESET:PHYSICS,... for the families")
     p.add_argument("--seeds", type=int, default=2, help="seeds per family, preset and start")
     args = p.parse_args(argv)
@@ -134,6 +170,9 @@ def main(argv: list[str] | None = None) -> int:
         if pp.count(":") != 1 or pp.split(":")[1] not in ("planar", "full"):
             p.error(f"--presets: {pp!r} is not PRESET:PHYSICS with PHYSICS planar or full")
     t0 = time.monotonic()
+    if args.part == "digest":
+        print("\n".join(digest()))
+        return 0
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         if args.part in ("all", "faults"):
