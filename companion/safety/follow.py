@@ -42,8 +42,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-# a run whose error comes down at least as fast as to vanish in this many windows is following, if slowly
-# (a vehicle slewing at its torque limit toward a large step): so long at most
+# a run in which the vehicle has moved toward the expected attitude fast enough to close what is left within
+# this many windows is following, if slowly (a vehicle slewing at its torque limit toward a large step)
 CLOSING_WINDOWS = 3.0
 # a target tilted this fraction of the limit or more: the controller asks for all the authority it has
 SATURATED_FRACTION = 0.9
