@@ -391,6 +391,11 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "sensor_timeout_s": ("s", "without a good reading this long = sensor lost"),
         "terrain_failsafe_s": ("s", "sensor loss this long = ask the autopilot to hold/land"),
         "failsafe_action": ("", "hold | land: what to ask the autopilot for", one_of("hold", "land")),
+        "no_ground_s": (
+            "s",
+            "every reading a no-return (no ground in reach of the beam) this long while the vehicle flew "
+            "less than half the asked speed's distance = hand it to the autopilot's hold (<= 0 disables)",
+        ),
         "ceiling_agl_m": ("m", "above the known ground, never commanded higher"),
         "max_climb_mps": ("m/s", "climb-rate limit", None, "the airframe's max_climb_mps"),
         "max_descent_mps": ("m/s", "descent-rate limit", None, "the airframe's max_descent_mps"),

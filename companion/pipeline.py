@@ -136,7 +136,7 @@ class Pipeline:
         if controller_only:
             return
         self._build_planner(vehicle, s)
-        self.safety = Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m)
+        self.safety = Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m, m.speed_mps)
         problems = self.safety.start_check()
         if problems:
             raise StartCheckError("start check failed: " + "; ".join(problems))

@@ -351,6 +351,12 @@ class EnvelopePlanner(QpPlanner):
         floor = ceil_g + c.min_clearance_m
         if lowest is not None:
             floor = np.maximum(floor, lowest + c.min_clearance_m)
+        if self._start is None and terrain.hits == 0:
+            # nothing seen yet (every reading a no-return): a no-return's free air bounds the ground under
+            # the vehicle's own cell at the vehicle's own height -- taken as ground, its floor (bound + min
+            # clearance) lifted a hover at 40 m over a 30 % downslope to 56.6 m (10 m floor + 6.6 m of
+            # overshoot with no ground to track). No ground was seen: hold the altitude, never climb for it
+            floor = np.minimum(floor, p0)
         finite = np.isfinite(floor)
         # unknown cells: at the highest floor known before them (the QP never plans into them)
         if not finite.all():

@@ -8,6 +8,12 @@ Each :meth:`Safety.check` takes the planner's :class:`Plan` and returns a possib
   began (never the current altitude, which would ratchet up with a climbing vehicle); capped by the
   ceiling. After ``terrain_failsafe_s`` more -> ``terrain_failsafe`` with ``action`` =
   ``failsafe_action`` ("hold" / "land"), as ArduPilot's terrain failsafe.
+* ``no_ground``: every reading healthy but none a hit (no-returns only: the ground out of the beam's reach)
+  -- said once after ``sensor_timeout_s`` ("no ground in reach"); after ``no_ground_s`` of it while the
+  vehicle flew less than ``NO_GROUND_PROGRESS`` of the asked speed's distance, ``action`` = "hold": the
+  autopilot's own hold. Over ``slope_takeoff`` seeds 2 and 3 (30 % downhill) from a hover at 40 m the 45 deg
+  70 m beam meets the ground ~92 m away: ``envelope`` stood still at its start for the whole flight
+  (162 s, 0.0 m flown) with no event and no failsafe. ``no_ground_s`` <= 0 disables it.
 * ``too_high``: no range while above the ceiling is the vehicle out of the beam's reach, not a lost
   sensor: descend to the ceiling (or the highest known terrain + safe clearance, if lower).
 * ``low_clearance`` (clearance above the known terrain below the vehicle < ``min_clearance_m``):
@@ -42,7 +48,10 @@ from companion.terrain.map import TerrainMap
 
 log = logging.getLogger(__name__)
 
-STATES = ("nominal", "low_clearance", "sensor_lost", "too_high", "terrain_failsafe")
+STATES = ("nominal", "low_clearance", "sensor_lost", "too_high", "terrain_failsafe", "no_ground")
+# no ground in reach for no_ground_s: hand over when the vehicle flew less than this fraction of the distance
+# the asked speed covers in that time (a planner that flies on blind -- ``gaussian`` -- is not stopped)
+NO_GROUND_PROGRESS = 0.5
 ACTIONS = ("hold", "land")
 
 
@@ -53,6 +62,7 @@ class SafetyConfig:
     sensor_timeout_s: float = 1.0  # s without a good reading -> sensor_lost
     terrain_failsafe_s: float = 5.0  # s of sensor_lost -> terrain_failsafe (action)
     failsafe_action: str = "hold"  # "hold" | "land"
+    no_ground_s: float = 10.0  # s of healthy no-returns only (no ground in reach) without progress -> hold
     ceiling_agl_m: float = 120.0  # m above the known ground below
     max_climb_mps: float = 5.0  # m/s, climb_ref upper limit
     max_descent_mps: float = 3.0  # m/s, climb_ref lower limit (as a positive number)
@@ -107,8 +117,13 @@ def speed_to_fly(decision: SafetyDecision, holding: bool) -> float:
 
 
 class Safety:
-    def __init__(self, cfg: SafetyConfig | None, clearance_m: float, tilt_rad: float, max_range_m: float):
+    def __init__(
+        self, cfg: SafetyConfig | None, clearance_m: float, tilt_rad: float, max_range_m: float,
+        speed_mps: float | None = None,
+    ):  # fmt: skip
+        """``speed_mps``: the asked speed (the ``no_ground`` hand-over's progress); None: any progress."""
         self.cfg = cfg or SafetyConfig()
+        self.speed_mps = speed_mps
         self.clearance_m = clearance_m
         self.tilt_rad = tilt_rad
         self.max_range_m = max_range_m
@@ -119,6 +134,11 @@ class Safety:
         self._lost_since: float | None = None
         self._lost_alt = 0.0
         self._ceiling = False
+        self._hits: int | None = None  # the map's hit count at the newest hit seen
+        self._blind_since: float | None = None  # no hit since (healthy readings only)
+        self._blind_x = 0.0
+        self._blind_said = False
+        self._blind_flown = 0.0
 
     # --- start check --------------------------------------------------------------------------
     def start_check(self) -> list[str]:
@@ -161,6 +181,8 @@ class Safety:
             p.append("max_climb_mps and max_descent_mps must be > 0")
         if c.ter_margin_m <= 0 or not 0.0 < c.min_speed_scale <= 1.0:
             p.append("ter_margin_m must be > 0 and min_speed_scale in (0, 1]")
+        if not math.isfinite(c.no_ground_s):
+            p.append("no_ground_s must be a number (<= 0 disables)")
         if c.sensor_timeout_s <= 0 or c.terrain_failsafe_s <= 0:
             p.append("sensor_timeout_s and terrain_failsafe_s must be > 0")
         return p
@@ -206,6 +228,11 @@ class Safety:
             if self._lost_since is not None:
                 events.append(f"rangefinder recovered after {t - self._lost_since:.1f} s")
             self._lost_since = None
+        blind = self._blind(t, state, terrain, lost_reason is not None, events)
+        if blind is not None:
+            new, action, scale, lost_for = "no_ground", "hold", 0.0, blind
+            alt_ref, climb_ref, clear = state.alt, 0.0, None
+        elif lost_reason is None:
             if alt_ref > ceiling:
                 alt_ref = ceiling
                 climb_ref = min(climb_ref, self._toward(ceiling, state.alt))
@@ -257,11 +284,50 @@ class Safety:
             return f"{lost_reason} for {lost_for:.1f} s >= {c.terrain_failsafe_s:.1f} s: {action}"
         if new == "sensor_lost":
             return f"{lost_reason}: hold at {alt_ref:.1f} m (highest known terrain + safe clearance)"
+        if new == "no_ground":
+            return (
+                f"no ground in reach of the {self.max_range_m:g} m beam for {lost_for:.1f} s >= "
+                f"{c.no_ground_s:g} s (every reading a no-return), {self._blind_flown:.1f} m flown: hold"
+            )
         if new == "too_high":
             return f"{lost_reason} above the ceiling: too high, descend to {alt_ref:.1f} m"
         if new == "low_clearance":
             return f"clearance {clear:.1f} m < min {c.min_clearance_m:.1f} m: climb to {alt_ref:.1f} m"
         return "clearance ok" if clear is None else f"clearance {clear:.1f} m ok"
+
+    def _blind(
+        self, t: float, state: VehicleState, terrain: TerrainMap, lost: bool, events: list
+    ) -> float | None:
+        """Seconds without a hit (healthy readings, no-returns only) once that is ``no_ground_s`` without the
+        progress ``NO_GROUND_PROGRESS`` asks (then: hand over, ``no_ground``); None before, or on any hit."""
+        c = self.cfg
+        if c.no_ground_s <= 0:
+            return None
+        hits = terrain.hits
+        seen = self._highest_nearby(state.x, terrain) is not None  # ground known about the vehicle
+        if lost or seen or hits != self._hits:  # a hit, ground known nearby, or a lost sensor (its own
+            # failsafe): not blind
+            self._hits, self._blind_since, self._blind_said = hits, None, False
+            return None
+        if self._blind_since is None:
+            self._blind_since, self._blind_x = t, state.x
+            return None
+        blind_for = t - self._blind_since
+        self._blind_flown = flown = state.x - self._blind_x
+        if not self._blind_said and blind_for >= c.sensor_timeout_s:
+            self._blind_said = True
+            events.append(
+                f"no ground in reach: every reading of the {self.max_range_m:g} m beam a no-return for "
+                f"{blind_for:.1f} s ({flown:.1f} m flown); hold after {c.no_ground_s:g} s without progress"
+            )
+        if self.state == "no_ground":
+            return blind_for  # handed over: stay so
+        if blind_for < c.no_ground_s:
+            return None
+        need = 0.0 if self.speed_mps is None else NO_GROUND_PROGRESS * self.speed_mps * blind_for
+        if self.speed_mps is not None and flown >= need:
+            return None  # flying on without the ground (a planner that does): not stopped here
+        return blind_for
 
     def _toward(self, alt_ref: float, alt: float) -> float:
         """Climb rate (m/s) toward ``alt_ref``: 1/s of the error, within the climb/descent limits."""
