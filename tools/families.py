@@ -42,6 +42,8 @@ FALSE_ALARMS = (  # event text that claims a fault
     "-> too_high",
     "-> terrain_failsafe",
     "failsafe:",
+    "no ground in reach",
+    "-> no_ground",
 )
 # (tilt deg, clearance m, output mode, planner)
 CONFIGS = (
