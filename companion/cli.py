@@ -442,7 +442,7 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
             why, code = "link lost", EXIT_FAIL
         elif comp.done:
             why = "mission over"
-            code = EXIT_FAIL if comp.state == "error" or comp.not_as_asked else EXIT_OK
+            code = EXIT_FAIL if comp.state == "error" or comp.not_as_asked or comp.ended_blind else EXIT_OK
         else:
             why, code = f"--max-wall {max_wall_s:g} s reached", EXIT_FAIL
     except KeyboardInterrupt:
@@ -468,7 +468,9 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
     outcome = comp.mission.outcome or comp.status
     if why != "mission over":
         outcome = f"{why}, in {outcome}"
-    if comp.not_as_asked:
+    if comp.ended_blind:  # handed to the autopilot's hold with no ground in reach: not flown
+        outcome = f"{outcome}; not flown: {comp.ended_blind}"
+    elif comp.not_as_asked:
         outcome = f"{outcome}; not flown as asked: {comp.not_as_asked}"
     elif comp.verdict is not None and comp.mission.flown and (tilt := comp.verdict.tilt_bound):
         outcome = f"{outcome}; flown {tilt}"  # fast enough, and the autopilot's limit is why not faster

@@ -481,6 +481,11 @@ class Mission:
         self._out.append(SetTrack(track, r.seqs[k], r.total, self.leg_i + 1, len(self.legs), length))
 
     @property
+    def failsafe_reason(self) -> str:
+        """The safety hold/land that ended the mission ("safety hold: no_ground"), "" when none did."""
+        return self._failsafe_reason
+
+    @property
     def holding(self) -> bool:
         """The vehicle waits in place for the autopilot's hold (no forward speed)."""
         return self.state in (State.HOLDING, State.FAILSAFE)

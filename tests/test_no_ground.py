@@ -70,6 +70,7 @@ def test_a_downhill_out_of_the_beams_reach_is_said_and_handed_to_the_autopilots_
     assert any(x.startswith("done: safety hold: no_ground") for _, x in events), events
     # the run is a failure, never "ok"; the vehicle stayed at its height: no climb, never below the floor
     assert r.failure is not None and r.metrics["distance_flown_m"] < 1.0
+    assert "; not flown: no ground in reach of the 70 m beam" in r.status, r.status  # the final line's
     alts = np.array([row["alt"] for row in r.truth_rows if row["t"] >= eng])
     clear = np.array([row["clearance"] for row in r.truth_rows if row["t"] >= eng])
     assert alts.max() <= 40.0 + FLOOR_TOL_M, alts.max()  # was 56.6 m: a floor over its own beam's free air

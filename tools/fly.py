@@ -654,7 +654,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{k:>18}: {v}")
         print(f"{'truth log':>18}: {res.truth_log}\n{'companion':>18}: {res.companion_log}")
     if res.failure:
-        print(f"tools.fly: FAILED: {res.failure}", file=sys.stderr)
+        why = f" ({res.status})" if "; not flown: " in res.status else ""  # the companion's own failsafe
+        print(f"tools.fly: FAILED: {res.failure}{why}", file=sys.stderr)
         return 1
     return 0
 

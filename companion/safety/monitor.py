@@ -139,6 +139,7 @@ class Safety:
         self._blind_x = 0.0
         self._blind_said = False
         self._blind_flown = 0.0
+        self.no_ground_why: str | None = None  # set when it handed over: no ground in reach
 
     # --- start check --------------------------------------------------------------------------
     def start_check(self) -> list[str]:
@@ -267,6 +268,8 @@ class Safety:
             self._ceiling = clamped
         if new != self.state:
             why = self._why(new, lost_reason, lost_for, action, alt_ref, clear)
+            if new == "no_ground":
+                self.no_ground_why = why  # the mission's verdict says it (a failure: companion.app)
             events.append(f"safety {self.state} -> {new}: {why}")
             log.info("safety %s -> %s: %s", self.state, new, why)
             self.state = new
