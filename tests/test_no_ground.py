@@ -151,3 +151,24 @@ def test_progress_a_hit_a_lost_sensor_or_disabled_never_hand_over():
         m.follow(0.0)
         out = _run(s, m, 0.0, limit + 1.0)
         assert _first(out, "no_ground") is None and not any(d.events for _, d in out)
+
+
+def test_the_companion_process_exits_1_with_it_in_its_final_line(tmp_path, monkeypatch):
+    import subprocess
+
+    import tools.fly as F
+
+    procs = []
+
+    class Recorded(subprocess.Popen):
+        def __init__(self, cmd, *a, **k):
+            super().__init__(cmd, *a, **k)
+            procs.append((cmd, self))
+
+    monkeypatch.setattr(F.subprocess, "Popen", Recorded)
+    scn = dataclasses.replace(_hover("slope_takeoff", 2), distance_m=110.0)
+    r = fly(scn, tmp_path, transport="udp")  # ``companion run`` and ``sitl`` as processes, lockstep
+    comp = [p for cmd, p in procs if "companion" in cmd]
+    assert len(comp) == 1 and comp[0].returncode == 1  # a failure (the other failsafe ends exit 0)
+    assert "; not flown: no ground in reach of the 70 m beam for 10.0 s" in r.status, r.status
+    assert "0.0 m flown: hold; left: holding in" in r.status, r.status
