@@ -307,9 +307,9 @@ class Safety:
         if c.no_ground_s <= 0:
             return None
         hits = terrain.hits
-        seen = self._highest_nearby(state.x, terrain) is not None  # ground known about the vehicle
-        if lost or seen or hits != self._hits:  # a hit, ground known nearby, or a lost sensor (its own
-            # failsafe): not blind
+        # a hit, a lost sensor (its own failsafe) or ground known about the vehicle: not blind (the map's
+        # window searched only when no hit came: a flight seeing the ground pays one comparison a cycle)
+        if lost or hits != self._hits or self._highest_nearby(state.x, terrain) is not None:
             self._hits, self._blind_since, self._blind_said = hits, None, False
             return None
         if self._blind_since is None:
