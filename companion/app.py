@@ -696,17 +696,23 @@ class Companion:
         return None if self.verdict is None or not self.mission.flown else self.verdict.failure()
 
     @property
-    def ended_blind(self) -> str | None:
-        """Why the mission was handed to the autopilot's hold with no ground in reach of the beam (the
-        ``no_ground`` failsafe: a failure, the final line and the exit code say it); None otherwise."""
+    def ended_by_failsafe(self) -> str | None:
+        """The safety hold or land that ended the mission before its end ("safety hold: terrain_failsafe";
+        for the ``no_ground`` hand-over its why: the beam's range, the seconds, the distance flown) -- the
+        mission was not flown, a failure: the final line and the exit code say it; None when none did."""
+        reason = self.mission.failsafe_reason
+        if not reason:
+            return None
         why = getattr(self.pipeline.safety, "no_ground_why", None)
-        return why if why is not None and self.mission.failsafe_reason.endswith("no_ground") else None
+        if why is not None and reason.endswith("no_ground"):
+            return why
+        return f"{reason} {self.mission.failsafe_where}".rstrip()
 
     @property
     def judged_status(self) -> str:
         """``status``, with the mission's verdict when it was not flown as asked (as the final line says)."""
-        if self.ended_blind:
-            return self.status + f"; not flown: {self.ended_blind}"
+        if self.ended_by_failsafe:
+            return self.status + f"; not flown: {self.ended_by_failsafe}"
         return self.status + (f"; not flown as asked: {self.not_as_asked}" if self.not_as_asked else "")
 
     def close(self) -> None:

@@ -7,7 +7,8 @@
 
 Exit codes (every subcommand): 0 done / check passed; 1 runtime failure (link lost with
 --exit-on-link-loss, a refused take-off step, --max-wall reached, a fatal error, a hold that did not
-take or a parameter not restored when leaving, a mission not flown as asked -- below the floor, too high
+take or a parameter not restored when leaving, a mission ended by a safety hold or land before its end
+(the final line's "not flown: safety hold: ..."), a mission not flown as asked -- below the floor, too high
 too long or slow, as the companion measured it (``companion.verdict``) --, a check that found a problem,
 an unreadable log);
 2 usage or config error (bad flag, config key, environment variable, start check, unwritable log,
@@ -442,7 +443,9 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
             why, code = "link lost", EXIT_FAIL
         elif comp.done:
             why = "mission over"
-            code = EXIT_FAIL if comp.state == "error" or comp.not_as_asked or comp.ended_blind else EXIT_OK
+            code = (
+                EXIT_FAIL if comp.state == "error" or comp.not_as_asked or comp.ended_by_failsafe else EXIT_OK
+            )
         else:
             why, code = f"--max-wall {max_wall_s:g} s reached", EXIT_FAIL
     except KeyboardInterrupt:
@@ -468,8 +471,8 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
     outcome = comp.mission.outcome or comp.status
     if why != "mission over":
         outcome = f"{why}, in {outcome}"
-    if comp.ended_blind:  # handed to the autopilot's hold with no ground in reach: not flown
-        outcome = f"{outcome}; not flown: {comp.ended_blind}"
+    if comp.ended_by_failsafe:  # a safety hold/land ended the mission before its end: not flown
+        outcome = f"{outcome}; not flown: {comp.ended_by_failsafe}"
     elif comp.not_as_asked:
         outcome = f"{outcome}; not flown as asked: {comp.not_as_asked}"
     elif comp.verdict is not None and comp.mission.flown and (tilt := comp.verdict.tilt_bound):

@@ -277,6 +277,7 @@ class Mission:
         self._stream_since: float | None = None
         self._stream_count = 0
         self._failsafe_reason = ""
+        self.failsafe_where = ""  # how far the mission got when a failsafe ended it ("at 23.4 m of 100 m")
         self.flown = False  # the mission's distance was flown (a hold asked for at its end, not a failsafe)
         self._stale_at: tuple[float, float] = (0.0, 0.0)  # (alt, x) held while stale (position mode)
         self._stale_times: list[float] = []  # autopilot times of the recent stale episodes
@@ -436,6 +437,11 @@ class Mission:
         pos = snap.pos
         if safety_action in ("hold", "land") and self.state == State.ENGAGED:
             self._failsafe_reason = f"safety {safety_action}: {safety_state}"
+            d = self.cfg.mission.distance_m
+            if self.route is not None and self.legs:
+                self.failsafe_where = f"on leg {self.leg_i + 1} of {len(self.legs)}"
+            elif d is not None:
+                self.failsafe_where = f"at {pos.x - self.x0:.1f} m of {d:g} m"
             self._request(snap, safety_action)
             self._go(
                 State.FAILSAFE,

@@ -12,6 +12,8 @@ come from a right 60 deg beam over a 13 deg upslope, so the geometry cannot tell
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from companion.log.reader import read_json_topic
@@ -40,7 +42,12 @@ def test_a_wrong_orientation_is_detected_in_the_take_off_climb_and_handled_as_se
     assert measured == pytest.approx(ratio, abs=0.05), said
     lost = next(e for e in events if "-> sensor_lost" in e)
     assert "rangefinder misoriented" in lost, lost
-    assert r.status == "done: safety hold: terrain_failsafe", (r.status, events[-5:])
+    # a failsafe ended the mission before its end: not flown, a failure (the exit code 1 of `companion run`)
+    assert re.fullmatch(
+        r"done: safety hold: terrain_failsafe; not flown: "
+        r"safety hold: terrain_failsafe at [\d.]+ m of [\d.]+ m",
+        r.status,
+    ), (r.status, events[-5:])
     rows = read_json_topic(r.truth_log, "/truth")
     up = [row for row in rows if r.engage_t is not None and row["t"] >= r.engage_t]
     assert up and min(row["alt"] - row["terrain"] for row in up) > CLEARANCE_M - 2.0  # never followed them

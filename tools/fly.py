@@ -605,8 +605,8 @@ def _fly_udp(scn: Scenario, truth_log: Path, comp_log: Path, progress) -> tuple[
             relay.stop()
             pace["link_faults"] = relay.counts
     # exit 1 with "not flown as asked" is the companion's own verdict on a flight it flew (companion.verdict):
-    # the truth log's metrics judge the flight the same way; so is "not flown: no ground in reach ..." (the
-    # no_ground hand-over: companion.app.Companion.ended_blind); anything else is the run failing
+    # the truth log's metrics judge the flight the same way; so is "not flown: safety hold: ..." (a failsafe
+    # ended it: companion.app.Companion.ended_by_failsafe); anything else is the run failing
     verdict = "not flown as asked" in status or "; not flown: " in status
     if comp.returncode != 0 and not (comp.returncode == 1 and verdict):
         raise RuntimeError(
