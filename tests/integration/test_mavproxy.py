@@ -68,9 +68,12 @@ class Console:
 
     def until(self, line: str, needle: str, tries: int = 10, wait_s: float = 2.0) -> str:
         """Type ``line`` again every ``wait_s`` until ``needle`` is printed (a script's retry loop: the
-        autopilot refuses until its position estimate is ready)."""
+        autopilot refuses until its position estimate is ready). The answer counts from the first try on:
+        on a loaded machine MAVProxy may print it after ``wait_s``, and the next try must not hide it."""
+        first = len(self.text())
         for _ in range(tries):
             self.send(line)
+            self.mark = first
             try:
                 return self.expect(needle, wait_s)
             except AssertionError:
