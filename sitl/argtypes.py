@@ -45,3 +45,17 @@ def hover_error(s: str) -> float:
     if not -0.5 <= v <= 1.0:
         raise argparse.ArgumentTypeError(f"must be within -0.5..1 (a fraction of the hover), got {s!r}")
     return v
+
+
+def spec(parse, error: type[Exception] = ValueError):
+    """A spec string ``parse`` must accept (``--reboot``, ``--dust``, ...): its ``error`` becomes the one-line
+    usage error; the string, stripped, is kept (the simulator parses it again where it builds the thing)."""
+
+    def conv(s: str) -> str:
+        try:
+            parse(s)
+        except error as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+        return s.strip()
+
+    return conv

@@ -13,8 +13,11 @@ from sitl.argtypes import hover_error as _hover_error
 from sitl.argtypes import nonneg as _nonneg
 from sitl.argtypes import positive as _positive
 from sitl.argtypes import prob as _prob
+from sitl.argtypes import spec as _spec
 from sitl.autopilot.attfault import AttitudeFaultError, parse_attitude_fault
 from sitl.autopilot.reboot import WATCHDOG_GAP_S, RebootSpecError, parse_reboot
+from sitl.rangefinder import parse_beam
+from sitl.terrain.cover import parse_dust
 
 RANGEFINDER_MODELS = tuple(_RF_MODELS)  # sitl --rangefinder MODEL: the real sensors (companion.rangefinders)
 
@@ -32,20 +35,10 @@ FREE_RUN_SPEEDUP = 4.0  # x wall clock, --lockstep free-run pace without --speed
 DEFAULT_OUT = "udpout:127.0.0.1:14550"  # where a SITL without --out sends (a ground station's port)
 
 
-def _reboot(s: str) -> str:
-    try:
-        parse_reboot(s)
-    except RebootSpecError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-    return s.strip()
-
-
-def _attitude_fault(s: str) -> str:
-    try:
-        parse_attitude_fault(s)
-    except AttitudeFaultError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-    return s.strip()
+_reboot = _spec(parse_reboot, RebootSpecError)
+_attitude_fault = _spec(parse_attitude_fault, AttitudeFaultError)
+_dust = _spec(parse_dust)
+_beam = _spec(parse_beam)
 
 
 ORIENTATIONS = ("custom", "pitch270", "pitch315", "none")  # sitl.autopilot.protocol.SENSOR_ORIENTATIONS
@@ -323,26 +316,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--list-presets", action="store_true", help="list airframe presets and exit")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
     return p
-
-
-def _dust(text: str) -> str:
-    from sitl.terrain.cover import parse_dust
-
-    try:
-        parse_dust(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-    return text.strip()
-
-
-def _beam(text: str) -> str:
-    from sitl.rangefinder import parse_beam
-
-    try:
-        parse_beam(text)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-    return text.strip()
 
 
 # --rangefinder px4-sih: PX4 SIH's distance sensor (SIH_DISTSNSR_MIN/MAX 0/100 m), observed on PX4 1.17

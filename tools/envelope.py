@@ -94,6 +94,17 @@ def family_names() -> list[str]:
     return [n for n, p in PROFILES.items() if p.family is not None]
 
 
+# every flight of the report: from a hover at the clearance, the 45 deg beam, the asked distance
+GRID_FLIGHT = Scenario(
+    start="hover",
+    log_messages=False,
+    write_companion_log=False,
+    truth_rate_hz=50.0,
+    distance_m=DISTANCE_M,
+    tilt_deg=TILT_DEG,
+)
+
+
 def family_grid(
     preset_names: Sequence[str],
     families: Sequence[str] | None = None,
@@ -101,16 +112,7 @@ def family_grid(
     methods=(BEST, THESIS),
 ) -> list[Scenario]:
     """Every family x seed x preset x method at the thesis scenario (40 m, 10 m/s), as the grid flies."""
-    base = Scenario(
-        start="hover",
-        log_messages=False,
-        write_companion_log=False,
-        truth_rate_hz=50.0,
-        distance_m=DISTANCE_M,
-        tilt_deg=TILT_DEG,
-        clearance_m=FAMILY_CLEARANCE_M,
-        speed_mps=FAMILY_SPEED_MPS,
-    )
+    base = dataclasses.replace(GRID_FLIGHT, clearance_m=FAMILY_CLEARANCE_M, speed_mps=FAMILY_SPEED_MPS)
     return [
         dataclasses.replace(base, preset=p, terrain=f, seed=seed, planner=pl, controller=ct)
         for f in (family_names() if families is None else families)
@@ -148,17 +150,9 @@ def grid(
 ) -> list[Scenario]:
     ters = [(t, 0) for t in (builtin_terrains() if terrains is None else terrains)]
     ters += ([(building, 0)] if with_building else []) + [("random", s) for s in seeds]
-    base = Scenario(
-        start="hover",
-        log_messages=False,
-        write_companion_log=False,
-        truth_rate_hz=50.0,
-        distance_m=DISTANCE_M,
-        tilt_deg=TILT_DEG,
-    )
     return [
         dataclasses.replace(
-            base, preset=p, clearance_m=c, speed_mps=v, terrain=t, seed=seed, planner=pl, controller=ct
+            GRID_FLIGHT, preset=p, clearance_m=c, speed_mps=v, terrain=t, seed=seed, planner=pl, controller=ct
         )
         for p in preset_names
         for c in clearances
