@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import pytest
 
@@ -191,10 +192,13 @@ def test_the_issue_reproduction_sigstop_of_the_companion_process_over_udp(tmp_pa
     print(f"SIGSTOP 1 s over UDP: max above plan {above:.2f} m, min clearance {clear:.2f} m; {lines[-1]}")
     assert above < STEP_M + 5.0 and clear > FLOOR_M, (above, clear)
     assert lines[-1].startswith("companion: final: done: holding"), lines[-5:]
-    if "stale: no control cycle for" not in events:
-        # once in five fresh-clone runs on 2026-12-22 (the idle CI): the pause slowed the flight (cruise 8.76
-        # of 10 m/s), the vehicle stayed safe (0.10 m above the plan, min clearance 36.79 m), and no stale
-        # event was logged -- not yet understood (issue 18 note); the safety above is asserted regardless
+    # the pause is seen as stale either way (companion.safety.freshness): the gap since the last cycle, or --
+    # when the first cycle after SIGCONT answers a state queued before the pause -- that state's age
+    if not re.search(r"stale: (no control cycle for|newest state [\d.]+ s old)", events):
+        # once in five fresh-clone runs on 2026-12-22 (the idle CI) no "no control cycle" event was logged
+        # although the pause slowed the flight (cruise 8.76 of 10 m/s) and the vehicle stayed safe (0.10 m
+        # above the plan, min clearance 36.79 m); whether the age form was logged instead is not known (the
+        # assertion's text was cut): not yet understood (issue 18 note); the safety above is asserted anyway
         pytest.xfail(f"the 1 s SIGSTOP left no 'stale' event: {events[-600:]}")
 
 
