@@ -560,7 +560,17 @@ class Mission:
                 self._go(State.ERROR, f"attitude mode refused: {why}", ERROR)
                 return
         if self.policy.may_take_off(bool(self.cfg.mission.auto_takeoff)):
-            if self._pilot_ready(snap):
+            hold = self._ops.get(HOLD)
+            if (self.flown or self._failsafe_reason) and hold is not None and snap.mode == hold.mode:
+                # the mission had ended and its hold (or land) was asked for when the link dropped (or the
+                # streams stopped): the vehicle is in it -- the hold took, the mission is over as it would
+                # have been (the real ArduCopter CI flight of 2026-12-22 waited 240 s "for the pilot")
+                self._go(
+                    State.DONE,
+                    self._failsafe_reason
+                    or f"{self._held(hold.mode)}, asked for before the link was interrupted",
+                )
+            elif self._pilot_ready(snap):
                 self._engage(snap, f"already flying in {snap.mode}")
             elif self._took_off or self.engaged_t is not None:
                 # the link came back (or the autopilot rebooted) and the vehicle is no longer in the offboard

@@ -24,3 +24,20 @@ def test_after_a_link_loss_the_px4_hold_keeps_the_vehicle(tmp_path):
     assert r["mode_end"] == "AUTO.LOITER", r["mode_end"]
     assert r["status"].startswith("waiting_for_pilot") and "never re-taken" in r["status"], r["status"]
     assert "takeoff:" not in r["events"][regained:] and "engaged:" not in r["events"][regained:], r["events"]
+
+
+def test_a_link_loss_while_the_end_hold_is_asked_for_still_ends_the_mission(tmp_path):
+    """The mission flown, BRAKE asked for, and the link out before its heartbeat shows it (the real
+    ArduCopter CI flight of 2026-12-22: 240 s "waiting for the pilot" in the BRAKE it had asked for, exit 1):
+    when the link returns with the vehicle in the hold asked for, the mission is done, not handed back."""
+    clean = faulty_flight(tmp_path / "clean", "outage=200+1", "attitude", "ardupilot", distance_m=30.0)
+    assert clean["status"].startswith("done: holding in BRAKE"), clean["status"]
+    r = faulty_flight(
+        tmp_path / "cut", f"outage={clean['t_end'] - 0.05:.2f}+4", "attitude", "ardupilot", distance_m=30.0
+    )
+    check_safe(r)
+    ev = r["events"]
+    assert ev.index("holding: flew 30.0 m of 30 m") < ev.index("link lost") < ev.index("link regained"), ev
+    assert r["mode_end"] == "BRAKE", r["mode_end"]
+    assert r["status"].startswith("done: holding in BRAKE") and "asked for before the link" in r["status"], ev
+    assert r["t_end"] > clean["t_end"] + 3.0, (r["t_end"], clean["t_end"])  # it did wait out the outage
