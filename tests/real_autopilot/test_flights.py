@@ -43,7 +43,8 @@ def test_the_companion_flies_the_real_autopilot(tmp_path, instance, kind, mode, 
     flight = realsitl.RealFlight(kind, mode, speed, clearance, instance=instance)
     res = realsitl.fly(flight, tmp_path)
     m, out = res["metrics"], res["output"]
-    tail = "\n".join(out.splitlines()[-12:])
+    # the events (the progress lines, "companion: [state] t=...", left out): what a failure's reader needs
+    tail = "\n".join([ln for ln in out.splitlines() if not ln.startswith("companion: [")][-20:])
     slow = re.search(
         r"at the autopilot's (\d+) deg tilt limit for [\d.]+ of [\d.]+ s: more than this vehicle", out
     )
