@@ -143,6 +143,17 @@ class Flown:
     engage_t: float | None
 
 
+def starved_and_slow(out: str) -> str | None:
+    """The companion's final line when a real-time flight was starved by this machine and judged slow for
+    it (so exit 1 is the companion's honest verdict, and the flight is judged on what it flew); else None.
+    A control cycle late by more than the stale bound holds the vehicle and re-engages on fresh data; with
+    enough of them the mission is slow, and the companion says so."""
+    final = [line for line in out.splitlines() if "final:" in line]
+    if "stale: no control cycle for" in out and final and "not flown as asked: slow" in final[-1]:
+        return final[-1]
+    return None
+
+
 def finish(
     procs: Procs, comp: subprocess.Popen, scn: Scenario, truth: Path, log: Path, timeout=150.0
 ) -> Flown:
@@ -154,16 +165,13 @@ def finish(
             if p is not comp:
                 _stop(p)
     out = procs.output("companion")
-    final = [line for line in out.splitlines() if "final:" in line]
-    # a real-time flight on a loaded machine: a control cycle late by more than the stale bound holds the
-    # vehicle and re-engages on fresh data, and the mission is then slow -- the companion says so (exit 1);
     # what these tests judge (the link, the leave, the logs) is still judged below, the flight's safety too
-    starved = "stale: no control cycle for" in out and bool(final) and "not flown as asked: slow" in final[-1]
+    starved = starved_and_slow(out)
     assert comp.returncode == 0 or (comp.returncode == 1 and starved), (
         f"companion exited {comp.returncode}:\n{out[-3000:]}"
     )
     if comp.returncode:
-        print(f"starved by this machine, judged slow by the companion: {final[-1]}")
+        print(f"starved by this machine, judged slow by the companion: {starved}")
     eng = engage_time(log)
     assert eng is not None, f"the companion never engaged:\n{out[-2000:]}"
     rows = read_json_topic(truth, "/truth")
@@ -174,6 +182,7 @@ def finish(
     m = flight_metrics(
         rows, scn.clearance_m, pre.thrust_min_n, pre.thrust_max_n, eng, x0, x0 + scn.distance_m
     )
+    final = [line for line in out.splitlines() if "final:" in line]
     return Flown(m, final[-1] if final else "", out, eng)
 
 

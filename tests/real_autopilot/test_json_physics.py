@@ -20,6 +20,7 @@ import pytest
 
 from companion.log.reader import read_json_topic
 from sitl.dynamics import load_preset
+from tests.integration._procs import starved_and_slow
 from tools import realsitl
 from tools.fly import engage_time
 from tools.metrics import flight_metrics
@@ -111,8 +112,7 @@ def fly_json(
     # the firmware runs at up to 5x and waits for the physics, not for the companion: its late cycles are
     # stale holds (above), and with many of them the companion judges its mission slow and exits 1 (the idle
     # fresh-clone CI of 2026-12-22: 8 holds, 2.56 of 5 m/s); the flight itself is judged below
-    final = next((ln for ln in reversed(log.splitlines()) if "final: " in ln), "")
-    starved = "stale: no control cycle for" in log and "not flown as asked: slow" in final
+    starved = starved_and_slow(log)
     assert (rc == 0 or (rc == 1 and starved)) and "final: done: holding" in log, log[-3000:]
     rows = read_json_topic(truth, "/truth")
     engaged = engage_time(comp_log)
