@@ -132,8 +132,16 @@ class Pipeline:
             if getattr(vehicle, k) < getattr(cfg.vehicle, k)
         }
         s = dataclasses.replace(s, **tighter)
+        old = self.controller if controller_only else None
         self._build_controller(vehicle)
         if controller_only:
+            # a thrust model learnt in flight: the controller continues its flight (its speed loop's integral
+            # -- 0.4 rad of pitch on PX4 SIH at 5 m/s -- and last thrust), it does not start again: rebuilt
+            # from rest each time the hover moved, it dropped the pitch to level in one cycle (-0.39 -> +0.02
+            # rad, the real PX4 attitude flight of 2026-12-22, three times) and lost 1 m/s each time
+            carry = getattr(self.controller, "carry_state", None)
+            if carry is not None and type(old) is type(self.controller):
+                carry(old)
             return
         self._build_planner(vehicle, s)
         self.safety = Safety(s, m.clearance_m, m.tilt_rad, m.max_range_m, m.speed_mps)

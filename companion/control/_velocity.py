@@ -54,6 +54,10 @@ class VelocityLoop:
         self._e_prev: float | None = None
         self._int = 0.0
 
+    def carry(self, old: VelocityLoop) -> None:
+        """Continue ``old``'s loop (its integral, its last error): the vehicle under a new thrust model."""
+        self._e_prev, self._int = old._e_prev, old._int
+
     def update(self, speed_ref: float, vx: float) -> float:
         e = speed_ref - vx
         # B.5 starts from VelError = 0, which kicks the derivative on the first call; by default we

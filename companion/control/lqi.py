@@ -109,6 +109,11 @@ class LqiController:
         self._alt0: float | None = None
         self.velocity.reset()
 
+    def carry_state(self, old: LqiController) -> None:
+        """Continue ``old``'s flight under this controller's new thrust model (``Pipeline.set_vehicle``)."""
+        self._xi, self._alt0 = old._xi, old._alt0
+        self.velocity.carry(old.velocity)
+
     def thrust(self, alt_ref: float, climb_ref: float, alt: float, vz: float) -> float:
         if self._alt0 is None:
             self._alt0 = alt

@@ -314,6 +314,12 @@ class MpcController:
         self._u_last = self.hover
         self.velocity.reset()
 
+    def carry_state(self, old: MpcController) -> None:
+        """Continue ``old``'s flight under this controller's new thrust model: the last thrust (N) and the
+        speed loop's integral (see ``Pipeline.set_vehicle``)."""
+        self._u_last = old._u_last
+        self.velocity.carry(old.velocity)
+
     def reference(self, state: VehicleState, plan: Plan) -> np.ndarray:
         if self.use_profile:
             return profile_reference(plan, state, self.core.n, self.dt)

@@ -58,6 +58,11 @@ class PidController:
         self._int = 0.0
         self.velocity.reset()
 
+    def carry_state(self, old: PidController) -> None:
+        """Continue ``old``'s flight under this controller's new thrust model (``Pipeline.set_vehicle``)."""
+        self._e_prev, self._int = old._e_prev, old._int
+        self.velocity.carry(old.velocity)
+
     def thrust(self, alt_ref: float, alt: float) -> float:
         """One B.4 step: the thrust (N) for this cycle."""
         e = alt_ref - alt

@@ -58,10 +58,20 @@ def test_a_hover_parameter_10_percent_off_neither_climbs_nor_sinks(tmp_path, fla
         preset="realistic", physics="full", flavor=flavor, terrain="flat", clearance_m=10.0, speed_mps=5.0,
         distance_m=100.0, start="hover", hover_param_error=error, log_messages=False,
     )  # fmt: skip
-    res = fly(scn, out_dir=tmp_path, until="holding", companion_topics=("/calibration",))
+    res = fly(scn, out_dir=tmp_path, until="holding", companion_topics=("/calibration", "/command"))
     m = res.metrics
     assert res.failure is None and m["completed"], res.failure
     assert m["rms_err"] < 0.15 and m["max_err"] < 0.5, (m["rms_err"], m["max_err"])
     true_hover = 0.5  # realistic: m g / thrust_max = 1.5 x 9.81 / 29.43
     learnt = [c for c in res.extra["topics"]["/calibration"] if c["kind"] == "measured"]
     assert learnt and learnt[-1]["measured_hover"] == pytest.approx(true_hover, rel=0.03)
+    # the controller continues its flight under the learnt model: no step in the pitch where it came in
+    # (rebuilt from rest, the speed loop's integral was dropped: a 0.098 rad step in one cycle here, and
+    # -0.39 -> +0.02 rad on real PX4 SIH at 5 m/s), none above the flight's own 99th-percentile cycle step
+    cmd = res.extra["topics"]["/command"]
+    steps = sorted(abs(b["pitch"] - a["pitch"]) for a, b in zip(cmd, cmd[1:], strict=False))
+    p99 = steps[int(0.99 * len(steps))]
+    for c in learnt:
+        k = next(i for i, row in enumerate(cmd) if row["t"] > c["t"])
+        step = abs(cmd[k]["pitch"] - cmd[k - 1]["pitch"])
+        assert step <= p99, (c["t"], cmd[k - 1]["pitch"], cmd[k]["pitch"], p99)
