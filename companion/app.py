@@ -126,6 +126,7 @@ class Companion:
             self._first: tuple[float, float] | None = None  # (autopilot s, wall s) of the first message
             self._clock = clock
             self.verdict: Verdict | None = None  # the mission's verdict, from the first engaged cycle on
+            self._verdict_leg: tuple | None = None  # the route's leg flown: what Verdict.leg is told
             self.drained = False  # the last spin_once read the link until it had nothing more
             self._mode_key: tuple | None = None  # (flavor, custom_mode, base_mode) of self._mode
             self._mode: tuple[str, bool, bool] = ("UNKNOWN", False, False)  # mode, offboard, armed
@@ -230,6 +231,10 @@ class Companion:
         """A route's next leg: the stages fly it; the newest position and attitude are in its frame now;
         MISSION_CURRENT says the item flown to, a STATUSTEXT the leg."""
         seeded = self.pipeline.set_track(a.track, a.length_m, a.next_heading_rad)
+        # the verdict judges a route by its legs (companion.verdict); the first one's is given when it is made
+        self._verdict_leg = (a.length_m, a.track.heading_rad, self.mission.done_m, a.leg, a.legs)
+        if self.verdict is not None:
+            self.verdict.leg(*self._verdict_leg)
         ing = self.pipeline.ingest
         if self._pos is not None:
             self._pos = ing.position
@@ -555,6 +560,8 @@ class Companion:
                     self.pipeline.vehicle.max_accel_mps2,
                     self.calibrator.autopilot_tilt_rad,
                 )
+                if self.mission.route is not None and self._verdict_leg is not None:
+                    self.verdict.leg(*self._verdict_leg)
             ground = self.pipeline.terrain.mean_height(pos.x - VERDICT_BELOW_M, pos.x + VERDICT_BELOW_M)
             tilt = math.acos(max(-1.0, min(1.0, math.cos(vs.roll) * math.cos(vs.pitch))))
             clear = None if ground is None else vs.alt - ground
