@@ -54,6 +54,10 @@ def test_the_companion_flies_the_lawnmower_in_a_crosswind_without_contact_on_the
     assert t["clearance_rms_m"] < 0.5 and t["within_band"] > 0.8, t
     # the lines are flown at (about) the asked speed: the slow-downs are at the corners
     assert 0.8 * SPEED_MPS < t["mean_speed_mps"] < 1.15 * SPEED_MPS, t
+    # the companion's own verdict judges the route by its legs (companion.verdict): measured 61.9 s against
+    # its 12 legs' ideal 70.1 s / 90 %, every 20 m line at 6.38-7.88 m/s up to its corner's slow-down (the
+    # single-line rules said "slow: cruised 2.51 m/s of the asked 7 m/s")
+    assert f.metrics["companion_verdict"] == "flown as asked", f.metrics["companion_verdict"]
 
 
 def test_the_companion_downloads_the_uploaded_mission_and_holds_the_line_to_autos_level_in_still_air():

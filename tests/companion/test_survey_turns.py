@@ -75,3 +75,7 @@ def test_after_the_turn_the_vehicle_is_at_the_asked_speed_within_the_beams_reach
     # over the first metres (0.1-0.2 m/s) and the flight took 74.7 s instead of 16.7 s
     assert after["reach_m"] <= n and after["reach_s"] <= t, (after, n, t)
     assert m["total"]["cross_track_rms_m"] <= 0.5  # the issue's bar in wind
+    # the companion's own verdict judges the route by its legs (companion.verdict): each 20 m line at the
+    # asked speed up to its corner's slow-down, the route within its legs' ideal time / 90 % (seed 1:
+    # 16.65 s of 19.44 s / 90 %); the single-line rules said "slow: cruised 3.31 m/s of the asked 7 m/s"
+    assert m["companion_verdict"] == "flown as asked", m["companion_verdict"]
