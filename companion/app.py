@@ -116,7 +116,7 @@ class Companion:
             self._pos: Position | None = None
             self._range: RangeSample | None = None
             self._unanswered: Position | None = None  # the newest position report, not answered yet
-            self._cross_track: tuple | None = None  # (the vehicle model, its CrossTrack loop)
+            self._cross_track: tuple | None = None  # (the vehicle model, its CrossTrackI loop)
             # (pitch, roll) rad of the newest attitude target
             self._sent_att: tuple[float, float] | None = None
             self.follow: FollowCheck | None = None  # does the vehicle follow it? (attitude mode, engaged)
@@ -242,7 +242,7 @@ class Companion:
             self._att = ing.attitude
         self.counters["legs"] += 1
         if self._cross_track is not None:
-            self._cross_track[2].reset()
+            self._cross_track[1].reset()
         self._event(
             f"leg {a.leg}/{a.legs} to item {a.seq}: {a.length_m:.1f} m at "
             f"{math.degrees(a.track.heading_rad) % 360.0:.1f} deg ({seeded} cells seen before)"
@@ -598,14 +598,12 @@ class Companion:
         if cmd.mode == CommandMode.ATTITUDE:
             vehicle = self.pipeline.vehicle  # the calibrated model
             if self._cross_track is None or self._cross_track[0] is not vehicle:
-                loop = CrossTrack.for_vehicle(vehicle)
-                self._cross_track = (vehicle, loop, CrossTrackI(loop))
+                loop = CrossTrackI(CrossTrack.for_vehicle(vehicle))
+                if self._cross_track is not None:  # a new thrust model in flight: the loop flies on
+                    loop.carry(self._cross_track[1])
+                self._cross_track = (vehicle, loop)
             track = self.pipeline.ingest.track
-            e = pos.y - self.mission.y_hold
-            if self.mission.route is not None:  # a mission's leg: with the integrator
-                roll = self._cross_track[2].roll(t, e, pos.vy)
-            else:
-                roll = self._cross_track[1].roll(e, pos.vy)
+            roll = self._cross_track[1].roll(t, pos.y - self.mission.y_hold, pos.vy)
             msg = self.link.setpoints.attitude(
                 t,
                 float(cmd.pitch),

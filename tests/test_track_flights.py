@@ -41,12 +41,13 @@ def test_the_track_is_held_in_a_crosswind(tmp_path, heading, flavor, mode):
         # rms, 0.04-0.46 m max (the larger ones at 45 and 200 deg: at engagement, while the vehicle turns)
         assert r.rms < 0.3 and r.max < 0.8, (r.rms, r.max)
     else:
-        # the cross-track PD has no integrator: the crosswind leaves e = (k/m) w T^2 (0.40 m here, on the
-        # side it blows to); measured 0.30-0.40 m rms, 0.36-0.46 m max, 0.33-0.44 m mean over the second half
+        # the cross-track loop's integrator takes out the crosswind's offset: the PD alone leaves
+        # e = (k/m) w T^2 (0.40 m here; measured 0.33-0.44 m mean over the second half before the
+        # integrator flew single lines). Measured 0.040-0.046 m rms, 0.09-0.11 m max, |mean| <= 0.005 m late
         offset = DRAG_PER_MASS * WIND_MPS * CrossTrack.for_vehicle(REALISTIC).tau_s ** 2
         late = r.e[len(r.e) // 2 :]
-        assert sum(late) / len(late) == pytest.approx(offset, rel=0.2)
-        assert r.rms < 0.5 and r.max < 0.7, (r.rms, r.max)
+        assert abs(sum(late) / len(late)) < 0.1 * offset, (sum(late) / len(late), offset)
+        assert r.rms < 0.1 and r.max < 0.25, (r.rms, r.max)
     # the beam looks along the track: the yaw is the heading once the vehicle has turned onto it
     late_yaw = r.yaw_err_deg[len(r.yaw_err_deg) // 2 :]
     assert max(abs(y) for y in late_yaw) < 3.0
@@ -54,10 +55,11 @@ def test_the_track_is_held_in_a_crosswind(tmp_path, heading, flavor, mode):
 
 @pytest.mark.parametrize("heading,flavor", [(45.0, "ardupilot"), (200.0, "px4")])
 def test_a_step_in_cross_track_decays_with_the_loops_time_constant(tmp_path, heading, flavor):
-    # the line moves 2 m to the right 20 m along: e steps to -2 m. The loop is critically damped at
-    # T = 4 / (g speed_kp) = 0.82 s for this airframe: e/e0 = (1 + t/T) exp(-t/T), no overshoot; the
-    # autopilot's roll loop and the drag slow it a little (measured 0.775, 0.409, 0.218, 0.063 at 1, 2, 3,
-    # 5 T; overshoot 0.01 % of the step)
+    # the line moves 2 m to the right 20 m along: e steps to -2 m. The loop (PID, CrossTrackI) has a triple
+    # pole at -1/T, T = 4 / (g speed_kp) = 0.82 s for this airframe: from e = e0, e' = 0, e'' = -3 e0 / T^2,
+    # e/e0 = (1 + t/T - (t/T)^2) exp(-t/T): past the line from 1.62 T, most (24.9 %) at 3 T. The
+    # autopilot's roll loop delays the first T (measured 0.62-0.63 against 0.37), then -0.16, -0.29, -0.18
+    # at 2, 3, 5 T (ideal -0.135, -0.249, -0.128); 28.8-29.1 % past the line at most
     tau = CrossTrack.for_vehicle(REALISTIC).tau_s
     assert tau == pytest.approx(4.0 / (9.81 * 0.5))
     r = fly_track(tmp_path, heading, flavor=flavor, step_m=2.0, step_at_s=20.0, distance_m=50.0)
@@ -68,10 +70,12 @@ def test_a_step_in_cross_track_decays_with_the_loops_time_constant(tmp_path, hea
     def ratio(t: float) -> float:
         return min(r.step, key=lambda p: abs(p[0] - t))[1] / e0
 
-    for k, tol in ((1, 0.06), (2, 0.03), (3, 0.04), (5, 0.04)):
-        ideal = (1 + k) * math.exp(-k)
+    assert (1 + 1 - 1) * math.exp(-1) < ratio(tau) < 0.7  # delayed by the autopilot's roll loop, not faster
+    for k, tol in ((2, 0.04), (3, 0.06), (5, 0.07)):
+        ideal = (1 + k - k * k) * math.exp(-k)
         assert ratio(k * tau) == pytest.approx(ideal, abs=tol), k
-    assert max(e / -e0 for _, e in r.step) < 0.01  # never more than 1 % of the step past the line
+    past = max(e / -e0 for _, e in r.step)  # the overshoot: 5 exp(-3) = 24.9 % for the ideal loop
+    assert 5 * math.exp(-3) - 0.05 < past < 5 * math.exp(-3) + 0.07, past
 
 
 @pytest.mark.parametrize("heading,flavor", [(45.0, "ardupilot"), (0.0, "px4")])

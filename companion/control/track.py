@@ -14,7 +14,8 @@ forward speed loop's crossover (``g speed_kp``, tuned to the attitude loop the a
 realistic quad's 0.5 rad per m/s gives 4.9 /s, so T = 0.82 s), never faster than ``MIN_TAU_S`` (the
 thesis airframe's B.5 Kp of 9 rad per m/s would give 45 ms, far beyond any autopilot's attitude loop).
 The roll is bounded by the airframe's comfort horizontal acceleration, ``atan(max_accel_mps2 / g)``, within
-its tilt limit. No integrator: a steady crosswind ``w`` across the track leaves ``e = (k/m) w T^2``.
+its tilt limit. Alone (no integrator) a steady crosswind ``w`` across the track leaves ``e = (k/m) w T^2``;
+the companion flies :class:`CrossTrackI`, this loop with an integrator, on every line and leg.
 """
 
 from __future__ import annotations
@@ -52,7 +53,9 @@ class CrossTrack:
 
 
 class CrossTrackI:
-    """The cross-track loop with an integrator (a mission's legs: a steady crosswind leaves no offset).
+    """The cross-track loop with an integrator (a single line and a mission's legs: a steady crosswind, or a
+    steady side force, leaves no offset -- real PX4 SIH at 5 m/s held a +5 deg roll for the whole line and
+    still drifted 1.1 m off it under :class:`CrossTrack` alone).
 
     PID on ``e`` with a triple pole at ``-1/T`` (``T`` as :class:`CrossTrack`'s): ``kp = 3/T^2``,
     ``kd = 3/T``, ``ki = 1/T^3`` (lateral acceleration per m, per m/s, per m s); the integral's acceleration
@@ -70,6 +73,10 @@ class CrossTrackI:
     def reset(self) -> None:
         self._i = 0.0  # m s: the integral of e
         self._t: float | None = None
+
+    def carry(self, old: CrossTrackI) -> None:
+        """Continue ``old``'s integral (a new vehicle model in flight; the new clamp from the next cycle)."""
+        self._i, self._t = old._i, old._t
 
     def roll(self, t: float, e: float, e_rate: float) -> float:
         if self._t is not None and 0.0 < t - self._t < 0.5:
