@@ -159,16 +159,12 @@ def _sim(flavor: str, field_spec: str, wind: str, seed: int, tilt_deg: float, or
     return Simulator(cfg, pipe_end if isinstance(pipe_end, list) else [pipe_end])
 
 
-def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "position",
-                  field_spec: str = "hillside", wind: str = "", seed: int = 1, tilt_deg: float = 45.0,
-                  max_s: float = 400.0, airborne: bool = False, source: str = "file",
-                  extra_beams: tuple[str, ...] = (), sensors: str | None = None) -> SurveyFlight:  # fmt: skip
-    """The companion flies ``pattern`` (its items as a GCS would have planned them) from an auto take-off
-    (``airborne``: from the SITL's start in the air at the pattern's height, in GUIDED / OFFBOARD, over
-    home: the take-off's 8 s left out). ``source``: "file" -- the items handed over as a mission file's;
-    "autopilot" -- a GCS (tools.mission.Gcs, on a second link) uploads them first, and the companion
-    downloads them (``--mission autopilot``). ``extra_beams`` (``sitl --extra-beam``) and ``sensors`` (the
-    companion's ``[ingest] sensors``, None: one beam): several rangefinders fused (docs/fusion.md)."""
+def companion_setup(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "position",
+                    field_spec: str = "hillside", wind: str = "", seed: int = 1, tilt_deg: float = 45.0,
+                    airborne: bool = False, source: str = "file", extra_beams: tuple[str, ...] = (),
+                    sensors: str | None = None):  # fmt: skip
+    """The SITL and the companion of :func:`fly_companion`, built and joined (the GCS's upload done when
+    ``source`` is "autopilot"), not yet flown: ``(sim, comp)``. Step them as ``fly_companion`` does."""
     from companion.app import Companion
     from companion.config import load_config
     from companion.link.memory import pipe_pair
@@ -187,34 +183,59 @@ def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "p
         pattern.alt_m if airborne else None,
         extra_beams,
     )
-    items = lawnmower(HOME_LAT_DEG, HOME_LON_DEG, pattern)
-    if source == "autopilot":  # the GCS uploads; the companion gets no items but downloads them
+    try:
+        items = lawnmower(HOME_LAT_DEG, HOME_LON_DEG, pattern)
+        if source == "autopilot":  # the GCS uploads; the companion gets no items but downloads them
 
-        def pump() -> float:
-            sim.step_period()
-            return sim.period_dt
+            def pump() -> float:
+                sim.step_period()
+                return sim.period_dt
 
-        gcs = Gcs(g_b, pump)
-        gcs.wait(("NONE",), 0.2)
-        up = gcs.upload(items, home_item=flavor == "ardupilot")
-        if up.ack != 0:
-            raise RuntimeError(f"upload refused: MISSION_ACK {up.ack}")
-    controller = "position" if mode == "position" else "mpc"
-    cfg = load_config(None, {
-        "link": {"connect": "pipe", "sysid": 1},
-        "mission": {"clearance_m": pattern.alt_m, "speed_mps": pattern.speed_mps, "tilt_deg": tilt_deg,
-                    "auto_takeoff": not airborne, "plan": "lawnmower" if source == "file" else "autopilot",
-                    "max_range_m": 70.0},
-        "controller": {"name": controller, "mode": mode},
-        "vehicle": {"airframe": "realistic"},
-        "log": {"path": ""},
-        "ingest": {"sensors": sensors},
-    })  # fmt: skip
-    given = items if source == "file" else None
-    comp = Companion(cfg, b, log_path="", clock=lambda: sim.t, mission_items=given)
+            gcs = Gcs(g_b, pump)
+            gcs.wait(("NONE",), 0.2)
+            up = gcs.upload(items, home_item=flavor == "ardupilot")
+            if up.ack != 0:
+                raise RuntimeError(f"upload refused: MISSION_ACK {up.ack}")
+        controller = "position" if mode == "position" else "mpc"
+        cfg = load_config(None, {
+            "link": {"connect": "pipe", "sysid": 1},
+            "mission": {"clearance_m": pattern.alt_m, "speed_mps": pattern.speed_mps, "tilt_deg": tilt_deg,
+                        "auto_takeoff": not airborne,
+                        "plan": "lawnmower" if source == "file" else "autopilot", "max_range_m": 70.0},
+            "controller": {"name": controller, "mode": mode},
+            "vehicle": {"airframe": "realistic"},
+            "log": {"path": ""},
+            "ingest": {"sensors": sensors},
+        })  # fmt: skip
+        given = items if source == "file" else None
+        comp = Companion(cfg, b, log_path="", clock=lambda: sim.t, mission_items=given)
+    except BaseException:
+        sim.close()
+        raise
+    return sim, comp
+
+
+def companion_running(sim, comp, max_s: float) -> bool:
+    """The companion's mission is still going (fly_companion's loop condition)."""
+    return not comp.done and sim.t < max_s and comp.state not in ("holding", "failsafe")
+
+
+def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "position",
+                  field_spec: str = "hillside", wind: str = "", seed: int = 1, tilt_deg: float = 45.0,
+                  max_s: float = 400.0, airborne: bool = False, source: str = "file",
+                  extra_beams: tuple[str, ...] = (), sensors: str | None = None) -> SurveyFlight:  # fmt: skip
+    """The companion flies ``pattern`` (its items as a GCS would have planned them) from an auto take-off
+    (``airborne``: from the SITL's start in the air at the pattern's height, in GUIDED / OFFBOARD, over
+    home: the take-off's 8 s left out). ``source``: "file" -- the items handed over as a mission file's;
+    "autopilot" -- a GCS (tools.mission.Gcs, on a second link) uploads them first, and the companion
+    downloads them (``--mission autopilot``). ``extra_beams`` (``sitl --extra-beam``) and ``sensors`` (the
+    companion's ``[ingest] sensors``, None: one beam): several rangefinders fused (docs/fusion.md)."""
+    sim, comp = companion_setup(pattern, flavor=flavor, mode=mode, field_spec=field_spec, wind=wind,
+                                seed=seed, tilt_deg=tilt_deg, airborne=airborne, source=source,
+                                extra_beams=extra_beams, sensors=sensors)  # fmt: skip
     rows = []
     try:
-        while not comp.done and sim.t < max_s and comp.state not in ("holding", "failsafe"):
+        while companion_running(sim, comp, max_s):
             sim.step_period()
             comp.spin_once()
             if comp.state == "engaged":
@@ -225,6 +246,11 @@ def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "p
     finally:
         comp.close()
         sim.close()
+    return companion_result(sim, comp, rows, pattern)
+
+
+def companion_result(sim, comp, rows, pattern: Pattern) -> SurveyFlight:
+    """A finished (closed) companion flight judged: :class:`SurveyFlight` with its mission metrics."""
     complete = comp.mission.flown and comp.state == "holding"
     why = "" if complete else f"the companion stopped in {comp.state}: {comp.status}"
     f = SurveyFlight("companion", comp.status, complete, sim.crashed, rows, sim_s=sim.t)
@@ -235,23 +261,20 @@ def fly_companion(pattern: Pattern, *, flavor: str = "ardupilot", mode: str = "p
     return f
 
 
-def fly_auto(pattern: Pattern, *, flavor: str = "ardupilot", field_spec: str = "hillside", wind: str = "",
-             seed: int = 1, max_s: float = 400.0) -> SurveyFlight:  # fmt: skip
-    """The autopilot's own AUTO flies ``pattern`` (uploaded by the GCS script), its rangefinder looking down
-    (what ArduCopter's surface tracking reads)."""
+def auto_setup(pattern: Pattern, *, flavor: str = "ardupilot", field_spec: str = "hillside", wind: str = "",
+               seed: int = 1, on_period=None):  # fmt: skip
+    """The SITL of :func:`fly_auto` with the GCS script's mission uploaded and started: ``(sim, gcs,
+    started)``; ``gcs.wait(("NONE",), dt)`` flies it on. ``on_period()`` is called after every period."""
     from companion.link.memory import pipe_pair
     from sitl.autopilot.geo import HOME_LAT_DEG, HOME_LON_DEG
 
     a, b = pipe_pair()
     sim = _sim(flavor, field_spec, wind, seed, 0.0, "pitch270", a)
-    rows = []
-    on = [False]
 
     def pump() -> float:
         sim.step_period()
-        if on[0]:
-            tr = sim.truth
-            rows.append((sim.t, tr.x, tr.y, tr.alt - sim.terrain_h))
+        if on_period is not None:
+            on_period()
         return sim.period_dt
 
     gcs = Gcs(b, pump)
@@ -262,24 +285,65 @@ def fly_auto(pattern: Pattern, *, flavor: str = "ardupilot", field_spec: str = "
         items = lawnmower(HOME_LAT_DEG, HOME_LON_DEG, planned)
         up = gcs.upload(items, home_item=flavor == "ardupilot")
         acks = gcs.start(flavor)
-        started = up.ack == 0 and all(x is not None and x.result == 0 for x in acks)
+    except BaseException:
+        sim.close()
+        raise
+    started = up.ack == 0 and all(x is not None and x.result == 0 for x in acks)
+    return sim, gcs, started
+
+
+def auto_running(sim, gcs, max_s: float) -> bool:
+    """AUTO is still flying (fly_auto's loop condition, once started)."""
+    return sim.autopilot.armed and gcs.t < max_s and not sim.crashed
+
+
+def fly_auto(pattern: Pattern, *, flavor: str = "ardupilot", field_spec: str = "hillside", wind: str = "",
+             seed: int = 1, max_s: float = 400.0) -> SurveyFlight:  # fmt: skip
+    """The autopilot's own AUTO flies ``pattern`` (uploaded by the GCS script), its rangefinder looking down
+    (what ArduCopter's surface tracking reads)."""
+    rows = []
+    on = [False]
+    box = []
+
+    def record() -> None:
+        if on[0]:
+            sim = box[0]
+            tr = sim.truth
+            rows.append((sim.t, tr.x, tr.y, tr.alt - sim.terrain_h))
+
+    sim, gcs, started = None, None, False
+    try:
+        sim, gcs, started = auto_setup(pattern, flavor=flavor, field_spec=field_spec, wind=wind, seed=seed,
+                                       on_period=record)  # fmt: skip
+        box.append(sim)
         on[0] = started
-        while started and sim.autopilot.armed and gcs.t < max_s and not sim.crashed:
+        while started and auto_running(sim, gcs, max_s):
             gcs.wait(("NONE",), 1.0)
     finally:
-        sim.close()
-    complete = started and not sim.autopilot.armed and not sim.crashed
-    why = "" if complete else ("not started" if not started else "not landed and disarmed at its end")
-    # the pattern's samples: from AUTO's take-off (once 1 m up) to the RTL's landing (from its last time
-    # 1 m up): the take-off and the landing are not ground contact
+        if sim is not None:
+            sim.close()
+    return auto_result(sim, started, rows, pattern)
+
+
+def auto_trim(rows: list) -> list:
+    """The pattern's samples: from AUTO's take-off (once 1 m up) to the RTL's landing (from its last time
+    1 m up): the take-off and the landing are not ground contact."""
     begin, end = 0, len(rows)
     while begin < end and rows[begin][3] < 1.0:
         begin += 1
     while end > begin and rows[end - 1][3] < 1.0:
         end -= 1
+    return rows[begin:end]
+
+
+def auto_result(sim, started: bool, rows: list, pattern: Pattern) -> SurveyFlight:
+    """A finished (closed) AUTO flight judged: :class:`SurveyFlight` with its mission metrics."""
+    complete = started and not sim.autopilot.armed and not sim.crashed
+    why = "" if complete else ("not started" if not started else "not landed and disarmed at its end")
     status = "landed" if complete else why
-    f = SurveyFlight("auto", status, complete, sim.crashed, rows[begin:end], sim_s=sim.t)
-    f.metrics = mission_metrics(rows[begin:end], pattern, pattern.alt_m, complete, why)
+    kept = auto_trim(rows)
+    f = SurveyFlight("auto", status, complete, sim.crashed, kept, sim_s=sim.t)
+    f.metrics = mission_metrics(kept, pattern, pattern.alt_m, complete, why)
     return f
 
 
