@@ -233,7 +233,10 @@ class Bench:
 
     # ---------------------------------------------------------------- requests from the page
     def options(self) -> dict:
+        from tools.studio.survey import survey_options
+
         opts = options()
+        opts["survey"] = survey_options()  # the field: a pattern over a 2-D field family
         opts["uploads"] = sorted(self.uploads)
         opts["runs"] = self.list_runs()
         return opts
@@ -313,6 +316,38 @@ class Bench:
             start = self._start_event(meta, scenarios)
             self._launch(self._fly, (flights, speed, run_dir, meta), start, require_watcher)
         return {"id": run_id, "labels": [s.label() for s in scenarios]}
+
+    def start_survey(self, req: dict, require_watcher: bool = True) -> dict:
+        """Fly a lawnmower pattern over a 2-D field (``tools.studio.survey``): validated and built now, flown
+        in a thread; the start event has the field's height map, the pattern and the ground along its lines.
+
+        ``req``: {"survey": {...}, "speed": x}."""
+        from tools.studio.survey import LiveSurvey, height_map, leg_profiles, survey_from
+
+        if not isinstance(req, dict):
+            raise RequestError("the request must be a JSON object")
+        sc = survey_from(req.get("survey", {}))
+        speed = animation_speed(req.get("speed", 0.0))
+        with self._lock:
+            if self.busy():
+                raise RequestError("a job is already running; press Stop first")
+            try:
+                flight = LiveSurvey(sc)
+            except (ValueError, RuntimeError) as e:
+                raise RequestError(_start_error(e)) from None
+            run_id = "survey-" + time.strftime("%H%M%S-") + uuid.uuid4().hex[:4]
+            pat = flight.pattern
+            field = flight.sim.terrain
+            start = {"type": "start", "id": run_id, "kind": "survey", "speed": speed, "labels": [sc.label()],
+                     "survey": dataclasses.asdict(sc), "terrain_name": sc.field,
+                     "pattern": {"lines": [[list(a), list(b)] for a, b in pat.lines], "alt_m": pat.alt_m,
+                                 "spacing_m": pat.spacing_m, "speed_mps": pat.speed_mps},
+                     "map": height_map(field, pat), "legs": leg_profiles(field, pat),
+                     "clearance_m": sc.height_m, "tilt_deg": math.degrees(flight.tilt),
+                     "max_range_m": flight.max_range, "distance_m": None, "terrain": None,
+                     "x_range": None}  # fmt: skip
+            self._launch(self._fly_survey, (flight, speed, run_id), start, require_watcher)
+        return {"id": run_id, "labels": [sc.label()]}
 
     def start_replay(self, req: dict) -> dict:
         """Replay a finished flight from its MCAP logs at the animation speed: a studio run (``id``, its
@@ -456,6 +491,8 @@ class Bench:
         run_id = run_id or (self.last or {}).get("id")
         if run_id is None:
             raise RequestError("nothing to save yet: fly a flight first")
+        if run_id.startswith("survey-"):
+            raise RequestError("a survey over the field keeps no logs to save: its numbers are in the table")
         with self._lock:
             if self.busy() and self._job and self._job.get("id") == run_id:
                 raise RequestError("the flight is still running; Save once it has ended (or Stop it)")
@@ -585,6 +622,37 @@ class Bench:
             end = {"type": "end", "id": meta["id"], "kind": "flight", "results": results, "stopped": stopped}
             self.last = end
             self._end(end)
+
+    def _fly_survey(self, flight, speed: float, run_id: str) -> None:
+        stopped = None
+        try:
+            wall0, sim0 = time.perf_counter(), flight.t
+            next_frame = next_metrics = 0.0
+            unwatched = [None]
+            while flight.step():
+                now = time.perf_counter()
+                if now >= next_frame:
+                    next_frame = now + FRAME_S
+                    self._survey_frame(flight, now >= next_metrics)
+                    if now >= next_metrics:
+                        next_metrics = now + METRICS_S
+                    stopped = self._should_stop(unwatched)
+                    if stopped:
+                        break
+                self._pace(wall0, sim0, flight.t, speed)
+            self._survey_frame(flight, False)
+        finally:
+            result = flight.finish(stopped)
+            end = _finite({"type": "end", "id": run_id, "kind": "survey", "results": [result],
+                           "stopped": stopped})  # fmt: skip
+            self.last = end
+            self._end(end)
+
+    def _survey_frame(self, flight, metrics: bool) -> None:
+        d = flight.track.delta() or {"label": flight.track.label}
+        if metrics:
+            d["live"] = flight.live()
+        self.hub.publish(_finite({"type": "frame", "runs": [d]}))
 
     def _replay(self, logs: list, tracks: list[Track], speed: float, run_id: str, results) -> None:
         """Feed the logs' records to the tracks in time order, paced; ``results``: the run's own (a studio

@@ -9,6 +9,7 @@
     POST /api/upload?name=F     body: a terrain CSV (distance_m,elevation_m); -> its file: name
     POST /api/replay            {"id": RUN, "speed": x}: replay a finished flight from its MCAP logs
     POST /api/field             {"companion_log": PATH, "truth_log": PATH, "udp": CONN}: read-only view
+    POST /api/survey            {"survey": {...}, "speed": x}: fly a lawnmower pattern over a 2-D field
     GET  /files/RUN/NAME        a run's file (logs, report, metrics)
 
 Every request that cannot be served gets ``{"error": "..."}`` with status 400 (the page shows it); an
@@ -188,7 +189,7 @@ class Handler(BaseHTTPRequestHandler):
             return
         self._dispatch({"/api/start": self._start, "/api/stop": self._stop, "/api/save": self._save,
                         "/api/upload": self._upload, "/api/replay": self._replay,
-                        "/api/field": self._field})  # fmt: skip
+                        "/api/field": self._field, "/api/survey": self._survey})  # fmt: skip
 
     def _start(self, url) -> None:
         self._json(self.server.bench.start_flight(self._json_body()))
@@ -218,6 +219,9 @@ class Handler(BaseHTTPRequestHandler):
 
     def _field(self, url) -> None:
         self._json(self.server.bench.start_field(self._json_body()))
+
+    def _survey(self, url) -> None:
+        self._json(self.server.bench.start_survey(self._json_body()))
 
 
 def make_server(bench: Bench, host: str = "127.0.0.1", port: int = 8765) -> StudioServer:
