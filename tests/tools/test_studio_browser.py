@@ -144,3 +144,47 @@ def test_bad_input_is_a_message_in_the_page(studio, browser, tmp_path):
     bench._thread.join(timeout=WATCHER_GRACE_S + 30)
     assert not bench.busy()
     assert "the tab was closed" in bench.last["results"][0]["problems"][0]
+
+
+def test_the_field_in_the_page_shows_the_height_map_and_survey_flights_numbers(studio, browser):
+    """Fly the field from the page's own controls: the numbers shown are tools.survey_flight's, the height
+    map is drawn (the screenshot of the docs: out/studio-field.png)."""
+    from tools.studio.survey import SurveyScenario
+    from tools.survey_flight import fly_companion
+
+    d = browser
+    open_page(d, studio)
+    Select(d.find_element(By.ID, "sv_field")).select_by_value("hillside")
+    Select(d.find_element(By.ID, "sv_who")).select_by_value("companion")
+    small = {"lines": 4, "length_m": 40, "spacing_m": 10, "wind_mps": 5, "wind_from_deg": 270}
+    for k, v in small.items():  # the sliders, as a user drags them
+        d.execute_script(
+            "const e = document.getElementById(arguments[0]); e.value = arguments[1];"
+            "e.dispatchEvent(new Event('input'))",
+            "sv_" + k,
+            v,
+        )
+    Select(d.find_element(By.ID, "speed")).select_by_value("0")
+    d.find_element(By.ID, "survey_btn").click()
+    WebDriverWait(d, 180).until(lambda d: "ended" in text(d, "job"))
+    assert text(d, "job").startswith("survey: companion (position, ardupilot) over hillside")
+    assert d.find_element(By.ID, "panels").get_attribute("hidden") is not None  # the field's panels instead
+    assert d.find_element(By.ID, "fieldpanels").get_attribute("hidden") is None
+    ref = fly_companion(SurveyScenario(**small).pattern(), wind="5@270", field_spec="hillside", seed=1)
+    t = ref.metrics["total"]
+    assert text(d, "s-0-result") == "completed"
+    for key, digits in (("clearance_rms_m", 3), ("lowest_clearance_m", 2), ("mean_speed_mps", 2)):
+        cell = d.find_element(By.ID, f"s-0-{key}")
+        assert cell.text == f"{t[key]:.{digits}f}", key
+        assert float(cell.get_attribute("data-value")) == pytest.approx(t[key], rel=1e-12), key
+    assert text(d, "s-0-lines") == "4 of 4"
+    # the height map is drawn: the hillside's colours differ from its low (east) to its high (west) side
+    west, east = d.execute_script(
+        "const c = document.getElementById('fieldmap').getContext('2d'), [x, y, w, h] = job.mapRect;"
+        "const px = (u) => Array.from(c.getImageData(Math.round(u), Math.round(y + h / 2), 1, 1).data);"
+        "return [px(x + 4), px(x + w - 4)]"
+    )
+    assert west != east and west[3] == 255 and east[3] == 255
+    d.execute_script("window.scrollTo(0, 0)")
+    OUT.mkdir(exist_ok=True)
+    d.save_screenshot(str(OUT / "studio-field.png"))

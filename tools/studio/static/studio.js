@@ -92,6 +92,60 @@ function buildControls() {
   fillRuns();
 }
 
+// the field: a lawnmower pattern over one of the SITL's 2-D field families
+const S_SELECTS = [["field", "Field family"], ["who", "Who flies it"], ["flavor", "Autopilot flavor"],
+  ["mode", "Output mode (companion)"]];
+
+function buildSurveyControls() {
+  const S = OPTS.survey;
+  if (!S) return;
+  const ch = $("s_choices");
+  for (const [k, label] of S_SELECTS) {
+    const lab = document.createElement("label");
+    lab.textContent = label + " ";
+    const sel = document.createElement("select");
+    sel.id = "sv_" + k;
+    for (const o of S[k]) option(sel, o.name, o.doc);
+    sel.value = S.defaults[k];
+    lab.appendChild(sel);
+    ch.appendChild(lab);
+  }
+  const sl = $("s_sliders");
+  for (const [k, n] of Object.entries(S.numbers)) {
+    const lab = document.createElement("label");
+    lab.textContent = n.label + (n.unit ? ` [${n.unit}]` : "");
+    const inp = document.createElement("input");
+    inp.type = "range"; inp.id = "sv_" + k; inp.min = n.min; inp.step = n.step;
+    inp.max = k === "seed" ? 1000 : n.max;
+    inp.value = S.defaults[k];
+    const out = document.createElement("output");
+    out.id = "svo_" + k; out.value = inp.value;
+    inp.oninput = () => { out.value = inp.value; };
+    lab.append(inp, out);
+    sl.appendChild(lab);
+  }
+  const lab = document.createElement("label");
+  lab.className = "switch";
+  const box = document.createElement("input");
+  box.type = "checkbox"; box.id = "sv_turbulence"; box.checked = S.defaults.turbulence;
+  lab.append(box, " Dryden turbulence in the wind");
+  sl.appendChild(lab);
+}
+
+function survey() {
+  const S = OPTS.survey, s = {};
+  for (const [k] of S_SELECTS) s[k] = $("sv_" + k).value;
+  for (const k of Object.keys(S.numbers)) s[k] = Number($("sv_" + k).value);
+  s.turbulence = $("sv_turbulence").checked;
+  return s;
+}
+
+async function startSurvey() {
+  $("downloads").innerHTML = "";
+  const r = await post("/api/survey", { survey: survey(), speed: Number($("speed").value) });
+  if (r) say(`flying ${r.labels.join(", ")} over the field`);
+}
+
 function fillRuns() {
   const sel = $("runs");
   sel.innerHTML = "";
@@ -169,7 +223,11 @@ async function upload(ev) {
 function onEvent(ev) {
   const e = JSON.parse(ev.data);
   if (e.type === "start") {
-    job = { start: e, runs: e.labels.map((l) => ({ label: l, path: [], plan: [], hits: [], terrain: [] })), end: null };
+    job = { start: e, runs: e.labels.map((l) => ({ label: l, path: [], plan: [], hits: [], terrain: [], feet: [] })), end: null };
+    const sv = e.kind === "survey";
+    $("panels").hidden = sv; $("metrics").hidden = sv;
+    $("fieldpanels").hidden = !sv; $("smetrics").hidden = !sv;
+    if (sv) job.mapImage = mapImage(e.map);
     $("beam1").hidden = e.labels.length < 2;
     for (const id of ["beam0", "beam1"]) $(id).height = e.labels.length < 2 ? 380 : 186;
     $("job").textContent = e.sources ? `${e.kind} (read-only): ${e.sources}` :
@@ -182,7 +240,8 @@ function onEvent(ev) {
       for (const p of d.path || []) r.path.push(p);
       for (const p of d.plan || []) r.plan.push(p);
       for (const p of d.hits || []) r.hits.push(p);
-      if (d.now) { r.now = d.now; if (d.now.clearance != null) r.terrain.push([d.now.x, d.now.alt - d.now.clearance]); }
+      for (const p of d.feet || []) r.feet.push(p);
+      if (d.now) { r.now = d.now; if (d.now.clearance != null && d.now.leg === undefined) r.terrain.push([d.now.x, d.now.alt - d.now.clearance]); }
       if (d.beam) r.beam = d.beam;
       if (d.ahead) r.ahead = d.ahead;
       if (d.status) r.status = d.status;
@@ -217,6 +276,7 @@ function cell(tr, text, cls, value, id) {
 }
 
 function renderMetrics() {
+  if (job && job.start.kind === "survey") { renderSurvey(); return; }
   const tb = document.querySelector("#metrics tbody");
   tb.innerHTML = "";
   $("readouts").innerHTML = "";
@@ -249,6 +309,154 @@ function renderMetrics() {
       `</dl><small>${r.status || ""}</small>`;
     $("readouts").appendChild(box);
   });
+}
+
+function renderSurvey() {
+  const tb = document.querySelector("#smetrics tbody");
+  tb.innerHTML = "";
+  $("sreadouts").innerHTML = "";
+  job.runs.forEach((r, i) => {
+    const res = job.end ? job.end.results[i] : null;
+    const m = res ? res.summary : r.live;
+    const tr = document.createElement("tr");
+    tr.id = `srun-${i}`;
+    cell(tr, r.label);
+    if (!res) cell(tr, "flying (live)", "", null, `s-${i}-result`);
+    else if (res.ok) cell(tr, "completed", "ok", null, `s-${i}-result`);
+    else { cell(tr, "FAILED: " + res.problems.join("; "), "failed", null, `s-${i}-result`); tr.className = "failed"; }
+    const v = (k) => (m ? m[k] : null);
+    cell(tr, fmt(v("clearance_rms_m"), 3), "", v("clearance_rms_m"), `s-${i}-clearance_rms_m`);
+    cell(tr, `${fmt(v("clearance_err_min_m"), 2)} / ${fmt(v("clearance_err_max_m"), 2)}`, "", v("clearance_err_min_m"), `s-${i}-err`);
+    cell(tr, fmt(v("lowest_clearance_m"), 2), "", v("lowest_clearance_m"), `s-${i}-lowest_clearance_m`);
+    cell(tr, `${fmt(v("cross_track_rms_m"), 3)} / ${fmt(v("cross_track_max_m"), 3)}`, "", v("cross_track_rms_m"), `s-${i}-cross_track_rms_m`);
+    cell(tr, m ? fmt(100 * m.within_band, 1) + " %" : "-", "", v("within_band"), `s-${i}-within_band`);
+    cell(tr, fmt(v("mean_speed_mps"), 2), "", v("mean_speed_mps"), `s-${i}-mean_speed_mps`);
+    cell(tr, fmt(v("time_s"), 1), "", v("time_s"), `s-${i}-time_s`);
+    cell(tr, m ? `${m.lines_flown} of ${m.lines}` : "-", "", v("lines_flown"), `s-${i}-lines`);
+    tb.appendChild(tr);
+    const n = r.now || {}, S = job.start;
+    const rows = [["t", fmt(n.t, 2) + " s"], ["north x", fmt(n.x, 1) + " m"], ["east y", fmt(n.y, 1) + " m"],
+      ["altitude", fmt(n.alt, 1) + " m"], ["clearance", fmt(n.clearance, 2) + " m"],
+      ["speed", fmt(n.speed, 2) + " m/s"], ["heading", fmt(n.yaw != null ? ((n.yaw * 180 / Math.PI) % 360 + 360) % 360 : null, 0) + "°"],
+      ["line", n.leg != null ? `${n.leg + 1} of ${S.pattern.lines.length}` : "-"],
+      ["along s", fmt(n.s, 1) + " m"], ["across e", fmt(n.e, 2) + " m"],
+      ["beam angle", fmt(S.tilt_deg, 0) + "°"]];
+    const box = document.createElement("div");
+    box.className = "run";
+    box.style.borderLeft = `4px solid ${COLORS[i]}`;
+    box.innerHTML = `<h3>${r.label}</h3><dl>` + rows.map(([a, b]) => `<dt>${a}</dt><dd id="sro-${i}-${a.split(" ")[0]}">${b}</dd>`).join("") +
+      `</dl><small>${r.status || ""}</small>`;
+    $("sreadouts").appendChild(box);
+  });
+}
+
+// ------------------------------------------------------------------ the field's drawing
+function groundColor(f) { // low: green, high: brown-white (a hypsometric ramp)
+  const stops = [[0, [46, 120, 60]], [0.35, [140, 170, 80]], [0.65, [200, 170, 110]], [1, [245, 240, 230]]];
+  f = Math.max(0, Math.min(1, f));
+  for (let k = 1; k < stops.length; k++) {
+    if (f <= stops[k][0]) {
+      const [f0, c0] = stops[k - 1], [f1, c1] = stops[k], u = (f - f0) / (f1 - f0);
+      return c0.map((c, j) => c + u * (c1[j] - c));
+    }
+  }
+  return stops[stops.length - 1][1];
+}
+
+function mapImage(m) { // the height map as an image, north up, with a hill shade from the north-west
+  const cv = document.createElement("canvas");
+  cv.width = m.ny; cv.height = m.nx;
+  const ctx = cv.getContext("2d"), img = ctx.createImageData(m.ny, m.nx);
+  const span = Math.max(m.hi - m.lo, 1e-6);
+  for (let i = 0; i < m.nx; i++) {
+    for (let j = 0; j < m.ny; j++) {
+      const h = m.h[i][j];
+      const dn = (m.h[Math.min(i + 1, m.nx - 1)][j] - m.h[Math.max(i - 1, 0)][j]) / (2 * m.cell);
+      const de = (m.h[i][Math.min(j + 1, m.ny - 1)] - m.h[i][Math.max(j - 1, 0)]) / (2 * m.cell);
+      const shade = Math.max(0.55, Math.min(1.25, 1 + 0.9 * (dn * 0.7071 - de * 0.7071)));
+      const c = groundColor((h - m.lo) / span), o = 4 * ((m.nx - 1 - i) * m.ny + j);
+      img.data[o] = c[0] * shade; img.data[o + 1] = c[1] * shade; img.data[o + 2] = c[2] * shade; img.data[o + 3] = 255;
+    }
+  }
+  ctx.putImageData(img, 0, 0);
+  return cv;
+}
+
+function legFrame(leg, p) { // (s, e) of the point p = [north, east] in the frame of a line
+  const dn = leg.b[0] - leg.a[0], de = leg.b[1] - leg.a[1], L = Math.hypot(dn, de);
+  const un = dn / L, ue = de / L, x = p[0] - leg.a[0], y = p[1] - leg.a[1];
+  return [x * un + y * ue, -x * ue + y * un, L];
+}
+
+function drawSurvey() {
+  const S = job.start, m = S.map, r = job.runs[0], n = r.now;
+  // the map: east to the right, north up, at equal scale
+  const cv = $("fieldmap");
+  const W = cv.width - 58, H = cv.height - 42;
+  let e0 = m.y0, e1 = m.y0 + m.ny * m.cell, n0 = m.x0, n1 = m.x0 + m.nx * m.cell;
+  const k = Math.max((e1 - e0) / W, (n1 - n0) / H);
+  const ec = (e0 + e1) / 2, nc = (n0 + n1) / 2;
+  const g = frame(cv, ec - k * W / 2, ec + k * W / 2, nc - k * H / 2, nc + k * H / 2, "east y [m]", "north x [m]");
+  const c = g.ctx;
+  c.imageSmoothingEnabled = true;
+  job.mapRect = [g.sx(e0), g.sy(n1), g.sx(e1) - g.sx(e0), g.sy(n0) - g.sy(n1)]; // where the map is drawn [px]
+  c.drawImage(job.mapImage, ...job.mapRect);
+  const en = (p) => [p[1], p[0]]; // [north, east] -> the frame's [x = east, y = north]
+  const cur = n && n.leg != null ? n.leg : 0;
+  dots(g, r.feet.map(en), "rgba(214,39,40,0.55)", 1.6);
+  line(g, r.path.map(en), COLORS[0], 2);
+  S.pattern.lines.forEach((ln, i) => { // the pattern over the flown path: the path's offsets show
+    line(g, [en(ln[0]), en(ln[1])], "#000", i === cur ? 1.6 : 1, [5, 4]);
+    c.fillStyle = "#000"; c.font = "11px system-ui"; c.textAlign = "center";
+    c.fillText(String(i + 1), g.sx(ln[0][1]), g.sy(ln[0][0]) + (ln[0][0] < ln[1][0] ? 14 : -6));
+  });
+  if (r.beam && n) {
+    const [bx0, by0, , bx1, by1, , hit] = r.beam;
+    line(g, [[by0, bx0], [by1, bx1]], hit ? "#d62728" : "#999", 1.5, hit ? [] : [6, 4]);
+  }
+  if (n) { // the vehicle, pointing along its heading
+    const px = g.sx(n.y), py = g.sy(n.x), a = n.yaw;
+    c.fillStyle = COLORS[0]; c.beginPath();
+    c.moveTo(px + 9 * Math.sin(a), py - 9 * Math.cos(a));
+    c.lineTo(px + 5 * Math.sin(a + 2.4), py - 5 * Math.cos(a + 2.4));
+    c.lineTo(px + 5 * Math.sin(a - 2.4), py - 5 * Math.cos(a - 2.4));
+    c.closePath(); c.fill();
+  }
+  c.restore();
+  legend(g, [[`ground ${fmt(m.lo, 1)} (green) .. ${fmt(m.hi, 1)} m`, "rgb(200,170,110)"], ["pattern (current line bold)", "#000"],
+    ["flown path", COLORS[0]], ["beam footprints (hits)", "rgb(214,39,40)"]]);
+  drawLeg($("legprof"), S, r, cur);
+}
+
+function drawLeg(cv, S, r, k) {
+  const leg = S.legs[k], n = r.now, alt = S.pattern.alt_m, half = S.pattern.spacing_m / 2;
+  const ter = leg.s.map((s, i) => [s, leg.h[i]]);
+  const near = (pts, z) => pts.map((p) => { const [s, e] = legFrame(leg, p); return [s, p[z], e]; })
+    .filter((q) => Math.abs(q[2]) < half && q[0] >= leg.s[0] && q[0] <= leg.s[leg.s.length - 1]);
+  const path = near(r.path, 2), feet = near(r.feet, 2);
+  let [y0, y1] = bounds(ter, Infinity, -Infinity);
+  y1 += alt;
+  [y0, y1] = bounds(path.concat(feet), y0, y1);
+  if (n) y1 = Math.max(y1, n.alt);
+  y0 -= 2; y1 += 6;
+  const g = frame(cv, leg.s[0], leg.s[leg.s.length - 1], y0, y1,
+    `along line ${k + 1} of ${S.pattern.lines.length}, s [m] from its start`, "altitude [m]");
+  fillTerrain(g, ter, y0);
+  line(g, ter.map((p) => [p[0], p[1] + alt]), "#555", 1, [5, 4]);
+  dots(g, feet, "rgba(214,39,40,0.7)", 1.8);
+  line(g, path, COLORS[0], 2);
+  if (n && n.leg === k) {
+    if (r.beam) {
+      const [bx0, by0, ba0, bx1, by1, bz1, hit] = r.beam;
+      const p0 = legFrame(leg, [bx0, by0]), p1 = legFrame(leg, [bx1, by1]);
+      line(g, [[p0[0], ba0], [p1[0], bz1]], hit ? "#d62728" : "#999", 1.5, hit ? [] : [6, 4]);
+      if (hit) dots(g, [[p1[0], bz1]], "#d62728", 4);
+    }
+    dots(g, [[n.s, n.alt]], COLORS[0], 5);
+  }
+  g.ctx.restore();
+  legend(g, [["ground along the line", "#cdbb97"], ["asked height above it", "#555"], ["flown (within half a spacing)", COLORS[0]],
+    ["beam, footprints", "#d62728"]], true);
 }
 
 // ------------------------------------------------------------------ drawing
@@ -322,6 +530,7 @@ function bounds(pts, lo, hi) {
 function draw() {
   drawQueued = false;
   if (!job) return;
+  if (job.start.kind === "survey") { drawSurvey(); return; }
   const ter = terrainPts();
   const c = job.start.clearance_m != null ? job.start.clearance_m : job.runs[0].c;
   // trajectory panel: the whole flight
@@ -406,6 +615,8 @@ async function main() {
     return;
   }
   buildControls();
+  buildSurveyControls();
+  $("survey_btn").onclick = startSurvey;
   $("start").onclick = start;
   $("stop").onclick = async () => { const r = await post("/api/stop", {}); if (r && !r.stopped) say(r.message); };
   $("save").onclick = save;
