@@ -22,6 +22,7 @@ from tools.studio.survey import (
     height_map,
     leg_of,
     leg_profiles,
+    surface_of,
     survey_from,
     survey_options,
 )
@@ -95,6 +96,22 @@ def test_the_height_map_and_the_leg_profiles_are_the_fields_heights(family):
         assert slope == pytest.approx(-math.tan(math.radians(10.0)), abs=0.02)
 
 
+def test_surface_of_tells_the_top_from_a_vertical_face():
+    from sitl.terrain import GridField
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):  # a random cell grid (buildings-like): tops and the walls between them
+        v = rng.uniform(0, 10, (6, 6))
+        g = GridField(v, 0.0, 0.0, 2.0, 2.0, kind="cells", fill=0.0)
+        i, j = rng.integers(0, 5, 2)
+        x, y = 2.0 * i + rng.uniform(0.1, 1.9), 2.0 * j + rng.uniform(0.1, 1.9)
+        assert surface_of(g, x, y, v[i, j]) == "top"
+        assert surface_of(g, x, y, v[i, j] + 0.01) is None and surface_of(g, x, y, v[i, j] - 0.01) is None
+        lo, hi = sorted((v[i, j], v[i + 1, j]))  # the wall between cell (i, j) and its north neighbour
+        assert surface_of(g, 2.0 * (i + 1), y, rng.uniform(lo + 1e-3, hi - 1e-3)) == "face"
+        assert surface_of(g, 2.0 * (i + 1), y, hi + 0.01) is None
+
+
 def test_leg_of_finds_the_line_beside_a_point_on_seeded_patterns():
     rng = np.random.default_rng(7)
     for _ in range(40):
@@ -147,6 +164,7 @@ def _check_flight(end: dict, events: list, flight, ref, tilt_deg: float) -> None
     tilt = math.radians(tilt_deg)
     straight = 0
     for _t, ox, oy, oa, x, y, z, rng, roll, pitch, yaw in flight.track.feet:
+        assert surface_of(field, x, y, z) == "top"  # (2 lines near home: no wall within the beam's reach)
         assert z == pytest.approx(field.height(x, y), abs=1e-6)
         assert math.dist((ox, oy, oa), (x, y, z)) == pytest.approx(rng, abs=1e-9)
         assert rng <= flight.max_range
@@ -223,3 +241,13 @@ def test_a_stopped_survey_is_failed_and_the_http_api_answers_bad_input(tmp_path)
     finally:
         server.shutdown_all()
         t.join(timeout=10)
+
+
+def test_the_command_refuses_bad_input_in_one_line(capsys):
+    from tools.studio.survey import main
+
+    assert main(["--lines", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err == "studio survey: Lines (lines) must be in [1, 12], got 0\n"
+    assert main(["--field", "moon"]) == 2
+    assert capsys.readouterr().err.startswith("studio survey: unknown field 'moon'; choose one of: hills")

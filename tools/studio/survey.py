@@ -20,6 +20,7 @@ beam direction (``sitl.rangefinder.beam_direction_world``), so it lies on the fi
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
 
@@ -385,3 +386,89 @@ class LiveSurvey:
                "metrics": f.metrics, "summary": summary(f.metrics, f.samples) if f.samples else None,
                "problems": problems, "ok": not problems}  # fmt: skip
         return out
+
+
+def surface_of(field, x: float, y: float, z: float, tol: float = 1e-6) -> str | None:
+    """Where the point (x, y, z) is on the ground: "top" (at h(x, y)), "face" (on a vertical face: between
+    the heights just either side of it, e.g. a building's wall or the field's edge), None: neither."""
+    if abs(z - field.height(x, y)) <= tol:
+        return "top"
+    near = [field.height(x + dx, y + dy) for dx, dy in ((tol, 0), (-tol, 0), (0, tol), (0, -tol))]
+    return "face" if min(near) - tol <= z <= max(near) + tol else None
+
+
+def fly(sc: SurveyScenario) -> tuple[LiveSurvey, dict]:
+    """Fly ``sc`` as the studio does (every period stepped, the track fed), at full speed: the flight and
+    its end result."""
+    flight = LiveSurvey(sc)
+    stopped = None
+    try:
+        while flight.step():
+            pass
+    except BaseException:
+        stopped = "interrupted"
+        raise
+    finally:
+        result = flight.finish(stopped)
+    return flight, result
+
+
+def main(argv=None) -> int:
+    """``python -m tools.studio.survey [--field F] [--who W] [--lines N] ...``: fly one survey as the studio's
+    field view flies it and print what the page shows (its table's numbers, the map, the footprints)."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(
+        prog="python -m tools.studio.survey", description=main.__doc__.split("\n")[0]
+    )
+    for f in dataclasses.fields(SurveyScenario):
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(f.default, bool):
+            ap.add_argument(flag, action="store_true", help=f"(default {f.default})")
+        else:
+            ap.add_argument(flag, type=type(f.default), default=f.default, help=f"(default {f.default})")
+    ap.add_argument("--json", action="store_true", help="print the result as JSON")
+    a = ap.parse_args(argv)
+    req = {f.name: getattr(a, f.name) for f in dataclasses.fields(SurveyScenario)}
+    try:
+        sc = survey_from(req)
+    except RequestError as e:
+        print(f"studio survey: {e}", file=sys.stderr)
+        return 2
+    flight, res = fly(sc)
+    field = flight.sim.terrain
+    m = height_map(field, flight.pattern)
+    feet = flight.track.feet
+    where = [surface_of(field, f[4], f[5], f[6]) for f in feet]
+    out = {"label": res["label"], "status": res["status"], "ok": res["ok"], "problems": res["problems"],
+           "summary": res["summary"], "map": {k: m[k] for k in ("nx", "ny", "cell", "lo", "hi")},
+           "path_points": len(flight.track.path), "footprints": len(feet),
+           "footprints_on_top": where.count("top"), "footprints_on_faces": where.count("face"),
+           "footprints_off_the_ground": where.count(None)}  # fmt: skip
+    if a.json:
+        print(json.dumps(out, indent=2))
+    else:
+        s = res["summary"] or {}
+        wind = sc.wind_spec() or "none"
+        verdict = "completed" if res["ok"] else "FAILED: " + "; ".join(res["problems"])
+        print(f"{out['label']} over {sc.field} (seed {sc.seed}), {sc.lines} lines x {sc.length_m:g} m "
+              f"at {sc.heading_deg:g} deg, {sc.height_m:g} m, {sc.speed_mps:g} m/s, wind {wind}: "
+              f"{verdict}")  # fmt: skip
+        if s:
+            print(f"  clearance rms {s['clearance_rms_m']:.3f} m (err {s['clearance_err_min_m']:+.2f}.."
+                  f"{s['clearance_err_max_m']:+.2f} m, lowest {s['lowest_clearance_m']:.2f} m), "
+                  f"cross-track rms {s['cross_track_rms_m']:.3f} m max {s['cross_track_max_m']:.3f} m, "
+                  f"within +-0.5 m {100 * s['within_band']:.1f} %, {s['mean_speed_mps']:.2f} m/s on the "
+                  f"lines, {s['time_s']:.1f} s, lines {s['lines_flown']} of {s['lines']}")  # fmt: skip
+        print(f"  height map {m['nx']} x {m['ny']} cells of {m['cell']:g} m, ground {m['lo']:.2f}.."
+              f"{m['hi']:.2f} m; {len(flight.track.path)} path points, {len(feet)} footprints: "
+              f"{where.count('top')} on the ground's top, {where.count('face')} on vertical faces, "
+              f"{where.count(None)} off the ground")  # fmt: skip
+    return 0 if res["ok"] and None not in where else 1
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())
