@@ -63,6 +63,14 @@ def test_options_are_the_sitl_families_and_bad_requests_say_what_is_wrong():
     sc = survey_from({"wind_mps": 4.0, "wind_from_deg": 300.0, "turbulence": True, "lines": 3})
     assert sc.wind_spec() == "4@300,dryden" and sc.lines == 3 and isinstance(sc.lines, int)
     assert survey_from({"wind_mps": 0}).wind_spec() == ""
+    # the time a survey may take: survey_flight's 400 s, or 3x the pattern's length (home to home) over its
+    # speed + 120 s for a long slow one (12 lines x 400 m, 11 turns of 50 m, 10 m out, back from 550 m east)
+    assert SurveyScenario().max_s() == 400.0
+    back = math.hypot(10.0, 550.0)  # the 12th line runs south: it ends 10 m north, 550 m east of home
+    want = 3.0 * (10.0 + 12 * 400.0 + 11 * 50.0 + back) / 1.0 + 120.0
+    assert SurveyScenario(lines=12, length_m=400.0, spacing_m=50.0, speed_mps=1.0).max_s() == pytest.approx(
+        want
+    )
 
 
 @pytest.mark.parametrize("family", ["hillside", "hills", "terraces"])

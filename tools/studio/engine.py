@@ -333,7 +333,7 @@ class Bench:
                 raise RequestError("a job is already running; press Stop first")
             try:
                 flight = LiveSurvey(sc)
-            except (ValueError, RuntimeError) as e:
+            except (Exception, SystemExit) as e:  # what the SITL or the companion refused
                 raise RequestError(_start_error(e)) from None
             run_id = "survey-" + time.strftime("%H%M%S-") + uuid.uuid4().hex[:4]
             pat = flight.pattern

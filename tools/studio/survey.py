@@ -41,7 +41,9 @@ FOOT_DT_S = 0.1  # s of flight between footprints sent to the page
 MAP_CELLS = 160  # at most this many cells along the height map's longer side
 MAP_MARGIN_M = 20.0  # m of field shown around the pattern and home
 PROFILE_MARGIN_M = 15.0  # m of ground before a line's start and after its end in its profile
-MAX_S = 400.0  # s of simulated time a survey may take (tools.survey_flight's default)
+MAX_S = 400.0  # s of simulated time a survey may take at least (tools.survey_flight's default) ...
+MAX_S_PER_S = 3.0  # ... or this many times the pattern's length over its speed, plus MAX_S_PLUS_S
+MAX_S_PLUS_S = 120.0
 START = (10.0, 0.0)  # m north, east of home: the first line's start (tools.survey_flight.pattern_for's)
 
 # numeric controls: (min, max, step, unit, label)
@@ -94,6 +96,13 @@ class SurveyScenario:
     def pattern(self) -> Pattern:
         return lawnmower_pattern(self.lines, self.heading_deg, self.spacing_m, self.length_m, self.height_m,
                                  self.speed_mps, terrain=True, start=START)  # fmt: skip
+
+    def max_s(self) -> float:
+        """The simulated time the survey may take: survey_flight's 400 s, more for a long slow pattern."""
+        p = self.pattern()
+        pts = [(0.0, 0.0)] + [q for ln in p.lines for q in ln] + [(0.0, 0.0)]
+        length = sum(math.dist(a, b) for a, b in zip(pts[:-1], pts[1:], strict=True))
+        return max(MAX_S, MAX_S_PER_S * length / self.speed_mps + MAX_S_PLUS_S)
 
     def wind_spec(self) -> str:
         if self.wind_mps == 0.0:
@@ -198,8 +207,8 @@ def leg_profiles(field, pattern: Pattern, margin: float = PROFILE_MARGIN_M) -> l
 
 
 def leg_of(pattern: Pattern, x: float, y: float, last: int = 0) -> tuple[int, float, float]:
-    """``(line index, s along it from its start, e to its right)`` of the line the point (x, y) is nearest to
-    across among those it is beside (s within the line, |e| under half a spacing); beside none: ``last``."""
+    """``(line index, s along it from its start, e to its right)`` for the point (x, y): the line it is beside
+    (s within the line, |e| under half a spacing; of several, the nearest across); beside none: ``last``."""
     best, k_best = math.inf, None
     frames = []
     for k, (a, b) in enumerate(pattern.lines):
@@ -296,7 +305,7 @@ class LiveSurvey:
     script), stepped one control period at a time as its ``fly_companion`` / ``fly_auto`` loop steps them."""
 
     def __init__(self, sc: SurveyScenario):
-        self.sc, self.pattern = sc, sc.pattern()
+        self.sc, self.pattern, self.limit = sc, sc.pattern(), sc.max_s()
         self.rows: list = []  # (t, x, y, clearance): the samples survey_flight measures
         self.track = FieldTrack(sc.label(), self.pattern)
         self.finished, self.started = False, True
@@ -328,7 +337,7 @@ class LiveSurvey:
         """One control period; False once the flight is over (fly_companion's / fly_auto's end)."""
         sim = self.sim
         if self.comp is not None:
-            if not companion_running(sim, self.comp, MAX_S) or sim.crashed:
+            if not companion_running(sim, self.comp, self.limit) or sim.crashed:
                 return False
             sim.step_period()
             self.comp.spin_once()
@@ -336,7 +345,7 @@ class LiveSurvey:
                 tr = sim.truth
                 self.rows.append((sim.t, tr.x, tr.y, tr.alt - sim.terrain_h))
         else:
-            if not (self.started and auto_running(sim, self.gcs, MAX_S)):
+            if not (self.started and auto_running(sim, self.gcs, self.limit)):
                 return False
             self.gcs.wait(("NONE",), 0.5 * sim.period_dt)  # one period: the messages read, the sim pumped
         self._observe()
