@@ -20,14 +20,16 @@ SPEEDS = (5.0, 10.0)
 CLEARANCES = (10.0, 20.0)
 
 
-# PX4 1.17 SIH is not yet flown to the targets every time. The fresh-clone CI of 2026-12-22 on the idle
+# PX4 1.17 SIH is not yet flown to the targets every time. A fresh-clone CI of 2026-12-21 on the idle
 # machine: 6 of its 8 flights met every one; position 10 m/s 20 m missed the height (0.65 m rms, at the 45 deg
-# tilt limit, named), attitude 5 m/s 10 m the speed (4.64 of 5 m/s at 26 deg: the speed loop's integral
-# short of SIH's drag; the companion's own 90 % passes it). Single flights the same day: 0.14-0.34 m rms.
-# Each PX4 flight is still flown and asserted: a miss is XFAIL, a pass XPASS.
+# tilt limit, named), attitude 5 m/s 10 m the speed (4.64 of 5 m/s at 26 deg). The attitude misses' causes
+# are fixed since (the speed loop's integral dropped at each hover re-learnt in flight; the single line's
+# cross-track loop without an integrator, 0.66-0.92 m rms): the 8 flown one after another on 2026-12-22 at
+# load 4-6, position 0.18-0.35 m rms (10 m/s: slow at the tilt limit, named), attitude 5.04 / 5.06 of 5 m/s,
+# 0.13-0.27 m rms, cross-track 0.18-0.28 m rms. Not yet one CI run with all 8: each is still flown and
+# asserted, a miss is XFAIL, a pass XPASS.
 PX4_NOT_YET = pytest.mark.xfail(
-    reason="PX4 SIH: the height within 0.5 m rms at the tilt limit, the attitude-mode speed at 5 m/s (above)",
-    strict=False,
+    reason="PX4 SIH: not yet every flight to the targets in one CI run (above)", strict=False
 )
 CASES = [
     pytest.param(k, m, v, c, marks=[PX4_NOT_YET] if k == "px4" else [])
