@@ -584,6 +584,26 @@ class Bench:
             if ahead > 0:
                 self._stop.wait(min(ahead, 0.1))
 
+    def _paced(self, step, t, frame, speed: float, t0: float) -> str | None:
+        """Step (``step()``: False when every flight is over) paced to ``speed`` x real time on the flights'
+        clock ``t()`` from ``t0``, a frame every ``FRAME_S`` (with the live metrics every ``METRICS_S``:
+        ``frame(metrics)``). Returns why it stopped early (None: flown to its end)."""
+        wall0 = time.perf_counter()
+        next_frame = next_metrics = 0.0
+        unwatched = [None]
+        while step():
+            now = time.perf_counter()
+            if now >= next_frame:
+                next_frame = now + FRAME_S
+                frame(now >= next_metrics)
+                if now >= next_metrics:
+                    next_metrics = now + METRICS_S
+                stopped = self._should_stop(unwatched)
+                if stopped:
+                    return stopped
+            self._pace(wall0, t0, t(), speed)
+        return None
+
     def _frames(self, tracks: list[Track], metrics: bool) -> None:
         runs = []
         for tr in tracks:
@@ -596,24 +616,15 @@ class Bench:
     def _fly(self, flights: list[LiveFlight], speed: float, run_dir: Path, meta: dict) -> None:
         stopped = None
         tracks = [f.track for f in flights]
+        active = list(flights)
+
+        def step() -> bool:
+            active[:] = [f for f in active if f.step()]
+            return bool(active)
+
         try:
-            wall0, sim0 = time.perf_counter(), flights[0].t
-            next_frame = next_metrics = 0.0
-            unwatched = [None]
-            active = list(flights)
-            while active:
-                active = [f for f in active if f.step()]
-                now = time.perf_counter()
-                if now >= next_frame:
-                    next_frame = now + FRAME_S
-                    self._frames(tracks, now >= next_metrics)
-                    if now >= next_metrics:
-                        next_metrics = now + METRICS_S
-                    stopped = self._should_stop(unwatched)
-                    if stopped:
-                        break
-                if active:
-                    self._pace(wall0, sim0, active[0].t, speed)
+            t0 = flights[0].t
+            stopped = self._paced(step, lambda: active[0].t, lambda m: self._frames(tracks, m), speed, t0)
             self._frames(tracks, True)
         finally:
             results = [f.finish(stopped) for f in flights]
@@ -626,20 +637,8 @@ class Bench:
     def _fly_survey(self, flight, speed: float, run_id: str) -> None:
         stopped = None
         try:
-            wall0, sim0 = time.perf_counter(), flight.t
-            next_frame = next_metrics = 0.0
-            unwatched = [None]
-            while flight.step():
-                now = time.perf_counter()
-                if now >= next_frame:
-                    next_frame = now + FRAME_S
-                    self._survey_frame(flight, now >= next_metrics)
-                    if now >= next_metrics:
-                        next_metrics = now + METRICS_S
-                    stopped = self._should_stop(unwatched)
-                    if stopped:
-                        break
-                self._pace(wall0, sim0, flight.t, speed)
+            frame = lambda m: self._survey_frame(flight, m)  # noqa: E731
+            stopped = self._paced(flight.step, lambda: flight.t, frame, speed, flight.t)
             self._survey_frame(flight, False)
         finally:
             result = flight.finish(stopped)
