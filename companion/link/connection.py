@@ -18,7 +18,7 @@ from collections.abc import Callable, Iterator
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from companion.link.fastdecode import fast_decode  # noqa: E402
+from companion.link.fastdecode import fast_decode_frames  # noqa: E402
 
 log = logging.getLogger(__name__)
 mavlink = mavutil.mavlink
@@ -246,11 +246,14 @@ class Connection:
                 return None
             if self.mav.first_byte:
                 self.mav.auto_mavlink_version(data)
-            msg = fast_decode(self.mav.mav, data, FAST_IDS)
-            if msg is not None:  # the 100 Hz streams, a frame a datagram
-                self.mav.post_message(msg)
-                return msg
-            for msg in parse_datagram(self.mav, data):
+            msgs = fast_decode_frames(self.mav.mav, data, FAST_IDS)
+            if msgs is not None:  # the 100 Hz streams, one or more whole frames a datagram
+                if len(msgs) == 1:
+                    self.mav.post_message(msgs[0])
+                    return msgs[0]
+            else:
+                msgs = parse_datagram(self.mav, data)
+            for msg in msgs:
                 self.mav.post_message(msg)
                 self._parsed.append(msg)
         return self._parsed.popleft()

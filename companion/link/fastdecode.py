@@ -52,10 +52,50 @@ def fast_decode(mav, data: bytes, ids):
     mid = data[7] | (data[8] << 8) | (data[9] << 16)
     if mid not in ids or mav.signing.secret_key is not None:
         return None
-    cls, st, size, extra, build, header = _fast_spec(mav, mid)
+    spec = _fast_spec(mav, mid)
     crc = data[-2] | (data[-1] << 8)
-    if _crc(data[1:-2] + extra) != crc:
+    if _crc(data[1:-2] + spec[3]) != crc:
         return None
+    return _build(mav, data, mid, crc, spec)
+
+
+def fast_decode_frames(mav, data: bytes, ids) -> list | None:
+    """A datagram of one or more whole unsigned MAVLink 2 frames, back to back, every one of a message in
+    ``ids`` with a good CRC -> the messages pymavlink's parser builds from it, in order; None (and nothing
+    counted) for anything else: the caller hands the whole datagram to pymavlink's parser.
+
+    The SITL (and an autopilot's 100 Hz period) sends a period's ATTITUDE, LOCAL_POSITION_NED and
+    DISTANCE_SENSOR in one datagram: :func:`fast_decode` alone never matched those, and pymavlink parsed
+    all of them byte by byte (``python -m tools.bench inprocess``'s sweep flight: 3 422 of its 3 501
+    datagrams, 0.5 s of the companion's 2.0 s of CPU in the parser and ``decode``)."""
+    n = len(data)
+    if mav.signing.secret_key is not None:
+        return None
+    frames = []
+    i = 0
+    while i < n:
+        if n - i < 12 or data[i] != 0xFD or data[i + 2] != 0:
+            return None
+        end = i + data[i + 1] + 12
+        if end > n:
+            return None
+        mid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16)
+        if mid not in ids:
+            return None
+        spec = _fast_spec(mav, mid)
+        crc = data[end - 2] | (data[end - 1] << 8)
+        if _crc(data[i + 1 : end - 2] + spec[3]) != crc:
+            return None
+        frames.append((data[i:end] if i or end != n else data, mid, crc, spec))
+        i = end
+    if not frames:
+        return None
+    return [_build(mav, frame, mid, crc, spec) for frame, mid, crc, spec in frames]
+
+
+def _build(mav, data: bytes, mid: int, crc: int, spec):
+    """The message of one checked frame, as pymavlink's ``decode`` builds it; counted as its parser counts."""
+    cls, st, size, _extra, build, header = spec
     plen = data[1]
     payload = data[10:-2]
     if plen < size:
@@ -69,7 +109,7 @@ def fast_decode(mav, data: bytes, ids):
     m._crc = crc
     m._header = header(mid, 0, data[3], plen, data[4], data[5], data[6])
     mav.total_packets_received += 1
-    mav.total_bytes_received += n
+    mav.total_bytes_received += len(data)
     return m
 
 
@@ -79,4 +119,4 @@ def _crc(buf: bytes) -> int:
     return mavcrc.x25crc(buf).crc  # pragma: no cover - pymavlink without fastcrc
 
 
-__all__ = ["fast_decode"]
+__all__ = ["fast_decode", "fast_decode_frames"]

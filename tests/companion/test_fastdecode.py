@@ -78,3 +78,45 @@ def test_the_connection_reads_fast_and_parsed_datagrams_alike_in_order():
     assert conn.counters["in"] == 32 and conn.counters["bad_data"] == 0
     # post_message ran for the fast ones too: pymavlink's latest-message table
     assert conn.mav.messages["DISTANCE_SENSOR"].to_dict() == want[29].to_dict()
+
+
+def test_fast_decode_frames_equals_pymavlink_for_random_multi_frame_datagrams():
+    """A period's streams in one datagram (as the SITL and an autopilot's 100 Hz period send them): 1-5
+    frames back to back, the same messages as pymavlink's parser, in order, counted alike; a datagram
+    with any frame it does not take (another message, a bad CRC, cut short, garbage after) is None and
+    counts nothing (pymavlink's parser gets all of it)."""
+    from companion.link.fastdecode import fast_decode_frames
+
+    rng = random.Random(23)
+    tx = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    ref = mavutil.mavlink.MAVLink(None)
+    ref.robust_parsing = True
+    fast = mavutil.mavlink.MAVLink(None)
+    msgs = list(_streams(tx, rng))
+    frames = []
+    for msg in msgs:
+        frames.append(msg.pack(tx))
+        tx.seq = (tx.seq + 1) % 256
+    i = n = 0
+    while i < len(frames):
+        k = rng.randint(1, 5)
+        data = b"".join(frames[i : i + k])
+        i += k
+        want = ref.parse_buffer(data)
+        got = fast_decode_frames(fast, data, FAST_IDS)
+        assert got is not None and len(got) == len(want) == min(k, len(frames) - i + k)
+        for g, w in zip(got, want, strict=True):
+            assert g.get_type() == w.get_type() and g.to_dict() == w.to_dict()
+            assert (g.get_seq(), g.get_srcSystem(), g.get_srcComponent()) == (w.get_seq(), 1, 1)
+            assert bytes(g.get_msgbuf()) == bytes(w.get_msgbuf()) and g.get_crc() == w.get_crc()
+        n += len(got)
+    assert n == 900 and fast.total_packets_received == ref.total_packets_received == 900
+    assert fast.total_bytes_received == ref.total_bytes_received
+    before = (fast.total_packets_received, fast.total_bytes_received)
+    a, b = frames[0], frames[1]
+    bad = bytearray(b)
+    bad[-1] ^= 0x55
+    hb = tx.heartbeat_encode(2, 3, 0, 0, 4).pack(tx)
+    for data in (a + bytes(bad), a + hb, hb + a, a + b[:-1], a + b + b"\x00", a[:11], b""):
+        assert fast_decode_frames(fast, data, FAST_IDS) is None
+    assert (fast.total_packets_received, fast.total_bytes_received) == before
