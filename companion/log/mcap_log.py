@@ -14,13 +14,16 @@ import logging
 import math
 import os
 import shutil
+import struct
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mcap._chunk_builder import ChunkBuilder
 from mcap.data_stream import RecordBuilder
-from mcap.records import DataEnd, Footer
+from mcap.opcode import Opcode
+from mcap.records import DataEnd, Footer, MessageIndex
 from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 log = logging.getLogger(__name__)
@@ -156,12 +159,71 @@ class _ValidFile:
         self.commits += 1
 
 
+# A Message record's fixed part: opcode, record length, channel id, sequence, log time, publish time
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+
+
+class _FastChunkBuilder(ChunkBuilder):
+    """``mcap``'s ``ChunkBuilder`` with the Message record written in two writes (its fixed part packed at
+    once) instead of ``Message.write``'s seven writes and two seeks, and (:meth:`McapLog.write_bytes`)
+    without the ``Message`` object and ``Writer.add_message``'s calls around it: the same bytes, the same
+    message index and statistics (``tests/companion/test_mcap_fast.py`` compares whole files with the
+    library's own writer). Measured: ``McapLog.write_bytes`` took 21.6 us a record in the default
+    in-process flight (33 648 records: the companion's log and the SITL's truth log; wrapper timing,
+    process CPU)."""
+
+    def add_message(self, message) -> None:
+        self.add(message.channel_id, message.log_time, message.data, message.publish_time, message.sequence)
+
+    def add(self, cid: int, lt: int, data: bytes, pt: int, seq: int) -> None:
+        """``ChunkBuilder.add_message`` of ``Message(cid, lt, data, pt, seq)``."""
+        if self.num_messages == 0:
+            self.message_start_time = lt
+        else:
+            self.message_start_time = min(self.message_start_time, lt)
+        self.message_end_time = max(self.message_end_time, lt)
+        index = self.message_indices.get(cid)
+        if not index:
+            index = self.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+        buf = self.record_writer._buffer
+        index.records.append((lt, buf.tell()))
+        self.num_messages += 1
+        buf.write(_MESSAGE_HEAD.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), cid, seq, lt, pt))
+        buf.write(data)
+
+
+_WRITER_PARTS = (
+    "_Writer__chunk_builder",
+    "_Writer__statistics",
+    "_Writer__chunk_size",
+    "_Writer__finalize_chunk",
+)
+
+
+def _use_fast_chunks(writer: Writer) -> _FastChunkBuilder | None:
+    """Give ``writer`` the fast chunk builder where this ``mcap`` has the writer it was written against
+    (1.x: ``Writer.__chunk_builder``, a ``ChunkBuilder`` with a ``RecordBuilder`` over a ``BytesIO``, its
+    statistics, chunk size and ``__finalize_chunk``); returns it, or None: the library's own stays."""
+    if not all(hasattr(writer, k) for k in _WRITER_PARTS):
+        return None
+    cb = writer._Writer__chunk_builder
+    rw = getattr(cb, "record_writer", None)
+    if type(cb) is not ChunkBuilder or type(rw) is not RecordBuilder or not hasattr(rw, "_buffer"):
+        return None
+    fast = writer._Writer__chunk_builder = _FastChunkBuilder()
+    return fast
+
+
 class McapLog:
     """Write JSON messages on named topics. ``t`` is simulated/autopilot time in seconds.
 
     The file is a complete MCAP file after every chunk (see ``_ValidFile``): a chunk is closed when it
     reaches ``chunk_size`` bytes or spans ``chunk_s`` seconds of log time, so a killed process loses at
     most that. ``min_free_bytes``: refuse to start (``LogPathError``) on a disk with less free space.
+
+    ``fast_chunks``: Message records written by :class:`_FastChunkBuilder` (the same bytes; False: by
+    ``mcap``'s own builder, as the test that compares them writes).
 
     ``keep``: topics whose messages are also kept in memory, as ``kept(topic)`` returns them -- what
     ``companion.log.reader.read_json_topic`` would read back from the file, without reading it (the
@@ -175,6 +237,7 @@ class McapLog:
         keep: Iterable[str] = (),
         chunk_s: float = 1.0,
         min_free_bytes: int = 0,
+        fast_chunks: bool = True,
     ):
         self.path = Path(path)
         self._fd = None
@@ -190,6 +253,8 @@ class McapLog:
             self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
             self._out = _ValidFile(self._fd)
             self._writer = Writer(self._out, chunk_size=chunk_size, compression=CompressionType.NONE)
+            self._fast = _use_fast_chunks(self._writer) if fast_chunks else None
+            self.fast_chunks = self._fast is not None
             self._writer.start(profile="", library="terrain-lookahead")
             self._out.commit()  # a valid empty file on disk now: a full disk shows before take-off
         except LogPathError:
@@ -242,9 +307,24 @@ class McapLog:
             self._chunk_t0 = None
             if out.pending:
                 out.commit()
-        self._writer.add_message(
-            channel_id=cid, log_time=ns, publish_time=ns, data=payload, sequence=self._seq
-        )
+        fast = self._fast
+        if fast is not None:  # Writer.add_message, the same statistics and bytes (_FastChunkBuilder)
+            w = self._writer
+            st = w._Writer__statistics
+            if st.message_count == 0:
+                st.message_start_time = ns
+            else:
+                st.message_start_time = min(ns, st.message_start_time)
+            st.message_end_time = max(ns, st.message_end_time)
+            st.channel_message_counts[cid] += 1
+            st.message_count += 1
+            fast.add(cid, ns, payload, ns, self._seq)
+            if fast.count > w._Writer__chunk_size:
+                w._Writer__finalize_chunk()
+        else:
+            self._writer.add_message(
+                channel_id=cid, log_time=ns, publish_time=ns, data=payload, sequence=self._seq
+            )
         self._seq += 1
         if out.pending:  # the writer closed a full chunk: put it on disk, the file complete again
             out.commit()
