@@ -239,13 +239,20 @@ class TerrainMap:
         lo, hi = max(i0, self._origin), min(i1, self._origin + self._n - 1)
         if hi < lo:
             return 0
-        idx = np.arange(lo, hi + 1)
         slope = (z1 - z0) / (s1 - s0)
-        # the beam's lowest height over a cell is at the cell edge it reaches last (clipped to the beam)
-        edge = np.clip(idx * cell + (0.5 * cell if slope < 0 else -0.5 * cell), s0, s1)
-        z = z0 + slope * (edge - s0)
+        # the beam's lowest height over a cell is at the cell edge it reaches last (clipped to the beam):
+        # z0 + slope * (clip(edge, s0, s1) - s0), in place in one array (the same operations, so the same
+        # bits: tests/companion/test_terrain_map_free.py; 18 -> 13 us for a 40 m beam, ~3200 a flight)
+        edge = np.arange(lo, hi + 1) * cell
+        edge += 0.5 * cell if slope < 0 else -0.5 * cell
+        np.maximum(edge, s0, out=edge)
+        np.minimum(edge, s1, out=edge)
+        edge -= s0
+        edge *= slope
+        edge += z0
         a, b = lo - self._base, hi + 1 - self._base
-        np.minimum(self._free[a:b], z, out=self._free[a:b])
+        free = self._free[a:b]
+        np.minimum(free, edge, out=free)
         return b - a
 
     # --- reading ------------------------------------------------------------------------------
