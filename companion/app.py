@@ -291,6 +291,10 @@ class Companion:
                 self._event(f"the mission asks for {r.clearance_m:g} m above the ground: flying the "
                             f"configured {m.clearance_m:g} m (give --clearance {r.clearance_m:g})",
                             severity=SEV.MAV_SEVERITY_WARNING)  # fmt: skip
+            flying = {"--clearance": f"{m.clearance_m:g} m", "--speed": f"{m.speed_mps:g} m/s"}
+            for opt, what in r.not_as_asked():
+                self._event(f"the mission: {what}: flying the configured {flying[opt]} ({opt})",
+                            severity=SEV.MAV_SEVERITY_WARNING)  # fmt: skip
 
     def _on_global_position(self, msg) -> None:
         """With a route to place: the origin of LOCAL_NED from this global position and the local one

@@ -482,7 +482,8 @@ def fly(comp, max_wall_s: float | None = None, on_tick=None, lost=lambda: False)
 
 def mission_items(cfg):
     """``[mission] plan`` a file: its items read and checked (``companion.route``), and what the mission
-    asks for: ``{"clearance_m": its terrain-frame height, "speed_mps": its speed}`` (None: not asked).
+    asks for: ``{"clearance_m": its terrain-frame height, "speed_mps": its speed, "not_as_asked": what the
+    companion would not fly as asked, (option, line) each}`` (None: not asked).
     Returns (items or None without a file, asked). Raises ValueError (MissionFileError, RouteError)."""
     from companion.missionfile import read_mission_file
     from companion.route import route_from_items
@@ -495,7 +496,8 @@ def mission_items(cfg):
     items = read_mission_file(plan).items
     first = next((it for it in items if math.isfinite(it.lat) and math.isfinite(it.lon)), None)
     route = route_from_items(items, (first.lat, first.lon) if first else (0.0, 0.0), plan)
-    return items, {"clearance_m": route.clearance_m, "speed_mps": route.speed_mps}
+    return items, {"clearance_m": route.clearance_m, "speed_mps": route.speed_mps,
+                   "not_as_asked": route.not_as_asked()}  # fmt: skip
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -511,6 +513,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_CONFIG
     try:
         items, asked = mission_items(cfg)
+        given = {"--clearance": args.clearance, "--speed": args.speed}
+        for opt, what in asked.get("not_as_asked", ()):
+            if given[opt] is None:
+                raise ValueError(f"{cfg.mission.plan}: {what} (give it with {opt})")
+            _err(f"mission: {cfg.mission.plan}: {what}: flying {opt} {given[opt]:g}")
         if asked.get("clearance_m") is not None and args.clearance is None:
             args.clearance = asked["clearance_m"]  # the mission's terrain-frame height, unless --clearance
         if asked.get("speed_mps") is not None and args.speed is None:

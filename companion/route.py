@@ -11,6 +11,10 @@
   the mission asks for; a waypoint above home or above sea level asks for none (the companion's own
   ``[mission] clearance_m`` flies it: terrain following is what it is for);
 * the speed: the first ``DO_CHANGE_SPEED`` before the first waypoint (param2, m/s, if > 0);
+* what the companion does not fly as asked (:meth:`Route.not_as_asked`): terrain-frame waypoints at
+  different heights (it flies one clearance) and a ``DO_CHANGE_SPEED`` between waypoints that asks another
+  speed (it flies one speed) -- ``companion run`` refuses such a file unless ``--clearance`` / ``--speed``
+  says what to fly, and says so of a mission downloaded from the autopilot (it flies the configured one);
 * ``NAV_TAKEOFF`` is the autopilot's or the pilot's (the companion engages in the air), ``NAV_RTL`` /
   ``NAV_LAND`` end the route: the companion hands back to the autopilot's hold there, as at the end of a
   single line. Other items are not flown (counted in ``skipped``).
@@ -71,6 +75,24 @@ class Route:
     speed_mps: float | None  # the mission's speed (None: none asked)
     total: int  # items in the mission (MISSION_CURRENT's total)
     skipped: int = 0  # items not flown (not a waypoint, take-off or end)
+    heights: tuple[float, ...] = ()  # the terrain-frame waypoints' heights, each once, in order
+    speed_changes: tuple[tuple[int, float], ...] = ()  # (item, m/s) of each DO_CHANGE_SPEED after a waypoint
+
+    def not_as_asked(self) -> list[tuple[str, str]]:
+        """What the mission asks that the companion does not fly as asked: ``(option, one line)`` with the
+        ``companion run`` option that says what to fly instead (``--clearance``, ``--speed``)."""
+        out = []
+        if len(self.heights) > 1:
+            lo, hi = min(self.heights), max(self.heights)
+            out.append(("--clearance", f"terrain-frame waypoints at different heights ({lo:g}..{hi:g} m): "
+                                       "the companion flies one clearance"))  # fmt: skip
+        for seq, v in self.speed_changes:
+            if self.speed_mps is None or abs(v - self.speed_mps) > 1e-6:
+                was = "" if self.speed_mps is None else f" (the mission's first: {self.speed_mps:g} m/s)"
+                out.append(("--speed", f"item {seq} (DO_CHANGE_SPEED) asks {v:g} m/s after the first waypoint"
+                                       f"{was}: the companion flies one speed"))  # fmt: skip
+                break
+        return out
 
     def legs(self, start: tuple[float, float], first: int = 0) -> list[tuple[TrackFrame, float, int]]:
         """(track, length m, index of the point it flies to) of every leg from ``start`` (LOCAL_NED) through
@@ -89,7 +111,7 @@ class Route:
 def route_from_items(items, origin: tuple[float, float], name: str = "mission") -> Route:
     """The route of ``items`` (PlanItem, in order) about ``origin``; raises RouteError (one line)."""
     points, seqs, heights = [], [], []
-    speed = None
+    speed, changes = None, []
     skipped = 0
     for k, it in enumerate(items):
         if not isinstance(it, PlanItem):
@@ -102,24 +124,26 @@ def route_from_items(items, origin: tuple[float, float], name: str = "mission") 
             if it.frame in TERRAIN_FRAMES:
                 heights.append(it.alt)
         elif it.command == DO_CHANGE_SPEED:
-            if speed is None and not points and math.isfinite(it.param2) and it.param2 > 0:
-                speed = float(it.param2)
+            if math.isfinite(it.param2) and it.param2 > 0:
+                if points:
+                    changes.append((k, float(it.param2)))
+                elif speed is None:
+                    speed = float(it.param2)
         elif it.command in (NAV_RTL, NAV_LAND):
             break
         elif it.command != NAV_TAKEOFF:
             skipped += 1
     if not points:
         raise RouteError(f"{name}: no waypoint to fly (NAV_WAYPOINT items with a position)")
-    clearance = None
-    if heights:
-        if not all(math.isfinite(h) and h > 0 for h in heights):
-            raise RouteError(f"{name}: a terrain-frame waypoint's height must be > 0, got {min(heights)}")
-        if max(heights) - min(heights) > 1e-6:
-            lo, hi = min(heights), max(heights)
-            raise RouteError(f"{name}: terrain-frame waypoints at different heights ({lo:g}..{hi:g} m): "
-                             "the companion flies one clearance (give it with --clearance)")  # fmt: skip
-        clearance = float(heights[0])
-    return Route(tuple(points), tuple(seqs), clearance, speed, len(items), skipped)
+    if heights and not all(math.isfinite(h) and h > 0 for h in heights):
+        raise RouteError(f"{name}: a terrain-frame waypoint's height must be > 0, got {min(heights)}")
+    distinct = []
+    for h in heights:
+        if all(abs(h - d) > 1e-6 for d in distinct):
+            distinct.append(float(h))
+    clearance = distinct[0] if len(distinct) == 1 else None
+    return Route(tuple(points), tuple(seqs), clearance, speed, len(items), skipped, tuple(distinct),
+                 tuple(changes))  # fmt: skip
 
 
 __all__ = ["MIN_LEG_M", "Route", "RouteError", "latlon_to_local", "origin_of", "route_from_items"]

@@ -10,6 +10,7 @@ import pytest
 from companion.cli import main, mission_items
 from companion.config import load_config
 from companion.missionfile import (
+    DO_CHANGE_SPEED,
     FRAME_GLOBAL_RELATIVE_ALT_INT,
     FRAME_GLOBAL_TERRAIN_ALT_INT,
     NAV_WAYPOINT,
@@ -87,13 +88,6 @@ def test_relative_altitudes_ask_no_clearance_and_the_route_ends_at_rtl():
     [
         ([], "no waypoint"),
         ([PlanItem(NAV_WAYPOINT, 3, lat=math.nan, lon=math.nan, alt=10)], "has no position"),
-        (
-            [
-                PlanItem(NAV_WAYPOINT, FRAME_GLOBAL_TERRAIN_ALT_INT, lat=HOME[0], lon=HOME[1], alt=10),
-                PlanItem(NAV_WAYPOINT, FRAME_GLOBAL_TERRAIN_ALT_INT, lat=HOME[0] + 1e-4, lon=HOME[1], alt=5),
-            ],
-            "different heights",
-        ),
         ([PlanItem(NAV_WAYPOINT, FRAME_GLOBAL_TERRAIN_ALT_INT, lat=HOME[0], lon=HOME[1], alt=-3)], "> 0"),
     ],
 )
@@ -117,7 +111,7 @@ def test_the_mission_file_sets_the_clearance_and_speed_unless_the_command_line_d
     f = _wpl(tmp_path / "survey.waypoints", lawnmower(*HOME, pat))
     cfg = load_config(None, {"mission": {"plan": str(f)}})
     items, asked = mission_items(cfg)
-    assert len(items) == 9 and asked == {"clearance_m": 8.0, "speed_mps": 6.0}
+    assert len(items) == 9 and asked == {"clearance_m": 8.0, "speed_mps": 6.0, "not_as_asked": []}
     assert mission_items(load_config(None, {}))[0] is None  # no plan: one line, as before
 
 
@@ -140,3 +134,45 @@ def test_run_with_a_bad_mission_exits_2_with_one_line(tmp_path, capsys, content,
 
 def test_mission_autopilot_reads_no_file():
     assert mission_items(load_config(None, {"mission": {"plan": "autopilot"}})) == (None, {})
+
+
+FRAME_MISSION = 2  # MAV_FRAME
+
+
+def _changing(speed_at: int, new_speed: float, heights: tuple[float, float] | None = None):
+    """A 3-line lawnmower at 6 m/s, 8 m, with a DO_CHANGE_SPEED to ``new_speed`` inserted before item
+    ``speed_at`` (after a waypoint), and the second half's waypoints at ``heights[1]`` when given."""
+    pat = lawnmower_pattern(3, 30.0, 10.0, 60.0, 8.0, 6.0, terrain=True)
+    items = lawnmower(*HOME, pat)
+    if heights is not None:
+        for k, it in enumerate(items):
+            if it.command == NAV_WAYPOINT and k >= len(items) // 2:
+                items[k] = PlanItem(it.command, it.frame, lat=it.lat, lon=it.lon, alt=heights[1])
+    items.insert(
+        speed_at, PlanItem(DO_CHANGE_SPEED, FRAME_MISSION, param1=1.0, param2=new_speed, param3=-1.0)
+    )
+    return items
+
+
+def test_what_the_companion_does_not_fly_as_asked_is_named_with_its_option():
+    items = _changing(4, 9.0)  # the speed changes after the second waypoint
+    r = route_from_items(items, HOME)
+    assert r.speed_mps == 6.0 and r.speed_changes == ((4, 9.0),) and r.clearance_m == 8.0
+    ((opt, what),) = r.not_as_asked()
+    assert opt == "--speed" and "item 4 (DO_CHANGE_SPEED) asks 9 m/s" in what and "first: 6 m/s" in what
+    assert route_from_items(_changing(4, 6.0), HOME).not_as_asked() == []  # the same speed again: flown
+    r = route_from_items(_changing(4, 6.0, heights=(8.0, 5.0)), HOME)
+    assert r.clearance_m is None and r.heights == (8.0, 5.0)
+    assert [o for o, _ in r.not_as_asked()] == ["--clearance"]
+    assert "different heights (5..8 m)" in r.not_as_asked()[0][1]
+
+
+def test_run_refuses_a_mission_it_would_not_fly_as_asked_unless_told_what_to_fly(tmp_path, capsys):
+    f = _wpl(tmp_path / "survey.waypoints", _changing(4, 9.0))
+    assert main(["run", "--mission", str(f), "--connect", "udpin:127.0.0.1:0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert "asks 9 m/s after the first waypoint" in err and "(give it with --speed)" in err, err
+    cfg = load_config(None, {"mission": {"plan": str(f)}})
+    _items, asked = mission_items(cfg)
+    assert asked["speed_mps"] == 6.0 and [o for o, _ in asked["not_as_asked"]] == ["--speed"]
