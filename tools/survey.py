@@ -95,7 +95,7 @@ def make_row(spec: dict, flight, error: str = "") -> dict:
     m, t = flight.metrics, flight.metrics["total"]
     failed = list(m["failed"])
     if flight.crashed:
-        failed.append("crashed")
+        failed.append("crashed")  # into the ground: the simulator stops the flight there
     if t["ground_contact"]:
         failed.append(f"ground contact (lowest {t['lowest_clearance_m']:.2f} m)")
     asked = spec["speed"]
@@ -113,6 +113,11 @@ def make_row(spec: dict, flight, error: str = "") -> dict:
                              "lowest_clearance_m", "ground_contact", "cross_track_rms_m", "cross_track_max_m",
                              "time_s", "lines_time_s", "mean_speed_mps", "within_band")},
     }  # fmt: skip
+
+
+def contact(row: dict) -> bool:
+    """Ground contact: under ``CONTACT_M`` in the samples, or the simulator's crash (it stops the flight)."""
+    return bool(row.get("ground_contact")) or "crashed" in row["failed"]
 
 
 def match_key(row: dict) -> tuple:
@@ -151,14 +156,19 @@ def summary(rows: list[dict]) -> list[dict]:
             if not rs:
                 continue
             done = [r for r in rs if r["complete"]]
+            flown = [r["clearance_rms_m"] for r in rs if math.isfinite(r.get("clearance_rms_m", math.nan))]
             ratios = [r["ratio"] for r in rs if r.get("ratio_both_complete")]
+            ratios_all = [r["ratio"] for r in rs if r.get("ratio") is not None]
             out.append({
                 "method": meth, "flavor": fl, "flights": len(rs), "complete": len(done),
-                "failed": len(rs) - len(done), "contacts": sum(bool(r.get("ground_contact")) for r in rs),
+                "failed": len(rs) - len(done), "contacts": sum(contact(r) for r in rs),
                 "too_slow": sum(any(f.startswith("too slow") for f in r["failed"]) for r in rs),
                 "median_rms_m": statistics.median(r["clearance_rms_m"] for r in done) if done else None,
+                "median_rms_all_m": statistics.median(flown) if flown else None,
                 "median_ratio": statistics.median(ratios) if ratios else None, "ratios": len(ratios),
                 "ratio_le_half": sum(x <= 0.5 for x in ratios),
+                "median_ratio_all": statistics.median(ratios_all) if ratios_all else None,
+                "ratios_all": len(ratios_all), "ratio_all_le_half": sum(x <= 0.5 for x in ratios_all),
             })  # fmt: skip
     return out
 
@@ -258,17 +268,31 @@ def markdown(rows: list[dict], *, command: str, wall_s: float, workers: int, gri
         "",
         "## Summary",
         "",
-        "| method | flights | complete | failed | of them too slow | ground contacts | median clearance rms "
-        "(complete) | median ratio (both complete) | ratio <= 0.5 |",
+        "| method | flights | complete | failed | of them too slow | ground contacts | "
+        "median clearance rms m: complete / all flown | median ratio: both complete / all | "
+        "ratio <= 0.5: both complete / all |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in s:
-        ratio = "-" if r["method"] == "auto" else f"{_f(r['median_ratio'])} (of {r['ratios']})"
-        half = "-" if r["method"] == "auto" else f"{r['ratio_le_half']} of {r['ratios']}"
+        if r["method"] == "auto":
+            ratio = half = "-"
+        else:
+            ratio = (
+                f"{_f(r['median_ratio'])} (of {r['ratios']}) / "
+                f"{_f(r['median_ratio_all'])} (of {r['ratios_all']})"
+            )
+            half = f"{r['ratio_le_half']} of {r['ratios']} / {r['ratio_all_le_half']} of {r['ratios_all']}"
         out.append(
             f"| {r['method']} ({r['flavor']}) | {r['flights']} | {r['complete']} | {r['failed']} | "
-            f"{r['too_slow']} | {r['contacts']} | {_f(r['median_rms_m'])} m | {ratio} | {half} |"
+            f"{r['too_slow']} | {r['contacts']} | {_f(r['median_rms_m'])} / {_f(r['median_rms_all_m'])} | "
+            f"{ratio} | {half} |"
         )
+    out += [
+        "",
+        '"all flown": every flight with a clearance rms, the failed ones included (they are failed all the '
+        'same: the columns before say how many and why); "both complete": the companion\'s flight and '
+        "AUTO's on the same mission both complete.",
+    ]
     out += ["", "## The fields", ""]
     for name, spec in sorted({(r["field"], r["field_spec"]) for r in rows}):
         out.append(f'* `{name}`: `--field "{spec}" --seed {rows[0]["seed"]}`')
@@ -364,7 +388,7 @@ def picture(rows: list[dict], path: Path) -> tuple[str | None, str]:
         f"wind {c['wind']:g} m/s from the west"
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)
     note = (
         f"`{c['field']}`, {c['height']:g} m above the ground, {c['speed']:g} m/s, {c['wind']:g} m/s from "
@@ -434,6 +458,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", default="docs/survey.md", help="the page; the JSON and the PNG beside it")
     p.add_argument("--no-png", action="store_true")
+    p.add_argument(
+        "--from-json", default=None, metavar="JSON", help="write the page of a run's JSON, no flights"
+    )
     a = p.parse_args(argv)
     try:
         if a.workers < 1:
@@ -453,6 +480,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as e:
         print(f"tools.survey: error: {e}", file=sys.stderr)
         return 2
+    if a.from_json:
+        return _from_json(a.from_json, out, a.no_png)
     specs = grid(fields, heights, speeds, winds, methods, flavors)
     full_size = len(FIELDS) * len(HEIGHTS_M) * len(SPEEDS_MPS) * len(WINDS_MPS) * len(METHODS) * len(FLAVORS)
     desc = (f"fields {', '.join(n for n, _ in fields)}; heights {', '.join(f'{v:g}' for v in heights)} m; "
@@ -485,6 +514,29 @@ def main(argv: list[str] | None = None) -> int:
     }  # fmt: skip
     out.with_suffix(".json").write_text(json.dumps(js, indent=1, default=float) + "\n")
     print(f"wrote {out} ({len(rows)} flights, {wall:.0f} s)", file=sys.stderr)
+    return 0
+
+
+def _from_json(path: str, out: Path, no_png: bool) -> int:
+    try:
+        js = json.loads(Path(path).read_text())
+        rows = js["rows"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        print(f"tools.survey: error: --from-json {path}: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+    try:
+        png, note = (None, "") if no_png else picture(rows, out.with_suffix(".png"))
+        text = markdown(
+            rows, command=js["command"], wall_s=js["wall_s"], workers=js["workers"], grid_desc=js["grid"],
+            full_size=js["full_size"], picture=png, picture_note=note, load=js["load_at_start"],
+        )  # fmt: skip
+    except (KeyError, TypeError) as e:
+        print(f"tools.survey: error: --from-json {path}: a row without {e}", file=sys.stderr)
+        return 2
+    out.write_text(text)
+    if out.with_suffix(".json") != Path(path):
+        out.with_suffix(".json").write_text(json.dumps({**js, "summary": summary(rows)}, indent=1) + "\n")
+    print(f"wrote {out} from {path} ({len(rows)} flights)", file=sys.stderr)
     return 0
 
 

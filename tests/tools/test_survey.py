@@ -2,6 +2,7 @@
 ratio per matched AUTO row, the page, bad input -> exit 2 with one line."""
 
 import copy
+import json
 import math
 
 import pytest
@@ -81,6 +82,17 @@ def test_a_flight_cut_short_is_failed_and_counted(rows):
     assert f"{rows[0]['mean_speed_mps']:.2f} of 7 m/s" in slow["failed"][-1]
 
 
+def test_a_crash_is_failed_and_counted_as_ground_contact():
+    """PX4's AUTO flies its heights above home (it refuses terrain frames): 5 m up into the rising hills."""
+    spec = survey.grid(survey.FIELDS[1:2], (5.0,), (7.0,), (5.0,), ("auto",), ("px4",), **TINY)[0]
+    r = survey.fly_one(spec)
+    assert not r["complete"] and "crashed" in r["failed"] and survey.contact(r)
+    assert r["sim_s"] < 20.0 and "1 of 2 lines not flown" in r["failed"]
+    s = survey.summary([r])[0]
+    assert (s["flights"], s["complete"], s["failed"], s["contacts"]) == (1, 0, 1, 1)
+    assert s["median_rms_m"] is None and s["median_rms_all_m"] == r["clearance_rms_m"]
+
+
 def _flight(row):
     f = _FLIGHTS["auto"]
     assert f.metrics["total"]["clearance_rms_m"] == row["clearance_rms_m"]  # the fixture's AUTO flight
@@ -110,6 +122,19 @@ def test_the_page_shows_every_row_and_the_summary(rows, tmp_path):
     assert "| companion-position (ardupilot) | 1 | 1 | 0 | 0 | 0 |" in md
     name, note = survey.picture(rows, tmp_path / "s.png")
     assert name == "s.png" and (tmp_path / "s.png").stat().st_size > 10_000 and "hillside" in note
+    # the page again from a run's JSON, no flights
+    js = {"command": "python -m tools.survey --x", "wall_s": 3.0, "workers": 1, "grid": "tiny",
+          "full_size": 486, "load_at_start": "1.0 1.0 1.0", "rows": rows}  # fmt: skip
+    (tmp_path / "run.json").write_text(json.dumps(js))
+    assert (
+        survey.main(["--from-json", str(tmp_path / "run.json"), "--out", str(tmp_path / "p.md"), "--no-png"])
+        == 0
+    )
+    again = (tmp_path / "p.md").read_text()
+    assert again == survey.markdown(
+        rows, command=js["command"], wall_s=3.0, workers=1, grid_desc="tiny", full_size=486, picture=None,
+        picture_note="", load="1.0 1.0 1.0",
+    )  # fmt: skip
 
 
 @pytest.mark.parametrize(
@@ -125,6 +150,7 @@ def test_the_page_shows_every_row_and_the_summary(rows, tmp_path):
         (["--workers", "0"], "--workers must be >= 1"),
         (["--out", "docs/survey.txt"], "--out must be a .md file"),
         (["--out", "/no/such/dir/s.md"], "no directory"),
+        (["--from-json", "/no/such.json"], "--from-json /no/such.json"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
