@@ -257,7 +257,14 @@ def companion_result(sim, comp, rows, pattern: Pattern) -> SurveyFlight:
     f.metrics = mission_metrics(rows, pattern, pattern.alt_m, complete and not sim.crashed, why)
     f.metrics["legs"] = comp.mission.legs_flown
     f.metrics["downloaded"] = comp.download is not None and comp.download.done
-    f.metrics["companion_verdict"] = comp.not_as_asked or "flown as asked"  # its own (companion.verdict)
+    # its own (companion.verdict) -- given only for a mission that ended: a flight cut short (a crash, the
+    # time limit) was judged on what it flew so far, which may read "flown as asked" (the ridge crash did)
+    ended = complete and not sim.crashed
+    f.metrics["companion_verdict"] = (
+        (comp.not_as_asked or "flown as asked")
+        if ended
+        else f"none: the mission did not end ({'crashed' if sim.crashed else 'stopped in ' + comp.state})"
+    )
     return f
 
 

@@ -170,6 +170,7 @@ class Autopilot:
         p = preset
         # m/s^2, braking the position loop may plan with: a margin below g tan(tilt limit)
         self._accel_max = BRAKE_ACCEL_FRACTION * p.g * math.tan(p.tilt_max_rad)
+        self._v_dem: list[tuple[float, float] | None] = [None, None]  # (t, m/s): the shaped demands
         self.alt_ctl = AltitudeController(p.mass_kg, p.g, p.thrust_min_n, p.thrust_max_n)
         gains = HORIZONTAL_GAINS_6DOF if cfg.six_dof else VELOCITY_GAINS
         self.vel_ctl = VelocityController(p.tilt_max_rad, gains)  # north
@@ -798,6 +799,7 @@ class Autopilot:
             )
             ms = fv.max_speed_mps
             vx_cmd = ms if vx_cmd > ms else -ms if vx_cmd < -ms else vx_cmd
+            vx_cmd = self._shaped(0, t, dt, vx_cmd, truth.vx)
             pitch_cmd = self.vel_ctl.update(dt, vx_cmd, truth.vx)
             guided = kind == self.rules.guided_kind and self.target is not None and self._takeoff_alt is None
             if guided:
@@ -815,6 +817,23 @@ class Autopilot:
         self.pitch_cmd = pitch_cmd
         self.roll_cmd = roll_cmd
         return u, pitch_cmd
+
+    def _shaped(self, axis: int, t: float, dt: float, v_cmd: float, v: float) -> float:
+        """6-DOF physics: the velocity demand on ``axis`` (0 north, 1 east) moved toward ``v_cmd`` at most at
+        the braking acceleration the position loop plans with, as ArduCopter's AC_PosControl shapes its
+        input (``input_vel_accel``, limited to the maximum acceleration) and PX4 limits its acceleration
+        setpoint (MPC_ACC_HOR): a step in the target (7 m/s to a stop) is a ramp the vehicle flies within its
+        tilt limit, not a full-tilt pitch step (which, with a 20 deg roll in a 10 m/s crosswind, pitched the
+        emulated vehicle to 84 deg and flipped it). A demand not updated in the last period starts from the
+        vehicle's velocity. The planar model (the thesis flights) is not shaped."""
+        if not self.cfg.six_dof:
+            return v_cmd
+        last = self._v_dem[axis]
+        prev = v if last is None or t - last[0] > 2.5 * dt else last[1]
+        step = self._accel_max * dt
+        out = min(max(v_cmd, prev - step), prev + step)
+        self._v_dem[axis] = (t, out)
+        return out
 
     def _thrust_first(self, pitch: float, thrust01: float, roll: float, yaw: float) -> tuple:
         """An attitude target's (pitch, thrust, roll) as flown at the vehicle's ``yaw``: both autopilots turn
@@ -841,6 +860,7 @@ class Autopilot:
         fv = self.flavor
         vy_cmd = vy_ff if y_t is None else vy_ff + sqrt_controller(y_t - truth.y, fv.pos_p, self._accel_max)
         vy_cmd = min(max(vy_cmd, -fv.max_speed_mps), fv.max_speed_mps)
+        vy_cmd = self._shaped(1, self.t, dt, vy_cmd, truth.vy)
         pitch_e = self.vel_ctl_y.update(dt, vy_cmd, truth.vy)
         tilt = self.preset.tilt_max_rad
         norm = math.hypot(pitch_n, pitch_e)

@@ -557,3 +557,36 @@ def test_loiter_holds_with_the_throttle_at_mid_stick_or_without_rc(pwm):
     a0 = r.tr.alt
     r.run(4.0)
     assert abs(r.tr.alt - a0) < 0.1
+
+
+def test_a_stop_from_cruise_is_braked_within_the_tilt_limit_in_6dof():
+    """A position target that steps from 7 m/s to a stop here (the companion's hold) is braked as ArduCopter's
+    AC_PosControl shapes its input: the velocity demand ramps at the braking acceleration the position loop
+    plans with (``BRAKE_ACCEL_FRACTION`` g tan(tilt limit)), so the vehicle's tilt stays within the limit.
+    Before, the demand stepped to zero, the pitch command went to the limit at once and the emulated quad
+    (6-DOF, in a crosswind, 20 deg of roll) pitched to 84 deg and flipped."""
+    import math
+
+    from sitl.autopilot.core import BRAKE_ACCEL_FRACTION
+
+    r = Rig(physics="full", preset="realistic")
+    r.takeoff(20.0)
+    tilt = r.sim.preset.tilt_max_rad
+    r.run(6.0, lambda: r.posvel(0x0DC0, r.tr.x, 20.0, 7.0))
+    assert r.tr.vx == pytest.approx(7.0, abs=0.5)
+    stop_x, v0 = r.tr.x, r.tr.vx
+    tilts, speeds = [], []
+
+    def hold():
+        r.posvel(0x0DC0, stop_x, 20.0, 0.0)
+        tilts.append(math.hypot(r.tr.pitch, r.tr.roll))
+        speeds.append(r.tr.vx)
+
+    r.run(6.0, hold)
+    a_max = BRAKE_ACCEL_FRACTION * 9.81 * math.tan(tilt)
+    assert max(tilts) <= tilt + math.radians(3.0), (math.degrees(max(tilts)), math.degrees(tilt))
+    # the ramp: no faster than the planned braking over any 0.5 s (50 periods), and it does stop
+    worst = max((speeds[k] - speeds[k + 50]) / 0.5 for k in range(len(speeds) - 50))
+    assert worst <= 1.1 * a_max, (worst, a_max)
+    assert abs(r.tr.vx) < 0.3 and r.tr.alt == pytest.approx(20.0, abs=1.0)
+    assert r.tr.x - stop_x <= v0 * v0 / (2 * a_max) + 3.0  # past the stop by the braking distance at most
