@@ -230,7 +230,7 @@ class Companion:
     def _set_track(self, a: SetTrack) -> None:
         """A route's next leg: the stages fly it; the newest position and attitude are in its frame now;
         MISSION_CURRENT says the item flown to, a STATUSTEXT the leg."""
-        seeded = self.pipeline.set_track(a.track, a.length_m, a.next_heading_rad)
+        seeded = self.pipeline.set_track(a.track, a.length_m, a.next_heading_rad, a.swept)
         # the verdict judges a route by its legs (companion.verdict); the first one's is given when it is made
         self._verdict_leg = (a.length_m, a.track.heading_rad, self.mission.done_m, a.leg, a.legs)
         if self.verdict is not None:
@@ -537,7 +537,7 @@ class Companion:
             if self.policy.lockstep_ticks(self.cfg.link.lockstep):
                 self.link.setpoints.timesync(pos.t)  # the lockstep answer when no setpoint is due
         elif answer.output is Output.HOLD_HERE:
-            self._send_position(pos.t, answer.alt, 0.0, 0.0, answer.x, answer.y)
+            self._send_position(pos.t, answer.alt, 0.0, 0.0, answer.x, answer.y, yaw=answer.yaw)
         else:
             self._cycle(pos, snap)
 

@@ -39,6 +39,7 @@ while it waits (:meth:`Mission.on_position`).
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 
 from companion.config import CompanionConfig
@@ -49,6 +50,7 @@ from companion.link.encode import GUID_OPTIONS_THRUST_BIT, INTENT_MODES, Flavor,
 from companion.messages import CommandMode, Position
 from companion.policy import Engagement, LivePolicy
 from companion.safety.authority import narrowed_band
+from companion.track import wrap_pi
 
 MAV_LANDED_STATE_IN_AIR = 2
 IN_AIR_ALT_M = 1.0  # without EXTENDED_SYS_STATE: "in the air" = this far above the origin
@@ -66,9 +68,17 @@ TURN_ALIGN_RAD = 0.26  # 15 deg
 # ... and (position output) until it is this close to the new leg's line and its speed across it below
 # TURN_CROSS_MPS: turned before the corner (companion.pipeline.Pipeline._turn_early) it arrives at the corner
 # speed across the new leg; released at once it overshot the new line by 1.4 m in the survey's crosswind and
-# flew the line 0.3 m off (the hold used to settle it while it yawed)
+# flew the line 0.3 m off (the hold used to settle it while it yawed); attitude output, which turns at the
+# corner, is held to the same since its sweep (below)
 TURN_CROSS_M = 0.5
 TURN_CROSS_MPS = 0.3
+# ... and (attitude output, which turns at the corner: an attitude target's pitch and roll are about its
+# yaw) at the start of a leg shorter than the beam's reach ``clearance tan(tilt)`` (a survey's connector)
+# it first looks toward the point of the leg after it at that reach (the sweep), to within TURN_SWEEP_RAD,
+# then faces its own leg: the beam's free space then bounds that next leg's first metres from this corner,
+# far lower than from its own corner, where they lie under the beam within ``min_clearance`` of the
+# vehicle's height and the envelope planner crept over them for 20 s and more (docs/missions.md)
+TURN_SWEEP_RAD = 0.1
 
 INFO, WARNING = mavlink.MAV_SEVERITY_INFO, mavlink.MAV_SEVERITY_WARNING
 ERROR, CRITICAL = mavlink.MAV_SEVERITY_ERROR, mavlink.MAV_SEVERITY_CRITICAL
@@ -108,6 +118,7 @@ class Answer:
     alt: float = 0.0  # m, HOLD_HERE
     x: float = 0.0  # m, HOLD_HERE (along track)
     y: float | None = None  # m, HOLD_HERE cross-track; None = the mission's line (y_hold)
+    yaw: float | None = None  # rad from north, HOLD_HERE; None = the track's heading
 
 
 @dataclass(frozen=True, slots=True)
@@ -242,6 +253,7 @@ class SetTrack:
     legs: int
     length_m: float
     next_heading_rad: float | None = None  # the heading of the leg after this one (None: the last)
+    swept: bool = False  # attitude output: the beam swept this leg's first metres from the last leg's start
 
 
 Action = (
@@ -304,6 +316,12 @@ class Mission:
         self.legs_flown = 0
         self._said_no_route = False
         self.turn_alt: float | None = None  # m: holding the corner at this altitude while turning onto a leg
+        self.turn_sweep: float | None = (
+            None  # rad from the leg's heading: looked toward first (TURN_SWEEP_RAD)
+        )
+        self._swept_for: int | None = (
+            None  # the leg (in ``legs``) whose first metres the last sweep looked at
+        )
 
     # --- entry points ------------------------------------------------------------------------------
     def started(self, action: Action, op) -> None:
@@ -424,9 +442,12 @@ class Mission:
             alt, x = self._stale_at if not self._attitude else (pos.alt, pos.x)
             return Answer(Output.HOLD_HERE, alt, x), self._flush()
         if self.turn_alt is not None and self.state == State.ENGAGED:
-            settled = self._attitude or (  # attitude output turns at the corner, as before: no early turn
-                abs(pos.y - self.y_hold) <= TURN_CROSS_M and abs(pos.vy) <= TURN_CROSS_MPS
-            )
+            if self.turn_sweep is not None and snap.yaw is not None:
+                if abs(wrap_pi(snap.yaw - self.turn_sweep)) > TURN_SWEEP_RAD:  # the sweep: look there first
+                    yaw = self.legs[self.leg_i][0].heading_rad + self.turn_sweep
+                    return Answer(Output.HOLD_HERE, self.turn_alt, 0.0, yaw=yaw), self._flush()
+                self.turn_sweep = None
+            settled = abs(pos.y - self.y_hold) <= TURN_CROSS_M and abs(pos.vy) <= TURN_CROSS_MPS
             if snap.yaw is not None and (abs(snap.yaw) > TURN_ALIGN_RAD or not settled):
                 return Answer(Output.HOLD_HERE, self.turn_alt, 0.0), self._flush()  # the leg's start
             self.turn_alt = None
@@ -493,9 +514,32 @@ class Mission:
         track, length, k = self.legs[self.leg_i]
         r = self.route
         self.turn_alt = snap.pos.alt if snap.pos is not None else None
+        swept, self._swept_for = self._swept_for == self.leg_i, None
+        self.turn_sweep = self._sweep() if self._attitude else None
+        if self.turn_sweep is not None:
+            self._swept_for = self.leg_i + 1
         self.x0 = self.y_hold = 0.0  # a leg's frame starts at its start, on its line
         nxt = self.legs[self.leg_i + 1][0].heading_rad if self.leg_i + 1 < len(self.legs) else None
-        self._out.append(SetTrack(track, r.seqs[k], r.total, self.leg_i + 1, len(self.legs), length, nxt))
+        self._out.append(
+            SetTrack(track, r.seqs[k], r.total, self.leg_i + 1, len(self.legs), length, nxt, swept)
+        )
+
+    def _sweep(self) -> float | None:
+        """The bearing (rad from this leg's heading) from the leg's start to the point of the next leg at the
+        beam's reach ``clearance tan(tilt)`` from there; None when this leg is not shorter than that reach
+        (its end is where the beam lands or beyond) or no leg follows. A survey's 6 m connector before a
+        line at 90 deg, 10 m above the ground with the 45 deg beam: 8 m along the line, 53 deg past it."""
+        if self.leg_i + 1 >= len(self.legs):
+            return None
+        track, length, _k = self.legs[self.leg_i]
+        m = self.cfg.mission
+        reach = m.clearance_m * math.tan(m.tilt_rad)
+        if not length < reach:
+            return None
+        rel = wrap_pi(self.legs[self.leg_i + 1][0].heading_rad - track.heading_rad)
+        b = length * math.cos(rel)  # the next leg from this one's end (length, 0) along (cos rel, sin rel)
+        t = -b + math.sqrt(b * b + reach * reach - length * length)
+        return math.atan2(t * math.sin(rel), length + t * math.cos(rel))
 
     @property
     def failsafe_reason(self) -> str:
@@ -751,6 +795,7 @@ class Mission:
         dist = "forever" if m.distance_m is None else f"{m.distance_m:g} m"
         if self.route is not None:
             self.legs, self.leg_i = self.route.legs(snap.ned, self._next_point), 0
+            self._swept_for = None  # a new set of legs: no sweep looked at any of them yet
             left = len(self.route.points) - self._next_point
             dist = f"{len(self.legs)} legs to the route's {left} waypoints left"
         self._go(

@@ -260,8 +260,9 @@ class Pipeline:
         )
 
     def set_track(
-        self, track: TrackFrame, length_m: float | None = None, next_heading_rad: float | None = None
-    ) -> int:
+        self, track: TrackFrame, length_m: float | None = None, next_heading_rad: float | None = None,
+        swept: bool = False,
+    ) -> int:  # fmt: skip
         """The one entry point to change the track (a mission's next leg): ingest decodes into ``track`` from
         now on (the newest position and attitude it holds are turned into it), the along-track map starts
         over along the new line, seeded from the 2-D map (the ground seen so far under the new line and
@@ -270,7 +271,9 @@ class Pipeline:
         old line's). The safety and the sensor's health carry on. ``length_m``: the leg ends there (a
         corner): the speed flown is held to what brakes to ``CORNER_SPEED_MPS`` at its end
         (:func:`corner_speed`); ``next_heading_rad``: the next leg's heading, turned to before the corner in
-        position output (:meth:`_turn_early`). Returns the cells seeded."""
+        position output (:meth:`_turn_early`); ``swept``: (attitude output) the beam swept this leg's first
+        metres before (the mission's sweep at the previous leg's start): the altitude plan keeps the speed's
+        margin on it, as position output's does on every leg. Returns the cells seeded."""
         import numpy as np
 
         self.ingest.set_track(track)
@@ -288,12 +291,13 @@ class Pipeline:
         self.next_heading_rad = next_heading_rad if length_m is not None else None
         self.yaw_rad = None
         if hasattr(self.planner, "margin_floor"):  # a route's leg: the altitude plan keeps the speed's margin
-            # position output only, where the vehicle turns before the corner (_turn_early): yawing at the
-            # corner (attitude output) the wedge of free space from the corner stands ~3 m over its own
-            # height; climbing over it at each corner ratcheted the still-air survey up to +10 m on its third
-            # line (today's creep under it stays there: docs/missions.md)
+            # position output, which turns before the corner (_turn_early), and attitude output on a leg whose
+            # first metres the beam swept from the start of the short leg before it (``swept``,
+            # companion.mission TURN_SWEEP_RAD). Yawing at the corner without either, the wedge of free space
+            # from the corner stood ~3 m over its own height; climbing over it at each corner ratcheted the
+            # still-air attitude survey up to +10 m on its third line (docs/missions.md)
             position = self.cfg.controller.mode == CommandMode.POSITION
-            self.planner.margin_floor = length_m is not None and position
+            self.planner.margin_floor = length_m is not None and (position or swept)
         self.planner.reset()
         self.controller.reset()
         self.seen = None
