@@ -379,6 +379,11 @@ STAGE_KEYS: dict[str, dict[str, tuple]] = {
         "fill_gap_m": ("m", "consecutive hits closer than this along track are joined"),
         "min_beam_down": ("", "a beam whose world down component is below this cannot see terrain"),
         "max_extrapolate_s": ("s", "the vehicle position is moved to the range sample's time up to this"),
+        "no_return_confirm_s": (
+            "s",
+            "a no-return's free air is written only once no-returns have lasted this long (and 5 samples) "
+            "with no return between: a sample lost among returns proves no free air (0: at once)",
+        ),
     },
     "safety": {
         "min_clearance_m": (

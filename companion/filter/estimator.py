@@ -82,6 +82,7 @@ OFF_TRACK_M = 3.0  # m, with the 2-D map: a hit this far to the side of the leg 
 KINDS = ("none", "lowpass", "median")
 FREE_MARGIN_M = 1.0  # m along the beam: its free space ends this short of its end (range noise)
 NO_RETURN_TOL_M = 2.0  # m; a no-return whose beam passes this far below known ground is invalid
+NO_RETURN_CONFIRM_N = 5  # distinct samples a streak of no-returns needs too (with no_return_confirm_s)
 NEAR_M = (
     2.0  # m; a no-return this close to the minimum range (the last reading, or the pad) may be "too close"
 )
@@ -107,12 +108,20 @@ class FilterConfig:
     fill_gap_m: float = 0.5  # m; consecutive hits closer than this along track are joined
     min_beam_down: float = 0.05  # beam's world down component below this cannot see terrain
     max_extrapolate_s: float = 0.2  # s; the position is moved to the range sample's time up to this
+    # s; a no-return's free air is written only once no-returns have lasted this long without a return in
+    # between (and over NO_RETURN_CONFIRM_N samples): a lost sample among returns proves no free air. 0: at
+    # once, as before
+    no_return_confirm_s: float = 0.5
 
     def __post_init__(self):
         if self.kind not in KINDS:
             raise ValueError(f"FilterConfig.kind must be one of {KINDS}, got {self.kind!r}")
         if self.gate_m <= 0 or self.fill_gap_m < 0:
             raise ValueError("FilterConfig: gate_m must be > 0 and fill_gap_m >= 0")
+        if not self.no_return_confirm_s >= 0:
+            raise ValueError(
+                f"FilterConfig: no_return_confirm_s must be >= 0, got {self.no_return_confirm_s}"
+            )
 
 
 class TerrainEstimator:
@@ -157,6 +166,12 @@ class TerrainEstimator:
         self._good_r: float | None = None
         self._health_key: tuple | None = None
         self._health: SensorHealth | None = None
+        # the no-returns since the last return, their free air not yet written (``no_return_confirm_s``):
+        # (sample time, the beam's _free arguments); ``_nr_t0`` the streak's first sample time (None: none)
+        self._nr_pending: list[tuple[float, tuple]] = []
+        self._nr_t0: float | None = None
+        self._nr_n = 0  # distinct sample times in the streak
+        self._nr_last_t: float | None = None
 
     # --- public -------------------------------------------------------------------------------
     def on_range(self, sample: RangeSample, att: Attitude, pos: Position) -> TerrainHit | None:
@@ -178,6 +193,7 @@ class TerrainEstimator:
             self._collect()
             return None
         r = self._last_r = sample.distance_m
+        self._nr_break()
         s, h = x + r * n, -(z + r * d)
         if self._misoriented(t, x, -z, r * d, n / d, sample.beam_body):
             self.counters["misoriented"] += 1  # its heights are wrong: none goes into the map
@@ -290,6 +306,7 @@ class TerrainEstimator:
         self.glitch.reset()
         self._beams.clear()
         self._last = None
+        self._nr_break()  # the streak's beams are in the old frame
 
     def reset(self) -> None:
         """Forget filter/health state (autopilot reboot); the map is the caller's."""
@@ -308,6 +325,7 @@ class TerrainEstimator:
         self._said_unknown = False
         self._last_r = None
         self._good_r = None
+        self._nr_break()
 
     # --- internals ----------------------------------------------------------------------------
     def _free_of(self, hit: TerrainHit) -> None:
@@ -365,6 +383,7 @@ class TerrainEstimator:
             if np.any(beam < win.h[win.known] - NO_RETURN_TOL_M):
                 self.counters["no_return_through_ground"] += 1
                 self.monitor.bad(t, "no return through known ground")
+                self._nr_break()
                 return
         self.counters["no_return"] += 1
         self.monitor.good(t)
@@ -376,7 +395,39 @@ class TerrainEstimator:
             r = min(r, (-z - low) / d)
             if r < sample.max_m:
                 self.counters["no_return_clipped"] += 1
-        self._free(x, z, n, d, r, self._y, self._be)
+        self._confirmed_free(t, (x, z, n, d, r, self._y, self._be))
+
+    def _confirmed_free(self, t: float, beam: tuple) -> None:
+        """A no-return's free air, written once the streak of no-returns it is part of has lasted
+        ``no_return_confirm_s`` over ``NO_RETURN_CONFIRM_N`` samples (then all of the streak's at once, and
+        each later one as it comes); a return first drops them ("no_return_unconfirmed"). A sensor that
+        loses samples at random reads as no return amid its returns: taking off in a hollow with 5 % of them
+        lost, three lost ones bounded the rising ground 8-12 m below the truth out to 35 m ahead and the
+        ``envelope`` planner flew into it at 7 m/s; before a 19 m face with 20 % lost, the lost ones
+        bounded the face's cells at 0.3 m, 19 m under its top (measured: docs/envelope.md)."""
+        confirm = self.cfg.no_return_confirm_s
+        if confirm <= 0:
+            self._free(*beam)
+            return
+        if self._nr_t0 is None:
+            self._nr_t0 = t
+        if t != self._nr_last_t:
+            self._nr_n += 1
+            self._nr_last_t = t
+        self._nr_pending.append((t, beam))
+        if t - self._nr_t0 >= confirm and self._nr_n >= NO_RETURN_CONFIRM_N:
+            for _, one in self._nr_pending:
+                self._free(*one)
+            self.counters["no_return_confirmed"] += len(self._nr_pending)
+            self._nr_pending.clear()
+
+    def _nr_break(self) -> None:
+        """A return (or invalid data) ends the streak of no-returns: the unconfirmed ones write nothing."""
+        if self._nr_pending:
+            self.counters["no_return_unconfirmed"] += len(self._nr_pending)
+            self._nr_pending.clear()
+        self._nr_t0 = self._nr_last_t = None
+        self._nr_n = 0
 
     def _propagate(self, pos: Position, t: float) -> tuple[float, float]:
         """Vehicle (x, z) at the range sample's time: LOCAL_POSITION_NED and DISTANCE_SENSOR are

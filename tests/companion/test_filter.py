@@ -359,7 +359,7 @@ TILTED = (math.sin(math.radians(45.0)), 0.0, math.cos(math.radians(45.0)))
 def test_no_return_is_free_space_and_a_good_reading():
     """The whole 70 m beam crossed air: every cell under it is bounded by the beam's height there."""
     m = TerrainMap()
-    est = TerrainEstimator(FilterConfig(), m)
+    est = TerrainEstimator(FilterConfig(no_return_confirm_s=0.0), m)  # at once (the streak: below)
     for k in range(3):
         t = 1.0 + 0.01 * k
         pos = Position(t=t, x=0.0, y=0.0, z=-40.0, vx=0.0, vy=0.0, vz=0.0)
@@ -412,7 +412,7 @@ def test_a_no_return_on_the_pad_or_right_after_a_short_range_writes_no_free_air(
     ahead 30 m below the pad -- the envelope planner saw no wall and took off into a face 30 m ahead
     (wall_takeoff seed 100, 5 m). Too close proves nothing; once the beam reads far, a no-return is air."""
     m = TerrainMap()
-    est = TerrainEstimator(FilterConfig(kind="none"), m)
+    est = TerrainEstimator(FilterConfig(kind="none", no_return_confirm_s=0.0), m)
     for k in range(100):  # 1 s on the pad (alt 0), no return
         t = 0.01 * k
         est.on_range(
