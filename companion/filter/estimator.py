@@ -9,7 +9,10 @@ Per sample (:meth:`TerrainEstimator.on_range`):
    beyond that point the beam would have hit ground like the ground already seen. With 20 % of the
    samples lost, taking off 20 m before a 7.5 m wall at 3.5 m, the 70 m beams of the lost ones had bounded
    the ground out to 65 m ahead at up to 45 m under it: the ``envelope`` planner saw no wall, flew 9 m/s
-   into it. Unless the beam would have passed through ground the map
+   into it. Nor is a no-return amid returns: its free air waits until no-returns have lasted
+   ``no_return_confirm_s`` (``_confirmed_free``): the lowest known ground is the floor of a hollow or the foot
+   of a face, and lost samples still bounded the rising ground under them up to 19.6 m below the truth
+   (docs/lost-samples.md). Unless the beam would have passed through ground the map
    already knows (more than ``NO_RETURN_TOL_M`` below a known cell): that is invalid data
    ("no_return_through_ground"), it breaks the health streak and writes nothing. Nor when the surface
    may be closer than the sensor's minimum range, which most rangefinders (and the SITL's) report as no

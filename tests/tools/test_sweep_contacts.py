@@ -1,4 +1,4 @@
-"""The random sweep's last three ground contacts (issue 21; docs/envelope.md "Lost samples are not free air").
+"""The random sweep's last three ground contacts (issue 21; docs/lost-samples.md).
 
 Each took off with a rangefinder losing 5-20 % of its samples at random: the lost ones, read as no return,
 were taken for free air down to the lowest ground known and bounded the rising side of a hollow or a face
