@@ -170,7 +170,7 @@ def _check_flight(end: dict, events: list, flight, ref, tilt_deg: float) -> None
     # (sin tilt, 0, cos tilt) (forward, right, down) turned by the vehicle's roll, pitch, yaw then
     field = flight.sim.terrain
     tilt = math.radians(tilt_deg)
-    straight = 0
+    straight, aside = 0, []
     for _t, ox, oy, oa, x, y, z, rng, roll, pitch, yaw in flight.track.feet:
         assert surface_of(field, x, y, z) == "top"  # (2 lines near home: no wall within the beam's reach)
         assert z == pytest.approx(field.height(x, y), abs=1e-6)
@@ -193,11 +193,20 @@ def _check_flight(end: dict, events: list, flight, ref, tilt_deg: float) -> None
         if tilt_deg > 10:  # the vehicle faces the leg: the beam looks ahead along it
             assert abs(math.remainder(yaw - bearing, 2 * math.pi)) < math.radians(5.0)
             cosang = ((x - ox) * (bx - ax) + (y - oy) * (by - ay)) / (math.hypot(x - ox, y - oy) * 30.0)
-            assert cosang > math.cos(math.radians(15.0))  # the roll into the crosswind turns it aside
+            aside.append(math.degrees(math.acos(min(cosang, 1.0))))
             assert (x - ox) * (bx - ax) + (y - oy) * (by - ay) > 0.0  # ahead (less so pitched to accelerate)
         else:  # looking down: the footprint under the vehicle, within its tilt (accelerating off a corner)
             assert math.hypot(x - ox, y - oy) < (oa - z) * math.tan(math.radians(25.0))
     assert straight > 20
+    if aside:  # the beam looks along the line; the roll into the 5 m/s crosswind turns it aside
+        # steady roll phi = atan(k w / m g) (the realistic quad's drag 0.3 N/(m/s), 1.5 kg): the beam's
+        # horizontal part turns by atan(sin(phi) cos(tilt) / sin(tilt)) = 5.8 deg; measured median 6.5 deg,
+        # at most 15.6 deg in the corners' transients (the yaw within its 5 deg beside)
+        phi = math.atan(0.3 * 5.0 / (1.5 * 9.81))
+        steady = math.degrees(math.atan(math.sin(phi) * math.cos(tilt) / math.sin(tilt)))
+        aside.sort()
+        assert aside[len(aside) // 2] == pytest.approx(steady, abs=2.0), (aside[len(aside) // 2], steady)
+        assert aside[-1] < 20.0, aside[-1]
     sent = [f for e in events if e["type"] == "frame" for f in e["runs"][0].get("feet") or []]
     assert sent == [[round(v, 3) for v in f[4:7]] for f in flight.track.feet]
 
